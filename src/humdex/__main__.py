@@ -1,0 +1,3 @@
+from humdex.cli import main
+
+raise SystemExit(main())

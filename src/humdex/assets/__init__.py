@@ -1,0 +1,31 @@
+"""One entry point for everything humdex loads from outside the code: robot models and policies.
+
+- `g1`: the 29-DoF Unitree G1 from the PyPI data wheel holding MuJoCo Menagerie's `unitree_g1`.
+- `cache`: the asset cache folder (`HUMDEX_ASSET_DIR`, default under the user's cache dir).
+
+Names are resolved lazily so that `import humdex.assets` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, str] = {
+    "G1_JOINT_NAMES": "g1",
+    "G1_BODY_JOINT_COUNT": "g1",
+    "g1_xml_path": "g1",
+    "load_g1": "g1",
+    "g1_joint_limits": "g1",
+    "asset_dir": "cache",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'humdex.assets' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"humdex.assets.{module}"), name)
+
+
+__all__ = sorted(_EXPORTS)

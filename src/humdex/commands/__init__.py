@@ -1,0 +1,1 @@
+"""Subcommands of the `humdex` command line, one module each (see humdex.cli)."""

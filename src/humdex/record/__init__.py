@@ -1,0 +1,1 @@
+"""Demonstration recording: episodes on disk, LeRobot export, repair and viewing."""

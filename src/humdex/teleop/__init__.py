@@ -1,0 +1,1 @@
+"""Live teleoperation: the fixed-rate loop, its state machine and safety rules."""

@@ -1,0 +1,1 @@
+"""Visualisation: renders, plots, reports and the live browser view."""
