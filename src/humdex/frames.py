@@ -90,6 +90,7 @@ class HumanMotion:
     quaternions: np.ndarray
     present: np.ndarray
     source: str = ""
+    rest: HumanFrame | None = None
 
     def __len__(self) -> int:
         return len(self.timestamps)
