@@ -18,6 +18,16 @@ _EXPORTS: dict[str, str] = {
     "load_g1": "g1",
     "g1_joint_limits": "g1",
     "asset_dir": "cache",
+    "WUJI_JOINT_NAMES": "wuji",
+    "WUJI_TIP_SITES": "wuji",
+    "WUJI_PALM_BODY": "wuji",
+    "wuji_hand_spec": "wuji",
+    "wuji_hand_model": "wuji",
+    "wuji_joint_limits": "wuji",
+    "twist2_policy_path": "twist2",
+    "twist2_policy_available": "twist2",
+    "fetch_twist2": "twist2",
+    "TWIST2_POLICY_SHA256": "twist2",
 }
 
 

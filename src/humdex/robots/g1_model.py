@@ -1,0 +1,201 @@
+"""The simulated robot's MuJoCo model: Menagerie G1 + two Wuji hands + floor + head camera.
+
+Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offline:
+- the 29 position actuators become torque motors (TWIST2's PD runs in Python at 1 kHz, with its own
+  gains; MuJoCo's built-in position servos would add a second, different controller);
+- physics timestep 1 ms (the PD rate);
+- each Wuji hand (humdex.assets.wuji) replaces the rubber hand on the wrist-yaw link: its root sits
+  at the rubber hand's mount point, 41.5 mm along the link's x axis (the forearm direction) and
+  ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right) and
+  fingers pointing along x; the hand's own inertials add its mass to the arm;
+- a head camera where the G1's RealSense D435i sits (on the torso link, 0.058 m forward, 0.018 m
+  left, 0.430 m up, pitched 0.83 rad down; 55° vertical field of view: the D435i colour sensor's
+  69° horizontal at 4:3);
+- a floor plane and a light. Geom groups: 0 floor, 2 robot visuals, 3 collision shapes;
+  the camera renders groups 0 and 2 only.
+
+The compiled model is cached as XML under `asset_dir()/models/` (keyed by this file and the hand
+model's source) and can be exported for inspection with `humdex sim --export-xml FILE`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+from pathlib import Path
+
+import numpy as np
+
+from humdex.errors import AssetError
+
+HEAD_CAMERA = "head_camera"
+HEAD_CAMERA_POS = (0.0576235, 0.01753, 0.42987)
+HEAD_CAMERA_PITCH = 0.8307767
+HEAD_CAMERA_FOVY = 55.0
+#: Geom groups the head camera renders (floor, robot visuals); collision shapes are group 3.
+CAMERA_GEOM_GROUPS = (0, 2)
+#: Mount point of a hand on its wrist-yaw link (the rubber hand's origin in Menagerie's G1).
+HAND_MOUNT_POS = {"left": (0.0415, 0.003, 0.0), "right": (0.0415, -0.003, 0.0)}
+PHYSICS_DT = 0.001
+#: Prefix of the attached hands' names (the Wuji names already carry the side).
+HAND_PREFIX = "wuji_"
+#: Geom group that no camera renders (the rubber hands the Wuji hands replace).
+HIDDEN_GROUP = 5
+
+
+def wuji_available() -> bool:
+    """True when the project's Wuji hand model is importable (it is built from its kinematic table)."""
+    return importlib.util.find_spec("humdex.assets.wuji") is not None
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def _head_camera_quat() -> np.ndarray:
+    """Camera looking along the torso's +x (MuJoCo cameras look along their −z, y up), pitched down."""
+    import mujoco
+
+    base = np.zeros(4)
+    # camera x = body −y (image right), camera y = body +z (image up), camera z = body −x (behind)
+    mat = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    mujoco.mju_mat2Quat(base, mat.flatten())
+    half = HEAD_CAMERA_PITCH / 2.0
+    pitch = np.array([np.cos(half), 0.0, np.sin(half), 0.0])
+    return _quat_mul(pitch, base)
+
+
+def hand_mount_quat(side: str) -> np.ndarray:
+    """Orientation of the Wuji palm frame in the wrist-yaw link: a handshake posture.
+
+    Wuji palm frame (humdex.assets.wuji): +z toward the fingertips, +x out of the palm, +y toward
+    the thumb on the right hand (the little finger on the left). On the link: fingers along +x (the
+    forearm), palm toward the midline (the left palm faces −y, the right +y), thumb up (+z).
+    """
+    import mujoco
+
+    if side == "left":
+        columns = ([0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0])
+    else:
+        columns = ([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.array(columns).T.flatten())
+    return quat
+
+
+def hand_joint_names(side: str) -> tuple[str, ...]:
+    """The 20 hand joints of `side` in the contract's order (thumb first, joint 1..4 per finger)."""
+    from humdex.assets.wuji import WUJI_JOINT_NAMES
+
+    return tuple(HAND_PREFIX + name for name in WUJI_JOINT_NAMES[side])
+
+
+def _mount_hands(spec, hand_specs: dict) -> None:
+    for side, hand in hand_specs.items():
+        wrist = spec.body(f"{side}_wrist_yaw_link")
+        frame = wrist.add_frame(pos=list(HAND_MOUNT_POS[side]), quat=list(hand_mount_quat(side)))
+        spec.attach(hand, frame=frame, prefix=HAND_PREFIX)
+        # The Wuji hand replaces the rubber hand: hide its (massless, contact-free) visual mesh.
+        # (Deleting the geom from the spec crashes MuJoCo 3.x/4.0 when specs are attached.)
+        for geom in wrist.geoms:
+            if geom.meshname == f"{side}_rubber_hand":
+                geom.group = HIDDEN_GROUP
+
+
+def build_g1_spec(hands: bool = True, camera: bool = True):
+    """The MjSpec of the simulated robot (see the module docstring for every choice)."""
+    import mujoco
+
+    from humdex.assets.g1 import g1_xml_path
+
+    xml = g1_xml_path()
+    spec = mujoco.MjSpec.from_file(str(xml))
+    spec.meshdir = str((xml.parent / (spec.meshdir or ".")).resolve())
+    spec.modelname = "g1_wuji" if hands else "g1"
+    spec.option.timestep = PHYSICS_DT
+    for actuator in spec.actuators:
+        actuator.set_to_motor()
+        actuator.ctrllimited = False  # the joints' actuatorfrcrange still bounds the torque
+
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    spec.visual.quality.shadowsize = 0
+    checker = spec.add_texture(
+        name="floor_checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.32, 0.36, 0.40], rgb2=[0.22, 0.25, 0.28], width=256, height=256,
+    )
+    spec.add_material(name="floor", textures=["", checker.name], texrepeat=[8, 8], reflectance=0.0)
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="floor", group=0
+    )
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=0)
+    if camera:
+        spec.body("torso_link").add_camera(
+            name=HEAD_CAMERA, pos=list(HEAD_CAMERA_POS), quat=list(_head_camera_quat()), fovy=HEAD_CAMERA_FOVY
+        )
+    if hands:
+        if not wuji_available():
+            raise AssetError("the Wuji hand model (humdex.assets.wuji) is not available: use hands=False")
+        from humdex.assets.wuji import wuji_hand_spec
+
+        _mount_hands(spec, {side: wuji_hand_spec(side) for side in ("left", "right")})
+    return spec
+
+
+def _cache_key(hands: bool, camera: bool) -> str:
+    digest = hashlib.sha256(inspect.getsource(inspect.getmodule(build_g1_spec)).encode())
+    if hands:
+        import humdex.assets.wuji as wuji
+
+        digest.update(inspect.getsource(wuji).encode())
+    import mujoco
+
+    digest.update(f"{hands}{camera}{mujoco.__version__}".encode())
+    return digest.hexdigest()[:16]
+
+
+def model_cache_path(hands: bool = True, camera: bool = True) -> Path:
+    from humdex.assets.cache import asset_dir
+
+    name = "g1_wuji" if hands else "g1"
+    return asset_dir() / "models" / f"{name}_{_cache_key(hands, camera)}.xml"
+
+
+def load_g1_sim_model(hands: bool = True, camera: bool = True):
+    """Compiled `mujoco.MjModel`, from the XML cache when present (a read-only cache is fine)."""
+    import mujoco
+
+    path = model_cache_path(hands, camera)
+    if path.is_file():
+        try:
+            return mujoco.MjModel.from_xml_path(str(path))
+        except ValueError:
+            pass  # a stale or damaged cache entry is rebuilt below
+    spec = build_g1_spec(hands, camera)
+    model = spec.compile()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(spec.to_xml())
+        tmp.replace(path)
+    except OSError:
+        pass  # caching is an optimisation; the asset folder may be read-only (tests, CI)
+    return model
+
+
+def export_xml(path: str | Path, hands: bool = True, camera: bool = True) -> Path:
+    """Write the model as a standalone MJCF (absolute mesh paths) for inspection in MuJoCo's viewer."""
+    path = Path(path)
+    try:
+        path.write_text(build_g1_spec(hands, camera).to_xml())
+    except OSError as exc:
+        raise AssetError(f"cannot write {path}: {exc}") from exc
+    return path

@@ -1,0 +1,96 @@
+"""TWIST2 low-level controller: observation layout on a known state, action mapping, standing."""
+
+import numpy as np
+import pytest
+
+from conftest import shared_path
+from humdex.robots import twist2 as tw
+
+
+class _RecordingPolicy:
+    """Wraps the real ONNX policy and keeps the observations it was given."""
+
+    def __init__(self):
+        self.inner = tw.Twist2Policy(shared_path("assets", "twist2", "twist2_1017_20k.onnx"))
+        self.seen = []
+
+    def __call__(self, obs):
+        self.seen.append(np.array(obs))
+        return self.inner(obs)
+
+
+def _known_state(seed=0):
+    rng = np.random.default_rng(seed)
+    command = rng.normal(size=35)
+    ang_vel, rp = rng.normal(size=3), rng.normal(size=2) * 0.1
+    q, dq = tw.Q_DEFAULT + rng.normal(size=29) * 0.1, rng.normal(size=29)
+    return command, ang_vel, rp, q, dq
+
+
+def test_constants_match_design():
+    assert tw.OBS_DIM == 1432 and tw.FRAME_DIM == 127 and tw.PROPRIO_DIM == 92
+    assert tw.IDLE_COMMAND.shape == (35,) and tw.IDLE_COMMAND[2] == 0.8
+    assert tw.KP[19:22].tolist() == [4.0] * 3 and tw.KP[3] == 150 and tw.KD[12:15].tolist() == [4.0] * 3
+    assert tw.Q_INITIAL[16] == 0.2 and tw.Q_DEFAULT[16] == 0.4
+
+
+def test_observation_layout_on_a_known_state():
+    policy = _RecordingPolicy()
+    ctl = tw.Twist2Controller(policy)
+    command, ang_vel, rp, q, dq = _known_state()
+    target = ctl.act(command, ang_vel, rp, q, dq)
+    obs = policy.seen[0]
+    assert obs.shape == (1432,)
+    np.testing.assert_allclose(obs[:35], command)
+    np.testing.assert_allclose(obs[35:38], ang_vel * 0.25)
+    np.testing.assert_allclose(obs[38:40], rp)
+    np.testing.assert_allclose(obs[40:69], q - tw.Q_DEFAULT)
+    expected_dq = dq * 0.05
+    expected_dq[[4, 5, 10, 11]] = 0.0
+    np.testing.assert_allclose(obs[69:98], expected_dq)
+    np.testing.assert_allclose(obs[98:127], 0.0)  # no previous action yet
+    np.testing.assert_allclose(obs[127:1397], 0.0)  # empty history
+    np.testing.assert_allclose(obs[1397:], command)
+    raw = ctl.last_action
+    np.testing.assert_allclose(target, tw.Q_DEFAULT + np.clip(raw, -10, 10) * 0.5)
+
+    command2, ang_vel2, rp2, q2, dq2 = _known_state(1)
+    ctl.act(command2, ang_vel2, rp2, q2, dq2)
+    obs2 = policy.seen[1]
+    np.testing.assert_allclose(obs2[98:127], raw)  # the unclipped last action
+    np.testing.assert_allclose(obs2[127 + 9 * 127:127 + 10 * 127], obs[:127])  # newest history slot
+    np.testing.assert_allclose(obs2[127:127 + 9 * 127], 0.0)
+
+
+def test_pd_torque_is_clipped_to_kp():
+    tau = tw.pd_torque(tw.Q_DEFAULT + 10.0, tw.Q_DEFAULT, np.zeros(29))
+    np.testing.assert_allclose(tau, tw.TORQUE_LIMIT)
+
+
+def test_quaternion_roll_pitch():
+    half = 0.3 / 2
+    np.testing.assert_allclose(tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), np.sin(half), 0, 0])),
+                               [0.3, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), 0, np.sin(half), 0])),
+                               [0, 0.3, 0], atol=1e-12)
+
+
+def test_nan_action_becomes_default_pose():
+    ctl = tw.Twist2Controller(lambda obs: np.full(29, np.nan))
+    target = ctl.act(*_known_state())
+    np.testing.assert_allclose(target, tw.Q_DEFAULT)
+
+
+def test_stands_still_for_20_seconds_on_the_idle_command():
+    shared_path("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.robots.sim import SimRobot
+
+    robot = SimRobot(mode="policy", camera=False)
+    worst = 0.0
+    for _ in range(int(20 / robot.control_dt)):
+        robot.step()
+        roll, pitch, _ = robot.roll_pitch_yaw
+        worst = max(worst, abs(roll), abs(pitch))
+        assert robot.pelvis_position[2] > 0.6
+    assert worst < 0.3
+    assert robot.sim_time == pytest.approx(20.0, abs=0.01)
