@@ -1,0 +1,203 @@
+"""The bus interface: the TWIST2/HumDex key contract over a key-value store (Redis or in memory).
+
+Everything about the contract (key names, JSON vectors, int-ms stamps, validation) lives here,
+once; a backend only moves strings. Reads are defensive because the other side may be any
+process: a value that is not JSON, has the wrong length or holds NaN/inf is ignored (counted in
+`malformed`, logged at its first occurrence and every 100th), never returned.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from abc import ABC, abstractmethod
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from humdex.bus import keys
+from humdex.frames import RobotCommand, RobotState
+
+log = logging.getLogger("humdex.bus")
+
+
+def now_ms() -> int:
+    """Wall-clock milliseconds since the epoch: the stamp format of the contract."""
+    return int(time.time() * 1000)
+
+
+@dataclass
+class CommandSample:
+    """The command side of the bus as read at one instant (only well-formed values)."""
+
+    body: np.ndarray | None = None
+    body_stamp_ms: int | None = None
+    hands: dict[str, np.ndarray] = field(default_factory=dict)
+    hand_stamp_ms: dict[str, int] = field(default_factory=dict)
+    hand_mode: dict[str, str] = field(default_factory=dict)
+
+    def body_age_s(self, now: int | None = None) -> float:
+        """Seconds since the body command was written (inf when there is none)."""
+        if self.body is None or self.body_stamp_ms is None:
+            return math.inf
+        return ((now if now is not None else now_ms()) - self.body_stamp_ms) / 1000.0
+
+
+class Bus(ABC):
+    """Contract-level reads and writes. Subclasses implement `_get_many` / `_set_many`."""
+
+    def __init__(self, robot: str = keys.ROBOT_KEY):
+        self.robot = robot
+        self.malformed: Counter[str] = Counter()
+
+    # ---- backend ------------------------------------------------------------------------
+    @abstractmethod
+    def _get_many(self, names: Sequence[str]) -> list[str | bytes | None]:
+        """Values of `names` in order (None when absent or unreachable)."""
+
+    @abstractmethod
+    def _set_many(self, values: dict[str, str]) -> None:
+        """Write all values (atomically where the backend can)."""
+
+    def close(self) -> None:
+        """Release the connection; the default has none."""
+
+    # ---- decoding -----------------------------------------------------------------------
+    def _warn(self, name: str, why: str) -> None:
+        self.malformed[name] += 1
+        count = self.malformed[name]
+        if count == 1 or count % 100 == 0:
+            log.warning("ignored malformed value on %s (%s); %d so far", name, why, count)
+
+    def _vector(self, name: str, raw, dim: int) -> np.ndarray | None:
+        if raw is None:
+            return None
+        try:
+            value = json.loads(raw)
+        except (ValueError, TypeError, UnicodeDecodeError):
+            self._warn(name, "not JSON")
+            return None
+        if not isinstance(value, list) or len(value) != dim:
+            self._warn(name, f"expected a list of {dim} numbers")
+            return None
+        try:
+            vec = np.array(value, dtype=np.float64)
+        except (ValueError, TypeError):
+            self._warn(name, "non-numeric entries")
+            return None
+        if vec.shape != (dim,) or not np.all(np.isfinite(vec)):
+            self._warn(name, "NaN, inf or nested entries")
+            return None
+        return vec
+
+    def _stamp(self, name: str, raw) -> int | None:
+        if raw is None:
+            return None
+        try:
+            value = json.loads(raw)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError
+            return int(value)
+        except (ValueError, TypeError, UnicodeDecodeError):
+            self._warn(name, "stamp is not a number of milliseconds")
+            return None
+
+    def _mode(self, name: str, raw) -> str | None:
+        if raw is None:
+            return None
+        text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
+        text = text.strip()
+        if text.startswith('"'):  # also accept a JSON string
+            try:
+                text = json.loads(text)
+            except ValueError:
+                pass
+        if text not in keys.HAND_MODES:
+            self._warn(name, f"mode must be one of {'/'.join(keys.HAND_MODES)}")
+            return None
+        return text
+
+    # ---- command side -------------------------------------------------------------------
+    def publish_command(self, command: RobotCommand, stamp_ms: int | None = None) -> None:
+        """Write body, hand targets and modes of `command` with one stamp (now by default)."""
+        stamp = now_ms() if stamp_ms is None else int(stamp_ms)
+        values: dict[str, str] = {}
+        if command.body is not None:
+            values[keys.action_body(self.robot)] = _dump_vector(command.body, keys.BODY_ACTION_DIM)
+            values[keys.T_ACTION] = str(stamp)
+        for side, target in command.hands.items():
+            values[keys.hand_action(side, self.robot)] = _dump_vector(target, keys.HAND_DOF)
+            values[keys.t_hand_action(side, self.robot)] = str(stamp)
+        for side, mode in command.hand_mode.items():
+            if mode not in keys.HAND_MODES:
+                raise ValueError(f"hand mode must be one of {keys.HAND_MODES}, got {mode!r}")
+            values[keys.hand_mode(side, self.robot)] = mode
+        self._set_many(values)
+
+    def read_command(self, sides: Sequence[str] = keys.SIDES) -> CommandSample:
+        names = [keys.action_body(self.robot), keys.T_ACTION]
+        for side in sides:
+            names += [keys.hand_action(side, self.robot), keys.t_hand_action(side, self.robot),
+                      keys.hand_mode(side, self.robot)]
+        raw = self._get_many(names)
+        sample = CommandSample()
+        body = self._vector(names[0], raw[0], keys.BODY_ACTION_DIM)
+        stamp = self._stamp(names[1], raw[1])
+        if body is not None and stamp is not None:
+            sample.body, sample.body_stamp_ms = body, stamp
+        for i, side in enumerate(sides):
+            j = 2 + 3 * i
+            target = self._vector(names[j], raw[j], keys.HAND_DOF)
+            hand_stamp = self._stamp(names[j + 1], raw[j + 1])
+            if target is not None:
+                sample.hands[side] = target
+                if hand_stamp is not None:
+                    sample.hand_stamp_ms[side] = hand_stamp
+            mode = self._mode(names[j + 2], raw[j + 2])
+            if mode is not None:
+                sample.hand_mode[side] = mode
+        return sample
+
+    # ---- state side ---------------------------------------------------------------------
+    def publish_state(self, state: RobotState, stamp_ms: int | None = None) -> None:
+        """Write the 34-D body state, hand states and their stamps."""
+        stamp = now_ms() if stamp_ms is None else int(stamp_ms)
+        values = {keys.state_body(self.robot): _dump_vector(state.body, keys.BODY_STATE_DIM),
+                  keys.T_STATE: str(stamp)}
+        for side, q in state.hands.items():
+            values[keys.hand_state(side, self.robot)] = _dump_vector(q, keys.HAND_DOF)
+            values[keys.t_hand_state(side, self.robot)] = str(stamp)
+        self._set_many(values)
+
+    def publish_hand_state(self, side: str, q: np.ndarray, stamp_ms: int | None = None) -> None:
+        stamp = now_ms() if stamp_ms is None else int(stamp_ms)
+        self._set_many({keys.hand_state(side, self.robot): _dump_vector(q, keys.HAND_DOF),
+                        keys.t_hand_state(side, self.robot): str(stamp)})
+
+    def read_state(self, sides: Sequence[str] = keys.SIDES) -> RobotState | None:
+        """The robot's last published state (timestamp: epoch seconds of t_state), None if absent."""
+        names = [keys.state_body(self.robot), keys.T_STATE] + [keys.hand_state(s, self.robot) for s in sides]
+        raw = self._get_many(names)
+        body = self._vector(names[0], raw[0], keys.BODY_STATE_DIM)
+        stamp = self._stamp(names[1], raw[1])
+        if body is None or stamp is None:
+            return None
+        hands = {}
+        for side, value, name in zip(sides, raw[2:], names[2:]):
+            q = self._vector(name, value, keys.HAND_DOF)
+            if q is not None:
+                hands[side] = q
+        return RobotState(timestamp=stamp / 1000.0, body=body, hands=hands)
+
+
+def _dump_vector(values, dim: int) -> str:
+    """JSON list of `dim` finite floats; anything else is a programming error, refused loudly."""
+    vec = np.asarray(values, dtype=np.float64).reshape(-1)
+    if vec.shape != (dim,) or not np.all(np.isfinite(vec)):
+        raise ValueError(f"refusing to publish a vector of shape {vec.shape} with non-finite values"
+                         if vec.shape == (dim,) else f"expected {dim} values, got {vec.shape[0]}")
+    return json.dumps(vec.tolist())

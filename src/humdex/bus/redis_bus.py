@@ -1,0 +1,99 @@
+"""The Redis client of the TWIST2/HumDex contract (see humdex.bus.keys and humdex.bus.base).
+
+The same keys a real G1 running TWIST2's low-level server reads and writes, so every humdex tool
+works against the simulator and the real robot alike. Configured by one URL,
+`redis://[:password@]host:port/db` (default redis://127.0.0.1:6379/0). A Redis restart does not
+end a session: a failed read returns nothing (counted in `connection_errors`) and the next call
+reconnects.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from urllib.parse import urlparse
+
+from humdex.bus import keys
+from humdex.bus.base import Bus
+from humdex.errors import ConfigError, HumdexError
+
+log = logging.getLogger("humdex.bus")
+DEFAULT_REDIS_URL = "redis://127.0.0.1:6379/0"
+
+
+class BusConnectionError(HumdexError):
+    """Redis cannot be reached (wrong host/port/password, or the server is down)."""
+
+
+def parse_redis_url(url: str) -> dict:
+    """host, port, db, password of a redis:// URL; a malformed URL is a ConfigError (one line)."""
+    parsed = urlparse(url)
+    if parsed.scheme != "redis" or not parsed.hostname:
+        raise ConfigError(f"Redis URL must look like redis://[:password@]host:port/db, got {url!r}")
+    try:
+        port = parsed.port or 6379
+        db = int(parsed.path.lstrip("/") or 0)
+    except ValueError as exc:
+        raise ConfigError(f"Redis URL {url!r}: bad port or db number") from exc
+    return {"host": parsed.hostname, "port": port, "db": db, "password": parsed.password or None,
+            "username": parsed.username or None}
+
+
+class RedisBus(Bus):
+    """The contract over a real Redis server."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 6379, db: int = 0, password: str | None = None,
+                 username: str | None = None, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5):
+        import redis
+
+        super().__init__(robot)
+        self._redis = redis
+        self.address = f"{host}:{port}/{db}"
+        self.client = redis.Redis(host=host, port=port, db=db, password=password, username=username,
+                                  socket_timeout=timeout_s, socket_connect_timeout=timeout_s,
+                                  health_check_interval=0)
+        self.connection_errors = 0
+
+    @classmethod
+    def from_url(cls, url: str = DEFAULT_REDIS_URL, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5) -> RedisBus:
+        return cls(**parse_redis_url(url), robot=robot, timeout_s=timeout_s)
+
+    def ping(self) -> None:
+        """Check the server now; BusConnectionError (one line) when unreachable."""
+        try:
+            self.client.ping()
+        except self._redis.exceptions.AuthenticationError as exc:
+            raise BusConnectionError(f"Redis at {self.address} refused the password: {exc}") from exc
+        except self._redis.exceptions.RedisError as exc:
+            raise BusConnectionError(
+                f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass --redis URL"
+            ) from exc
+
+    def _lost(self, exc: Exception) -> None:
+        self.connection_errors += 1
+        if self.connection_errors == 1 or self.connection_errors % 100 == 0:
+            log.warning("Redis at %s unreachable (%s); retrying on the next call (%d errors)",
+                        self.address, exc, self.connection_errors)
+        self.client.connection_pool.disconnect()
+
+    def _get_many(self, names: Sequence[str]) -> list[bytes | None]:
+        try:
+            return list(self.client.mget(list(names)))
+        except self._redis.exceptions.RedisError as exc:
+            self._lost(exc)
+            return [None] * len(names)
+
+    def _set_many(self, values: dict[str, str]) -> None:
+        if not values:
+            return
+        try:
+            self.client.mset(values)
+        except self._redis.exceptions.RedisError as exc:
+            self._lost(exc)
+
+    def set_raw(self, name: str, value: str) -> None:
+        """Write an arbitrary string under `name` (tests inject malformed values with it)."""
+        self.client.set(name, value)
+
+    def close(self) -> None:
+        self.client.close()

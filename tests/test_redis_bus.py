@@ -1,0 +1,133 @@
+"""The bus against a real redis-server: key contract both ways, validation, reconnect."""
+
+import json
+
+import numpy as np
+import pytest
+import redis
+
+from humdex.bus import keys
+from humdex.bus.inprocess import InProcessBus
+from humdex.bus.redis_bus import BusConnectionError, RedisBus, parse_redis_url
+from humdex.errors import ConfigError
+from humdex.frames import RobotCommand, RobotState
+
+
+def _command(seed=0):
+    rng = np.random.default_rng(seed)
+    return RobotCommand(0.0, rng.normal(size=35), hands={"left": rng.normal(size=20), "right": rng.normal(size=20)},
+                        hand_mode={"left": "follow", "right": "hold"})
+
+
+def test_url_parsing():
+    assert parse_redis_url("redis://:secret@10.0.0.2:6390/3") == {
+        "host": "10.0.0.2", "port": 6390, "db": 3, "password": "secret", "username": None}
+    assert parse_redis_url("redis://localhost")["port"] == 6379
+    for bad in ("http://localhost:6379", "redis://", "redis://host:notaport/0", "redis://host:6379/x"):
+        with pytest.raises(ConfigError):
+            parse_redis_url(bad)
+
+
+def test_command_keys_as_a_twist2_server_reads_them(redis_server):
+    bus = RedisBus.from_url(redis_server.url)
+    raw = redis.Redis(port=redis_server.port)
+    cmd = _command()
+    bus.publish_command(cmd, stamp_ms=1_700_000_000_123)
+    body = json.loads(raw.get("action_body_unitree_g1_with_hands"))
+    assert len(body) == 35 and np.allclose(body, cmd.body)
+    assert int(raw.get("t_action")) == 1_700_000_000_123
+    right = json.loads(raw.get("action_wuji_qpos_target_right_unitree_g1_with_hands"))
+    assert np.allclose(right, cmd.hands["right"])
+    assert int(raw.get("t_action_wuji_hand_left_unitree_g1_with_hands")) == 1_700_000_000_123
+    assert raw.get("wuji_hand_mode_right_unitree_g1_with_hands") == b"hold"
+
+    sample = bus.read_command()
+    np.testing.assert_allclose(sample.body, cmd.body)
+    assert sample.body_stamp_ms == 1_700_000_000_123
+    np.testing.assert_allclose(sample.hands["left"], cmd.hands["left"])
+    assert sample.hand_mode == {"left": "follow", "right": "hold"}
+
+
+def test_state_keys_written_by_a_twist2_server_are_read(redis_server):
+    raw = redis.Redis(port=redis_server.port)
+    state = np.arange(34) * 0.01
+    hand = np.linspace(0, 1, 20)
+    raw.set("state_body_unitree_g1_with_hands", json.dumps(state.tolist()))
+    raw.set("t_state", 1_700_000_000_500)
+    raw.set("state_wuji_hand_left_unitree_g1_with_hands", json.dumps(hand.tolist()))
+    bus = RedisBus.from_url(redis_server.url)
+    got = bus.read_state()
+    np.testing.assert_allclose(got.body, state)
+    assert got.timestamp == pytest.approx(1_700_000_000.5)
+    np.testing.assert_allclose(got.hands["left"], hand)
+    assert "right" not in got.hands
+
+    bus.publish_state(RobotState(0.0, state + 1, hands={"right": hand}), stamp_ms=42)
+    assert json.loads(raw.get("state_body_unitree_g1_with_hands"))[0] == pytest.approx(1.0)
+    assert int(raw.get("t_state")) == 42
+    assert int(raw.get("t_state_wuji_hand_right_unitree_g1_with_hands")) == 42
+
+
+@pytest.fixture(params=["redis", "inprocess"])
+def any_bus(request, tmp_path):
+    if request.param == "inprocess":
+        yield InProcessBus()
+        return
+    server = request.getfixturevalue("redis_server")
+    yield RedisBus.from_url(server.url)
+
+
+@pytest.mark.parametrize("bad", ["not json", json.dumps([0.0] * 34), "[" + ",".join(["NaN"] * 35) + "]",
+                                 json.dumps({"a": 1}), json.dumps(["x"] * 35), "[1e999" + ",0" * 34 + "]"])
+def test_malformed_body_is_ignored_and_counted(any_bus, bad):
+    any_bus.publish_command(_command())
+    any_bus.set_raw(keys.action_body(), bad)
+    sample = any_bus.read_command()
+    assert sample.body is None
+    assert any_bus.malformed[keys.action_body()] == 1
+    assert sample.hands["left"].shape == (20,)  # the good keys are still read
+
+
+def test_malformed_hand_values_and_modes_are_ignored(any_bus):
+    any_bus.publish_command(_command())
+    any_bus.set_raw(keys.hand_action("left"), json.dumps([0.1] * 19))
+    any_bus.set_raw(keys.hand_mode("right"), "dance")
+    any_bus.set_raw(keys.T_ACTION, "yesterday")
+    sample = any_bus.read_command()
+    assert "left" not in sample.hands and "right" in sample.hands
+    assert sample.hand_mode == {"left": "follow"}
+    assert sample.body is None  # a body without a valid stamp cannot be judged fresh
+    assert sum(any_bus.malformed.values()) == 3
+
+
+def test_json_string_mode_is_accepted(any_bus):
+    any_bus.set_raw(keys.hand_mode("left"), json.dumps("default"))
+    assert any_bus.read_command().hand_mode == {"left": "default"}
+
+
+def test_publishing_nan_is_refused(any_bus):
+    cmd = _command()
+    cmd.body[3] = np.nan
+    with pytest.raises(ValueError):
+        any_bus.publish_command(cmd)
+
+
+def test_reconnects_after_redis_restarts(redis_server):
+    bus = RedisBus.from_url(redis_server.url, timeout_s=0.2)
+    bus.publish_command(_command())
+    redis_server.stop()
+    assert bus.read_command().body is None
+    assert bus.connection_errors >= 1
+    with pytest.raises(BusConnectionError):
+        bus.ping()
+    redis_server.start()
+    bus.publish_command(_command(1))
+    np.testing.assert_allclose(bus.read_command().body, _command(1).body)
+
+
+def test_unreachable_server_is_one_clear_error():
+    from conftest import free_port
+
+    bus = RedisBus.from_url(f"redis://127.0.0.1:{free_port()}/0", timeout_s=0.2)
+    with pytest.raises(BusConnectionError, match="cannot reach Redis"):
+        bus.ping()
