@@ -1,0 +1,328 @@
+"""The learned hand retargeter: a finger-wise MLP from wrist-frame fingertips to 20 Wuji joints.
+
+The network is the seed's: for each finger, Input(3) -> FC(128) -> LeakyReLU -> BN -> FC(128) ->
+LeakyReLU -> BN -> FC(4) -> Tanh; the five outputs are concatenated to 20 and mapped from [-1, 1]
+onto the joint limits, so a command can never leave them. Inputs are standardised per finger with
+the training set's mean and standard deviation (stored with the weights).
+
+Training (`train`) uses torch; torch is imported only there and in `torch_model`, so teleoperation
+needs NumPy only. `MLPRetargeter` runs the trained network in NumPy with batch norm and the input
+standardisation folded into the linear layers and every buffer preallocated, because the
+teleoperation loop calls it once per hand per frame (target <= 10 us).
+
+File format: one safetensors file holding the five finger networks' tensors (`thumb.0.weight`, ...)
+and, in its metadata under "config", the JSON of `MLPConfig`; a copy of that JSON is written next to
+it (`<name>.json`) for people to read. The loader reads only the safetensors file.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humdex.errors import AssetError, HumdexError
+
+FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
+HIDDEN = 128
+NEGATIVE_SLOPE = 0.01  # torch's LeakyReLU default
+BN_EPS = 1e-5
+FORMAT = "humdex-wuji-fingerwise-mlp/1"
+
+
+@dataclass
+class MLPConfig:
+    """Everything besides the weights that a run needs to use the network correctly."""
+
+    side: str
+    joint_lower: list[float]
+    joint_upper: list[float]
+    input_mean: list[list[float]] = field(default_factory=lambda: [[0.0] * 3] * 5)
+    input_std: list[list[float]] = field(default_factory=lambda: [[1.0] * 3] * 5)
+    wrist_frame: str = "humdex.retarget.hand.keypoints: +z to the fingers, +y to the thumb (right)"
+    hidden: int = HIDDEN
+    negative_slope: float = NEGATIVE_SLOPE
+    format: str = FORMAT
+    training: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> "MLPConfig":
+        data = json.loads(text)
+        if data.get("format") != FORMAT:
+            raise AssetError(f"not a humdex finger-wise MLP (format {data.get('format')!r})")
+        return cls(**data)
+
+
+# --- torch model and training ----------------------------------------------------------------
+
+def torch_model(config: MLPConfig):
+    """The torch network: a ModuleDict of five finger networks (imports torch)."""
+    import torch.nn as nn
+
+    def finger():
+        return nn.Sequential(
+            nn.Linear(3, config.hidden), nn.LeakyReLU(config.negative_slope), nn.BatchNorm1d(config.hidden),
+            nn.Linear(config.hidden, config.hidden), nn.LeakyReLU(config.negative_slope),
+            nn.BatchNorm1d(config.hidden), nn.Linear(config.hidden, 4), nn.Tanh(),
+        )
+
+    return nn.ModuleDict({name: finger() for name in FINGER_NAMES})
+
+
+def torch_forward(model, fingertips, config: MLPConfig):
+    """Joint angles (B, 20) from fingertips (B, 5, 3) with the torch network."""
+    import torch
+
+    mean = torch.as_tensor(config.input_mean, dtype=fingertips.dtype)
+    std = torch.as_tensor(config.input_std, dtype=fingertips.dtype)
+    x = (fingertips - mean) / std
+    y = torch.cat([model[name](x[:, f]) for f, name in enumerate(FINGER_NAMES)], dim=1)
+    lower = torch.as_tensor(config.joint_lower, dtype=y.dtype)
+    upper = torch.as_tensor(config.joint_upper, dtype=y.dtype)
+    return lower + (y + 1.0) * 0.5 * (upper - lower)
+
+
+@dataclass
+class TrainResult:
+    model: Any
+    config: MLPConfig
+    history: list[dict[str, float]]
+    seconds: float
+
+
+def train(
+    fingertips: np.ndarray,
+    qpos: np.ndarray,
+    side: str,
+    joint_lower: np.ndarray,
+    joint_upper: np.ndarray,
+    *,
+    epochs: int = 300,
+    lr: float = 1e-4,
+    batch_size: int = 2048,
+    val_fraction: float = 0.1,
+    patience: int = 20,
+    seed: int = 0,
+    progress: bool = True,
+) -> TrainResult:
+    """Fit the finger-wise MLP to (fingertips (N, 5, 3), qpos (N, 20)) pairs.
+
+    MSE on joint angles, AdamW (betas 0.9/0.999), early stopping when the validation loss has not
+    improved for `patience` epochs; the best validation weights are kept.
+    """
+    import torch
+    from tqdm import tqdm
+
+    fingertips = np.asarray(fingertips, dtype=np.float32)
+    qpos = np.asarray(qpos, dtype=np.float32)
+    if fingertips.ndim != 3 or fingertips.shape[1:] != (5, 3) or qpos.shape != (len(fingertips), 20):
+        raise HumdexError(
+            f"training pairs must be fingertips (N, 5, 3) and qpos (N, 20); "
+            f"got {fingertips.shape} and {qpos.shape}"
+        )
+    if not (np.isfinite(fingertips).all() and np.isfinite(qpos).all()):
+        raise HumdexError("training pairs contain NaN or infinite values")
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(fingertips))
+    n_val = max(1, int(round(val_fraction * len(order)))) if len(order) > 1 else 0
+    val_idx, train_idx = order[:n_val], order[n_val:]
+    if len(train_idx) < 2:
+        raise HumdexError(f"need at least 3 training pairs, got {len(fingertips)}")
+    mean = fingertips[train_idx].mean(axis=0)
+    std = fingertips[train_idx].std(axis=0) + 1e-6
+    config = MLPConfig(
+        side=side,
+        joint_lower=[float(v) for v in joint_lower],
+        joint_upper=[float(v) for v in joint_upper],
+        input_mean=mean.tolist(),
+        input_std=std.tolist(),
+        training={"epochs_max": epochs, "lr": lr, "batch_size": batch_size, "pairs": len(fingertips),
+                  "val_fraction": val_fraction, "patience": patience, "seed": seed},
+    )
+    model = torch_model(config)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=lr, betas=(0.9, 0.999))
+    x_train, y_train = torch.from_numpy(fingertips[train_idx]), torch.from_numpy(qpos[train_idx])
+    x_val, y_val = torch.from_numpy(fingertips[val_idx]), torch.from_numpy(qpos[val_idx])
+    loss_fn = torch.nn.MSELoss()
+    history: list[dict[str, float]] = []
+    best = (float("inf"), None, -1)
+    start = time.perf_counter()
+    bar = tqdm(range(epochs), desc="train hand MLP", unit="epoch", disable=not progress)
+    for epoch in bar:
+        model.train()
+        perm = torch.randperm(len(x_train))
+        total = 0.0
+        for i in range(0, len(perm), batch_size):
+            idx = perm[i : i + batch_size]
+            if len(idx) < 2:  # batch norm needs two samples
+                continue
+            loss = loss_fn(torch_forward(model, x_train[idx], config), y_train[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += float(loss.detach()) * len(idx)
+        model.eval()
+        with torch.no_grad():
+            val = float(loss_fn(torch_forward(model, x_val, config), y_val)) if n_val else total
+        history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val})
+        bar.set_postfix(train=f"{total / len(x_train):.2e}", val=f"{val:.2e}")
+        if val < best[0]:
+            best = (val, {k: v.clone() for k, v in model.state_dict().items()}, epoch)
+        elif epoch - best[2] >= patience:
+            break
+    bar.close()
+    model.load_state_dict(best[1])
+    model.eval()
+    seconds = time.perf_counter() - start
+    config.training.update({"epochs_run": len(history), "best_epoch": best[2], "best_val_mse": best[0],
+                            "seconds": seconds})
+    return TrainResult(model, config, history, seconds)
+
+
+def save(model, config: MLPConfig, path: str | Path) -> Path:
+    """Write the weights (safetensors, config in its metadata) and a readable JSON copy beside it."""
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    save_file(tensors, str(path), metadata={"config": config.to_json()})
+    path.with_suffix(".json").write_text(json.dumps(asdict(config), indent=2) + "\n")
+    return path
+
+
+def load_torch(path: str | Path):
+    """(torch model in eval mode, config) from a saved file."""
+    import torch
+
+    tensors, config = load_tensors(path)
+    model = torch_model(config)
+    model.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in tensors.items()})
+    model.eval()
+    return model, config
+
+
+# --- NumPy run time ---------------------------------------------------------------------------
+
+def load_tensors(path: str | Path) -> tuple[dict[str, np.ndarray], MLPConfig]:
+    """The raw tensors and the config of a saved model, without torch."""
+    from safetensors import SafetensorError, safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise AssetError(f"hand model not found: {path} (train one with `humdex hand train`)")
+    try:
+        with safe_open(str(path), framework="np") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise AssetError(f"{path}: not a readable safetensors file: {exc}") from exc
+    if "config" not in meta:
+        raise AssetError(f"{path}: safetensors file without a humdex hand MLP config")
+    return tensors, MLPConfig.from_json(meta["config"])
+
+
+def _fold(tensors: dict[str, np.ndarray], name: str, config: MLPConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+    """One finger's three affine layers (W, b) in float64 with standardisation and BN folded in.
+
+    BN follows the LeakyReLU, so each BN is an affine map on the next layer's input:
+    W (a h + c) + b = (W a) h + (W c + b).
+    """
+    t = {k[len(name) + 1 :]: v.astype(np.float64) for k, v in tensors.items() if k.startswith(name + ".")}
+    f = FINGER_NAMES.index(name)
+    mean, std = np.asarray(config.input_mean[f]), np.asarray(config.input_std[f])
+    w1 = t["0.weight"] / std
+    b1 = t["0.bias"] - w1 @ mean
+    layers = [(w1, b1)]
+    for bn, lin in (("2", "3"), ("5", "6")):
+        scale = t[f"{bn}.weight"] / np.sqrt(t[f"{bn}.running_var"] + BN_EPS)
+        shift = t[f"{bn}.bias"] - t[f"{bn}.running_mean"] * scale
+        w, b = t[f"{lin}.weight"], t[f"{lin}.bias"]
+        layers.append((w * scale, b + w @ shift))
+    return layers
+
+
+class MLPRetargeter:
+    """NumPy inference of a saved finger-wise MLP: fingertips (5, 3) -> 20 joint angles.
+
+    The five finger networks are stacked: layer 1 is one (640, 16) block matrix acting on
+    [fingertips (15), 1] (bias as the last column), layer 2 one batched (5, 128, 128) product,
+    layer 3 one (20, 640) block matrix; every intermediate lives in a preallocated buffer.
+    """
+
+    def __init__(self, tensors: dict[str, np.ndarray], config: MLPConfig, dtype=np.float32):
+        self.config = config
+        self.side = config.side
+        self.lower = np.asarray(config.joint_lower, dtype=np.float64)
+        self.upper = np.asarray(config.joint_upper, dtype=np.float64)
+        h = config.hidden
+        layers = [_fold(tensors, name, config) for name in FINGER_NAMES]
+        self._layers64 = layers
+        w1 = np.zeros((5 * h, 16))  # block rows per finger, columns [x (15), 1]
+        w3 = np.zeros((20, 5 * h))  # block matrix of the five output layers
+        for f, ((a1, c1), _, (a3, _c3)) in enumerate(layers):
+            w1[f * h : (f + 1) * h, 3 * f : 3 * f + 3] = a1
+            w1[f * h : (f + 1) * h, 15] = c1
+            w3[4 * f : 4 * f + 4, f * h : (f + 1) * h] = a3
+        self._w1, self._w3 = w1.astype(dtype), w3.astype(dtype)
+        self._w2 = np.stack([l[1][0] for l in layers]).astype(dtype)  # (5, h, h)
+        self._b2 = np.stack([l[1][1] for l in layers])[:, :, None].astype(dtype)
+        self._b3 = np.concatenate([l[2][1] for l in layers]).astype(dtype)
+        # Preallocated, contiguous buffers and views made once: inside the call, allocating,
+        # slicing or writing through strides would cost as much as the arithmetic.
+        self._x = np.ones(16, dtype)  # [fingertips, 1]
+        self._a1 = np.empty(5 * h, dtype)
+        self._s1 = np.empty(5 * h, dtype)
+        self._h1 = np.empty((5, h, 1), dtype)
+        self._h1_flat = self._h1.reshape(-1)
+        self._a2 = np.empty((5, h, 1), dtype)
+        self._s2 = np.empty((5, h, 1), dtype)
+        self._h2 = np.empty((5, h, 1), dtype)
+        self._h2_flat = self._h2.reshape(-1)
+        self._y = np.empty(20, dtype)
+        self._slope1 = np.full(5 * h, config.negative_slope, dtype)
+        self._slope2 = np.full((5, h, 1), config.negative_slope, dtype)
+        self._half = ((self.upper - self.lower) / 2).astype(dtype)
+        self._mid = ((self.upper + self.lower) / 2).astype(dtype)
+
+    @classmethod
+    def from_file(cls, path: str | Path, dtype=np.float32) -> "MLPRetargeter":
+        tensors, config = load_tensors(path)
+        return cls(tensors, config, dtype)
+
+    def __call__(self, fingertips: np.ndarray) -> np.ndarray:
+        """20 joint angles for one frame's fingertips (5, 3) in the wrist frame (metres)."""
+        self._x[:15] = fingertips.reshape(15)
+        a1, s1, a2, s2, y = self._a1, self._s1, self._a2, self._s2, self._y
+        np.dot(self._w1, self._x, out=a1)
+        np.multiply(a1, self._slope1, out=s1)
+        np.maximum(a1, s1, out=self._h1_flat)  # LeakyReLU as max(a, slope * a)
+        np.matmul(self._w2, self._h1, out=a2)
+        np.add(a2, self._b2, out=a2)
+        np.multiply(a2, self._slope2, out=s2)
+        np.maximum(a2, s2, out=self._h2)
+        np.dot(self._w3, self._h2_flat, out=y)
+        np.add(y, self._b3, out=y)
+        np.tanh(y, out=y)
+        np.multiply(y, self._half, out=y)
+        return y + self._mid
+
+    def batch(self, fingertips: np.ndarray) -> np.ndarray:
+        """Joint angles (N, 20) for many frames (N, 5, 3), in float64."""
+        x = np.asarray(fingertips, dtype=np.float64)
+        out = np.empty((len(x), 20))
+        for f, ((a1, c1), (a2, c2), (a3, c3)) in enumerate(self._layers64):
+            h = x[:, f] @ a1.T + c1
+            h = np.maximum(h, self.config.negative_slope * h)
+            h = h @ a2.T + c2
+            h = np.maximum(h, self.config.negative_slope * h)
+            out[:, 4 * f : 4 * f + 4] = np.tanh(h @ a3.T + c3)
+        return (self.lower + self.upper) / 2 + out * (self.upper - self.lower) / 2
