@@ -1,0 +1,296 @@
+"""A procedurally animated human operator: the embedded default source of `humdex demo` and the
+tests, so nothing needs a suit, a glove or a file.
+
+The program (deterministic, a pure function of time): a calibration T-pose, then reaching with
+the left arm, the right arm, both arms, a squat, turning left and right, stepping in place, with
+the hands opening/closing and pinching (thumb-index, thumb-middle). It yields HumanFrames (body,
+via forward kinematics of `body_model.Skeleton`) AND MediaPipe-21 hand keypoints in the wrist
+frame (wrist at the origin, fingers along +X, palm facing -Z, right thumb on +Y).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HandKeypoints, HumanFrame
+from humdex.mocap.base import MocapSource, PacedThread
+from humdex.mocap.body_model import (
+    DEFAULT_HEIGHT_M,
+    IDENTITY,
+    Skeleton,
+    quat_from_axis_angle,
+    quat_mul,
+)
+
+#: Pose parameters the program animates (radians unless noted; grasp/pinch/squat/step 0..1).
+PARAMS = (
+    "yaw", "squat", "step", "lean",
+    "l_down", "l_fwd", "l_elbow", "r_down", "r_fwd", "r_elbow",
+    "l_grasp", "r_grasp", "l_pinch", "r_pinch", "l_pinch_mid", "r_pinch_mid",
+)
+
+_TPOSE = dict.fromkeys(PARAMS, 0.0)
+_NEUTRAL = dict(_TPOSE, l_down=1.35, r_down=1.35, l_fwd=0.1, r_fwd=0.1, l_elbow=0.3, r_elbow=0.3)
+
+#: Keyframes (time from start, changed parameters): cosine interpolation between consecutive
+#: keyframes; a parameter not named keeps its previous value.
+_KEYFRAMES: list[tuple[float, dict[str, float]]] = [
+    (0.0, {}),  # T-pose: calibration
+    (3.0, {}),
+    (4.5, _NEUTRAL),
+    (5.5, {"l_grasp": 1.0, "r_grasp": 1.0}),  # hands close
+    (6.5, {"l_grasp": 0.0, "r_grasp": 0.0}),  # and open
+    (8.0, {"l_down": 0.25, "l_fwd": 1.35, "l_elbow": 0.15, "l_pinch": 1.0}),  # left reach + pinch
+    (9.0, {}),
+    (10.5, {"l_down": 1.35, "l_fwd": 0.1, "l_elbow": 0.3, "l_pinch": 0.0}),
+    (12.0, {"r_down": 0.25, "r_fwd": 1.35, "r_elbow": 0.15, "r_pinch_mid": 1.0}),  # right reach
+    (13.0, {}),
+    (14.5, {"r_down": 1.35, "r_fwd": 0.1, "r_elbow": 0.3, "r_pinch_mid": 0.0}),
+    (16.0, {"l_down": 0.4, "l_fwd": 1.2, "l_elbow": 0.6, "r_down": 0.4, "r_fwd": 1.2,
+            "r_elbow": 0.6, "l_grasp": 0.8, "r_grasp": 0.8}),  # bimanual reach and grasp
+    (17.0, {}),
+    (18.5, dict(_NEUTRAL)),
+    (20.5, {"squat": 1.0, "lean": 0.3, "l_down": 0.9, "r_down": 0.9, "l_fwd": 0.9,
+            "r_fwd": 0.9}),  # squat
+    (21.5, {}),
+    (23.5, {"squat": 0.0, "lean": 0.0, "l_down": 1.35, "r_down": 1.35, "l_fwd": 0.1,
+            "r_fwd": 0.1}),
+    (25.0, {"yaw": 0.6}),  # turn left
+    (27.0, {"yaw": -0.6}),  # turn right
+    (28.5, {"yaw": 0.0}),
+    (29.5, {"step": 1.0, "l_pinch": 1.0, "r_pinch": 1.0}),  # step in place (pinching)
+    (33.5, {"step": 1.0}),
+    (34.5, {"step": 0.0, "l_pinch": 0.0, "r_pinch": 0.0}),
+    (36.0, {}),
+]
+
+CALIBRATION_SECONDS = 3.0  #: the program starts with this long a T-pose
+PROGRAM_SECONDS = _KEYFRAMES[-1][0]
+_LOOP_START = 4.5  #: when looping, restart after the T-pose (from the neutral stance)
+STEP_HZ = 1.0
+
+
+def _keyframe_table() -> tuple[np.ndarray, np.ndarray]:
+    times = np.array([t for t, _ in _KEYFRAMES])
+    values = np.zeros((len(_KEYFRAMES), len(PARAMS)))
+    current = dict(_TPOSE)
+    for i, (_, changes) in enumerate(_KEYFRAMES):
+        current.update(changes)
+        values[i] = [current[p] for p in PARAMS]
+    return times, values
+
+
+_TIMES, _VALUES = _keyframe_table()
+
+
+def program_time(t: float, loop: bool = True) -> float:
+    """Map elapsed time onto the program clock (looping after the first pass)."""
+    if t <= PROGRAM_SECONDS or not loop:
+        return min(max(t, 0.0), PROGRAM_SECONDS)
+    span = PROGRAM_SECONDS - _LOOP_START
+    return _LOOP_START + (t - PROGRAM_SECONDS) % span
+
+
+def params_at(t: float) -> dict[str, float]:
+    """Pose parameters at program time t (cosine-eased between keyframes)."""
+    i = int(np.searchsorted(_TIMES, t, side="right")) - 1
+    i = min(max(i, 0), len(_TIMES) - 2)
+    t0, t1 = _TIMES[i], _TIMES[i + 1]
+    s = 0.0 if t1 <= t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+    w = 0.5 - 0.5 * np.cos(np.pi * s)
+    v = _VALUES[i] + w * (_VALUES[i + 1] - _VALUES[i])
+    return dict(zip(PARAMS, v.tolist()))
+
+
+_X, _Y, _Z = np.eye(3)
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    return quat_from_axis_angle(axis, angle)
+
+
+def _mirror_quat(q: np.ndarray) -> np.ndarray:
+    """Reflect a rotation across the XZ plane (left side -> right side)."""
+    return np.array([q[0], -q[1], q[2], -q[3]])
+
+
+def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
+    """The operator's HumanFrame at program time t (feet kept on the ground)."""
+    p = params_at(t)
+    local = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
+    j = JOINT_INDEX
+    local[j["pelvis"]] = _rot(_Z, p["yaw"])
+    local[j["spine"]] = _rot(_Y, 0.6 * p["lean"])
+    local[j["chest"]] = _rot(_Y, 0.4 * p["lean"])
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        s = side[0]
+        shoulder = quat_mul(_rot(_X, -p[f"{s}_down"]), _rot(_Z, -p[f"{s}_fwd"]))
+        elbow = _rot(_Z, -p[f"{s}_elbow"])
+        if sign < 0:
+            shoulder, elbow = _mirror_quat(shoulder), _mirror_quat(elbow)
+        local[j[f"{side}_shoulder"]] = shoulder
+        local[j[f"{side}_elbow"]] = elbow
+        # legs: squat flexes both; stepping lifts the legs in turn (knee up, foot flat)
+        phase = np.sin(2 * np.pi * STEP_HZ * t + (0.0 if sign > 0 else np.pi))
+        lift = p["step"] * max(phase, 0.0)
+        hip = 0.9 * p["squat"] + 0.6 * lift
+        knee = 1.6 * p["squat"] + 1.1 * lift
+        local[j[f"{side}_hip"]] = _rot(_Y, -hip)
+        local[j[f"{side}_knee"]] = _rot(_Y, knee)
+        local[j[f"{side}_ankle"]] = _rot(_Y, hip - knee)
+    root = skeleton.offsets[j["pelvis"]].copy()
+    frame = skeleton.fk(local, root, t)
+    # keep the lowest ankle at its standing height: the operator stays on the floor
+    # (the lower ankle keeps its standing place, turned with the heading)
+    ankle_ids = [j["left_ankle"], j["right_ankle"]]
+    stance = ankle_ids[int(np.argmin(frame.positions[ankle_ids, 2]))]
+    upright = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
+    upright[j["pelvis"]] = local[j["pelvis"]]
+    standing = skeleton.fk(upright, root).positions
+    frame.positions += standing[stance] - frame.positions[stance]
+    return frame
+
+
+# --- hands (MediaPipe 21, right hand in its wrist frame; left mirrors Y) ----------------------
+
+_MCP = {  # base (x, y) of each long finger, metres
+    "index": (0.095, 0.025), "middle": (0.097, 0.003), "ring": (0.090, -0.017),
+    "little": (0.080, -0.035),
+}
+_PHALANX = {
+    "index": (0.045, 0.025, 0.020), "middle": (0.050, 0.030, 0.022),
+    "ring": (0.046, 0.028, 0.020), "little": (0.036, 0.020, 0.018),
+}
+_THUMB_OPEN = np.array([[0.025, 0.022, -0.010], [0.050, 0.048, -0.015], [0.072, 0.064, -0.020],
+                        [0.092, 0.074, -0.024]])
+_THUMB_CLOSED = np.array([[0.025, 0.022, -0.010], [0.045, 0.035, -0.030], [0.060, 0.020, -0.048],
+                          [0.070, 0.002, -0.055]])
+
+
+def _finger(name: str, flex: tuple[float, float, float]) -> np.ndarray:
+    """MCP, PIP, DIP, tip of a long finger bent by per-joint flexion (toward the palm, -Z)."""
+    x, y = _MCP[name]
+    points = [np.array([x, y, 0.0])]
+    angle = 0.0
+    for length, bend in zip(_PHALANX[name], flex):
+        angle += bend
+        points.append(points[-1] + length * np.array([np.cos(angle), 0.0, -np.sin(angle)]))
+    return np.array(points)
+
+
+_PINCH_FLEX = (0.75, 0.7, 0.45)
+
+
+def _thumb_to(target: np.ndarray) -> np.ndarray:
+    """A thumb chain from its CMC whose tip touches `target` (joints on a bulging arc)."""
+    cmc = _THUMB_OPEN[0]
+    chain = [cmc]
+    for f in (1 / 3, 2 / 3):
+        bulge = np.sin(np.pi * f) * np.array([0.0, 0.015, -0.012])
+        chain.append(cmc + f * (target - cmc) + bulge)
+    chain.append(target + np.array([0.0, 0.004, -0.004]))  # ~6 mm apart: touching skin
+    return np.array(chain)
+
+
+def hand_points(grasp: float, pinch: float, pinch_middle: float, side: str) -> np.ndarray:
+    """(21, 3) MediaPipe keypoints of one hand in its wrist frame."""
+    fingers = {}
+    for name in ("index", "middle", "ring", "little"):
+        flex = tuple(grasp * np.array((1.2, 1.5, 1.0)))
+        for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
+            if name == who:
+                flex = tuple((1 - weight) * np.array(flex) + weight * np.array(_PINCH_FLEX))
+        fingers[name] = _finger(name, flex)
+    thumb = (1 - grasp) * _THUMB_OPEN + grasp * _THUMB_CLOSED
+    for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
+        if weight > 0:
+            thumb = (1 - weight) * thumb + weight * _thumb_to(fingers[who][-1])
+    points = np.vstack([np.zeros((1, 3)), thumb, fingers["index"], fingers["middle"],
+                        fingers["ring"], fingers["little"]])
+    if side == "left":
+        points = points * np.array([1.0, -1.0, 1.0])
+    return points
+
+
+def hands_pose(t: float) -> dict[str, HandKeypoints]:
+    p = params_at(t)
+    return {
+        side: HandKeypoints(
+            t, side, "mediapipe21",
+            hand_points(p[f"{side[0]}_grasp"], p[f"{side[0]}_pinch"], p[f"{side[0]}_pinch_mid"],
+                        side),
+        )
+        for side in ("left", "right")
+    }
+
+
+@dataclass
+class SyntheticConfig:
+    rate_hz: float = 100.0
+    height_m: float = DEFAULT_HEIGHT_M
+    loop: bool = True
+
+
+class SyntheticOperator(MocapSource):
+    """Body source of the procedural operator; `.hands` is its companion hand source, fed by the
+    same thread so body and fingers stay in step."""
+
+    kind = "body"
+    name = "synthetic"
+
+    def __init__(self, rate_hz: float = 100.0, height_m: float = DEFAULT_HEIGHT_M,
+                 loop: bool = True) -> None:
+        super().__init__()
+        self.skeleton = Skeleton.from_height(height_m)
+        self.rate_hz = rate_hz
+        self.loop = loop
+        self.hands = _HandChannel(self)
+        self._thread: PacedThread | None = None
+        self._t0 = 0.0
+
+    def frame_at(self, t: float) -> HumanFrame:
+        return body_pose(program_time(t, self.loop), self.skeleton)
+
+    def hands_at(self, t: float) -> dict[str, HandKeypoints]:
+        return hands_pose(program_time(t, self.loop))
+
+    def _tick(self, k: int) -> bool:
+        now = time.monotonic()
+        t = now - self._t0
+        if not self.loop and t > PROGRAM_SECONDS:
+            return False
+        frame = self.frame_at(t)
+        frame.timestamp = now
+        self._deliver(frame, now)
+        hands = self.hands_at(t)
+        for h in hands.values():
+            h.timestamp = now
+        self.hands._deliver(hands, now)
+        return True
+
+    def _start(self) -> None:
+        self._t0 = time.monotonic()
+        self._thread = PacedThread(self.rate_hz, self._tick, "synthetic-operator")
+        self._thread.start()
+
+    def _stop(self) -> None:
+        if self._thread is not None:
+            self._thread.stop()
+
+
+class _HandChannel(MocapSource):
+    kind = "hands"
+    name = "synthetic-hands"
+
+    def __init__(self, owner: SyntheticOperator) -> None:
+        super().__init__()
+        self._owner = owner
+
+    def _start(self) -> None:
+        self._owner.start()
+
+    def _stop(self) -> None:
+        self._owner.stop()

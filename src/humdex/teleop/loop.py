@@ -1,0 +1,323 @@
+"""The fixed-rate teleop loop: latest body frame -> body retargeter -> 35-D command; latest hand
+keypoints -> hand retargeter -> 2 x 20 Wuji targets; state machine + safety -> RobotCommand ->
+bus, at a fixed rate (default 100 Hz) on a monotonic deadline schedule.
+
+Only *fresh* samples are retargeted (a sample whose sequence number was already seen is skipped),
+so a slow source costs nothing and its staleness is visible to the watchdog. The schedule is
+`t0 + k * period` (never `sleep(1/fps)`, which drifts); a tick that starts more than a period
+late skips the missed deadlines (counted) instead of bursting to catch up.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from humdex.config import StrictModel
+from humdex.errors import HumdexError
+from humdex.frames import HandKeypoints, HumanFrame, RobotCommand
+from humdex.mocap.base import MocapSource, sample_is_finite
+from humdex.teleop.safety import (
+    BusGuard,
+    CommandGuard,
+    FaultLog,
+    FreshnessWatchdog,
+    SafetyConfig,
+    all_finite,
+)
+from humdex.teleop.state_machine import Command, StateMachine
+from humdex.teleop.stats import LoopStats
+
+log = logging.getLogger("humdex.teleop")
+
+
+class LoopConfig(StrictModel):
+    rate_hz: float = 100.0
+    ramp_s: float = 1.0  #: cosine ramp length of every transition (e-stop excepted)
+    auto_follow: bool = False  #: start following as soon as body frames arrive (demo, tests)
+    spin_s: float = 0.0007  #: busy-wait this long before each deadline for sub-ms start jitter
+    switch_interval_s: float = 0.0005  #: Python thread switch interval while the loop runs
+    safety: SafetyConfig = SafetyConfig()
+
+
+class DeadlineScheduler:
+    """Waits for deadlines `t0 + k * period` on a monotonic clock."""
+
+    def __init__(self, rate_hz: float, spin_s: float = 0.0007,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if rate_hz <= 0:
+            raise ValueError("rate must be positive")
+        self.period = 1.0 / rate_hz
+        self.spin_s = spin_s
+        self.clock = clock
+        self.sleep = sleep
+        self.t0: float | None = None
+        self.k = 0
+        self.missed = 0
+
+    def start(self, t0: float | None = None) -> float:
+        self.t0 = self.clock() if t0 is None else t0
+        self.k = 0
+        return self.t0
+
+    @property
+    def deadline(self) -> float:
+        return self.t0 + self.k * self.period
+
+    def wait_next(self) -> tuple[float, float]:
+        """Advance to the next deadline, wait for it; returns (deadline, start jitter)."""
+        self.k += 1
+        now = self.clock()
+        late = now - self.deadline
+        if late > self.period:  # whole periods missed: skip them, never burst
+            skip = int(late / self.period) + 1
+            self.k += skip
+            self.missed += skip
+        deadline = self.deadline
+        remaining = deadline - self.clock()
+        if remaining > self.spin_s:
+            self.sleep(remaining - self.spin_s)
+        while True:
+            now = self.clock()
+            if now >= deadline:
+                return deadline, now - deadline
+
+
+@dataclass
+class TickResult:
+    """What one tick did (for tests, the live view and the recorder)."""
+
+    time: float
+    mode: str
+    command: Command
+    published: bool
+    fresh_body: bool
+    fresh_hands: tuple[str, ...] = ()
+    operator: HumanFrame | None = None
+    hands: dict[str, HandKeypoints] = field(default_factory=dict)
+
+
+BodyRetarget = Callable[[HumanFrame], np.ndarray]
+HandRetarget = Callable[[HandKeypoints], np.ndarray]
+
+#: Wuji hand mode published for each teleop mode (the hand server understands only these three).
+HAND_MODE = {"follow": "follow", "hold": "hold", "idle": "follow", "default": "default"}
+
+
+class TeleopLoop:
+    """One teleop session: sources in, commands out, at a fixed rate.
+
+    `body_retarget(frame) -> (35,)` and `hand_retarget[side](keypoints) -> (20,)` are plain
+    callables so the loop does not care which IK or hand model sits behind them; `publish`
+    sends a RobotCommand (raising on bus failure); `keys` (optional) has `poll() -> [action]`
+    with actions "follow", "hold", "idle", "estop", "quit"; `on_tick(result)` is called after
+    each publish (live view, status).
+    """
+
+    def __init__(self, *, body_source: MocapSource | None, hand_source: MocapSource | None,
+                 body_retarget: BodyRetarget | None, hand_retarget: dict[str, HandRetarget],
+                 publish: Callable[[RobotCommand], None], joint_limits: tuple[np.ndarray, np.ndarray],
+                 hand_limits: tuple[np.ndarray, np.ndarray] | None = None,
+                 config: LoopConfig | None = None, keys=None,
+                 on_tick: Callable[[TickResult], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config or LoopConfig()
+        c = self.config
+        self.body_source = body_source
+        self.hand_source = hand_source
+        self.body_retarget = body_retarget
+        self.hand_retarget = dict(hand_retarget)
+        self.sides = tuple(sorted(self.hand_retarget)) or ("left", "right")
+        self.keys = keys
+        self.on_tick = on_tick
+        self.clock = clock
+        self.faults = FaultLog()
+        self.sm = StateMachine(ramp_s=c.ramp_s, sides=("left", "right"))
+        self.watchdog = FreshnessWatchdog(c.safety.hold_after_s, c.safety.idle_after_s)
+        hl, hu = hand_limits if hand_limits is not None else (None, None)
+        self.guard = CommandGuard(c.safety, joint_limits[0], joint_limits[1], hl, hu)
+        self.bus = BusGuard(publish, self.faults, c.safety.bus_retry_s, c.safety.bus_report_every_s)
+        self.stats = LoopStats(c.rate_hz)
+        self.scheduler = DeadlineScheduler(c.rate_hz, c.spin_s, clock)
+        self.requested = "follow" if c.auto_follow else "idle"
+        self.estopped = False
+        self.quit = False
+        self._body_seq = 0
+        self._hand_seq = 0
+        self._last_body_ok: float | None = None
+        self._live: Command | None = None
+        self._last_frame: HumanFrame | None = None
+        self._last_hands: dict[str, HandKeypoints] = {}
+        self._prev_tick: float | None = None
+
+    # --- operator input -------------------------------------------------------------------
+    def handle_action(self, action: str, now: float) -> None:
+        """Apply a key action: follow / hold / idle / estop / quit."""
+        if action == "estop":
+            self.estopped = True
+            self.faults.record("estop", "e-stop: default pose", now)
+        elif action in ("follow", "hold", "idle"):
+            self.estopped = False
+            self.requested = action
+        elif action == "quit":
+            self.quit = True
+        else:
+            self.faults.record("unknown_action", f"ignored key action {action!r}", now)
+
+    def _effective_mode(self, now: float) -> tuple[str, str]:
+        if self.estopped:
+            return "default", "e-stop"
+        if self.requested != "follow":
+            return self.requested, "operator"
+        verdict = self.watchdog.verdict(now, self._last_body_ok)
+        if verdict == "ok":
+            return "follow", "body frames fresh"
+        age = "none yet" if self._last_body_ok is None else f"{now - self._last_body_ok:.3f} s"
+        return verdict, f"no body frame for {age}"
+
+    # --- one tick ---------------------------------------------------------------------------
+    def _read_body(self, now: float) -> float | None:
+        """Retarget a fresh body sample; returns its receive time (None if nothing new)."""
+        sample = self.body_source.latest() if self.body_source else None
+        if sample is None or sample.seq == self._body_seq:
+            return None
+        self._body_seq = sample.seq
+        frame = sample.value
+        if not sample_is_finite(frame):
+            self.faults.record("nonfinite_frame", "body frame with NaN/inf dropped", now)
+            return None
+        if self.body_retarget is None:  # no IK: the operator is shown, the robot holds its pose
+            self._last_frame = frame
+            self._last_body_ok = sample.receive_time
+            return None
+        try:
+            body = np.asarray(self.body_retarget(frame), dtype=float)
+        except HumdexError as exc:
+            self.faults.record("retarget_error", str(exc), now)
+            return None
+        if body.shape != (35,) or not all_finite(body):
+            self.faults.record("nonfinite_frame", "body retarget gave a non-finite command; "
+                               "frame dropped", now)
+            return None
+        self._last_frame = frame
+        self._last_body_ok = sample.receive_time
+        hands = self._live.hands if self._live else {}
+        self._live = Command(body, dict(hands))
+        return sample.receive_time
+
+    def _read_hands(self, now: float) -> tuple[tuple[str, ...], float | None]:
+        sample = self.hand_source.latest() if self.hand_source else None
+        if sample is None or sample.seq == self._hand_seq:
+            return (), None
+        self._hand_seq = sample.seq
+        done = []
+        for side, keypoints in sample.value.items():
+            fn = self.hand_retarget.get(side)
+            if fn is None:
+                continue
+            try:
+                q = np.asarray(fn(keypoints), dtype=float)
+            except HumdexError as exc:
+                self.faults.record("hand_retarget_error", f"{side}: {exc}", now)
+                continue
+            if q.shape != (20,) or not all_finite(q):
+                self.faults.record("nonfinite_frame", f"{side} hand gave a non-finite command; "
+                                   "dropped", now)
+                continue
+            self._last_hands[side] = keypoints
+            if self._live is None:
+                self._live = Command(self.sm.output.body.copy(), {})
+            self._live.hands[side] = q
+            done.append(side)
+        return tuple(done), sample.receive_time if done else None
+
+    def tick(self, now: float | None = None, jitter: float = 0.0) -> TickResult:
+        now = self.clock() if now is None else now
+        dt = 0.0 if self._prev_tick is None else now - self._prev_tick
+        self._prev_tick = now
+        if self.keys is not None:
+            for action in self.keys.poll():
+                self.handle_action(action, now)
+        t_read = self.clock()
+        # reading = taking the newest samples; body/hands = retargeting them
+        t0 = self.clock()
+        body_received = self._read_body(now)
+        t1 = self.clock()
+        fresh_hands, hands_received = self._read_hands(now)
+        t2 = self.clock()
+        mode, reason = self._effective_mode(now)
+        if mode != self.sm.mode:
+            self.faults.record("transition", f"{self.sm.mode} -> {mode} ({reason})", now,
+                               logging.INFO)
+            self.sm.set_mode(mode, now, reason)
+        wanted = self.sm.update(now, self._live if mode == "follow" else None)
+        safe = self.guard.apply(wanted, dt, bypass_rate=(mode == "default"))
+        if safe is None:
+            self.faults.record("nonfinite_command", "non-finite command not sent", now)
+            safe = self.guard.last or self.sm.idle
+        command = RobotCommand(
+            time.time(), safe.body, dict(safe.hands),
+            {s: HAND_MODE[mode] for s in safe.hands},
+        )
+        published = self.bus.publish(command, now)
+        t3 = self.clock()
+        st = self.stats
+        if published:
+            st.published += 1
+            if body_received is not None:
+                st.latency_body.append(t3 - body_received)
+            if hands_received is not None:
+                st.latency_hands.append(t3 - hands_received)
+        st.fresh_body += body_received is not None
+        st.fresh_hands += bool(fresh_hands)
+        st.record_tick(jitter, {"read": t0 - t_read, "body": t1 - t0, "hands": t2 - t1,
+                                "publish": t3 - t2}, mode)
+        result = TickResult(now, mode, safe, published, body_received is not None, fresh_hands,
+                            self._last_frame, dict(self._last_hands))
+        if self.on_tick is not None:
+            self.on_tick(result)
+        return result
+
+    # --- running ------------------------------------------------------------------------------
+    def run(self, seconds: float | None = None, stop: Callable[[], bool] | None = None) -> dict:
+        """Tick at the configured rate for `seconds` (None: until `stop()` or a quit key)."""
+        old_interval = sys.getswitchinterval()
+        sys.setswitchinterval(self.config.switch_interval_s)
+        sched = self.scheduler
+        try:
+            start = sched.start()
+            self.stats.started = start
+            self.tick(start, 0.0)
+            while not self.quit and not (stop and stop()):
+                deadline, jitter = sched.wait_next()
+                if seconds is not None and deadline - start >= seconds:
+                    break
+                self.stats.missed_ticks = sched.missed
+                self.tick(deadline, jitter)
+        finally:
+            sys.setswitchinterval(old_interval)
+            self.stats.ended = self.clock()
+        return self.summary()
+
+    def summary(self) -> dict:
+        out = self.stats.summary()
+        out["faults"] = dict(self.faults.counts)
+        out["transitions"] = [
+            {"time": round(t.time - self.stats.started, 3), "from": t.source, "to": t.target,
+             "reason": t.reason} for t in self.sm.transitions
+        ]
+        out["bus"] = {"failed_ticks": self.bus.failed_ticks,
+                      "outages_s": [round(o, 3) for o in self.bus.outages]}
+        out["clamped_ticks"] = self.guard.clamped_ticks
+        sources = {}
+        for src in (self.body_source, self.hand_source):
+            if src is not None:
+                sources[src.name] = src.health.as_dict()
+        out["sources"] = sources
+        return out

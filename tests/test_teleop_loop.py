@@ -1,0 +1,110 @@
+"""The deadline scheduler and the loop: fixed rate without drift, skipped (never burst) ticks,
+only fresh frames retargeted, latency measured from receive to publish."""
+
+import time
+
+import numpy as np
+import pytest
+
+from humdex.assets import g1_joint_limits
+from humdex.mocap.base import MocapSource
+from humdex.mocap.synthetic import SyntheticOperator
+from humdex.teleop.loop import DeadlineScheduler, LoopConfig, TeleopLoop
+from humdex.teleop.state_machine import IDLE_BODY
+
+
+class FakeClock:
+    """A clock that advances only when slept on (plus programmable work time)."""
+
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+    def sleep(self, d):
+        self.t += d
+
+
+def test_scheduler_deadlines_do_not_drift():
+    clock = FakeClock()
+    s = DeadlineScheduler(100.0, spin_s=0.0, clock=clock, sleep=clock.sleep)
+    t0 = s.start()
+    for k in range(1, 1001):
+        clock.t += 0.003  # each tick works 3 ms
+        deadline, jitter = s.wait_next()
+        assert deadline == pytest.approx(t0 + k * 0.01)
+        assert jitter == pytest.approx(0.0, abs=1e-9)
+    assert s.missed == 0
+
+
+def test_scheduler_skips_missed_ticks_instead_of_bursting():
+    clock = FakeClock()
+    s = DeadlineScheduler(100.0, spin_s=0.0, clock=clock, sleep=clock.sleep)
+    t0 = s.start()
+    clock.t += 0.035  # a 35 ms stall
+    deadline, _ = s.wait_next()
+    assert s.missed == 3
+    assert deadline == pytest.approx(t0 + 0.04)
+    deadline, _ = s.wait_next()
+    assert deadline == pytest.approx(t0 + 0.05)
+
+
+def test_real_clock_rate_and_jitter():
+    s = DeadlineScheduler(200.0)
+    start = s.start()
+    jitters = [s.wait_next()[1] for _ in range(100)]
+    assert time.monotonic() - start == pytest.approx(0.5, abs=0.05)
+    assert np.median(jitters) < 0.002
+
+
+class CountingSource(MocapSource):
+    name = "counting"
+
+    def push(self, value, t):
+        self._deliver(value, t)
+
+
+def test_only_fresh_frames_are_retargeted_and_latency_measured():
+    op = SyntheticOperator()
+    src = CountingSource()
+    calls = []
+    hand_calls = []
+    sent = []
+    lo, hi = g1_joint_limits()
+    loop = TeleopLoop(
+        body_source=src, hand_source=op.hands, body_retarget=lambda f: calls.append(f) or IDLE_BODY,
+        hand_retarget={"left": lambda k: hand_calls.append(k) or np.zeros(20),
+                       "right": lambda k: np.zeros(20)},
+        publish=sent.append, joint_limits=(lo, hi), config=LoopConfig(auto_follow=True),
+    )
+    now = time.monotonic()
+    src.push(op.frame_at(5.0), now)
+    op.hands._deliver(op.hands_at(5.0), now)
+    loop.tick(now + 0.001)
+    loop.tick(now + 0.011)  # nothing new: nothing retargeted
+    loop.tick(now + 0.021)
+    assert len(calls) == 1 and len(hand_calls) == 1
+    assert len(sent) == 3 and loop.stats.fresh_body == 1
+    assert len(loop.stats.latency_body) == 1 and 0 < loop.stats.latency_body[0] < 0.5
+    assert set(sent[-1].hands) == {"left", "right"}
+    assert sent[-1].hand_mode["left"] == "follow"
+
+
+def test_loop_runs_at_rate_with_synthetic_operator():
+    op = SyntheticOperator(rate_hz=100).start()
+    sent = []
+    lo, hi = g1_joint_limits()
+    loop = TeleopLoop(body_source=op, hand_source=op.hands, body_retarget=lambda f: IDLE_BODY,
+                      hand_retarget={}, publish=sent.append, joint_limits=(lo, hi),
+                      config=LoopConfig(auto_follow=True, rate_hz=100))
+    try:
+        summary = loop.run(seconds=1.0)
+    finally:
+        op.stop()
+    assert 95 <= summary["ticks"] <= 101
+    assert summary["rate_hz"] == pytest.approx(100, rel=0.05)
+    assert summary["fresh_body_frames"] > 50
+    assert summary["latency_ms"]["p50"] < 20
+    assert summary["transitions"][0]["to"] == "follow"
+    assert all(np.isfinite(c.body).all() for c in sent)
