@@ -454,19 +454,19 @@ def detect_up_axis(bvh: Bvh, mapping: dict[str, str]) -> str:
     return "z" if score[2] > score[1] else "y"
 
 
-def detect_scale(bvh: Bvh, mapping: dict[str, str], up: str) -> float:
-    """Metres per file unit: the UNIT_SCALES entry that makes the body closest to 1.7 m tall.
+def detect_scale(bvh: Bvh) -> float:
+    """Metres per file unit: the UNIT_SCALES entry that makes the body closest to 1.7 m in size.
 
-    The height is the body's extent along the up axis in whichever reference pose is tallest.
+    The size is the largest extent of the rest pose or frame 0 along any axis (height standing,
+    arm span in a T-pose, leg-to-leg in Bandai's zero pose), so a wrong up axis does not matter.
     """
-    axis = {"y": 1, "z": 2}[up]
-    height = max(float(np.ptp(pose[:, axis])) for pose in _reference_poses(bvh))
-    if height <= 0:
+    size = max(float(np.ptp(pose, axis=0).max()) for pose in _reference_poses(bvh))
+    if size <= 0:
         return 1.0
-    return min(UNIT_SCALES.values(), key=lambda s: abs(math.log(s * height / TYPICAL_HEIGHT_M)))
+    return min(UNIT_SCALES.values(), key=lambda s: abs(math.log(s * size / TYPICAL_HEIGHT_M)))
 
 
-def resolve_units(units: str | float, bvh: Bvh, mapping: dict[str, str], up: str) -> float:
+def resolve_units(units: str | float, bvh: Bvh) -> float:
     """Metres per file unit for `units` ("auto", a UNIT_SCALES name or a number)."""
     if isinstance(units, (int, float)) and not isinstance(units, bool):
         if not (units > 0 and math.isfinite(units)):
@@ -474,7 +474,7 @@ def resolve_units(units: str | float, bvh: Bvh, mapping: dict[str, str], up: str
         return float(units)
     key = str(units).lower()
     if key == "auto":
-        return detect_scale(bvh, mapping, up)
+        return detect_scale(bvh)
     if key in ("meter", "meters", "metre", "metres"):
         key = "m"
     if key in ("in", "inches"):
@@ -505,7 +505,7 @@ def load_bvh_motion(
     chosen = resolve_profile(bvh.names, load_profile(profile) if profile != "auto" else None)
     mapping = chosen.resolve(bvh.names)
     up_axis = resolve_up(up, bvh, mapping)
-    scale = resolve_units(units, bvh, mapping, up_axis)
+    scale = resolve_units(units, bvh)
     positions, quats = bvh.forward_kinematics(scale=scale, up=up_axis)
     rest_pos, rest_quat = bvh.forward_kinematics(scale=scale, up=up_axis, zero_rotation=True)
     canon, present = _canonical_rows(bvh, mapping)
