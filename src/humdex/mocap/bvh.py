@@ -225,14 +225,6 @@ class _Lines:
                 return self.i, text.split(), text
         raise self.error(len(self.lines), f"unexpected end of file, expected {expected}")
 
-    def peek_tokens(self) -> list[str]:
-        j = self.i
-        while j < len(self.lines):
-            if self.lines[j].strip():
-                return self.lines[j].split()
-            j += 1
-        return []
-
 
 class _Parser:
     def __init__(self, path: str, text: str):
