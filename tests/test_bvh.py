@@ -153,7 +153,7 @@ def test_every_euler_order_matches_scipy(tmp_path, order):
     bvh = read_bvh(write(tmp_path, bvh_text(joints, motion, end_sites={3: np.array([0, 1.0, 0])})))
     assert bvh.names == ["root", "a", "b", "c", "d"]
     assert list(bvh.parents) == [-1, 0, 1, 2, 0]
-    positions, quats = bvh.forward_kinematics(scale=1.0, up="z")
+    positions, quats = bvh.forward_kinematics(units=1.0, up="z")
     ref_pos, ref_rot = reference_fk(joints, motion)
     np.testing.assert_allclose(positions, ref_pos, atol=1e-9)
     for j in range(len(joints)):
@@ -164,7 +164,7 @@ def test_channel_order_is_intrinsic_as_listed(tmp_path):
     # Zrotation 90 then Xrotation 90 (R = Rz Rx): the child offset (0, 0, 1) goes to (1, 0, 0).
     joints = [("r", -1, np.zeros(3), ("Zrotation", "Xrotation")), ("c", 0, np.array([0, 0, 1.0]), ())]
     bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[90.0, 90.0]]))))
-    positions, _ = bvh.forward_kinematics(up="z")
+    positions, _ = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0, 1], [1.0, 0.0, 0.0], atol=1e-12)
 
 
@@ -172,7 +172,7 @@ def test_position_channels_replace_the_offset(tmp_path):
     joints = [("r", -1, np.array([5.0, 5.0, 5.0]), ("Xposition", "Zposition")),
               ("c", 0, np.array([1.0, 1.0, 1.0]), ("Yposition",))]
     bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[0.5, -2.0, 7.0]]))))
-    positions, quats = bvh.forward_kinematics(up="z")
+    positions, quats = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0], [[0.5, 5.0, -2.0], [1.5, 12.0, -1.0]])
     np.testing.assert_allclose(quats[0], [[1, 0, 0, 0], [1, 0, 0, 0]])
 
@@ -197,7 +197,7 @@ def test_frame_subset_and_rest_pose(tmp_path):
     full, _ = bvh.forward_kinematics()
     part, _ = bvh.forward_kinematics(np.array([4, 1]))
     np.testing.assert_allclose(part, full[[4, 1]])
-    rest, rest_q = bvh.forward_kinematics(up="z", zero_rotation=True)
+    rest, rest_q = bvh.forward_kinematics(units=1, up="z", zero_rotation=True)
     offsets = np.array([j[2] for j in joints])
     chain = offsets.copy()
     for j, (_, parent, _, _) in enumerate(joints):
@@ -206,6 +206,21 @@ def test_frame_subset_and_rest_pose(tmp_path):
     np.testing.assert_allclose(rest[0], chain)
     np.testing.assert_allclose(rest_q[0], np.tile([1.0, 0, 0, 0], (len(joints), 1)))
     assert len(bvh.end_sites) == 3
+
+
+def test_default_forward_kinematics_is_zup_metres(tmp_path):
+    joints, ends = human_joints()
+    motion = random_motion(joints, 3, np.random.default_rng(9), degrees=20.0)
+    path = write(tmp_path, bvh_text(joints, motion, end_sites=ends))
+    bvh = read_bvh(path)
+    positions, quats = bvh.forward_kinematics()
+    m = load_bvh_motion(path)
+    np.testing.assert_allclose(positions[:, bvh.index("LeftHand")], m.positions[:, JOINT_INDEX["left_wrist"]])
+    np.testing.assert_allclose(quats[:, bvh.index("Head")], m.quaternions[:, JOINT_INDEX["head"]])
+    # A skeleton no profile knows is taken as Y-up, BVH's custom.
+    chain = [("a", -1, np.zeros(3), ("Yrotation",)), ("b", 0, np.array([0, 2.0, 0]), ())]
+    other = read_bvh(write(tmp_path, bvh_text(chain, np.zeros((1, 1))), "chain.bvh"))
+    np.testing.assert_allclose(other.forward_kinematics(units="m")[0][0, 1], [0, 0, 2.0])
 
 
 # ------------------------------------------------------------------------------------------
@@ -302,7 +317,7 @@ def test_brace_on_the_joint_line_and_no_end_site(tmp_path):
             "0 0 90\n")
     bvh = read_bvh(write(tmp_path, text))
     assert bvh.names == ["a", "b"] and bvh.channels[1] == () and bvh.end_sites == []
-    positions, _ = bvh.forward_kinematics(up="z")
+    positions, _ = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0, 1], [-1, 0, 0], atol=1e-12)
 
 
@@ -405,7 +420,7 @@ def test_shared_files_match_bvhio(tmp_path, name):
     for f in range(len(picks)):
         root.loadPose(f, recursive=True)
         ref.append([list(j.PositionWorld) for j in layout])
-    ours, _ = full.forward_kinematics(picks, scale=1.0, up="z")  # source units and axes
+    ours, _ = full.forward_kinematics(picks, units=1.0, up="z")  # source units and axes
     scale = SOURCE_METRES_PER_UNIT.get(name, 0.01)
     # 1e-6 m, plus the float32 rounding of bvhio's glm.vec3 arithmetic on large coordinates.
     tol = 1e-6 / scale + 4e-7 * np.abs(ref).max()

@@ -23,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from humdex.errors import ParseError
+from humdex.errors import ParseError, SkeletonError
 from humdex.frames import CANONICAL_JOINTS, HumanFrame, HumanMotion
+from humdex.mocap.skeletons import Profile, detect_profile, load_profile, resolve_profile
 
 #: Metres per source unit for the `units=` argument of `load_bvh_motion`.
 #: "cmu" is the CMU database's ASF scale (1/0.45 inch), which its BVH conversions keep.
@@ -102,18 +103,19 @@ class Bvh:
         return out
 
     def forward_kinematics(
-        self, frames: slice | np.ndarray | None = None, *, scale: float = 1.0, up: str = "y",
-        zero_rotation: bool = False,
+        self, frames: slice | np.ndarray | None = None, *, units: str | float = "auto",
+        up: str = "auto", zero_rotation: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Global joint positions (T, J, 3) and orientations (T, J, 4, wxyz) in humdex's world.
 
-        `scale` converts source units to metres and `up` names the source's up axis ("y" or "z");
-        `Bvh.forward_kinematics(scale=1, up="z")` therefore returns the file's own units and axes.
-        `frames` selects a subset of frames. `zero_rotation=True` gives the rest pose instead: one
-        frame with every rotation zero and every translation its OFFSET (the root's included).
+        `units` and `up` are as for `load_bvh_motion` (detected by default; without a known
+        skeleton the up axis defaults to BVH's usual Y); `units=1, up="z"` keeps the file's own
+        units and axes. `frames` selects a subset of frames. `zero_rotation=True` gives the rest
+        pose instead: one frame with every rotation zero and every translation its OFFSET.
         """
+        scale = resolve_units(units, self)
+        conv = _UP_TO_ZUP[resolve_up(up, self)]
         positions, rotations = self.global_transforms(frames, zero_rotation=zero_rotation)
-        conv = _UP_TO_ZUP[_check_up(up)]
         positions = scale * positions @ conv.T
         rotations = conv @ rotations @ conv.T
         return positions, matrix_to_quaternion(rotations)
@@ -476,30 +478,43 @@ def resolve_units(units: str | float, bvh: Bvh) -> float:
     return UNIT_SCALES[key]
 
 
-def resolve_up(up: str, bvh: Bvh, mapping: dict[str, str]) -> str:
-    """The source's up axis for `up` ("auto", "y" or "z")."""
+def resolve_up(up: str, bvh: Bvh, mapping: dict[str, str] | None = None) -> str:
+    """The source's up axis for `up` ("auto", "y" or "z").
+
+    Detection needs the head and ankles: from `mapping`, else from the detected profile; a
+    skeleton no profile knows gets BVH's customary Y.
+    """
     key = str(up).lower()
-    return detect_up_axis(bvh, mapping) if key == "auto" else _check_up(key)
+    if key != "auto":
+        return _check_up(key)
+    if mapping is None:
+        try:
+            mapping = detect_profile(bvh.names).resolve(bvh.names)
+        except SkeletonError:
+            return "y"
+    return detect_up_axis(bvh, mapping)
 
 
 def load_bvh_motion(
-    path: str | Path, profile: str = "auto", units: str | float = "auto", up: str = "auto"
+    path: str | Path, profile: str | Path | Profile = "auto", units: str | float = "auto",
+    up: str = "auto",
 ) -> HumanMotion:
     """A BVH file as a HumanMotion of the canonical joints, Z-up metres, timestamps from Frame Time.
 
     `profile` is a name from humdex.mocap.skeletons.PROFILES, "auto" (detected from the joint
-    names) or a YAML mapping file; `units` is "auto", "m", "cm", "mm", "inch", "cmu" or metres per
+    names), a YAML mapping file or a Profile; `units` is "auto", "m", "cm", "mm", "inch", "cmu" or metres per
     unit; `up` is "auto", "y" or "z". `rest` holds the zero-rotation pose (root at its OFFSET).
     """
-    from humdex.mocap.skeletons import load_profile, resolve_profile
-
     bvh = read_bvh(path)
-    chosen = resolve_profile(bvh.names, load_profile(profile) if profile != "auto" else None)
+    if isinstance(profile, Profile):
+        chosen = resolve_profile(bvh.names, profile)
+    else:
+        chosen = resolve_profile(bvh.names, None if str(profile) == "auto" else load_profile(profile))
     mapping = chosen.resolve(bvh.names)
     up_axis = resolve_up(up, bvh, mapping)
     scale = resolve_units(units, bvh)
-    positions, quats = bvh.forward_kinematics(scale=scale, up=up_axis)
-    rest_pos, rest_quat = bvh.forward_kinematics(scale=scale, up=up_axis, zero_rotation=True)
+    positions, quats = bvh.forward_kinematics(units=scale, up=up_axis)
+    rest_pos, rest_quat = bvh.forward_kinematics(units=scale, up=up_axis, zero_rotation=True)
     canon, present = _canonical_rows(bvh, mapping)
     out_pos, out_quat = _gather(positions, quats, canon, present)
     rest_p, rest_q = _gather(rest_pos, rest_quat, canon, present)
