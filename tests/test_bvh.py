@@ -160,6 +160,25 @@ def test_every_euler_order_matches_scipy(tmp_path, order):
         assert_same_rotation(quats[:, j], ref_rot[j])
 
 
+def test_mixed_orders_and_channel_counts_in_one_file(tmp_path):
+    rng = np.random.default_rng(11)
+    joints, ends = human_joints()
+    mixed = []
+    for k, (name, parent, offset, _) in enumerate(joints):
+        rot = tuple(f"{a}rotation" for a in EULER_ORDERS[k % 6])
+        pos = tuple(f"{a}position" for a in rng.permutation(list("XYZ")))
+        channels = {0: pos + rot, 1: rot + pos, 2: rot[:2] + pos[:1] + rot[2:]}[k % 3] if k % 4 else rot
+        mixed.append((name, parent, offset, channels))
+    motion = random_motion(mixed, 5, rng, degrees=120.0)
+    bvh = read_bvh(write(tmp_path, bvh_text(mixed, motion, end_sites=ends)))
+    assert [len(c) for c in bvh.channels] == [len(j[3]) for j in mixed]
+    positions, quats = bvh.forward_kinematics(units=1.0, up="z")
+    ref_pos, ref_rot = reference_fk(mixed, motion)
+    np.testing.assert_allclose(positions, ref_pos, atol=1e-9)
+    for j in range(len(mixed)):
+        assert_same_rotation(quats[:, j], ref_rot[j])
+
+
 def test_channel_order_is_intrinsic_as_listed(tmp_path):
     # Zrotation 90 then Xrotation 90 (R = Rz Rx): the child offset (0, 0, 1) goes to (1, 0, 0).
     joints = [("r", -1, np.zeros(3), ("Zrotation", "Xrotation")), ("c", 0, np.array([0, 0, 1.0]), ())]
