@@ -1,0 +1,59 @@
+"""`humdex demo`: the built-in synthetic operator drives the simulated G1 through the full
+teleop loop and bus; no hardware, no files, no network needed."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("demo",)
+HELP = ("teleoperate the simulated robot with a built-in synthetic operator (no hardware, no "
+        "files) and print a JSON summary")
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="run this long (default: until Ctrl-C)")
+    parser.add_argument("--redis", metavar="URL", default=None,
+                        help="use Redis at URL (redis://[:password@]host:port/db) instead of the "
+                        "in-process bus")
+    parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto",
+                        help="TWIST2 policy physics or the kinematic stand-in (auto: policy when "
+                        "the policy is present or can be fetched and verified)")
+    parser.add_argument("--no-fetch", action="store_true",
+                        help="never download the TWIST2 policy (auto then means kinematic)")
+    parser.add_argument("--hand-method", choices=("mlp", "optimizer", "none"), default="mlp")
+    parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE",
+                        help="trained MLP per side, e.g. --hand-model right=right.safetensors")
+    parser.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz (default 100)")
+    parser.add_argument("--viz", action="store_true", help="serve the live 3D view in a browser")
+    parser.add_argument("--viz-port", type=int, default=8765)
+    parser.add_argument("--stats", metavar="FILE", default=None,
+                        help="also write the JSON summary to FILE")
+
+
+def parse_models(items: list[str]) -> dict[str, str]:
+    from humdex.errors import ConfigError
+
+    models = {}
+    for item in items:
+        side, sep, path = item.partition("=")
+        if not sep or side not in ("left", "right") or not path:
+            raise ConfigError(f"--hand-model wants SIDE=FILE with SIDE left or right, got {item!r}")
+        models[side] = path
+    return models
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from humdex.teleop.demo import DemoOptions, run_demo
+
+    options = DemoOptions(
+        seconds=args.seconds, redis_url=args.redis, robot_mode=args.robot_mode,
+        fetch=not args.no_fetch, hand_method=args.hand_method,
+        hand_models=parse_models(args.hand_model), rate_hz=args.rate, viz=args.viz,
+        viz_port=args.viz_port, stats_path=args.stats,
+    )
+    summary = run_demo(options)
+    print(json.dumps(summary))
+    return 0

@@ -1,0 +1,200 @@
+"""A whole teleop session wired together: sources -> calibration -> loop -> bus -> robot.
+
+`humdex demo`, `humdex teleop` and bench/teleop.py all build their session here, so the three
+share one path. The simulated robot runs in its own thread against the bus, exactly as the TWIST2
+sim server (or the real robot) would run in its own process: it reads the command keys, steps,
+and writes the state keys; nothing calls back into the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from humdex.errors import HumdexError
+from humdex.frames import RobotCommand
+from humdex.mocap.base import MocapSource, PacedThread
+from humdex.teleop.loop import LoopConfig, TeleopLoop, TickResult
+
+log = logging.getLogger("humdex.teleop")
+
+FALL_HEIGHT_M = 0.4  #: pelvis below this (or tilted past FALL_TILT_RAD) counts as a fall
+FALL_TILT_RAD = 1.0
+
+
+def choose_robot_mode(requested: str = "auto", fetch: bool = True) -> tuple[str, str]:
+    """("policy" | "kinematic", why): policy when the TWIST2 policy is present or can be fetched
+    and verified now; kinematic otherwise, with the reason."""
+    from humdex.assets.twist2 import fetch_twist2, twist2_policy_available
+
+    if requested == "kinematic":
+        return "kinematic", "kinematic mode requested"
+    if twist2_policy_available():
+        return "policy", "TWIST2 policy found in the asset cache (checksum verified)"
+    if fetch:
+        try:
+            fetch_twist2(progress=False)
+            return "policy", "TWIST2 policy fetched and verified just now"
+        except HumdexError as exc:
+            reason = str(exc)
+    else:
+        reason = "the TWIST2 policy is not in the asset cache and fetching is off"
+    if requested == "policy":
+        raise HumdexError(f"policy mode needs the TWIST2 policy: {reason}")
+    return "kinematic", f"offline: {reason}; `humdex assets fetch twist2` enables policy mode"
+
+
+@dataclass
+class RobotTracker:
+    """Tracking error between the command the robot got and what it did, and falls."""
+
+    joint_errors: list[float] = field(default_factory=list)
+    height_errors: list[float] = field(default_factory=list)
+    fell: bool = False
+    fell_at: float | None = None
+    steps: int = 0
+
+    def summary(self) -> dict:
+        j = np.asarray(self.joint_errors)
+        h = np.asarray(self.height_errors)
+        return {
+            "fell": self.fell,
+            "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
+            "robot_steps": self.steps,
+            "joint_tracking_error_rad": {"mean": round(float(j.mean()), 4) if j.size else None,
+                                         "p95": round(float(np.percentile(j, 95)), 4) if j.size
+                                         else None},
+            "root_height_error_m": {"mean": round(float(h.mean()), 4) if h.size else None},
+        }
+
+
+class SimRobotRunner:
+    """Steps a SimRobot from the bus in its own thread at its control rate (real time), or as
+    fast as possible when `realtime` is False (then `step_once` is called by the caller)."""
+
+    def __init__(self, robot, bus, realtime: bool = True, settle_s: float = 1.0) -> None:
+        self.robot = robot
+        self.bus = bus
+        self.realtime = realtime
+        self.settle_s = settle_s
+        self.tracker = RobotTracker()
+        self._thread: PacedThread | None = None
+        self._lock = threading.Lock()
+        self.error: str | None = None
+
+    def step_once(self) -> None:
+        sample = self.bus.read_command(tuple(self.robot.hand_qadr) or ("left", "right"))
+        if sample.body is not None:
+            self.robot.apply(RobotCommand(time.time(), sample.body, dict(sample.hands),
+                                          dict(sample.hand_mode)))
+        with self._lock:
+            self.robot.step()
+            state = self.robot.state()
+        self.bus.publish_state(state)
+        tr = self.tracker
+        tr.steps += 1
+        t = self.robot.sim_time
+        z = float(self.robot.pelvis_position[2])
+        rpy = self.robot.roll_pitch_yaw
+        if not tr.fell and (z < FALL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FALL_TILT_RAD):
+            tr.fell, tr.fell_at = True, t
+        if t >= self.settle_s:
+            cmd = self.robot.body_command
+            tr.joint_errors.append(float(np.mean(np.abs(cmd[6:] - state.body[5:]))))
+            tr.height_errors.append(abs(float(cmd[2]) - z))
+
+    def _tick(self, _k: int) -> bool:
+        try:
+            self.step_once()
+        except Exception as exc:  # noqa: BLE001 - report once, stop the robot thread
+            self.error = f"{type(exc).__name__}: {exc}"
+            log.error("robot stopped: %s", self.error)
+            return False
+        return True
+
+    def start(self) -> None:
+        if self.realtime:
+            self._thread = PacedThread(1.0 / self.robot.control_dt, self._tick, "sim-robot")
+            self._thread.start()
+
+    def stop(self) -> None:
+        if self._thread is not None:
+            self._thread.stop()
+
+    def snapshot(self):
+        """(qpos copy, hand qpos) for the live view, taken consistently."""
+        with self._lock:
+            return self.robot.data.qpos.copy()
+
+
+def make_bus(redis_url: str | None):
+    """The in-process bus by default; Redis (checked now, one-line error) with a URL."""
+    if redis_url:
+        from humdex.bus.redis_bus import RedisBus
+
+        bus = RedisBus.from_url(redis_url, timeout_s=0.05)
+        bus.ping()
+        return bus
+    from humdex.bus.inprocess import InProcessBus
+
+    return InProcessBus()
+
+
+def bus_publisher(bus):
+    """publish(command) for the loop that raises when the bus lost the write (the Redis client
+    swallows connection errors and counts them; the loop's BusGuard needs to know)."""
+
+    def publish(command: RobotCommand) -> None:
+        before = getattr(bus, "connection_errors", 0)
+        bus.publish_command(command)
+        if getattr(bus, "connection_errors", 0) != before:
+            raise ConnectionError("bus write failed")
+
+    return publish
+
+
+class StatusPrinter:
+    """Prints the loop's one-line status to a terminal once per `every_s`."""
+
+    def __init__(self, loop: TeleopLoop, every_s: float = 1.0, stream=sys.stderr) -> None:
+        self.loop = loop
+        self.every_s = every_s
+        self.stream = stream
+        self._next = 0.0
+        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+
+    def __call__(self, result: TickResult) -> None:
+        if not self.enabled or result.time < self._next:
+            return
+        self._next = result.time + self.every_s
+        line = self.loop.stats.status_line(result.mode, sum(
+            v for k, v in self.loop.faults.counts.items() if k != "transition"), self.loop.bus.up)
+        self.stream.write("\r" + line)
+        self.stream.flush()
+
+
+def chain(*callbacks):
+    """One on_tick callback calling several (None entries skipped)."""
+    live = [c for c in callbacks if c is not None]
+
+    def call(result: TickResult) -> None:
+        for c in live:
+            c(result)
+
+    return call
+
+
+def build_loop(body_source: MocapSource | None, hand_source: MocapSource | None, body_stage,
+               hand_stages: dict, bus, config: LoopConfig, keys=None, on_tick=None) -> TeleopLoop:
+    from humdex.assets import g1_joint_limits
+    from humdex.teleop.retargeting import hand_limits
+
+    return TeleopLoop(body_source=body_source, hand_source=hand_source, body_retarget=body_stage,
+                      hand_retarget=hand_stages, publish=bus_publisher(bus),
+                      joint_limits=g1_joint_limits(), hand_limits=hand_limits(), config=config,
+                      keys=keys, on_tick=on_tick)
