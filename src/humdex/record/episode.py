@@ -161,8 +161,9 @@ class EpisodeWriter:
                 image.unlink(missing_ok=True)
             self._raise_os(exc, f"writing frame {idx}")
 
-    def close(self) -> Path:
-        """Finish the episode: data.json (atomic) from the journal, then drop the journal."""
+    def close(self, extra_info: dict | None = None) -> Path:
+        """Finish the episode: data.json (atomic) from the journal, then drop the journal;
+        `extra_info` (e.g. the recorder's timing stats) is merged into info."""
         if self._closed:
             return self.path / DATA_FILE
         try:
@@ -172,7 +173,7 @@ class EpisodeWriter:
         os.close(self._journal)
         self._closed = True
         try:
-            finalize_from_journal(self.path)
+            finalize_from_journal(self.path, extra_info=extra_info)
         except OSError as exc:
             self._raise_os(exc, "closing the episode")
         return self.path / DATA_FILE
@@ -233,7 +234,7 @@ def _image_ok(path: Path) -> bool:
         return False
 
 
-def finalize_from_journal(path: Path, repaired: bool = False) -> int:
+def finalize_from_journal(path: Path, repaired: bool = False, extra_info: dict | None = None) -> int:
     """Write data.json from the journal (dropping frames whose image is not whole); returns the
     number of frames kept. Raises EpisodeError when the journal holds no usable frame."""
     path = Path(path)
@@ -250,6 +251,7 @@ def finalize_from_journal(path: Path, repaired: bool = False) -> int:
         raise EpisodeError(f"{path.name}: journal has no header; cannot rebuild data.json")
     if repaired:
         info["repaired"] = {"frames_dropped": dropped, "at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    info.update(extra_info or {})
     info["frames"] = len(kept)
     document = {"info": info, "text": journal.header.get("text", {}), "data": kept}
     write_json_atomic(path / DATA_FILE, document)

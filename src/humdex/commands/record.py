@@ -1,0 +1,77 @@
+"""`humdex record`: record teleoperation (robot data) or operator-only sessions (human data)."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("record",)
+HELP = "record 30 Hz demonstration episodes from the bus and a camera (start/stop by key or pedal)"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--robot-data", dest="mode", action="store_const", const="robot",
+                      help="robot episodes: ego camera, robot state, actions (default)")
+    mode.add_argument("--human-data", dest="mode", action="store_const", const="human",
+                      help="operator-only episodes: operator camera and retargeted targets")
+    parser.add_argument("--config", help="YAML file of RecorderConfig (flags override it)")
+    parser.add_argument("--redis", help="redis://[:password@]host:port/db (default 127.0.0.1:6379)")
+    parser.add_argument("--camera", help="tcp://HOST:PORT (ZMQ JPEG stream), realsense, or a path")
+    parser.add_argument("--out", help="recording folder (episodes are added after existing ones)")
+    parser.add_argument("--task", help="task text stored with every episode")
+    parser.add_argument("--fps", type=float, help="sampling rate (default 30)")
+    parser.add_argument("--keys", choices=["keyboard", "evdev", "none"],
+                        help="start/stop input: terminal keys, an evdev foot pedal, or none")
+    parser.add_argument("--pedal-device", help="evdev device of the foot pedal")
+    parser.add_argument("--episode-seconds", type=float,
+                        help="scripted: record back-to-back episodes of this length, no input")
+    parser.add_argument("--episodes", type=int, help="stop after this many saved episodes")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--quiet", action="store_true", help="no status line")
+
+
+def run(args: argparse.Namespace) -> int:
+    import signal
+
+    from humdex.bus.redis_bus import RedisBus, parse_redis_url
+    from humdex.config import load_config
+    from humdex.record.cameras import open_camera
+    from humdex.record.input import open_input
+    from humdex.record.recorder import Recorder, RecorderConfig
+
+    config = load_config(RecorderConfig, args.config, mode=args.mode, redis=args.redis,
+                         camera=args.camera, out=args.out, task=args.task, fps=args.fps)
+    if args.keys or args.pedal_device:
+        update = {"kind": args.keys or "evdev"}
+        if args.pedal_device:
+            update["device"] = args.pedal_device
+        config = config.model_copy(update={"input": config.input.model_copy(update=update)})
+    if args.episode_seconds:
+        config = config.model_copy(update={"input": config.input.model_copy(update={"kind": "none"})})
+
+    url = parse_redis_url(config.redis)
+    if config.redis_password:
+        url["password"] = config.redis_password
+    bus = RedisBus(**url, robot=config.robot)
+    bus.ping()
+    camera = open_camera(config.camera, config.fps)
+    inputs = open_input(config.input)
+
+    def terminate(signum, frame):  # SIGTERM closes the running episode like Ctrl-C
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    recorder = Recorder(config, bus, camera, inputs)
+    try:
+        summary = recorder.run(episodes=args.episodes, episode_seconds=args.episode_seconds,
+                               duration_s=args.duration, show_status=not args.quiet)
+    except KeyboardInterrupt:
+        recorder.close()
+        summary = None
+    finally:
+        inputs.close()
+        camera.close()
+        bus.close()
+    saved = len(summary.saved) if summary else len(recorder.finished)
+    print(f"saved {saved} episodes in {config.out}")
+    return 0
