@@ -1,0 +1,527 @@
+"""Pelvis-centric whole-body IK: a canonical human (HumanFrame) to G1 joint positions (qpos 36).
+
+The formulation is mink's (a weighted sum of task errors, linearised, one QP per step with joint
+position and velocity limits, solved by daqp), with the pelvis as the reference frame:
+
+- the robot root is placed from the human pelvis (orientation through the calibrated offset,
+  position scaled to the robot), so every task error is relative to the pelvis;
+- limb-direction tasks: the 9 segments of the quality metric (upper arms, forearms, thighs,
+  shins, pelvis to mid-shoulder) point where the human's do, in the heading frame;
+- orientation tasks on every mapped link (`R_human_i(t) @ offset_i`, offsets from calibration);
+- end-effector position tasks (hands, feet) relative to the pelvis, the human scaled per limb;
+- a posture regulariser towards the standing pose and Levenberg-Marquardt damping;
+- joint-position and velocity limits as bounds of the QP (from mink's limit objects, built once);
+- root height from ground contact: the lower human foot's height above the floor, scaled, sets the
+  robot's foot height, so feet neither float nor sink and a jump stays a jump.
+
+Where this bypasses mink, and why: mink's `solve_ik` builds one Python task object per link and
+recomputes each Jacobian through `mj_jacBody` and its own QP assembly every step (about 2 ms a
+frame with this many tasks, see bench/body_retarget.py). Here the same tasks are stacked into one
+Jacobian computed from a single `mj_kinematics` (joint axes and anchors: column j of a point's
+Jacobian is axis_j x (p - anchor_j) for each ancestor joint), and daqp is called directly on the
+assembled QP with the limits as simple bounds, warm-started from the previous frame's solution.
+`MinkBodyIK` is the same targets through plain mink, kept as the reference and the baseline.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+from humdex.errors import HumdexError, SkeletonError
+from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
+from humdex.retarget import calibration as cal
+from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
+from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix
+
+#: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
+Q_STAND = np.array(
+    [-0.2, 0, 0, 0.4, -0.2, 0] * 2 + [0, 0, 0] + [0, 0.4, 0, 1.2, 0, 0, 0] + [0, -0.4, 0, 1.2, 0, 0, 0],
+    dtype=float,
+)
+PELVIS_STAND_Z = 0.793
+N_JOINTS = 29
+
+#: where an end effector's position target is anchored (a keypoint fixed relative to the pelvis
+#: or the torso), and which limb scale applies to the human vector from the anchor
+_EE_ANCHOR = {
+    "left_wrist": ("left_shoulder", "arm"), "right_wrist": ("right_shoulder", "arm"),
+    "left_elbow": ("left_shoulder", "arm"), "right_elbow": ("right_shoulder", "arm"),
+    "left_ankle": ("left_hip", "leg"), "right_ankle": ("right_hip", "leg"),
+    "left_knee": ("left_hip", "leg"), "right_knee": ("right_hip", "leg"),
+}
+
+
+class RetargetError(HumdexError):
+    """The retargeter was used wrongly (not calibrated, bad input shape)."""
+
+
+@dataclass
+class FrameTargets:
+    """Per-frame IK targets, stacked over T frames (T may be 1 for streaming)."""
+
+    root_quat: np.ndarray  # (T, 4) wxyz
+    root_xy: np.ndarray  # (T, 2)
+    root_z: np.ndarray  # (T,) scaled pelvis height (used when ground contact is off)
+    segment_dirs: np.ndarray  # (T, 9, 3) unit vectors in the world, heading-corrected
+    ee_vectors: np.ndarray  # (T, E, 3) scaled human vector anchor -> end effector
+    link_mats: np.ndarray  # (T, L, 3, 3) target orientations of the orientation links
+    link_valid: np.ndarray  # (L,) bool: human joint present and calibrated
+    foot_z: np.ndarray  # (T, 2) desired robot ankle height (left, right) from the human
+    foot_support: np.ndarray  # (T,) int: index of the lower human foot
+    valid: np.ndarray  # (T,) bool: finite input
+
+
+class G1Kinematics:
+    """MuJoCo forward kinematics of the G1 and the Jacobians of chosen points and links.
+
+    Jacobians are taken with respect to the 29 joints only: the root is placed, not solved.
+    """
+
+    def __init__(self, model, point_bodies: list[str], frame_bodies: list[str]):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.point_ids = np.array([model.body(b).id for b in point_bodies], dtype=int)
+        self.frame_ids = np.array([model.body(b).id for b in frame_bodies], dtype=int)
+        self.joint_ids = np.arange(1, model.njnt)  # the 29 hinges after the free joint
+        self.point_mask = self._ancestor_mask(self.point_ids)
+        self.frame_mask = self._ancestor_mask(self.frame_ids)
+        self.lower = model.jnt_range[self.joint_ids, 0].copy()
+        self.upper = model.jnt_range[self.joint_ids, 1].copy()
+
+    def _ancestor_mask(self, body_ids: np.ndarray) -> np.ndarray:
+        """(K, 29) float: 1 where joint j moves body k."""
+        m = self.model
+        mask = np.zeros((len(body_ids), N_JOINTS))
+        joint_body = m.jnt_bodyid[self.joint_ids]
+        for k, b in enumerate(body_ids):
+            chain = set()
+            while b > 0:
+                chain.add(int(b))
+                b = m.body_parentid[b]
+            mask[k] = [1.0 if jb in chain else 0.0 for jb in joint_body]
+        return mask
+
+    def forward(self, root_pos: np.ndarray, root_quat: np.ndarray, q: np.ndarray) -> None:
+        d = self.data
+        d.qpos[0:3] = root_pos
+        d.qpos[3:7] = root_quat
+        d.qpos[7:] = q
+        self._mj.mj_kinematics(self.model, d)
+
+    def points(self) -> np.ndarray:
+        return self.data.xpos[self.point_ids]
+
+    def frames(self) -> np.ndarray:
+        return self.data.xmat[self.frame_ids].reshape(-1, 3, 3)
+
+    def point_jacobians(self, points: np.ndarray) -> np.ndarray:
+        """(K, 3, 29) linear Jacobians of the given world points (one per point body)."""
+        axis = self.data.xaxis[self.joint_ids]  # (29, 3)
+        r = points[:, None, :] - self.data.xanchor[self.joint_ids][None]  # (K, 29, 3)
+        ax, ay, az = axis[:, 0], axis[:, 1], axis[:, 2]
+        jac = np.empty((len(points), 3, N_JOINTS))
+        jac[:, 0] = ay * r[..., 2] - az * r[..., 1]
+        jac[:, 1] = az * r[..., 0] - ax * r[..., 2]
+        jac[:, 2] = ax * r[..., 1] - ay * r[..., 0]
+        jac *= self.point_mask[:, None, :]
+        return jac
+
+    def frame_jacobians(self) -> np.ndarray:
+        """(L, 3, 29) angular Jacobians of the orientation links."""
+        axis = self.data.xaxis[self.joint_ids].T  # (3, 29)
+        return axis[None] * self.frame_mask[:, None, :]
+
+
+def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Rotation vectors (K, 3) of target @ current^T, world frame (angles in [0, pi))."""
+    r = np.einsum("kij,klj->kil", target, current)
+    v = 0.5 * np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
+    angle = np.arctan2(s, c)
+    scale = np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 1.0)
+    return v * scale[:, None]
+
+
+class BodyRetargeter:
+    """Whole-body retargeting of a canonical human onto the G1.
+
+    >>> rt = BodyRetargeter(load_body_config())
+    >>> rt.calibrate(motion.rest)          # or any frame in a T-pose
+    >>> qpos = rt.retarget_motion(motion)  # (T, 36)
+
+    For streaming, call `retarget(frame)` once per frame (timestamps drive the velocity limits).
+    The same input always gives the same output (no randomness; `reset()` restores the start).
+    """
+
+    def __init__(self, config: BodyRetargetConfig | None = None):
+        import mink
+
+        from humdex.assets import load_g1
+
+        self.config = config or load_body_config()
+        cfg = self.config
+        self.model = copy.deepcopy(load_g1())
+        for name in KEYPOINTS:
+            if name not in cfg.keypoints:
+                raise RetargetError(f"config keypoints lacks {name!r}")
+        unknown = [j for j in list(cfg.orientation_links.values()) + list(cfg.end_effectors.values())
+                   if j not in JOINT_INDEX]
+        if unknown:
+            raise RetargetError(f"config names unknown canonical joints: {', '.join(unknown)}")
+        self.link_bodies = list(cfg.orientation_links)
+        self.ee_bodies = list(cfg.end_effectors)
+        self.ee_joints = [cfg.end_effectors[b] for b in self.ee_bodies]
+        for j in self.ee_joints:
+            if j not in _EE_ANCHOR:
+                raise RetargetError(f"end effector {j!r}: only wrists, elbows, ankles, knees")
+        self.ee_anchor = np.array([KEYPOINT_INDEX[_EE_ANCHOR[j][0]] for j in self.ee_joints], dtype=int)
+        point_bodies = [cfg.keypoints[k] for k in KEYPOINTS] + self.ee_bodies + ["torso_link"]
+        try:
+            self.kin = G1Kinematics(self.model, point_bodies, self.link_bodies)
+        except KeyError as exc:
+            raise RetargetError(f"config names a body the G1 does not have: {exc}") from exc
+        n_kp = len(KEYPOINTS)
+        self._kp = slice(0, n_kp)
+        self._ee = slice(n_kp, n_kp + len(self.ee_bodies))
+        self._torso_point = n_kp + len(self.ee_bodies)
+        self._seg_c = segment_matrix()
+
+        # Limits, built once: mink's limit objects give the bounds; the QP uses them as boxes.
+        self.configuration_limit = mink.ConfigurationLimit(self.model)
+        self.velocity_limit = mink.VelocityLimit(
+            self.model, {self.model.joint(i).name: cfg.max_joint_velocity for i in self.kin.joint_ids}
+        )
+        self.lower = np.asarray(self.configuration_limit.lower, dtype=float)[7:].copy()
+        self.upper = np.asarray(self.configuration_limit.upper, dtype=float)[7:].copy()
+        self.max_velocity = np.full(N_JOINTS, cfg.max_joint_velocity)
+
+        w_link = np.array([cfg.orientation_weights.get(b, 1.0) for b in self.link_bodies])
+        self._w_seg = np.sqrt(cfg.segment_weight)
+        self._w_ee = np.sqrt(cfg.end_effector_weight)
+        self._w_link = np.sqrt(w_link)
+        self._robot_geometry()
+        self.calibration: cal.Calibration | None = None
+        self.reset()
+
+    # ----------------------------------------------------------------- robot facts
+    def _robot_geometry(self) -> None:
+        """Hip keypoints in the pelvis frame (heading), ankle height above the sole."""
+        import mujoco
+
+        kin = self.kin
+        kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(N_JOINTS))
+        pts = kin.points()
+        self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
+        ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
+        foot = self.model.body("left_ankle_roll_link").id
+        soles = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == foot
+                 and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+        d = kin.data
+        mats = kin.frames()
+        self._zero_mats = {b: mats[i].copy() for i, b in enumerate(self.link_bodies)}
+        sole_z = min(d.geom_xpos[g][2] - self.model.geom_size[g][0] for g in soles) if soles else d.xpos[foot][2]
+        self.ankle_height = float(d.xpos[ankle_body][2] - sole_z)
+
+    def reset(self) -> None:
+        """Forget the motion so far: the next frame starts from the standing pose."""
+        self.q = Q_STAND.copy()
+        self._last_time: float | None = None
+        self._last_qpos: np.ndarray | None = None
+
+    # ----------------------------------------------------------------- calibration
+    def calibrate(self, rest: HumanFrame, floor_z: float | None = None) -> cal.Calibration:
+        """Compute the rotation offsets and scales from a calibration pose (see calibration.py).
+
+        `floor_z` is the human ankle height with a foot flat on the floor (world z); when None it
+        is estimated from the motion (retarget_motion) or the first streamed frame.
+        """
+        cal.check_calibration_pose(rest)
+        cfg = self.config
+        positions = np.asarray(rest.positions, dtype=float)
+        h_kp = positions[[JOINT_INDEX[k] for k in KEYPOINTS]]
+        yaw = float(cal.human_heading(positions))
+        head = cal.yaw_matrix(np.array(yaw))
+        root_quat = cal.matrix_to_quat(head)
+        root_pos = np.array([0.0, 0.0, PELVIS_STAND_Z])
+        seg = self._seg_c @ h_kp
+        dirs = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+
+        # bone-directions-only IK, from the neutral pose, the posture term resolving the twists
+        self.robot_segment_lengths = self._segment_lengths_at(Q_STAND)
+        q = np.zeros(N_JOINTS)
+        for _ in range(max(cfg.warm_start_iterations, 60)):
+            q, _ = self._step(root_pos, root_quat, q, dirs, None, None, None, self.lower, self.upper,
+                              posture_target=np.zeros(N_JOINTS), posture_weight=1e-3)
+        self.kin.forward(root_pos, root_quat, q)
+        mats = self.kin.frames()
+        human_quats = {b: rest.quaternions[JOINT_INDEX[j]] for b, j in cfg.orientation_links.items()
+                       if rest.present[JOINT_INDEX[j]] and np.isfinite(rest.quaternions[JOINT_INDEX[j]]).all()}
+        robot_mats = {b: mats[i] for i, b in enumerate(self.link_bodies)}
+        # feet: a straight rest leg leaves the foot's roll and yaw to the posture term, so take the
+        # standing prior instead: at calibration the feet are flat and point along ankle -> toe
+        for body in cfg.flat_at_calibration:
+            if body in robot_mats:
+                side = "left" if body.startswith("left") else "right"
+                robot_mats[body] = cal.yaw_matrix(np.array(cal.foot_yaw(rest, side, yaw))) @ self._zero_mats[body]
+        offsets = cal.compute_offsets(human_quats, robot_mats)
+        pelvis_offset = cal.quat_to_matrix(rest.quaternions[JOINT_INDEX["pelvis"]]).T @ head
+        human_lengths = cal.human_segment_lengths(h_kp)
+        self.robot_segment_lengths = self._segment_lengths_at(q)
+        scale = cal.limb_scales(self.robot_segment_lengths, human_lengths, cfg.limb_scale.model_dump(),
+                                cfg.height, cfg.robot_height)
+        self.calibration = cal.Calibration(offsets, pelvis_offset, self.robot_segment_lengths.copy(),
+                                           human_lengths, scale, q, floor_z)
+        self.reset()
+        return self.calibration
+
+    def _segment_lengths_at(self, q: np.ndarray) -> np.ndarray:
+        self.kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), q)
+        return np.linalg.norm(self._seg_c @ self.kin.points()[self._kp], axis=1)
+
+    # ----------------------------------------------------------------- targets
+    def prepare(self, positions: np.ndarray, quaternions: np.ndarray, present: np.ndarray) -> FrameTargets:
+        """IK targets of T frames at once (vectorised): positions (T, J, 3), quaternions (T, J, 4)."""
+        c = self._require_calibration()
+        positions = np.asarray(positions, dtype=float)
+        quaternions = np.asarray(quaternions, dtype=float)
+        valid = np.isfinite(positions[:, present]).all(axis=(1, 2)) & np.isfinite(
+            quaternions[:, present]).all(axis=(1, 2))
+        pos = np.where(valid[:, None, None], positions, 0.0)
+        quat = np.where(valid[:, None, None], quaternions, np.array([1.0, 0, 0, 0]))
+        if c.floor_z is None:
+            c.floor_z = estimate_floor(pos[valid] if valid.any() else pos)
+        h_kp = pos[:, [JOINT_INDEX[k] for k in KEYPOINTS]]
+        r_pelvis = cal.quat_to_matrix(quat[:, JOINT_INDEX["pelvis"]]) @ c.pelvis_offset
+        root_quat = cal.matrix_to_quat(r_pelvis)
+        # heading correction: rotate human vectors from the human's heading to the robot's
+        lateral = np.einsum("tij,kj->tki", r_pelvis, self._hip_local)
+        lat = lateral[:, 0] - lateral[:, 1]
+        robot_yaw = np.arctan2(-lat[:, 0], lat[:, 1])
+        human_yaw = cal.human_heading(pos)
+        turn = cal.yaw_matrix(robot_yaw - human_yaw)
+        seg = np.einsum("sk,tkd->tsd", self._seg_c, h_kp)
+        seg = np.einsum("tij,tsj->tsi", turn, seg)
+        dirs = seg / np.maximum(np.linalg.norm(seg, axis=-1, keepdims=True), 1e-12)
+        ee = np.stack([pos[:, JOINT_INDEX[j]] - h_kp[:, KEYPOINT_INDEX[_EE_ANCHOR[j][0]]]
+                       for j in self.ee_joints], axis=1) if self.ee_joints else np.zeros((len(pos), 0, 3))
+        ee_scale = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints])
+        ee = np.einsum("tij,tej->tei", turn, ee) * ee_scale[None, :, None]
+        link_valid = np.array([b in c.link_offsets for b in self.link_bodies])
+        offs = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.link_bodies])
+        h_mats = cal.quat_to_matrix(quat[:, [JOINT_INDEX[self.config.orientation_links[b]] for b in self.link_bodies]])
+        link_mats = np.einsum("tlij,ljk->tlik", h_mats, offs)
+        s_leg = c.scale["leg"]
+        ankles = h_kp[:, [KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]], 2]
+        foot_z = self.ankle_height + s_leg * (ankles - c.floor_z)
+        root_z = self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z)
+        return FrameTargets(
+            root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2], root_z=root_z, segment_dirs=dirs,
+            ee_vectors=ee, link_mats=link_mats, link_valid=link_valid, foot_z=foot_z,
+            foot_support=np.argmin(ankles, axis=1), valid=valid,
+        )
+
+    def _require_calibration(self) -> cal.Calibration:
+        if self.calibration is None:
+            raise RetargetError("retargeter is not calibrated: call calibrate(rest_frame) first")
+        return self.calibration
+
+    # ----------------------------------------------------------------- the solver
+    def _step(self, root_pos, root_quat, q, dirs, ee_vectors, link_mats, link_valid, qlo, qhi,
+              posture_target=Q_STAND, posture_weight=None):
+        """One Gauss-Newton step (one QP) of all tasks; returns (q_new, dq)."""
+        import daqp
+
+        kin = self.kin
+        kin.forward(root_pos, root_quat, q)
+        pts = kin.points()
+        jv = kin.point_jacobians(pts)
+        c = self._seg_c
+        kp = pts[self._kp]
+        rows_j = []
+        rows_e = []
+        seg_vec = c @ kp
+        seg_jac = np.einsum("sk,kdj->sdj", c, jv[self._kp])
+        rows_j.append(self._w_seg * seg_jac.reshape(-1, N_JOINTS))
+        # direction only: the target keeps the segment's current length (the G1's shoulder and hip
+        # axes do not meet in one point, so its segment lengths vary slightly with the pose)
+        length = np.sqrt(np.einsum("sd,sd->s", seg_vec, seg_vec))
+        rows_e.append(self._w_seg * (dirs * length[:, None] - seg_vec).ravel())
+        if ee_vectors is not None and len(self.ee_bodies) and self._w_ee > 0:
+            target = kp[self.ee_anchor] + ee_vectors
+            rows_j.append(self._w_ee * (jv[self._ee] - jv[self.ee_anchor]).reshape(-1, N_JOINTS))
+            rows_e.append(self._w_ee * (target - pts[self._ee]).ravel())
+        if link_mats is not None:
+            w = self._w_link * link_valid
+            err = rotation_error(link_mats, kin.frames())
+            rows_j.append((w[:, None, None] * kin.frame_jacobians()).reshape(-1, N_JOINTS))
+            rows_e.append((w[:, None] * err).ravel())
+        jac = np.concatenate(rows_j)
+        err = np.concatenate(rows_e)
+        wp = self.config.posture_weight if posture_weight is None else posture_weight
+        h = jac.T @ jac
+        h.flat[:: N_JOINTS + 1] += wp + self.config.damping
+        f = -(jac.T @ err) + wp * (q - posture_target)
+        lo = qlo - q
+        hi = qhi - q
+        a, bu, bl, sense = self._collision_rows(pts, jv, hi, lo)
+        dq, _, flag, _ = daqp.solve(h, f, a, bu, bl, sense)
+        if flag < 1 or not np.all(np.isfinite(dq)):
+            dq = np.clip(np.linalg.solve(h, -f), lo, hi)
+        q_new = np.clip(q + dq, qlo, qhi)
+        self._last_jv = jv
+        return q_new, q_new - q
+
+    def _collision_rows(self, pts, jv, hi, lo):
+        """Bounds plus, when enabled, linearised 'stay outside the torso capsule' rows."""
+        col = self.config.collision
+        if not col.enabled:
+            return self._no_rows, hi, lo, self._no_sense
+        base = pts[self._torso_point]
+        top = 0.5 * (pts[KEYPOINT_INDEX["left_shoulder"]] + pts[KEYPOINT_INDEX["right_shoulder"]])
+        axis = top - base
+        length2 = float(axis @ axis)
+        rows, upper, lower = [], [], []
+        for name in ("left_elbow", "left_wrist", "right_elbow", "right_wrist"):
+            k = KEYPOINT_INDEX[name]
+            t = float(np.clip((pts[k] - base) @ axis / length2, 0.0, 1.0))
+            closest = base + t * axis
+            delta = pts[k] - closest
+            dist = float(np.linalg.norm(delta))
+            need = col.torso_radius + col.margin
+            if dist > need + 0.05 or dist < 1e-6:
+                continue
+            normal = delta / dist
+            j_closest = (1 - t) * jv[self._torso_point] + t * 0.5 * (
+                jv[KEYPOINT_INDEX["left_shoulder"]] + jv[KEYPOINT_INDEX["right_shoulder"]])
+            rows.append(normal @ (jv[k] - j_closest))
+            lower.append(need - dist)
+            upper.append(1e9)
+        if not rows:
+            return self._no_rows, hi, lo, self._no_sense
+        a = np.array(rows)
+        sense = np.zeros(N_JOINTS + len(rows), dtype=np.int32)
+        return a, np.concatenate([hi, upper]), np.concatenate([lo, lower]), sense
+
+    _no_rows = np.zeros((0, N_JOINTS))
+    _no_sense = np.zeros(N_JOINTS, dtype=np.int32)
+
+    def _solve_frame(self, targets: FrameTargets, t: int, timestamp: float) -> np.ndarray:
+        """qpos (36,) of frame t of `targets`, warm-started from the previous frame."""
+        cfg = self.config
+        if not targets.valid[t]:
+            if self._last_qpos is None:
+                raise RetargetError("the first frame is not finite: nothing to hold")
+            return self._last_qpos.copy()
+        first = self._last_time is None
+        if first:
+            qlo, qhi, iters = self.lower, self.upper, cfg.warm_start_iterations
+        else:
+            dt = max(timestamp - self._last_time, 1e-4)
+            step = self.max_velocity * dt
+            qlo = np.maximum(self.lower, self.q - step)
+            qhi = np.minimum(self.upper, self.q + step)
+            iters = cfg.iterations_per_frame
+        root_quat = targets.root_quat[t]
+        root_pos = np.array([targets.root_xy[t, 0], targets.root_xy[t, 1], PELVIS_STAND_Z])
+        q = self.q
+        dirs, ee, mats = targets.segment_dirs[t], targets.ee_vectors[t], targets.link_mats[t]
+        for _ in range(iters):
+            q, dq = self._step(root_pos, root_quat, q, dirs, ee, mats, targets.link_valid, qlo, qhi)
+        if cfg.ground_contact:
+            foot = int(targets.foot_support[t])
+            k = KEYPOINT_INDEX["left_ankle" if foot == 0 else "right_ankle"]
+            ankle_z = self.kin.data.xpos[self.kin.point_ids[k], 2] + self._last_jv[k, 2] @ dq
+            root_z = PELVIS_STAND_Z + targets.foot_z[t, foot] - ankle_z
+        else:
+            root_z = targets.root_z[t]
+        qpos = np.empty(36)
+        qpos[0:2] = root_pos[:2]
+        qpos[2] = root_z
+        qpos[3:7] = root_quat
+        qpos[7:] = q
+        self.q = q
+        self._last_time = timestamp
+        self._last_qpos = qpos
+        return qpos
+
+    # ----------------------------------------------------------------- public API
+    def retarget(self, frame: HumanFrame) -> np.ndarray:
+        """qpos (36,) for one streamed frame (root xyz, root quat wxyz, 29 joints)."""
+        targets = self.prepare(frame.positions[None], frame.quaternions[None], frame.present)
+        return self._solve_frame(targets, 0, float(frame.timestamp))
+
+    def retarget_motion(self, motion: HumanMotion, progress: bool = False) -> np.ndarray:
+        """qpos (T, 36) of a whole motion, one row per input frame (non-finite frames hold)."""
+        if self.calibration is None:
+            frame, where = cal.choose_calibration_frame(motion)
+            self.calibrate(frame)
+            self.calibration_source = where
+        self.reset()
+        targets = self.prepare(motion.positions, motion.quaternions, motion.present)
+        out = np.empty((len(motion), 36))
+        frames = range(len(motion))
+        if progress:
+            from tqdm import tqdm
+
+            frames = tqdm(frames, desc="retarget", unit="frame", leave=False)
+        for t in frames:
+            out[t] = self._solve_frame(targets, t, float(motion.timestamps[t]))
+        return out
+
+
+def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None = None,
+                           conventions: dict[str, np.ndarray] | None = None,
+                           timestamp: float = 0.0) -> HumanFrame:
+    """A synthetic "human" from a G1 pose: keypoints at the robot's keypoints, each mapped joint's
+    orientation = the robot link's, times an optional per-joint convention rotation (a skeleton's
+    own bone axes). Used to check that the IK recovers a known robot pose."""
+    import mujoco
+
+    from humdex.assets import load_g1
+    from humdex.frames import CANONICAL_JOINTS
+
+    config = config or load_body_config()
+    model = load_g1()
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    n = len(CANONICAL_JOINTS)
+    positions = np.full((n, 3), np.nan)
+    quats = np.full((n, 4), np.nan)
+    present = np.zeros(n, dtype=bool)
+    pelvis = model.body("pelvis").id
+    for name, body in config.keypoints.items():
+        positions[JOINT_INDEX[name]] = data.xpos[model.body(body).id]
+        present[JOINT_INDEX[name]] = True
+    quats[JOINT_INDEX["pelvis"]] = data.xquat[pelvis]
+    for body, joint in config.orientation_links.items():
+        quats[JOINT_INDEX[joint]] = data.xquat[model.body(body).id]
+        if joint not in config.keypoints:
+            positions[JOINT_INDEX[joint]] = data.xpos[model.body(body).id]
+            present[JOINT_INDEX[joint]] = True
+    for joint, rot in (conventions or {}).items():
+        j = JOINT_INDEX[joint]
+        quats[j] = cal.matrix_to_quat(cal.quat_to_matrix(quats[j]) @ rot)
+    return HumanFrame(timestamp, positions, quats, present)
+
+
+def estimate_floor(positions: np.ndarray) -> float:
+    """Human ankle height with a foot on the floor: a low percentile of the lower ankle's z."""
+    ankles = positions[:, [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]], 2]
+    return float(np.percentile(ankles.min(axis=1), 2.0))
+
+
+def joint_limit_violations(qpos: np.ndarray, tolerance: float = 1e-6) -> int:
+    """Number of (frame, joint) entries outside the G1's position limits."""
+    from humdex.assets import g1_joint_limits
+
+    lower, upper = g1_joint_limits()
+    q = np.asarray(qpos)[:, 7:]
+    return int(np.sum((q < lower - tolerance) | (q > upper + tolerance)))

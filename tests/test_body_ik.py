@@ -1,0 +1,126 @@
+"""Whole-body IK: a known G1 pose presented as a human is recovered; limits, determinism, ground."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from humdex.frames import JOINT_INDEX, HumanMotion
+from humdex.retarget.body import Q_STAND, BodyRetargeter, human_frame_from_robot, joint_limit_violations
+from humdex.retarget.body_config import load_body_config
+from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints
+
+#: skeleton conventions: each human joint's bone axes differ from the robot link's by a rotation
+CONVENTIONS = {
+    j: Rotation.from_euler("xyz", [0.3 * i, -0.2 * i, 0.5], degrees=False).as_matrix()
+    for i, j in enumerate(["pelvis", "chest", "left_shoulder", "left_elbow", "left_wrist",
+                           "right_shoulder", "right_elbow", "right_wrist", "left_hip", "left_knee",
+                           "left_ankle", "right_hip", "right_knee", "right_ankle"])
+}
+
+
+def _qpos(q: np.ndarray, yaw: float = 0.0, z: float = 0.76) -> np.ndarray:
+    out = np.zeros(36)
+    out[2] = z
+    out[3:7] = Rotation.from_euler("z", yaw).as_quat()[[3, 0, 1, 2]]
+    out[7:] = q
+    return out
+
+
+@pytest.fixture(scope="module")
+def retargeter() -> BodyRetargeter:
+    rt = BodyRetargeter()
+    rest = human_frame_from_robot(_qpos(np.zeros(29), z=0.793), conventions=CONVENTIONS)
+    rt.calibrate(rest, floor_z=float(rest.position("left_ankle")[2]))
+    return rt
+
+
+def _random_pose(rt: BodyRetargeter, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    q = Q_STAND + rng.normal(0.0, 0.35, 29)
+    mid = 0.5 * (rt.lower + rt.upper)
+    return np.clip(q, mid + 0.7 * (rt.lower - mid), mid + 0.7 * (rt.upper - mid))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_known_robot_pose_is_recovered(retargeter, seed):
+    q = _random_pose(retargeter, seed)
+    truth = _qpos(q, yaw=0.4 * seed)
+    human = human_frame_from_robot(truth, conventions=CONVENTIONS)
+    retargeter.reset()
+    out = retargeter.retarget(human)
+    errors = limb_direction_errors(human_keypoints(human.positions[None]), robot_keypoints(out[None]))
+    assert errors.max() < 1.5, errors
+    assert np.allclose(out[3:7], truth[3:7], atol=1e-9) or np.allclose(out[3:7], -truth[3:7], atol=1e-9)
+    # the joints come back; upper-arm twist and forearm roll may trade a little (both turn the hand)
+    twist = [17, 19, 24, 26]  # shoulder yaw, wrist roll of each arm
+    others = np.setdiff1d(np.arange(29), twist)
+    assert np.median(np.abs(out[7:] - q)) < 0.02
+    assert np.abs(out[7:] - q)[others].max() < 0.1
+    assert abs(out[2] - truth[2]) < 0.01  # ground contact puts the feet where the human's are
+
+
+def test_deterministic_and_within_limits(retargeter):
+    frames = []
+    for t in range(30):
+        q = Q_STAND + 1.6 * np.sin(np.arange(29) * 0.7 + t * 0.2)  # beyond the robot's limits
+        frames.append(human_frame_from_robot(_qpos(q), conventions=CONVENTIONS, timestamp=t / 30))
+    motion = HumanMotion(np.array([f.timestamp for f in frames]), np.stack([f.positions for f in frames]),
+                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    a = retargeter.retarget_motion(motion)
+    b = retargeter.retarget_motion(motion)
+    assert np.array_equal(a, b)
+    assert np.isfinite(a).all()
+    assert joint_limit_violations(a) == 0
+
+
+def test_velocity_limit_and_nan_frames_hold(retargeter):
+    rt = BodyRetargeter(load_body_config(max_joint_velocity=2.0))
+    rt.calibration = retargeter.calibration
+    rt.robot_segment_lengths = retargeter.robot_segment_lengths
+    rt.reset()
+    first = rt.retarget(human_frame_from_robot(_qpos(Q_STAND), conventions=CONVENTIONS, timestamp=0.0))
+    far = _random_pose(rt, 7)
+    second = rt.retarget(human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.01))
+    assert np.abs(second[7:] - first[7:]).max() <= 2.0 * 0.01 + 1e-9
+    broken = human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.02)
+    broken.positions[JOINT_INDEX["left_elbow"]] = np.nan
+    held = rt.retarget(broken)
+    assert np.array_equal(held, second)
+
+
+def test_jump_stays_a_jump(retargeter):
+    stand = human_frame_from_robot(_qpos(Q_STAND, z=0.76), conventions=CONVENTIONS, timestamp=0.0)
+    up = human_frame_from_robot(_qpos(Q_STAND, z=0.96), conventions=CONVENTIONS, timestamp=0.5)
+    retargeter.reset()
+    z0 = retargeter.retarget(stand)[2]
+    z1 = retargeter.retarget(up)[2]
+    assert z1 - z0 == pytest.approx(0.2, abs=0.01)
+
+
+def test_collision_avoidance_keeps_wrists_off_the_torso(retargeter):
+    import mujoco
+
+    from humdex.assets import load_g1
+
+    q = Q_STAND.copy()
+    q[15:22] = [0.0, -0.6, 0.0, 1.8, 0.0, 0.0, 0.0]  # left arm folded across the chest
+    human = human_frame_from_robot(_qpos(q), conventions=CONVENTIONS)
+    cfg = load_body_config(collision={"enabled": True, "torso_radius": 0.14, "margin": 0.0})
+    rt = BodyRetargeter(cfg)
+    rt.calibration = retargeter.calibration
+    rt.robot_segment_lengths = retargeter.robot_segment_lengths
+    rt.reset()
+    out = rt.retarget(human)
+    model = load_g1()
+    data = mujoco.MjData(model)
+    data.qpos[:] = out
+    mujoco.mj_kinematics(model, data)
+    wrist = data.xpos[model.body("left_wrist_pitch_link").id]
+    base = data.xpos[model.body("torso_link").id]
+    top = 0.5 * (data.xpos[model.body("left_shoulder_pitch_link").id]
+                 + data.xpos[model.body("right_shoulder_pitch_link").id])
+    axis = top - base
+    t = np.clip((wrist - base) @ axis / (axis @ axis), 0, 1)
+    assert np.linalg.norm(wrist - (base + t * axis)) >= 0.14 - 0.01
