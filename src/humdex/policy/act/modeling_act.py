@@ -265,6 +265,15 @@ class ACTPolicy(nn.Module):
         return loss, parts
 
     @torch.no_grad()
+    def inference_l1(self, batch: dict) -> torch.Tensor:
+        """Masked L1 (normalised units) of the z = 0 prediction: the error deployment will see."""
+        emb = batch["embodiment"]
+        pred, _ = self.model(self.normalizer.normalize_state(batch["state"], emb), self._image(batch))
+        target = self.normalizer.normalize_action(batch["action"], emb)
+        valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
+        return ((pred - target).abs() * valid).sum() / (valid.sum() * pred.shape[-1]).clamp(min=1)
+
+    @torch.no_grad()
     def predict_chunk(self, state: torch.Tensor, image: torch.Tensor | None,
                       embodiment: torch.Tensor) -> torch.Tensor:
         """Un-normalised action chunk (B, chunk, A) with z = 0."""
