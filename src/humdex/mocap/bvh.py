@@ -114,11 +114,8 @@ class Bvh:
         pose instead: one frame with every rotation zero and every translation its OFFSET.
         """
         scale = resolve_units(units, self)
-        conv = _UP_TO_ZUP[resolve_up(up, self)]
         positions, rotations = self.global_transforms(frames, zero_rotation=zero_rotation)
-        positions = scale * positions @ conv.T
-        rotations = conv @ rotations @ conv.T
-        return positions, matrix_to_quaternion(rotations)
+        return to_world(positions, rotations, scale, resolve_up(up, self))
 
     def global_transforms(
         self, frames: slice | np.ndarray | None = None, *, zero_rotation: bool = False
@@ -146,6 +143,13 @@ class Bvh:
     def _subset(self, frames: slice | np.ndarray) -> Bvh:
         return Bvh(self.path, self.names, self.parents, self.offsets, self.channels,
                    self.channel_start, self.frame_time, self.motion[frames], self.end_sites)
+
+
+def to_world(positions: np.ndarray, rotations: np.ndarray, scale: float, up: str):
+    """File-frame positions (..., 3) and rotation matrices (..., 3, 3) to humdex's Z-up metres:
+    (scale C p, quaternion of C R C^T), C turning the source's `up` axis onto +Z."""
+    conv = _UP_TO_ZUP[_check_up(up)]
+    return scale * positions @ conv.T, matrix_to_quaternion(conv @ rotations @ conv.T)
 
 
 def _check_up(up: str) -> str:
@@ -502,8 +506,9 @@ def load_bvh_motion(
     """A BVH file as a HumanMotion of the canonical joints, Z-up metres, timestamps from Frame Time.
 
     `profile` is a name from humdex.mocap.skeletons.PROFILES, "auto" (detected from the joint
-    names), a YAML mapping file or a Profile; `units` is "auto", "m", "cm", "mm", "inch", "cmu" or metres per
-    unit; `up` is "auto", "y" or "z". `rest` holds the zero-rotation pose (root at its OFFSET).
+    names), a YAML mapping file or a Profile; `units` is "auto", "m", "cm", "mm", "inch", "cmu"
+    or metres per unit; `up` is "auto", "y" or "z". `rest` holds the zero-rotation pose (root at
+    its OFFSET), converted the same way. Missing optional joints are NaN with present False.
     """
     bvh = read_bvh(path)
     if isinstance(profile, Profile):
@@ -513,40 +518,33 @@ def load_bvh_motion(
     mapping = chosen.resolve(bvh.names)
     up_axis = resolve_up(up, bvh, mapping)
     scale = resolve_units(units, bvh)
-    positions, quats = bvh.forward_kinematics(units=scale, up=up_axis)
-    rest_pos, rest_quat = bvh.forward_kinematics(units=scale, up=up_axis, zero_rotation=True)
-    canon, present = _canonical_rows(bvh, mapping)
-    out_pos, out_quat = _gather(positions, quats, canon, present)
-    rest_p, rest_q = _gather(rest_pos, rest_quat, canon, present)
+    rows = np.array([bvh.index(mapping[j]) if j in mapping else -1 for j in CANONICAL_JOINTS])
+    present = rows >= 0
+    out_pos, out_quat = _canonical_pose(bvh.global_transforms(), rows, scale, up_axis)
+    rest_p, rest_q = _canonical_pose(bvh.global_transforms(zero_rotation=True), rows, scale, up_axis)
     motion = HumanMotion(
         timestamps=np.arange(bvh.num_frames) * bvh.frame_time,
         positions=out_pos,
         quaternions=out_quat,
         present=present,
         source=f"bvh:{Path(path).name}:{chosen.name}",
+        rest=HumanFrame(0.0, rest_p[0], rest_q[0], present),
     )
-    motion.rest = HumanFrame(0.0, rest_p[0], rest_q[0], present)
     return motion
 
 
-def _canonical_rows(bvh: Bvh, mapping: dict[str, str]) -> tuple[np.ndarray, np.ndarray]:
-    rows = np.full(len(CANONICAL_JOINTS), -1)
-    for i, name in enumerate(CANONICAL_JOINTS):
-        if name in mapping:
-            rows[i] = bvh.index(mapping[name])
-    return rows, rows >= 0
-
-
-def _gather(pos: np.ndarray, quat: np.ndarray, rows: np.ndarray, present: np.ndarray):
-    T = pos.shape[0]
-    out_p = np.full((T, len(rows), 3), np.nan)
-    out_q = np.full((T, len(rows), 4), np.nan)
-    out_p[:, present] = pos[:, rows[present]]
-    out_q[:, present] = quat[:, rows[present]]
+def _canonical_pose(transforms: tuple[np.ndarray, np.ndarray], rows: np.ndarray, scale: float,
+                    up: str) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical-joint arrays (T, J, 3), (T, J, 4) from file-frame transforms; NaN where absent."""
+    pos, rot = transforms
+    present = rows >= 0
+    out_p = np.full((pos.shape[0], len(rows), 3), np.nan)
+    out_q = np.full((pos.shape[0], len(rows), 4), np.nan)
+    out_p[:, present], out_q[:, present] = to_world(pos[:, rows[present]], rot[:, rows[present]], scale, up)
     return out_p, out_q
 
 
 __all__ = [
-    "Bvh", "read_bvh", "load_bvh_motion", "matrix_to_quaternion", "detect_up_axis",
+    "Bvh", "read_bvh", "load_bvh_motion", "matrix_to_quaternion", "to_world", "detect_up_axis",
     "detect_scale", "UNIT_SCALES",
 ]
