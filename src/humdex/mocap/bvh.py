@@ -17,6 +17,7 @@ Conventions (what `Bvh.forward_kinematics` and `load_bvh_motion` return):
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -375,16 +376,18 @@ class _Parser:
             raise src.error(rows[num_frames][0], f"expected {num_frames} frames as 'Frames:' says, found {len(rows)} frame lines")
         if num_frames == 0:
             return np.zeros((0, num_channels))
-        lengths = np.array([len(line.split()) for _, line in rows])
+        tokens = [line.split() for _, line in rows]
+        lengths = np.fromiter(map(len, tokens), dtype=int, count=len(tokens))
         bad = np.flatnonzero(lengths != num_channels)
         if bad.size:
             n = int(bad[0])
             raise src.error(rows[n][0], f"expected {num_channels} values on frame {n + 1}, got {lengths[n]}")
         try:
-            motion = np.array(" ".join(line for _, line in rows).split(), dtype=float)
+            motion = np.fromiter(map(float, itertools.chain.from_iterable(tokens)), dtype=float,
+                                 count=num_frames * num_channels)
         except ValueError:
-            for lineno, line in rows:
-                for tok in line.split():
+            for (lineno, _), line_tokens in zip(rows, tokens):
+                for tok in line_tokens:
                     try:
                         float(tok)
                     except ValueError:
