@@ -93,6 +93,16 @@ def test_any_namespace_prefix_and_case():
     assert detect_profile(lower).name == "unity"
 
 
+def test_xsens_names_use_the_biovision_profile_with_the_top_chest():
+    names = ["Hips", "Chest", "Chest2", "Chest3", "Chest4", "Neck", "Head",
+             *_both("{S}Collar", "{S}Shoulder", "{S}Elbow", "{S}Wrist", "{S}Hip", "{S}Knee",
+                    "{S}Ankle", "{S}Toe")]
+    profile = detect_profile(names)
+    assert profile.name == "mocapbank"
+    resolved = profile.resolve(names)
+    assert resolved["chest"] == "Chest4" and resolved["spine"] == "Chest" and resolved["left_toe"] == "LeftToe"
+
+
 def test_unity_chest_falls_back_without_upper_chest():
     names = [n for n in UNITY_NAMES if n != "UpperChest"]
     assert detect_profile(names).resolve(names)["chest"] == "Chest"

@@ -200,13 +200,14 @@ BANDAI = Profile(
 )
 
 # Biovision / mocapbank style: Chest, Chest2, LeftCollar (clavicle), LeftShoulder (the shoulder
-# joint), LeftElbow, LeftWrist, LeftHip, LeftKnee, LeftAnkle.
+# joint), LeftElbow, LeftWrist, LeftHip, LeftKnee, LeftAnkle. Xsens MVN exports the same names
+# with Chest..Chest4, so `chest` is the highest ChestN present.
 MOCAPBANK = Profile(
     "mocapbank",
     _ordered(_sided({
         "pelvis": ("Hips",),
         "spine": ("Chest",),
-        "chest": ("Chest2", "Chest"),
+        "chest": ("Chest4", "Chest3", "Chest2", "Chest"),
         "neck": ("Neck",),
         "head": ("Head",),
         "{side}_shoulder": ("{S}Shoulder",),
@@ -218,7 +219,7 @@ MOCAPBANK = Profile(
         "{side}_toe": ("{S}Toe", "{S}Toes"),
     })),
     signature=("LeftCollar", "RightCollar", "Chest2"),
-    description="Biovision/mocapbank style (LeftCollar, LeftShoulder = shoulder joint, LeftElbow, LeftWrist)",
+    description="Biovision/mocapbank/Xsens style (LeftCollar, LeftShoulder = shoulder joint, LeftElbow)",
 )
 
 # Unity HumanBodyBones, what SlimeVR and other VMC senders use. LeftShoulder is the clavicle.
