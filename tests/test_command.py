@@ -31,7 +31,9 @@ def test_commands_integrate_back_to_the_reference_path(clip):
     path = np.linalg.norm(np.diff(qpos[:, :2], axis=0), axis=1).sum()
     assert np.abs(xy - qpos[:, :2]).max() < 0.02 + 0.01 * path
     yaw_error = np.abs(wrap_angle(yaw_back - yaw))
-    assert yaw_error.max() < 0.05 and np.median(yaw_error) < 0.005  # no drift (the walks turn 0.14 rad in their first frame)
+    # no drift; the walks turn up to 0.5 rad between their first two frames, which central
+    # differences spread over frame 1, so that frame alone is off
+    assert yaw_error[2:].max() < 0.05 and np.median(yaw_error) < 0.005 and yaw_error[-1] < 0.02
     assert np.allclose(cmd[:, 2], qpos[:, 2]) and np.allclose(cmd[:, 6:], qpos[:, 7:])
     roll_pitch = Rotation.from_quat(qpos[:, [4, 5, 6, 3]]).as_euler("ZYX")[:, [2, 1]]
     assert np.allclose(cmd[:, 3:5], roll_pitch, atol=1e-9)
