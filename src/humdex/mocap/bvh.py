@@ -234,6 +234,8 @@ class _Lines:
 
 
 class _Parser:
+    """Recursive-descent reader of the hierarchy, then the MOTION block in bulk."""
+
     def __init__(self, path: str, text: str):
         self.path = path
         self.src = _Lines(path, text.splitlines())
@@ -286,9 +288,8 @@ class _Parser:
         if tokens[0] != "{":
             raise self.src.error(lineno, f"expected '{{' after {what}, got {tokens[0]!r}")
 
-    def _offset(self, what: str, tokens: list[str] | None = None, lineno: int = 0) -> np.ndarray:
-        if tokens is None:
-            lineno, tokens, _ = self.src.next(f"OFFSET of {what}")
+    def _offset(self, what: str) -> np.ndarray:
+        lineno, tokens, _ = self.src.next(f"OFFSET of {what}")
         if tokens[0] != "OFFSET":
             raise self.src.error(lineno, f"expected OFFSET of {what}, got {tokens[0]!r}")
         if len(tokens) != 4:
@@ -296,7 +297,8 @@ class _Parser:
         try:
             values = np.array([float(v) for v in tokens[1:]])
         except ValueError:
-            raise self.src.error(lineno, f"expected 3 numbers after OFFSET, got {' '.join(tokens[1:])!r}") from None
+            got = " ".join(tokens[1:])
+            raise self.src.error(lineno, f"expected 3 numbers after OFFSET, got {got!r}") from None
         if not np.isfinite(values).all():
             raise self.src.error(lineno, "expected finite numbers after OFFSET")
         return values
@@ -310,10 +312,14 @@ class _Parser:
             raise self.src.error(lineno, "expected a channel count after CHANNELS")
         names = tuple(tokens[2:])
         if len(names) != count:
-            raise self.src.error(lineno, f"expected {count} channel names after 'CHANNELS {count}', got {len(names)}")
+            raise self.src.error(
+                lineno, f"expected {count} channel names after 'CHANNELS {count}', got {len(names)}"
+            )
         for n in names:
             if n not in _ROTATION_CHANNELS and n not in _POSITION_CHANNELS:
-                raise self.src.error(lineno, f"expected a channel name (X/Y/Z position or rotation), got {n!r}")
+                raise self.src.error(
+                    lineno, f"expected a channel name (X/Y/Z position or rotation), got {n!r}"
+                )
         if len(set(names)) != len(names):
             raise self.src.error(lineno, "expected each channel at most once")
         return names
@@ -341,7 +347,9 @@ class _Parser:
             elif head == "}":
                 return
             else:
-                raise self.src.error(lineno, f"expected CHANNELS, JOINT, End Site or '}}' in joint {name!r}, got {head!r}")
+                raise self.src.error(
+                    lineno, f"expected CHANNELS, JOINT, End Site or '}}' in joint {name!r}, got {head!r}"
+                )
 
     def _end_site(self, lineno: int, tokens: list[str], parent: int) -> None:
         brace = tokens[-1] == "{"
@@ -362,7 +370,8 @@ class _Parser:
         try:
             return kind(value)
         except ValueError:
-            raise self.src.error(lineno, f"expected {'an integer' if kind is int else 'a number'} after '{label}', got {value!r}") from None
+            what = "an integer" if kind is int else "a number"
+            raise self.src.error(lineno, f"expected {what} after '{label}', got {value!r}") from None
 
     def _motion(self, num_frames: int, num_channels: int) -> np.ndarray:
         """Frame lines as a (T, C) array; the fast path converts all values in one call."""
@@ -371,9 +380,11 @@ class _Parser:
         rows = [(n, line) for n, line in enumerate(src.lines[first:], start=first + 1) if line.strip()]
         if len(rows) < num_frames:
             last = rows[-1][0] if rows else first
-            raise src.error(last, f"truncated MOTION data: expected {num_frames} frames as 'Frames:' says, got {len(rows)}")
+            raise src.error(last, f"truncated MOTION data: expected {num_frames} frames as "
+                                  f"'Frames:' says, got {len(rows)}")
         if len(rows) > num_frames:
-            raise src.error(rows[num_frames][0], f"expected {num_frames} frames as 'Frames:' says, found {len(rows)} frame lines")
+            raise src.error(rows[num_frames][0], f"expected {num_frames} frames as 'Frames:' says, "
+                                                 f"found {len(rows)} frame lines")
         if num_frames == 0:
             return np.zeros((0, num_channels))
         tokens = [line.split() for _, line in rows]
