@@ -117,8 +117,9 @@ def _mirror_quat(q: np.ndarray) -> np.ndarray:
     return np.array([q[0], -q[1], q[2], -q[3]])
 
 
-def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
-    """The operator's HumanFrame at program time t (feet kept on the ground)."""
+def body_locals(t: float, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Local joint rotations (J, 4) (identity = T-pose) and the pelvis position at program
+    time t, with the feet kept on the ground."""
     p = params_at(t)
     local = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
     j = JOINT_INDEX
@@ -150,8 +151,13 @@ def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
     upright = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
     upright[j["pelvis"]] = local[j["pelvis"]]
     standing = skeleton.fk(upright, root).positions
-    frame.positions += standing[stance] - frame.positions[stance]
-    return frame
+    return local, root + standing[stance] - frame.positions[stance]
+
+
+def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
+    """The operator's HumanFrame at program time t."""
+    local, pelvis = body_locals(t, skeleton)
+    return skeleton.fk(local, pelvis, t)
 
 
 # --- hands (MediaPipe 21, right hand in its wrist frame; left mirrors Y) ----------------------

@@ -1,0 +1,289 @@
+"""SlimeVR (and any VMC protocol sender) over OSC/UDP, default 127.0.0.1:39539.
+
+What SlimeVR sends, per frame, in one OSC bundle: `/VMC/Ext/T` (float seconds), `/VMC/Ext/OK`
+(int), `/VMC/Ext/Root/Pos` ("root", px, py, pz, qx, qy, qz, qw), then one `/VMC/Ext/Bone/Pos`
+per bone (Unity HumanBodyBones name, *local* position and *local* rotation x y z w relative to
+the parent bone), in Unity's left-handed, Y-up frame (x right, y up, z forward).
+
+Conversion to humdex's frame (Z-up right-handed, operator facing +X, left +Y): a vector
+(x, y, z)_unity becomes (z, -x, y); this map M is a reflection (det -1), so a rotation's axis
+turns as a pseudo-vector, -M axis, and its angle is kept: (x, y, z, w) -> (w, -z, x, -y).
+Identity local rotations are the T-pose. Joint positions come from forward kinematics over a
+`Skeleton` whose bone lengths come from a calibration (or the operator's height), so the
+sender's avatar proportions do not leak into the retargeting; only the hips position (the
+root's translation plus the Hips bone's local position) is taken from the data.
+
+The OSC parser here is strict and allocation-light (a VMC bundle is ~25 messages, 200 per
+second): every malformed datagram is counted by reason, never raised into the receiver loop.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+
+from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
+from humdex.mocap.base import MocapSource
+from humdex.mocap.body_model import Skeleton, _qmul, quat_rotate
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 39539
+MAX_DATAGRAM = 65535
+MAX_BUNDLE_DEPTH = 4
+
+#: Our canonical joint <- the Unity bones whose local rotations compose into its local rotation
+#: (UpperChest folds into chest, the clavicle into the shoulder joint).
+UNITY_CHAINS: dict[str, tuple[str, ...]] = {
+    "pelvis": ("Hips",),
+    "spine": ("Spine",),
+    "chest": ("Chest", "UpperChest"),
+    "neck": ("Neck",),
+    "head": ("Head",),
+    "left_shoulder": ("LeftShoulder", "LeftUpperArm"),
+    "left_elbow": ("LeftLowerArm",),
+    "left_wrist": ("LeftHand",),
+    "right_shoulder": ("RightShoulder", "RightUpperArm"),
+    "right_elbow": ("RightLowerArm",),
+    "right_wrist": ("RightHand",),
+    "left_hip": ("LeftUpperLeg",),
+    "left_knee": ("LeftLowerLeg",),
+    "left_ankle": ("LeftFoot",),
+    "left_toe": ("LeftToes",),
+    "right_hip": ("RightUpperLeg",),
+    "right_knee": ("RightLowerLeg",),
+    "right_ankle": ("RightFoot",),
+    "right_toe": ("RightToes",),
+}
+#: Bones a frame needs before it is delivered (the rest default to identity).
+REQUIRED_BONES = ("Hips", "LeftUpperArm", "LeftLowerArm", "LeftHand", "RightUpperArm",
+                  "RightLowerArm", "RightHand", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot",
+                  "RightUpperLeg", "RightLowerLeg", "RightFoot")
+KNOWN_BONES = frozenset(b for chain in UNITY_CHAINS.values() for b in chain)
+
+
+class OscError(ValueError):
+    """A datagram that is not valid OSC (the reason is counted by the receiver)."""
+
+
+def unity_to_ours_vector(v) -> tuple[float, float, float]:
+    x, y, z = v
+    return (z, -x, y)
+
+
+def unity_to_ours_quat(q_xyzw) -> tuple[float, float, float, float]:
+    """Unity (x, y, z, w) rotation -> ours (w, x, y, z) (see the module docstring)."""
+    x, y, z, w = q_xyzw
+    return (w, -z, x, -y)
+
+
+# --- OSC parsing -------------------------------------------------------------------------------
+
+def _read_string(data: bytes, pos: int) -> tuple[str, int]:
+    end = data.find(b"\0", pos)
+    if end < 0:
+        raise OscError("unterminated string")
+    try:
+        text = data[pos:end].decode("ascii")
+    except UnicodeDecodeError as exc:
+        raise OscError("non-ASCII string") from exc
+    return text, (end + 4) & ~3
+
+
+_ARG_SIZE = {"f": 4, "i": 4, "d": 8, "h": 8, "t": 8}
+
+
+def parse_message(data: bytes) -> tuple[str, list]:
+    """(address, arguments) of one OSC message; types s f i d h T F N supported."""
+    address, pos = _read_string(data, 0)
+    if not address.startswith("/"):
+        raise OscError("address does not start with '/'")
+    if pos >= len(data):
+        return address, []
+    tags, pos = _read_string(data, pos)
+    if not tags.startswith(","):
+        raise OscError("missing type tags")
+    args: list = []
+    for tag in tags[1:]:
+        if tag == "s":
+            value, pos = _read_string(data, pos)
+            args.append(value)
+        elif tag in _ARG_SIZE:
+            size = _ARG_SIZE[tag]
+            if pos + size > len(data):
+                raise OscError("truncated argument")
+            fmt = {"f": ">f", "i": ">i", "d": ">d", "h": ">q", "t": ">Q"}[tag]
+            args.append(struct.unpack_from(fmt, data, pos)[0])
+            pos += size
+        elif tag in "TF":
+            args.append(tag == "T")
+        elif tag == "N":
+            args.append(None)
+        else:
+            raise OscError(f"unsupported type tag {tag!r}")
+    return address, args
+
+
+def iter_messages(data: bytes, depth: int = 0):
+    """Yield (address, args) for every message in a datagram (bundles flattened)."""
+    if data[:8] == b"#bundle\0":
+        if depth >= MAX_BUNDLE_DEPTH:
+            raise OscError("bundles nested too deep")
+        if len(data) < 16:
+            raise OscError("truncated bundle header")
+        pos = 16  # "#bundle\0" + 8-byte time tag
+        while pos < len(data):
+            if pos + 4 > len(data):
+                raise OscError("truncated bundle element size")
+            (size,) = struct.unpack_from(">i", data, pos)
+            pos += 4
+            if size <= 0 or size % 4 or pos + size > len(data):
+                raise OscError("bad bundle element size")
+            yield from iter_messages(data[pos:pos + size], depth + 1)
+            pos += size
+        return
+    if not data or data[:1] != b"/" or len(data) % 4:
+        raise OscError("not an OSC packet")
+    yield parse_message(data)
+
+
+# --- VMC state -> HumanFrame ---------------------------------------------------------------------
+
+def _finite(values) -> bool:
+    return all(isinstance(v, float) and math.isfinite(v) for v in values)
+
+
+class VmcDecoder:
+    """Accumulates VMC messages; `frame()` turns the latest bone rotations into a HumanFrame."""
+
+    def __init__(self, skeleton: Skeleton) -> None:
+        self.skeleton = skeleton
+        self.bones: dict[str, tuple[tuple, tuple]] = {}  # name -> (local pos, local quat) ours
+        self.root: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+        self.sender_time: float | None = None
+
+    def apply(self, address: str, args: list) -> bool:
+        """Take one message; True when it changed the pose. Raises OscError when malformed."""
+        if address in ("/VMC/Ext/Bone/Pos", "/VMC/Ext/Root/Pos"):
+            if len(args) < 8 or not isinstance(args[0], str) or not _finite(args[1:8]):
+                raise OscError(f"{address} needs a name and 7 finite floats")
+            pos = unity_to_ours_vector(args[1:4])
+            quat = unity_to_ours_quat(args[4:8])
+            n = math.sqrt(sum(c * c for c in quat))
+            if not 0.5 < n < 1.5:
+                raise OscError(f"{address} rotation is not a unit quaternion")
+            quat = tuple(c / n for c in quat)
+            if address == "/VMC/Ext/Root/Pos":
+                self.root = (pos, quat)
+            elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
+                self.bones[args[0]] = (pos, quat)
+            return True
+        if address == "/VMC/Ext/T":
+            if args and isinstance(args[0], float) and math.isfinite(args[0]):
+                self.sender_time = args[0]
+        return False
+
+    @property
+    def complete(self) -> bool:
+        return all(b in self.bones for b in REQUIRED_BONES)
+
+    def frame(self, timestamp: float):
+        ident = (1.0, 0.0, 0.0, 0.0)
+        local = np.empty((len(CANONICAL_JOINTS), 4))
+        for joint, chain in UNITY_CHAINS.items():
+            q = ident
+            for bone in chain:
+                entry = self.bones.get(bone)
+                if entry is not None:
+                    q = _qmul(q, entry[1])
+            local[JOINT_INDEX[joint]] = q
+        root_pos, root_quat = self.root
+        local[JOINT_INDEX["pelvis"]] = _qmul(root_quat, local[JOINT_INDEX["pelvis"]])
+        hips = np.asarray(self.bones["Hips"][0])
+        pelvis = np.asarray(root_pos) + quat_rotate(np.asarray(root_quat), hips)
+        return self.skeleton.fk(local, pelvis, timestamp)
+
+
+class VmcSource(MocapSource):
+    """UDP receiver of VMC/OSC; one HumanFrame per bundle (or per `/VMC/Ext/T` when a sender
+    does not bundle its messages)."""
+
+    kind = "body"
+    name = "vmc"
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+                 skeleton: Skeleton | None = None) -> None:
+        super().__init__()
+        self.host, self.port = host, port
+        self.decoder = VmcDecoder(skeleton or Skeleton.from_height())
+        self.datagrams = 0
+        self._dirty = False
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._halt = threading.Event()
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self._sock.getsockname() if self._sock else (self.host, self.port)
+
+    def _start(self) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        try:
+            sock.bind((self.host, self.port))
+        except OSError as exc:
+            sock.close()
+            from humdex.errors import HumdexError
+
+            raise HumdexError(f"cannot listen for VMC on {self.host}:{self.port}: {exc}") from exc
+        sock.settimeout(0.2)
+        self._sock = sock
+        self._halt.clear()
+        self._thread = threading.Thread(target=self._run, name="vmc-receiver", daemon=True)
+        self._thread.start()
+
+    def _stop(self) -> None:
+        self._halt.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def handle_datagram(self, data: bytes, receive_time: float | None = None) -> bool:
+        """Decode one datagram; True when it completed a frame (delivered)."""
+        self.datagrams += 1
+        now = time.monotonic() if receive_time is None else receive_time
+        changed = False
+        end_of_frame = data[:8] == b"#bundle\0"
+        try:
+            for address, args in iter_messages(data):
+                changed |= self.decoder.apply(address, args)
+                if address == "/VMC/Ext/T":
+                    end_of_frame = True
+        except OscError as exc:
+            self._count_malformed(str(exc).split(" needs")[0])
+            return False
+        self._dirty |= changed
+        if not (self._dirty and end_of_frame):
+            return False
+        self._dirty = False
+        if not self.decoder.complete:
+            self._count_malformed("incomplete skeleton")
+            return False
+        return self._deliver(self.decoder.frame(now), now)
+
+    def _run(self) -> None:
+        sock = self._sock
+        while not self._halt.is_set():
+            try:
+                data = sock.recv(MAX_DATAGRAM)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            self.handle_datagram(data)
