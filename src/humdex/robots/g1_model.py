@@ -12,7 +12,8 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
   left, 0.430 m up, pitched 0.83 rad down; 55° vertical field of view: the D435i colour sensor's
   69° horizontal at 4:3);
 - a floor plane and a light. Geom groups: 0 floor, 2 robot visuals, 3 collision shapes;
-  the camera renders groups 0 and 2 only.
+  the camera renders groups 0 and 2 only (torso, pelvis and head visuals, which it
+  cannot see, are moved to group 1).
 
 The compiled model is cached as XML under `asset_dir()/models/` (keyed by this file and the hand
 model's source) and can be exported for inspection with `humdex sim --export-xml FILE`.
@@ -38,6 +39,10 @@ CAMERA_GEOM_GROUPS = (0, 2)
 #: Mount point of a hand on its wrist-yaw link (the rubber hand's origin in Menagerie's G1).
 HAND_MOUNT_POS = {"left": (0.0415, 0.003, 0.0), "right": (0.0415, -0.003, 0.0)}
 PHYSICS_DT = 0.001
+#: Visual meshes the head camera cannot see (verified: hiding them changes no pixel of its image);
+#: together a third of the robot's triangles.
+_BEHIND_HEAD_CAMERA = frozenset({"torso_link", "pelvis", "pelvis_contour_link", "head_link", "logo_link",
+                                 "waist_yaw_link", "waist_roll_link"})
 #: Prefix of the attached hands' names (the Wuji names already carry the side).
 HAND_PREFIX = "wuji_"
 #: Geom group that no camera renders (the rubber hands the Wuji hands replace).
@@ -124,6 +129,10 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     for actuator in spec.actuators:
         actuator.set_to_motor()
         actuator.ctrllimited = False  # the joints' actuatorfrcrange still bounds the torque
+
+    for geom in spec.geoms:
+        if geom.group == 2 and geom.meshname in _BEHIND_HEAD_CAMERA:
+            geom.group = 1  # shown in viewers (groups 0-2), skipped by the head camera
 
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960

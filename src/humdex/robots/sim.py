@@ -33,7 +33,7 @@ class SimRobot(Robot):
     control_dt = 1.0 / tw.POLICY_HZ
 
     def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None):
+                 policy_path: str | None = None, wrist_gains: str = "auto"):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
@@ -49,6 +49,9 @@ class SimRobot(Robot):
         if hands == "auto":
             hands = wuji_available()
         self.has_hands = bool(hands)
+        # With hands mounted the wrists use the real robot's gains (see twist2.pd_gains).
+        self.wrist_gains = ("real" if self.has_hands else "sim") if wrist_gains == "auto" else wrist_gains
+        self.gains = tw.pd_gains(self.wrist_gains)
         self.model = load_g1_sim_model(hands=self.has_hands, camera=camera)
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
@@ -147,9 +150,9 @@ class SimRobot(Robot):
             self.body_command, d.qvel[3:6], rpy, d.qpos[self._qadr], d.qvel[self._vadr]
         )
         self.policy_ms.append((time.perf_counter() - t0) * 1e3)
-        qadr, vadr, act, target = self._qadr, self._vadr, self._body_act, self._targets
+        qadr, vadr, act, target, gains = self._qadr, self._vadr, self._body_act, self._targets, self.gains
         for _ in range(self.substeps):
-            d.ctrl[act] = tw.pd_torque(target, d.qpos[qadr], d.qvel[vadr])
+            d.ctrl[act] = tw.pd_torque(target, d.qpos[qadr], d.qvel[vadr], gains)
             mj.mj_step(m, d)
 
     def _step_kinematic(self) -> None:

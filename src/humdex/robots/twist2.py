@@ -49,6 +49,21 @@ _ARM_KD = [5.0, 5.0, 5.0, 5.0, 0.2, 0.2, 0.2]
 KP = np.array([100.0, 100.0, 100.0, 150.0, 40.0, 40.0] * 2 + [150.0] * 3 + _ARM_KP * 2)
 KD = np.array([2.0, 2.0, 2.0, 4.0, 2.0, 2.0] * 2 + [4.0] * 3 + _ARM_KD * 2)
 TORQUE_LIMIT = KP.copy()
+WRIST_INDICES = (19, 20, 21, 26, 27, 28)
+#: Wrist gains of the real robot's TWIST2 config, the one that carries hands (kp 20, kd 1):
+#: TWIST2's sim gains (4 / 0.2) are for the bare arm and let a 0.5 kg Wuji hand sag.
+REAL_WRIST_KP, REAL_WRIST_KD = 20.0, 1.0
+
+
+def pd_gains(wrists: str = "sim") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kp, kd, torque limit) per joint; `wrists` "sim" (TWIST2's sim server) or "real" (its robot config)."""
+    kp, kd = KP.copy(), KD.copy()
+    if wrists == "real":
+        kp[list(WRIST_INDICES)] = REAL_WRIST_KP
+        kd[list(WRIST_INDICES)] = REAL_WRIST_KD
+    elif wrists != "sim":
+        raise ValueError(f"wrists must be 'sim' or 'real', got {wrists!r}")
+    return kp, kd, kp.copy()
 
 
 def quat_to_roll_pitch_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -71,10 +86,12 @@ def proprio_observation(
     )
 
 
-def pd_torque(q_target: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """TWIST2's PD law with its torque limits (|τ| ≤ kp, N·m)."""
-    tau = KP * (q_target - q) - KD * dq
-    return np.clip(tau, -TORQUE_LIMIT, TORQUE_LIMIT)
+def pd_torque(q_target: np.ndarray, q: np.ndarray, dq: np.ndarray,
+              gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """TWIST2's PD law with its torque limits (|τ| ≤ kp, N·m); `gains` from `pd_gains` (default sim)."""
+    kp, kd, limit = gains if gains is not None else (KP, KD, TORQUE_LIMIT)
+    tau = kp * (q_target - q) - kd * dq
+    return np.clip(tau, -limit, limit)
 
 
 class Twist2Policy:

@@ -1,0 +1,125 @@
+"""`humdex sim`: the simulated G1 + Wuji hands as a process on the Redis bus (or a reference replay)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+COMMAND = ("sim",)
+HELP = "run the simulated G1 with two Wuji hands on the Redis/ZMQ contract, or replay a reference motion"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", help="YAML file of SimConfig settings (flags override it)")
+    parser.add_argument("--redis", help="Redis URL redis://[:password@]host:port/db (default redis://127.0.0.1:6379/0)")
+    parser.add_argument("--camera", help="stream the head camera, WIDTHxHEIGHT@FPS, e.g. 640x480@30")
+    parser.add_argument("--camera-endpoint", help="ZMQ PUB endpoint to bind (default tcp://127.0.0.1:5555)")
+    parser.add_argument("--fast", action="store_true", default=None, help="run as fast as possible, not paced to wall clock")
+    parser.add_argument("--no-policy", dest="policy", action="store_false", default=None,
+                        help="kinematic mode: joints and root set from the command (no TWIST2 policy)")
+    parser.add_argument("--no-hands", dest="hands", action="store_false", default=None, help="the G1 without Wuji hands")
+    parser.add_argument("--seconds", type=float, help="stop after this much robot time (default: run until Ctrl-C)")
+    parser.add_argument("--replay", metavar="MOTION.npz",
+                        help="stream a TWIST2 reference motion through the bus (in-process unless --redis) and "
+                             "print a JSON score line; runs as fast as possible unless --camera is given")
+    parser.add_argument("--report", metavar="OUT.json", help="with --replay: also write the JSON report here")
+    parser.add_argument("--export-xml", metavar="FILE", help="write the robot's MJCF for inspection and exit")
+
+
+def run(args: argparse.Namespace) -> int:
+    from humdex.config import load_config
+    from humdex.robots.sim_process import SimConfig
+
+    cfg = load_config(SimConfig, args.config, redis=args.redis, camera=args.camera,
+                      camera_endpoint=args.camera_endpoint, fast=args.fast, policy=args.policy,
+                      hands=args.hands, seconds=args.seconds)
+    if args.export_xml:
+        from humdex.robots.g1_model import export_xml
+
+        print(export_xml(args.export_xml, hands=cfg.hands))
+        return 0
+    if args.report and not args.replay:
+        from humdex.errors import ConfigError
+
+        raise ConfigError("--report needs --replay")
+    return _replay(args, cfg) if args.replay else _serve(cfg)
+
+
+def _robot(cfg, camera: bool):
+    from humdex.robots.sim import SimRobot
+
+    robot = SimRobot(mode="auto" if cfg.policy else "kinematic", hands=cfg.hands, camera=camera)
+    print(f"humdex sim: {robot.describe_mode()}", file=sys.stderr)
+    return robot
+
+
+def _camera(cfg, robot):
+    if not cfg.camera:
+        return None
+    from humdex.robots.sim_camera import CameraSpec, CameraStream
+
+    spec = CameraSpec.parse(cfg.camera)
+    stream = CameraStream(robot.model.nq, robot.has_hands, spec, cfg.camera_endpoint, cfg.jpeg_quality)
+    print(f"humdex sim: head camera {spec.width}x{spec.height}@{spec.fps:g} on {cfg.camera_endpoint}", file=sys.stderr)
+    return stream
+
+
+def _bus(url: str, robot_key: str):
+    from humdex.bus.redis_bus import RedisBus
+
+    bus = RedisBus.from_url(url, robot=robot_key)
+    bus.ping()
+    return bus
+
+
+def _serve(cfg) -> int:
+    from humdex.robots.sim_process import SimLoop
+
+    bus = _bus(cfg.redis, cfg.robot_key)
+    robot = _robot(cfg, camera=True)
+    camera = _camera(cfg, robot)
+    loop = SimLoop(robot, bus, camera)
+    print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
+          file=sys.stderr)
+    try:
+        loop.run(seconds=cfg.seconds, fast=cfg.fast)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        summary = loop.stats.as_dict()
+        summary["malformed_values"] = sum(bus.malformed.values())
+        if camera is not None:
+            summary.update(camera.stats())
+            camera.close()
+        bus.close()
+        print(json.dumps(summary))
+    return 0
+
+
+def _replay(args, cfg) -> int:
+    from pathlib import Path
+
+    from humdex.bus.inprocess import InProcessBus
+    from humdex.robots.replay import load_reference_motion, replay
+
+    load_reference_motion(args.replay)  # fail on a bad file before building the robot
+    bus = _bus(cfg.redis, cfg.robot_key) if args.redis else InProcessBus(cfg.robot_key)
+    robot = _robot(cfg, camera=True)
+    camera = _camera(cfg, robot)
+    try:
+        report = replay(robot, bus, args.replay, seconds=cfg.seconds if cfg.seconds else 20.0,
+                        fast=cfg.fast or camera is None, progress=sys.stderr.isatty())
+    finally:
+        if camera is not None:
+            camera.close()
+    line = json.dumps(report.as_dict())
+    if args.report:
+        try:
+            Path(args.report).write_text(line + "\n")
+        except OSError as exc:
+            from humdex.errors import HumdexError
+
+            raise HumdexError(f"cannot write the report {args.report}: {exc}") from exc
+    print(line)
+    return 0

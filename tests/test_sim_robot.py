@@ -1,0 +1,124 @@
+"""SimRobot: kinematic mode, hands, command validation, the stale-command watchdog, the bus loop."""
+
+import numpy as np
+import pytest
+
+from humdex.bus import keys
+from humdex.bus.inprocess import InProcessBus
+from humdex.errors import HumdexError
+from humdex.frames import RobotCommand
+from humdex.robots import twist2 as tw
+from humdex.robots.sim import SimRobot
+from humdex.robots.sim_process import CommandWatchdog, SimLoop
+
+
+@pytest.fixture(scope="module")
+def kinematic():
+    return SimRobot(mode="kinematic", hands=True, camera=False)
+
+
+def _command(**overrides):
+    body = tw.IDLE_COMMAND.copy()
+    for index, value in overrides.items():
+        body[int(index[1:])] = value
+    return body
+
+
+def test_kinematic_mode_sets_joints_and_root_from_the_command(kinematic):
+    robot = kinematic
+    robot.reset()
+    body = _command(i2=0.7, i3=0.1, i0=0.5, i5=0.5)
+    body[6 + 18] = 0.9  # left elbow
+    body[6 + 3] = 5.0  # knee far beyond its limit: clipped, never applied as is
+    robot.apply(RobotCommand(0.0, body))
+    for _ in range(50):
+        robot.step()
+    state = robot.state()
+    assert state.body.shape == (34,)
+    assert state.body[5 + 18] == pytest.approx(0.9)
+    assert state.body[5 + 3] == pytest.approx(robot.joint_upper[3])
+    assert state.body[3] == pytest.approx(0.1, abs=1e-9)  # roll
+    assert robot.pelvis_position[2] == pytest.approx(0.7, abs=1e-6)
+    assert robot.roll_pitch_yaw[2] == pytest.approx(0.5, abs=1e-6)  # 1 s at 0.5 rad/s
+    # root integrated from the local velocity while turning: travelled 0.5 m along an arc
+    assert np.linalg.norm(robot.pelvis_position[:2]) == pytest.approx(0.5 * np.sinc(0.25 / np.pi) * 1.0, abs=0.02)
+    assert robot.mode == "kinematic" and "humdex assets fetch twist2" in robot.describe_mode()
+
+
+def test_hands_follow_within_limits_hold_and_default(kinematic):
+    robot = kinematic
+    robot.reset()
+    lo, hi = robot.hand_lower["right"], robot.hand_upper["right"]
+    mid = (lo + hi) / 2
+    robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": mid, "left": hi + 1.0}))
+    for _ in range(25):
+        robot.step()
+    state = robot.state()
+    assert np.abs(state.hands["right"] - mid).max() < 0.05
+    assert np.all(state.hands["left"] <= robot.hand_upper["left"] + 0.02)
+    # a full fist: fingers close (some stop on each other, as real ones do), never past the limits
+    assert state.hands["left"].mean() > robot.hand_default("left").mean() + 0.5
+    robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": lo}, hand_mode={"right": "hold"}))
+    for _ in range(10):
+        robot.step()
+    assert np.abs(robot.state().hands["right"] - mid).max() < 0.05  # held, target ignored
+    robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hand_mode={"right": "default"}))
+    for _ in range(25):
+        robot.step()
+    assert np.abs(robot.state().hands["right"] - robot.hand_default("right")).max() < 0.05
+
+
+def test_nan_or_short_command_is_refused(kinematic):
+    kinematic.reset()
+    before = kinematic.body_command.copy()
+    bad = tw.IDLE_COMMAND.copy()
+    bad[7] = np.nan
+    with pytest.raises(HumdexError):
+        kinematic.apply(RobotCommand(0.0, bad))
+    with pytest.raises(HumdexError):
+        kinematic.apply(RobotCommand(0.0, bad[:34]))
+    np.testing.assert_array_equal(kinematic.body_command, before)
+
+
+def test_watchdog_holds_then_blends_to_idle():
+    dog = CommandWatchdog()
+    cmd = _command(i2=0.6)
+    t0 = 1_000_000
+    assert dog.select(None, None, t0) == pytest.approx(tw.IDLE_COMMAND) and dog.status == "idle"
+    assert dog.select(cmd, t0 - 1000, t0) == pytest.approx(tw.IDLE_COMMAND)  # never fresh: stays idle
+    assert dog.select(cmd, t0, t0 + 10) == pytest.approx(cmd) and dog.status == "fresh"
+    assert dog.select(cmd, t0, t0 + 500) == pytest.approx(cmd) and dog.status == "hold"
+    assert dog.select(None, None, t0 + 900) == pytest.approx(cmd) and dog.status == "hold"
+    half = dog.select(cmd, t0, t0 + 1500)
+    assert dog.status == "blend" and half[2] == pytest.approx(0.7)
+    assert dog.select(None, None, t0 + 2500) == pytest.approx(tw.IDLE_COMMAND) and dog.status == "idle"
+    assert dog.select(cmd, t0, t0 + 3000) == pytest.approx(tw.IDLE_COMMAND)
+    assert dog.select(_command(i2=0.65), t0 + 3000, t0 + 3000)[2] == pytest.approx(0.65)  # fresh at once
+
+
+def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
+    robot = kinematic
+    robot.reset()
+    bus = InProcessBus()
+    clock = {"ms": 1_000_000}
+    loop = SimLoop(robot, bus, clock_ms=lambda: clock["ms"])
+    cmd = _command(i2=0.66)
+    cmd[6 + 15] = 0.3
+    bus.publish_command(RobotCommand(0.0, cmd), stamp_ms=clock["ms"])
+    loop.tick()
+    state = bus.read_state()
+    assert state.body[5 + 15] == pytest.approx(0.3)
+    assert state.hands["left"].shape == (20,)
+    assert state.timestamp == pytest.approx(1000.0)
+
+    bus.set_raw(keys.action_body(), "[" + ",".join(["NaN"] * 35) + "]")  # malformed: not applied
+    clock["ms"] += 20
+    loop.tick()
+    assert bus.malformed[keys.action_body()] == 1
+    assert bus.read_state().body[5 + 15] == pytest.approx(0.3)
+    assert loop.watchdog.status == "hold"
+
+    clock["ms"] += 3000  # no fresh command for 3 s: back to the idle command
+    loop.tick()
+    assert loop.watchdog.status == "idle"
+    assert bus.read_state().body[5:] == pytest.approx(tw.Q_DEFAULT)
