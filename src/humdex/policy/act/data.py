@@ -1,15 +1,14 @@
 """Training data for ACT: episodes read from the project's LeRobot v3 datasets, split by
 episode, sampled as (random frame, the next `chunk_size` actions with a padding mask).
 
-Video is decoded once, sequentially (the cheap direction for H.264/AV1), straight to the training
-resolution, into a uint8 array (in memory, or a memory-mapped file under `cache_dir` for datasets
-larger than RAM); batches carry frames as uint8 and the policy normalises them on the device.
+Video is decoded once per run, sequentially (the cheap direction for H.264/AV1), and resized to
+the training resolution into a uint8 array (in memory, or a memory-mapped file under `cache_dir`
+for datasets larger than RAM): random access during training then costs nothing. Batches carry
+frames as uint8 and the policy normalises them on the device.
 """
 
 from __future__ import annotations
 
-import bisect
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,18 +16,11 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from humdex.errors import HumdexError
+from humdex.record.lerobot import ACTION_KEY, STATE_KEY, VIDEO_KEY, DatasetError, LeRobotDataset
 from humdex.policy.act.normalization import EmbodimentStats
 
-#: Feature names of the project's export (LeRobot conventions).
-STATE_KEY = "observation.state"
-ACTION_KEY = "action"
-DEFAULT_CAMERA_KEY = "observation.images.ego"
+DEFAULT_CAMERA_KEY = VIDEO_KEY
 EMBODIMENTS = ("robot", "human")
-
-
-class DatasetError(HumdexError):
-    """A dataset folder is missing, malformed or unsuitable for training."""
 
 
 @dataclass
@@ -54,143 +46,77 @@ class LoadedDataset:
     path: str
 
 
-def _read_info(root: Path) -> dict:
-    if not root.is_dir():
-        raise DatasetError(f"dataset not found: {root}")
-    info_path = root / "meta" / "info.json"
-    if not info_path.is_file():
-        raise DatasetError(f"{root} is not a LeRobot v3 dataset: meta/info.json is missing")
-    try:
-        info = json.loads(info_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise DatasetError(f"{info_path}: not valid JSON: {exc}") from exc
-    version = str(info.get("codebase_version", ""))
-    if not version.startswith("v3"):
-        raise DatasetError(f"{root}: codebase_version {version or '?'} is not v3.x")
-    return info
-
-
-def dataset_embodiment(root: str | Path, default: str) -> str:
+def dataset_embodiment(root: str | Path, default: str = "robot") -> str:
     """The embodiment a dataset's metadata declares ("robot" or "human"), else `default`."""
-    info = _read_info(Path(root))
-    value = info.get("embodiment") or info.get("humdex", {}).get("embodiment") or default
+    value = LeRobotDataset(root).info.get("embodiment") or default
     if value not in EMBODIMENTS:
         raise DatasetError(f"{root}: unknown embodiment {value!r} (expected robot or human)")
     return value
 
 
-def _read_table(root: Path, sub: str):
-    import pyarrow.parquet as pq
-
-    files = sorted((root / sub).glob("chunk-*/file-*.parquet"))
-    if not files:
-        raise DatasetError(f"{root}: no parquet files under {sub}/")
-    import pyarrow as pa
-
-    return pa.concat_tables([pq.read_table(f) for f in files]).to_pydict()
-
-
-def _decode_video_frames(root: Path, info: dict, camera_key: str, episodes_meta: dict,
-                         lengths: dict[int, int], size: tuple[int, int],
-                         cache_dir: Path | None) -> dict[int, np.ndarray]:
-    """Frames per episode, decoded file by file in order and resized while decoding."""
-    import av
-    from tqdm import tqdm
-
-    height, width = size
-    total = sum(lengths.values())
-    if cache_dir is not None:
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        store = np.lib.format.open_memmap(cache_dir / f"{root.name}_{camera_key}_{height}x{width}.npy",
-                                          mode="w+", dtype=np.uint8, shape=(total, height, width, 3))
-    else:
-        store = np.empty((total, height, width, 3), dtype=np.uint8)
-    offsets, start = {}, 0
-    for ep in sorted(lengths):
-        offsets[ep] = start
-        start += lengths[ep]
-    filled = {ep: 0 for ep in lengths}
-    fps = float(info["fps"])
-    pattern = info.get("video_path", "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4")
-    by_file: dict[tuple[int, int], list[tuple[float, int]]] = {}
-    prefix = f"videos/{camera_key}/"
-    for i, ep in enumerate(episodes_meta["episode_index"]):
-        if ep not in lengths:
-            continue
-        key = (int(episodes_meta[prefix + "chunk_index"][i]), int(episodes_meta[prefix + "file_index"][i]))
-        by_file.setdefault(key, []).append((float(episodes_meta[prefix + "from_timestamp"][i]), ep))
-    with tqdm(total=total, desc=f"decode {root.name}", unit="frame", leave=False) as bar:
-        for (chunk, file), eps in sorted(by_file.items()):
-            path = root / pattern.format(video_key=camera_key, chunk_index=chunk, file_index=file)
-            if not path.is_file():
-                raise DatasetError(f"{root}: video file missing: {path.relative_to(root)}")
-            eps.sort()
-            starts_ts = [from_ts for from_ts, _ in eps]
-            with av.open(str(path)) as container:
-                stream = container.streams.video[0]
-                stream.thread_type = "AUTO"
-                for frame in container.decode(stream):
-                    t = float(frame.pts * stream.time_base) if frame.pts is not None else 0.0
-                    # the episode whose span holds t: the last one starting at or before it
-                    k = bisect.bisect_right(starts_ts, t + 0.5 / fps) - 1
-                    if k < 0:
-                        continue
-                    from_ts, owner = eps[k]
-                    f = int(round((t - from_ts) * fps))
-                    if 0 <= f < lengths[owner]:
-                        store[offsets[owner] + f] = frame.to_ndarray(width=width, height=height,
-                                                                     format="rgb24")
-                        filled[owner] += 1
-                        bar.update(1)
-    short = [ep for ep, n in filled.items() if n < lengths[ep]]
-    if short:
-        raise DatasetError(f"{root}: video has fewer frames than the data for episodes {short[:5]}")
-    return {ep: store[offsets[ep]: offsets[ep] + lengths[ep]] for ep in lengths}
+def _resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(N, H, W, 3) uint8 -> (N, h, w, 3) uint8, area-averaged (antialiased) when shrinking."""
+    if frames.shape[1:3] == tuple(size):
+        return frames
+    x = torch.from_numpy(frames).permute(0, 3, 1, 2).float()
+    x = torch.nn.functional.interpolate(x, size=size, mode="bilinear", antialias=True,
+                                        align_corners=False)
+    return x.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).numpy()
 
 
 def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = (96, 128),
                          embodiment: str | None = None, camera_key: str = DEFAULT_CAMERA_KEY,
-                         cache_dir: str | Path | None = None) -> LoadedDataset:
-    """Read a LeRobot v3.0 dataset (the project's export) into Episodes.
+                         cache_dir: str | Path | None = None, block: int = 256) -> LoadedDataset:
+    """Read a LeRobot v3.0 dataset (the project's export) into Episodes, through the project's
+    reader (`humdex.record.lerobot.LeRobotDataset`).
 
-    `image_size` (height, width) is the decode resolution (None: no images); `embodiment`
-    overrides the metadata's declaration.
+    Each episode's video is decoded sequentially in blocks of `block` frames (one seek per
+    block) and resized to `image_size` (height, width) right away, so only the training
+    resolution is kept; None skips images. `embodiment` overrides the metadata's declaration.
     """
-    root = Path(root)
-    if not root.is_dir():
-        raise DatasetError(f"dataset not found: {root}")
-    info = _read_info(root)
-    features = info.get("features", {})
+    from tqdm import tqdm
+
+    dataset = LeRobotDataset(root)
+    features = dataset.features
     for key in (STATE_KEY, ACTION_KEY):
         if key not in features:
             raise DatasetError(f"{root}: feature {key!r} missing from meta/info.json")
-    emb = embodiment or dataset_embodiment(root, "robot")
-    data = _read_table(root, "data")
-    ep_index = np.asarray(data["episode_index"], dtype=np.int64)
-    frame_index = np.asarray(data["frame_index"], dtype=np.int64)
-    states = np.asarray(data[STATE_KEY], dtype=np.float32)
-    actions = np.asarray(data[ACTION_KEY], dtype=np.float32)
-    if states.ndim != 2 or actions.ndim != 2:
-        raise DatasetError(f"{root}: state/action columns are not fixed-size vectors")
-    order = np.lexsort((frame_index, ep_index))
-    ep_index, frame_index, states, actions = ep_index[order], frame_index[order], states[order], actions[order]
-    episode_ids = [int(e) for e in np.unique(ep_index)]
-    lengths = {e: int((ep_index == e).sum()) for e in episode_ids}
-    frames: dict[int, np.ndarray | None] = {e: None for e in episode_ids}
+    if image_size is not None and camera_key not in dataset.video_keys:
+        raise DatasetError(f"{root}: camera {camera_key!r} not in the dataset "
+                           f"(videos: {', '.join(dataset.video_keys) or 'none'})")
+    emb = embodiment or dataset_embodiment(root)
+    store = None
     if image_size is not None:
-        if camera_key not in features:
-            raise DatasetError(f"{root}: camera {camera_key!r} not in the dataset "
-                               f"(features: {', '.join(features)})")
-        episodes_meta = _read_table(root, "meta/episodes")
-        frames = _decode_video_frames(root, info, camera_key, episodes_meta, lengths, image_size,
-                                      Path(cache_dir) if cache_dir else None)
-    episodes = []
-    for e in episode_ids:
-        rows = ep_index == e
-        episodes.append(Episode(states=states[rows], actions=actions[rows], frames=frames[e],
-                                embodiment=emb, index=e, source=str(root)))
-    return LoadedDataset(episodes=episodes, embodiment=emb, fps=float(info.get("fps", 30)),
-                         path=str(root))
+        shape = (dataset.num_frames, *image_size, 3)
+        if cache_dir is not None:
+            Path(cache_dir).mkdir(parents=True, exist_ok=True)
+            name = f"{Path(root).name}_{camera_key}_{image_size[0]}x{image_size[1]}.npy"
+            store = np.lib.format.open_memmap(Path(cache_dir) / name, mode="w+", dtype=np.uint8,
+                                              shape=shape)
+        else:
+            store = np.empty(shape, dtype=np.uint8)
+    episodes, offset = [], 0
+    bar = tqdm(total=dataset.num_frames if store is not None else 0, unit="frame",
+               desc=f"decode {Path(root).name}", leave=False, disable=store is None)
+    try:
+        for i in range(dataset.num_episodes):
+            ep = dataset.episode(i)
+            frames = None
+            if store is not None:
+                frames = store[offset: offset + len(ep)]
+                for start in range(0, len(ep), block):
+                    stop = min(start + block, len(ep))
+                    frames[start:stop] = _resize_frames(ep.frames(start, stop, camera_key), image_size)
+                    bar.update(stop - start)
+            episodes.append(Episode(states=np.asarray(ep.state, dtype=np.float32),
+                                    actions=np.asarray(ep.action, dtype=np.float32), frames=frames,
+                                    embodiment=embodiment or ep.embodiment or emb, index=ep.index,
+                                    source=str(root)))
+            offset += len(ep)
+    finally:
+        bar.close()
+        dataset.close()
+    return LoadedDataset(episodes=episodes, embodiment=emb, fps=dataset.fps, path=str(root))
 
 
 def split_by_episode(episodes: list[Episode], val_fraction: float = 0.1,
@@ -319,3 +245,42 @@ def synthetic_episodes(n_episodes: int, length: int, state_dim: int = 71, action
                                 actions=actions[1:].astype(np.float32), frames=frames,
                                 embodiment=embodiment, index=e, source="synthetic"))
     return episodes
+
+
+def write_recording(episodes: list[Episode], root: str | Path, fps: int = 30,
+                    task: str = "synthetic task", human: bool = False) -> Path:
+    """Write Episodes as a recording folder in the project's episode format (the recorder's
+    field names), so the real exporter turns them into a LeRobot dataset: the benchmark and the
+    tests go through the same path as recorded data. State (71) is laid back into the 34-D
+    body state (zero angular velocity) and the hands; human recordings carry no state."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    from humdex.record.episode import FORMAT_VERSION, EpisodeWriter, episode_name
+
+    root = Path(root)
+    for e, ep in enumerate(episodes):
+        if ep.states.shape[1] != 71 or ep.actions.shape[1] != 75 or ep.frames is None:
+            raise DatasetError("write_recording needs 71-D states, 75-D actions and frames")
+        h, w = ep.frames.shape[1:3]
+        info = {"version": FORMAT_VERSION, "fps": fps, "task": task,
+                "image": {"width": int(w), "height": int(h), "fps": fps},
+                "mode": "human" if human else "robot"}
+        writer = EpisodeWriter(root / episode_name(e), info)
+        t0 = 1_700_000_000_000 + e * 10_000_000
+        for i in range(len(ep)):
+            t = t0 + int(i * 1000 / fps)
+            s, a = ep.states[i].tolist(), ep.actions[i].tolist()
+            frame = {"t_img": t, "t_record_ms": t, "action_body": a[:35], "t_action": t,
+                     "action_wuji_qpos_target_left": a[35:55], "t_action_wuji_hand_left": t,
+                     "action_wuji_qpos_target_right": a[55:75], "t_action_wuji_hand_right": t}
+            if not human:
+                frame.update({"state_body": [0.0, 0.0, 0.0] + s[:31], "t_state": t,
+                              "state_wuji_hand_left": s[31:51], "t_state_wuji_hand_left": t,
+                              "state_wuji_hand_right": s[51:71], "t_state_wuji_hand_right": t})
+            buf = BytesIO()
+            Image.fromarray(ep.frames[i]).save(buf, format="JPEG", quality=95)
+            writer.add_frame(frame, buf.getvalue())
+        writer.close()
+    return root
