@@ -1,13 +1,11 @@
 """The retargeting stages the teleop loop calls, built from the project's retargeters:
 
 - body: `BodyRetargeter` (pelvis-centric IK, qpos 36) followed by the streaming command builder
-  (qpos + time -> TWIST2's 35-D command);
+  (`CommandStream`: qpos + time -> TWIST2's 35-D command);
 - hands: per side, wrist-frame fingertips -> the MLP (default, from a trained file) or the
   optimizer (selectable), -> 20 Wuji joint targets.
 
 Each stage is a plain callable so the loop (and its tests) need not know what sits behind it.
-When the project's streaming command builder is not importable, `_QposToCommand` below does the
-same conversion (finite-difference velocities in the heading frame).
 """
 
 from __future__ import annotations
@@ -24,65 +22,17 @@ from humdex.frames import HandKeypoints, HumanFrame
 log = logging.getLogger("humdex.teleop")
 
 
-def _yaw_roll_pitch(quat_wxyz: np.ndarray) -> tuple[float, float, float]:
-    w, x, y, z = quat_wxyz
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return float(yaw), float(roll), float(pitch)
-
-
-class _QposToCommand:
-    """qpos (36) at time t -> 35-D command: local planar velocity, height, roll, pitch, yaw rate,
-    joints. Velocities are finite differences, low-pass filtered (time constant `smooth_s`)."""
-
-    def __init__(self, smooth_s: float = 0.05) -> None:
-        self.smooth_s = smooth_s
-        self._prev: tuple[float, np.ndarray, float] | None = None
-        self._vel = np.zeros(3)
-
-    def reset(self) -> None:
-        self._prev, self._vel = None, np.zeros(3)
-
-    def __call__(self, qpos: np.ndarray, t: float) -> np.ndarray:
-        yaw, roll, pitch = _yaw_roll_pitch(qpos[3:7])
-        if self._prev is not None and t > self._prev[0]:
-            t0, xy0, yaw0 = self._prev
-            dt = t - t0
-            dyaw = (yaw - yaw0 + np.pi) % (2 * np.pi) - np.pi
-            world = (qpos[:2] - xy0) / dt
-            c, s = np.cos(yaw), np.sin(yaw)
-            raw = np.array([c * world[0] + s * world[1], -s * world[0] + c * world[1], dyaw / dt])
-            a = dt / (self.smooth_s + dt)
-            self._vel = self._vel + a * (raw - self._vel)
-        self._prev = (t, qpos[:2].copy(), yaw)
-        return np.concatenate([self._vel[:2], [qpos[2], roll, pitch, self._vel[2]], qpos[7:36]])
-
-
-def _command_builder():
-    """The project's streaming CommandBuilder when present, else the local conversion."""
-    try:
-        module = importlib.import_module("humdex.retarget.command")
-        builder = module.CommandBuilder()
-    except (ImportError, AttributeError, TypeError):
-        return _QposToCommand()
-    for name in ("step", "update", "__call__", "build"):
-        fn = getattr(builder, name, None)
-        if callable(fn) and name != "__call__" or (name == "__call__" and callable(builder)):
-            return fn if name != "__call__" else builder
-    return _QposToCommand()
-
-
 class BodyStage:
     """HumanFrame -> 35-D command through the IK and the command builder."""
 
     def __init__(self, config_path: str | Path | None = None) -> None:
         from humdex.retarget.body import BodyRetargeter
         from humdex.retarget.body_config import load_body_config
+        from humdex.retarget.command import CommandStream
 
         config = load_body_config(config_path) if config_path else load_body_config()
         self.ik = BodyRetargeter(config)
-        self.to_command = _command_builder()
+        self.commands = CommandStream()
         self.last_qpos: np.ndarray | None = None
 
     def calibrate(self, rest: HumanFrame) -> None:
@@ -91,13 +41,12 @@ class BodyStage:
 
     def reset(self) -> None:
         self.ik.reset()
-        if hasattr(self.to_command, "reset"):
-            self.to_command.reset()
+        self.commands.reset()
 
     def __call__(self, frame: HumanFrame) -> np.ndarray:
         qpos = self.ik.retarget(frame)
         self.last_qpos = qpos
-        return np.asarray(self.to_command(qpos, float(frame.timestamp)), dtype=float)
+        return np.asarray(self.commands.update(float(frame.timestamp), qpos), dtype=float)
 
 
 class HandStage:
