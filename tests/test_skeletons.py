@@ -37,6 +37,10 @@ MOCAPBANK_NAMES = ["Hips", "Chest", "Chest2", *_both("{S}Collar", "{S}Shoulder",
                    "Neck", "Head", *_both("{S}Hip", "{S}Knee", "{S}Ankle")]
 UNITY_NAMES = ["Hips", *_both("{S}UpperLeg", "{S}LowerLeg", "{S}Foot", "{S}Toes"), "Spine", "Chest",
                "UpperChest", "Neck", "Head", *_both("{S}Shoulder", "{S}UpperArm", "{S}LowerArm", "{S}Hand")]
+# The 23 nodes of VDMocap's SDK, and the LAFAN-like spelling of its BVH exports.
+VDMOCAP_SDK_NAMES = ["Hips", *_both("{S}UpperLeg", "{S}LowerLeg", "{S}Foot", "{S}Toe"), "Spine", "Spine1",
+                     "Spine2", "Spine3", "Neck", "Head",
+                     *_both("{S}Shoulder", "{S}UpperArm", "{S}LowerArm", "{S}Hand")]
 VDMOCAP_NAMES = ["Hips", *_both("{S}UpLeg", "{S}Leg", "{S}Foot", "{S}Toe"), "Spine", "Spine1", "Spine2",
                  "Spine3", "Neck", "Neck1", "Head",
                  *_both("{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand")]
@@ -58,6 +62,15 @@ CASES = {
     "vdmocap": (VDMOCAP_NAMES, {"left_shoulder": "LeftArm", "chest": "Spine3", "spine": "Spine",
                                 "neck": "Neck"}),
 }
+
+
+def test_vdmocap_sdk_node_names():
+    assert len(VDMOCAP_SDK_NAMES) == 23
+    profile = detect_profile(VDMOCAP_SDK_NAMES)
+    assert profile.name == "vdmocap"
+    resolved = profile.resolve(VDMOCAP_SDK_NAMES)
+    assert resolved["left_shoulder"] == "LeftUpperArm" and resolved["right_knee"] == "RightLowerLeg"
+    assert resolved["chest"] == "Spine3" and resolved["left_toe"] == "LeftToe"
 
 
 @pytest.mark.parametrize("expected", list(CASES))

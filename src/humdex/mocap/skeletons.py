@@ -155,9 +155,10 @@ MIXAMO = Profile(
     description="Mixamo (mixamorig:Hips, mixamorig:LeftArm...; any 'prefix:' namespace)",
 )
 
-# VDMocap (VDSuit) 23-node body. Assumed from its BVH export's naming (the public description
-# lists the nodes, not every spelling): Hips, Spine..Spine3, Neck, Neck1, Head, Left/Right
-# Shoulder (clavicle), Arm, ForeArm, Hand, UpLeg, Leg, Foot, and a toe named like LAFAN or Mixamo.
+# VDMocap 23-node body. Its SDK's node list (NAMES_JOINT_BODY) is Hips, Right/Left UpperLeg,
+# LowerLeg, Foot, Toe, Spine, Spine1, Spine2, Spine3, Neck, Head, Right/Left Shoulder (clavicle),
+# UpperArm, LowerArm, Hand. Its BVH exports are assumed to use either those names or the
+# LAFAN-like ones (LeftUpLeg, LeftLeg, LeftArm, LeftForeArm, Neck1); both are accepted.
 VDMOCAP = Profile(
     "vdmocap",
     _ordered(_sided({
@@ -166,16 +167,16 @@ VDMOCAP = Profile(
         "chest": ("Spine3", "Spine2"),
         "neck": ("Neck",),
         "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
+        "{side}_shoulder": ("{S}UpperArm", "{S}Arm"),
+        "{side}_elbow": ("{S}LowerArm", "{S}ForeArm"),
         "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
+        "{side}_hip": ("{S}UpperLeg", "{S}UpLeg"),
+        "{side}_knee": ("{S}LowerLeg", "{S}Leg"),
         "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}Toe", "{S}ToeBase", "{S}FootEnd"),
+        "{side}_toe": ("{S}Toe", "{S}ToeBase"),
     })),
     signature=("Spine3", "Neck1", "Spine2", "Spine1"),
-    description="VDMocap 23-node body (Hips, Spine..Spine3, Neck, Neck1, Head, LeftShoulder, LeftArm)",
+    description="VDMocap 23-node body (Hips, Spine..Spine3, Neck, Head, LeftShoulder, LeftUpperArm or LeftArm)",
 )
 
 # Bandai-Namco Research Motion dataset: joint_Root (world placement) above Hips; side suffix _L/_R.
