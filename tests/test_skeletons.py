@@ -126,6 +126,7 @@ def test_every_builtin_profile_covers_the_required_joints():
         assert set(profile.joints) <= set(CANONICAL_JOINTS)
         assert set(REQUIRED_JOINTS) <= set(profile.joints), profile.name
         assert load_profile(profile.name) is profile
+        assert load_profile(profile.name.upper()) is profile
 
 
 @pytest.mark.parametrize("stem,expected", [("cmu_01_01", "cmu"), ("bandai1_bow_active_001", "bandai"),

@@ -278,8 +278,8 @@ def _unknown_skeleton(names: list[str]) -> SkeletonError:
 def load_profile(name_or_path: str | Path) -> Profile:
     """A built-in profile by name, or a YAML mapping file `{canonical_name: source_joint_name}`."""
     key = str(name_or_path)
-    if key in PROFILES:
-        return PROFILES[key]
+    if key.lower() in PROFILES:
+        return PROFILES[key.lower()]
     path = Path(key)
     if path.suffix.lower() not in (".yaml", ".yml") and not path.exists():
         raise SkeletonError(
