@@ -340,6 +340,17 @@ def test_brace_on_the_joint_line_and_no_end_site(tmp_path):
     np.testing.assert_allclose(positions[0, 1], [-1, 0, 0], atol=1e-12)
 
 
+def test_several_root_hierarchies(tmp_path):
+    joints = [("a", -1, np.array([1.0, 0, 0]), ("Xposition", "Zrotation")),
+              ("a2", 0, np.array([0, 1.0, 0]), ()),
+              ("b", -1, np.array([0, 0, 5.0]), ("Xrotation",)),
+              ("b2", 2, np.array([0, 1.0, 0]), ())]
+    bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[2.0, 90.0, 90.0]]))))
+    assert list(bvh.parents) == [-1, 0, -1, 2]
+    positions, _ = bvh.forward_kinematics(units=1, up="z")
+    np.testing.assert_allclose(positions[0], [[2, 0, 0], [1, 0, 0], [0, 0, 5], [0, 0, 6]], atol=1e-12)
+
+
 # ------------------------------------------------------------------------------------------
 # Malformed input: one clear error naming file, line and expectation
 
