@@ -1,0 +1,277 @@
+"""Optimization retargeter: five fingertip targets -> 20 Wuji joints, one small least-squares
+problem per frame, solved by projected Gauss-Newton on the analytic NumPy kinematics.
+
+Cost (all residuals in metres, or metres per radian for the priors):
+
+- fingertips: robot tip f - s_f * human tip f, the human tips scaled about the wrist per finger
+  (s_f = robot reach / human reach of that finger, `finger_scales`);
+- pinch: for each thumb-finger pair whose human gap d is under `pinch_start`, the robot's
+  thumb-to-finger vector must equal the human's, shrunk to length d^2 / pinch_start (so a 1.5 cm
+  human pinch asks for 0.75 cm and contact stays contact), with a weight that ramps smoothly from
+  0 at `pinch_start` to `pinch_weight` at `pinch_full`;
+- coupling prior: joint4 - ratio * joint3 of every finger (DIP ~ 0.7 PIP; thumb IP ~ MCP), the
+  soft constraint that makes the 4-DoF finger's solution unique for a 3-D target;
+- smoothness: q - q_prev with a small weight, only when a previous solution is given.
+
+Joint limits are hard bounds (active-set projection). Every solve starts from the same fixed
+initial guess unless `init` is given, so a label depends only on its input (and `prev` through
+the smoothness term alone): that is how the dataset is labelled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from humdex.config import StrictModel
+from humdex.retarget.hand.base import HandRetargeter, HandRetargetError, check_fingertips
+from humdex.retarget.hand.kinematics import WujiHandKinematics
+
+#: Wrist-to-fingertip distance of an extended adult hand (thumb .. little), metres: the default
+#: human hand that `finger_scales` compares the robot with when no measurement is given.
+REFERENCE_HUMAN_REACH: tuple[float, ...] = (0.135, 0.175, 0.185, 0.175, 0.150)
+
+
+class HandOptimizerConfig(StrictModel):
+    """Weights and options of the optimization retargeter (YAML-loadable with `load_config`)."""
+
+    finger_scale: list[float] | None = Field(
+        None, min_length=5, max_length=5,
+        description="human->robot scale per finger; None: robot reach / human_reach")
+    human_reach: list[float] = Field(list(REFERENCE_HUMAN_REACH), min_length=5, max_length=5)
+    position_weight: float = Field(1.0, gt=0)
+    pinch_start: float = Field(0.03, gt=0, description="human thumb-finger gap where pinch begins (m)")
+    pinch_full: float = Field(0.015, gt=0, description="gap below which the pinch has full weight (m)")
+    pinch_weight: float = Field(5.0, ge=0)
+    coupling_ratio: list[float] = Field([1.0, 0.7, 0.7, 0.7, 0.7], min_length=5, max_length=5)
+    coupling_weight: float = Field(0.01, ge=0, description="metres of tip error per radian")
+    smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
+    max_iterations: int = Field(5, ge=1)
+    max_iterations_pinch: int = Field(10, ge=1, description="when a pinch term is active")
+    tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
+    damping: float = Field(1e-7, ge=0)
+    max_step: float = Field(0.5, gt=0, description="largest joint change per iteration (rad)")
+    init_mode: Literal["lookup", "fixed"] = Field(
+        "lookup", description="lookup: start each finger from the nearest entry of a fixed table "
+        "of coupled poses (a function of the target alone); fixed: always the same guess")
+    init_fraction: list[float] = Field(
+        [0.3, 0.3, 0.3, 0.3], min_length=4, max_length=4,
+        description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4")
+    branch_separation: float = Field(0.6, gt=0, description="rad: how far the second start differs")
+    lookup_grid: list[int] = Field([10, 5, 10], min_length=3, max_length=3,
+                                   description="lookup table samples of joint1, joint2, joint3")
+
+
+def robot_finger_reach(side: str) -> np.ndarray:
+    """Wrist (palm origin) to fingertip distance of each robot finger, extended, metres (5,)."""
+    kin = WujiHandKinematics(side)
+    extended = np.clip(0.0, kin.lower, kin.upper)
+    return np.linalg.norm(kin.fingertips(extended), axis=-1)
+
+
+def finger_scales(side: str, human_reach: Sequence[float] = REFERENCE_HUMAN_REACH) -> np.ndarray:
+    """Per-finger human->robot scale: robot reach / human reach (wrist to extended fingertip)."""
+    human = np.asarray(human_reach, dtype=float)
+    if human.shape != (5,) or not (human > 0).all():
+        raise HandRetargetError(f"human_reach must be 5 positive lengths, got {human_reach}")
+    return robot_finger_reach(side) / human
+
+
+class HandOptimizer(HandRetargeter):
+    """Per-frame optimization retargeter of one Wuji hand (see module docstring)."""
+
+    def __init__(self, side: str, config: HandOptimizerConfig | None = None):
+        self.config = config = config or HandOptimizerConfig()
+        if config.pinch_full >= config.pinch_start:
+            raise HandRetargetError("pinch_full must be smaller than pinch_start")
+        self.kinematics = WujiHandKinematics(side)
+        self.side = self.kinematics.side
+        self.joint_limits = self.kinematics.joint_limits
+        self.lower, self.upper = self.joint_limits
+        self.scale = np.asarray(config.finger_scale if config.finger_scale is not None
+                                else finger_scales(side, config.human_reach), dtype=float)
+        span = self.upper - self.lower
+        self.initial_guess = self.lower + np.tile(config.init_fraction, 5) * span
+        # Linear priors: rows of A q (coupling), and identity rows for the smoothness term.
+        coupling = np.zeros((5, 20))
+        for f, ratio in enumerate(config.coupling_ratio):
+            coupling[f, 4 * f + 3] = 1.0
+            coupling[f, 4 * f + 2] = -ratio
+        coupling *= config.coupling_weight
+        self._coupling = coupling
+        self._hess_prior = coupling.T @ coupling + config.damping * np.eye(20)
+        self._smooth2 = config.smooth_weight ** 2
+        self._fingers = np.arange(5)
+        self._prev: np.ndarray | None = None
+        self._table_q, self._table_tips = self._lookup_table()
+
+    def _lookup_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """Coupled poses on a grid of joint1..3 (joint4 from the coupling prior), all fingers at
+        once: joints (M, 5, 4) and fingertips (5, M, 3). A fixed table: init depends on the target only."""
+        n1, n2, n3 = self.config.lookup_grid
+        lo, hi = self.lower.reshape(5, 4), self.upper.reshape(5, 4)
+        u = np.stack(np.meshgrid(np.linspace(0, 1, n1), np.linspace(0, 1, n2), np.linspace(0, 1, n3),
+                                 indexing="ij"), axis=-1).reshape(-1, 3)  # (M, 3) in [0, 1]
+        q = np.empty((len(u), 5, 4))
+        q[..., :3] = lo[:, :3] + u[:, None, :] * (hi[:, :3] - lo[:, :3])
+        ratio = np.asarray(self.config.coupling_ratio)
+        q[..., 3] = np.clip(ratio * q[..., 2], lo[:, 3], hi[:, 3])
+        tips = self.kinematics.fingertips(q.reshape(-1, 20))
+        return q, np.ascontiguousarray(np.swapaxes(tips, 0, 1))
+
+    def _initial_guesses(self, goal: np.ndarray) -> np.ndarray:
+        """Starting points (K, 20): the nearest table pose per finger, and the nearest pose of a
+        different branch (a finger reaches most points two ways, e.g. MCP flexed with the PIP
+        straight or bent; near a joint limit only one of them gets there)."""
+        if self.config.init_mode == "fixed":
+            return self.initial_guess[None].copy()
+        diff = self._table_tips - goal[:, None, :]
+        dist = np.einsum("fmk,fmk->fm", diff, diff)  # (5, M)
+        first = dist.argmin(axis=1)
+        q_first = self._table_q[first, self._fingers]  # (5, 4)
+        other = np.abs(self._table_q - q_first).max(axis=2).T > self.config.branch_separation
+        second = np.where(other, dist, np.inf).argmin(axis=1)
+        q_second = self._table_q[second, self._fingers]
+        return np.stack([q_first.reshape(20), q_second.reshape(20)])
+
+    def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weights (4,) and target robot thumb->finger vectors (4, 3) from the human tips."""
+        cfg = self.config
+        gap = human[1:] - human[0]
+        dist = np.sqrt((gap * gap).sum(axis=1))
+        t = np.clip((cfg.pinch_start - dist) / (cfg.pinch_start - cfg.pinch_full), 0.0, 1.0)
+        weight = cfg.pinch_weight * t * t * (3.0 - 2.0 * t)
+        return weight, gap * (dist / cfg.pinch_start)[:, None]
+
+    def _pinch_goal(self, goal, pinch_w, pinch_gap) -> np.ndarray:
+        """Fingertip goals moved toward the pinch (by its weight's share) to seed the lookup: the
+        pinching pair meets around its midpoint with the gap the pinch term asks for."""
+        share = (pinch_w / max(self.config.pinch_weight, 1e-12))[:, None]  # (4, 1) in [0, 1]
+        mid = (goal[:1] + goal[1:]) / 2
+        out = goal.copy()
+        out[1:] += share * (mid + pinch_gap / 2 - goal[1:])
+        out[0] += (share * (mid - pinch_gap / 2 - goal[0])).sum(axis=0) / max(1.0, share.sum())
+        return out
+
+    def _finger_costs(self, q: np.ndarray, goal, pinch_w, pinch_gap, prev) -> tuple[np.ndarray, np.ndarray]:
+        """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,)."""
+        tip = self.kinematics.fingertips(q)
+        err = tip - goal
+        cost = self.config.position_weight ** 2 * (err * err).sum(axis=-1)
+        coupled = (q @ self._coupling.T) ** 2
+        cost = cost + coupled
+        if prev is not None:
+            cost = cost + self._smooth2 * ((q - prev) ** 2).reshape(-1, 5, 4).sum(axis=-1)
+        pinch = ((tip[:, 1:] - tip[:, :1] - pinch_gap) * pinch_w[:, None]) ** 2
+        return cost, pinch.sum(axis=(1, 2))
+
+    def solve(self, targets, prev=None, init=None) -> np.ndarray:
+        """Joints (20,) for human fingertips (5, 3) in the wrist frame, metres, thumb first.
+
+        `prev` (20,) adds the smoothness term; `init` (20,) replaces the initial guess.
+        """
+        human = check_fingertips(targets)
+        goal = human * self.scale[:, None]
+        pinch_w, pinch_gap = self._pinch(human)
+        pinching = bool(pinch_w.any())
+        hess_lin = self._hess_prior
+        rhs_lin = np.zeros(20)
+        if prev is not None:
+            prev = np.asarray(prev, dtype=float)
+            if prev.shape != (20,) or not np.isfinite(prev).all():
+                raise HandRetargetError(f"prev must be 20 finite joint values, got shape {prev.shape}")
+            hess_lin = hess_lin + self._smooth2 * np.eye(20)
+            rhs_lin = self._smooth2 * prev
+        if init is None:
+            q = self._initial_guesses(self._pinch_goal(goal, pinch_w, pinch_gap) if pinching else goal)
+        else:
+            q = np.asarray(init, dtype=float)
+            if q.shape != (20,) or not np.isfinite(q).all():
+                raise HandRetargetError(f"init must be 20 finite joint values, got shape {q.shape}")
+            q = np.clip(q, self.lower, self.upper)[None]
+        k = len(q)
+        iterations = self.config.max_iterations_pinch if pinching else self.config.max_iterations
+        for _ in range(iterations):
+            tip, jac = self.kinematics.fingertips_and_jacobian(q)
+            if pinching:
+                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, rhs_lin, pinch_w, pinch_gap)
+            else:
+                hess, grad = self._block_system(q, tip, jac, goal, hess_lin, rhs_lin)
+            # Bounds: a joint at its limit whose gradient pushes outward stays there this step.
+            shape = grad.shape[1:]
+            lower, upper = self.lower.reshape(shape), self.upper.reshape(shape)
+            qs = q.reshape(grad.shape)
+            held = ((qs <= lower) & (grad > 0)) | ((qs >= upper) & (grad < 0))
+            if held.any():
+                free = ~held
+                hess = hess * (free[..., :, None] & free[..., None, :])
+                diag = np.arange(shape[-1])
+                hess[..., diag, diag] += held
+                grad = grad * free
+            step = np.linalg.solve(hess, -grad[..., None])[..., 0]
+            largest = np.abs(step).max(axis=-1, keepdims=True)
+            step *= np.minimum(1.0, self.config.max_step / np.maximum(largest, 1e-12))
+            moved = np.clip(qs + step, lower, upper).reshape(k, 20)
+            change = np.abs(moved - q).max()  # what the bounds let through
+            q = moved
+            if change < self.config.tolerance:
+                break
+        if k == 1:
+            return q[0]
+        cost, pinch_cost = self._finger_costs(q, goal, pinch_w, pinch_gap, prev)
+        if pinching:  # the pinch couples thumb and fingers: keep one whole candidate
+            return q[int(np.argmin(cost.sum(axis=1) + pinch_cost))]
+        best = cost.argmin(axis=0)  # fingers are independent: the better branch per finger
+        return q.reshape(k, 5, 4)[best, self._fingers].reshape(20)
+
+    def _block_system(self, q, tip, jac, goal, hess_lin, rhs_lin):
+        """Normal equations per finger, (K, 5, 4, 4) and (K, 5, 4): without pinch terms the
+        fingers do not interact, so five 4x4 systems replace one 20x20."""
+        wpos2 = self.config.position_weight ** 2
+        jt = np.swapaxes(jac, -1, -2)
+        blocks = hess_lin.reshape(5, 4, 5, 4)[self._fingers, :, self._fingers, :]  # (5, 4, 4)
+        hess = wpos2 * (jt @ jac) + blocks
+        grad = (wpos2 * (jt @ (tip - goal)[..., None])[..., 0]
+                + (q @ hess_lin - rhs_lin).reshape(-1, 5, 4))
+        return hess, grad
+
+    def _dense_system(self, q, tip, jac, goal, hess_lin, rhs_lin, pinch_w, pinch_gap):
+        """Normal equations of the whole hand, (K, 20, 20) and (K, 20), with the pinch terms
+        that couple the thumb and the pinching fingers."""
+        k = len(q)
+        wpos2 = self.config.position_weight ** 2
+        dense = np.zeros((k, 5, 3, 5, 4))
+        dense[:, self._fingers, :, self._fingers, :] = np.swapaxes(jac, 0, 1)
+        jd = dense.reshape(k, 15, 20)
+        jdt = np.swapaxes(jd, 1, 2)
+        hess = wpos2 * (jdt @ jd) + hess_lin
+        grad = wpos2 * (jdt @ (tip - goal).reshape(k, 15, 1))[..., 0] + q @ hess_lin - rhs_lin
+        jp = (dense[:, 1:] - dense[:, :1]).reshape(k, 12, 20) * np.repeat(pinch_w, 3)[:, None]
+        ep = ((tip[:, 1:] - tip[:, :1] - pinch_gap) * pinch_w[:, None]).reshape(k, 12, 1)
+        jpt = np.swapaxes(jp, 1, 2)
+        return hess + jpt @ jp, grad + (jpt @ ep)[..., 0]
+
+    def solve_many(self, targets, progress: bool = False) -> np.ndarray:
+        """Joints (T, 20) for fingertips (T, 5, 3), each frame independently from the fixed guess."""
+        frames = check_fingertips(targets, batch=True)
+        out = np.empty((len(frames), 20))
+        iterator = range(len(frames))
+        if progress:
+            from tqdm import tqdm
+
+            iterator = tqdm(iterator, desc="hand optimizer", unit="frame")
+        for t in iterator:
+            out[t] = self.solve(frames[t])
+        return out
+
+    # -- run time ----------------------------------------------------------------------------
+    def retarget(self, fingertips: np.ndarray) -> np.ndarray:
+        q = self.solve(fingertips, prev=self._prev)
+        self._prev = q
+        return q
+
+    def reset(self) -> None:
+        self._prev = None
