@@ -43,8 +43,8 @@ PHYSICS_DT = 0.001
 #: together a third of the robot's triangles.
 _BEHIND_HEAD_CAMERA = frozenset({"torso_link", "pelvis", "pelvis_contour_link", "head_link", "logo_link",
                                  "waist_yaw_link", "waist_roll_link"})
-#: Prefix of the attached hands' names (the Wuji names already carry the side).
-HAND_PREFIX = "wuji_"
+#: Prefix of each attached hand's names (per side: the hands' default classes must not collide).
+HAND_PREFIX = {"left": "left_hand/", "right": "right_hand/"}
 #: Geom group that no camera renders (the rubber hands the Wuji hands replace).
 HIDDEN_GROUP = 5
 
@@ -100,14 +100,14 @@ def hand_joint_names(side: str) -> tuple[str, ...]:
     """The 20 hand joints of `side` in the contract's order (thumb first, joint 1..4 per finger)."""
     from humdex.assets.wuji import WUJI_JOINT_NAMES
 
-    return tuple(HAND_PREFIX + name for name in WUJI_JOINT_NAMES[side])
+    return tuple(HAND_PREFIX[side] + name for name in WUJI_JOINT_NAMES[side])
 
 
 def _mount_hands(spec, hand_specs: dict) -> None:
     for side, hand in hand_specs.items():
         wrist = spec.body(f"{side}_wrist_yaw_link")
         frame = wrist.add_frame(pos=list(HAND_MOUNT_POS[side]), quat=list(hand_mount_quat(side)))
-        spec.attach(hand, frame=frame, prefix=HAND_PREFIX)
+        spec.attach(hand, frame=frame, prefix=HAND_PREFIX[side])
         # The Wuji hand replaces the rubber hand: hide its (massless, contact-free) visual mesh.
         # (Deleting the geom from the spec crashes MuJoCo 3.x/4.0 when specs are attached.)
         for geom in wrist.geoms:
