@@ -1,1 +1,44 @@
-"""Demonstration recording: episodes on disk, LeRobot export, repair and viewing."""
+"""Demonstration recording: episodes on disk, LeRobot export, repair and viewing.
+
+- `episode`: the on-disk episode (HumDex/TWIST2 layout), its crash-safe writer and its loader.
+- `recorder`: the 30 Hz sampler of bus + camera (`Recorder`, `RecorderConfig`).
+- `cameras`: ZMQ JPEG stream, RealSense, file/video sources.
+- `lerobot`: LeRobot v3 export (`export_lerobot`) and reader (`LeRobotDataset`).
+- `human`: state_t := action_{t-1} for human data. `repair`: interrupted episodes.
+
+Names are resolved lazily so that `import humdex.record` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, str] = {
+    "EpisodeWriter": "episode",
+    "Episode": "episode",
+    "load_episode": "episode",
+    "list_episode_dirs": "episode",
+    "EpisodeError": "episode",
+    "DiskFullError": "episode",
+    "Recorder": "recorder",
+    "RecorderConfig": "recorder",
+    "open_camera": "cameras",
+    "CameraError": "cameras",
+    "export_lerobot": "lerobot",
+    "ExportOptions": "lerobot",
+    "LeRobotDataset": "lerobot",
+    "DatasetError": "lerobot",
+    "human_state_action": "human",
+    "repair_recording": "repair",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'humdex.record' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"humdex.record.{module}"), name)
+
+
+__all__ = sorted(_EXPORTS)
