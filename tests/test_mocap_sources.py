@@ -68,3 +68,189 @@ def test_synthetic_source_streams_body_and_hands():
     assert body.seq >= 20 and set(hands.value) == {"left", "right"}
     assert op.health.received == body.seq and op.health.dropped_nonfinite == 0
     assert len(body.value.positions) == len(CANONICAL_JOINTS)
+
+
+# --- Manus over the ZMQ bridge ------------------------------------------------------------------
+
+def _manus_record(serial: str, points: np.ndarray) -> str:
+    fields = [serial]
+    for p in points:
+        fields += [f"{v:.6f}" for v in p] + ["0", "0", "0", "1"]  # qx qy qz qw
+    return ",".join(fields)
+
+
+def test_manus_pull_socket_receives_both_gloves():
+    import zmq
+    from conftest import free_port
+
+    from humdex.mocap.manus import ManusSource
+
+    port = free_port()
+    src = ManusSource("127.0.0.1", port, serials={"GLV-L1": "left", "GLV-R7": "right"}).start()
+    ctx = zmq.Context.instance()
+    push = ctx.socket(zmq.PUSH)
+    push.setsockopt(zmq.LINGER, 0)
+    push.connect(f"tcp://127.0.0.1:{port}")
+    rng = np.random.default_rng(0)
+    left, right = rng.normal(size=(25, 3)) * 0.05, rng.normal(size=(25, 3)) * 0.05
+    try:
+        push.send(("\n".join([_manus_record("GLV-L1", left), _manus_record("GLV-R7", right)])
+                   ).encode())
+        push.send(b"GLV-R7,1,2,3")  # truncated record: counted
+        deadline = time.monotonic() + 3
+        while (src.health.received < 1 or src.health.malformed < 1) and time.monotonic() < deadline:
+            time.sleep(0.005)
+    finally:
+        push.close()
+        src.stop()
+    hands = src.latest().value
+    assert set(hands) == {"left", "right"} and hands["left"].format == "manus25"
+    assert np.allclose(hands["left"].points, left, atol=1e-6)
+    assert np.allclose(hands["right"].points, right, atol=1e-6)
+    assert np.allclose(hands["right"].rotations, [1, 0, 0, 0])  # xyzw (0,0,0,1) -> wxyz
+    assert src.health.malformed == 1
+
+
+def test_manus_unknown_serials_take_free_sides():
+    from humdex.mocap.manus import ManusSource
+
+    src = ManusSource(serials={})
+    pts = np.zeros((25, 3))
+    assert src.handle_message(_manus_record("A", pts).encode())
+    assert src.handle_message(_manus_record("B", pts).encode())
+    assert not src.handle_message(_manus_record("C", pts).encode())
+    assert src.serials == {"A": "left", "B": "right"}
+    assert src.health.errors["unknown glove serial"] == 1
+
+
+# --- OpenXR hand joints in Redis ---------------------------------------------------------------
+
+def _openxr_message(side: str, points: np.ndarray, stamp: float, active: bool = True) -> str:
+    import json
+
+    from humdex.retarget.hand.keypoints import OPENXR26_JOINTS
+
+    msg = {"is_active": active, "timestamp": stamp}
+    for name, p in zip(OPENXR26_JOINTS, points):
+        msg[f"{side.capitalize()}Hand{name}"] = [list(map(float, p)), [1.0, 0.0, 0.0, 0.0]]
+    return json.dumps(msg)
+
+
+def test_openxr_redis_keys_are_read_as_humdex_publishes_them(redis_server):
+    import redis
+
+    from humdex.bus import keys
+    from humdex.mocap.openxr_redis import OpenXRRedisSource
+
+    client = redis.Redis.from_url(redis_server.url)
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(26, 3)) * 0.05
+    client.set(keys.hand_tracking("left"), _openxr_message("left", pts, 1.0))
+    client.set(keys.hand_tracking("right"), _openxr_message("right", pts, 1.0, active=False))
+    src = OpenXRRedisSource(redis_server.url, rate_hz=200)
+    src.start()
+    try:
+        deadline = time.monotonic() + 3
+        while src.latest() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        first = src.latest()
+        assert set(first.value) == {"left"} and first.value["left"].format == "openxr26"
+        assert np.allclose(first.value["left"].points, pts)
+        time.sleep(0.05)
+        assert src.latest().seq == first.seq  # same timestamp: nothing new
+        client.set(keys.hand_tracking("left"), _openxr_message("left", pts * 2, 2.0))
+        client.set(keys.hand_tracking("right"), "{not json")
+        deadline = time.monotonic() + 3
+        while src.latest().seq == first.seq and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert np.allclose(src.latest().value["left"].points, pts * 2)
+        time.sleep(0.05)
+        assert src.health.malformed >= 1
+    finally:
+        src.stop()
+
+
+# --- replay ------------------------------------------------------------------------------------
+
+def test_bvh_replay_is_paced_in_real_time():
+    from conftest import shared_path
+
+    from humdex.mocap.replay import BvhReplay
+
+    replay = BvhReplay(shared_path("data", "mocap", "cmu_01_01.bvh"))
+    fps = 1.0 / np.median(np.diff(replay.motion.timestamps))
+    replay.start()
+    time.sleep(0.5)
+    n = replay.latest().seq
+    replay.stop()
+    assert n == pytest.approx(0.5 * fps, rel=0.25)
+    frame = replay.latest().value
+    assert frame.positions.shape == (len(CANONICAL_JOINTS), 3) and frame.is_finite()
+
+
+def test_bvh_replay_loops_and_ends():
+    from humdex.frames import HumanMotion
+    from humdex.mocap.replay import BvhReplay
+
+    op = SyntheticOperator()
+    frames = [op.frame_at(t) for t in np.arange(0, 0.1, 0.01)]
+    motion = HumanMotion(np.arange(10) * 0.01, np.stack([f.positions for f in frames]),
+                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    once = BvhReplay(motion=motion, loop=False).start()
+    time.sleep(0.3)
+    assert once.finished and once.latest().seq == 10
+    once.stop()
+    looping = BvhReplay(motion=motion, loop=True).start()
+    time.sleep(0.35)
+    looping.stop()
+    assert looping.latest().seq > 20
+
+
+def test_keypoint_replay_from_npy(tmp_path):
+    from conftest import shared_path
+
+    from humdex.errors import ParseError
+    from humdex.mocap.replay import KeypointReplay
+
+    path = shared_path("data", "hands", "mediapipe21_right_dexretargeting.npy")
+    replay = KeypointReplay(path, rate_hz=100.0, side="right").start()
+    time.sleep(0.2)
+    replay.stop()
+    sample = replay.latest()
+    assert 12 <= sample.seq <= 26
+    data = np.load(path)
+    assert np.allclose(sample.value["right"].points, data[sample.seq - 1])
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros((5, 3)))
+    with pytest.raises(ParseError):
+        KeypointReplay(bad)
+
+
+# --- VDMocap / VDHand --------------------------------------------------------------------------
+
+def test_vdhand_csv_export(tmp_path):
+    from humdex.mocap.vdmocap import load_vdhand_csv
+
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(4, 2, 20, 3))
+    header = ["time"] + [f"{s}{i}_{a}" for s in "LR" for i in range(20) for a in "xyz"]
+    rows = [",".join(header)] + [",".join([str(0.01 * t)] + [f"{v:.9f}" for v in pts[t].ravel()])
+                                 for t in range(4)]
+    path = tmp_path / "glove.csv"
+    path.write_text("\n".join(rows) + "\n")
+    times, loaded = load_vdhand_csv(path)
+    assert np.allclose(times, [0, 0.01, 0.02, 0.03]) and np.allclose(loaded, pts, atol=1e-8)
+
+
+def test_vdmocap_sdk_needs_a_library(tmp_path):
+    from humdex.errors import AssetError
+    from humdex.mocap.vdmocap import VdSdkSource
+
+    with pytest.raises(AssetError, match="vendor SDK"):
+        VdSdkSource(None)
+    with pytest.raises(AssetError, match="not found"):
+        VdSdkSource(tmp_path / "libVDMocapSDK.so")
+    not_a_lib = tmp_path / "libfake.so"
+    not_a_lib.write_bytes(b"\x7fELF garbage")
+    with pytest.raises(AssetError, match="cannot load"):
+        VdSdkSource(not_a_lib)
