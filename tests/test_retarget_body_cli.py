@@ -1,0 +1,91 @@
+"""`humdex retarget body` end to end on shared BVH files (short frame ranges for speed)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import shared_path
+
+from humdex.assets import G1_JOINT_NAMES
+from humdex.cli import main
+
+
+def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(["retarget", "body", *argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_cmu_clip_to_npz_with_render(tmp_path, capsys):
+    bvh = shared_path("data", "mocap", "cmu_01_01.bvh")
+    out, png = tmp_path / "walk.npz", tmp_path / "walk.png"
+    code, stdout, _ = run_cli(capsys, str(bvh), "--out", str(out), "--frames", "100:220", "--render", str(png))
+    assert code == 0
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert summary["frames"] == 120 and summary["frames_per_second"] > 0
+    assert summary["joint_limit_violations"] == 0 and summary["nan_values"] == 0
+    assert 0 <= summary["mean_limb_direction_error_deg"] < 10
+    assert summary["p95_limb_direction_error_deg"] >= summary["mean_limb_direction_error_deg"]
+    data = np.load(out)
+    assert data["qpos"].shape == (120, 36) and data["command"].shape == (120, 35)
+    assert data["timestamps"][0] == 0.0 and np.allclose(np.diff(data["timestamps"]), 1 / 120, atol=1e-6)
+    assert list(data["joint_names"]) == list(G1_JOINT_NAMES)
+    assert np.allclose(data["command"][:, 6:], data["qpos"][:, 7:])
+    assert data["qpos"][:, 2].min() > 0.4
+    from PIL import Image
+
+    with Image.open(png) as image:
+        assert image.size[0] == 4 * image.size[1]
+        pixels = np.asarray(image.convert("RGB"), dtype=float)
+    assert pixels.std() > 5  # something was drawn
+
+
+@pytest.mark.parametrize("name", ["bandai1_bow_active_001", "freebvh_mixamo", "mocapbank"])
+def test_other_skeletons_need_no_profile(tmp_path, capsys, name):
+    bvh = shared_path("data", "mocap", f"{name}.bvh")
+    code, stdout, _ = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), "--frames", ":40")
+    assert code == 0
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert summary["frames"] == 40 and summary["joint_limit_violations"] == 0
+    assert summary["mean_limb_direction_error_deg"] < 10
+
+
+def test_synthetic_skeleton_fails_with_the_unknown_skeleton_message(tmp_path, capsys):
+    bvh = shared_path("data", "mocap", "sinusoidal.bvh")
+    code, stdout, stderr = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"))
+    assert code == 2 and stdout == ""
+    assert "unknown skeleton" in stderr and len(stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o.npz").exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--frames", "5:5"], "selects no frame"),
+    (["--frames", "x"], "expected A:B"),
+    (["--render", "o.gif"], ".png or .mp4"),
+    (["--calibration-frame", "99999"], "calibration-frame"),
+])
+def test_bad_options_give_one_line(tmp_path, capsys, extra, message):
+    bvh = shared_path("data", "mocap", "freebvh_mixamo.bvh")
+    code, _, stderr = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), *extra)
+    assert code == 2 and message in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_missing_input_and_bad_config(tmp_path, capsys):
+    code, _, stderr = run_cli(capsys, str(tmp_path / "none.bvh"), "--out", str(tmp_path / "o.npz"))
+    assert code == 2 and "not found" in stderr
+    bvh = shared_path("data", "mocap", "freebvh_mixamo.bvh")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("segment_wieght: 3\n")
+    code, _, stderr = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), "--config", str(cfg))
+    assert code == 2 and "segment_wieght" in stderr
+
+
+def test_help_lists_the_options(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["retarget", "body", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--out", "--profile", "--height", "--config", "--render", "--frames"):
+        assert option in text
