@@ -144,3 +144,11 @@ def test_export_command_skips_interrupted_and_reports_missing_field(tmp_path, ca
                  str(tmp_path / "ds2"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "episode_0000" in err and "state_wuji_hand_left" in err and "Traceback" not in err
+
+
+def test_missing_image_fails_before_writing_anything(tmp_path):
+    (path,) = make_recording(tmp_path / "rec", episodes=1, frames=4, size=SIZE)
+    (path / "rgb" / "000002.jpg").unlink()
+    with pytest.raises(DatasetError, match=r"episode_0000: frame 2: image rgb/000002.jpg is missing"):
+        export_lerobot(tmp_path / "rec", tmp_path / "ds", progress=False, log=lambda m: None)
+    assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()

@@ -245,3 +245,20 @@ def test_bad_camera_and_unreachable_redis_are_one_line_errors(tmp_path, redis_se
                              timeout=60, stdin=subprocess.DEVNULL)
         assert res.returncode == 2, res.stderr
         assert res.stderr.startswith("humdex: error: ") and "Traceback" not in res.stderr
+
+
+def test_sigterm_closes_the_running_episode(tmp_path, redis_server, publishers):
+    out = tmp_path / "rec"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "humdex", "record", "--redis", redis_server.url, "--camera",
+         publishers.endpoint, "--out", str(out), "--episode-seconds", "60", "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _wait(lambda: _journal_lines(out / "episode_0000") >= 10, 30)
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(10) == 0
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert episode_state(out / "episode_0000") == "complete"
+    assert len(load_episode(out / "episode_0000")) >= 10

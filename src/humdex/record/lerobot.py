@@ -115,8 +115,10 @@ def _episode_arrays(episode: Episode, human: bool) -> _EpisodeArrays:
         if not np.isfinite(arr).all():
             bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
             raise DatasetError(f"{episode.name}: {name} of exported frame {bad} is NaN or infinite")
-    for i in kept:  # every exported frame needs its image
-        episode.image_path(int(i))
+    for i in kept:  # every exported frame needs its image, checked before anything is written
+        if not episode.image_path(int(i)).is_file():
+            raise DatasetError(f"{episode.name}: frame {int(i)}: image "
+                               f"{episode.frames[int(i)]['rgb']} is missing")
     return _EpisodeArrays(episode, state.astype(np.float32), action.astype(np.float32), kept)
 
 
@@ -259,20 +261,17 @@ def _load_complete(recording: Path, log: Callable[[str], None]) -> tuple[list[Ep
 def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
                    options: ExportOptions | None = None, progress: bool = True,
                    log: Callable[[str], None] = print, overwrite: bool = False) -> ExportSummary:
-    """Export every complete episode of a recording folder as one LeRobot v3 dataset at `out`."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    from tqdm import tqdm
+    """Export every complete episode of a recording folder as one LeRobot v3 dataset at `out`.
 
+    The dataset is built in `OUT.partial` and renamed at the end, so a failed or interrupted
+    export never leaves something that looks like a dataset."""
     options = options or ExportOptions()
     recording, out = Path(recording), Path(out)
     episodes, skipped = _load_complete(recording, log)
     if not episodes:
         raise DatasetError(f"{recording}: no complete episode to export")
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace it)")
-        shutil.rmtree(out)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace it)")
     prepared = [_episode_arrays(e, human) for e in episodes]
     prepared = [p for p in prepared if len(p.frames) > 0]
     if not prepared:
@@ -287,6 +286,29 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     tasks = sorted({p.episode.task or "" for p in prepared})
     task_index = {t: i for i, t in enumerate(tasks)}
 
+    partial = out.with_name(out.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    try:
+        frames = _write_dataset(partial, prepared, fps, width, height, tasks, embodiment, options,
+                                progress)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(partial, out)
+    return ExportSummary(out, len(prepared), frames, skipped, embodiment)
+
+
+def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: int, height: int,
+                   tasks: list[str], embodiment: str, options: ExportOptions,
+                   progress: bool) -> int:
+    """Write all files of the dataset into `out`; returns the number of frames."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from tqdm import tqdm
+
+    task_index = {t: i for i, t in enumerate(tasks)}
     out.mkdir(parents=True, exist_ok=True)
     data_schema = pa.schema([
         (STATE_KEY, pa.list_(pa.float32(), 71)),
@@ -434,7 +456,7 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
         "embodiment": embodiment,
     }
     (out / INFO_PATH).write_text(json.dumps(info, indent=4))
-    return ExportSummary(out, len(rows), n_all, skipped, embodiment)
+    return n_all
 
 
 def _features(fps: int, width: int, height: int, codec: str) -> dict:
