@@ -108,3 +108,64 @@ def test_loop_runs_at_rate_with_synthetic_operator():
     assert summary["latency_ms"]["p50"] < 20
     assert summary["transitions"][0]["to"] == "follow"
     assert all(np.isfinite(c.body).all() for c in sent)
+
+
+# --- keys ----------------------------------------------------------------------------------------
+
+def test_evdev_keys_parse_kernel_input_events(tmp_path):
+    import os
+    import struct
+
+    from humdex.teleop.keys import EVENT_FORMAT, KEY_CODES, EvdevKeys
+
+    fifo = tmp_path / "event0"
+    os.mkfifo(fifo)
+    writer_fd = os.open(fifo, os.O_RDWR)  # keep the pipe open on both ends
+    keys = EvdevKeys(str(fifo), {"KEY_B": "follow", "KEY_C": "estop", "30": "hold"}).start()
+    try:
+        ev = lambda t, code, value: struct.pack(EVENT_FORMAT, 1, 0, t, code, value)
+        data = (ev(1, KEY_CODES["KEY_B"], 1) + ev(0, 0, 0)  # press + SYN
+                + ev(1, KEY_CODES["KEY_B"], 2)  # auto-repeat: ignored
+                + ev(1, KEY_CODES["KEY_B"], 0)  # release: ignored
+                + ev(1, KEY_CODES["KEY_A"], 1) + ev(1, KEY_CODES["KEY_Q"], 1)  # unbound
+                + ev(1, KEY_CODES["KEY_C"], 1))
+        os.write(writer_fd, data[:30])  # a record split across reads
+        time.sleep(0.05)
+        os.write(writer_fd, data[30:])
+        deadline = time.monotonic() + 2
+        got = []
+        while len(got) < 3 and time.monotonic() < deadline:
+            got += keys.poll()
+            time.sleep(0.01)
+    finally:
+        keys.stop()
+        os.close(writer_fd)
+    assert got == ["follow", "hold", "estop"]
+
+
+def test_key_config_errors_are_one_line():
+    from humdex.errors import ConfigError, HumdexError
+    from humdex.teleop.keys import EvdevKeys, TerminalKeys
+
+    with pytest.raises(ConfigError):
+        TerminalKeys({"x": "dance"})
+    with pytest.raises(ConfigError):
+        EvdevKeys("/dev/null", {"KEY_NOPE": "follow"})
+    with pytest.raises(HumdexError, match="cannot open key device"):
+        EvdevKeys("/nonexistent/event9", {"KEY_A": "follow"})
+
+
+def test_terminal_keys_drive_the_loop():
+    from humdex.teleop.keys import TerminalKeys
+
+    keys = TerminalKeys({"f": "follow", " ": "estop", "q": "quit"})
+    keys.feed(b"Fx q")
+    assert keys.poll() == ["follow", "estop", "quit"]
+    lo, hi = g1_joint_limits()
+    loop = TeleopLoop(body_source=None, hand_source=None, body_retarget=None, hand_retarget={},
+                      publish=lambda c: None, joint_limits=(lo, hi), keys=keys)
+    keys.feed(b" ")
+    assert loop.tick(1.0).mode == "default"
+    keys.feed(b"q")
+    loop.tick(1.01)
+    assert loop.quit

@@ -46,14 +46,16 @@ def parse_models(items: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from humdex.teleop.demo import DemoOptions, run_demo
+    from humdex.teleop.loop import LoopConfig
+    from humdex.teleop.run import SessionOptions, run_session
 
-    options = DemoOptions(
-        seconds=args.seconds, redis_url=args.redis, robot_mode=args.robot_mode,
-        fetch=not args.no_fetch, hand_method=args.hand_method,
-        hand_models=parse_models(args.hand_model), rate_hz=args.rate, viz=args.viz,
-        viz_port=args.viz_port, stats_path=args.stats,
+    options = SessionOptions(
+        body="synthetic", hands="synthetic", robot="sim", redis_url=args.redis,
+        seconds=args.seconds, robot_mode=args.robot_mode, fetch=not args.no_fetch,
+        hand_method=args.hand_method, hand_models=parse_models(args.hand_model),
+        follow=True, loop=LoopConfig(rate_hz=args.rate), viz=args.viz, viz_port=args.viz_port,
+        stats_path=args.stats, label="demo",
     )
-    summary = run_demo(options)
+    summary = run_session(options)
     print(json.dumps(summary))
     return 0

@@ -1,0 +1,72 @@
+"""`humdex teleop`: live whole-body teleoperation from a suit, gloves or a recording."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("teleop",)
+HELP = "teleoperate the robot (sim or real over Redis) from mocap sources at a fixed rate"
+
+_EPILOG = """sources:
+  --body  synthetic | vmc://HOST:PORT (SlimeVR, default port 39539) | bvh:FILE[?loop=1]
+  --hands synthetic | manus://HOST:PORT[?left=SERIAL&right=SERIAL] | openxr+redis://HOST:PORT
+          | keypoints:FILE.npy[?rate=30&side=right&format=mediapipe21] | vdhand-csv:FILE
+          | vdmocap:SDK_LIBRARY | none
+keys (terminal): f follow, h hold, i idle, space/e e-stop (default pose at once), q quit;
+  set them, and an evdev device (foot pedal), in --config under `keys`.
+"""
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = _EPILOG
+    parser.add_argument("--body", default="synthetic", help="body source URI")
+    parser.add_argument("--hands", default="none", help="hand source URI")
+    parser.add_argument("--robot", default="sim",
+                        help="sim (simulated G1 here) or redis://HOST:PORT (publish to a robot)")
+    parser.add_argument("--redis", metavar="URL", default=None,
+                        help="run the sim robot over this Redis instead of the in-process bus")
+    parser.add_argument("--config", metavar="YAML", default=None,
+                        help="teleop config: rate_hz, ramp_s, safety..., keys...")
+    parser.add_argument("--calibration", metavar="FILE", default=None,
+                        help="T-pose calibration: reused when FILE exists, else captured and saved")
+    parser.add_argument("--height", type=float, default=None,
+                        help="operator height (m) for VMC bone lengths without a calibration")
+    parser.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    parser.add_argument("--follow", action="store_true",
+                        help="follow at once (default when no keyboard is attached)")
+    parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto")
+    parser.add_argument("--no-fetch", action="store_true", help="never download the policy")
+    parser.add_argument("--hand-method", choices=("mlp", "optimizer", "none"), default="mlp")
+    parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE")
+    parser.add_argument("--key-device", metavar="PATH", default=None,
+                        help="evdev device for keys/pedals, e.g. /dev/input/by-id/...-event-kbd")
+    parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
+    parser.add_argument("--viz-port", type=int, default=8765)
+    parser.add_argument("--stats", metavar="FILE", default=None, help="write the JSON summary")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from humdex.commands.demo import parse_models
+    from humdex.config import StrictModel, load_config
+    from humdex.teleop.keys import KeyConfig
+    from humdex.teleop.loop import LoopConfig
+    from humdex.teleop.run import SessionOptions, run_session
+
+    class TeleopFile(StrictModel):
+        loop: LoopConfig = LoopConfig()
+        keys: KeyConfig = KeyConfig()
+
+    cfg = load_config(TeleopFile, args.config)
+    keys = cfg.keys.model_copy(update={"device": args.key_device}) if args.key_device else cfg.keys
+    options = SessionOptions(
+        body=args.body, hands=args.hands, robot=args.robot, redis_url=args.redis,
+        seconds=args.seconds, robot_mode=args.robot_mode, fetch=not args.no_fetch,
+        hand_method=args.hand_method, hand_models=parse_models(args.hand_model),
+        calibration=args.calibration, height_m=args.height, follow=args.follow, loop=cfg.loop,
+        keys=keys, viz=args.viz, viz_port=args.viz_port, stats_path=args.stats, label="teleop",
+    )
+    print(json.dumps(run_session(options)))
+    return 0

@@ -1,0 +1,172 @@
+"""Running a teleop session end to end (what `humdex teleop` and `humdex demo` do):
+sources -> calibration -> loop -> bus -> robot, then a JSON summary.
+
+The robot is either the simulated G1 stepping in its own thread against the bus (`sim`), or
+whatever listens on a Redis server (`redis://...`: a real G1 under TWIST2's low-level server, or a
+simulator in another process), which this process then only publishes to.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from humdex.errors import ConfigError
+from humdex.teleop.keys import KeyConfig
+from humdex.teleop.loop import LoopConfig
+
+log = logging.getLogger("humdex.teleop")
+
+
+@dataclass
+class SessionOptions:
+    body: str = "synthetic"
+    hands: str | None = "synthetic"
+    robot: str = "sim"  #: "sim" or a redis:// URL
+    redis_url: str | None = None  #: bus of the sim robot (default: in-process)
+    seconds: float | None = None
+    robot_mode: str = "auto"
+    fetch: bool = True
+    hand_method: str = "mlp"
+    hand_models: dict[str, str] = field(default_factory=dict)
+    calibration: str | None = None  #: load from this file when it exists, else save there
+    height_m: float | None = None  #: operator height for VMC bone lengths (no calibration)
+    follow: bool = False  #: start following without a key press
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    keys: KeyConfig = field(default_factory=KeyConfig)
+    viz: bool = False
+    viz_port: int = 8765
+    stats_path: str | None = None
+    label: str = "teleop"
+
+
+def _say(label: str, message: str) -> None:
+    print(f"humdex {label}: {message}", file=sys.stderr, flush=True)
+
+
+def _calibrate(o: SessionOptions, source, body_stage, say):
+    """Load or capture the T-pose calibration and calibrate the IK on it."""
+    from humdex.teleop.calibration import TPoseCalibration, capture_tpose
+
+    if o.calibration and Path(o.calibration).is_file():
+        cal = TPoseCalibration.load(o.calibration)
+        say(f"calibration loaded from {o.calibration} (height {cal.height_m:.2f} m)")
+    elif hasattr(source, "rest"):  # a recording: its own zero-rotation pose
+        body_stage.calibrate(source.rest)
+        say("calibrated on the recording's rest pose")
+        return None
+    else:
+        say("calibrating: stand in a T-pose (arms straight out to the sides)")
+        cal = capture_tpose(source, seconds=1.0, timeout_s=30.0)
+        say(f"calibrated: operator height {cal.height_m:.2f} m")
+        if o.calibration:
+            cal.save(o.calibration)
+            say(f"calibration saved to {o.calibration}")
+    body_stage.calibrate(cal.rest)
+    return cal
+
+
+def run_session(o: SessionOptions) -> dict:
+    from humdex.mocap.body_model import Skeleton
+    from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.teleop.calibration import TPoseCalibration
+    from humdex.teleop.keys import open_keys
+    from humdex.teleop.retargeting import BodyStage, build_hand_stages
+    from humdex.teleop.session import (
+        SimRobotRunner,
+        StatusPrinter,
+        build_loop,
+        chain,
+        choose_robot_mode,
+        make_bus,
+    )
+    from humdex.teleop.sources import open_body_source, open_hand_source
+    from humdex.teleop.stats import write_json
+
+    say = lambda m: _say(o.label, m)  # noqa: E731
+    summary: dict = {}
+    runner = None
+    if o.robot == "sim":
+        mode, why = choose_robot_mode(o.robot_mode, o.fetch)
+        say(f"robot: simulated G1, {mode} mode ({why})")
+        bus = make_bus(o.redis_url)
+        from humdex.robots.sim import SimRobot
+
+        runner = SimRobotRunner(SimRobot(mode=mode, hands="auto", camera=False), bus)
+        summary.update(robot="sim", robot_mode=mode, robot_mode_reason=why)
+    elif o.robot.startswith("redis://"):
+        bus = make_bus(o.robot)
+        say(f"robot: whatever listens on Redis {o.robot}")
+        summary.update(robot="redis", robot_mode="external")
+    else:
+        raise ConfigError(f"--robot must be sim or redis://HOST:PORT, got {o.robot!r}")
+    summary["bus"] = "redis" if (o.redis_url or o.robot != "sim") else "in-process"
+    say(f"bus: {summary['bus']}")
+
+    skeleton = None
+    if o.calibration and Path(o.calibration).is_file():
+        skeleton = TPoseCalibration.load(o.calibration).skeleton()
+    elif o.height_m:
+        skeleton = Skeleton.from_height(o.height_m)
+    synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
+    body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
+    hand_source = open_hand_source(o.hands, synthetic=synthetic)
+    body_stage = BodyStage()
+    hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
+        ({}, "hands: off (no hand source)")
+    say(hands_desc)
+    summary["hands"] = hands_desc
+    keys = open_keys(o.keys)
+    config = o.loop.model_copy(update={"auto_follow": o.follow or not keys.readers})
+    if keys.readers:
+        bound = ", ".join(f"{k!r}={v}" for k, v in o.keys.terminal.items())
+        say(f"keys: {bound}" + (f"; device {o.keys.device}" if o.keys.device else ""))
+    view = loop = None
+    started = []
+    try:
+        if runner is not None:
+            runner.start()
+            started.append(runner)
+        for src in (body_source, hand_source):
+            if src is not None and src not in started:
+                src.start()
+                started.append(src)
+        _calibrate(o, body_source, body_stage, say)
+        loop = build_loop(body_source, hand_source, body_stage, hands, bus, config, keys=keys)
+        if o.viz:
+            from humdex.viz.live import LiveView
+
+            view = LiveView(port=o.viz_port, loop=loop,
+                            robot_qpos=runner.snapshot if runner else None)
+            view.start()
+            say(f"live view: {view.url}")
+        loop.on_tick = chain(StatusPrinter(loop), view.update if view else None)
+        keys.start()
+        say("following" if config.auto_follow else "press f to follow, h hold, i idle, "
+            "space e-stop, q quit")
+        try:
+            loop.run(seconds=o.seconds)
+        except KeyboardInterrupt:
+            say("stopped (Ctrl-C)")
+    finally:
+        keys.stop()
+        for item in reversed(started):
+            item.stop()
+        if view is not None:
+            view.stop()
+    if StatusPrinter(loop).enabled:
+        print(file=sys.stderr)
+    if runner is not None:
+        summary.update(runner.tracker.summary())
+        summary["robot_error"] = runner.error
+    ls = loop.summary()
+    summary.update(loop_rate_hz=ls["rate_hz"], latency_ms=ls["latency_ms"],
+                   jitter_ms=ls["jitter_ms"], missed_ticks=ls["missed_ticks"],
+                   faults={k: v for k, v in ls["faults"].items() if k != "transition"},
+                   transitions=ls["transitions"], loop=ls)
+    if o.stats_path:
+        write_json(o.stats_path, summary)
+    return summary

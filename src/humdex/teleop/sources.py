@@ -1,0 +1,97 @@
+"""Sources named on the command line, e.g. `vmc://127.0.0.1:39539`, `bvh:walk.bvh`,
+`manus://127.0.0.1:8000`, `keypoints:glove.npy`, `openxr+redis://127.0.0.1:6379`, `synthetic`.
+
+Options follow a `?`: `bvh:walk.bvh?loop=1`, `keypoints:glove.npy?rate=30&side=right&format=
+mediapipe21`, `manus://127.0.0.1:8000?left=SERIAL&right=SERIAL&connect=1`,
+`vdmocap:/path/to/libSDK.so`, `vdhand-csv:glove.csv`.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import parse_qs, urlparse
+
+from humdex.errors import ConfigError
+from humdex.mocap.base import MocapSource
+
+BODY_SCHEMES = ("synthetic", "vmc://HOST:PORT", "bvh:FILE")
+HAND_SCHEMES = ("synthetic", "manus://HOST:PORT", "openxr+redis://HOST:PORT", "keypoints:FILE",
+                "vdhand-csv:FILE", "vdmocap:SDK_LIBRARY", "none")
+
+
+def _split(uri: str) -> tuple[str, str, dict[str, str]]:
+    scheme, sep, rest = uri.partition(":")
+    if not sep:
+        return uri, "", {}
+    path, _, query = rest.partition("?")
+    options = {k: v[-1] for k, v in parse_qs(query).items()}
+    return scheme, path, options
+
+
+def _host_port(uri: str, default_port: int) -> tuple[str, int]:
+    parsed = urlparse(uri.split("?")[0])
+    try:
+        return parsed.hostname or "127.0.0.1", parsed.port or default_port
+    except ValueError as exc:
+        raise ConfigError(f"bad port in {uri!r}") from exc
+
+
+def _flag(options: dict[str, str], name: str, default: bool = False) -> bool:
+    return options.get(name, "1" if default else "0").lower() in ("1", "true", "yes", "on")
+
+
+def open_body_source(uri: str, skeleton=None, synthetic=None) -> MocapSource:
+    """A body source (not yet started) for a CLI URI."""
+    scheme, path, options = _split(uri)
+    if scheme == "synthetic":
+        return synthetic
+    if scheme == "vmc":
+        from humdex.mocap.vmc import DEFAULT_PORT, VmcSource
+
+        host, port = _host_port(uri, DEFAULT_PORT)
+        return VmcSource(host, port, skeleton=skeleton)
+    if scheme == "bvh":
+        from humdex.mocap.replay import BvhReplay
+
+        return BvhReplay(path, loop=_flag(options, "loop"), profile=options.get("profile", "auto"))
+    raise ConfigError(f"unknown body source {uri!r}; use one of {', '.join(BODY_SCHEMES)}")
+
+
+def open_hand_source(uri: str | None, synthetic=None) -> MocapSource | None:
+    """A hand source (not yet started) for a CLI URI; None for `none`."""
+    if uri in (None, "", "none"):
+        return None
+    scheme, path, options = _split(uri)
+    if scheme == "synthetic":
+        return synthetic.hands
+    if scheme == "manus":
+        from humdex.mocap.manus import DEFAULT_PORT, ManusSource
+
+        host, port = _host_port(uri, DEFAULT_PORT)
+        serials = {options[s]: s for s in ("left", "right") if s in options}
+        return ManusSource(host, port, serials=serials, connect=_flag(options, "connect"))
+    if scheme == "openxr+redis":
+        from humdex.mocap.openxr_redis import OpenXRRedisSource
+
+        return OpenXRRedisSource("redis:" + uri.split(":", 1)[1].split("?")[0])
+    if scheme == "keypoints":
+        from humdex.mocap.replay import KeypointReplay
+
+        return KeypointReplay(path, rate_hz=float(options.get("rate", 30.0)),
+                              format=options.get("format", "mediapipe21"),
+                              side=options.get("side", "right"), loop=_flag(options, "loop", True))
+    if scheme == "vdhand-csv":
+        import numpy as np
+
+        from humdex.mocap.replay import KeypointReplay
+        from humdex.mocap.vdmocap import load_vdhand_csv
+
+        times, points = load_vdhand_csv(path)
+        rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 60.0
+        pts = points if points.shape[1] == 2 else points[:, 0]
+        return KeypointReplay(points=pts, rate_hz=rate, format="vdhand20",
+                              side=options.get("side", "right"), loop=_flag(options, "loop", True))
+    if scheme == "vdmocap":
+        from humdex.mocap.vdmocap import VdSdkSource
+
+        return VdSdkSource(path or None)
+    raise ConfigError(f"unknown hand source {uri!r}; use one of {', '.join(HAND_SCHEMES)}")
