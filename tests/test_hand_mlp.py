@@ -61,7 +61,8 @@ def test_numpy_inference_equals_torch(trained):
     with torch.no_grad():
         expected = mlp.torch_forward(result.model, torch.from_numpy(x), result.config).numpy()
     net = mlp.MLPRetargeter.from_file(path)
-    single = np.stack([net(f.astype(np.float64)) for f in x])
+    single = np.stack([net.infer(f.astype(np.float64)) for f in x])
+    np.testing.assert_allclose(np.stack([net(f) for f in x]), expected, atol=1e-5)
     np.testing.assert_allclose(single, expected, atol=1e-5)
     np.testing.assert_allclose(net.batch(x), expected, atol=1e-5)
     first = net(x[0])

@@ -33,13 +33,18 @@ FINGERTIP_KEYPOINTS: tuple[int, ...] = (4, 8, 12, 16, 20)
 #: Joint ranges (radians), (5, 4, 2) as [low, high], for an adult hand.
 JOINT_RANGES = np.array(
     [
-        [[-0.20, 1.10], [-0.35, 0.75], [-0.15, 0.90], [-0.25, 1.30]],  # thumb CMC f/a, MCP, IP
-        [[-0.30, 1.55], [-0.30, 0.30], [0.00, 1.85], [0.00, 1.30]],  # index
-        [[-0.30, 1.55], [-0.25, 0.25], [0.00, 1.90], [0.00, 1.35]],  # middle
-        [[-0.30, 1.55], [-0.25, 0.25], [0.00, 1.90], [0.00, 1.35]],  # ring
-        [[-0.30, 1.55], [-0.35, 0.35], [0.00, 1.85], [0.00, 1.30]],  # little
+        [[-0.60, 1.05], [-0.60, 0.75], [-0.30, 0.80], [-0.30, 1.20]],  # thumb CMC f/a, MCP, IP
+        [[-0.30, 1.55], [-0.40, 0.40], [0.00, 1.85], [0.00, 1.30]],  # index
+        [[-0.30, 1.55], [-0.30, 0.30], [0.00, 1.90], [0.00, 1.35]],  # middle
+        [[-0.30, 1.55], [-0.30, 0.30], [0.00, 1.90], [0.00, 1.35]],  # ring
+        [[-0.30, 1.55], [-0.45, 0.45], [0.00, 1.85], [0.00, 1.30]],  # little
     ]
 )
+
+#: Ranges random poses are drawn from: the thumb's full flexion across the palm is left to the
+#: contact poses (a relaxed thumb stays mostly radial, as real recordings show).
+SAMPLE_RANGES = JOINT_RANGES.copy()
+SAMPLE_RANGES[0, 0, 1], SAMPLE_RANGES[0, 2, 1] = 0.6, 0.6
 
 # Reference right hand (scale 1: wrist to middle MCP 9.5 cm, middle finger 9.6 cm), metres.
 _BASES = np.array(  # CMC of the thumb, MCP of the other fingers
@@ -51,6 +56,9 @@ _BONES = np.array(  # thumb: metacarpal, proximal, distal; fingers: proximal, mi
      [0.041, 0.027, 0.023], [0.033, 0.020, 0.021]]
 )
 _FAN = np.array([0.0, 0.10, 0.0, -0.10, -0.22])  # rest spread of the fingers toward +y (rad)
+# Twist of each finger's flexion plane about its own axis: curled fingers converge toward the
+# middle of the palm (ring and little toward +y, index slightly toward -y), as real ones do.
+_CONVERGE = np.array([0.0, -0.10, 0.0, 0.22, 0.40])
 
 
 def _rot_x(a: np.ndarray) -> np.ndarray:
@@ -68,7 +76,7 @@ def _rot_y(a: np.ndarray) -> np.ndarray:
 
 def _thumb_base() -> np.ndarray:
     """Rest orientation of the thumb metacarpal: columns x (curl side), y (flexion axis), z (along)."""
-    z = np.array([0.30, 0.60, 0.74])
+    z = np.array([0.18, 0.55, 0.82])
     z /= np.linalg.norm(z)
     v = np.array([0.55, -0.83, 0.0])  # the thumb curls across the palm toward the little finger
     x = v - (v @ z) * z
@@ -76,7 +84,13 @@ def _thumb_base() -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-_FINGER_BASES = np.stack([_thumb_base()] + [_rot_x(np.array(-f)) for f in _FAN[1:]])
+def _rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+_FINGER_BASES = np.stack([_thumb_base()] + [_rot_x(np.array(-f)) @ _rot_z(g)
+                                            for f, g in zip(_FAN[1:], _CONVERGE[1:])])
 
 
 @dataclass
@@ -97,7 +111,7 @@ class HandShape:
         return _BASES * self.scale
 
     @classmethod
-    def random(cls, rng: np.random.Generator, scale_range=(0.85, 1.15), jitter: float = 0.05):
+    def random(cls, rng: np.random.Generator, scale_range=(0.85, 1.15), jitter: float = 0.08):
         scale = float(rng.uniform(*scale_range))
         return cls(scale, rng.uniform(1 - jitter, 1 + jitter, size=(5, 3)))
 
@@ -144,8 +158,8 @@ def couple(angles: np.ndarray, rng: np.random.Generator | None = None, spread: f
 # --- random motion ---------------------------------------------------------------------------
 
 def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:
-    """n independent poses (n, 5, 4): uniform over the ranges, with coupling."""
-    lo, hi = JOINT_RANGES[..., 0], JOINT_RANGES[..., 1]
+    """n independent poses (n, 5, 4): uniform over SAMPLE_RANGES, with coupling."""
+    lo, hi = SAMPLE_RANGES[..., 0], SAMPLE_RANGES[..., 1]
     return couple(rng.uniform(lo, hi, size=(n, 5, 4)), rng)
 
 
@@ -217,11 +231,14 @@ CANONICAL_NAMES: tuple[str, ...] = tuple(p.name for p in CANONICAL_POSES)
 CONTACT_GAP = 0.006
 
 
-def canonical_pose(name: str, shape: HandShape | None = None) -> np.ndarray:
+def canonical_pose(name: str, shape: HandShape | None = None,
+                   rng: np.random.Generator | None = None) -> np.ndarray:
     """Joint angles (5, 4) of the canonical pose `name` for this hand shape.
 
     Contacts are solved on this hand (least squares over the thumb and the touched finger), so a
-    pinch is a real pinch whatever the hand's size.
+    pinch is a real pinch whatever the hand's size. With `rng`, a variant for training data: the
+    other fingers' angles and the touched finger's flexion vary and the contact gap is random
+    (3-12 mm), so the data covers the neighbourhood of each pose, not one point.
     """
     spec = {p.name: p for p in CANONICAL_POSES}.get(name)
     if spec is None:
@@ -241,18 +258,28 @@ def canonical_pose(name: str, shape: HandShape | None = None) -> np.ndarray:
         q[0] = _THUMB_TUCKED
     elif name == "ok":
         q[2:, 1] = [0.05, -0.1, -0.2]
+    flex, gap = 1.0, CONTACT_GAP
+    if rng is not None:
+        q = clip_to_ranges(q + rng.normal(0.0, 0.08, size=q.shape))
+        flex, gap = rng.uniform(0.6, 1.4), rng.uniform(0.003, 0.012)
     if spec.contact is not None:
-        q = _solve_contact(q, spec.contact, shape)
+        q = _solve_contact(q, spec.contact, shape, flex, gap)
     return q
 
 
-def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape) -> np.ndarray:
-    """Move the thumb (and the touched finger's flexion) until the thumb tip meets the target."""
+def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, flex: float = 1.0,
+                   gap: float = CONTACT_GAP) -> np.ndarray:
+    """Move the thumb (and the touched finger's flexion) until the thumb tip is `gap` from the target.
+
+    `flex` scales the touched finger's preset flexion (where along its range the contact happens).
+    """
     from scipy.optimize import least_squares
 
     finger, keypoint = contact
     target_index = FINGER_KEYPOINTS[finger][keypoint]
     preset = np.array([0.75, 0.0, 0.55, 0.37]) if keypoint == 3 else np.array([0.95, 0.0, 0.95, 0.63])
+    preset = clip_to_ranges(np.tile(preset * flex, (5, 1)))[finger]
+    preset[1] = q[finger, 1] if flex != 1.0 else 0.0
     q = q.copy()
     q[finger] = preset
     free = [(0, 0), (0, 1), (0, 2), (0, 3), (finger, 0), (finger, 2)]
@@ -267,16 +294,32 @@ def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape) ->
         return p
 
     x0 = np.array([0.6, 0.2, 0.4, 0.3, preset[0], preset[2]])
+    # Start from the best of a fixed grid of thumb poses (one batched FK call), then refine:
+    # a cold least-squares start needs hundreds of FK calls on this ill-conditioned problem.
+    grid = np.repeat(q[None], len(_THUMB_GRID), axis=0)
+    grid[:, 0] = _THUMB_GRID
+    kp = keypoints(grid, shape)
+    miss = np.abs(np.linalg.norm(kp[:, 4] - kp[:, target_index], axis=-1) - gap)
+    start = x0.copy()
+    start[:4] = _THUMB_GRID[np.argmin(miss + 0.002 * np.abs(_THUMB_GRID - x0[:4]).sum(axis=1))]
 
     def residual(x):
         p = pose(x)
         kp = keypoints(p, shape)
-        gap = np.linalg.norm(kp[4] - kp[target_index]) - CONTACT_GAP
+        miss = np.linalg.norm(kp[4] - kp[target_index]) - gap
         # Stay near the preset finger flexion, keep the thumb relaxed: a unique, natural contact.
-        return np.concatenate([[gap], 1e-3 * (x - x0)])
+        return np.concatenate([[miss], 1e-3 * (x - x0)])
 
-    sol = least_squares(residual, x0, bounds=(lo, hi))
+    sol = least_squares(residual, np.clip(start, lo, hi), bounds=(lo, hi), max_nfev=20)
     return pose(sol.x)
+
+
+def _thumb_grid(n: int = 2048) -> np.ndarray:
+    lo, hi = JOINT_RANGES[0, :, 0], JOINT_RANGES[0, :, 1]
+    return lo + np.random.default_rng(12345).random((n, 4)) * (hi - lo)
+
+
+_THUMB_GRID = _thumb_grid()
 
 
 def canonical_keypoints(shape: HandShape | None = None, side: str = "right") -> dict[str, np.ndarray]:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from humdex.errors import AssetError, HumdexError
+from humdex.retarget.hand.base import HandRetargeter, HandRetargetError
 
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 HIDDEN = 128
@@ -250,8 +251,12 @@ def _fold(tensors: dict[str, np.ndarray], name: str, config: MLPConfig) -> list[
     return layers
 
 
-class MLPRetargeter:
+class MLPRetargeter(HandRetargeter):
     """NumPy inference of a saved finger-wise MLP: fingertips (5, 3) -> 20 joint angles.
+
+    `infer` is the bare network; calling the object (the teleop entry) also rejects non-finite or
+    misshapen input and clips to the joint limits (float32 rounding of tanh(.) = 1 could otherwise
+    overshoot a limit by 1e-7). It keeps no state between frames.
 
     The five finger networks are stacked: layer 1 is one (640, 16) block matrix acting on
     [fingertips (15), 1] (bias as the last column), layer 2 one batched (5, 128, 128) product,
@@ -263,6 +268,9 @@ class MLPRetargeter:
         self.side = config.side
         self.lower = np.asarray(config.joint_lower, dtype=np.float64)
         self.upper = np.asarray(config.joint_upper, dtype=np.float64)
+        if self.lower.shape != (20,) or self.upper.shape != (20,):
+            raise AssetError("hand MLP config: joint limits must have 20 values")
+        self.joint_limits = (self.lower, self.upper)
         h = config.hidden
         layers = [_fold(tensors, name, config) for name in FINGER_NAMES]
         self._layers64 = layers
@@ -291,15 +299,29 @@ class MLPRetargeter:
         self._slope1 = np.full(5 * h, config.negative_slope, dtype)
         self._slope2 = np.full((5, h, 1), config.negative_slope, dtype)
         self._half = ((self.upper - self.lower) / 2).astype(dtype)
-        self._mid = ((self.upper + self.lower) / 2).astype(dtype)
+        self._mid = (self.upper + self.lower) / 2  # float64: the result is float64
 
     @classmethod
     def from_file(cls, path: str | Path, dtype=np.float32) -> "MLPRetargeter":
         tensors, config = load_tensors(path)
         return cls(tensors, config, dtype)
 
-    def __call__(self, fingertips: np.ndarray) -> np.ndarray:
-        """20 joint angles for one frame's fingertips (5, 3) in the wrist frame (metres)."""
+    def __call__(self, fingertips) -> np.ndarray:
+        """Checked joint targets (20,) for fingertips (5, 3): finite, within the joint limits."""
+        tips = np.asarray(fingertips, dtype=float)
+        if tips.shape != (5, 3):
+            raise HandRetargetError(f"fingertips must have shape (5, 3) (thumb first, metres), got {tips.shape}")
+        q = self.infer(tips)
+        if not np.isfinite(self._x.sum()):  # NaN/inf in, or tanh would hide an infinity
+            raise HandRetargetError("fingertips contain NaN or infinite values")
+        np.clip(q, self.lower, self.upper, out=q)
+        return q
+
+    def retarget(self, fingertips: np.ndarray) -> np.ndarray:
+        return self.infer(fingertips)
+
+    def infer(self, fingertips: np.ndarray) -> np.ndarray:
+        """The bare network: 20 joint angles for fingertips (5, 3) in the wrist frame (metres)."""
         self._x[:15] = fingertips.reshape(15)
         a1, s1, a2, s2, y = self._a1, self._s1, self._a2, self._s2, self._y
         np.dot(self._w1, self._x, out=a1)

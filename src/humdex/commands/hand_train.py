@@ -1,0 +1,49 @@
+"""`humdex hand train`: fit the finger-wise MLP to a paired dataset; safetensors + JSON config."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+COMMAND = ("hand", "train")
+HELP = "train the learned hand retargeter (finger-wise MLP) on pairs from `humdex hand dataset`"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help=".npz from `humdex hand dataset`")
+    parser.add_argument("--out", required=True, help="output .safetensors (a .json copy of its config is written beside it)")
+    parser.add_argument("--epochs", type=int, default=300, help="maximum epochs (default 300)")
+    parser.add_argument("--lr", type=float, default=1e-3,
+                        help="AdamW learning rate (default 1e-3; the seed's 1e-4 underfits in 300 epochs of 20k pairs)")
+    parser.add_argument("--batch-size", type=int, default=2048)
+    parser.add_argument("--patience", type=int, default=30, help="early stopping: epochs without validation improvement")
+    parser.add_argument("--val-fraction", type=float, default=0.1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from humdex.errors import HumdexError
+    from humdex.retarget.hand import dataset, mlp
+    from humdex.retarget.hand.kinematics import WujiHandKinematics
+
+    if args.epochs < 1 or args.batch_size < 2 or not 0 < args.val_fraction < 0.5 or args.lr <= 0:
+        raise HumdexError("need --epochs >= 1, --batch-size >= 2, 0 < --val-fraction < 0.5 and --lr > 0")
+    if args.threads > 0:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    data = dataset.load(args.dataset)
+    side = str(data["side"])
+    lower, upper = WujiHandKinematics(side).joint_limits
+    result = mlp.train(data["fingertips"], data["qpos"], side, lower, upper, epochs=args.epochs, lr=args.lr,
+                       batch_size=args.batch_size, val_fraction=args.val_fraction, patience=args.patience,
+                       seed=args.seed, progress=not args.quiet)
+    path = mlp.save(result.model, result.config, args.out)
+    t = result.config.training
+    print(json.dumps({"out": str(path), "side": side, "pairs": int(len(data["qpos"])),
+                      "epochs_run": t["epochs_run"], "best_epoch": t["best_epoch"],
+                      "best_val_rmse_rad": round(float(t["best_val_mse"]) ** 0.5, 5),
+                      "train_seconds": round(result.seconds, 2)}))
+    return 0
