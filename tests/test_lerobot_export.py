@@ -152,3 +152,12 @@ def test_missing_image_fails_before_writing_anything(tmp_path):
     with pytest.raises(DatasetError, match=r"episode_0000: frame 2: image rgb/000002.jpg is missing"):
         export_lerobot(tmp_path / "rec", tmp_path / "ds", progress=False, log=lambda m: None)
     assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()
+
+
+def test_reader_pickles_for_dataloader_workers(exported):
+    import pickle
+
+    ds = LeRobotDataset(exported)
+    first = ds[3]["observation.images.ego"]
+    clone = pickle.loads(pickle.dumps(ds))  # as a spawned DataLoader worker receives it
+    np.testing.assert_array_equal(clone[3]["observation.images.ego"], first)

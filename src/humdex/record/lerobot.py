@@ -685,6 +685,12 @@ class LeRobotDataset:
             reader = self._videos[key] = _VideoReader(path)
         return reader
 
+    def __getstate__(self) -> dict:
+        # open video containers do not travel to DataLoader worker processes; each reopens
+        state = dict(self.__dict__)
+        state["_videos"] = {}
+        return state
+
     def close(self) -> None:
         for reader in self._videos.values():
             reader.close()
