@@ -119,8 +119,8 @@ class CameraSubscriber:
         """The next well-formed frame within `timeout_s`; malformed messages are counted and skipped."""
         deadline = time.monotonic() + timeout_s
         while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0 or not self._socket.poll(int(remaining * 1000) + 1):
+            remaining = max(0.0, deadline - time.monotonic())
+            if not self._socket.poll(int(remaining * 1000)):  # timeout 0: just check for a waiting frame
                 return None
             message = self._socket.recv()
             try:

@@ -85,6 +85,12 @@ class SimRobot(Robot):
                 self.hand_act[side] = np.array([m.actuator(f"{n}_actuator").id for n in names])
                 self.hand_lower[side], self.hand_upper[side] = m.jnt_range[ids].T.copy()
         self.pelvis_id = m.body("pelvis").id
+        # Preallocated buffers: the 1 kHz PD loop gathers q / dq without allocating.
+        n = len(self._qadr)
+        self._q_buf, self._dq_buf, self._tau_buf = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._act_slice = slice(int(self._body_act[0]), int(self._body_act[0]) + n)
+        if not np.array_equal(self._body_act, np.arange(self._act_slice.start, self._act_slice.stop)):
+            raise AssetError("unexpected G1 actuator order in the sim model")
 
     # ---- Robot interface ------------------------------------------------------------------
     def reset(self) -> None:
@@ -150,9 +156,16 @@ class SimRobot(Robot):
             self.body_command, d.qvel[3:6], rpy, d.qpos[self._qadr], d.qvel[self._vadr]
         )
         self.policy_ms.append((time.perf_counter() - t0) * 1e3)
-        qadr, vadr, act, target, gains = self._qadr, self._vadr, self._body_act, self._targets, self.gains
+        kp, kd, limit = self.gains
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        qadr, vadr, act = self._qadr, self._vadr, self._act_slice
+        q, dq, tau = self._q_buf, self._dq_buf, self._tau_buf
+        bias = kp * self._targets  # τ = kp·(target − q) − kd·dq = bias − kp·q − kd·dq
         for _ in range(self.substeps):
-            d.ctrl[act] = tw.pd_torque(target, d.qpos[qadr], d.qvel[vadr], gains)
+            np.take(qpos, qadr, out=q)
+            np.take(qvel, vadr, out=dq)
+            np.clip(bias - kp * q - kd * dq, -limit, limit, out=tau)
+            ctrl[act] = tau
             mj.mj_step(m, d)
 
     def _step_kinematic(self) -> None:

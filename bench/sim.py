@@ -1,0 +1,177 @@
+"""Benchmark of the simulated robot (issue targets), printing ONE JSON line.
+
+- tracking: the three TWIST2 reference motions, hands mounted, policy mode: fell, mean joint
+  error (target <= 0.08 rad), root height error;
+- headless speed: `humdex sim --fast` equivalent (SimLoop on a real redis-server, hands, no
+  camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
+  measured in the same run as the baseline and their ratio;
+- camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
+- Redis round trip inside one tick: client writes a command, the robot reads and applies it
+  and steps, the client reads the new state back (p50 / p99, target p99 <= 5 ms).
+
+Usage: python bench/sim.py [--quick]   (needs redis-server and ../shared/assets or a fetched policy)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_ASSETS = ROOT.parent / "shared" / "assets"
+if "HUMDEX_ASSET_DIR" not in os.environ and SHARED_ASSETS.is_dir():
+    os.environ["HUMDEX_ASSET_DIR"] = str(SHARED_ASSETS)
+os.environ.setdefault("MUJOCO_GL", "egl")
+MOTIONS = ("0807_yanjie_walk_001.npz", "0807_yanjie_walk_006.npz", "accad_A3___Swing_t2.npz")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start_redis(workdir: str) -> tuple[subprocess.Popen, str]:
+    port = _free_port()
+    proc = subprocess.Popen([shutil.which("redis-server") or "redis-server", "--port", str(port), "--bind",
+                             "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", workdir],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(500):
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.1).close()
+            return proc, f"redis://127.0.0.1:{port}/0"
+        except OSError:
+            time.sleep(0.02)
+    raise RuntimeError("redis-server did not start")
+
+
+def bench_tracking(seconds: float) -> dict:
+    from humdex.bus.inprocess import InProcessBus
+    from humdex.robots.replay import replay
+    from humdex.robots.sim import SimRobot
+
+    out = {}
+    for name in MOTIONS:
+        robot = SimRobot(mode="policy", hands=True, camera=False)
+        report = replay(robot, InProcessBus(), SHARED_ASSETS / "twist2" / name, seconds=seconds)
+        out[name.removesuffix(".npz")] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
+                                          "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
+                                          "seconds": report.seconds}
+    return out
+
+
+def bench_headless(url: str, seconds: float) -> dict:
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.robots.sim import SimRobot
+    from humdex.robots.sim_process import SimLoop
+
+    bare = SimRobot(mode="policy", hands=False, camera=False)
+    n = int(seconds / bare.control_dt)
+    t = time.perf_counter()
+    for _ in range(n):
+        bare.step()
+    bare_rtf = seconds / (time.perf_counter() - t)
+    robot = SimRobot(mode="policy", hands=True, camera=False)
+    stats = SimLoop(robot, RedisBus.from_url(url)).run(seconds=seconds, fast=True)
+    rtf = stats.sim_s / stats.wall_s
+    policy = np.array(robot.policy_ms)
+    return {"headless_fast_rtf": round(rtf, 2), "bare_policy_loop_rtf": round(bare_rtf, 2),
+            "headless_vs_bare_ratio": round(rtf / bare_rtf, 3),
+            "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
+            "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
+
+
+def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -> dict:
+    from humdex.bus.camera import CameraSubscriber
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.robots.sim import SimRobot
+    from humdex.robots.sim_camera import CameraSpec, CameraStream
+    from humdex.robots.sim_process import SimLoop
+
+    out = {}
+    for w, h in resolutions:
+        robot = SimRobot(mode="policy", hands=True, camera=True)
+        port = _free_port()
+        stream = CameraStream(robot.model.nq, True, CameraSpec(w, h, 30), f"tcp://127.0.0.1:{port}")
+        sub = CameraSubscriber(f"tcp://127.0.0.1:{port}", conflate=False)
+        loop = SimLoop(robot, RedisBus.from_url(url), camera=stream)
+        received = []
+
+        def before_tick(k):
+            while (frame := sub.receive(timeout_s=0)) is not None:
+                received.append(frame.received_at)
+
+        loop.run(seconds=1.0, fast=False, before_tick=before_tick)  # warm up, subscription joins
+        received.clear()
+        stats = loop.run(seconds=seconds, fast=False, before_tick=before_tick)
+        cam = stream.stats()
+        stream.close()
+        sub.close()
+        rate = (len(received) - 1) / (received[-1] - received[0]) if len(received) > 1 else 0.0
+        out[f"{w}x{h}"] = {"received_hz": round(rate, 1), "render_ms": round(cam["camera_render_ms"], 1),
+                           "encode_ms": round(cam["camera_encode_ms"], 1),
+                           "physics_rtf_while_streaming": round(stats.sim_s / stats.wall_s, 3)}
+        loop.stats = type(loop.stats)()
+    keeps = [r for r, v in out.items() if v["received_hz"] >= 28.5]
+    return {"camera": out, "camera_keeps_30hz": keeps}
+
+
+def bench_roundtrip(url: str, ticks: int) -> dict:
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.frames import RobotCommand
+    from humdex.robots import twist2 as tw
+    from humdex.robots.sim import SimRobot
+    from humdex.robots.sim_process import SimLoop
+
+    robot = SimRobot(mode="policy", hands=True, camera=False)
+    loop = SimLoop(robot, RedisBus.from_url(url))
+    client = RedisBus.from_url(url)
+    times, applied = [], 0
+    for k in range(ticks):
+        cmd = tw.IDLE_COMMAND.copy()
+        cmd[6 + 18] = 1.2 + 0.1 * np.sin(k / 10)  # a distinct elbow target each tick
+        t0 = time.perf_counter()
+        client.publish_command(RobotCommand(time.time(), cmd))
+        loop.tick()
+        state = client.read_state()
+        times.append((time.perf_counter() - t0) * 1e3)
+        applied += int(state is not None and robot.body_command[6 + 18] == cmd[6 + 18])
+    times = np.array(times[10:])
+    return {"redis_roundtrip_ms_p50": round(float(np.percentile(times, 50)), 3),
+            "redis_roundtrip_ms_p99": round(float(np.percentile(times, 99)), 3),
+            "redis_roundtrip_applied_fraction": applied / ticks}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
+    args = parser.parse_args()
+    sys.path.insert(0, str(ROOT / "src"))
+    workdir = tempfile.mkdtemp(prefix="humdex-bench-")
+    redis_proc, url = _start_redis(workdir)
+    try:
+        result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering"}
+        result["tracking"] = bench_tracking(5.0 if args.quick else 20.0)
+        result.update(bench_headless(url, 3.0 if args.quick else 10.0))
+        result.update(bench_camera(url, [(640, 480), (320, 240)], 2.0 if args.quick else 5.0))
+        result.update(bench_roundtrip(url, 100 if args.quick else 500))
+    finally:
+        redis_proc.kill()
+        redis_proc.wait()
+        shutil.rmtree(workdir, ignore_errors=True)
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
