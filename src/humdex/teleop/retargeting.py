@@ -10,7 +10,6 @@ Each stage is a plain callable so the loop (and its tests) need not know what si
 
 from __future__ import annotations
 
-import importlib
 import logging
 from pathlib import Path
 
@@ -64,41 +63,51 @@ class HandStage:
         return np.asarray(self._solve(tips), dtype=float)
 
 
-def build_hand_stages(method: str = "mlp", models: dict[str, str | Path] | None = None
-                      ) -> tuple[dict[str, HandStage], str]:
-    """Hand stages per side and a one-line description of what runs (and why, when nothing).
+def _shipped_model(side: str) -> Path | None:
+    """The trained MLP shipped with the package for `side`, when there is one."""
+    try:
+        from humdex.retarget.hand.evaluation import default_model_path
+    except ImportError:
+        return None
+    path = default_model_path(side)
+    return path if path.is_file() else None
 
-    method "mlp" needs a trained model file per side (`models`); "optimizer" needs none; "none"
-    leaves the hands at their default pose.
+
+def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None = None
+                      ) -> tuple[dict[str, HandStage], str]:
+    """Hand stages per side and a one-line description of what runs (and why).
+
+    "mlp": the finger-wise MLP from `models` (per side) or the model shipped with the package;
+    "optimizer": the optimization retargeter (no model needed); "auto": the MLP when a model is
+    there, else the optimizer; "none": hands stay at their default pose.
     """
-    models = models or {}
+    models = {side: Path(p) for side, p in (models or {}).items()}
     if method == "none":
         return {}, "hands: off"
-    if method == "mlp":
-        if not models:
-            return {}, ("hands: off (the MLP needs a trained model per side: --hand-model "
-                        "left=FILE --hand-model right=FILE, or --hand-method optimizer)")
-        from humdex.retarget.hand.mlp import MLPRetargeter
-
-        stages = {}
-        for side, path in models.items():
-            net = MLPRetargeter.from_file(path)
-            if net.side != side:
-                raise AssetError(f"{path} is a {net.side} hand model, given for the {side} hand")
-            stages[side] = HandStage(side, net)
-        return stages, f"hands: MLP ({', '.join(sorted(stages))})"
-    if method == "optimizer":
-        try:
-            module = importlib.import_module("humdex.retarget.hand.optimizer")
-        except ImportError as exc:
-            raise HumdexError("the hand optimizer is not available in this build") from exc
-        stages = {}
+    if method in ("mlp", "auto"):
         for side in ("left", "right"):
-            opt = module.HandOptimizer(side)
-            solve = getattr(opt, "solve", None) or getattr(opt, "retarget", None) or opt
-            stages[side] = HandStage(side, solve)
-        return stages, "hands: optimizer (left, right)"
-    raise HumdexError(f"unknown hand method {method!r}: use mlp, optimizer or none")
+            if side not in models and (shipped := _shipped_model(side)) is not None:
+                models[side] = shipped
+        if models:
+            from humdex.retarget.hand.mlp import MLPRetargeter
+
+            stages = {}
+            for side, path in models.items():
+                net = MLPRetargeter.from_file(path)
+                if net.side != side:
+                    raise AssetError(f"{path} is a {net.side} hand model, given for the {side} hand")
+                stages[side] = HandStage(side, net)
+            return stages, f"hands: MLP ({', '.join(sorted(stages))})"
+        if method == "mlp":
+            raise AssetError("no trained hand MLP: pass --hand-model SIDE=FILE (train one with "
+                             "`humdex hand train`) or use --hand-method optimizer")
+    if method in ("optimizer", "auto"):
+        from humdex.retarget.hand.optimizer import HandOptimizer
+
+        stages = {side: HandStage(side, HandOptimizer(side)) for side in ("left", "right")}
+        why = " (no trained MLP found)" if method == "auto" else ""
+        return stages, f"hands: optimizer (left, right){why}"
+    raise HumdexError(f"unknown hand method {method!r}: use auto, mlp, optimizer or none")
 
 
 def hand_limits() -> tuple[np.ndarray, np.ndarray] | None:

@@ -30,7 +30,7 @@ class SessionOptions:
     seconds: float | None = None
     robot_mode: str = "auto"
     fetch: bool = True
-    hand_method: str = "mlp"
+    hand_method: str = "auto"
     hand_models: dict[str, str] = field(default_factory=dict)
     calibration: str | None = None  #: load from this file when it exists, else save there
     height_m: float | None = None  #: operator height for VMC bone lengths (no calibration)
