@@ -1,0 +1,49 @@
+"""`humdex deploy`: run a trained ACT policy on the robot's bus at 30 Hz, in place of the operator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+COMMAND = ("deploy",)
+HELP = "run a trained ACT policy on the simulated robot or a Redis bus (30 Hz, async inference)"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", required=True, help="checkpoint folder, e.g. runs/two_stage/best")
+    parser.add_argument("--robot", default=None,
+                        help="'sim' (MuJoCo G1 in this process, default) or redis://[:pw@]host:port/db")
+    parser.add_argument("--seconds", type=float, default=None, help="how long to run (default 60)")
+    parser.add_argument("--camera", default=None, help="ZMQ camera stream (default tcp://127.0.0.1:5555)")
+    parser.add_argument("--execution", choices=("ensemble", "chunk"), default=None,
+                        help="temporal ensembling (default) or chunk execution with re-planning")
+    parser.add_argument("--replan-every", type=int, default=None, help="chunk mode: ticks per plan")
+    parser.add_argument("--ensemble-k", type=float, default=None, help="ensembling weight exp(-k i)")
+    parser.add_argument("--embodiment", default=None,
+                        help="normalisation stats to use (default: the checkpoint's, normally robot)")
+    parser.add_argument("--input", choices=("none", "keyboard"), default=None,
+                        help="keyboard: space/s starts and holds, q stops (default: run at once)")
+    parser.add_argument("--sim-mode", choices=("auto", "policy", "kinematic"), default=None)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads for inference")
+    parser.add_argument("--device", default=None, help="cpu (default) or cuda")
+    parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
+    parser.add_argument("--report", help="also write the JSON report to this file")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from humdex.config import load_config
+    from humdex.policy.act.deploy import DeployConfig, deploy
+
+    cfg = load_config(DeployConfig, args.config, policy=args.policy, robot=args.robot,
+                      seconds=args.seconds, camera=args.camera, execution=args.execution,
+                      replan_every=args.replan_every, ensemble_k=args.ensemble_k,
+                      embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
+                      threads=args.threads, device=args.device)
+    report = deploy(cfg)
+    line = json.dumps(report)
+    print(line)
+    if args.report:
+        Path(args.report).write_text(line + "\n")
+    return 0

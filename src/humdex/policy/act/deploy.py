@@ -1,0 +1,527 @@
+"""Deploy an ACT policy in place of the operator: a 30 Hz loop on the same bus keys as teleop.
+
+Each tick (deadline schedule, never `sleep(1/fps)`) the loop reads the robot state, hands the
+newest observation to the inference thread, takes the action for this tick from the chunks that
+have come back, passes it through the teleop safety guard (joint/hand limits, rate limits, finite
+values) and publishes the 35-D body command and both 20-D hand targets. Inference is
+asynchronous: a forward pass slower than a period only delays when new chunks arrive, never the
+30 Hz output. Chunks are combined by ACT's temporal ensembling (weights exp(-k i), i = 0 the
+oldest prediction) or executed open loop with re-planning every `replan_every` ticks.
+
+Start/hold/stop by the recorder's keys (`toggle` = start/hold, `quit` = stop) when an input is
+given; holding republishes the last safe command. A stale robot state (older than
+`state_timeout_s`) also holds. Works against `--robot sim` (the MuJoCo G1 in this process) or
+any Redis bus (`redis://...`), e.g. a real robot's, unchanged.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from humdex.bus import keys
+from humdex.config import StrictModel
+from humdex.errors import HumdexError
+
+#: Layout of the policy's vectors (see the LeRobot export): state 71 = roll, pitch, 29 joints of
+#: the 34-D body state (after its 3 angular velocities), then 20 + 20 hand joints.
+BODY_STATE_SLICE = slice(3, 34)
+BODY_ACTION = slice(0, 35)
+HAND_ACTION = {"left": slice(35, 55), "right": slice(55, 75)}
+
+
+class DeployError(HumdexError):
+    """Deployment cannot start or lost its inputs."""
+
+
+class DeployConfig(StrictModel):
+    """Settings of `humdex deploy`."""
+
+    policy: str
+    robot: str = "sim"                     # "sim" or a Redis URL (redis://[:password@]host:port/db)
+    robot_key: str = keys.ROBOT_KEY
+    seconds: float = 60.0
+    rate_hz: float = 30.0
+    execution: Literal["ensemble", "chunk"] = "ensemble"
+    ensemble_k: float = 0.01               # ACT's temporal-ensembling weight exp(-k i)
+    replan_every: int | None = None        # chunk mode: ticks per re-plan (default: chunk size)
+    camera: str = "tcp://127.0.0.1:5555"   # ZMQ JPEG stream (TWIST2 format)
+    embodiment: str | None = None          # stats to use; default: the checkpoint's deploy choice
+    device: str = "cpu"
+    threads: int = 1                       # torch threads for inference (leave cores to the loop)
+    state_timeout_s: float = 0.2
+    start_timeout_s: float = 20.0
+    input: Literal["none", "keyboard"] = "none"   # "none": run at once
+    sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
+    sim_camera: str = "160x120@30"         # head camera of --robot sim when the policy uses images
+
+
+# --------------------------------------------------------------------------- chunk combination
+
+class TemporalEnsembler:
+    """ACT's temporal ensembling: the action for tick t averages every chunk that covers t,
+    weighted exp(-k i) with i = 0 for the oldest chunk (older predictions weigh more)."""
+
+    def __init__(self, k: float = 0.01):
+        self.k = k
+        self.chunks: deque[tuple[int, np.ndarray]] = deque()
+
+    def add(self, start_tick: int, chunk: np.ndarray) -> None:
+        self.chunks.append((start_tick, np.asarray(chunk, dtype=np.float64)))
+
+    def action(self, tick: int) -> np.ndarray | None:
+        while self.chunks and self.chunks[0][0] + len(self.chunks[0][1]) <= tick:
+            self.chunks.popleft()  # ended before this tick
+        rows = [c[tick - s] for s, c in self.chunks if s <= tick < s + len(c)]
+        if not rows:
+            return None
+        weights = np.exp(-self.k * np.arange(len(rows)))
+        return (weights[:, None] * np.stack(rows)).sum(0) / weights.sum()
+
+
+class ChunkPlayer:
+    """Open-loop chunk execution: the newest chunk plays from its start tick; a new one is
+    wanted every `replan_every` ticks; past its end the last action is held."""
+
+    def __init__(self, replan_every: int):
+        self.replan_every = max(1, int(replan_every))
+        self.start: int | None = None
+        self.chunk: np.ndarray | None = None
+
+    def add(self, start_tick: int, chunk: np.ndarray) -> None:
+        if self.start is None or start_tick > self.start:
+            self.start, self.chunk = start_tick, np.asarray(chunk, dtype=np.float64)
+
+    def action(self, tick: int) -> np.ndarray | None:
+        if self.chunk is None or tick < self.start:
+            return None
+        return self.chunk[min(tick - self.start, len(self.chunk) - 1)]
+
+    def wants_plan(self, tick: int) -> bool:
+        return self.start is None or tick - self.start >= self.replan_every
+
+
+# --------------------------------------------------------------------------- inference thread
+
+@dataclass
+class Observation:
+    tick: int
+    state: np.ndarray                      # (state_dim,) float32
+    jpeg: bytes | None = None              # decoded and resized in the inference thread
+
+
+@dataclass
+class Prediction:
+    tick: int
+    chunk: np.ndarray                      # (chunk, action_dim)
+    latency_ms: float
+
+
+class AsyncPolicy:
+    """Runs the policy in its own thread on the newest observation (a one-slot mailbox: an
+    observation that waited while a forward pass ran is replaced, never queued)."""
+
+    def __init__(self, policy, embodiment_index: int, device: str = "cpu", threads: int = 1):
+        import torch
+
+        self.torch = torch
+        self.policy = policy
+        self.device = torch.device(device)
+        self.emb = torch.tensor([embodiment_index], dtype=torch.long, device=self.device)
+        self.threads = threads
+        self._pending: Observation | None = None
+        self._cv = threading.Condition()
+        self._results: queue.SimpleQueue[Prediction] = queue.SimpleQueue()
+        self._stop = False
+        self.error: str | None = None
+        self.busy = False
+        self._thread = threading.Thread(target=self._run, name="act-inference", daemon=True)
+        self._thread.start()
+
+    def submit(self, obs: Observation) -> None:
+        with self._cv:
+            self._pending = obs
+            self._cv.notify()
+
+    def results(self) -> list[Prediction]:
+        out = []
+        while True:
+            try:
+                out.append(self._results.get_nowait())
+            except queue.Empty:
+                return out
+
+    def _image(self, jpeg: bytes):
+        from humdex.bus.camera import decode_jpeg
+
+        cfg = self.policy.config
+        rgb = decode_jpeg(jpeg)
+        x = self.torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].to(self.device)
+        if tuple(x.shape[-2:]) != (cfg.image_height, cfg.image_width):
+            x = self.torch.nn.functional.interpolate(
+                x.float(), size=(cfg.image_height, cfg.image_width), mode="bilinear",
+                antialias=True, align_corners=False).round().clamp(0, 255).to(self.torch.uint8)
+        return x
+
+    def predict(self, obs: Observation) -> np.ndarray:
+        """One forward pass (also usable synchronously, e.g. by the benchmark)."""
+        torch = self.torch
+        state = torch.from_numpy(np.asarray(obs.state, dtype=np.float32))[None].to(self.device)
+        image = self._image(obs.jpeg) if self.policy.config.use_images else None
+        chunk = self.policy.predict_chunk(state, image, self.emb)[0]
+        return chunk.float().cpu().numpy()
+
+    def _run(self) -> None:
+        self.torch.set_num_threads(self.threads)
+        while True:
+            with self._cv:
+                while self._pending is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                obs, self._pending = self._pending, None
+                self.busy = True
+            t0 = time.perf_counter()
+            try:
+                chunk = self.predict(obs)
+            except Exception as exc:  # noqa: BLE001 - reported by the loop, which then holds
+                self.error = f"{type(exc).__name__}: {exc}"
+                self.busy = False
+                return
+            self.busy = False
+            self._results.put(Prediction(obs.tick, chunk, (time.perf_counter() - t0) * 1000))
+
+    def close(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(5)
+
+
+# --------------------------------------------------------------------------- the loop
+
+def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
+    """The policy's 71-D state from a RobotState (None when a hand state is missing)."""
+    parts = [np.asarray(state.body)[BODY_STATE_SLICE]]
+    for side in sides:
+        if side not in state.hands:
+            return None
+        parts.append(np.asarray(state.hands[side]))
+    return np.concatenate(parts).astype(np.float32)
+
+
+@dataclass
+class DeployStats:
+    ticks: int = 0
+    published: int = 0
+    held_ticks: int = 0
+    stale_state_ticks: int = 0
+    waiting_ticks: int = 0
+    rejected_nonfinite: int = 0
+    predictions: int = 0
+    missed_deadlines: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+    publish_times: list[float] = field(default_factory=list)
+    start_jitter_ms: list[float] = field(default_factory=list)
+
+    def report(self, rate_hz: float, guard=None) -> dict:
+        period = np.diff(self.publish_times) * 1000 if len(self.publish_times) > 1 else np.zeros(0)
+        dev = np.abs(period - 1000.0 / rate_hz)
+
+        def pct(values, q):
+            return round(float(np.percentile(values, q)), 3) if len(values) else None
+
+        return {
+            "ticks": self.ticks, "published": self.published, "predictions": self.predictions,
+            "inference_ms_p50": pct(self.latencies_ms, 50), "inference_ms_p99": pct(self.latencies_ms, 99),
+            "period_ms_p50": pct(period, 50),
+            "period_jitter_ms_p50": pct(dev, 50), "period_jitter_ms_p99": pct(dev, 99),
+            "start_jitter_ms_p99": pct(self.start_jitter_ms, 99),
+            "missed_deadlines": self.missed_deadlines, "held_ticks": self.held_ticks,
+            "stale_state_ticks": self.stale_state_ticks, "waiting_ticks": self.waiting_ticks,
+            "rejected_nonfinite": self.rejected_nonfinite,
+            "clamped_ticks": guard.clamped_ticks if guard is not None else 0,
+        }
+
+
+class DeployLoop:
+    """The fixed-rate loop. `bus`: a humdex Bus; `camera`: a CameraSource (latest()) or None."""
+
+    def __init__(self, checkpoint, bus, camera, config: DeployConfig, user_input=None):
+        from humdex.assets.g1 import g1_joint_limits
+        from humdex.teleop.retargeting import hand_limits
+        from humdex.teleop.safety import CommandGuard, SafetyConfig
+
+        self.cfg = config
+        self.bus = bus
+        self.camera = camera
+        self.input = user_input
+        policy = checkpoint.policy
+        self.act = policy.config
+        if self.act.action_dim != 75 or self.act.state_dim != 71:
+            raise DeployError(f"this policy maps {self.act.state_dim}-D states to "
+                              f"{self.act.action_dim}-D actions; the robot needs 71 -> 75")
+        if self.act.use_images and camera is None:
+            raise DeployError("this policy needs the camera stream (--camera)")
+        emb = config.embodiment or checkpoint.deploy_embodiment
+        if emb != "robot" and config.embodiment is None:
+            raise DeployError(f"this checkpoint has only {emb!r} normalisation stats (a human-"
+                              "only stage); pass --embodiment to deploy it anyway")
+        self.embodiment = emb
+        self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
+                                     config.threads)
+        lo, hi = g1_joint_limits()
+        hl = hand_limits()
+        self.guard = CommandGuard(SafetyConfig(), lo, hi, *(hl if hl is not None else (None, None)))
+        if config.execution == "ensemble":
+            self.combiner = TemporalEnsembler(config.ensemble_k)
+        else:
+            self.combiner = ChunkPlayer(config.replan_every or self.act.chunk_size)
+        self.stats = DeployStats()
+        self.last_sent = None
+        self.running = user_input is None
+
+    def _observe(self, tick: int) -> Observation | None:
+        state = self.bus.read_state()
+        if state is None or time.time() - state.timestamp > self.cfg.state_timeout_s:
+            self.stats.stale_state_ticks += 1
+            return None
+        vec = state_vector(state)
+        if vec is None:
+            self.stats.stale_state_ticks += 1
+            return None
+        jpeg = None
+        if self.act.use_images:
+            frame = self.camera.latest()
+            if frame is None:
+                return None
+            jpeg = frame.jpeg
+        return Observation(tick, vec, jpeg)
+
+    def _poll_input(self) -> bool:
+        """False when the user asked to stop."""
+        if self.input is None:
+            return True
+        for action in self.input.poll():
+            if action == "quit":
+                return False
+            if action == "toggle":
+                self.running = not self.running
+                print("policy running" if self.running else "holding", file=sys.stderr)
+        return True
+
+    def _publish(self, action: np.ndarray | None, dt: float) -> None:
+        from humdex.frames import RobotCommand
+        from humdex.teleop.state_machine import Command
+
+        if action is not None:
+            cmd = Command(action[BODY_ACTION].copy(),
+                          {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
+            safe = self.guard.apply(cmd, dt)
+            if safe is None:
+                self.stats.rejected_nonfinite += 1
+            else:
+                self.last_sent = safe
+        if self.last_sent is None:
+            return  # nothing safe to send yet: the robot keeps (then blends to) its idle command
+        self.bus.publish_command(RobotCommand(time.time(), self.last_sent.body,
+                                              dict(self.last_sent.hands)))
+        self.stats.published += 1
+        self.stats.publish_times.append(time.perf_counter())
+
+    def wait_until_ready(self) -> None:
+        """Block until the robot publishes fresh state (and the camera a frame, if used)."""
+        deadline = time.monotonic() + self.cfg.start_timeout_s
+        while time.monotonic() < deadline:
+            state = self.bus.read_state()
+            fresh = state is not None and time.time() - state.timestamp <= self.cfg.state_timeout_s
+            if fresh and (not self.act.use_images or self.camera.latest() is not None):
+                return
+            time.sleep(0.02)
+        what = "robot state" if not self.act.use_images else "robot state and camera frames"
+        raise DeployError(f"no fresh {what} within {self.cfg.start_timeout_s:.0f} s "
+                          f"(is the robot running on {self.cfg.robot}?)")
+
+    def run(self, seconds: float | None = None, stop: threading.Event | None = None) -> dict:
+        from humdex.teleop.loop import DeadlineScheduler
+
+        seconds = self.cfg.seconds if seconds is None else seconds
+        period = 1.0 / self.cfg.rate_hz
+        n_ticks = int(round(seconds * self.cfg.rate_hz))
+        scheduler = DeadlineScheduler(self.cfg.rate_hz)
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(0.0005)  # the inference thread must not hold the GIL for 5 ms
+        scheduler.start()
+        tick = 0
+        fresh = False  # whether the last observation was fresh (else this tick holds)
+        try:
+            for _ in range(n_ticks):
+                deadline, late = scheduler.wait_next()
+                tick = int(round((deadline - scheduler.t0) / period))
+                self.stats.ticks += 1
+                self.stats.start_jitter_ms.append(late * 1000)
+                if stop is not None and stop.is_set() or not self._poll_input():
+                    break
+                if self.inference.error:
+                    raise DeployError(f"inference failed: {self.inference.error}")
+                for pred in self.inference.results():
+                    self.combiner.add(pred.tick, pred.chunk)
+                    self.stats.predictions += 1
+                    self.stats.latencies_ms.append(pred.latency_ms)
+                # publish first, right at the deadline: this tick's action comes from chunks
+                # already in hand, so bus reads and inference requests never delay the output
+                action = None
+                if not self.running or not fresh:
+                    self.stats.held_ticks += 1
+                else:
+                    action = self.combiner.action(tick)
+                    if action is None:
+                        self.stats.waiting_ticks += 1
+                self._publish(action, period)
+                fresh = False
+                if self.running:
+                    obs = self._observe(tick)
+                    fresh = obs is not None
+                    want = self.cfg.execution == "ensemble" or self.combiner.wants_plan(tick)
+                    if fresh and want and not self.inference.busy:
+                        self.inference.submit(obs)
+            self.stats.missed_deadlines = scheduler.missed
+        finally:
+            sys.setswitchinterval(old_switch)
+        return self.stats.report(self.cfg.rate_hz, self.guard)
+
+    def close(self) -> None:
+        self.inference.close()
+
+
+# --------------------------------------------------------------------------- the simulated robot
+
+class SimRobotProcess:
+    """`--robot sim`: a private redis-server on a free loopback port and `humdex sim` as a child
+    process on it, so the deployment talks to the simulated robot over exactly the bus a real
+    robot uses, and the physics never competes with the 30 Hz loop for this process's GIL."""
+
+    def __init__(self, mode: str = "auto", camera_spec: str | None = None,
+                 camera_endpoint: str = "tcp://127.0.0.1:5555"):
+        import shutil
+        import socket
+        import subprocess
+        import tempfile
+
+        exe = shutil.which("redis-server")
+        if exe is None:
+            raise DeployError("--robot sim needs redis-server on PATH (e.g. apt install "
+                              "redis-server), or run `humdex sim` yourself and pass --robot redis://...")
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+        self.url = f"redis://127.0.0.1:{port}/0"
+        self._dir = tempfile.TemporaryDirectory(prefix="humdex-deploy-")
+        self.redis = subprocess.Popen(
+            [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
+             "--dir", self._dir.name], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        cmd = [sys.executable, "-m", "humdex", "sim", "--redis", self.url]
+        if camera_spec is not None:
+            cmd += ["--camera", camera_spec, "--camera-endpoint", camera_endpoint]
+        if mode == "kinematic":
+            cmd.append("--no-policy")
+        self._log = open(f"{self._dir.name}/sim.log", "w+b")
+        self.sim = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT)
+
+    def connect(self, robot_key: str, timeout_s: float = 10.0):
+        """A RedisBus on the private server, once it answers."""
+        from humdex.bus.redis_bus import RedisBus
+
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                bus = RedisBus.from_url(self.url, robot=robot_key)
+                bus.ping()
+                return bus
+            except HumdexError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+
+    def check(self) -> None:
+        if self.sim.poll() is not None:
+            raise DeployError(f"the simulated robot exited ({self.sim.returncode}): {self.log_tail()}")
+
+    def log_tail(self) -> str:
+        self._log.flush()
+        self._log.seek(0)
+        lines = self._log.read().decode(errors="replace").strip().splitlines()
+        return lines[-1] if lines else "no output"
+
+    def describe(self) -> str:
+        return "sim (humdex sim child process on a private redis-server)"
+
+    def close(self) -> None:
+        for proc in (self.sim, self.redis):
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(5)
+                except Exception:  # noqa: BLE001 - a stuck child is killed
+                    proc.kill()
+                    proc.wait(2)
+        self._log.close()
+        self._dir.cleanup()
+
+
+def deploy(config: DeployConfig) -> dict:
+    """Run a deployment as `humdex deploy` does and return its report."""
+    import torch
+
+    from humdex.policy.act.checkpoint import load_checkpoint
+    from humdex.record.cameras import ZmqJpegCamera
+    from humdex.record.input import InputConfig, open_input
+
+    torch.set_num_threads(config.threads)
+    checkpoint = load_checkpoint(config.policy, config.device)
+    uses_images = checkpoint.policy.config.use_images
+    sim = None
+    if config.robot == "sim":
+        sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
+                              config.camera)
+        bus = sim.connect(config.robot_key)
+    elif config.robot.startswith(("redis://", "rediss://")):
+        from humdex.bus.redis_bus import RedisBus
+
+        bus = RedisBus.from_url(config.robot, robot=config.robot_key)
+        bus.ping()
+    else:
+        raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
+    camera = ZmqJpegCamera(config.camera) if uses_images else None
+    user_input = open_input(InputConfig(kind=config.input)) if config.input != "none" else None
+    loop = None
+    try:
+        loop = DeployLoop(checkpoint, bus, camera, config, user_input)
+        try:
+            loop.wait_until_ready()
+        except DeployError:
+            if sim is not None:
+                sim.check()
+            raise
+        report = loop.run()
+    finally:
+        if loop is not None:
+            loop.close()
+        if camera is not None:
+            camera.close()
+        if user_input is not None:
+            user_input.close()
+        if sim is not None:
+            sim.close()
+        bus.close()
+    report.update({"robot": sim.describe() if sim is not None else config.robot,
+                   "execution": config.execution, "embodiment": loop.embodiment,
+                   "policy": config.policy})
+    return report
