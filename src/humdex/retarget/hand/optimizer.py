@@ -60,7 +60,7 @@ class HandOptimizerConfig(StrictModel):
     init_fraction: list[float] = Field(
         [0.3, 0.3, 0.3, 0.3], min_length=4, max_length=4,
         description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4")
-    branch_separation: float = Field(0.6, gt=0, description="rad: how far the second start differs")
+    branch_separation: float = Field(0.6, gt=0, description="rad (joint-space distance): how far the second start differs")
     lookup_grid: list[int] = Field([10, 5, 10], min_length=3, max_length=3,
                                    description="lookup table samples of joint1, joint2, joint3")
 
@@ -101,16 +101,31 @@ class HandOptimizer(HandRetargeter):
             coupling[f, 4 * f + 3] = 1.0
             coupling[f, 4 * f + 2] = -ratio
         coupling *= config.coupling_weight
+        # Every weight is divided by the position weight (same minimiser), so the fingertip
+        # residuals enter the normal equations unweighted.
+        coupling /= config.position_weight
         self._coupling = coupling
+        self._smooth2 = (config.smooth_weight / config.position_weight) ** 2
         self._hess_prior = coupling.T @ coupling + config.damping * np.eye(20)
-        self._smooth2 = config.smooth_weight ** 2
+        self._hess_smooth = self._hess_prior + self._smooth2 * np.eye(20)
+        self._blocks_prior = self._diagonal_blocks(self._hess_prior)
+        self._blocks_smooth = self._diagonal_blocks(self._hess_smooth)
+        self._zeros = np.zeros(20)
         self._fingers = np.arange(5)
         self._prev: np.ndarray | None = None
-        self._table_q, self._table_tips = self._lookup_table()
+        self._table_q, self._table_tips = self._lookup_table()  # (5, M, 4), (5, M, 3)
+        self._table_q_sq = (self._table_q ** 2).sum(axis=2)
+        self._table_tips_sq = (self._table_tips ** 2).sum(axis=2)
+
+    @staticmethod
+    def _diagonal_blocks(hess: np.ndarray) -> np.ndarray:
+        """The five per-finger 4x4 blocks (5, 4, 4) of a block-diagonal 20x20 matrix."""
+        fingers = np.arange(5)
+        return np.ascontiguousarray(hess.reshape(5, 4, 5, 4)[fingers, :, fingers, :])
 
     def _lookup_table(self) -> tuple[np.ndarray, np.ndarray]:
         """Coupled poses on a grid of joint1..3 (joint4 from the coupling prior), all fingers at
-        once: joints (M, 5, 4) and fingertips (5, M, 3). A fixed table: init depends on the target only."""
+        once: joints (5, M, 4) and fingertips (5, M, 3). A fixed table: init depends on the target only."""
         n1, n2, n3 = self.config.lookup_grid
         lo, hi = self.lower.reshape(5, 4), self.upper.reshape(5, 4)
         u = np.stack(np.meshgrid(np.linspace(0, 1, n1), np.linspace(0, 1, n2), np.linspace(0, 1, n3),
@@ -120,7 +135,7 @@ class HandOptimizer(HandRetargeter):
         ratio = np.asarray(self.config.coupling_ratio)
         q[..., 3] = np.clip(ratio * q[..., 2], lo[:, 3], hi[:, 3])
         tips = self.kinematics.fingertips(q.reshape(-1, 20))
-        return q, np.ascontiguousarray(np.swapaxes(tips, 0, 1))
+        return np.ascontiguousarray(np.swapaxes(q, 0, 1)), np.ascontiguousarray(np.swapaxes(tips, 0, 1))
 
     def _initial_guesses(self, goal: np.ndarray) -> np.ndarray:
         """Starting points (K, 20): the nearest table pose per finger, and the nearest pose of a
@@ -128,13 +143,14 @@ class HandOptimizer(HandRetargeter):
         straight or bent; near a joint limit only one of them gets there)."""
         if self.config.init_mode == "fixed":
             return self.initial_guess[None].copy()
-        diff = self._table_tips - goal[:, None, :]
-        dist = np.einsum("fmk,fmk->fm", diff, diff)  # (5, M)
+        # Squared distances as |a|^2 - 2 a.b (+ |b|^2): one matrix product, no (5, M, 3) temporaries.
+        dist = self._table_tips_sq - 2.0 * (self._table_tips @ goal[:, :, None])[..., 0]
         first = dist.argmin(axis=1)
-        q_first = self._table_q[first, self._fingers]  # (5, 4)
-        other = np.abs(self._table_q - q_first).max(axis=2).T > self.config.branch_separation
-        second = np.where(other, dist, np.inf).argmin(axis=1)
-        q_second = self._table_q[second, self._fingers]
+        q_first = self._table_q[self._fingers, first]  # (5, 4)
+        apart = (self._table_q_sq - 2.0 * (self._table_q @ q_first[:, :, None])[..., 0]
+                 + (q_first * q_first).sum(axis=1)[:, None])
+        second = np.where(apart > self.config.branch_separation ** 2, dist, np.inf).argmin(axis=1)
+        q_second = self._table_q[self._fingers, second]
         return np.stack([q_first.reshape(20), q_second.reshape(20)])
 
     def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,13 +159,14 @@ class HandOptimizer(HandRetargeter):
         gap = human[1:] - human[0]
         dist = np.sqrt((gap * gap).sum(axis=1))
         t = np.clip((cfg.pinch_start - dist) / (cfg.pinch_start - cfg.pinch_full), 0.0, 1.0)
-        weight = cfg.pinch_weight * t * t * (3.0 - 2.0 * t)
+        weight = cfg.pinch_weight / cfg.position_weight * t * t * (3.0 - 2.0 * t)
         return weight, gap * (dist / cfg.pinch_start)[:, None]
 
     def _pinch_goal(self, goal, pinch_w, pinch_gap) -> np.ndarray:
         """Fingertip goals moved toward the pinch (by its weight's share) to seed the lookup: the
         pinching pair meets around its midpoint with the gap the pinch term asks for."""
-        share = (pinch_w / max(self.config.pinch_weight, 1e-12))[:, None]  # (4, 1) in [0, 1]
+        full = self.config.pinch_weight / self.config.position_weight
+        share = (pinch_w / max(full, 1e-12))[:, None]  # (4, 1) in [0, 1]
         mid = (goal[:1] + goal[1:]) / 2
         out = goal.copy()
         out[1:] += share * (mid + pinch_gap / 2 - goal[1:])
@@ -160,7 +177,7 @@ class HandOptimizer(HandRetargeter):
         """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,)."""
         tip = self.kinematics.fingertips(q)
         err = tip - goal
-        cost = self.config.position_weight ** 2 * (err * err).sum(axis=-1)
+        cost = (err * err).sum(axis=-1)  # all weights are relative to the position weight
         coupled = (q @ self._coupling.T) ** 2
         cost = cost + coupled
         if prev is not None:
@@ -177,14 +194,12 @@ class HandOptimizer(HandRetargeter):
         goal = human * self.scale[:, None]
         pinch_w, pinch_gap = self._pinch(human)
         pinching = bool(pinch_w.any())
-        hess_lin = self._hess_prior
-        rhs_lin = np.zeros(20)
+        hess_lin, blocks, rhs_lin = self._hess_prior, self._blocks_prior, self._zeros
         if prev is not None:
             prev = np.asarray(prev, dtype=float)
             if prev.shape != (20,) or not np.isfinite(prev).all():
                 raise HandRetargetError(f"prev must be 20 finite joint values, got shape {prev.shape}")
-            hess_lin = hess_lin + self._smooth2 * np.eye(20)
-            rhs_lin = self._smooth2 * prev
+            hess_lin, blocks, rhs_lin = self._hess_smooth, self._blocks_smooth, self._smooth2 * prev
         if init is None:
             q = self._initial_guesses(self._pinch_goal(goal, pinch_w, pinch_gap) if pinching else goal)
         else:
@@ -193,32 +208,41 @@ class HandOptimizer(HandRetargeter):
                 raise HandRetargetError(f"init must be 20 finite joint values, got shape {q.shape}")
             q = np.clip(q, self.lower, self.upper)[None]
         k = len(q)
+        # Without pinch terms the fingers do not interact: five 4x4 systems per candidate
+        # (shape (K, 5, 4)) replace one 20x20 system (shape (K, 20)).
+        shape = (k, 20) if pinching else (k, 5, 4)
+        q = q.reshape(shape)
+        lower, upper = self.lower.reshape(shape[1:]), self.upper.reshape(shape[1:])
+        rhs = rhs_lin.reshape(shape[1:])
+        diag = np.arange(shape[-1])
+        max_step, tolerance = self.config.max_step, self.config.tolerance
         iterations = self.config.max_iterations_pinch if pinching else self.config.max_iterations
         for _ in range(iterations):
-            tip, jac = self.kinematics.fingertips_and_jacobian(q)
+            tip, jac = self.kinematics.fingertips_and_jacobian(q.reshape(k, 20))
             if pinching:
-                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, rhs_lin, pinch_w, pinch_gap)
+                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_gap)
             else:
-                hess, grad = self._block_system(q, tip, jac, goal, hess_lin, rhs_lin)
+                jt = np.swapaxes(jac, -1, -2)
+                hess = jt @ jac + blocks
+                grad = (jt @ (tip - goal)[..., None] + blocks @ q[..., None])[..., 0]
+            grad -= rhs
             # Bounds: a joint at its limit whose gradient pushes outward stays there this step.
-            shape = grad.shape[1:]
-            lower, upper = self.lower.reshape(shape), self.upper.reshape(shape)
-            qs = q.reshape(grad.shape)
-            held = ((qs <= lower) & (grad > 0)) | ((qs >= upper) & (grad < 0))
-            if held.any():
+            at_lower, at_upper = q <= lower, q >= upper
+            if at_lower.any() or at_upper.any():
+                held = (at_lower & (grad > 0)) | (at_upper & (grad < 0))
                 free = ~held
                 hess = hess * (free[..., :, None] & free[..., None, :])
-                diag = np.arange(shape[-1])
                 hess[..., diag, diag] += held
-                grad = grad * free
+                grad *= free
             step = np.linalg.solve(hess, -grad[..., None])[..., 0]
-            largest = np.abs(step).max(axis=-1, keepdims=True)
-            step *= np.minimum(1.0, self.config.max_step / np.maximum(largest, 1e-12))
-            moved = np.clip(qs + step, lower, upper).reshape(k, 20)
+            largest = np.abs(step).max(axis=-1, keepdims=True)  # scale, keeping the direction
+            step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
+            moved = np.clip(q + step, lower, upper)
             change = np.abs(moved - q).max()  # what the bounds let through
             q = moved
-            if change < self.config.tolerance:
+            if change < tolerance:
                 break
+        q = q.reshape(k, 20)
         if k == 1:
             return q[0]
         cost, pinch_cost = self._finger_costs(q, goal, pinch_w, pinch_gap, prev)
@@ -227,28 +251,16 @@ class HandOptimizer(HandRetargeter):
         best = cost.argmin(axis=0)  # fingers are independent: the better branch per finger
         return q.reshape(k, 5, 4)[best, self._fingers].reshape(20)
 
-    def _block_system(self, q, tip, jac, goal, hess_lin, rhs_lin):
-        """Normal equations per finger, (K, 5, 4, 4) and (K, 5, 4): without pinch terms the
-        fingers do not interact, so five 4x4 systems replace one 20x20."""
-        wpos2 = self.config.position_weight ** 2
-        jt = np.swapaxes(jac, -1, -2)
-        blocks = hess_lin.reshape(5, 4, 5, 4)[self._fingers, :, self._fingers, :]  # (5, 4, 4)
-        hess = wpos2 * (jt @ jac) + blocks
-        grad = (wpos2 * (jt @ (tip - goal)[..., None])[..., 0]
-                + (q @ hess_lin - rhs_lin).reshape(-1, 5, 4))
-        return hess, grad
-
-    def _dense_system(self, q, tip, jac, goal, hess_lin, rhs_lin, pinch_w, pinch_gap):
+    def _dense_system(self, q, tip, jac, goal, hess_lin, pinch_w, pinch_gap):
         """Normal equations of the whole hand, (K, 20, 20) and (K, 20), with the pinch terms
         that couple the thumb and the pinching fingers."""
         k = len(q)
-        wpos2 = self.config.position_weight ** 2
         dense = np.zeros((k, 5, 3, 5, 4))
         dense[:, self._fingers, :, self._fingers, :] = np.swapaxes(jac, 0, 1)
         jd = dense.reshape(k, 15, 20)
         jdt = np.swapaxes(jd, 1, 2)
-        hess = wpos2 * (jdt @ jd) + hess_lin
-        grad = wpos2 * (jdt @ (tip - goal).reshape(k, 15, 1))[..., 0] + q @ hess_lin - rhs_lin
+        hess = jdt @ jd + hess_lin
+        grad = (jdt @ (tip - goal).reshape(k, 15, 1))[..., 0] + q @ hess_lin
         jp = (dense[:, 1:] - dense[:, :1]).reshape(k, 12, 20) * np.repeat(pinch_w, 3)[:, None]
         ep = ((tip[:, 1:] - tip[:, :1] - pinch_gap) * pinch_w[:, None]).reshape(k, 12, 1)
         jpt = np.swapaxes(jp, 1, 2)
