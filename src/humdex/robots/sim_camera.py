@@ -97,12 +97,13 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
             t0 = time.perf_counter()
             rgb = renderer.render(q)
             t1 = time.perf_counter()
-            publisher.publish_jpeg(spec.width, spec.height, encode_jpeg(rgb, quality))
+            jpeg = encode_jpeg(rgb, quality)
             t2 = time.perf_counter()
-            with stats.get_lock():
+            with stats.get_lock():  # counted before sending, so a receiver never sees a frame not yet counted
                 stats[0] += 1
                 stats[1] += (t1 - t0) * 1e3
                 stats[2] += (t2 - t1) * 1e3
+            publisher.publish_jpeg(spec.width, spec.height, jpeg)
             next_time += period
             delay = next_time - time.monotonic()
             if delay > 0:
