@@ -140,7 +140,8 @@ def run_session(o: SessionOptions) -> dict:
             from humdex.viz.live import LiveView
 
             view = LiveView(port=o.viz_port, loop=loop,
-                            robot_qpos=runner.snapshot if runner else None)
+                            robot_qpos=runner.snapshot if runner else None,
+                            robot_model=runner.robot.model if runner else None)
             view.start()
             say(f"live view: {view.url}")
         loop.on_tick = chain(StatusPrinter(loop), view.update if view else None)
