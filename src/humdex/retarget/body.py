@@ -66,12 +66,22 @@ class FrameTargets:
     root_xy: np.ndarray  # (T, 2)
     root_z: np.ndarray  # (T,) scaled pelvis height (used when ground contact is off)
     segment_dirs: np.ndarray  # (T, 9, 3) unit vectors in the world, heading-corrected
-    ee_vectors: np.ndarray  # (T, E, 3) scaled human vector anchor -> end effector
+    ee_vectors: np.ndarray  # (T, E, 3) scaled human vector anchor -> end effector, times its weight
     link_mats: np.ndarray  # (T, L, 3, 3) target orientations of the orientation links
     link_valid: np.ndarray  # (L,) bool: human joint present and calibrated
     foot_z: np.ndarray  # (T, 2) desired robot ankle height (left, right) from the human
     foot_support: np.ndarray  # (T,) int: index of the lower human foot
     valid: np.ndarray  # (T,) bool: finite input
+
+
+#: maps an axis a (row) to the 9 entries of its skew matrix: skew(a).ravel() = a @ _SKEW_BASIS
+_SKEW_BASIS = np.array([
+    [0, 0, 0, 0, 0, -1, 0, 1, 0],
+    [0, 0, 1, 0, 0, 0, -1, 0, 0],
+    [0, -1, 0, 1, 0, 0, 0, 0, 0],
+], dtype=float)
+_VEE_A = (np.array([2, 0, 1]), np.array([1, 2, 0]))
+_VEE_B = (np.array([1, 2, 0]), np.array([2, 0, 1]))
 
 
 class G1Kinematics:
@@ -131,6 +141,12 @@ class G1Kinematics:
         jac[:, 2] = ax * r[..., 1] - ay * r[..., 0]
         jac *= self.point_mask[:, None, :]
         return jac
+
+    def joint_skews(self) -> tuple[np.ndarray, np.ndarray]:
+        """(29, 3, 3) skew matrices K_j of the joint axes (K_j v = a_j x v) and a_j x anchor_j
+        as (29, 3): then any point's Jacobian column is K_j p - (a_j x anchor_j)."""
+        skews = (self.data.xaxis[self.joint_ids] @ _SKEW_BASIS).reshape(N_JOINTS, 3, 3)
+        return skews, (skews @ self.data.xanchor[self.joint_ids][:, :, None])[:, :, 0]
 
     def frame_jacobians(self) -> np.ndarray:
         """(L, 3, 29) angular Jacobians of the orientation links."""
@@ -206,9 +222,40 @@ class BodyRetargeter:
         self._w_seg = np.sqrt(cfg.segment_weight)
         self._w_ee = np.sqrt(cfg.end_effector_weight)
         self._w_link = np.sqrt(w_link)
+        self._linear_operator()
         self._robot_geometry()
         self.calibration: cal.Calibration | None = None
         self.reset()
+
+    def _linear_operator(self) -> None:
+        """Segment and end-effector rows as one weighted linear map of the task points.
+
+        Row r's vector is sum_p M[r, p] x_p, so its Jacobian column j is
+        a_j x (sum_p M[r, p] mask[p, j] x_p) - (sum_p M[r, p] mask[p, j]) (a_j x anchor_j):
+        the point combination is folded in before the cross products (one einsum per step).
+        """
+        n_kp, n_ee = len(KEYPOINTS), len(self.ee_bodies)
+        n_points = len(self.kin.point_ids)
+        m = np.zeros((len(SEGMENTS) + n_ee, n_points))
+        m[: len(SEGMENTS), :n_kp] = self._seg_c
+        for e, anchor in enumerate(self.ee_anchor):
+            m[len(SEGMENTS) + e, n_kp + e] += 1.0
+            m[len(SEGMENTS) + e, anchor] -= 1.0
+        weights = np.r_[np.full(len(SEGMENTS), self._w_seg), np.full(n_ee, self._w_ee)]
+        self._m_lin = m * weights[:, None]
+        self._m_mask = self._m_lin[:, :, None] * self.kin.point_mask[None]
+        # per row count n (all rows, or the segments alone): (P, 29 * n) and the (29, 1, n) sums
+        self._m_flat = {}
+        for rows in {len(weights), len(SEGMENTS)}:
+            m_jpr = self._m_mask[:rows].transpose(2, 1, 0)  # (29, P, n)
+            flat = np.ascontiguousarray(m_jpr.transpose(1, 0, 2).reshape(n_points, N_JOINTS * rows))
+            self._m_flat[rows] = (flat, m_jpr.sum(axis=1)[:, None, :].copy())
+        if not np.array_equal(self.kin.joint_ids, np.arange(1, N_JOINTS + 1)):
+            raise RetargetError("expected the G1's 29 hinges right after its free joint")
+        self._n_lin = len(weights) if self._w_ee > 0 else len(SEGMENTS)
+        self._targets = np.zeros((len(weights), 3))
+        self._link_cache: tuple = (None, None, None)
+        self._diag = np.arange(N_JOINTS) * (N_JOINTS + 1)
 
     # ----------------------------------------------------------------- robot facts
     def _robot_geometry(self) -> None:
@@ -220,6 +267,7 @@ class BodyRetargeter:
         pts = kin.points()
         self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
         ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
+        self._ankle_ids = (ankle_body, self.model.body(self.config.keypoints["right_ankle"]).id)
         foot = self.model.body("left_ankle_roll_link").id
         soles = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == foot
                  and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
@@ -257,8 +305,8 @@ class BodyRetargeter:
         self.robot_segment_lengths = self._segment_lengths_at(Q_STAND)
         q = np.zeros(N_JOINTS)
         for _ in range(max(cfg.warm_start_iterations, 60)):
-            q, _ = self._step(root_pos, root_quat, q, dirs, None, None, None, self.lower, self.upper,
-                              posture_target=np.zeros(N_JOINTS), posture_weight=1e-3)
+            q = self._step(root_pos, root_quat, q, dirs, None, None, None, self.lower, self.upper,
+                           posture_target=np.zeros(N_JOINTS), posture_weight=1e-3)
         self.kin.forward(root_pos, root_quat, q)
         mats = self.kin.frames()
         human_quats = {b: rest.quaternions[JOINT_INDEX[j]] for b, j in cfg.orientation_links.items()
@@ -312,7 +360,7 @@ class BodyRetargeter:
         ee = np.stack([pos[:, JOINT_INDEX[j]] - h_kp[:, KEYPOINT_INDEX[_EE_ANCHOR[j][0]]]
                        for j in self.ee_joints], axis=1) if self.ee_joints else np.zeros((len(pos), 0, 3))
         ee_scale = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints])
-        ee = np.einsum("tij,tej->tei", turn, ee) * ee_scale[None, :, None]
+        ee = np.einsum("tij,tej->tei", turn, ee) * (ee_scale * self._w_ee)[None, :, None]
         link_valid = np.array([b in c.link_offsets for b in self.link_bodies])
         offs = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.link_bodies])
         h_mats = cal.quat_to_matrix(quat[:, [JOINT_INDEX[self.config.orientation_links[b]] for b in self.link_bodies]])
@@ -334,49 +382,64 @@ class BodyRetargeter:
 
     # ----------------------------------------------------------------- the solver
     def _step(self, root_pos, root_quat, q, dirs, ee_vectors, link_mats, link_valid, qlo, qhi,
-              posture_target=Q_STAND, posture_weight=None):
-        """One Gauss-Newton step (one QP) of all tasks; returns (q_new, dq)."""
+              posture_target=Q_STAND, posture_weight=None, exact_rotation=False):
+        """One Gauss-Newton step (one QP) of all tasks; returns the new joint positions.
+
+        `ee_vectors` must already carry the end-effector weight (see `prepare`); None leaves the
+        end effectors (and `link_mats` None the orientations) out, as calibration does.
+        """
         import daqp
 
         kin = self.kin
         kin.forward(root_pos, root_quat, q)
-        pts = kin.points()
-        jv = kin.point_jacobians(pts)
-        c = self._seg_c
-        kp = pts[self._kp]
-        rows_j = []
-        rows_e = []
-        seg_vec = c @ kp
-        seg_jac = np.einsum("sk,kdj->sdj", c, jv[self._kp])
-        rows_j.append(self._w_seg * seg_jac.reshape(-1, N_JOINTS))
-        # direction only: the target keeps the segment's current length (the G1's shoulder and hip
-        # axes do not meet in one point, so its segment lengths vary slightly with the pose)
-        length = np.sqrt(np.einsum("sd,sd->s", seg_vec, seg_vec))
-        rows_e.append(self._w_seg * (dirs * length[:, None] - seg_vec).ravel())
-        if ee_vectors is not None and len(self.ee_bodies) and self._w_ee > 0:
-            target = kp[self.ee_anchor] + ee_vectors
-            rows_j.append(self._w_ee * (jv[self._ee] - jv[self.ee_anchor]).reshape(-1, N_JOINTS))
-            rows_e.append(self._w_ee * (target - pts[self._ee]).ravel())
+        d = kin.data
+        pts = d.xpos[kin.point_ids]
+        n = self._n_lin if ee_vectors is not None else len(SEGMENTS)
+        # linear rows (segments, end effectors), weighted: for joint j, row r's column is
+        # a_j x sum_p M'[j, p, r] (x_p - anchor_j), one batched product over the 29 joints
+        skews = (d.xaxis[1:] @ _SKEW_BASIS).reshape(N_JOINTS, 3, 3)
+        m_flat, m_sum = self._m_flat[n]
+        folded = (pts.T @ m_flat).reshape(3, N_JOINTS, n).transpose(1, 0, 2) - d.xanchor[1:, :, None] * m_sum
+        jac_lin = (skews @ folded).transpose(2, 1, 0)  # (R, 3, 29)
+        vectors = self._m_lin[:n] @ pts
+        targets = self._targets[:n]
+        lengths = np.sqrt(np.einsum("sd,sd->s", vectors[: len(SEGMENTS)], vectors[: len(SEGMENTS)]))
+        # direction only: a segment keeps its current length (the G1's shoulder and hip axes do
+        # not meet in one point, so its segment lengths vary slightly with the pose)
+        targets[: len(SEGMENTS)] = dirs * lengths[:, None]
+        if n > len(SEGMENTS):
+            targets[len(SEGMENTS):] = ee_vectors
+        parts_j = [jac_lin.reshape(-1, N_JOINTS)]
+        parts_e = [(targets - vectors).ravel()]
         if link_mats is not None:
             w = self._w_link * link_valid
-            err = rotation_error(link_mats, kin.frames())
-            rows_j.append((w[:, None, None] * kin.frame_jacobians()).reshape(-1, N_JOINTS))
-            rows_e.append((w[:, None] * err).ravel())
-        jac = np.concatenate(rows_j)
-        err = np.concatenate(rows_e)
+            if self._link_cache[0] is None or not np.array_equal(self._link_cache[0], w):
+                self._link_cache = (w, (w[:, None] * kin.frame_mask)[:, None, :], w[:, None])
+            _, w_mask, w_col = self._link_cache
+            current = d.xmat[kin.frame_ids].reshape(-1, 3, 3)
+            if exact_rotation:
+                err = rotation_error(link_mats, current)
+            else:  # sin(angle) * axis: same fixed point, fewer operations per frame
+                rel = link_mats @ current.transpose(0, 2, 1)
+                err = 0.5 * (rel[:, _VEE_A[0], _VEE_A[1]] - rel[:, _VEE_B[0], _VEE_B[1]])
+            parts_j.append((d.xaxis[1:].T[None] * w_mask).reshape(-1, N_JOINTS))
+            parts_e.append((err * w_col).ravel())
+        jac = np.concatenate(parts_j)
+        err = np.concatenate(parts_e)
         wp = self.config.posture_weight if posture_weight is None else posture_weight
         h = jac.T @ jac
-        h.flat[:: N_JOINTS + 1] += wp + self.config.damping
-        f = -(jac.T @ err) + wp * (q - posture_target)
+        h.flat[self._diag] += wp + self.config.damping
+        f = wp * (q - posture_target) - jac.T @ err
         lo = qlo - q
         hi = qhi - q
-        a, bu, bl, sense = self._collision_rows(pts, jv, hi, lo)
+        if self.config.collision.enabled:
+            a, bu, bl, sense = self._collision_rows(pts, kin.point_jacobians(pts), hi, lo)
+        else:
+            a, bu, bl, sense = self._no_rows, hi, lo, self._no_sense
         dq, _, flag, _ = daqp.solve(h, f, a, bu, bl, sense)
-        if flag < 1 or not np.all(np.isfinite(dq)):
+        if flag < 1:
             dq = np.clip(np.linalg.solve(h, -f), lo, hi)
-        q_new = np.clip(q + dq, qlo, qhi)
-        self._last_jv = jv
-        return q_new, q_new - q
+        return np.clip(q + dq, qlo, qhi)
 
     def _collision_rows(self, pts, jv, hi, lo):
         """Bounds plus, when enabled, linearised 'stay outside the torso capsule' rows."""
@@ -433,11 +496,12 @@ class BodyRetargeter:
         q = self.q
         dirs, ee, mats = targets.segment_dirs[t], targets.ee_vectors[t], targets.link_mats[t]
         for _ in range(iters):
-            q, dq = self._step(root_pos, root_quat, q, dirs, ee, mats, targets.link_valid, qlo, qhi)
+            q = self._step(root_pos, root_quat, q, dirs, ee, mats, targets.link_valid, qlo, qhi,
+                           exact_rotation=first)
         if cfg.ground_contact:
             foot = int(targets.foot_support[t])
-            k = KEYPOINT_INDEX["left_ankle" if foot == 0 else "right_ankle"]
-            ankle_z = self.kin.data.xpos[self.kin.point_ids[k], 2] + self._last_jv[k, 2] @ dq
+            self.kin.forward(root_pos, root_quat, q)
+            ankle_z = self.kin.data.xpos[self._ankle_ids[foot], 2]
             root_z = PELVIS_STAND_Z + targets.foot_z[t, foot] - ankle_z
         else:
             root_z = targets.root_z[t]

@@ -53,7 +53,7 @@ class BodyRetargetConfig(StrictModel):
     #: Levenberg-Marquardt damping of each step (per radian of step)
     damping: float = Field(0.01, ge=0)
     #: Gauss-Newton steps per frame, warm-started from the previous frame's solution
-    iterations_per_frame: int = Field(2, ge=1)
+    iterations_per_frame: int = Field(1, ge=1)
     #: steps for the first frame and for calibration (from the standing pose)
     warm_start_iterations: int = Field(40, ge=1)
     #: joint speed limit (rad/s), applied between consecutive frames from their timestamps

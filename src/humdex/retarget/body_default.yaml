@@ -32,8 +32,8 @@ orientation_weights:
   right_hip_yaw_link: 0.0
   left_knee_link: 0.0
   right_knee_link: 0.0
-  left_ankle_roll_link: 0.3
-  right_ankle_roll_link: 0.3
+  left_ankle_roll_link: 0.1
+  right_ankle_roll_link: 0.1
 
 # the feet are flat and point along the toes at calibration (a standing prior)
 flat_at_calibration: [left_ankle_roll_link, right_ankle_roll_link]
@@ -67,7 +67,7 @@ end_effector_weight: 1.0
 
 posture_weight: 0.002
 damping: 0.005
-iterations_per_frame: 2
+iterations_per_frame: 1
 warm_start_iterations: 40
 max_joint_velocity: 25.0
 height: null
