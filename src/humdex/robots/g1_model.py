@@ -11,9 +11,10 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
 - a head camera where the G1's RealSense D435i sits (on the torso link, 0.058 m forward, 0.018 m
   left, 0.430 m up, pitched 0.83 rad down; 55° vertical field of view: the D435i colour sensor's
   69° horizontal at 4:3);
-- a floor plane and a light. Geom groups: 0 floor, 2 robot visuals, 3 collision shapes;
-  the camera renders groups 0 and 2 only (torso, pelvis and head visuals, which it
-  cannot see, are moved to group 1).
+- a floor plane and a light. Geom groups: 0 floor and hands, 1-2 robot visuals, 3 collision
+  shapes, 4 decimated copies of the visuals the camera can see (humdex.robots.mesh_lod, ~8x
+  fewer triangles); the camera renders groups 0 and 4 only (torso, pelvis and head, which it
+  cannot see, have no copy). Viewers show groups 0-2: full-quality meshes.
 
 The compiled model is cached as XML under `asset_dir()/models/` (keyed by this file and the hand
 model's source) and can be exported for inspection with `humdex sim --export-xml FILE`.
@@ -34,8 +35,10 @@ HEAD_CAMERA = "head_camera"
 HEAD_CAMERA_POS = (0.0576235, 0.01753, 0.42987)
 HEAD_CAMERA_PITCH = 0.8307767
 HEAD_CAMERA_FOVY = 55.0
-#: Geom groups the head camera renders (floor, robot visuals); collision shapes are group 3.
-CAMERA_GEOM_GROUPS = (0, 2)
+#: Geom groups the head camera renders: the floor and hands (0) and the decimated robot visuals (4).
+CAMERA_GEOM_GROUPS = (0, 4)
+#: Group of the decimated copies of the visual meshes (hidden in viewers, which show groups 0-2).
+CAMERA_LOD_GROUP = 4
 #: Mount point of a hand on its wrist-yaw link (the rubber hand's origin in Menagerie's G1).
 HAND_MOUNT_POS = {"left": (0.0415, 0.003, 0.0), "right": (0.0415, -0.003, 0.0)}
 PHYSICS_DT = 0.001
@@ -146,17 +149,46 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="floor", group=0
     )
     spec.worldbody.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=0)
-    if camera:
-        spec.body("torso_link").add_camera(
-            name=HEAD_CAMERA, pos=list(HEAD_CAMERA_POS), quat=list(_head_camera_quat()), fovy=HEAD_CAMERA_FOVY
-        )
     if hands:
         if not wuji_available():
             raise AssetError("the Wuji hand model (humdex.assets.wuji) is not available: use hands=False")
         from humdex.assets.wuji import wuji_hand_spec
 
         _mount_hands(spec, {side: wuji_hand_spec(side) for side in ("left", "right")})
+    if camera:
+        _add_camera_lod(spec)
+        spec.body("torso_link").add_camera(
+            name=HEAD_CAMERA, pos=list(HEAD_CAMERA_POS), quat=list(_head_camera_quat()), fovy=HEAD_CAMERA_FOVY
+        )
     return spec
+
+
+def _add_camera_lod(spec) -> None:
+    """Give every camera-visible visual geom a decimated twin in CAMERA_LOD_GROUP (see mesh_lod)."""
+    from humdex.robots.mesh_lod import lod_mesh
+
+    meshdir = Path(spec.meshdir)
+    made: dict[str, str] = {}
+    for geom in list(spec.geoms):
+        if geom.group != 2 or not geom.meshname:
+            continue
+        mesh = spec.mesh(geom.meshname)
+        if mesh is None or not mesh.file.lower().endswith(".stl"):
+            continue
+        if geom.meshname not in made:
+            try:
+                verts, faces = lod_mesh(meshdir / mesh.file)
+            except (OSError, ValueError):
+                continue  # keep the full mesh for the camera: slower, still correct
+            lod = spec.add_mesh(name=f"{geom.meshname}_lod", uservert=verts.reshape(-1).tolist(),
+                                userface=faces.reshape(-1).tolist())
+            lod.scale = mesh.scale
+            made[geom.meshname] = lod.name
+        twin = geom.parent.add_geom(
+            type=geom.type, meshname=made[geom.meshname], pos=list(geom.pos), quat=list(geom.quat),
+            group=CAMERA_LOD_GROUP, contype=0, conaffinity=0, density=0, material=geom.material, rgba=list(geom.rgba),
+        )
+        twin.mass = 0.0
 
 
 def _cache_key(hands: bool, camera: bool) -> str:
@@ -171,6 +203,9 @@ def _cache_key(hands: bool, camera: bool) -> str:
     return digest.hexdigest()[:16]
 
 
+_XML_MEMO: dict[str, str] = {}
+
+
 def model_cache_path(hands: bool = True, camera: bool = True) -> Path:
     from humdex.assets.cache import asset_dir
 
@@ -183,6 +218,9 @@ def load_g1_sim_model(hands: bool = True, camera: bool = True):
     import mujoco
 
     path = model_cache_path(hands, camera)
+    memo = _XML_MEMO.get(path.name)
+    if memo is not None:
+        return mujoco.MjModel.from_xml_string(memo)
     if path.is_file():
         try:
             return mujoco.MjModel.from_xml_path(str(path))
@@ -190,10 +228,12 @@ def load_g1_sim_model(hands: bool = True, camera: bool = True):
             pass  # a stale or damaged cache entry is rebuilt below
     spec = build_g1_spec(hands, camera)
     model = spec.compile()
+    xml = spec.to_xml()
+    _XML_MEMO[path.name] = xml  # a read-only cache folder must not mean rebuilding per robot
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
-        tmp.write_text(spec.to_xml())
+        tmp.write_text(xml)
         tmp.replace(path)
     except OSError:
         pass  # caching is an optimisation; the asset folder may be read-only (tests, CI)
