@@ -256,8 +256,6 @@ def canonical_pose(name: str, shape: HandShape | None = None,
     elif name == "rock":
         q[2] = q[3] = _CURLED
         q[0] = _THUMB_TUCKED
-    elif name == "ok":
-        q[2:, 1] = [0.05, -0.1, -0.2]
     flex, gap = 1.0, CONTACT_GAP
     if rng is not None:
         q = clip_to_ranges(q + rng.normal(0.0, 0.08, size=q.shape))

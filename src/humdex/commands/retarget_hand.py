@@ -1,0 +1,70 @@
+"""`humdex retarget hand`: glove/tracker keypoints (.npy) -> 20 Wuji joints per frame (.npz)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+COMMAND = ("retarget", "hand")
+HELP = "retarget recorded hand keypoints onto the Wuji hand (optimizer or learned MLP)"
+FORMATS = ("mediapipe21", "openxr26", "manus25", "vdhand20", "fingertips5")
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)")
+    parser.add_argument("--format", required=True, metavar="{" + ",".join(FORMATS) + "}",
+                        help="keypoint layout of the input")
+    parser.add_argument("--side", required=True, choices=["left", "right"])
+    parser.add_argument("--method", choices=["opt", "mlp"], default="mlp")
+    parser.add_argument("--model", help="MLP .safetensors (default: the model shipped for --side)")
+    parser.add_argument("--out", required=True, help="output .npz: qpos, fingertips_target, fingertips_robot")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from humdex.errors import ParseError
+    from humdex.retarget.hand.evaluation import make_retargeter, metrics, retarget_sequence
+    from humdex.retarget.hand.keypoints import fingertips_in_wrist
+
+    if args.format not in FORMATS:
+        raise ParseError(f"unknown hand keypoint format {args.format!r}; expected one of {', '.join(FORMATS)}")
+    path = Path(args.input)
+    if not path.is_file():
+        raise ParseError(f"input not found: {path}")
+    try:
+        points = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ParseError(f"{path}: not a readable .npy array: {exc}") from exc
+    if not isinstance(points, np.ndarray):
+        points.close()
+        raise ParseError(f"{path}: expected one .npy array of keypoints, got an .npz archive")
+    if not np.issubdtype(points.dtype, np.number):
+        raise ParseError(f"{path}: expected a numeric array, got dtype {points.dtype}")
+    if points.ndim == 2:
+        points = points[None]
+    with np.errstate(invalid="ignore"):
+        tips = fingertips_in_wrist(points, args.format, args.side)  # one clear error on a bad shape
+    valid = np.isfinite(tips).all(axis=(1, 2))
+    if not valid.any():
+        raise ParseError(f"{path}: no frame has finite keypoints")
+    retargeter = make_retargeter(args.method, args.side, args.model)
+    result = retarget_sequence(retargeter, tips, progress=not args.quiet)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, qpos=result.qpos, fingertips_target=result.fingertips_target,
+             fingertips_robot=result.fingertips_robot, fingertips_human=tips, valid=valid,
+             side=np.array(args.side), method=np.array(args.method))
+    m = metrics(result, tips)
+    summary = {"out": str(out), "method": args.method, "side": args.side, "frames": m["frames"],
+               "held_frames": int((~valid).sum()),
+               "mean_fingertip_error_mm": round(m["mean_fingertip_error_mm"], 3),
+               "p95_fingertip_error_mm": round(m["p95_fingertip_error_mm"], 3),
+               "latency_us_per_frame": round(m["latency_us_per_frame"], 2),
+               "joint_limit_violations": m["joint_limit_violations"],
+               "pinch_success_rate": m["pinch_success_rate"]}
+    print(json.dumps(summary))
+    return 0
