@@ -77,9 +77,7 @@ def test_deterministic_and_within_limits(retargeter):
 
 def test_velocity_limit_and_nan_frames_hold(retargeter):
     rt = BodyRetargeter(load_body_config(max_joint_velocity=2.0))
-    rt.calibration = retargeter.calibration
-    rt.robot_segment_lengths = retargeter.robot_segment_lengths
-    rt.reset()
+    rt.set_calibration(retargeter.calibration)
     first = rt.retarget(human_frame_from_robot(_qpos(Q_STAND), conventions=CONVENTIONS, timestamp=0.0))
     far = _random_pose(rt, 7)
     second = rt.retarget(human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.01))
@@ -109,9 +107,7 @@ def test_collision_avoidance_keeps_wrists_off_the_torso(retargeter):
     human = human_frame_from_robot(_qpos(q), conventions=CONVENTIONS)
     cfg = load_body_config(collision={"enabled": True, "torso_radius": 0.14, "margin": 0.0})
     rt = BodyRetargeter(cfg)
-    rt.calibration = retargeter.calibration
-    rt.robot_segment_lengths = retargeter.robot_segment_lengths
-    rt.reset()
+    rt.set_calibration(retargeter.calibration)
     out = rt.retarget(human)
     model = load_g1()
     data = mujoco.MjData(model)

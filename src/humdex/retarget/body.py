@@ -34,7 +34,7 @@ from humdex.errors import HumdexError, SkeletonError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
-from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix
+from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, heading_yaw, segment_matrix
 
 #: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
 Q_STAND = np.array(
@@ -222,6 +222,13 @@ class BodyRetargeter:
         self._w_seg = np.sqrt(cfg.segment_weight)
         self._w_ee = np.sqrt(cfg.end_effector_weight)
         self._w_link = np.sqrt(w_link)
+        self._kp_rows = np.array([JOINT_INDEX[k] for k in KEYPOINTS])
+        self._rot_rows = np.array([JOINT_INDEX["pelvis"]] + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.link_bodies])
+        self._ee_rows = np.array([JOINT_INDEX[j] for j in self.ee_joints], dtype=int)
+        self._ankle_kp = np.array([KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]])
+        import mujoco
+
+        self._mj = mujoco
         self._linear_operator()
         self._robot_geometry()
         self.calibration: cal.Calibration | None = None
@@ -266,6 +273,7 @@ class BodyRetargeter:
         kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(N_JOINTS))
         pts = kin.points()
         self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
+        self._hip_lateral = self._hip_local[0] - self._hip_local[1]  # pelvis frame
         ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
         self._ankle_ids = (ankle_body, self.model.body(self.config.keypoints["right_ankle"]).id)
         foot = self.model.body("left_ankle_roll_link").id
@@ -324,10 +332,16 @@ class BodyRetargeter:
         self.robot_segment_lengths = self._segment_lengths_at(q)
         scale = cal.limb_scales(self.robot_segment_lengths, human_lengths, cfg.limb_scale.model_dump(),
                                 cfg.height, cfg.robot_height)
-        self.calibration = cal.Calibration(offsets, pelvis_offset, self.robot_segment_lengths.copy(),
-                                           human_lengths, scale, q, floor_z)
-        self.reset()
+        self.set_calibration(cal.Calibration(offsets, pelvis_offset, self.robot_segment_lengths.copy(),
+                                             human_lengths, scale, q, floor_z))
         return self.calibration
+
+    def set_calibration(self, calibration: cal.Calibration) -> None:
+        """Use a calibration computed earlier (e.g. by another retargeter of the same config)."""
+        self.calibration = calibration
+        self.robot_segment_lengths = calibration.robot_segment_lengths
+        self._cache_calibration()
+        self.reset()
 
     def _segment_lengths_at(self, q: np.ndarray) -> np.ndarray:
         self.kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), q)
@@ -341,39 +355,45 @@ class BodyRetargeter:
         quaternions = np.asarray(quaternions, dtype=float)
         valid = np.isfinite(positions[:, present]).all(axis=(1, 2)) & np.isfinite(
             quaternions[:, present]).all(axis=(1, 2))
-        pos = np.where(valid[:, None, None], positions, 0.0)
-        quat = np.where(valid[:, None, None], quaternions, np.array([1.0, 0, 0, 0]))
+        if valid.all():
+            pos, quat = positions, quaternions
+        else:  # placeholders keep the arithmetic finite; those frames hold the previous pose
+            pos = np.where(valid[:, None, None], positions, 0.0)
+            quat = np.where(valid[:, None, None], quaternions, np.array([1.0, 0, 0, 0]))
         if c.floor_z is None:
             c.floor_z = estimate_floor(pos[valid] if valid.any() else pos)
-        h_kp = pos[:, [JOINT_INDEX[k] for k in KEYPOINTS]]
-        r_pelvis = cal.quat_to_matrix(quat[:, JOINT_INDEX["pelvis"]]) @ c.pelvis_offset
-        root_quat = cal.matrix_to_quat(r_pelvis)
+        h_kp = pos[:, self._kp_rows]
+        mats = cal.quat_to_matrix(quat[:, self._rot_rows])  # pelvis, then the links
+        r_pelvis = mats[:, 0] @ c.pelvis_offset
+        if len(r_pelvis) == 1:  # streaming: MuJoCo's converter beats scipy's setup cost
+            root_quat = np.empty((1, 4))
+            self._mj.mju_mat2Quat(root_quat[0], r_pelvis[0].ravel())
+        else:
+            root_quat = cal.matrix_to_quat(r_pelvis)
         # heading correction: rotate human vectors from the human's heading to the robot's
-        lateral = np.einsum("tij,kj->tki", r_pelvis, self._hip_local)
-        lat = lateral[:, 0] - lateral[:, 1]
-        robot_yaw = np.arctan2(-lat[:, 0], lat[:, 1])
-        human_yaw = cal.human_heading(pos)
-        turn = cal.yaw_matrix(robot_yaw - human_yaw)
-        seg = np.einsum("sk,tkd->tsd", self._seg_c, h_kp)
-        seg = np.einsum("tij,tsj->tsi", turn, seg)
-        dirs = seg / np.maximum(np.linalg.norm(seg, axis=-1, keepdims=True), 1e-12)
-        ee = np.stack([pos[:, JOINT_INDEX[j]] - h_kp[:, KEYPOINT_INDEX[_EE_ANCHOR[j][0]]]
-                       for j in self.ee_joints], axis=1) if self.ee_joints else np.zeros((len(pos), 0, 3))
-        ee_scale = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints])
-        ee = np.einsum("tij,tej->tei", turn, ee) * (ee_scale * self._w_ee)[None, :, None]
-        link_valid = np.array([b in c.link_offsets for b in self.link_bodies])
-        offs = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.link_bodies])
-        h_mats = cal.quat_to_matrix(quat[:, [JOINT_INDEX[self.config.orientation_links[b]] for b in self.link_bodies]])
-        link_mats = np.einsum("tlij,ljk->tlik", h_mats, offs)
+        lat = r_pelvis @ self._hip_lateral
+        turn = cal.yaw_matrix(np.arctan2(-lat[:, 0], lat[:, 1]) - heading_yaw(h_kp))
+        turn_t = turn.transpose(0, 2, 1)
+        seg = (self._seg_c @ h_kp) @ turn_t
+        dirs = seg / np.maximum(np.sqrt(np.einsum("tsd,tsd->ts", seg, seg))[..., None], 1e-12)
+        ee = ((pos[:, self._ee_rows] - h_kp[:, self.ee_anchor]) @ turn_t) * self._ee_gain[:, None]
+        link_mats = mats[:, 1:] @ self._link_offsets
         s_leg = c.scale["leg"]
-        ankles = h_kp[:, [KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]], 2]
-        foot_z = self.ankle_height + s_leg * (ankles - c.floor_z)
-        root_z = self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z)
+        ankles = h_kp[:, self._ankle_kp, 2]
         return FrameTargets(
-            root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2], root_z=root_z, segment_dirs=dirs,
-            ee_vectors=ee, link_mats=link_mats, link_valid=link_valid, foot_z=foot_z,
+            root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2],
+            root_z=self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z), segment_dirs=dirs,
+            ee_vectors=ee, link_mats=link_mats, link_valid=self._link_valid,
+            foot_z=self.ankle_height + s_leg * (ankles - c.floor_z),
             foot_support=np.argmin(ankles, axis=1), valid=valid,
         )
+
+    def _cache_calibration(self) -> None:
+        """Arrays `prepare` reuses every frame, fixed once the calibration is known."""
+        c = self.calibration
+        self._link_valid = np.array([b in c.link_offsets for b in self.link_bodies])
+        self._link_offsets = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.link_bodies])
+        self._ee_gain = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints]) * self._w_ee
 
     def _require_calibration(self) -> cal.Calibration:
         if self.calibration is None:
@@ -475,7 +495,7 @@ class BodyRetargeter:
     _no_rows = np.zeros((0, N_JOINTS))
     _no_sense = np.zeros(N_JOINTS, dtype=np.int32)
 
-    def _solve_frame(self, targets: FrameTargets, t: int, timestamp: float) -> np.ndarray:
+    def solve_frame(self, targets: FrameTargets, t: int, timestamp: float) -> np.ndarray:
         """qpos (36,) of frame t of `targets`, warm-started from the previous frame."""
         cfg = self.config
         if not targets.valid[t]:
@@ -519,7 +539,7 @@ class BodyRetargeter:
     def retarget(self, frame: HumanFrame) -> np.ndarray:
         """qpos (36,) for one streamed frame (root xyz, root quat wxyz, 29 joints)."""
         targets = self.prepare(frame.positions[None], frame.quaternions[None], frame.present)
-        return self._solve_frame(targets, 0, float(frame.timestamp))
+        return self.solve_frame(targets, 0, float(frame.timestamp))
 
     def retarget_motion(self, motion: HumanMotion, progress: bool = False) -> np.ndarray:
         """qpos (T, 36) of a whole motion, one row per input frame (non-finite frames hold)."""
@@ -536,8 +556,100 @@ class BodyRetargeter:
 
             frames = tqdm(frames, desc="retarget", unit="frame", leave=False)
         for t in frames:
-            out[t] = self._solve_frame(targets, t, float(motion.timestamps[t]))
+            out[t] = self.solve_frame(targets, t, float(motion.timestamps[t]))
         return out
+
+
+class MinkBodyIK:
+    """The same targets through plain mink: one `FrameTask` per keypoint (position) and per
+    weighted link (orientation), a pelvis `FrameTask`, a `PostureTask`, `solve_ik` with daqp and
+    `limits=[ConfigurationLimit, VelocityLimit]` (built once), the floating base solved too.
+
+    The reference formulation and the speed baseline of bench/body_retarget.py. Keypoint targets
+    chain the robot's segment lengths along the human's directions from the placed pelvis.
+    """
+
+    def __init__(self, retargeter: BodyRetargeter):
+        import mink
+
+        self._mink = mink
+        self.rt = retargeter
+        cfg = retargeter.config
+        model = retargeter.model
+        self.configuration = mink.Configuration(model)
+        self.limits = [retargeter.configuration_limit, retargeter.velocity_limit]
+        pos_cost = float(np.sqrt(cfg.segment_weight))
+        self.point_names = [k for k in KEYPOINTS if k != "pelvis"]
+        self.point_tasks = [mink.FrameTask(cfg.keypoints[k], "body", position_cost=pos_cost,
+                                           orientation_cost=0.0) for k in self.point_names]
+        self.link_ids = [i for i, b in enumerate(retargeter.link_bodies) if retargeter._w_link[i] > 0]
+        self.link_tasks = [mink.FrameTask(retargeter.link_bodies[i], "body", position_cost=0.0,
+                                          orientation_cost=float(retargeter._w_link[i])) for i in self.link_ids]
+        self.pelvis_task = mink.FrameTask("pelvis", "body", position_cost=30.0, orientation_cost=30.0)
+        self.posture_task = mink.PostureTask(model, cost=float(np.sqrt(max(cfg.posture_weight, 1e-6))))
+        self.tasks = [self.pelvis_task, self.posture_task, *self.point_tasks, *self.link_tasks]
+        kin = retargeter.kin
+        kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(N_JOINTS))
+        pts = kin.points()
+        torso = kin.data.xmat[model.body("torso_link").id].reshape(3, 3)
+        mid = 0.5 * (pts[KEYPOINT_INDEX["left_shoulder"]] + pts[KEYPOINT_INDEX["right_shoulder"]])
+        self._shoulder_local = [torso.T @ (pts[KEYPOINT_INDEX[s]] - mid) for s in ("left_shoulder", "right_shoulder")]
+        self._torso_link = retargeter.link_bodies.index("torso_link") if "torso_link" in retargeter.link_bodies else None
+        self.reset()
+
+    def reset(self) -> None:
+        q0 = np.zeros(self.rt.model.nq)
+        q0[2], q0[3], q0[7:] = PELVIS_STAND_Z, 1.0, Q_STAND
+        self.configuration.update(q0)
+        self.posture_task.set_target(q0)
+        self._last_time = None
+
+    def _keypoint_targets(self, targets: FrameTargets, t: int, root: np.ndarray, r_root: np.ndarray) -> dict:
+        lengths = self.rt.robot_segment_lengths
+        dirs = targets.segment_dirs[t]
+        out = {}
+        for side, sign in (("left", 0), ("right", 1)):
+            hip = root + r_root @ self.rt._hip_local[sign]
+            knee = hip + lengths[4 + 2 * sign] * dirs[4 + 2 * sign]
+            out[f"{side}_hip"] = hip
+            out[f"{side}_knee"] = knee
+            out[f"{side}_ankle"] = knee + lengths[5 + 2 * sign] * dirs[5 + 2 * sign]
+        mid = root + lengths[8] * dirs[8]
+        r_torso = targets.link_mats[t, self._torso_link] @ self.rt._zero_mats["torso_link"].T if (
+            self._torso_link is not None) else r_root
+        for side, sign in (("left", 0), ("right", 1)):
+            shoulder = mid + r_torso @ self._shoulder_local[sign]
+            elbow = shoulder + lengths[2 * sign] * dirs[2 * sign]
+            out[f"{side}_shoulder"] = shoulder
+            out[f"{side}_elbow"] = elbow
+            out[f"{side}_wrist"] = elbow + lengths[1 + 2 * sign] * dirs[1 + 2 * sign]
+        return out
+
+    def solve_frame(self, targets: FrameTargets, t: int, timestamp: float) -> np.ndarray:
+        mink = self._mink
+        root = np.array([targets.root_xy[t, 0], targets.root_xy[t, 1], targets.root_z[t]])
+        r_root = cal.quat_to_matrix(targets.root_quat[t])
+        self.pelvis_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(targets.root_quat[t]), root))
+        points = self._keypoint_targets(targets, t, root, r_root)
+        for name, task in zip(self.point_names, self.point_tasks):
+            task.set_target(mink.SE3.from_translation(points[name]))
+        for i, task in zip(self.link_ids, self.link_tasks):
+            task.set_target(mink.SE3.from_rotation(mink.SO3.from_matrix(targets.link_mats[t, i])))
+        first = self._last_time is None
+        dt = 0.02 if first else max(timestamp - self._last_time, 1e-4)
+        for _ in range(self.rt.config.warm_start_iterations if first else self.rt.config.iterations_per_frame):
+            velocity = mink.solve_ik(self.configuration, self.tasks, dt, "daqp", damping=self.rt.config.damping,
+                                     limits=None if first else self.limits)
+            self.configuration.integrate_inplace(velocity, dt)
+        self._last_time = timestamp
+        q = self.configuration.q.copy()
+        q[7:] = np.clip(q[7:], self.rt.lower, self.rt.upper)
+        return q
+
+    def retarget_motion(self, motion: HumanMotion) -> np.ndarray:
+        self.reset()
+        targets = self.rt.prepare(motion.positions, motion.quaternions, motion.present)
+        return np.stack([self.solve_frame(targets, t, float(motion.timestamps[t])) for t in range(len(motion))])
 
 
 def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None = None,
