@@ -48,7 +48,9 @@ def run(args: argparse.Namespace) -> int:
         points = points[None]
     with np.errstate(invalid="ignore"):
         tips = fingertips_in_wrist(points, args.format, args.side)  # one clear error on a bad shape
-    valid = np.isfinite(tips).all(axis=(1, 2))
+    # A frame with any non-finite keypoint is a lost tracking frame, even if its tips look fine.
+    valid = np.isfinite(tips).all(axis=(1, 2)) & np.isfinite(points).all(axis=(1, 2))
+    tips[~valid] = np.nan
     if not valid.any():
         raise ParseError(f"{path}: no frame has finite keypoints")
     retargeter = make_retargeter(args.method, args.side, args.model)
