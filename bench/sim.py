@@ -6,8 +6,9 @@
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
   measured in the same run as the baseline and their ratio;
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
-- Redis round trip inside one tick: client writes a command, the robot reads and applies it
-  and steps, the client reads the new state back (p50 / p99, target p99 <= 5 ms).
+- Redis round trip inside one tick: client writes a command, the robot reads and applies it,
+  publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
+  step of the tick is timed separately and excluded), and the same including the physics step.
 
 Usage: python bench/sim.py [--quick]   (needs redis-server and ../shared/assets or a fetched policy)
 """
@@ -136,7 +137,16 @@ def bench_roundtrip(url: str, ticks: int) -> dict:
     robot = SimRobot(mode="policy", hands=True, camera=False)
     loop = SimLoop(robot, RedisBus.from_url(url))
     client = RedisBus.from_url(url)
-    times, applied = [], 0
+    step_ms = []
+    physics_step = robot.step
+
+    def timed_step():  # the physics part of the tick, subtracted for the bus-only round trip
+        t = time.perf_counter()
+        physics_step()
+        step_ms.append((time.perf_counter() - t) * 1e3)
+
+    robot.step = timed_step
+    total, applied = [], 0
     for k in range(ticks):
         cmd = tw.IDLE_COMMAND.copy()
         cmd[6 + 18] = 1.2 + 0.1 * np.sin(k / 10)  # a distinct elbow target each tick
@@ -144,11 +154,14 @@ def bench_roundtrip(url: str, ticks: int) -> dict:
         client.publish_command(RobotCommand(time.time(), cmd))
         loop.tick()
         state = client.read_state()
-        times.append((time.perf_counter() - t0) * 1e3)
+        total.append((time.perf_counter() - t0) * 1e3)
         applied += int(state is not None and robot.body_command[6 + 18] == cmd[6 + 18])
-    times = np.array(times[10:])
-    return {"redis_roundtrip_ms_p50": round(float(np.percentile(times, 50)), 3),
-            "redis_roundtrip_ms_p99": round(float(np.percentile(times, 99)), 3),
+    total, step = np.array(total[10:]), np.array(step_ms[10:])
+    bus = total - step
+    return {"redis_roundtrip_ms_p50": round(float(np.percentile(bus, 50)), 3),
+            "redis_roundtrip_ms_p99": round(float(np.percentile(bus, 99)), 3),
+            "tick_with_physics_roundtrip_ms_p50": round(float(np.percentile(total, 50)), 3),
+            "tick_with_physics_roundtrip_ms_p99": round(float(np.percentile(total, 99)), 3),
             "redis_roundtrip_applied_fraction": applied / ticks}
 
 

@@ -122,3 +122,26 @@ def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
     loop.tick()
     assert loop.watchdog.status == "idle"
     assert bus.read_state().body[5:] == pytest.approx(tw.Q_DEFAULT)
+
+
+def test_real_robot_bridge_drives_a_robot_on_the_other_side_of_redis(redis_server, kinematic):
+    """RealRobot only speaks the bus; here the simulator plays the robot's TWIST2 server."""
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.robots.real import RealRobot, RobotLinkError
+
+    real = RealRobot(RedisBus.from_url(redis_server.url))
+    with pytest.raises(RobotLinkError, match="no robot state"):
+        real.state()
+    kinematic.reset()
+    server = SimLoop(kinematic, RedisBus.from_url(redis_server.url))
+    cmd = _command(i2=0.7)
+    cmd[6 + 22] = 0.4  # right shoulder pitch
+    real.apply(RobotCommand(0.0, cmd, hands={"right": np.full(20, 9.0)}))  # hand beyond limits: clipped
+    server.tick()
+    state = real.state()
+    assert state.body[5 + 22] == pytest.approx(0.4)
+    assert np.all(kinematic.hand_targets["right"] <= kinematic.hand_upper["right"] + 1e-9)
+    bad = cmd.copy()
+    bad[0] = np.inf
+    with pytest.raises(HumdexError):
+        real.apply(RobotCommand(0.0, bad))

@@ -225,12 +225,3 @@ class SimRobot(Robot):
         return ("sim mode: kinematic (joints and root set from the command, nothing can fall); "
                 "run `humdex assets fetch twist2` for the physical TWIST2 policy mode")
 
-
-def require_policy() -> None:
-    """Fail early, in one line, when policy mode is asked for without the policy file."""
-    from humdex.assets.twist2 import twist2_policy_path
-
-    try:
-        twist2_policy_path()
-    except AssetError as exc:
-        raise AssetError(f"policy mode needs the TWIST2 policy: {exc}") from exc
