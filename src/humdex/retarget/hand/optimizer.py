@@ -47,7 +47,8 @@ class HandOptimizerConfig(StrictModel):
     pinch_full: float = Field(0.015, gt=0, description="gap below which the pinch has full weight (m)")
     pinch_weight: float = Field(5.0, ge=0)
     coupling_ratio: list[float] = Field([1.0, 0.7, 0.7, 0.7, 0.7], min_length=5, max_length=5)
-    coupling_weight: float = Field(0.01, ge=0, description="metres of tip error per radian")
+    coupling_weight: list[float] = Field([0.01] * 5, min_length=5, max_length=5,
+                                         description="metres of tip error per radian, per finger")
     smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
     max_iterations: int = Field(5, ge=1)
     max_iterations_pinch: int = Field(10, ge=1, description="when a pinch term is active")
@@ -60,6 +61,8 @@ class HandOptimizerConfig(StrictModel):
     init_fraction: list[float] = Field(
         [0.3, 0.3, 0.3, 0.3], min_length=4, max_length=4,
         description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4")
+    contact_distance: float = Field(0.01, gt=0, description="table pose pairs closer than this seed pinches (m)")
+    contact_samples: int = Field(1024, ge=16, description="thumb poses sampled for the pinch seeds")
     branch_separation: float = Field(0.6, gt=0, description="rad (joint-space distance): how far the second start differs")
     lookup_grid: list[int] = Field([10, 5, 10], min_length=3, max_length=3,
                                    description="lookup table samples of joint1, joint2, joint3")
@@ -100,7 +103,7 @@ class HandOptimizer(HandRetargeter):
         for f, ratio in enumerate(config.coupling_ratio):
             coupling[f, 4 * f + 3] = 1.0
             coupling[f, 4 * f + 2] = -ratio
-        coupling *= config.coupling_weight
+        coupling *= np.asarray(config.coupling_weight)[:, None]
         # Every weight is divided by the position weight (same minimiser), so the fingertip
         # residuals enter the normal equations unweighted.
         coupling /= config.position_weight
@@ -116,6 +119,7 @@ class HandOptimizer(HandRetargeter):
         self._table_q, self._table_tips = self._lookup_table()  # (5, M, 4), (5, M, 3)
         self._table_q_sq = (self._table_q ** 2).sum(axis=2)
         self._table_tips_sq = (self._table_tips ** 2).sum(axis=2)
+        self._contacts = self._contact_table()
 
     @staticmethod
     def _diagonal_blocks(hess: np.ndarray) -> np.ndarray:
@@ -124,8 +128,8 @@ class HandOptimizer(HandRetargeter):
         return np.ascontiguousarray(hess.reshape(5, 4, 5, 4)[fingers, :, fingers, :])
 
     def _lookup_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """Coupled poses on a grid of joint1..3 (joint4 from the coupling prior), all fingers at
-        once: joints (5, M, 4) and fingertips (5, M, 3). A fixed table: init depends on the target only."""
+        """A fixed table of M coupled poses per finger: joints (5, M, 4), fingertips (5, M, 3): a
+        grid of joint1..3, joint4 from the coupling prior. Fixed: a start depends on the target only."""
         n1, n2, n3 = self.config.lookup_grid
         lo, hi = self.lower.reshape(5, 4), self.upper.reshape(5, 4)
         u = np.stack(np.meshgrid(np.linspace(0, 1, n1), np.linspace(0, 1, n2), np.linspace(0, 1, n3),
@@ -137,10 +141,30 @@ class HandOptimizer(HandRetargeter):
         tips = self.kinematics.fingertips(q.reshape(-1, 20))
         return np.ascontiguousarray(np.swapaxes(q, 0, 1)), np.ascontiguousarray(np.swapaxes(tips, 0, 1))
 
-    def _initial_guesses(self, goal: np.ndarray) -> np.ndarray:
+    def _contact_table(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per finger 1..4: thumb poses (P, 4), finger table indices (P,) and their fingertips
+        (P, 2, 3) with the two tips within `contact_distance`: seeds for pinches. The thumb
+        poses are a fixed Halton sample of all four joints, since pinches bend the IP with the
+        MCP straight, which the coupled table lacks."""
+        from scipy.stats import qmc
+
+        lo, hi = self.lower[:4], self.upper[:4]
+        thumb_q = lo + qmc.Halton(d=4, scramble=False).random(self.config.contact_samples + 1)[1:] * (hi - lo)
+        q = np.tile(self.initial_guess, (len(thumb_q), 1))
+        q[:, :4] = thumb_q
+        thumb = self.kinematics.fingertips(q)[:, 0]
+        table = []
+        for f in range(1, 5):
+            gap = np.linalg.norm(thumb[:, None, :] - self._table_tips[f][None, :, :], axis=-1)
+            ti, fi = np.nonzero(gap < self.config.contact_distance)
+            table.append((thumb_q[ti], fi, np.stack([thumb[ti], self._table_tips[f][fi]], axis=1)))
+        return table
+
+    def _initial_guesses(self, goal: np.ndarray, pinch_share: np.ndarray | None = None) -> np.ndarray:
         """Starting points (K, 20): the nearest table pose per finger, and the nearest pose of a
         different branch (a finger reaches most points two ways, e.g. MCP flexed with the PIP
-        straight or bent; near a joint limit only one of them gets there)."""
+        straight or bent; near a joint limit only one of them gets there). In a strong pinch the
+        thumb and that finger of the first start come from the nearest table contact instead."""
         if self.config.init_mode == "fixed":
             return self.initial_guess[None].copy()
         # Squared distances as |a|^2 - 2 a.b (+ |b|^2): one matrix product, no (5, M, 3) temporaries.
@@ -151,39 +175,59 @@ class HandOptimizer(HandRetargeter):
                  + (q_first * q_first).sum(axis=1)[:, None])
         second = np.where(apart > self.config.branch_separation ** 2, dist, np.inf).argmin(axis=1)
         q_second = self._table_q[self._fingers, second]
+        if pinch_share is not None and pinch_share.max() >= 0.5:
+            f = int(pinch_share.argmax())
+            thumb_q, fi, tips = self._contacts[f]
+            if len(fi):
+                err = tips - goal[[0, f + 1]]
+                best = int(np.einsum("pjk,pjk->p", err, err).argmin())
+                q_first = q_first.copy()
+                q_first[0] = thumb_q[best]
+                q_first[f + 1] = self._table_q[f + 1, fi[best]]
         return np.stack([q_first.reshape(20), q_second.reshape(20)])
 
-    def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Weights (4,) and target robot thumb->finger vectors (4, 3) from the human tips."""
+    def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weights (4,), target robot thumb-finger distances (4,) and the human thumb->finger
+        directions (4, 3) from the human tips."""
         cfg = self.config
         gap = human[1:] - human[0]
         dist = np.sqrt((gap * gap).sum(axis=1))
-        t = np.clip((cfg.pinch_start - dist) / (cfg.pinch_start - cfg.pinch_full), 0.0, 1.0)
+        t = np.minimum(np.maximum((cfg.pinch_start - dist) / (cfg.pinch_start - cfg.pinch_full), 0.0), 1.0)
         weight = cfg.pinch_weight / cfg.position_weight * t * t * (3.0 - 2.0 * t)
-        return weight, gap * (dist / cfg.pinch_start)[:, None]
+        return weight, dist * dist / cfg.pinch_start, gap / np.maximum(dist, 1e-9)[:, None]
 
-    def _pinch_goal(self, goal, pinch_w, pinch_gap) -> np.ndarray:
+    def _pinch_goal(self, goal, pinch_w, pinch_dist, pinch_dir) -> np.ndarray:
         """Fingertip goals moved toward the pinch (by its weight's share) to seed the lookup: the
-        pinching pair meets around its midpoint with the gap the pinch term asks for."""
-        full = self.config.pinch_weight / self.config.position_weight
-        share = (pinch_w / max(full, 1e-12))[:, None]  # (4, 1) in [0, 1]
+        pinching pair meets around its midpoint at the distance the pinch term asks for."""
+        share = self._pinch_share(pinch_w)[:, None]  # (4, 1) in [0, 1]
         mid = (goal[:1] + goal[1:]) / 2
+        half = pinch_dir * (pinch_dist / 2)[:, None]
         out = goal.copy()
-        out[1:] += share * (mid + pinch_gap / 2 - goal[1:])
-        out[0] += (share * (mid - pinch_gap / 2 - goal[0])).sum(axis=0) / max(1.0, share.sum())
+        out[1:] += share * (mid + half - goal[1:])
+        out[0] += (share * (mid - half - goal[0])).sum(axis=0) / max(1.0, share.sum())
         return out
 
-    def _finger_costs(self, q: np.ndarray, goal, pinch_w, pinch_gap, prev) -> tuple[np.ndarray, np.ndarray]:
-        """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,)."""
-        tip = self.kinematics.fingertips(q)
+    def _pinch_share(self, pinch_w: np.ndarray) -> np.ndarray:
+        return pinch_w / max(self.config.pinch_weight / self.config.position_weight, 1e-12)
+
+    @staticmethod
+    def _pinch_residual(tip, pinch_w, pinch_dist, pinch_dir) -> np.ndarray:
+        """(K, 4, 3): robot thumb->finger vector minus the target distance along its own
+        direction (the human's where the robot tips meet), weighted. Only the distance counts."""
+        gap = tip[:, 1:] - tip[:, :1]
+        norm = np.sqrt((gap * gap).sum(axis=-1, keepdims=True))
+        direction = np.where(norm > 1e-6, gap / np.maximum(norm, 1e-12), pinch_dir)
+        return (gap - direction * pinch_dist[:, None]) * pinch_w[:, None]
+
+    def _costs(self, q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev) -> tuple[np.ndarray, np.ndarray]:
+        """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,), of joints
+        q (K, 20) whose fingertips are `tip` (K, 5, 3)."""
         err = tip - goal
-        cost = (err * err).sum(axis=-1)  # all weights are relative to the position weight
-        coupled = (q @ self._coupling.T) ** 2
-        cost = cost + coupled
+        cost = (err * err).sum(axis=-1) + (q @ self._coupling.T) ** 2
         if prev is not None:
             cost = cost + self._smooth2 * ((q - prev) ** 2).reshape(-1, 5, 4).sum(axis=-1)
-        pinch = ((tip[:, 1:] - tip[:, :1] - pinch_gap) * pinch_w[:, None]) ** 2
-        return cost, pinch.sum(axis=(1, 2))
+        pinch = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
+        return cost, (pinch * pinch).sum(axis=(1, 2))
 
     def solve(self, targets, prev=None, init=None) -> np.ndarray:
         """Joints (20,) for human fingertips (5, 3) in the wrist frame, metres, thumb first.
@@ -192,7 +236,7 @@ class HandOptimizer(HandRetargeter):
         """
         human = check_fingertips(targets)
         goal = human * self.scale[:, None]
-        pinch_w, pinch_gap = self._pinch(human)
+        pinch_w, pinch_dist, pinch_dir = self._pinch(human)
         pinching = bool(pinch_w.any())
         hess_lin, blocks, rhs_lin = self._hess_prior, self._blocks_prior, self._zeros
         if prev is not None:
@@ -201,7 +245,11 @@ class HandOptimizer(HandRetargeter):
                 raise HandRetargetError(f"prev must be 20 finite joint values, got shape {prev.shape}")
             hess_lin, blocks, rhs_lin = self._hess_smooth, self._blocks_smooth, self._smooth2 * prev
         if init is None:
-            q = self._initial_guesses(self._pinch_goal(goal, pinch_w, pinch_gap) if pinching else goal)
+            if pinching:
+                q = self._initial_guesses(self._pinch_goal(goal, pinch_w, pinch_dist, pinch_dir),
+                                          self._pinch_share(pinch_w))
+            else:
+                q = self._initial_guesses(goal)
         else:
             q = np.asarray(init, dtype=float)
             if q.shape != (20,) or not np.isfinite(q).all():
@@ -217,10 +265,13 @@ class HandOptimizer(HandRetargeter):
         diag = np.arange(shape[-1])
         max_step, tolerance = self.config.max_step, self.config.tolerance
         iterations = self.config.max_iterations_pinch if pinching else self.config.max_iterations
-        for _ in range(iterations):
+        converged = False
+        for iteration in range(iterations + 1):
             tip, jac = self.kinematics.fingertips_and_jacobian(q.reshape(k, 20))
+            if converged or iteration == iterations:
+                break  # the fingertips of the final q are in hand for choosing the candidate
             if pinching:
-                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_gap)
+                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_dir)
             else:
                 jt = np.swapaxes(jac, -1, -2)
                 hess = jt @ jac + blocks
@@ -237,21 +288,21 @@ class HandOptimizer(HandRetargeter):
             step = np.linalg.solve(hess, -grad[..., None])[..., 0]
             largest = np.abs(step).max(axis=-1, keepdims=True)  # scale, keeping the direction
             step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
-            moved = np.clip(q + step, lower, upper)
-            change = np.abs(moved - q).max()  # what the bounds let through
+            moved = np.minimum(np.maximum(q + step, lower), upper)
+            converged = np.abs(moved - q).max() < tolerance  # what the bounds let through
             q = moved
-            if change < tolerance:
+            if converged and k == 1:
                 break
         q = q.reshape(k, 20)
         if k == 1:
             return q[0]
-        cost, pinch_cost = self._finger_costs(q, goal, pinch_w, pinch_gap, prev)
+        cost, pinch_cost = self._costs(q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
         if pinching:  # the pinch couples thumb and fingers: keep one whole candidate
             return q[int(np.argmin(cost.sum(axis=1) + pinch_cost))]
         best = cost.argmin(axis=0)  # fingers are independent: the better branch per finger
         return q.reshape(k, 5, 4)[best, self._fingers].reshape(20)
 
-    def _dense_system(self, q, tip, jac, goal, hess_lin, pinch_w, pinch_gap):
+    def _dense_system(self, q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_dir):
         """Normal equations of the whole hand, (K, 20, 20) and (K, 20), with the pinch terms
         that couple the thumb and the pinching fingers."""
         k = len(q)
@@ -262,7 +313,9 @@ class HandOptimizer(HandRetargeter):
         hess = jdt @ jd + hess_lin
         grad = (jdt @ (tip - goal).reshape(k, 15, 1))[..., 0] + q @ hess_lin
         jp = (dense[:, 1:] - dense[:, :1]).reshape(k, 12, 20) * np.repeat(pinch_w, 3)[:, None]
-        ep = ((tip[:, 1:] - tip[:, :1] - pinch_gap) * pinch_w[:, None]).reshape(k, 12, 1)
+        # The direction of the residual is held fixed within a step (Gauss-Newton): the gradient
+        # is exact, the curvature across the direction is over-estimated (extra damping).
+        ep = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).reshape(k, 12, 1)
         jpt = np.swapaxes(jp, 1, 2)
         return hess + jpt @ jp, grad + (jpt @ ep)[..., 0]
 

@@ -1,0 +1,183 @@
+"""Benchmark of the Wuji hand kinematics and the optimization retargeter, printing ONE JSON line.
+
+- kinematics: NumPy fingertips + Jacobian for one hand configuration (what one optimizer
+  iteration needs), and batched fingertips per pose, with MuJoCo's mj_kinematics on the built
+  model as the baseline measured in the same run;
+- optimizer (target: median <= 0.5 ms per hand per frame on one core): per-frame solve from the
+  fixed start on the real MediaPipe recording (as the dataset labels), the run-time call with the
+  smoothness term, fingertip error after the per-finger scaling, joint-limit violations; the
+  baseline is scipy's bounded least_squares on the same residuals (finite-difference Jacobian),
+  the kind of solver the reference Wuji optimizer uses, timed on a subset in the same run;
+- known robot poses (coupled) recovered: max fingertip error (target < 1 mm);
+- pinch: human thumb-finger gaps under 1.5 cm (the recording's own, and the recording with the
+  thumb moved onto each finger at 2-15 mm): share of frames with the robot gap under 1 cm.
+
+Usage: python bench/hand_optimizer.py [--quick]   (needs ../shared/data/hands for the recording)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDING = ROOT.parent / "shared" / "data" / "hands" / "mediapipe21_right_dexretargeting.npy"
+
+
+def _median_us(fn, items) -> tuple[float, float, list]:
+    times, out = [], []
+    for item in items:
+        start = time.perf_counter()
+        out.append(fn(item))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6), float(np.percentile(times, 95) * 1e6), out
+
+
+def _scipy_solver(opt):
+    """The same cost (fingertips, pinch, coupling) for scipy.optimize.least_squares."""
+    from scipy.optimize import least_squares
+
+    def solve(human):
+        goal = human * opt.scale[:, None]
+        pinch_w, pinch_gap = opt._pinch(human)
+
+        def residual(q):
+            tip = opt.kinematics.fingertips(q)
+            pinch = ((tip[1:] - tip[0] - pinch_gap) * pinch_w[:, None]).ravel()
+            return np.concatenate([(tip - goal).ravel(), pinch, opt._coupling @ q])
+
+        start = np.clip(opt.initial_guess, opt.lower, opt.upper)
+        return least_squares(residual, start, bounds=(opt.lower, opt.upper), method="trf").x
+
+    return solve
+
+
+def _pinch_frames(tips: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Recording frames with the thumb moved onto one finger at a gap of 2-15 mm."""
+    frames, pairs = [], []
+    for t in rng.choice(len(tips), size=min(len(tips), 200), replace=False):
+        finger = int(rng.integers(1, 5))
+        gap = rng.uniform(0.002, 0.015)
+        frame = tips[t].copy()
+        direction = frame[0] - frame[finger]
+        frame[0] = frame[finger] + direction / np.linalg.norm(direction) * gap
+        frames.append(frame)
+        pairs.append(finger)
+    return np.array(frames), np.array(pairs)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer frames (smoke run)")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
+    if not RECORDING.is_file():
+        print(json.dumps({"error": f"recording not found: {RECORDING.name} under ../shared/data/hands"}))
+        return 2
+    import mujoco
+
+    from humdex.assets import wuji_hand_model
+    from humdex.retarget.hand.keypoints import fingertips_in_wrist
+    from humdex.retarget.hand.kinematics import WujiHandKinematics
+    from humdex.retarget.hand.optimizer import HandOptimizer, HandOptimizerConfig
+
+    load_start = os.getloadavg()[0]
+    rng = np.random.default_rng(0)
+    result: dict = {"load_average_1min_start": round(load_start, 2)}
+
+    # -- kinematics -------------------------------------------------------------------------
+    kin = WujiHandKinematics("right")
+    poses = rng.uniform(kin.lower, kin.upper, size=(2000 if args.quick else 20000, 20))
+    fkj_us, _, _ = _median_us(kin.fingertips_and_jacobian, poses[:2000])
+    start = time.perf_counter()
+    kin.fingertips(poses)
+    batch_ns = (time.perf_counter() - start) / len(poses) * 1e9
+    model = wuji_hand_model("right")
+    data = mujoco.MjData(model)
+
+    def mujoco_fk(q):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        return data.site_xpos
+
+    mj_us, _, _ = _median_us(mujoco_fk, poses[:2000])
+    result.update(kinematics_fk_jacobian_us=round(fkj_us, 1), kinematics_batched_ns_per_pose=round(batch_ns),
+                  mujoco_kinematics_us=round(mj_us, 1),
+                  batched_speedup_vs_mujoco=round(mj_us * 1e3 / batch_ns, 1))
+
+    # -- optimizer on the real recording -----------------------------------------------------
+    tips = fingertips_in_wrist(np.load(RECORDING), "mediapipe21", "right")
+    if args.quick:
+        tips = tips[:150]
+    opt = HandOptimizer("right")
+    solve_us, solve_p95, solved = _median_us(opt.solve, tips)
+    solved = np.array(solved)
+    opt.reset()
+    call_us, _, called = _median_us(opt, tips)
+    called = np.array(called)
+    goal = tips * opt.scale[:, None]
+    error = np.linalg.norm(opt.kinematics.fingertips(solved) - goal, axis=-1) * 1e3
+    run_error = np.linalg.norm(opt.kinematics.fingertips(called) - goal, axis=-1) * 1e3
+    violations = int(((solved < opt.lower) | (solved > opt.upper)).sum()
+                     + ((called < opt.lower) | (called > opt.upper)).sum())
+    subset = tips[:: max(1, len(tips) // (20 if args.quick else 60))]
+    scipy_us, _, reference = _median_us(_scipy_solver(opt), subset)
+    reference = np.array(reference)
+    ref_error = np.linalg.norm(opt.kinematics.fingertips(reference) - subset * opt.scale[:, None], axis=-1) * 1e3
+    ours = np.linalg.norm(opt.kinematics.fingertips(np.array([opt.solve(t) for t in subset]))
+                          - subset * opt.scale[:, None], axis=-1) * 1e3
+    result.update(
+        frames=len(tips), optimizer_median_us=round(solve_us), optimizer_p95_us=round(solve_p95),
+        optimizer_call_median_us=round(call_us),
+        scipy_least_squares_median_us=round(scipy_us), speedup_vs_scipy=round(scipy_us / solve_us, 1),
+        mean_fingertip_error_mm=round(float(error.mean()), 2),
+        p95_fingertip_error_mm=round(float(np.percentile(error, 95)), 2),
+        run_time_mean_fingertip_error_mm=round(float(run_error.mean()), 2),
+        scipy_mean_fingertip_error_mm=round(float(ref_error.mean()), 2),
+        ours_on_scipy_subset_mean_error_mm=round(float(ours.mean()), 2),
+        joint_limit_violations=violations,
+        jerk_rad_s3_solve=round(float(np.abs(np.diff(solved, 3, axis=0)).mean() * 30 ** 3), 1),
+        jerk_rad_s3_call=round(float(np.abs(np.diff(called, 3, axis=0)).mean() * 30 ** 3), 1),
+    )
+
+    # -- known poses ---------------------------------------------------------------------------
+    exact = HandOptimizer("right", HandOptimizerConfig(finger_scale=[1.0] * 5, pinch_weight=0.0))
+    known = rng.uniform(kin.lower, kin.upper, size=(100 if args.quick else 500, 20))
+    for f, ratio in enumerate(exact.config.coupling_ratio):
+        known[:, 4 * f + 3] = np.clip(ratio * known[:, 4 * f + 2], kin.lower[4 * f + 3], kin.upper[4 * f + 3])
+    targets = kin.fingertips(known)
+    recovered = kin.fingertips(exact.solve_many(targets))
+    result["known_pose_max_error_mm"] = round(float(np.linalg.norm(recovered - targets, axis=-1).max() * 1e3), 3)
+
+    # -- pinch ---------------------------------------------------------------------------------
+    human_gap = np.linalg.norm(tips[:, 1:] - tips[:, :1], axis=-1)
+    robot_tips = opt.kinematics.fingertips(solved)
+    robot_gap = np.linalg.norm(robot_tips[:, 1:] - robot_tips[:, :1], axis=-1)
+    own = human_gap < 0.015
+    frames, pairs = _pinch_frames(tips, rng)
+    pinched = opt.kinematics.fingertips(opt.solve_many(frames))
+    gaps = np.linalg.norm(pinched[np.arange(len(pairs)), pairs] - pinched[:, 0], axis=-1)
+    result.update(
+        pinch_recording_frames=int(own.sum()),
+        pinch_recording_success=round(float((robot_gap[own] < 0.01).mean()), 3) if own.any() else None,
+        pinch_synthetic_frames=len(frames),
+        pinch_synthetic_success=round(float((gaps < 0.01).mean()), 3),
+        pinch_synthetic_median_robot_gap_mm=round(float(np.median(gaps) * 1e3), 2),
+        load_average_1min_end=round(os.getloadavg()[0], 2),
+    )
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
