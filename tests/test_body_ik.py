@@ -120,3 +120,38 @@ def test_collision_avoidance_keeps_wrists_off_the_torso(retargeter):
     axis = top - base
     t = np.clip((wrist - base) @ axis / (axis @ axis), 0, 1)
     assert np.linalg.norm(wrist - (base + t * axis)) >= 0.14 - 0.01
+
+
+def test_plain_mink_reference_agrees(retargeter):
+    """The fast path and plain mink (same targets) land on the same posture."""
+    from humdex.retarget.body import MinkBodyIK
+
+    frames = []
+    for t in range(12):
+        q = Q_STAND + 0.3 * np.sin(np.arange(29) * 0.9 + t * 0.1)
+        frames.append(human_frame_from_robot(_qpos(q), conventions=CONVENTIONS, timestamp=t / 60))
+    motion = HumanMotion(np.array([f.timestamp for f in frames]), np.stack([f.positions for f in frames]),
+                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    fast = retargeter.retarget_motion(motion)
+    reference = MinkBodyIK(retargeter).retarget_motion(motion)
+    human = human_keypoints(motion.positions)
+    assert limb_direction_errors(human, robot_keypoints(fast)).mean() < 1.0
+    assert limb_direction_errors(human, robot_keypoints(reference)).mean() < 4.0
+    assert joint_limit_violations(reference) == 0
+
+
+def test_operator_height_and_partial_config_file(tmp_path, retargeter):
+    cfg_file = tmp_path / "body.yaml"
+    cfg_file.write_text("height: 1.98\nlimb_scale: {arm: 1.1, leg: 1.0, torso: 1.0}\n")
+    cfg = load_body_config(cfg_file)
+    assert cfg.height == 1.98 and cfg.segment_weight == load_body_config().segment_weight
+    rt = BodyRetargeter(cfg)
+    rest = human_frame_from_robot(_qpos(np.zeros(29)), conventions=CONVENTIONS)
+    scale = rt.calibrate(rest).scale
+    assert scale["leg"] == pytest.approx(1.32 / 1.98) and scale["arm"] == pytest.approx(1.1 * 1.32 / 1.98)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("iterations_per_frame: 0\n")
+    from humdex.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="iterations_per_frame"):
+        load_body_config(bad)

@@ -89,3 +89,16 @@ def test_help_lists_the_options(capsys):
     text = capsys.readouterr().out
     for option in ("--out", "--profile", "--height", "--config", "--render", "--frames"):
         assert option in text
+
+
+def test_render_mp4(tmp_path, capsys):
+    import av
+
+    bvh = shared_path("data", "mocap", "bandai1_bow_active_001.bvh")
+    mp4 = tmp_path / "bow.mp4"
+    code, stdout, _ = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), "--frames", "0:6",
+                              "--render", str(mp4))
+    assert code == 0 and json.loads(stdout.strip().splitlines()[-1])["render"] == str(mp4)
+    with av.open(str(mp4)) as container:
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(frames) >= 5 and frames[0].std() > 5
