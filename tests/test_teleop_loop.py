@@ -169,3 +169,26 @@ def test_terminal_keys_drive_the_loop():
     keys.feed(b"q")
     loop.tick(1.01)
     assert loop.quit
+
+
+def test_phase_lock_moves_ticks_just_after_arrivals_without_changing_the_period():
+    from humdex.teleop.loop import PhaseLock
+
+    period = 0.01
+    lock = PhaseLock(period, lead=0.0005)
+    t0 = 0.0
+    arrival_phase = 0.0062  # frames arrive 6.2 ms after each deadline: they wait 3.8 ms
+    shifts = []
+    for k in range(400):
+        r = k * period + arrival_phase
+        s = lock.observe(r, k + 1, t0)
+        assert abs(s) <= lock.max_slew + 1e-12  # bounded: the period stays 10 ms +- 1 %
+        t0 += s
+        shifts.append(s)
+    assert lock.locked
+    wait = (t0 - arrival_phase) % period  # deadline after the arrival
+    assert wait == pytest.approx(0.0005, abs=1e-4)
+    # a source at 120 Hz never locks: nothing is slewed
+    other = PhaseLock(period, lead=0.0005)
+    assert all(other.observe(k / 120, k + 1, 0.0) == 0.0 for k in range(200))
+    assert not other.locked

@@ -29,7 +29,7 @@ import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
 from humdex.mocap.base import MocapSource
-from humdex.mocap.body_model import Skeleton, _qmul, quat_rotate
+from humdex.mocap.body_model import Skeleton, _qmul, _qrot
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 39539
@@ -64,6 +64,10 @@ REQUIRED_BONES = ("Hips", "LeftUpperArm", "LeftLowerArm", "LeftHand", "RightUppe
                   "RightLowerArm", "RightHand", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot",
                   "RightUpperLeg", "RightLowerLeg", "RightFoot")
 KNOWN_BONES = frozenset(b for chain in UNITY_CHAINS.values() for b in chain)
+
+
+_BONE_HEAD = b"/VMC/Ext/Bone/Pos\0\0\0,sfffffff\0\0\0"  # address + type tags, padded
+_SEVEN_FLOATS = struct.Struct(">7f")
 
 
 class OscError(ValueError):
@@ -128,6 +132,19 @@ def parse_message(data: bytes) -> tuple[str, list]:
     return address, args
 
 
+def _parse_bone(data: bytes, start: int, end: int) -> tuple[str, list]:
+    """Fast path for the message SlimeVR sends most: /VMC/Ext/Bone/Pos ,sfffffff."""
+    pos = start + len(_BONE_HEAD)
+    stop = data.find(b"\0", pos, end)
+    if stop < 0:
+        raise OscError("unterminated string")
+    name = data[pos:stop].decode("ascii", "replace")
+    pos = (stop - start + 4 & ~3) + start
+    if pos + 28 != end:
+        raise OscError("truncated argument" if pos + 28 > end else "trailing bytes")
+    return "/VMC/Ext/Bone/Pos", [name, *_SEVEN_FLOATS.unpack_from(data, pos)]
+
+
 def iter_messages(data: bytes, depth: int = 0):
     """Yield (address, args) for every message in a datagram (bundles flattened)."""
     if data[:8] == b"#bundle\0":
@@ -136,25 +153,37 @@ def iter_messages(data: bytes, depth: int = 0):
         if len(data) < 16:
             raise OscError("truncated bundle header")
         pos = 16  # "#bundle\0" + 8-byte time tag
-        while pos < len(data):
-            if pos + 4 > len(data):
+        n = len(data)
+        while pos < n:
+            if pos + 4 > n:
                 raise OscError("truncated bundle element size")
             (size,) = struct.unpack_from(">i", data, pos)
             pos += 4
-            if size <= 0 or size % 4 or pos + size > len(data):
+            if size <= 0 or size % 4 or pos + size > n:
                 raise OscError("bad bundle element size")
-            yield from iter_messages(data[pos:pos + size], depth + 1)
+            if data.startswith(_BONE_HEAD, pos):
+                yield _parse_bone(data, pos, pos + size)
+            else:
+                yield from iter_messages(data[pos:pos + size], depth + 1)
             pos += size
         return
     if not data or data[:1] != b"/" or len(data) % 4:
         raise OscError("not an OSC packet")
+    if data.startswith(_BONE_HEAD):
+        yield _parse_bone(data, 0, len(data))
+        return
     yield parse_message(data)
 
 
 # --- VMC state -> HumanFrame ---------------------------------------------------------------------
 
 def _finite(values) -> bool:
-    return all(isinstance(v, float) and math.isfinite(v) for v in values)
+    """All numbers and finite (a NaN or inf anywhere makes the sum non-finite; OSC floats are
+    float32, so a sum of seven cannot overflow)."""
+    try:
+        return math.isfinite(math.fsum(values))
+    except TypeError:  # a string where a number belongs
+        return False
 
 
 class VmcDecoder:
@@ -171,12 +200,12 @@ class VmcDecoder:
         if address in ("/VMC/Ext/Bone/Pos", "/VMC/Ext/Root/Pos"):
             if len(args) < 8 or not isinstance(args[0], str) or not _finite(args[1:8]):
                 raise OscError(f"{address} needs a name and 7 finite floats")
-            pos = unity_to_ours_vector(args[1:4])
-            quat = unity_to_ours_quat(args[4:8])
-            n = math.sqrt(sum(c * c for c in quat))
+            x, y, z, qx, qy, qz, qw = args[1:8]
+            pos = (z, -x, y)  # unity_to_ours_vector, inlined: this runs ~5000 times a second
+            n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
             if not 0.5 < n < 1.5:
                 raise OscError(f"{address} rotation is not a unit quaternion")
-            quat = tuple(c / n for c in quat)
+            quat = (qw / n, -qz / n, qx / n, -qy / n)  # unity_to_ours_quat
             if address == "/VMC/Ext/Root/Pos":
                 self.root = (pos, quat)
             elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
@@ -203,8 +232,8 @@ class VmcDecoder:
             local[JOINT_INDEX[joint]] = q
         root_pos, root_quat = self.root
         local[JOINT_INDEX["pelvis"]] = _qmul(root_quat, local[JOINT_INDEX["pelvis"]])
-        hips = np.asarray(self.bones["Hips"][0])
-        pelvis = np.asarray(root_pos) + quat_rotate(np.asarray(root_quat), hips)
+        offset = _qrot(root_quat, self.bones["Hips"][0])
+        pelvis = [root_pos[0] + offset[0], root_pos[1] + offset[1], root_pos[2] + offset[2]]
         return self.skeleton.fk(local, pelvis, timestamp)
 
 

@@ -42,6 +42,10 @@ class LoopConfig(StrictModel):
     auto_follow: bool = False  #: start following as soon as body frames arrive (demo, tests)
     spin_s: float = 0.0007  #: busy-wait this long before each deadline for sub-ms start jitter
     switch_interval_s: float = 0.0005  #: Python thread switch interval while the loop runs
+    #: when the body source runs at the loop's rate, slowly shift the tick phase to just after
+    #: its frames arrive (the period never changes), so frames do not wait most of a period
+    sync_to_source: bool = True
+    sync_lead_s: float = 0.0005  #: tick this long after the expected arrival
     safety: SafetyConfig = SafetyConfig()
 
 
@@ -70,6 +74,10 @@ class DeadlineScheduler:
     def deadline(self) -> float:
         return self.t0 + self.k * self.period
 
+    def slew(self, shift: float) -> None:
+        """Move all future deadlines by `shift` seconds (kept small per tick by the caller)."""
+        self.t0 += shift
+
     def wait_next(self) -> tuple[float, float]:
         """Advance to the next deadline, wait for it; returns (deadline, start jitter)."""
         self.k += 1
@@ -87,6 +95,37 @@ class DeadlineScheduler:
             now = self.clock()
             if now >= deadline:
                 return deadline, now - deadline
+
+
+class PhaseLock:
+    """Estimates the body source's arrival phase and period; proposes a bounded slew of the
+    loop's deadlines toward `lead` after each arrival, only when the source's period matches
+    the loop's within `tolerance` (otherwise the phase would wander and nothing is gained)."""
+
+    def __init__(self, period: float, lead: float, gain: float = 0.05, max_slew: float = 1e-4,
+                 tolerance: float = 0.02) -> None:
+        self.period, self.lead, self.gain = period, lead, gain
+        self.max_slew, self.tolerance = max_slew, tolerance
+        self._last: tuple[float, int] | None = None
+        self.source_period: float | None = None
+        self.locked = False
+
+    def observe(self, receive_time: float, seq: int, t0: float) -> float:
+        """Slew (seconds) to apply to the deadlines after seeing frame `seq` arrive at
+        `receive_time` (frames skipped in between are accounted for by their sequence)."""
+        if self._last is not None and seq > self._last[1]:
+            d = (receive_time - self._last[0]) / (seq - self._last[1])
+            if 0 < d < 3 * self.period:
+                sp = self.source_period
+                self.source_period = d if sp is None else sp + 0.05 * (d - sp)
+        self._last = (receive_time, seq)
+        sp = self.source_period
+        self.locked = sp is not None and abs(sp - self.period) < self.tolerance * self.period
+        if not self.locked:
+            return 0.0
+        p = self.period
+        error = ((receive_time + self.lead - t0) + p / 2) % p - p / 2
+        return max(-self.max_slew, min(self.max_slew, self.gain * error))
 
 
 @dataclass
@@ -145,6 +184,7 @@ class TeleopLoop:
         self.bus = BusGuard(publish, self.faults, c.safety.bus_retry_s, c.safety.bus_report_every_s)
         self.stats = LoopStats(c.rate_hz)
         self.scheduler = DeadlineScheduler(c.rate_hz, c.spin_s, clock)
+        self.phase = PhaseLock(1.0 / c.rate_hz, c.sync_lead_s) if c.sync_to_source else None
         self.requested = "follow" if c.auto_follow else "idle"
         self.estopped = False
         self.quit = False
@@ -299,7 +339,9 @@ class TeleopLoop:
                 if seconds is not None and deadline - start >= seconds:
                     break
                 self.stats.missed_ticks = sched.missed
-                self.tick(deadline, jitter)
+                result = self.tick(deadline, jitter)
+                if self.phase is not None and result.fresh_body:
+                    sched.slew(self.phase.observe(self._last_body_ok, self._body_seq, sched.t0))
         finally:
             sys.setswitchinterval(old_interval)
             self.stats.ended = self.clock()
@@ -315,6 +357,7 @@ class TeleopLoop:
         out["bus"] = {"failed_ticks": self.bus.failed_ticks,
                       "outages_s": [round(o, 3) for o in self.bus.outages]}
         out["clamped_ticks"] = self.guard.clamped_ticks
+        out["phase_locked"] = bool(self.phase and self.phase.locked)
         sources = {}
         for src in (self.body_source, self.hand_source):
             if src is not None:

@@ -198,3 +198,72 @@ def build_loop(body_source: MocapSource | None, hand_source: MocapSource | None,
                       hand_retarget=hand_stages, publish=bus_publisher(bus),
                       joint_limits=g1_joint_limits(), hand_limits=hand_limits(), config=config,
                       keys=keys, on_tick=on_tick)
+
+
+class ManualSource(MocapSource):
+    """A source fed by the caller with explicit receive times (simulated-time runs, drills)."""
+
+    name = "manual"
+
+    def __init__(self, kind: str = "body", name: str = "manual") -> None:
+        super().__init__()
+        self.kind, self.name = kind, name
+
+    def push(self, value, receive_time: float) -> bool:
+        return self._deliver(value, receive_time)
+
+
+def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "auto",
+             hand_method: str = "auto", rate_hz: float = 100.0, source_hz: float = 100.0,
+             progress: bool = False) -> dict:
+    """The full loop against the physics robot in simulated time, as fast as the CPU allows.
+
+    `frame_at(t)` / `hands_at(t)` give the operator at time t (None: no frame); the source ticks
+    at `source_hz`, the loop at `rate_hz` and the robot at its control rate, all on one
+    simulated clock, so the result does not depend on the machine's load.
+    """
+    from humdex.bus.inprocess import InProcessBus
+    from humdex.robots.sim import SimRobot
+    from humdex.teleop.retargeting import BodyStage, build_hand_stages
+
+    mode, why = choose_robot_mode(robot_mode, fetch=False)
+    robot = SimRobot(mode=mode, hands="auto", camera=False)
+    bus = InProcessBus()
+    runner = SimRobotRunner(robot, bus, realtime=False)
+    body_stage = BodyStage()
+    body_stage.calibrate(rest)
+    hands, hands_desc = build_hand_stages(hand_method) if hands_at else ({}, "hands: off")
+    body_src, hand_src = ManualSource("body"), ManualSource("hands", "manual-hands")
+    loop = build_loop(body_src, hand_src, body_stage, hands, bus,
+                      LoopConfig(rate_hz=rate_hz, auto_follow=True, ramp_s=1.0))
+    loop.clock = lambda: t  # noqa: B023 - the simulated clock below
+    dt = 1.0 / rate_hz
+    steps_per_robot = max(int(round(robot.control_dt / dt)), 1)
+    t = 0.0
+    next_frame = 0.0
+    ticks = int(duration_s * rate_hz)
+    iterator = range(ticks)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="fast run", unit="tick", leave=False)
+    for k in iterator:
+        t = k * dt
+        while next_frame <= t + 1e-9:
+            frame = frame_at(next_frame)
+            if frame is not None:
+                frame.timestamp = next_frame
+                body_src.push(frame, next_frame)
+            if hands_at is not None:
+                h = hands_at(next_frame)
+                if h is not None:
+                    hand_src.push(h, next_frame)
+            next_frame += 1.0 / source_hz
+        loop.tick(t)
+        if k % steps_per_robot == steps_per_robot - 1:
+            runner.step_once()
+    out = {"robot_mode": mode, "robot_mode_reason": why, "hands": hands_desc,
+           "sim_seconds": round(duration_s, 3)}
+    out.update(runner.tracker.summary())
+    out["faults"] = {k: v for k, v in loop.faults.counts.items() if k != "transition"}
+    return out

@@ -1,0 +1,369 @@
+"""Benchmark of live teleoperation; prints ONE JSON line.
+
+Sections (durations are options; the defaults are the issue's targets):
+- loop: the 100 Hz loop with body IK and both hands for --loop-seconds (default 60): tick-start
+  jitter, missed ticks, receive->publish latency (and, separately, the in-tick processing time;
+  receive->publish also contains the wait for the next tick, up to one period, because the
+  source is not synchronised with the loop), against a bare loop (no retargeting) measured in the
+  same run as the baseline;
+- vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds: its CPU
+  use as % of one core, against the same process idle;
+- drills: 10,000 random/truncated datagrams at the VMC port; Redis killed and restarted mid-run
+  (recovery time); the body source silenced for 2 s (hold, idle, smooth resume);
+- e2e: the physics robot in simulated time (`run_fast`) driven by the synthetic operator and the
+  two reference BVH clips: fall, mean joint tracking error.
+
+    python bench/teleop.py [--loop-seconds 60] [--vmc-seconds 10] [--e2e-seconds 20] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():
+    os.environ["HUMDEX_ASSET_DIR"] = str(SHARED / "assets")
+
+
+def _free_port(kind=socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _hand_stages():
+    """MLP hands (a shipped/trained model if there is one, else an untrained network of the same
+    size: identical cost, timing only), falling back to the optimizer without torch."""
+    from humdex.teleop.retargeting import HandStage, _shipped_model, build_hand_stages
+
+    if all(_shipped_model(s) for s in ("left", "right")):
+        return build_hand_stages("mlp")[0], "mlp (shipped model)"
+    try:
+        import torch
+
+        from humdex.retarget.hand.kinematics import WujiHandKinematics
+        from humdex.retarget.hand.mlp import MLPConfig, MLPRetargeter, save, torch_model
+    except ImportError:
+        return build_hand_stages("optimizer")[0], "optimizer (torch missing for the MLP)"
+    torch.manual_seed(0)
+    stages = {}
+    tmp = Path(tempfile.mkdtemp())
+    for side in ("left", "right"):
+        lo, hi = WujiHandKinematics(side).joint_limits
+        cfg = MLPConfig(side=side, joint_lower=lo.tolist(), joint_upper=hi.tolist())
+        model = torch_model(cfg).eval()
+        stages[side] = HandStage(side, MLPRetargeter.from_file(save(model, cfg, tmp / f"{side}.st")))
+    return stages, "mlp (untrained weights: same cost, timing only)"
+
+
+def bench_loop(seconds: float, with_retargeting: bool) -> dict:
+    from humdex.bus.inprocess import InProcessBus
+    from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.teleop.loop import LoopConfig
+    from humdex.teleop.retargeting import BodyStage
+    from humdex.teleop.session import build_loop
+    from humdex.teleop.state_machine import IDLE_BODY
+
+    op = SyntheticOperator(rate_hz=100.0)
+    if with_retargeting:
+        body = BodyStage()
+        body.calibrate(op.frame_at(1.0))
+        hands, hands_desc = _hand_stages()
+    else:
+        body, hands, hands_desc = (lambda f: IDLE_BODY), {}, "none"
+    loop = build_loop(op, op.hands, body, hands, InProcessBus(),
+                      LoopConfig(rate_hz=100.0, auto_follow=True))
+    op.start()
+    try:
+        s = loop.run(seconds=seconds)
+    finally:
+        op.stop()
+    return {"hands": hands_desc, "ticks": s["ticks"], "rate_hz": s["rate_hz"],
+            "missed_ticks": s["missed_ticks"], "jitter_ms": s["jitter_ms"],
+            "latency_ms": s["latency_ms"], "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"]}
+
+
+_RECEIVER = """
+import json, sys, time
+from humdex.mocap.vmc import VmcSource
+src = VmcSource('127.0.0.1', int(sys.argv[1])).start()
+print('ready', flush=True)
+warm, window = float(sys.argv[2]), float(sys.argv[3])
+time.sleep(warm)
+c0, w0, n0 = time.process_time(), time.monotonic(), src.datagrams
+time.sleep(window)
+c1, w1, n1 = time.process_time(), time.monotonic(), src.datagrams
+src.stop()
+print(json.dumps({'cpu_pct': 100 * (c1 - c0) / (w1 - w0), 'datagrams': n1 - n0,
+                  'frames': src.health.received, 'malformed': src.health.malformed}), flush=True)
+"""
+
+
+def bench_vmc(seconds: float, rate: float) -> dict:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_vmc import slimevr_bundle
+
+    from humdex.mocap.body_model import Skeleton
+    from humdex.mocap.synthetic import PROGRAM_SECONDS, body_locals
+
+    sk = Skeleton.from_height(1.75)
+    bundles = [slimevr_bundle(*body_locals(t, sk), t) for t in np.arange(0, PROGRAM_SECONDS, 0.05)]
+
+    def run(send: bool) -> dict:
+        port = _free_port(socket.SOCK_DGRAM)
+        proc = subprocess.Popen([sys.executable, "-c", _RECEIVER, str(port), "0.5", str(seconds)],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        start = time.monotonic()
+        k = 0
+        while time.monotonic() - start < seconds + 0.7:
+            if send:
+                tx.sendto(bundles[k % len(bundles)], ("127.0.0.1", port))
+            k += 1
+            delay = start + k / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        tx.close()
+        out = json.loads(proc.stdout.readline())
+        proc.wait(10)
+        return out
+
+    idle, busy = run(False), run(True)
+    return {"bundles_per_s": round(busy["datagrams"] / seconds, 1), "cpu_pct": round(
+        busy["cpu_pct"], 2), "idle_cpu_pct": round(idle["cpu_pct"], 2),
+        "cpu_pct_over_idle": round(busy["cpu_pct"] - idle["cpu_pct"], 2),
+        "malformed": busy["malformed"]}
+
+
+def drill_garbage(n: int = 10_000) -> dict:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_vmc import slimevr_bundle
+
+    from humdex.mocap.body_model import Skeleton
+    from humdex.mocap.synthetic import body_locals
+    from humdex.mocap.vmc import VmcSource
+
+    sk = Skeleton.from_height(1.75)
+    good = slimevr_bundle(*body_locals(9.0, sk), 0.0)
+    src = VmcSource("127.0.0.1", 0, skeleton=sk).start()
+    rng = np.random.default_rng(0)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = 0
+    for i in range(n):
+        if i % 2:
+            data = good[: int(rng.integers(1, len(good)))]
+        else:
+            data = rng.integers(0, 256, int(rng.integers(1, 1400)), dtype=np.uint8).tobytes()
+        tx.sendto(data, src.address)
+        sent += 1
+        if sent % 100 == 0:  # flow control: let the receiver drain, so the kernel drops none
+            deadline = time.monotonic() + 2
+            while src.datagrams < sent and time.monotonic() < deadline:
+                time.sleep(0.0005)
+    tx.sendto(good, src.address)
+    deadline = time.monotonic() + 10
+    while src.datagrams < n + 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    tx.close()
+    alive = src._thread.is_alive()
+    src.stop()
+    return {"sent": n + 1, "seen": src.datagrams, "malformed": src.health.malformed,
+            "frames": src.health.received, "receiver_alive": alive,
+            "good_frame_after": src.latest() is not None}
+
+
+def drill_redis(seconds: float = 6.0) -> dict:
+    exe = shutil.which("redis-server")
+    if exe is None:
+        return {"skipped": "redis-server not installed"}
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.teleop.loop import LoopConfig
+    from humdex.teleop.session import build_loop
+    from humdex.teleop.state_machine import IDLE_BODY
+
+    port = _free_port()
+    workdir = tempfile.mkdtemp()
+
+    def start():
+        p = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "",
+                              "--appendonly", "no", "--dir", workdir],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for _ in range(500):
+            try:
+                socket.create_connection(("127.0.0.1", port), 0.1).close()
+                return p
+            except OSError:
+                time.sleep(0.01)
+        raise RuntimeError("redis-server did not start")
+
+    server = start()
+    bus = RedisBus.from_url(f"redis://127.0.0.1:{port}/0", timeout_s=0.05)
+    op = SyntheticOperator().start()
+    loop = build_loop(op, None, lambda f: IDLE_BODY, {}, bus, LoopConfig(auto_follow=True))
+    events: dict = {}
+    holder = {"server": server}
+
+    def fault_injector():  # in its own thread: the loop must not wait for the drill
+        time.sleep(seconds * 0.3)
+        holder["server"].kill()
+        holder["server"].wait()
+        events["kill"] = time.monotonic()
+        time.sleep(seconds * 0.25)
+        holder["server"] = start()
+        events["restart"] = time.monotonic()
+
+    def on_tick(r):
+        if "restart" in events and "back" not in events and r.published:
+            events["back"] = time.monotonic()
+
+    import threading
+
+    loop.on_tick = on_tick
+    injector = threading.Thread(target=fault_injector, daemon=True)
+    injector.start()
+    try:
+        s = loop.run(seconds=seconds)
+    finally:
+        op.stop()
+        injector.join(10)
+        holder["server"].kill()
+    return {"rate_hz": s["rate_hz"], "missed_ticks": s["missed_ticks"],
+            "bus_down_reports": s["faults"].get("bus_down", 0),
+            "outage_s": round(events["restart"] - events["kill"], 3),
+            "recovery_s": round(events.get("back", float("inf")) - events["restart"], 3)}
+
+
+def drill_silence() -> dict:
+    """Frames stop for 2 s: hold after 100 ms, idle after 500 ms, smooth resume (simulated time)."""
+    from humdex.assets import g1_joint_limits
+    from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.teleop.loop import LoopConfig, TeleopLoop
+    from humdex.teleop.retargeting import BodyStage
+    from humdex.teleop.session import ManualSource
+
+    op = SyntheticOperator()
+    body = BodyStage()
+    body.calibrate(op.frame_at(1.0))
+    src = ManualSource()
+    loop = TeleopLoop(body_source=src, hand_source=None, body_retarget=body, hand_retarget={},
+                      publish=lambda c: None, joint_limits=g1_joint_limits(),
+                      config=LoopConfig(auto_follow=True))
+    silent = (6.0, 8.0)
+    modes, steps = [], []
+    prev = None
+    for k in range(1100):
+        t = k * 0.01
+        if not silent[0] <= t < silent[1]:
+            f = op.frame_at(t + 4.0)
+            f.timestamp = t
+            src.push(f, t)
+        r = loop.tick(t)
+        modes.append((t, r.mode))
+        if prev is not None:
+            steps.append((t, float(np.max(np.abs(r.command.body[6:] - prev)))))
+        prev = r.command.body[6:].copy()
+
+    def first(mode, after):
+        return next((t for t, m in modes if t >= after and m == mode), None)
+
+    hold_at, idle_at = first("hold", silent[0]), first("idle", silent[0])
+    back_at = first("follow", silent[1])
+    resume = [s for t, s in steps if back_at <= t < back_at + 1.0]
+    limit = loop.config.safety.body_velocity_limit * 0.01
+    return {"hold_after_s": round(hold_at - silent[0] + 0.01, 3),
+            "idle_after_s": round(idle_at - silent[0] + 0.01, 3),
+            "follow_again_after_s": round(back_at - silent[1], 3),
+            "max_joint_step_on_resume_rad": round(max(resume), 4),
+            "velocity_limit_per_tick_rad": limit}
+
+
+def bench_e2e(seconds: float) -> dict:
+    from humdex.mocap.replay import BvhReplay
+    from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.teleop.session import run_fast
+
+    out = {}
+    op = SyntheticOperator()
+    out["synthetic"] = run_fast(op.frame_at, op.hands_at, seconds, op.frame_at(1.0))
+    for name in ("cmu_01_01.bvh", "bandai1_bow_active_001.bvh"):
+        path = SHARED / "data" / "mocap" / name
+        if not path.is_file():
+            out[name] = {"skipped": "file absent"}
+            continue
+        replay = BvhReplay(path)
+        m = replay.motion
+        times = m.timestamps - m.timestamps[0]
+
+        def frame_at(t, m=m, times=times):
+            i = int(np.searchsorted(times, t, side="right")) - 1
+            return m.frame(min(max(i, 0), len(m) - 1)) if t <= times[-1] else None
+
+        out[name] = run_fast(frame_at, None, min(seconds, float(times[-1])), replay.rest)
+    for v in out.values():
+        for k in ("robot_mode_reason", "hands"):
+            v.pop(k, None)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--loop-seconds", type=float, default=60.0)
+    p.add_argument("--baseline-seconds", type=float, default=10.0)
+    p.add_argument("--vmc-seconds", type=float, default=10.0)
+    p.add_argument("--vmc-rate", type=float, default=200.0)
+    p.add_argument("--e2e-seconds", type=float, default=20.0)
+    p.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    a = p.parse_args()
+    if a.quick:
+        a.loop_seconds, a.baseline_seconds, a.vmc_seconds, a.e2e_seconds = 5, 3, 3, 4
+    import torch
+
+    torch.set_num_threads(1)
+    result: dict = {"bench": "teleop", "cpu_count": os.cpu_count()}
+    base = bench_loop(a.baseline_seconds, with_retargeting=False)
+    full = bench_loop(a.loop_seconds, with_retargeting=True)
+    result["loop"] = full
+    result["loop_baseline_bare"] = {k: base[k] for k in ("rate_hz", "missed_ticks", "jitter_ms",
+                                                          "latency_ms", "tick_ms")}
+    result["loop"]["jitter_p99_ratio_vs_bare"] = round(
+        full["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2)
+    result["vmc"] = bench_vmc(a.vmc_seconds, a.vmc_rate)
+    result["drills"] = {"garbage_datagrams": drill_garbage(), "redis_restart": drill_redis(),
+                        "source_silenced_2s": drill_silence()}
+    result["e2e_fast"] = bench_e2e(a.e2e_seconds)
+    lp, d = result["loop"], result["drills"]
+    e2e = [v for v in result["e2e_fast"].values() if "fell" in v]
+    result["targets"] = {
+        "jitter_p99_le_1ms": lp["jitter_ms"]["p99"] <= 1.0,
+        "no_missed_ticks": lp["missed_ticks"] == 0,
+        "latency_p50_le_1.5ms": lp["latency_ms"]["p50"] <= 1.5,
+        "latency_p99_le_3ms": lp["latency_ms"]["p99"] <= 3.0,
+        "vmc_cpu_lt_5pct": result["vmc"]["cpu_pct"] < 5.0,
+        "garbage_all_counted": d["garbage_datagrams"]["seen"] == d["garbage_datagrams"]["sent"]
+        and d["garbage_datagrams"]["receiver_alive"],
+        "redis_recovery_le_1s": d["redis_restart"].get("recovery_s", 0) <= 1.0,
+        "silence_hold_idle_resume": d["source_silenced_2s"]["hold_after_s"] <= 0.11
+        and d["source_silenced_2s"]["idle_after_s"] <= 0.51,
+        "e2e_no_fall": all(not v["fell"] for v in e2e),
+        "e2e_joint_error_le_0.1": all((v["joint_tracking_error_rad"]["mean"] or 0) <= 0.1
+                                      for v in e2e),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
