@@ -1,6 +1,7 @@
 """The bus against a real redis-server: key contract both ways, validation, reconnect."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -116,7 +117,9 @@ def test_reconnects_after_redis_restarts(redis_server):
     bus = RedisBus.from_url(redis_server.url, timeout_s=0.2)
     bus.publish_command(_command())
     redis_server.stop()
+    t0 = time.monotonic()
     assert bus.read_command().body is None
+    assert time.monotonic() - t0 < 0.5  # fails fast: a control loop must not stall on a dead server
     assert bus.connection_errors >= 1
     with pytest.raises(BusConnectionError):
         bus.ping()

@@ -45,13 +45,17 @@ class RedisBus(Bus):
     def __init__(self, host: str = "127.0.0.1", port: int = 6379, db: int = 0, password: str | None = None,
                  username: str | None = None, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5):
         import redis
+        from redis.backoff import NoBackoff
+        from redis.retry import Retry
 
         super().__init__(robot)
         self._redis = redis
         self.address = f"{host}:{port}/{db}"
+        # No internal retries with backoff (redis-py's default sleeps for seconds): a control loop
+        # must not stall; a failed call returns at once and the next tick reconnects.
         self.client = redis.Redis(host=host, port=port, db=db, password=password, username=username,
                                   socket_timeout=timeout_s, socket_connect_timeout=timeout_s,
-                                  health_check_interval=0)
+                                  health_check_interval=0, retry=Retry(NoBackoff(), 0))
         self.connection_errors = 0
 
     @classmethod
