@@ -64,11 +64,13 @@ class FrameTargets:
 
     root_quat: np.ndarray  # (T, 4) wxyz
     root_xy: np.ndarray  # (T, 2)
+    root_pos: np.ndarray  # (T, 3) root during the solve: xy, and the standing height (tasks are
+    # relative to the pelvis, so the final height is set afterwards by ground contact)
     root_z: np.ndarray  # (T,) scaled pelvis height (used when ground contact is off)
     segment_dirs: np.ndarray  # (T, 9, 3) unit vectors in the world, heading-corrected
     ee_vectors: np.ndarray  # (T, E, 3) scaled human vector anchor -> end effector, times its weight
     link_mats: np.ndarray  # (T, L, 3, 3) target orientations of the orientation links
-    link_valid: np.ndarray  # (L,) bool: human joint present and calibrated
+    link_valid: np.ndarray  # (L,) bool: human joint present and calibrated (L: weighted links)
     foot_z: np.ndarray  # (T, 2) desired robot ankle height (left, right) from the human
     foot_support: np.ndarray  # (T,) int: index of the lower human foot
     valid: np.ndarray  # (T,) bool: finite input
@@ -222,8 +224,14 @@ class BodyRetargeter:
         self._w_seg = np.sqrt(cfg.segment_weight)
         self._w_ee = np.sqrt(cfg.end_effector_weight)
         self._w_link = np.sqrt(w_link)
+        # links with a zero weight still get calibrated offsets but cost no rows in the QP
+        self._active = np.flatnonzero(self._w_link > 0)
+        self.active_links = [self.link_bodies[i] for i in self._active]
+        self._w_active = self._w_link[self._active]
+        self._active_frame_ids = self.kin.frame_ids[self._active]
+        self._active_mask = self.kin.frame_mask[self._active]
         self._kp_rows = np.array([JOINT_INDEX[k] for k in KEYPOINTS])
-        self._rot_rows = np.array([JOINT_INDEX["pelvis"]] + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.link_bodies])
+        self._rot_rows = np.array([JOINT_INDEX["pelvis"]] + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.active_links])
         self._ee_rows = np.array([JOINT_INDEX[j] for j in self.ee_joints], dtype=int)
         self._ankle_kp = np.array([KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]])
         import mujoco
@@ -382,6 +390,7 @@ class BodyRetargeter:
         ankles = h_kp[:, self._ankle_kp, 2]
         return FrameTargets(
             root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2],
+            root_pos=np.concatenate([s_leg * h_kp[:, 0, :2], np.full((len(h_kp), 1), PELVIS_STAND_Z)], axis=1),
             root_z=self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z), segment_dirs=dirs,
             ee_vectors=ee, link_mats=link_mats, link_valid=self._link_valid,
             foot_z=self.ankle_height + s_leg * (ankles - c.floor_z),
@@ -391,8 +400,9 @@ class BodyRetargeter:
     def _cache_calibration(self) -> None:
         """Arrays `prepare` reuses every frame, fixed once the calibration is known."""
         c = self.calibration
-        self._link_valid = np.array([b in c.link_offsets for b in self.link_bodies])
-        self._link_offsets = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.link_bodies])
+        self._link_valid = np.array([b in c.link_offsets for b in self.active_links], dtype=bool)
+        self._link_offsets = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.active_links]
+                                      or [np.eye(3)])[: len(self.active_links)]
         self._ee_gain = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints]) * self._w_ee
 
     def _require_calibration(self) -> cal.Calibration:
@@ -431,12 +441,12 @@ class BodyRetargeter:
             targets[len(SEGMENTS):] = ee_vectors
         parts_j = [jac_lin.reshape(-1, N_JOINTS)]
         parts_e = [(targets - vectors).ravel()]
-        if link_mats is not None:
-            w = self._w_link * link_valid
+        if link_mats is not None and len(self._active):
+            w = self._w_active * link_valid
             if self._link_cache[0] is None or not np.array_equal(self._link_cache[0], w):
-                self._link_cache = (w, (w[:, None] * kin.frame_mask)[:, None, :], w[:, None])
+                self._link_cache = (w, (w[:, None] * self._active_mask)[:, None, :], w[:, None])
             _, w_mask, w_col = self._link_cache
-            current = d.xmat[kin.frame_ids].reshape(-1, 3, 3)
+            current = d.xmat[self._active_frame_ids].reshape(-1, 3, 3)
             if exact_rotation:
                 err = rotation_error(link_mats, current)
             else:  # sin(angle) * axis: same fixed point, fewer operations per frame
@@ -512,7 +522,7 @@ class BodyRetargeter:
             qhi = np.minimum(self.upper, self.q + step)
             iters = cfg.iterations_per_frame
         root_quat = targets.root_quat[t]
-        root_pos = np.array([targets.root_xy[t, 0], targets.root_xy[t, 1], PELVIS_STAND_Z])
+        root_pos = targets.root_pos[t]
         q = self.q
         dirs, ee, mats = targets.segment_dirs[t], targets.ee_vectors[t], targets.link_mats[t]
         for _ in range(iters):
@@ -582,9 +592,9 @@ class MinkBodyIK:
         self.point_names = [k for k in KEYPOINTS if k != "pelvis"]
         self.point_tasks = [mink.FrameTask(cfg.keypoints[k], "body", position_cost=pos_cost,
                                            orientation_cost=0.0) for k in self.point_names]
-        self.link_ids = [i for i, b in enumerate(retargeter.link_bodies) if retargeter._w_link[i] > 0]
-        self.link_tasks = [mink.FrameTask(retargeter.link_bodies[i], "body", position_cost=0.0,
-                                          orientation_cost=float(retargeter._w_link[i])) for i in self.link_ids]
+        self.link_ids = list(range(len(retargeter.active_links)))
+        self.link_tasks = [mink.FrameTask(body, "body", position_cost=0.0, orientation_cost=float(w))
+                           for body, w in zip(retargeter.active_links, retargeter._w_active)]
         self.pelvis_task = mink.FrameTask("pelvis", "body", position_cost=30.0, orientation_cost=30.0)
         self.posture_task = mink.PostureTask(model, cost=float(np.sqrt(max(cfg.posture_weight, 1e-6))))
         self.tasks = [self.pelvis_task, self.posture_task, *self.point_tasks, *self.link_tasks]
@@ -594,7 +604,7 @@ class MinkBodyIK:
         torso = kin.data.xmat[model.body("torso_link").id].reshape(3, 3)
         mid = 0.5 * (pts[KEYPOINT_INDEX["left_shoulder"]] + pts[KEYPOINT_INDEX["right_shoulder"]])
         self._shoulder_local = [torso.T @ (pts[KEYPOINT_INDEX[s]] - mid) for s in ("left_shoulder", "right_shoulder")]
-        self._torso_link = retargeter.link_bodies.index("torso_link") if "torso_link" in retargeter.link_bodies else None
+        self._torso_link = retargeter.active_links.index("torso_link") if "torso_link" in retargeter.active_links else None
         self.reset()
 
     def reset(self) -> None:
