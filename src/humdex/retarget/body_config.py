@@ -55,7 +55,7 @@ class BodyRetargetConfig(StrictModel):
     #: Gauss-Newton steps per frame, warm-started from the previous frame's solution
     iterations_per_frame: int = Field(1, ge=1)
     #: steps for the first frame and for calibration (from the standing pose)
-    warm_start_iterations: int = Field(40, ge=1)
+    warm_start_iterations: int = Field(20, ge=1)
     #: joint speed limit (rad/s), applied between consecutive frames from their timestamps
     max_joint_velocity: float = Field(25.0, gt=0)
     #: operator height in metres; None estimates the scale from the calibration pose

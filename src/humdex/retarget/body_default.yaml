@@ -68,7 +68,7 @@ end_effector_weight: 1.0
 posture_weight: 0.002
 damping: 0.005
 iterations_per_frame: 1
-warm_start_iterations: 40
+warm_start_iterations: 20
 max_joint_velocity: 25.0
 height: null
 robot_height: 1.32
