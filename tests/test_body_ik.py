@@ -155,3 +155,16 @@ def test_operator_height_and_partial_config_file(tmp_path, retargeter):
 
     with pytest.raises(ConfigError, match="iterations_per_frame"):
         load_body_config(bad)
+
+
+def test_point_jacobians_match_mujoco(retargeter):
+    import mujoco
+
+    kin = retargeter.kin
+    q = _random_pose(retargeter, 11)
+    kin.forward(np.array([0.1, -0.2, 0.8]), Rotation.from_euler("xyz", [0.1, 0.2, 0.3]).as_quat()[[3, 0, 1, 2]], q)
+    ours = kin.point_jacobians(kin.points())
+    jacp = np.zeros((3, kin.model.nv))
+    for k, body in enumerate(kin.point_ids):
+        mujoco.mj_jacBody(kin.model, kin.data, jacp, None, int(body))
+        assert np.allclose(ours[k], jacp[:, 6:], atol=1e-9)

@@ -144,17 +144,6 @@ class G1Kinematics:
         jac *= self.point_mask[:, None, :]
         return jac
 
-    def joint_skews(self) -> tuple[np.ndarray, np.ndarray]:
-        """(29, 3, 3) skew matrices K_j of the joint axes (K_j v = a_j x v) and a_j x anchor_j
-        as (29, 3): then any point's Jacobian column is K_j p - (a_j x anchor_j)."""
-        skews = (self.data.xaxis[self.joint_ids] @ _SKEW_BASIS).reshape(N_JOINTS, 3, 3)
-        return skews, (skews @ self.data.xanchor[self.joint_ids][:, :, None])[:, :, 0]
-
-    def frame_jacobians(self) -> np.ndarray:
-        """(L, 3, 29) angular Jacobians of the orientation links."""
-        axis = self.data.xaxis[self.joint_ids].T  # (3, 29)
-        return axis[None] * self.frame_mask[:, None, :]
-
 
 def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     """Rotation vectors (K, 3) of target @ current^T, world frame (angles in [0, pi))."""
