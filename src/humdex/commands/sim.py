@@ -73,9 +73,20 @@ def _bus(url: str, robot_key: str):
     return bus
 
 
+def _stop_on_sigterm() -> None:
+    """`kill` ends the robot like Ctrl-C does: camera stopped, summary printed."""
+    import signal
+
+    def handler(_signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def _serve(cfg) -> int:
     from humdex.robots.sim_process import SimLoop
 
+    _stop_on_sigterm()
     bus = _bus(cfg.redis, cfg.robot_key)
     robot = _robot(cfg, camera=True)
     camera = _camera(cfg, robot)

@@ -90,8 +90,9 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
     errors.put("ready")
     period = 1.0 / spec.fps
     next_time = time.monotonic()
+    parent = os.getppid()
     try:
-        while not stop.is_set():
+        while not stop.is_set() and os.getppid() == parent:  # the robot process died: stop streaming
             with qpos.get_lock():
                 q = np.frombuffer(qpos.get_obj(), dtype=np.float64).copy()
             t0 = time.perf_counter()
