@@ -164,6 +164,7 @@ def test_point_jacobians_match_mujoco(retargeter):
     q = _random_pose(retargeter, 11)
     kin.forward(np.array([0.1, -0.2, 0.8]), Rotation.from_euler("xyz", [0.1, 0.2, 0.3]).as_quat()[[3, 0, 1, 2]], q)
     ours = kin.point_jacobians(kin.points())
+    mujoco.mj_comPos(kin.model, kin.data)  # mj_jacBody reads the com-based dofs
     jacp = np.zeros((3, kin.model.nv))
     for k, body in enumerate(kin.point_ids):
         mujoco.mj_jacBody(kin.model, kin.data, jacp, None, int(body))
