@@ -145,3 +145,38 @@ def test_real_robot_bridge_drives_a_robot_on_the_other_side_of_redis(redis_serve
     bad[0] = np.inf
     with pytest.raises(HumdexError):
         real.apply(RobotCommand(0.0, bad))
+
+
+def test_model_mounts_hands_as_documented():
+    import mujoco
+
+    from humdex.robots.g1_model import CAMERA_LOD_GROUP, HEAD_CAMERA, load_g1_sim_model
+
+    m = load_g1_sim_model(hands=True, camera=True)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    assert m.opt.timestep == 0.001 and m.nu == 29 + 40
+    assert all(m.actuator_biastype[i] == 0 and m.actuator_gainprm[i, 0] == 1 for i in range(29))  # motors
+    for side, inward in (("left", -1.0), ("right", 1.0)):
+        wrist = m.body(f"{side}_wrist_yaw_link").id
+        palm = m.body(f"{side}_hand/{side}_palm_link").id
+        rel = d.xmat[wrist].reshape(3, 3).T @ d.xmat[palm].reshape(3, 3)  # palm axes in the wrist frame
+        np.testing.assert_allclose(rel[:, 2], [1, 0, 0], atol=1e-9)  # fingers along the forearm
+        np.testing.assert_allclose(rel[:, 0], [0, inward, 0], atol=1e-9)  # palm towards the midline
+        hand_mass = sum(m.body_mass[b] for b in range(m.nbody) if m.body(b).name.startswith(f"{side}_hand/"))
+        assert 0.3 < hand_mass < 1.0
+    assert m.camera(HEAD_CAMERA).id >= 0
+    lod = m.geom_group == CAMERA_LOD_GROUP
+    assert lod.sum() > 10 and np.all(m.geom_contype[lod] == 0) and np.all(m.body_mass >= 0)
+
+
+def test_vertex_clustering_cuts_triangles_and_keeps_the_shape():
+    from humdex.assets.g1 import g1_xml_path
+    from humdex.robots.mesh_lod import cluster_decimate, read_binary_stl
+
+    verts, faces = read_binary_stl(g1_xml_path().parent / "assets" / "left_knee_link.STL")
+    small_v, small_f = cluster_decimate(verts, faces, 0.005)
+    assert len(small_f) < len(faces) / 3
+    np.testing.assert_allclose(small_v.min(0), verts.min(0), atol=0.005)
+    np.testing.assert_allclose(small_v.max(0), verts.max(0), atol=0.005)
+    assert small_f.max() < len(small_v)
