@@ -8,7 +8,7 @@ from conftest import shared_path
 from scipy.spatial.transform import Rotation
 
 from humdex.retarget.command import (
-    CommandError, CommandStream, build_commands, integrate_commands, resample, root_euler, wrap_angle,
+    CommandBuilder, CommandError, CommandStream, build_commands, integrate_commands, resample, root_euler, wrap_angle,
 )
 
 CLIPS = ["0807_yanjie_walk_001", "0807_yanjie_walk_006", "accad_A3___Swing_t2"]
@@ -86,3 +86,12 @@ def test_stream_is_exactly_invertible_and_rejects_nan():
         stream.update(t[-1] + 0.02, bad)
     with pytest.raises(CommandError):
         build_commands(qpos, t[::-1])
+
+
+def test_builder_offers_both_forms():
+    qpos, t = load_clip(CLIPS[2])
+    builder = CommandBuilder()
+    _, batch = builder.build(qpos, t)
+    live = np.array([builder.update(ti, q) for ti, q in zip(t, qpos)])
+    assert np.allclose(batch[:, 2:5], live[:, 2:5]) and np.allclose(batch[:, 6:], live[:, 6:])
+    assert np.corrcoef(batch[5:, 0], live[5:, 0])[0, 1] > 0.9  # central vs backward differences

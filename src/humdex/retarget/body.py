@@ -517,6 +517,10 @@ class BodyRetargeter:
         for _ in range(iters):
             q = self._step(root_pos, root_quat, q, dirs, ee, mats, targets.link_valid, qlo, qhi,
                            exact_rotation=first)
+        if not np.isfinite(q).all():  # never hand on a NaN: hold the last good pose
+            if self._last_qpos is None:
+                raise RetargetError("the IK produced a non-finite pose on the first frame")
+            return self._last_qpos.copy()
         if cfg.ground_contact:
             foot = int(targets.foot_support[t])
             self.kin.forward(root_pos, root_quat, q)

@@ -145,6 +145,15 @@ class CommandStream:
         return cmd
 
 
+class CommandBuilder(CommandStream):
+    """Both forms behind one name: `build(qpos, timestamps)` for a recording and, inherited from
+    CommandStream, `update(t, qpos)` for the live loop."""
+
+    @staticmethod
+    def build(qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float | None = None):
+        return build_commands(qpos, timestamps, resample_hz)
+
+
 def integrate_commands(commands: np.ndarray, timestamps: np.ndarray, xy0=(0.0, 0.0), yaw0: float = 0.0,
                        scheme: str = "trapezoid") -> tuple[np.ndarray, np.ndarray]:
     """Root path (T, 2) and yaw (T,) obtained by integrating commands: the inverse of building
