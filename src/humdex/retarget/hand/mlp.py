@@ -32,6 +32,7 @@ FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 HIDDEN = 128
 NEGATIVE_SLOPE = 0.01  # torch's LeakyReLU default
 BN_EPS = 1e-5
+PINCH_GAP = 0.03  # m: frames with a human thumb-finger gap under this may be weighted up
 FORMAT = "humdex-wuji-fingerwise-mlp/1"
 
 
@@ -111,12 +112,15 @@ def train(
     val_fraction: float = 0.1,
     patience: int = 20,
     seed: int = 0,
+    pinch_weight: float = 1.0,
     progress: bool = True,
 ) -> TrainResult:
     """Fit the finger-wise MLP to (fingertips (N, 5, 3), qpos (N, 20)) pairs.
 
     MSE on joint angles, AdamW (betas 0.9/0.999), early stopping when the validation loss has not
-    improved for `patience` epochs; the best validation weights are kept.
+    improved for `patience` epochs; the best validation weights are kept. `pinch_weight` > 1
+    weighs the squared errors of frames where a human thumb-finger gap is under 3 cm that much
+    more (1 = the seed's plain MSE): a pinch needs both tips right to the millimetre.
     """
     import torch
     from tqdm import tqdm
@@ -139,6 +143,9 @@ def train(
         raise HumdexError(f"need at least 3 training pairs, got {len(fingertips)}")
     mean = fingertips[train_idx].mean(axis=0)
     std = fingertips[train_idx].std(axis=0) + 1e-6
+    gaps = np.linalg.norm(fingertips[:, 1:] - fingertips[:, :1], axis=-1).min(axis=1)
+    weights = np.where(gaps < PINCH_GAP, pinch_weight, 1.0).astype(np.float32)
+    weights /= weights.mean()
     config = MLPConfig(
         side=side,
         joint_lower=[float(v) for v in joint_lower],
@@ -146,13 +153,18 @@ def train(
         input_mean=mean.tolist(),
         input_std=std.tolist(),
         training={"epochs_max": epochs, "lr": lr, "batch_size": batch_size, "pairs": len(fingertips),
-                  "val_fraction": val_fraction, "patience": patience, "seed": seed},
+                  "val_fraction": val_fraction, "patience": patience, "seed": seed,
+                  "pinch_weight": pinch_weight},
     )
     model = torch_model(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, betas=(0.9, 0.999))
     x_train, y_train = torch.from_numpy(fingertips[train_idx]), torch.from_numpy(qpos[train_idx])
     x_val, y_val = torch.from_numpy(fingertips[val_idx]), torch.from_numpy(qpos[val_idx])
-    loss_fn = torch.nn.MSELoss()
+    w_train, w_val = torch.from_numpy(weights[train_idx]), torch.from_numpy(weights[val_idx])
+
+    def loss_fn(pred, target, weight):
+        return (((pred - target) ** 2).mean(dim=1) * weight).mean()
+
     history: list[dict[str, float]] = []
     best = (float("inf"), None, -1)
     start = time.perf_counter()
@@ -165,14 +177,14 @@ def train(
             idx = perm[i : i + batch_size]
             if len(idx) < 2:  # batch norm needs two samples
                 continue
-            loss = loss_fn(torch_forward(model, x_train[idx], config), y_train[idx])
+            loss = loss_fn(torch_forward(model, x_train[idx], config), y_train[idx], w_train[idx])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
             total += float(loss.detach()) * len(idx)
         model.eval()
         with torch.no_grad():
-            val = float(loss_fn(torch_forward(model, x_val, config), y_val)) if n_val else total
+            val = float(loss_fn(torch_forward(model, x_val, config), y_val, w_val)) if n_val else total
         history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val})
         bar.set_postfix(train=f"{total / len(x_train):.2e}", val=f"{val:.2e}")
         if val < best[0]:
