@@ -25,7 +25,7 @@ def test_demo_runs_end_to_end(tmp_path):
     assert summary["fell"] is False
     assert summary["robot_steps"] > 100  # the robot ran at its 50 Hz for seconds
     assert summary["joint_tracking_error_rad"]["mean"] < 0.2
-    assert summary["loop_rate_hz"] > 60
+    assert summary["loop_rate_hz"] > 20  # a correctness check; bench/teleop.py measures rates
     assert summary["latency_ms"]["p50"] > 0 and "p99" in summary["latency_ms"]
     assert summary["transitions"][0]["to"] == "follow"
     assert summary["robot_error"] is None and isinstance(summary["faults"], dict)
@@ -38,3 +38,50 @@ def test_demo_bad_redis_url_is_one_line_error():
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("humdex: error:")
     assert "Traceback" not in proc.stderr
+
+
+def test_teleop_from_slimevr_packets_on_loopback(tmp_path):
+    """`humdex teleop --body vmc://...`: SlimeVR bundles on loopback -> T-pose calibration
+    (saved) -> IK -> bus -> simulated robot."""
+    import socket
+    import threading
+    import time
+
+    from conftest import free_port
+    from test_vmc import slimevr_bundle
+
+    from humdex.mocap.body_model import Skeleton
+    from humdex.mocap.synthetic import body_locals
+    from humdex.teleop.run import SessionOptions, run_session
+
+    port = free_port()
+    sk = Skeleton.from_height(1.75)
+    calibration = tmp_path / "operator.json"
+    stop = threading.Event()
+
+    def sender():  # the operator holds a T-pose until calibrated, then moves
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        start, moving = time.monotonic(), None
+        while not stop.is_set():
+            now = time.monotonic()
+            if moving is None and calibration.is_file():
+                moving = now
+            t = 1.0 if moving is None else min(3.0 + now - moving, 20.0)
+            tx.sendto(slimevr_bundle(*body_locals(t, sk), now - start), ("127.0.0.1", port))
+            time.sleep(0.01)
+        tx.close()
+
+    thread = threading.Thread(target=sender, daemon=True)
+    thread.start()
+    try:
+        summary = run_session(SessionOptions(
+            body=f"vmc://127.0.0.1:{port}", hands="none", robot="sim", robot_mode="kinematic",
+            seconds=4.0, follow=True, calibration=str(calibration)))
+    finally:
+        stop.set()
+        thread.join(2)
+    assert calibration.is_file()  # captured from the T-pose and saved for reuse
+    assert summary["loop"]["sources"]["vmc"]["received"] > 100
+    assert summary["transitions"][0]["to"] == "follow"
+    assert summary["fell"] is False and summary["robot_steps"] > 50
+    assert summary["latency_ms"]["p50"] < 20
