@@ -6,11 +6,9 @@ verify the simulated robot: does it fall, how well does it track the reference j
 Reference format (TWIST2's motions, `.npz`): `fps`, `root_pos` (T,3), `root_rot_xyzw` (T,4, not
 always unit length: normalised here), `dof_pos` (T,29, MuJoCo G1 order).
 
-The 35-D command of a reference instant follows TWIST2's motion server: root linear velocity
-(world finite difference rotated into the root frame) x, y; root height; roll, pitch; root angular
-velocity about the root z axis; the 29 joints. (The body retargeting engineer's
-`humdex.retarget.command` will build the same command from IK output; this minimal conversion
-should then call it.)
+The 35-D commands come from `humdex.retarget.command.build_commands`, the same conversion the
+teleoperation path uses for IK output (planar velocity in the heading frame, height, roll,
+pitch, yaw rate, 29 joints; resampled to the 50 Hz control rate).
 """
 
 from __future__ import annotations
@@ -66,62 +64,18 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
     return ReferenceMotion(fps, root_pos, quat, dof_pos)
 
 
-def _quat_conj(q):
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _quat_mul(a, b):
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
-
-
-def _rotate_inverse(q, v):
-    """Rotate world vectors v (N,3) into the frames q (N,4 wxyz)."""
-    vq = np.concatenate([np.zeros((len(v), 1)), v], axis=1)
-    return _quat_mul(_quat_mul(_quat_conj(q), vq), q)[:, 1:]
-
-
-def _slerp(q0, q1, t):
-    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(dot < 0, -q1, q1)
-    dot = np.abs(dot)
-    theta = np.arccos(np.clip(dot, -1.0, 1.0))
-    small = theta < 1e-6
-    s = np.sin(theta)
-    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / np.where(small, 1.0, s))
-    w1 = np.where(small, t, np.sin(t * theta) / np.where(small, 1.0, s))
-    out = w0 * q0 + w1 * q1
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
-
-
-def sample_motion(motion: ReferenceMotion, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(root_pos, root_quat, dof_pos) at `times` seconds (linear / slerp interpolation, clamped)."""
-    f = np.clip(np.asarray(times) * motion.fps, 0, len(motion.root_pos) - 1)
-    i0 = np.minimum(np.floor(f).astype(int), len(motion.root_pos) - 2)
-    t = (f - i0)[:, None]
-    lerp = lambda a: a[i0] * (1 - t) + a[i0 + 1] * t  # noqa: E731
-    return lerp(motion.root_pos), _slerp(motion.root_quat[i0], motion.root_quat[i0 + 1], t), lerp(motion.dof_pos)
-
-
 def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,
                     seconds: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """35-D commands at the control rate, plus the reference root z and joints for scoring."""
-    duration = motion.duration_s if seconds is None else min(seconds, motion.duration_s)
-    times = np.arange(int(duration / dt) + 1) * dt
-    pos, quat, dof = sample_motion(motion, times)
-    pos_next, quat_next, _ = sample_motion(motion, times + dt)
-    vel_local = _rotate_inverse(quat, (pos_next - pos) / dt)
-    dq = _quat_mul(_quat_conj(quat), quat_next)  # body-frame rotation over dt
-    dq *= np.where(dq[:, :1] < 0, -1.0, 1.0)
-    ang_local = 2.0 * dq[:, 1:] / dt  # small-angle: ω ≈ 2·vec(dq)/dt
-    at_end = times + dt > motion.duration_s + 1e-9
-    vel_local[at_end] = 0.0
-    ang_local[at_end] = 0.0
-    rpy = np.array([tw.quat_to_roll_pitch_yaw(q) for q in quat])
-    commands = np.concatenate([vel_local[:, :2], pos[:, 2:3], rpy[:, :2], ang_local[:, 2:3], dof], axis=1)
-    return commands, pos[:, 2], dof
+    """35-D commands at the control rate (humdex.retarget.command), plus the reference root z and
+    joints for scoring (which are the command's own height and joint entries)."""
+    from humdex.retarget.command import build_commands
+
+    qpos = np.concatenate([motion.root_pos, motion.root_quat, motion.dof_pos], axis=1)
+    timestamps = np.arange(len(qpos)) / motion.fps
+    _, commands = build_commands(qpos, timestamps, resample_hz=1.0 / dt)
+    if seconds is not None:
+        commands = commands[: int(round(seconds / dt)) + 1]
+    return commands, commands[:, 2].copy(), commands[:, 6:].copy()
 
 
 @dataclass
