@@ -63,11 +63,12 @@ def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
     frame, where = cal.choose_calibration_frame(motion)
     rt.calibrate(frame)
     qpos = rt.retarget_motion(motion)  # warm-up (and the output judged below)
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(runs):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         again = rt.retarget_motion(motion)
         rates.append(len(motion) / (time.perf_counter() - start))
+        cpu_rates.append(len(motion) / max(time.process_time() - cpu_start, 1e-9))
     deterministic = bool(np.array_equal(again, qpos))
     # per-frame IK latency (targets prepared for the clip, as in the runs above), 3 passes: the raw
     # p99 of all passes, and the p99 of each frame's best pass (what the code costs when the other
@@ -95,6 +96,9 @@ def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
         "calibration": where,
         "frames_per_second": round(float(np.median(rates)), 1),
         "frames_per_second_runs": [round(r, 1) for r in rates],
+        # the same runs counted in this process's CPU time: what the code needs when the other
+        # processes on a shared machine do not take the core away
+        "frames_per_second_cpu_time": round(float(np.median(cpu_rates)), 1),
         "latency_ms_p50": round(float(np.percentile(ik, 50)) * 1e3, 4),
         "latency_ms_p99": round(float(np.percentile(ik, 99)) * 1e3, 4),
         "latency_ms_p99_best_of_3": round(float(np.percentile(ik.min(axis=0), 99)) * 1e3, 4),

@@ -14,13 +14,22 @@ position and velocity limits, solved by daqp), with the pelvis as the reference 
 - root height from ground contact: the lower human foot's height above the floor, scaled, sets the
   robot's foot height, so feet neither float nor sink and a jump stays a jump.
 
-Where this bypasses mink, and why: mink's `solve_ik` builds one Python task object per link and
-recomputes each Jacobian through `mj_jacBody` and its own QP assembly every step (about 2 ms a
-frame with this many tasks, see bench/body_retarget.py). Here the same tasks are stacked into one
-Jacobian computed from a single `mj_kinematics` (joint axes and anchors: column j of a point's
-Jacobian is axis_j x (p - anchor_j) for each ancestor joint), and daqp is called directly on the
-assembled QP with the limits as simple bounds, warm-started from the previous frame's solution.
-`MinkBodyIK` is the same targets through plain mink, kept as the reference and the baseline.
+Where this bypasses mink, and why: mink's `solve_ik` walks one Python task object per link, each
+taking its Jacobian through `mj_jacBody`, then assembles and converts the QP in Python every step
+(about 1 ms a frame with these tasks here, 5-8x the path below; bench/body_retarget.py measures
+both in one run). Here the same tasks are stacked into one Jacobian computed from a single
+`mj_kinematics` (joint axes and anchors: column j of a point's Jacobian is axis_j x (p - anchor_j)
+for each ancestor joint, and the segment/end-effector point combinations are folded in before the
+cross products), and daqp is called directly on the assembled QP with the limits as simple bounds
+(taken once from mink's ConfigurationLimit / VelocityLimit objects), one step per frame
+warm-started from the previous frame's solution. `MinkBodyIK` runs the same targets through plain
+mink (`solve_ik(..., limits=[...])`), kept as the reference and the speed baseline.
+
+Limb links (upper arms, forearms, thighs, shins) get orientation weight 0 by default: a straight
+limb at calibration leaves its twist to the posture term, so its calibrated orientation can be
+off by a twist about the bone and would pull the limb away from the human's direction (on the
+shared clips even a weight of 0.02 doubles the limb-direction error). Their directions are the
+limb-direction tasks' job; hands, feet and the torso keep orientation tasks.
 """
 
 from __future__ import annotations
