@@ -28,6 +28,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz (default 100)")
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view in a browser")
     parser.add_argument("--viz-port", type=int, default=8765)
+    parser.add_argument("--fast", action="store_true",
+                        help="run the loop and the physics in simulated time, as fast as the CPU "
+                        "allows (default length: one pass of the operator's program)")
     parser.add_argument("--stats", metavar="FILE", default=None,
                         help="also write the JSON summary to FILE")
 
@@ -49,6 +52,20 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, run_session
+
+    if args.fast:
+        from humdex.mocap.synthetic import CALIBRATION_SECONDS, PROGRAM_SECONDS, SyntheticOperator
+        from humdex.teleop.session import run_fast
+        from humdex.teleop.stats import write_json
+
+        op = SyntheticOperator(loop=True)
+        summary = run_fast(op.frame_at, op.hands_at, args.seconds or PROGRAM_SECONDS,
+                           op.frame_at(CALIBRATION_SECONDS / 2), robot_mode=args.robot_mode,
+                           hand_method=args.hand_method, rate_hz=args.rate, progress=True)
+        if args.stats:
+            write_json(args.stats, summary)
+        print(json.dumps(summary))
+        return 0
 
     options = SessionOptions(
         body="synthetic", hands="synthetic", robot="sim", redis_url=args.redis,

@@ -281,12 +281,11 @@ class TeleopLoop:
         now = self.clock() if now is None else now
         dt = 0.0 if self._prev_tick is None else now - self._prev_tick
         self._prev_tick = now
+        t_read = self.clock()
         if self.keys is not None:
             for action in self.keys.poll():
                 self.handle_action(action, now)
-        t_read = self.clock()
-        # reading = taking the newest samples; body/hands = retargeting them
-        t0 = self.clock()
+        t0 = self.clock()  # "read": keys; "body"/"hands": taking the newest sample + retargeting
         body_received = self._read_body(now)
         t1 = self.clock()
         fresh_hands, hands_received = self._read_hands(now)

@@ -126,8 +126,8 @@ class SimRobotRunner:
         if self._thread is not None:
             self._thread.stop()
 
-    def snapshot(self):
-        """(qpos copy, hand qpos) for the live view, taken consistently."""
+    def snapshot(self) -> np.ndarray:
+        """A copy of the robot's qpos (body and hands) for the live view, taken between steps."""
         with self._lock:
             return self.robot.data.qpos.copy()
 
@@ -226,7 +226,7 @@ def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "aut
     from humdex.robots.sim import SimRobot
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
 
-    mode, why = choose_robot_mode(robot_mode, fetch=False)
+    mode, why = choose_robot_mode(robot_mode, fetch=False)  # a benchmark never downloads
     robot = SimRobot(mode=mode, hands="auto", camera=False)
     bus = InProcessBus()
     runner = SimRobotRunner(robot, bus, realtime=False)
