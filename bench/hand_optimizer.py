@@ -9,8 +9,9 @@
   baseline is scipy's bounded least_squares on the same residuals (finite-difference Jacobian),
   the kind of solver the reference Wuji optimizer uses, timed on a subset in the same run;
 - known robot poses (coupled) recovered: max fingertip error (target < 1 mm);
-- pinch: human thumb-finger gaps under 1.5 cm (the recording's own, and the recording with the
-  thumb moved onto each finger at 2-15 mm): share of frames with the robot gap under 1 cm.
+- pinch (target: >= 95 %): human thumb-finger gaps under 1.5 cm, share with the robot gap under
+  1 cm: the recording's own pinches, the human hand model's pinch variants (random hand sizes),
+  and a harsh set: recording frames with only the thumb moved onto one finger at 2-15 mm.
 
 Usage: python bench/hand_optimizer.py [--quick]   (needs ../shared/data/hands for the recording)
 """
@@ -47,16 +48,9 @@ def _scipy_solver(opt):
     from scipy.optimize import least_squares
 
     def solve(human):
-        goal = human * opt.scale[:, None]
-        pinch_w, pinch_gap = opt._pinch(human)
-
-        def residual(q):
-            tip = opt.kinematics.fingertips(q)
-            pinch = ((tip[1:] - tip[0] - pinch_gap) * pinch_w[:, None]).ravel()
-            return np.concatenate([(tip - goal).ravel(), pinch, opt._coupling @ q])
-
         start = np.clip(opt.initial_guess, opt.lower, opt.upper)
-        return least_squares(residual, start, bounds=(opt.lower, opt.upper), method="trf").x
+        return least_squares(lambda q: opt.residuals(q, human), start,
+                             bounds=(opt.lower, opt.upper), method="trf").x
 
     return solve
 
@@ -73,6 +67,31 @@ def _pinch_frames(tips: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarra
         frames.append(frame)
         pairs.append(finger)
     return np.array(frames), np.array(pairs)
+
+
+def _model_pinches(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Human-model pinch variants (random hand sizes, 3-12 mm contact gaps): fingertips, pair."""
+    from humdex.retarget.hand import human_hand
+    from humdex.retarget.hand.keypoints import fingertips_in_wrist
+
+    frames, pairs = [], []
+    names = ("pinch_index", "pinch_middle", "pinch_ring", "pinch_little")
+    for i in range(n):
+        shape = human_hand.HandShape.random(rng)
+        angles = human_hand.canonical_pose(names[i % 4], shape, rng)
+        frames.append(fingertips_in_wrist(human_hand.keypoints(angles, shape), "mediapipe21", "right"))
+        pairs.append(i % 4 + 1)
+    return np.array(frames), np.array(pairs)
+
+
+def _pinch_result(opt, frames: np.ndarray, pairs: np.ndarray) -> tuple[float, float, int]:
+    """Share of frames with human gap < 1.5 cm whose robot gap is < 1 cm; median robot gap (mm)."""
+    index = np.arange(len(pairs))
+    human = np.linalg.norm(frames[index, pairs] - frames[:, 0], axis=-1)
+    robot_tips = opt.kinematics.fingertips(opt.solve_many(frames))
+    robot = np.linalg.norm(robot_tips[index, pairs] - robot_tips[:, 0], axis=-1)
+    keep = human < 0.015
+    return round(float((robot[keep] < 0.01).mean()), 3), round(float(np.median(robot[keep]) * 1e3), 2), int(keep.sum())
 
 
 def main() -> int:
@@ -164,15 +183,15 @@ def main() -> int:
     robot_tips = opt.kinematics.fingertips(solved)
     robot_gap = np.linalg.norm(robot_tips[:, 1:] - robot_tips[:, :1], axis=-1)
     own = human_gap < 0.015
-    frames, pairs = _pinch_frames(tips, rng)
-    pinched = opt.kinematics.fingertips(opt.solve_many(frames))
-    gaps = np.linalg.norm(pinched[np.arange(len(pairs)), pairs] - pinched[:, 0], axis=-1)
+    model_rate, model_gap, model_n = _pinch_result(opt, *_model_pinches(40 if args.quick else 200, rng))
+    harsh_rate, harsh_gap, harsh_n = _pinch_result(opt, *_pinch_frames(tips, rng))
     result.update(
-        pinch_recording_frames=int(own.sum()),
+        pinch_recording_pairs=int(own.sum()),
         pinch_recording_success=round(float((robot_gap[own] < 0.01).mean()), 3) if own.any() else None,
-        pinch_synthetic_frames=len(frames),
-        pinch_synthetic_success=round(float((gaps < 0.01).mean()), 3),
-        pinch_synthetic_median_robot_gap_mm=round(float(np.median(gaps) * 1e3), 2),
+        pinch_human_model_frames=model_n, pinch_human_model_success=model_rate,
+        pinch_human_model_median_robot_gap_mm=model_gap,
+        pinch_thumb_moved_frames=harsh_n, pinch_thumb_moved_success=harsh_rate,
+        pinch_thumb_moved_median_robot_gap_mm=harsh_gap,
         load_average_1min_end=round(os.getloadavg()[0], 2),
     )
     print(json.dumps(result))

@@ -35,6 +35,15 @@ from humdex.retarget.hand.kinematics import WujiHandKinematics
 REFERENCE_HUMAN_REACH: tuple[float, ...] = (0.135, 0.175, 0.185, 0.175, 0.150)
 
 
+#: Start tables per (side, table options), shared by all optimizers of a process (read only).
+_TABLES: dict[tuple, tuple] = {}
+
+
+def _expand(mask: np.ndarray, ndim: int) -> np.ndarray:
+    """`mask` with trailing axes added to broadcast against an array of `ndim` dimensions."""
+    return mask.reshape(mask.shape + (1,) * (ndim - mask.ndim))
+
+
 class HandOptimizerConfig(StrictModel):
     """Weights and options of the optimization retargeter (YAML-loadable with `load_config`)."""
 
@@ -114,12 +123,20 @@ class HandOptimizer(HandRetargeter):
         self._blocks_prior = self._diagonal_blocks(self._hess_prior)
         self._blocks_smooth = self._diagonal_blocks(self._hess_smooth)
         self._zeros = np.zeros(20)
+        self._eye3 = np.eye(3)
         self._fingers = np.arange(5)
         self._prev: np.ndarray | None = None
-        self._table_q, self._table_tips = self._lookup_table()  # (5, M, 4), (5, M, 3)
-        self._table_q_sq = (self._table_q ** 2).sum(axis=2)
-        self._table_tips_sq = (self._table_tips ** 2).sum(axis=2)
-        self._contacts = self._contact_table()
+        key = (self.side, tuple(config.lookup_grid), tuple(config.coupling_ratio),
+               tuple(config.init_fraction), config.contact_samples, config.contact_distance)
+        if key not in _TABLES:  # the tables depend on the hand and these options only
+            self._table_q, self._table_tips = self._lookup_table()  # (5, M, 4), (5, M, 3)
+            self._table_q_sq = (self._table_q ** 2).sum(axis=2)
+            self._table_tips_sq = (self._table_tips ** 2).sum(axis=2)
+            self._contacts = self._contact_table()
+            _TABLES[key] = (self._table_q, self._table_tips, self._table_q_sq, self._table_tips_sq,
+                            self._contacts)
+        (self._table_q, self._table_tips, self._table_q_sq, self._table_tips_sq,
+         self._contacts) = _TABLES[key]
 
     @staticmethod
     def _diagonal_blocks(hess: np.ndarray) -> np.ndarray:
@@ -144,20 +161,19 @@ class HandOptimizer(HandRetargeter):
     def _contact_table(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Per finger 1..4: thumb poses (P, 4), finger table indices (P,) and their fingertips
         (P, 2, 3) with the two tips within `contact_distance`: seeds for pinches. The thumb
-        poses are a fixed Halton sample of all four joints, since pinches bend the IP with the
+        poses are a fixed (seeded) sample of all four joints, since pinches bend the IP with the
         MCP straight, which the coupled table lacks."""
-        from scipy.stats import qmc
-
         lo, hi = self.lower[:4], self.upper[:4]
-        thumb_q = lo + qmc.Halton(d=4, scramble=False).random(self.config.contact_samples + 1)[1:] * (hi - lo)
+        thumb_q = np.random.default_rng(0).uniform(lo, hi, size=(self.config.contact_samples, 4))
         q = np.tile(self.initial_guess, (len(thumb_q), 1))
         q[:, :4] = thumb_q
         thumb = self.kinematics.fingertips(q)[:, 0]
         table = []
         for f in range(1, 5):
-            gap = np.linalg.norm(thumb[:, None, :] - self._table_tips[f][None, :, :], axis=-1)
-            ti, fi = np.nonzero(gap < self.config.contact_distance)
-            table.append((thumb_q[ti], fi, np.stack([thumb[ti], self._table_tips[f][fi]], axis=1)))
+            tips = self._table_tips[f]
+            gap2 = (thumb * thumb).sum(1)[:, None] + self._table_tips_sq[f][None, :] - 2.0 * thumb @ tips.T
+            ti, fi = np.nonzero(gap2 < self.config.contact_distance ** 2)
+            table.append((thumb_q[ti], fi, np.stack([thumb[ti], tips[fi]], axis=1)))
         return table
 
     def _initial_guesses(self, goal: np.ndarray, pinch_share: np.ndarray | None = None) -> np.ndarray:
@@ -265,11 +281,29 @@ class HandOptimizer(HandRetargeter):
         diag = np.arange(shape[-1])
         max_step, tolerance = self.config.max_step, self.config.tolerance
         iterations = self.config.max_iterations_pinch if pinching else self.config.max_iterations
+        # Levenberg-style acceptance: a move that raises the cost (of a finger, or of the hand
+        # when pinch terms couple the fingers) is taken back and retried at half the step.
+        cost_prev = tip_prev = jac_prev = q_prev = step = None
         converged = False
         for iteration in range(iterations + 1):
-            tip, jac = self.kinematics.fingertips_and_jacobian(q.reshape(k, 20))
+            q20 = q.reshape(k, 20)
+            tip, jac = self.kinematics.fingertips_and_jacobian(q20)
+            finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
+            cost = finger_cost.sum(axis=1) + pinch_cost if pinching else finger_cost  # (K,) / (K, 5)
+            if cost_prev is not None:
+                worse = cost > cost_prev
+                if worse.any():
+                    q = np.where(_expand(worse, q.ndim), q_prev, q)
+                    tip = np.where(_expand(worse, 3), tip_prev, tip)
+                    jac = np.where(_expand(worse, 4), jac_prev, jac)
+                    cost = np.where(worse, cost_prev, cost)
+                    step = np.where(_expand(worse, step.ndim), 0.5 * step, 0.0)
+                    converged = converged and not worse.any()
+                else:
+                    step = None
+            q_prev, tip_prev, jac_prev, cost_prev = q, tip, jac, cost
             if converged or iteration == iterations:
-                break  # the fingertips of the final q are in hand for choosing the candidate
+                break
             if pinching:
                 hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_dir)
             else:
@@ -285,20 +319,20 @@ class HandOptimizer(HandRetargeter):
                 hess = hess * (free[..., :, None] & free[..., None, :])
                 hess[..., diag, diag] += held
                 grad *= free
-            step = np.linalg.solve(hess, -grad[..., None])[..., 0]
-            largest = np.abs(step).max(axis=-1, keepdims=True)  # scale, keeping the direction
-            step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
-            moved = np.minimum(np.maximum(q + step, lower), upper)
-            converged = np.abs(moved - q).max() < tolerance  # what the bounds let through
+            new_step = np.linalg.solve(hess, -grad[..., None])[..., 0]
+            largest = np.abs(new_step).max(axis=-1, keepdims=True)  # scale, keeping the direction
+            new_step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
+            if step is not None:  # retried moves keep their (halved) step
+                new_step = np.where(step != 0.0, step, new_step)
+            moved = np.minimum(np.maximum(q + new_step, lower), upper)
+            step = moved - q  # what the bounds let through
+            converged = np.abs(step).max() < tolerance
             q = moved
-            if converged and k == 1:
-                break
         q = q.reshape(k, 20)
         if k == 1:
             return q[0]
-        cost, pinch_cost = self._costs(q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
         if pinching:  # the pinch couples thumb and fingers: keep one whole candidate
-            return q[int(np.argmin(cost.sum(axis=1) + pinch_cost))]
+            return q[int(np.argmin(cost))]
         best = cost.argmin(axis=0)  # fingers are independent: the better branch per finger
         return q.reshape(k, 5, 4)[best, self._fingers].reshape(20)
 
@@ -312,12 +346,32 @@ class HandOptimizer(HandRetargeter):
         jdt = np.swapaxes(jd, 1, 2)
         hess = jdt @ jd + hess_lin
         grad = (jdt @ (tip - goal).reshape(k, 15, 1))[..., 0] + q @ hess_lin
-        jp = (dense[:, 1:] - dense[:, :1]).reshape(k, 12, 20) * np.repeat(pinch_w, 3)[:, None]
-        # The direction of the residual is held fixed within a step (Gauss-Newton): the gradient
-        # is exact, the curvature across the direction is over-estimated (extra damping).
+        # Residual r = u (|g| - d) of the thumb->finger vector g = |g| u: its Jacobian is
+        # (I - d / |g| (I - u u^T)) dg, the tangential part shrunk by the target distance.
+        gap = tip[:, 1:] - tip[:, :1]
+        norm = np.sqrt((gap * gap).sum(axis=-1))[..., None, None]  # (K, 4, 1, 1)
+        u = gap[..., :, None] / np.maximum(norm, 1e-9)
+        shrink = np.minimum(pinch_dist[:, None, None] / np.maximum(norm, 1e-9), 1.0)
+        project = self._eye3 - shrink * (self._eye3 - u * np.swapaxes(u, -1, -2))  # (K, 4, 3, 3)
+        jg = (dense[:, 1:] - dense[:, :1]) * pinch_w[:, None, None, None]  # (K, 4, 3, 5, 4)
+        jp = (project @ jg.reshape(k, 4, 3, 20)).reshape(k, 12, 20)
         ep = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).reshape(k, 12, 1)
         jpt = np.swapaxes(jp, 1, 2)
         return hess + jpt @ jp, grad + (jpt @ ep)[..., 0]
+
+    def residuals(self, q, targets, prev=None) -> np.ndarray:
+        """The residual vector whose squared norm `solve` minimises (relative to the position
+        weight) for joints q (20,) and human fingertips (5, 3): for checks and other solvers."""
+        human = check_fingertips(targets)
+        q = np.asarray(q, dtype=float).reshape(1, 20)
+        pinch_w, pinch_dist, pinch_dir = self._pinch(human)
+        tip = self.kinematics.fingertips(q)
+        parts = [(tip - human * self.scale[:, None]).ravel(),
+                 self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).ravel(),
+                 (q @ self._coupling.T).ravel()]
+        if prev is not None:
+            parts.append(np.sqrt(self._smooth2) * (q.ravel() - np.asarray(prev, dtype=float)))
+        return np.concatenate(parts)
 
     def solve_many(self, targets, progress: bool = False) -> np.ndarray:
         """Joints (T, 20) for fingertips (T, 5, 3), each frame independently from the fixed guess."""
