@@ -119,7 +119,9 @@ def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
     assert loop.watchdog.status == "hold"
 
     clock["ms"] += 3000  # no fresh command for 3 s: back to the idle command
+    bus.publish_command(RobotCommand(0.0, None, hands={"left": np.full(20, 0.5)}), stamp_ms=clock["ms"] - 600)
     loop.tick()
+    assert np.all(robot.hand_targets["left"] != 0.5)  # a 600 ms old hand target is not followed
     assert loop.watchdog.status == "idle"
     assert bus.read_state().body[5:] == pytest.approx(tw.Q_DEFAULT)
 

@@ -30,6 +30,7 @@ from humdex.robots.base import Robot
 STALE_AFTER_S = 0.2
 BLEND_AFTER_S = 1.0
 BLEND_DURATION_S = 1.0
+HAND_STALE_AFTER_S = 0.5  # the real hand server's cutoff (humdex.robots.hand_server)
 
 
 class SimConfig(StrictModel):
@@ -114,7 +115,10 @@ class SimLoop:
         now = self.clock_ms()
         body = self.watchdog.select(sample.body, sample.body_stamp_ms, now)
         self.stats.status_ticks[self.watchdog.status] += 1
-        self.robot.apply(RobotCommand(now / 1000.0, body, hands=sample.hands, hand_mode=sample.hand_mode))
+        # Hands behave like the real hand server: a target older than 500 ms is not followed (hold).
+        hands = {side: q for side, q in sample.hands.items()
+                 if side in sample.hand_stamp_ms and now - sample.hand_stamp_ms[side] <= HAND_STALE_AFTER_S * 1000}
+        self.robot.apply(RobotCommand(now / 1000.0, body, hands=hands, hand_mode=sample.hand_mode))
         self.robot.step()
         self.bus.publish_state(self.robot.state(), stamp_ms=now)
         if self.camera is not None:
