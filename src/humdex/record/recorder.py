@@ -32,7 +32,13 @@ from humdex.bus import keys
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
 from humdex.record.cameras import CameraFrame, CameraSource
-from humdex.record.episode import FORMAT_VERSION, EpisodeWriter, episode_name, next_episode_index
+from humdex.record.episode import (
+    FORMAT_VERSION,
+    EpisodeError,
+    EpisodeWriter,
+    episode_name,
+    next_episode_index,
+)
 from humdex.record.input import InputConfig
 
 
@@ -236,7 +242,10 @@ class Recorder:
                  status_stream=None):
         self.config = config
         self.out = Path(config.out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise EpisodeError(f"cannot create the recording folder {self.out}: {exc}") from exc
         self.sampler = BusSampler(bus, config.mode, config.robot)
         self.camera = camera
         self.inputs = inputs
