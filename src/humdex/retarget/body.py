@@ -440,9 +440,9 @@ class BodyRetargeter:
         parts_j = [jac_lin.reshape(-1, N_JOINTS)]
         parts_e = [(targets - vectors).ravel()]
         if link_mats is not None and len(self._active):
-            w = self._w_active * link_valid
-            if self._link_cache[0] is None or not np.array_equal(self._link_cache[0], w):
-                self._link_cache = (w, (w[:, None] * self._active_mask)[:, None, :], w[:, None])
+            if self._link_cache[0] is not link_valid:  # once per clip (the same array every frame)
+                w = self._w_active * link_valid
+                self._link_cache = (link_valid, (w[:, None] * self._active_mask)[:, None, :], w[:, None])
             _, w_mask, w_col = self._link_cache
             current = d.xmat[self._active_frame_ids].reshape(-1, 3, 3)
             if exact_rotation:
