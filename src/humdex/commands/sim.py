@@ -88,7 +88,7 @@ def _serve(cfg) -> int:
 
     _stop_on_sigterm()
     bus = _bus(cfg.redis, cfg.robot_key)
-    robot = _robot(cfg, camera=True)
+    robot = _robot(cfg, camera=bool(cfg.camera))
     camera = _camera(cfg, robot)
     loop = SimLoop(robot, bus, camera)
     print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
@@ -116,7 +116,7 @@ def _replay(args, cfg) -> int:
 
     load_reference_motion(args.replay)  # fail on a bad file before building the robot
     bus = _bus(cfg.redis, cfg.robot_key) if args.redis else InProcessBus(cfg.robot_key)
-    robot = _robot(cfg, camera=True)
+    robot = _robot(cfg, camera=bool(cfg.camera))
     camera = _camera(cfg, robot)
     try:
         report = replay(robot, bus, args.replay, seconds=cfg.seconds if cfg.seconds else 20.0,
