@@ -254,3 +254,39 @@ def test_vdmocap_sdk_needs_a_library(tmp_path):
     not_a_lib.write_bytes(b"\x7fELF garbage")
     with pytest.raises(AssetError, match="cannot load"):
         VdSdkSource(not_a_lib)
+
+
+def test_vdmocap_sdk_adapter_with_a_stand_in_library(tmp_path):
+    """The ctypes path against a small C library with the adapter's expected entry points (the
+    real SDK is not available here; see humdex.mocap.vdmocap)."""
+    import shutil
+    import subprocess
+
+    from humdex.mocap.vdmocap import VdSdkSource
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("needs a C compiler to build the stand-in SDK library")
+    src = tmp_path / "fake_sdk.c"
+    src.write_text("""
+static int frame = 0;
+int VDMocap_Connect(void) { return 0; }
+int VDMocap_GetFrame(float *out) {
+    for (int i = 0; i < 120; i++) out[i] = 0.001f * (float)(i + frame);
+    frame++;
+    return 0;
+}
+int VDMocap_Disconnect(void) { return 0; }
+""")
+    lib = tmp_path / "libfakevd.so"
+    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-o", str(lib), str(src)], check=True)
+    source = VdSdkSource(lib, rate_hz=200).start()
+    time.sleep(0.15)
+    source.stop()
+    sample = source.latest()
+    assert sample.seq >= 5
+    left, right = sample.value["left"], sample.value["right"]
+    assert left.format == "vdhand20" and left.points.shape == (20, 3)
+    k = sample.seq - 1  # the library's frame counter when this sample was read
+    assert np.allclose(left.points.ravel(), 0.001 * (np.arange(60) + k), atol=1e-6)
+    assert np.allclose(right.points.ravel(), 0.001 * (np.arange(60, 120) + k), atol=1e-6)

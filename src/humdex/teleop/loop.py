@@ -349,6 +349,7 @@ class TeleopLoop:
     def summary(self) -> dict:
         out = self.stats.summary()
         out["faults"] = dict(self.faults.counts)
+        out["events"] = [f.as_dict() for f in self.faults.events[:200]]
         out["transitions"] = [
             {"time": round(t.time - self.stats.started, 3), "from": t.source, "to": t.target,
              "reason": t.reason} for t in self.sm.transitions

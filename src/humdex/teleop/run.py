@@ -69,6 +69,15 @@ def _calibrate(o: SessionOptions, source, body_stage, say):
     return cal
 
 
+def _log_to_stderr() -> None:
+    """Show every transition and fault as it happens (timestamped), unless logging is set up."""
+    if not log.handlers and not logging.getLogger().handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("humdex %(levelname)s %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+
+
 def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import SyntheticOperator
@@ -87,6 +96,7 @@ def run_session(o: SessionOptions) -> dict:
     from humdex.teleop.stats import write_json
 
     say = lambda m: _say(o.label, m)  # noqa: E731
+    _log_to_stderr()
     summary: dict = {}
     runner = None
     if o.robot == "sim":
