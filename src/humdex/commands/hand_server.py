@@ -32,9 +32,14 @@ def run(args: argparse.Namespace) -> int:
 
     if cfg.side not in ("left", "right"):
         raise ConfigError(f"side must be left or right, got {cfg.side!r}")
-    bus = RedisBus.from_url(cfg.redis, robot=cfg.robot_key)
-    bus.ping()
+    # The device first: without wujihandpy or a hand there is nothing to serve, whatever Redis says.
     driver = WujihandpyDriver(cfg.serial) if cfg.driver == "wujihandpy" else LoopbackTestDriver(dt=1.0 / cfg.rate_hz)
+    bus = RedisBus.from_url(cfg.redis, robot=cfg.robot_key)
+    try:
+        bus.ping()
+    except Exception:
+        driver.close()
+        raise
     server = HandServer(bus, driver, cfg.side, cfg.rate_hz, cfg.cutoff_hz, cfg.stale_after_s)
     print(f"humdex hand-server: {cfg.side} hand via {cfg.driver} on {bus.address} at {cfg.rate_hz:g} Hz; "
           "Ctrl-C stops", file=sys.stderr)
