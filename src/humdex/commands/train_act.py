@@ -94,7 +94,11 @@ def run(args: argparse.Namespace) -> int:
         cfg = cfg.model_copy(update={"model": {**cfg.model, **model}})
     if not torch.cuda.is_available():
         torch.set_num_threads(max(1, torch.get_num_threads()))
+    import os
+
     result = train(cfg)
+    if os.environ.get("RANK", "0") != "0":  # torchrun: rank 0 reports
+        return 0
     print(f"best policy: {result.best}")
     for stage in result.stages:
         val = f", best val L1 {stage['best_val']:.4f} at step {stage['best_step']}" \

@@ -16,6 +16,7 @@ any Redis bus (`redis://...`), e.g. a real robot's, unchanged.
 
 from __future__ import annotations
 
+import os
 import queue
 import sys
 import threading
@@ -37,6 +38,17 @@ BODY_ACTION = slice(0, 35)
 HAND_ACTION = {"left": slice(35, 55), "right": slice(55, 75)}
 
 
+DEFAULT_CAMERA = "tcp://127.0.0.1:5555"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
 class DeployError(HumdexError):
     """Deployment cannot start or lost its inputs."""
 
@@ -52,10 +64,13 @@ class DeployConfig(StrictModel):
     execution: Literal["ensemble", "chunk"] = "ensemble"
     ensemble_k: float = 0.01               # ACT's temporal-ensembling weight exp(-k i)
     replan_every: int | None = None        # chunk mode: ticks per re-plan (default: chunk size)
-    camera: str = "tcp://127.0.0.1:5555"   # ZMQ JPEG stream (TWIST2 format)
+    camera: str = DEFAULT_CAMERA           # ZMQ JPEG stream (TWIST2 format)
     embodiment: str | None = None          # stats to use; default: the checkpoint's deploy choice
     device: str = "cpu"
     threads: int = 1                       # torch threads for inference (leave cores to the loop)
+    #: OS niceness added to the inference thread: on a shared CPU the 30 Hz loop must win the
+    #: core when its deadline comes; a forward pass can wait.
+    background_nice: int = 10
     state_timeout_s: float = 0.2
     start_timeout_s: float = 20.0
     input: Literal["none", "keyboard"] = "none"   # "none": run at once
@@ -128,9 +143,11 @@ class AsyncPolicy:
     """Runs the policy in its own thread on the newest observation (a one-slot mailbox: an
     observation that waited while a forward pass ran is replaced, never queued)."""
 
-    def __init__(self, policy, embodiment_index: int, device: str = "cpu", threads: int = 1):
+    def __init__(self, policy, embodiment_index: int, device: str = "cpu", threads: int = 1,
+                 nice: int = 0):
         import torch
 
+        self.nice = nice
         self.torch = torch
         self.policy = policy
         self.device = torch.device(device)
@@ -163,7 +180,7 @@ class AsyncPolicy:
 
         cfg = self.policy.config
         rgb = decode_jpeg(jpeg)
-        x = self.torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].to(self.device)
+        x = self.torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None].to(self.device)
         if tuple(x.shape[-2:]) != (cfg.image_height, cfg.image_width):
             x = self.torch.nn.functional.interpolate(
                 x.float(), size=(cfg.image_height, cfg.image_width), mode="bilinear",
@@ -180,6 +197,11 @@ class AsyncPolicy:
 
     def _run(self) -> None:
         self.torch.set_num_threads(self.threads)
+        if self.nice > 0 and hasattr(os, "setpriority"):
+            try:  # Linux: a thread is a task with its own niceness
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
+            except OSError:
+                pass
         while True:
             with self._cv:
                 while self._pending is None and not self._stop:
@@ -276,7 +298,7 @@ class DeployLoop:
                               "only stage); pass --embodiment to deploy it anyway")
         self.embodiment = emb
         self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
-                                     config.threads)
+                                     config.threads, config.background_nice)
         lo, hi = g1_joint_limits()
         hl = hand_limits()
         self.guard = CommandGuard(SafetyConfig(), lo, hi, *(hl if hl is not None else (None, None)))
@@ -409,9 +431,8 @@ class SimRobotProcess:
     robot uses, and the physics never competes with the 30 Hz loop for this process's GIL."""
 
     def __init__(self, mode: str = "auto", camera_spec: str | None = None,
-                 camera_endpoint: str = "tcp://127.0.0.1:5555"):
+                 camera_endpoint: str = "tcp://127.0.0.1:5555", nice: int = 0):
         import shutil
-        import socket
         import subprocess
         import tempfile
 
@@ -419,9 +440,7 @@ class SimRobotProcess:
         if exe is None:
             raise DeployError("--robot sim needs redis-server on PATH (e.g. apt install "
                               "redis-server), or run `humdex sim` yourself and pass --robot redis://...")
-        with socket.socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            port = sock.getsockname()[1]
+        port = _free_port()
         self.url = f"redis://127.0.0.1:{port}/0"
         self._dir = tempfile.TemporaryDirectory(prefix="humdex-deploy-")
         self.redis = subprocess.Popen(
@@ -433,7 +452,8 @@ class SimRobotProcess:
         if mode == "kinematic":
             cmd.append("--no-policy")
         self._log = open(f"{self._dir.name}/sim.log", "w+b")
-        self.sim = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT)
+        self.sim = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                    preexec_fn=(lambda: os.nice(nice)) if nice > 0 else None)
 
     def connect(self, robot_key: str, timeout_s: float = 10.0):
         """A RedisBus on the private server, once it answers."""
@@ -489,6 +509,8 @@ def deploy(config: DeployConfig) -> dict:
     uses_images = checkpoint.policy.config.use_images
     sim = None
     if config.robot == "sim":
+        if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
+            config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
         sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
                               config.camera)
         bus = sim.connect(config.robot_key)

@@ -472,6 +472,10 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
         run_stage(stage, act, cfg, rt, meta, metrics)
     if rt.main:
         plot_loss_curves(metrics, out / "loss_curves.png")
+    if rt.world > 1:
+        import torch.distributed as dist
+
+        dist.destroy_process_group()
     return TrainResult(out=out, best=out / "best", stages=metrics["stages"])
 
 

@@ -1,0 +1,177 @@
+"""ACT benchmark: training speed (small config; the full config's forward+backward for
+comparison), proof of learning on a dataset written through the project's exporter, and the
+30 Hz deployment on the simulated robot. Prints ONE JSON line.
+
+    python bench/policy.py            # everything (several minutes on a CPU)
+    python bench/policy.py --quick    # fewer steps, for a smoke run
+
+Learning data: synthetic episodes (`humdex.policy.act.data.synthetic_episodes`: a goal shown in
+the image, a periodic motion, state = previous action) written as a recording in the episode
+format, exported with `humdex.record.lerobot.export_lerobot` and read back with the training
+loader, i.e. the same path as recorded robot data. Baselines measured in the same run: a
+constant-mean predictor (training-set mean action) for the held-out replay error, and the small
+config's step time for the full one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def _batch(cfg, b, gen):
+    return {
+        "state": torch.randn(b, cfg.state_dim, generator=gen),
+        "action": torch.randn(b, cfg.chunk_size, cfg.action_dim, generator=gen),
+        "action_is_pad": torch.zeros(b, cfg.chunk_size, dtype=torch.bool),
+        "image": torch.randint(0, 256, (b, 3, cfg.image_height, cfg.image_width),
+                               dtype=torch.uint8, generator=gen),
+        "embodiment": torch.zeros(b, dtype=torch.long),
+    }
+
+
+def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[float]:
+    """Seconds per optimizer step (forward, backward, AdamW) of a preset on random data."""
+    from humdex.policy.act.configuration_act import act_config
+    from humdex.policy.act.modeling_act import ACTPolicy
+    from humdex.policy.act.normalization import Normalizer, compute_stats
+
+    cfg = act_config(preset, **overrides)
+    rng = np.random.default_rng(0)
+    stats = compute_stats(rng.normal(size=(32, cfg.state_dim)), rng.normal(size=(32, cfg.action_dim)))
+    policy = ACTPolicy(cfg, Normalizer({"robot": stats})).train()
+    opt = torch.optim.AdamW(policy.parameters(), lr=1e-5, weight_decay=1e-4)
+    gen = torch.Generator().manual_seed(0)
+    data = _batch(cfg, batch, gen)
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        loss, _ = policy(data)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
+        opt.step()
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int]) -> dict:
+    """Train on an exported dataset; training-loss fall and held-out replay error vs the mean."""
+    from humdex.policy.act.checkpoint import load_checkpoint
+    from humdex.policy.act.data import load_lerobot_dataset, synthetic_episodes, write_recording
+    from humdex.policy.act.train import TrainConfig, train
+    from humdex.record.lerobot import export_lerobot
+
+    source = synthetic_episodes(episodes, length, image_size=(96, 128), seed=7)
+    write_recording(source, work / "recording")
+    export_lerobot(work / "recording", work / "dataset", progress=False, log=lambda m: None)
+    cfg = TrainConfig(dataset=str(work / "dataset"), out=str(work / "run"), preset="tiny",
+                      model={"image_height": image[0], "image_width": image[1]}, steps=steps,
+                      batch_size=16, lr=3e-4, lr_backbone=3e-5, val_every=max(steps // 4, 1),
+                      val_fraction=0.15, seed=0)
+    t0 = time.perf_counter()
+    result = train(cfg)
+    train_s = time.perf_counter() - t0
+    stage = result.stages[-1]
+    l1, total = stage["train_l1"], stage["train_loss"]
+    k = max(5, steps // 20)
+
+    # held-out replay: every frame of the validation episodes, the first action of each chunk
+    ckpt = load_checkpoint(result.best)
+    loaded = load_lerobot_dataset(work / "dataset", image_size=image)
+    held = [loaded.episodes[i] for i in stage["val_episodes"]]
+    train_eps = [loaded.episodes[i] for i in stage["train_episodes"]]
+    mean_action = np.concatenate([e.actions for e in train_eps]).mean(0)
+    errors, baseline = [], []
+    emb = torch.zeros(1, dtype=torch.long)
+    for ep in held:
+        for t in range(len(ep)):
+            state = torch.from_numpy(ep.states[t])[None]
+            img = torch.from_numpy(np.ascontiguousarray(ep.frames[t])).permute(2, 0, 1)[None]
+            pred = ckpt.policy.predict_chunk(state, img, emb)[0, 0].numpy()
+            errors.append(np.abs(pred - ep.actions[t]).mean())
+            baseline.append(np.abs(mean_action - ep.actions[t]).mean())
+    policy_err, base_err = float(np.mean(errors)), float(np.mean(baseline))
+    return {
+        "learn_data": "synthetic episodes written through the project's episode writer + LeRobot "
+                      "exporter (no simulated-robot recording)",
+        "learn_episodes": episodes, "learn_frames_per_episode": length,
+        "learn_preset": f"tiny at {image[0]}x{image[1]}", "learn_steps": steps,
+        "learn_train_s": round(train_s, 1),
+        "train_loss_first": round(statistics.median(total[:k]), 4),
+        "train_loss_last": round(statistics.median(total[-k:]), 4),
+        "train_loss_fall_x": round(statistics.median(total[:k]) / statistics.median(total[-k:]), 2),
+        "train_l1_fall_x": round(statistics.median(l1[:k]) / statistics.median(l1[-k:]), 2),
+        "heldout_episodes": len(held),
+        "heldout_l1_policy": round(policy_err, 5), "heldout_l1_mean_baseline": round(base_err, 5),
+        "heldout_baseline_over_policy_x": round(base_err / policy_err, 2),
+    }
+
+
+def deployment(work: Path, seconds: float) -> dict:
+    """30 Hz deployment of a small-config policy (with images) on the simulated robot."""
+    from humdex.policy.act.checkpoint import save_checkpoint
+    from humdex.policy.act.configuration_act import act_config
+    from humdex.policy.act.deploy import DeployConfig, deploy
+    from humdex.policy.act.modeling_act import ACTPolicy
+    from humdex.policy.act.normalization import Normalizer, compute_stats
+    from humdex.robots import twist2 as tw
+
+    cfg = act_config("small")
+    rng = np.random.default_rng(0)
+    idle = np.concatenate([tw.IDLE_COMMAND, np.zeros(40)])
+    stats = compute_stats(rng.normal(size=(64, 71)) * 0.05,
+                          idle + rng.normal(size=(64, 75)) * 0.02)
+    path = save_checkpoint(work / "small_policy", ACTPolicy(cfg, Normalizer({"robot": stats})))
+    port = 20000 + os.getpid() % 20000
+    report = deploy(DeployConfig(policy=str(path), robot="sim", seconds=seconds, threads=1,
+                                 camera=f"tcp://127.0.0.1:{port}", start_timeout_s=120))
+    return {f"deploy_{k}": v for k, v in report.items()
+            if k not in ("policy", "embodiment")}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--skip-full", action="store_true", help="skip the 480x640 config")
+    parser.add_argument("--learn-steps", type=int, default=None)
+    parser.add_argument("--deploy-seconds", type=float, default=None)
+    args = parser.parse_args()
+    torch.manual_seed(0)
+    threads = torch.get_num_threads()
+    out: dict = {"bench": "policy", "device": "cpu", "torch_threads": threads,
+                 "gpu": "not available in this session (CPU only)" if not torch.cuda.is_available()
+                 else torch.cuda.get_device_name(0), "cpu_count": os.cpu_count()}
+    small = step_times("small", 3 if args.quick else 6)[1:]
+    out["small_step_s_median"] = round(statistics.median(small), 3)
+    out["small_train_steps_per_s"] = round(1 / statistics.median(small), 3)
+    if not args.skip_full:
+        full = step_times("paper", 2)
+        out["paper_fwd_bwd_step_s"] = round(full[-1], 2)
+        out["paper_over_small_step_x"] = round(full[-1] / statistics.median(small), 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        steps = args.learn_steps or (60 if args.quick else 500)
+        out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
+                            image=(48, 64)))
+        out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20)))
+    out["targets_met"] = {
+        "train_loss_fall_10x": out["train_l1_fall_x"] >= 10,
+        "heldout_beats_mean_5x": out["heldout_baseline_over_policy_x"] >= 5,
+        "deploy_p99_jitter_le_5ms": (out.get("deploy_period_jitter_ms_p99") or 1e9) <= 5,
+    }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
