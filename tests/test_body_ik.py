@@ -169,3 +169,19 @@ def test_point_jacobians_match_mujoco(retargeter):
     for k, body in enumerate(kin.point_ids):
         mujoco.mj_jacBody(kin.model, kin.data, jacp, None, int(body))
         assert np.allclose(ours[k], jacp[:, 6:], atol=1e-9)
+
+
+def test_streaming_matches_the_batch_path():
+    from conftest import shared_path
+
+    from humdex.mocap.bvh import load_bvh_motion
+    from humdex.retarget.calibration import choose_calibration_frame
+
+    motion = load_bvh_motion(shared_path("data", "mocap", "freebvh_mixamo.bvh"))
+    rt = BodyRetargeter()
+    frame, _ = choose_calibration_frame(motion)
+    rt.calibrate(frame, floor_z=0.0)
+    batch = rt.retarget_motion(motion)
+    rt.reset()
+    stream = np.stack([rt.retarget(motion.frame(t)) for t in range(len(motion))])
+    assert np.allclose(stream, batch, atol=1e-6)

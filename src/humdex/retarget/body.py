@@ -374,6 +374,8 @@ class BodyRetargeter:
         if len(r_pelvis) == 1:  # streaming: MuJoCo's converter beats scipy's setup cost
             root_quat = np.empty((1, 4))
             self._mj.mju_mat2Quat(root_quat[0], r_pelvis[0].ravel())
+            if root_quat[0, 0] < 0:  # same sign convention as matrix_to_quat (w >= 0)
+                root_quat *= -1.0
         else:
             root_quat = cal.matrix_to_quat(r_pelvis)
         # heading correction: rotate human vectors from the human's heading to the robot's
