@@ -85,3 +85,18 @@ def test_teleop_from_slimevr_packets_on_loopback(tmp_path):
     assert summary["transitions"][0]["to"] == "follow"
     assert summary["fell"] is False and summary["robot_steps"] > 50
     assert summary["latency_ms"]["p50"] < 20
+
+
+def test_teleop_publishes_the_contract_keys_to_redis(redis_server):
+    """`--robot redis://...`: the commands land in Redis in the TWIST2/HumDex key format."""
+    from humdex.bus.redis_bus import RedisBus
+    from humdex.teleop.run import SessionOptions, run_session
+
+    summary = run_session(SessionOptions(body="synthetic", hands="synthetic",
+                                         robot=redis_server.url, seconds=4.0, follow=True))
+    assert summary["robot"] == "redis" and summary["loop"]["published"] > 100
+    sample = RedisBus.from_url(redis_server.url).read_command()
+    assert sample.body is not None and sample.body.shape == (35,)
+    assert sample.body_age_s() < 60
+    assert set(sample.hands) == {"left", "right"}
+    assert set(sample.hand_mode.values()) <= {"follow", "hold", "default"}
