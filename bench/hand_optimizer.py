@@ -1,8 +1,8 @@
 """Benchmark of the Wuji hand kinematics and the optimization retargeter, printing ONE JSON line.
 
 - kinematics: NumPy fingertips + Jacobian for one hand configuration (what one optimizer
-  iteration needs), and batched fingertips per pose, with MuJoCo's mj_kinematics on the built
-  model as the baseline measured in the same run;
+  iteration needs) against MuJoCo's mj_kinematics + mj_jacSite on the built model, and batched
+  fingertips per pose against mj_kinematics per pose, in the same run;
 - optimizer (target: median <= 0.5 ms per hand per frame on one core): per-frame solve from the
   fixed start on the real MediaPipe recording (as the dataset labels), the run-time call with the
   smoothness term, fingertip error after the per-finger scaling, joint-limit violations; the
@@ -130,9 +130,21 @@ def main() -> int:
         return data.site_xpos
 
     mj_us, _, _ = _median_us(mujoco_fk, poses[:2000])
-    result.update(kinematics_fk_jacobian_us=round(fkj_us, 1), kinematics_batched_ns_per_pose=round(batch_ns),
-                  mujoco_kinematics_us=round(mj_us, 1),
-                  batched_speedup_vs_mujoco=round(mj_us * 1e3 / batch_ns, 1))
+    sites = [model.site(i).id for i in range(model.nsite)]
+    jacp = np.zeros((3, model.nv))
+
+    def mujoco_fk_jacobian(q):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        for site in sites:
+            mujoco.mj_jacSite(model, data, jacp, None, site)
+        return data.site_xpos
+
+    mj_jac_us, _, _ = _median_us(mujoco_fk_jacobian, poses[:2000])
+    result.update(kinematics_fk_jacobian_us=round(fkj_us, 1), mujoco_fk_jacobian_us=round(mj_jac_us, 1),
+                  kinematics_batched_ns_per_pose=round(batch_ns), mujoco_kinematics_us=round(mj_us, 1),
+                  batched_speedup_vs_mujoco=round(mj_us * 1e3 / batch_ns, 2))
 
     # -- optimizer on the real recording -----------------------------------------------------
     tips = fingertips_in_wrist(np.load(RECORDING), "mediapipe21", "right")

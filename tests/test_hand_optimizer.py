@@ -46,6 +46,13 @@ def test_recovers_known_robot_poses_to_a_millimetre(side):
     assert ((solved >= lower) & (solved <= upper)).all()
 
 
+def test_numpy_and_mujoco_kinematics_give_the_same_solution():
+    human = HandOptimizer("right").kinematics.fingertips(coupled_poses("right", 1, seed=21)[0]) / 1.1
+    q_mujoco = HandOptimizer("right").solve(human)
+    q_numpy = HandOptimizer("right", HandOptimizerConfig(kinematics="numpy")).solve(human)
+    np.testing.assert_allclose(q_mujoco, q_numpy, atol=1e-8)
+
+
 def test_fixed_initial_guess_is_one_guess_and_labels_depend_on_input_only():
     opt = HandOptimizer("right", exact(init_mode="fixed", max_iterations=30))
     targets = opt.kinematics.fingertips(coupled_poses("right", 20, seed=3))

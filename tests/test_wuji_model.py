@@ -18,7 +18,7 @@ from humdex.assets import (
     wuji_joint_limits,
 )
 from humdex.errors import AssetError, HumdexError
-from humdex.retarget.hand.kinematics import WujiHandKinematics
+from humdex.retarget.hand.kinematics import MujocoHandKinematics, WujiHandKinematics
 
 
 class UrdfChain:
@@ -101,6 +101,15 @@ def test_jacobian_matches_finite_differences():
         np.testing.assert_allclose(jac[:, finger, :, j % 4], numeric[:, finger], atol=1e-8)
         others = [f for f in range(5) if f != finger]
         assert np.abs(numeric[:, others]).max() < 1e-9
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_mujoco_kinematics_equals_numpy_kinematics(side):
+    numpy_kin, mujoco_kin = WujiHandKinematics(side), MujocoHandKinematics(side)
+    q = np.random.default_rng(1).uniform(*numpy_kin.joint_limits, size=(3, 20))
+    for a, b in zip(numpy_kin.fingertips_and_jacobian(q), mujoco_kin.fingertips_and_jacobian(q)):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    np.testing.assert_allclose(mujoco_kin.fingertips(q[0]), numpy_kin.fingertips(q[0]), atol=1e-12)
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

@@ -197,22 +197,27 @@ def wuji_mjcf_override(side: str) -> Path | None:
     return Path(value) if value else None
 
 
-def wuji_hand_spec(side: str, mjcf: str | Path | None = None, actuators: bool = True):
+def wuji_hand_spec(side: str, mjcf: str | Path | None = None, actuators: bool = True,
+                   builtin: bool = False):
     """A `mujoco.MjSpec` of one Wuji hand, rooted at its palm body, fingertip sites included.
 
     Built from the kinematic table unless `mjcf` (or the HUMDEX_WUJI_MJCF_<SIDE> variable) names
     an official MJCF: that one is loaded, its joint names validated, tip sites added if missing.
+    `builtin=True` ignores both (the table's model, e.g. for kinematics).
     """
     check_side(side)
+    if builtin:
+        return _build_spec(side, actuators)
     path = Path(mjcf) if mjcf is not None else wuji_mjcf_override(side)
     if path is not None:
         return _load_official(side, path)
     return _build_spec(side, actuators)
 
 
-def wuji_hand_model(side: str, mjcf: str | Path | None = None, actuators: bool = True):
+def wuji_hand_model(side: str, mjcf: str | Path | None = None, actuators: bool = True,
+                    builtin: bool = False):
     """A compiled `mujoco.MjModel` of one Wuji hand (see `wuji_hand_spec`)."""
-    spec = wuji_hand_spec(side, mjcf, actuators)
+    spec = wuji_hand_spec(side, mjcf, actuators, builtin)
     try:
         return spec.compile()
     except ValueError as exc:

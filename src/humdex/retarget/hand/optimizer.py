@@ -28,7 +28,7 @@ from pydantic import Field
 
 from humdex.config import StrictModel
 from humdex.retarget.hand.base import HandRetargeter, HandRetargetError, check_fingertips
-from humdex.retarget.hand.kinematics import WujiHandKinematics
+from humdex.retarget.hand.kinematics import MujocoHandKinematics, WujiHandKinematics
 
 #: Wrist-to-fingertip distance of an extended adult hand (thumb .. little), metres: the default
 #: human hand that `finger_scales` compares the robot with when no measurement is given.
@@ -64,6 +64,9 @@ class HandOptimizerConfig(StrictModel):
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
     damping: float = Field(1e-7, ge=0)
     max_step: float = Field(0.5, gt=0, description="largest joint change per iteration (rad)")
+    kinematics: Literal["mujoco", "numpy"] = Field(
+        "mujoco", description="fingertips + Jacobians per iteration: MuJoCo on the built model "
+        "(faster for one configuration) or the NumPy kinematics (identical numbers)")
     init_mode: Literal["lookup", "fixed"] = Field(
         "lookup", description="lookup: start each finger from the nearest entry of a fixed table "
         "of coupled poses (a function of the target alone); fixed: always the same guess")
@@ -99,7 +102,9 @@ class HandOptimizer(HandRetargeter):
         self.config = config = config or HandOptimizerConfig()
         if config.pinch_full >= config.pinch_start:
             raise HandRetargetError("pinch_full must be smaller than pinch_start")
-        self.kinematics = WujiHandKinematics(side)
+        self._batch_kinematics = WujiHandKinematics(side)  # tables: many poses at once
+        self.kinematics = (MujocoHandKinematics(side) if config.kinematics == "mujoco"
+                           else self._batch_kinematics)
         self.side = self.kinematics.side
         self.joint_limits = self.kinematics.joint_limits
         self.lower, self.upper = self.joint_limits
@@ -155,7 +160,7 @@ class HandOptimizer(HandRetargeter):
         q[..., :3] = lo[:, :3] + u[:, None, :] * (hi[:, :3] - lo[:, :3])
         ratio = np.asarray(self.config.coupling_ratio)
         q[..., 3] = np.clip(ratio * q[..., 2], lo[:, 3], hi[:, 3])
-        tips = self.kinematics.fingertips(q.reshape(-1, 20))
+        tips = self._batch_kinematics.fingertips(q.reshape(-1, 20))
         return np.ascontiguousarray(np.swapaxes(q, 0, 1)), np.ascontiguousarray(np.swapaxes(tips, 0, 1))
 
     def _contact_table(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -167,7 +172,7 @@ class HandOptimizer(HandRetargeter):
         thumb_q = np.random.default_rng(0).uniform(lo, hi, size=(self.config.contact_samples, 4))
         q = np.tile(self.initial_guess, (len(thumb_q), 1))
         q[:, :4] = thumb_q
-        thumb = self.kinematics.fingertips(q)[:, 0]
+        thumb = self._batch_kinematics.fingertips(q)[:, 0]
         table = []
         for f in range(1, 5):
             tips = self._table_tips[f]
