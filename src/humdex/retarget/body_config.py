@@ -12,6 +12,7 @@ from pathlib import Path
 from pydantic import Field
 
 from humdex.config import StrictModel, load_config
+from humdex.errors import ConfigError
 
 DEFAULT_CONFIG_PATH = Path(__file__).with_name("body_default.yaml")
 
@@ -77,7 +78,10 @@ def load_body_config(path: str | Path | None = None, **overrides) -> BodyRetarge
         return load_config(BodyRetargetConfig, None, **{**defaults, **overrides})
     user = load_config(_PartialConfig, path)
     merged = {**defaults, **user.model_dump(exclude_unset=True), **overrides}
-    return load_config(BodyRetargetConfig, None, **merged)
+    try:
+        return load_config(BodyRetargetConfig, None, **merged)
+    except ConfigError as exc:  # name the user's file, not the merged defaults
+        raise ConfigError(str(exc).replace("config:", f"{path}:", 1)) from None
 
 
 class _PartialConfig(StrictModel):
