@@ -12,11 +12,14 @@ from safetensors.torch import load_file
 
 from humdex.errors import ConfigError
 from humdex.policy.act.checkpoint import load_checkpoint
+from humdex.policy.act.configuration_act import act_config
+from humdex.policy.act.modeling_act import ACTPolicy
+from humdex.policy.act.normalization import Normalizer, compute_stats
 from humdex.policy.act.data import synthetic_episodes
 from humdex.policy.act.train import TrainConfig, TrainingData, train
 
 torch.set_num_threads(1)
-TINY = {"image_height": 32, "image_width": 32}
+TINY = {"image_height": 24, "image_width": 24}
 
 
 def _cfg(tmp_path, name, **kw):
@@ -31,11 +34,12 @@ def _metrics(out):
 
 
 def test_tiny_overfit_run_learns_and_writes_outputs(tmp_path):
-    episodes = synthetic_episodes(1, 24, image_size=(32, 32), seed=3)
-    result = train(_cfg(tmp_path, "overfit", steps=60, val_every=60), TrainingData(robot=episodes))
+    episodes = synthetic_episodes(1, 24, image_size=(24, 24), seed=3)
+    result = train(_cfg(tmp_path, "overfit", steps=40, val_every=40, lr=2e-3),
+                   TrainingData(robot=episodes))
     stage = _metrics(result.out)["stages"][0]
     l1 = stage["train_l1"]
-    assert len(l1) == 60 and len(stage["train_loss"]) == 60
+    assert len(l1) == 40 and len(stage["train_loss"]) == 40
     assert np.median(l1[-10:]) < np.median(l1[:5]) / 3
     assert (result.out / "loss_curves.png").stat().st_size > 1000
     # the best checkpoint reproduces the training data better than predicting the mean
@@ -49,38 +53,39 @@ def test_tiny_overfit_run_learns_and_writes_outputs(tmp_path):
 
 
 def test_checkpoint_round_trip_and_resume(tmp_path):
-    episodes = synthetic_episodes(3, 16, image_size=(32, 32))
-    first = train(_cfg(tmp_path, "run", steps=20), TrainingData(robot=episodes))
+    episodes = synthetic_episodes(3, 16, image_size=(24, 24))
+    first = train(_cfg(tmp_path, "run", steps=6, val_every=3), TrainingData(robot=episodes))
     before = _metrics(first.out)["stages"][0]
-    assert [v["step"] for v in before["val"]] == [10, 20]
+    assert [v["step"] for v in before["val"]] == [3, 6]
     ckpt = load_checkpoint(first.out / "last")
     weights = load_file(str(first.out / "last" / "model.safetensors"))
     for key, value in ckpt.policy.model.state_dict().items():
         assert torch.equal(value, weights[key])
-    assert ckpt.meta["step"] == 20 and ckpt.deploy_embodiment == "robot"
-    assert ckpt.policy.config.chunk_size == 10 and ckpt.policy.config.image_height == 32
+    assert ckpt.meta["step"] == 6 and ckpt.deploy_embodiment == "robot"
+    assert ckpt.policy.config.chunk_size == 10 and ckpt.policy.config.image_height == 24
     stats = json.loads((first.out / "last" / "stats.json").read_text())["embodiments"]["robot"]
     assert np.allclose(ckpt.policy.normalizer.state_mean[0].numpy(), stats["state_mean"])
 
-    resumed = train(_cfg(tmp_path, "run", steps=30, resume=True), TrainingData(robot=episodes))
+    resumed = train(_cfg(tmp_path, "run", steps=9, val_every=3, resume=True),
+                    TrainingData(robot=episodes))
     after = _metrics(resumed.out)["stages"][0]
-    assert len(after["train_loss"]) == 30
-    assert after["train_loss"][:20] == before["train_loss"]
-    assert [v["step"] for v in after["val"]] == [10, 20, 30]
-    assert load_checkpoint(resumed.out / "last").meta["step"] == 30
+    assert len(after["train_loss"]) == 9
+    assert after["train_loss"][:6] == before["train_loss"]
+    assert [v["step"] for v in after["val"]] == [3, 6, 9]
+    assert load_checkpoint(resumed.out / "last").meta["step"] == 9
     moved = load_file(str(resumed.out / "last" / "model.safetensors"))
     assert not torch.equal(moved["action_head.weight"], weights["action_head.weight"])
 
 
 def test_stage_two_starts_from_stage_one_weights_with_robot_stats(tmp_path):
-    human = synthetic_episodes(2, 16, image_size=(32, 32), embodiment="human", seed=1)
+    human = synthetic_episodes(2, 16, image_size=(24, 24), embodiment="human", seed=1)
     for ep in human:  # a different embodiment: offset scale, so its stats differ
         ep.actions = ep.actions * 3 + 1
         ep.states = ep.states * 3 + 1
-    robot = synthetic_episodes(2, 16, image_size=(32, 32), seed=2)
-    # stage 2 with lr 0: its weights must be exactly stage 1's best
-    cfg = _cfg(tmp_path, "two", pretrain_steps=10, steps=2, lr=0.0, lr_backbone=0.0,
-               weight_decay=0.0)
+    robot = synthetic_episodes(2, 16, image_size=(24, 24), seed=2)
+    # stage 1 trains; stage 2 with lr 0 must keep exactly stage 1's best weights
+    cfg = _cfg(tmp_path, "two", pretrain_steps=4, steps=2, lr=0.0, lr_backbone=0.0,
+               weight_decay=0.0, pretrain_lr=1e-3, pretrain_lr_backbone=1e-4)
     with pytest.raises(ConfigError):
         train(_cfg(tmp_path, "bad", steps=2), TrainingData(human=human))
     with pytest.raises(ConfigError, match="pretrain"):
@@ -90,6 +95,10 @@ def test_stage_two_starts_from_stage_one_weights_with_robot_stats(tmp_path):
     stage2 = load_file(str(result.best / "model.safetensors"))
     assert stage1.keys() == stage2.keys()
     assert all(torch.equal(stage1[k], stage2[k]) for k in stage1)
+    torch.manual_seed(cfg.seed)  # what a fresh stage-2 initialisation would have been
+    fresh = ACTPolicy(act_config("tiny", **TINY), Normalizer(
+        {"robot": compute_stats(robot[0].states, robot[0].actions)})).model.state_dict()
+    assert not torch.equal(fresh["action_head.weight"], stage2["action_head.weight"])
     s1, s2 = load_checkpoint(result.out / "stage1" / "best"), load_checkpoint(result.best)
     assert s1.policy.normalizer.embodiments == ["human"]
     assert s2.policy.normalizer.embodiments == ["robot"] and s2.deploy_embodiment == "robot"

@@ -38,6 +38,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     length.add_argument("--pretrain-epochs", type=float)
     opt = parser.add_argument_group("optimisation")
     for name, kind in (("batch_size", int), ("lr", float), ("lr_backbone", float),
+                       ("pretrain_lr", float), ("pretrain_lr_backbone", float),
                        ("weight_decay", float), ("grad_clip", float), ("seed", int),
                        ("val_fraction", float), ("val_every", int), ("num_workers", int),
                        ("state_noise_std", float), ("state_dropout", float)):
@@ -80,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     model.update(_parse_set(args.set))
     overrides = {k: getattr(args, k) for k in (
         "dataset", "pretrain", "mix", "out", "preset", "steps", "epochs", "pretrain_steps",
-        "pretrain_epochs", "batch_size", "lr", "lr_backbone", "weight_decay", "grad_clip", "seed",
+        "pretrain_epochs", "batch_size", "lr", "lr_backbone", "pretrain_lr", "pretrain_lr_backbone",
+        "weight_decay", "grad_clip", "seed",
         "val_fraction", "val_every", "num_workers", "state_noise_std", "state_dropout", "device",
         "backbone_weights", "init_from")}
     if args.no_amp:

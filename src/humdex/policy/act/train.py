@@ -55,6 +55,8 @@ class TrainConfig(StrictModel):
     batch_size: int = 16
     lr: float = 2e-5
     lr_backbone: float = 1e-5
+    pretrain_lr: float | None = None      # stage 1 learning rates (default: lr, lr_backbone)
+    pretrain_lr_backbone: float | None = None
     weight_decay: float = 1e-4
     grad_clip: float = 10.0
     amp: bool = True                      # mixed precision, on GPU only
@@ -84,6 +86,8 @@ class Stage:
     epochs: float | None
     init_from: Path | None = None
     human_noise: bool = False
+    lr: float | None = None               # overrides of the run's learning rates
+    lr_backbone: float | None = None
 
 
 @dataclass
@@ -199,15 +203,18 @@ def _to(batch: dict, device: torch.device) -> dict:
 
 # --------------------------------------------------------------------------- one stage
 
-def _optimizer(policy: ACTPolicy, cfg: TrainConfig) -> torch.optim.Optimizer:
+def _optimizer(policy: ACTPolicy, cfg: TrainConfig, stage: Stage) -> torch.optim.Optimizer:
+    """AdamW with the backbone in its own group (ACT: 1e-5 against 2e-5 for the rest)."""
+    lr = cfg.lr if stage.lr is None else stage.lr
+    lr_backbone = cfg.lr_backbone if stage.lr_backbone is None else stage.lr_backbone
     backbone, rest = [], []
     for name, p in policy.named_parameters():
         if p.requires_grad:
             (backbone if name.startswith("model.backbone.") else rest).append(p)
-    groups = [{"params": rest, "lr": cfg.lr}]
+    groups = [{"params": rest, "lr": lr}]
     if backbone:
-        groups.append({"params": backbone, "lr": cfg.lr_backbone})
-    return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        groups.append({"params": backbone, "lr": lr_backbone})
+    return torch.optim.AdamW(groups, lr=lr, weight_decay=cfg.weight_decay)
 
 
 @torch.no_grad()
@@ -274,7 +281,7 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         if rt.main:
             print(f"backbone: {report.summary()}")
     policy.to(rt.device).train()
-    optimizer = _optimizer(policy, cfg)
+    optimizer = _optimizer(policy, cfg, stage)
     total_steps = _stage_steps(stage, len(train_ds), cfg, rt)
     entry = {"name": stage.name, "steps": total_steps, "train_loss": [], "train_l1": [],
              "val": [], "best_val": None, "best_step": None, "init_from": init_note,
@@ -450,7 +457,7 @@ def plan_stages(cfg: TrainConfig, data: TrainingData | None, out: Path) -> tuple
     if not (cfg.pretrain_steps or cfg.pretrain_epochs):
         raise ConfigError("two-stage training needs --pretrain-epochs or --pretrain-steps")
     stage1 = Stage("stage1_human", human, out / "stage1", cfg.pretrain_steps, cfg.pretrain_epochs,
-                   human_noise=True)
+                   human_noise=True, lr=cfg.pretrain_lr, lr_backbone=cfg.pretrain_lr_backbone)
     stage2 = Stage("stage2_robot", robot, out, cfg.steps, cfg.epochs,
                    init_from=out / "stage1" / "best")
     return [stage1, stage2], act
