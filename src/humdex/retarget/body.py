@@ -37,6 +37,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 
 from humdex.errors import HumdexError, SkeletonError
@@ -91,8 +92,9 @@ _SKEW_BASIS = np.array([
     [0, 0, 1, 0, 0, 0, -1, 0, 0],
     [0, -1, 0, 1, 0, 0, 0, 0, 0],
 ], dtype=float)
-_VEE_A = (np.array([2, 0, 1]), np.array([1, 2, 0]))
-_VEE_B = (np.array([1, 2, 0]), np.array([2, 0, 1]))
+#: flat indices of R[2,1], R[0,2], R[1,0] and R[1,2], R[2,0], R[0,1]: vee(R - R^T) = R[A] - R[B]
+_VEE_A = np.array([7, 2, 3])
+_VEE_B = np.array([5, 6, 1])
 
 
 class G1Kinematics:
@@ -267,8 +269,8 @@ class BodyRetargeter:
             raise RetargetError("expected the G1's 29 hinges right after its free joint")
         self._n_lin = len(weights) if self._w_ee > 0 else len(SEGMENTS)
         self._targets = np.zeros((len(weights), 3))
-        self._link_cache: tuple = (None, None, None)
-        self._diag = np.arange(N_JOINTS) * (N_JOINTS + 1)
+        self._link_cache: tuple = (None, None, None, None)
+        self._regulariser = (self.config.posture_weight + self.config.damping) * np.eye(N_JOINTS)
 
     # ----------------------------------------------------------------- robot facts
     def _robot_geometry(self) -> None:
@@ -418,8 +420,6 @@ class BodyRetargeter:
         `ee_vectors` must already carry the end-effector weight (see `prepare`); None leaves the
         end effectors (and `link_mats` None the orientations) out, as calibration does.
         """
-        import daqp
-
         kin = self.kin
         kin.forward(root_pos, root_quat, q)
         d = kin.data
@@ -433,7 +433,8 @@ class BodyRetargeter:
         jac_lin = (skews @ folded).transpose(2, 1, 0)  # (R, 3, 29)
         vectors = self._m_lin[:n] @ pts
         targets = self._targets[:n]
-        lengths = np.sqrt(np.einsum("sd,sd->s", vectors[: len(SEGMENTS)], vectors[: len(SEGMENTS)]))
+        seg = vectors[: len(SEGMENTS)]
+        lengths = np.sqrt((seg * seg).sum(axis=1))
         # direction only: a segment keeps its current length (the G1's shoulder and hip axes do
         # not meet in one point, so its segment lengths vary slightly with the pose)
         targets[: len(SEGMENTS)] = dirs * lengths[:, None]
@@ -444,21 +445,22 @@ class BodyRetargeter:
         if link_mats is not None and len(self._active):
             if self._link_cache[0] is not link_valid:  # once per clip (the same array every frame)
                 w = self._w_active * link_valid
-                self._link_cache = (link_valid, (w[:, None] * self._active_mask)[:, None, :], w[:, None])
-            _, w_mask, w_col = self._link_cache
+                self._link_cache = (link_valid, (w[:, None] * self._active_mask)[:, None, :], w[:, None],
+                                    0.5 * w[:, None])
+            _, w_mask, w_col, half_w_col = self._link_cache
             current = d.xmat[self._active_frame_ids].reshape(-1, 3, 3)
             if exact_rotation:
                 err = rotation_error(link_mats, current)
+                parts_e.append((err * w_col).ravel())
             else:  # sin(angle) * axis: same fixed point, fewer operations per frame
-                rel = link_mats @ current.transpose(0, 2, 1)
-                err = 0.5 * (rel[:, _VEE_A[0], _VEE_A[1]] - rel[:, _VEE_B[0], _VEE_B[1]])
+                rel = (link_mats @ current.transpose(0, 2, 1)).reshape(-1, 9)
+                parts_e.append(((rel[:, _VEE_A] - rel[:, _VEE_B]) * half_w_col).ravel())
             parts_j.append((d.xaxis[1:].T[None] * w_mask).reshape(-1, N_JOINTS))
-            parts_e.append((err * w_col).ravel())
         jac = np.concatenate(parts_j)
         err = np.concatenate(parts_e)
         wp = self.config.posture_weight if posture_weight is None else posture_weight
         h = jac.T @ jac
-        h.flat[self._diag] += wp + self.config.damping
+        h += self._regulariser if posture_weight is None else (wp + self.config.damping) * np.eye(N_JOINTS)
         f = wp * (q - posture_target) - jac.T @ err
         lo = qlo - q
         hi = qhi - q
