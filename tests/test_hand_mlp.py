@@ -104,3 +104,25 @@ def test_bad_training_pairs_are_clear_errors():
     y[3, 2] = np.nan
     with pytest.raises(HumdexError, match="NaN"):
         mlp.train(x, y, "right", LOWER, UPPER, progress=False)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_torch_fingertips_match_the_numpy_kinematics(side):
+    from humdex.retarget.hand.kinematics import WujiHandKinematics
+
+    kin = WujiHandKinematics(side)
+    q = np.random.default_rng(3).uniform(*kin.joint_limits, size=(64, 20))
+    tips = mlp.TorchFingertips(side)(torch.tensor(q, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(tips, kin.fingertips(q), atol=1e-6)
+
+
+def test_tip_weighted_training_also_learns():
+    from humdex.retarget.hand.kinematics import WujiHandKinematics
+
+    lower, upper = WujiHandKinematics("right").joint_limits
+    x, _ = _pairs(600, seed=2)
+    y = lower + (np.tanh(x.reshape(-1, 15)[:, :1] * 10) + 1) / 2 * (upper - lower)  # in the real limits
+    result = mlp.train(x, y.astype(np.float32), "right", lower, upper, epochs=15, lr=3e-3, batch_size=128,
+                       tip_weight=0.5, patience=100, progress=False)
+    assert result.config.training["tip_weight"] == 0.5
+    assert result.history[-1]["train_mse"] < 0.5 * result.history[0]["train_mse"]

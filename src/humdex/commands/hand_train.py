@@ -20,6 +20,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-fraction", type=float, default=0.1)
     parser.add_argument("--pinch-weight", type=float, default=1.0,
                         help="weight of frames with a human thumb-finger gap under 3 cm in the MSE (1: plain MSE)")
+    parser.add_argument("--tip-weight", type=float, default=0.0,
+                        help="add this weight times the MSE of fingertips and thumb-finger gaps (cm) through "
+                        "differentiable kinematics (0: the seed's joint MSE only)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -30,8 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from humdex.retarget.hand import dataset, mlp
     from humdex.retarget.hand.kinematics import WujiHandKinematics
 
-    if args.epochs < 1 or args.batch_size < 2 or not 0 < args.val_fraction < 0.5 or args.lr <= 0 or args.pinch_weight <= 0:
-        raise HumdexError("need --epochs >= 1, --batch-size >= 2, 0 < --val-fraction < 0.5 and --lr > 0, --pinch-weight > 0")
+    if args.epochs < 1 or args.batch_size < 2 or not 0 < args.val_fraction < 0.5 or args.lr <= 0 or args.pinch_weight <= 0 or args.tip_weight < 0:
+        raise HumdexError("need --epochs >= 1, --batch-size >= 2, 0 < --val-fraction < 0.5 and --lr > 0, --pinch-weight > 0, --tip-weight >= 0")
     if args.threads > 0:
         import torch
 
@@ -41,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
     lower, upper = WujiHandKinematics(side).joint_limits
     result = mlp.train(data["fingertips"], data["qpos"], side, lower, upper, epochs=args.epochs, lr=args.lr,
                        batch_size=args.batch_size, val_fraction=args.val_fraction, patience=args.patience,
-                       seed=args.seed, pinch_weight=args.pinch_weight, progress=not args.quiet)
+                       seed=args.seed, pinch_weight=args.pinch_weight, tip_weight=args.tip_weight,
+                       progress=not args.quiet)
     path = mlp.save(result.model, result.config, args.out)
     t = result.config.training
     print(json.dumps({"out": str(path), "side": side, "pairs": int(len(data["qpos"])),

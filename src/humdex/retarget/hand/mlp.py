@@ -91,6 +91,40 @@ def torch_forward(model, fingertips, config: MLPConfig):
     return lower + (y + 1.0) * 0.5 * (upper - lower)
 
 
+class TorchFingertips:
+    """Differentiable Wuji fingertips in torch (palm frame), for a loss measured at the tips.
+
+    Same kinematic table as `humdex.retarget.hand.kinematics`: each joint is a fixed transform
+    from its parent followed by a turn about +-y.
+    """
+
+    def __init__(self, side: str):
+        import torch
+
+        from humdex.assets.wuji import WUJI_TABLE, rpy_matrix
+
+        table = WUJI_TABLE[side]
+        self.fixed = torch.tensor(np.array([[rpy_matrix(j.rpy) for j in f[:4]] for f in table]), dtype=torch.float32)
+        self.offset = torch.tensor(np.array([[j.xyz for j in f[:4]] for f in table]), dtype=torch.float32)
+        self.sign = torch.tensor(np.array([[j.axis_sign for j in f[:4]] for f in table]), dtype=torch.float32)
+        self.tip = torch.tensor(np.array([f[4].xyz for f in table]), dtype=torch.float32)
+
+    def __call__(self, q):
+        """Fingertips (B, 5, 3) for joints q (B, 20)."""
+        import torch
+
+        angles = q.reshape(-1, 5, 4) * self.sign
+        rot = torch.eye(3).expand(len(q), 5, 3, 3)
+        pos = torch.zeros(len(q), 5, 3)
+        for k in range(4):
+            pos = pos + (rot @ self.offset[:, k, :, None])[..., 0]
+            c, s = torch.cos(angles[..., k]), torch.sin(angles[..., k])
+            zero, one = torch.zeros_like(c), torch.ones_like(c)
+            turn = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).reshape(-1, 5, 3, 3)
+            rot = rot @ self.fixed[:, k] @ turn
+        return pos + (rot @ self.tip[:, :, None])[..., 0]
+
+
 @dataclass
 class TrainResult:
     model: Any
@@ -113,6 +147,7 @@ def train(
     patience: int = 20,
     seed: int = 0,
     pinch_weight: float = 1.0,
+    tip_weight: float = 0.0,
     progress: bool = True,
 ) -> TrainResult:
     """Fit the finger-wise MLP to (fingertips (N, 5, 3), qpos (N, 20)) pairs.
@@ -121,6 +156,10 @@ def train(
     improved for `patience` epochs; the best validation weights are kept. `pinch_weight` > 1
     weighs the squared errors of frames where a human thumb-finger gap is under 3 cm that much
     more (1 = the seed's plain MSE): a pinch needs both tips right to the millimetre.
+    `tip_weight` > 0 adds tip_weight * MSE of the predicted vs the labelled fingertips and thumb-
+    finger gaps (in cm, through differentiable kinematics): where the optimizer's labels jump
+    between two joint solutions of nearly the same tip, a joint-only MSE learns their average,
+    which reaches neither; the tip term prefers outputs that land where the label lands.
     """
     import torch
     from tqdm import tqdm
@@ -154,16 +193,22 @@ def train(
         input_std=std.tolist(),
         training={"epochs_max": epochs, "lr": lr, "batch_size": batch_size, "pairs": len(fingertips),
                   "val_fraction": val_fraction, "patience": patience, "seed": seed,
-                  "pinch_weight": pinch_weight},
+                  "pinch_weight": pinch_weight, "tip_weight": tip_weight},
     )
     model = torch_model(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, betas=(0.9, 0.999))
     x_train, y_train = torch.from_numpy(fingertips[train_idx]), torch.from_numpy(qpos[train_idx])
     x_val, y_val = torch.from_numpy(fingertips[val_idx]), torch.from_numpy(qpos[val_idx])
     w_train, w_val = torch.from_numpy(weights[train_idx]), torch.from_numpy(weights[val_idx])
+    tips_of = TorchFingertips(side) if tip_weight > 0 else None
 
     def loss_fn(pred, target, weight):
-        return (((pred - target) ** 2).mean(dim=1) * weight).mean()
+        per_frame = ((pred - target) ** 2).mean(dim=1)
+        if tips_of is not None:
+            tp, tt = tips_of(pred) * 100.0, tips_of(target) * 100.0  # cm
+            gaps = (tp[:, 1:] - tp[:, :1]) - (tt[:, 1:] - tt[:, :1])
+            per_frame = per_frame + tip_weight * (((tp - tt) ** 2).mean(dim=(1, 2)) + (gaps**2).mean(dim=(1, 2)))
+        return (per_frame * weight).mean()
 
     history: list[dict[str, float]] = []
     best = (float("inf"), None, -1)
