@@ -247,6 +247,8 @@ class HandOptimizer(HandRetargeter):
         cost = (err * err).sum(axis=-1) + (q @ self._coupling.T) ** 2
         if prev is not None:
             cost = cost + self._smooth2 * ((q - prev) ** 2).reshape(-1, 5, 4).sum(axis=-1)
+        if not pinch_w.any():
+            return cost, np.zeros(len(q))
         pinch = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
         return cost, (pinch * pinch).sum(axis=(1, 2))
 
@@ -293,8 +295,14 @@ class HandOptimizer(HandRetargeter):
         for iteration in range(iterations + 1):
             q20 = q.reshape(k, 20)
             tip, jac = self.kinematics.fingertips_and_jacobian(q20)
-            finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
-            cost = finger_cost.sum(axis=1) + pinch_cost if pinching else finger_cost  # (K,) / (K, 5)
+            if pinching:  # (K,): the pinch couples the fingers
+                finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
+                cost = finger_cost.sum(axis=1) + pinch_cost
+            else:  # (K, 5): each finger on its own
+                err = tip - goal
+                cost = (err * err).sum(axis=-1) + (q20 @ self._coupling.T) ** 2
+                if prev is not None:
+                    cost += self._smooth2 * ((q - prev.reshape(5, 4)) ** 2).sum(axis=-1)
             if cost_prev is not None:
                 worse = cost > cost_prev
                 if worse.any():
@@ -325,8 +333,9 @@ class HandOptimizer(HandRetargeter):
                 hess[..., diag, diag] += held
                 grad *= free
             new_step = np.linalg.solve(hess, -grad[..., None])[..., 0]
-            largest = np.abs(new_step).max(axis=-1, keepdims=True)  # scale, keeping the direction
-            new_step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
+            if np.abs(new_step).max() > max_step:  # scale long steps, keeping their direction
+                largest = np.abs(new_step).max(axis=-1, keepdims=True)
+                new_step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
             if step is not None:  # retried moves keep their (halved) step
                 new_step = np.where(step != 0.0, step, new_step)
             moved = np.minimum(np.maximum(q + new_step, lower), upper)
