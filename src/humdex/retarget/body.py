@@ -207,7 +207,6 @@ class BodyRetargeter:
             raise RetargetError(f"config names a body the G1 does not have: {exc}") from exc
         n_kp = len(KEYPOINTS)
         self._kp = slice(0, n_kp)
-        self._ee = slice(n_kp, n_kp + len(self.ee_bodies))
         self._torso_point = n_kp + len(self.ee_bodies)
         self._seg_c = segment_matrix()
 
@@ -247,7 +246,7 @@ class BodyRetargeter:
 
         Row r's vector is sum_p M[r, p] x_p, so its Jacobian column j is
         a_j x (sum_p M[r, p] mask[p, j] x_p) - (sum_p M[r, p] mask[p, j]) (a_j x anchor_j):
-        the point combination is folded in before the cross products (one einsum per step).
+        the point combination is folded in before the cross products (one matrix product per step).
         """
         n_kp, n_ee = len(KEYPOINTS), len(self.ee_bodies)
         n_points = len(self.kin.point_ids)
