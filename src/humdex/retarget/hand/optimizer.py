@@ -1,21 +1,28 @@
 """Optimization retargeter: five fingertip targets -> 20 Wuji joints, one small least-squares
-problem per frame, solved by projected Gauss-Newton on the analytic NumPy kinematics.
+problem per frame, solved by box-bounded Gauss-Newton on analytic fingertip Jacobians.
 
-Cost (all residuals in metres, or metres per radian for the priors):
+Cost (all residuals in metres, or metres per radian for the priors, relative to the fingertip
+weight):
 
 - fingertips: robot tip f - s_f * human tip f, the human tips scaled about the wrist per finger
-  (s_f = robot reach / human reach of that finger, `finger_scales`);
+  (s_f = robot reach / human reach of that finger, `finger_scales`, or `finger_scale` given);
 - pinch: for each thumb-finger pair whose human gap d is under `pinch_start`, the robot's
-  thumb-to-finger vector must equal the human's, shrunk to length d^2 / pinch_start (so a 1.5 cm
-  human pinch asks for 0.75 cm and contact stays contact), with a weight that ramps smoothly from
-  0 at `pinch_start` to `pinch_weight` at `pinch_full`;
+  thumb-finger distance must be d^2 / pinch_start (a 1.5 cm human pinch asks for 0.75 cm, a
+  contact stays a contact), with a weight that ramps smoothly from 0 at `pinch_start` to
+  `pinch_weight` at `pinch_full`; only the distance counts, not the direction of approach;
 - coupling prior: joint4 - ratio * joint3 of every finger (DIP ~ 0.7 PIP; thumb IP ~ MCP), the
-  soft constraint that makes the 4-DoF finger's solution unique for a 3-D target;
+  soft constraint that makes a 4-DoF finger's solution unique for a 3-D target;
 - smoothness: q - q_prev with a small weight, only when a previous solution is given.
 
-Joint limits are hard bounds (active-set projection). Every solve starts from the same fixed
-initial guess unless `init` is given, so a label depends only on its input (and `prev` through
-the smoothness term alone): that is how the dataset is labelled.
+Solver: joint limits are hard bounds (a joint at its limit whose gradient points outward is held
+for the step); a step that raises the cost is taken back and retried at half length, so the cost
+never rises. Without pinch terms the fingers are independent: five 4x4 systems instead of one
+20x20. Two starts are solved side by side (the nearest pose of a fixed table, and the nearest of
+another branch: a finger reaches most points with the MCP flexed and the PIP straight or the
+other way round), the better one kept per finger; in a pinch the first start's thumb and finger
+come from a fixed table of robot thumb-finger contacts. The starts are functions of the target
+alone (`init_mode="fixed"`: one fixed guess), so a label depends only on its input, and on
+`prev` through the smoothness term alone: that is how the dataset is labelled.
 """
 
 from __future__ import annotations
