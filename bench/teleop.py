@@ -6,8 +6,9 @@ Sections (durations are options; the defaults are the issue's targets):
   receive->publish also contains the wait for the next tick, up to one period, because the
   source is not synchronised with the loop), against a bare loop (no retargeting) measured in the
   same run as the baseline;
-- vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds: its CPU
-  use as % of one core, against the same process idle;
+- vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds, with a
+  consumer reading frames at 100 Hz: its CPU use as % of one core, against the same process
+  with no traffic;
 - drills: 10,000 random/truncated datagrams at the VMC port; Redis killed and restarted mid-run
   (recovery time); the body source silenced for 2 s (hold, idle, smooth resume);
 - e2e: the physics robot in simulated time (`run_fast`) driven by the synthetic operator and the
@@ -101,9 +102,16 @@ from humdex.mocap.vmc import VmcSource
 src = VmcSource('127.0.0.1', int(sys.argv[1])).start()
 print('ready', flush=True)
 warm, window = float(sys.argv[2]), float(sys.argv[3])
-time.sleep(warm)
+
+def consume(seconds):  # a consumer reading frames at the loop's 100 Hz, as teleop does
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        src.latest()
+        time.sleep(0.01)
+
+consume(warm)
 c0, w0, n0 = time.process_time(), time.monotonic(), src.datagrams
-time.sleep(window)
+consume(window)
 c1, w1, n1 = time.process_time(), time.monotonic(), src.datagrams
 src.stop()
 print(json.dumps({'cpu_pct': 100 * (c1 - c0) / (w1 - w0), 'datagrams': n1 - n0,
@@ -319,6 +327,14 @@ def bench_e2e(seconds: float) -> dict:
     return out
 
 
+def _section(fn, *args):
+    """Run one section; a failure is recorded in the JSON line instead of losing the others."""
+    try:
+        return fn(*args)
+    except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not stop
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--loop-seconds", type=float, default=60.0)
@@ -334,35 +350,45 @@ def main() -> None:
 
     torch.set_num_threads(1)
     result: dict = {"bench": "teleop", "cpu_count": os.cpu_count()}
-    base = bench_loop(a.baseline_seconds, with_retargeting=False)
-    full = bench_loop(a.loop_seconds, with_retargeting=True)
+    base = bench_loop(a.baseline_seconds, False)
+    full = bench_loop(a.loop_seconds, True)
     result["loop"] = full
     result["loop_baseline_bare"] = {k: base[k] for k in ("rate_hz", "missed_ticks", "jitter_ms",
                                                           "latency_ms", "tick_ms")}
     result["loop"]["jitter_p99_ratio_vs_bare"] = round(
         full["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2)
-    result["vmc"] = bench_vmc(a.vmc_seconds, a.vmc_rate)
-    result["drills"] = {"garbage_datagrams": drill_garbage(), "redis_restart": drill_redis(),
-                        "source_silenced_2s": drill_silence()}
-    result["e2e_fast"] = bench_e2e(a.e2e_seconds)
+    result["vmc"] = _section(bench_vmc, a.vmc_seconds, a.vmc_rate)
+    result["drills"] = {"garbage_datagrams": _section(drill_garbage),
+                        "redis_restart": _section(drill_redis),
+                        "source_silenced_2s": _section(drill_silence)}
+    result["e2e_fast"] = _section(bench_e2e, a.e2e_seconds)
     lp, d = result["loop"], result["drills"]
-    e2e = [v for v in result["e2e_fast"].values() if "fell" in v]
-    result["targets"] = {
+    e2e = [v for v in result["e2e_fast"].values() if isinstance(v, dict) and "fell" in v]
+    try:
+        result["targets"] = _targets(lp, d, result["vmc"], e2e)
+    except (KeyError, TypeError) as exc:
+        result["targets"] = {"error": f"a section failed: {exc}"}
+    print(json.dumps(result))
+
+
+def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
+    return {
         "jitter_p99_le_1ms": lp["jitter_ms"]["p99"] <= 1.0,
         "no_missed_ticks": lp["missed_ticks"] == 0,
         "latency_p50_le_1.5ms": lp["latency_ms"]["p50"] <= 1.5,
         "latency_p99_le_3ms": lp["latency_ms"]["p99"] <= 3.0,
-        "vmc_cpu_lt_5pct": result["vmc"]["cpu_pct"] < 5.0,
+        "vmc_cpu_lt_5pct": vmc["cpu_pct"] < 5.0,
         "garbage_all_counted": d["garbage_datagrams"]["seen"] == d["garbage_datagrams"]["sent"]
         and d["garbage_datagrams"]["receiver_alive"],
         "redis_recovery_le_1s": d["redis_restart"].get("recovery_s", 0) <= 1.0,
         "silence_hold_idle_resume": d["source_silenced_2s"]["hold_after_s"] <= 0.11
-        and d["source_silenced_2s"]["idle_after_s"] <= 0.51,
+        and d["source_silenced_2s"]["idle_after_s"] <= 0.51
+        and d["source_silenced_2s"]["max_joint_step_on_resume_rad"]
+        <= d["source_silenced_2s"]["velocity_limit_per_tick_rad"] + 1e-9,
         "e2e_no_fall": all(not v["fell"] for v in e2e),
-        "e2e_joint_error_le_0.1": all((v["joint_tracking_error_rad"]["mean"] or 0) <= 0.1
-                                      for v in e2e),
+        "e2e_joint_error_le_0.1": bool(e2e) and all(
+            (v["joint_tracking_error_rad"]["mean"] or 0) <= 0.1 for v in e2e),
     }
-    print(json.dumps(result))
 
 
 if __name__ == "__main__":

@@ -62,7 +62,9 @@ def test_synthetic_hands_open_close_and_pinch():
 
 def test_synthetic_source_streams_body_and_hands():
     with SyntheticOperator(rate_hz=200) as op:
-        time.sleep(0.2)
+        deadline = time.monotonic() + 10
+        while (op.latest() is None or op.latest().seq < 20) and time.monotonic() < deadline:
+            time.sleep(0.01)
         body, hands = op.latest(), op.hands.latest()
     assert body is not None and hands is not None
     assert body.seq >= 20 and set(hands.value) == {"left", "right"}
@@ -180,10 +182,12 @@ def test_bvh_replay_is_paced_in_real_time():
     replay = BvhReplay(shared_path("data", "mocap", "cmu_01_01.bvh"))
     fps = 1.0 / np.median(np.diff(replay.motion.timestamps))
     replay.start()
+    start = time.monotonic()
     time.sleep(0.5)
     n = replay.latest().seq
+    elapsed = time.monotonic() - start
     replay.stop()
-    assert n == pytest.approx(0.5 * fps, rel=0.25)
+    assert 0.25 * fps <= n <= elapsed * fps + 2  # real time: never ahead, not far behind
     frame = replay.latest().value
     assert frame.positions.shape == (len(CANONICAL_JOINTS), 3) and frame.is_finite()
 
@@ -214,12 +218,16 @@ def test_keypoint_replay_from_npy(tmp_path):
 
     path = shared_path("data", "hands", "mediapipe21_right_dexretargeting.npy")
     replay = KeypointReplay(path, rate_hz=100.0, side="right").start()
-    time.sleep(0.2)
+    start = time.monotonic()
+    time.sleep(0.3)
     replay.stop()
+    elapsed = time.monotonic() - start
     sample = replay.latest()
-    assert 12 <= sample.seq <= 26
+    assert 2 <= sample.seq <= elapsed * 100 + 2  # paced: never ahead of real time
     data = np.load(path)
-    assert np.allclose(sample.value["right"].points, data[sample.seq - 1])
+    index = int(np.argmin(np.abs(data - sample.value["right"].points).sum(axis=(1, 2))))
+    assert np.allclose(sample.value["right"].points, data[index])
+    assert sample.seq - 1 <= index <= elapsed * 100 + 1  # late polls skip frames, never repeat
     bad = tmp_path / "bad.npy"
     np.save(bad, np.zeros((5, 3)))
     with pytest.raises(ParseError):

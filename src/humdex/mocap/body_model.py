@@ -171,7 +171,8 @@ class Skeleton:
         """Global HumanFrame from (J, 4) local rotations (each relative to its parent's frame,
         identity = T-pose) and the root (pelvis) world position."""
         # plain floats: ~10x faster than per-joint numpy calls for 19 joints
-        lq = np.asarray(local_quats, dtype=float).tolist()
+        lq = local_quats if isinstance(local_quats, list) else np.asarray(
+            local_quats, dtype=float).tolist()
         off = self._offsets_list
         quats: list = [None] * len(_ORDER)
         positions: list = [None] * len(_ORDER)

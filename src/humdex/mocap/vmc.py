@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
-from humdex.mocap.base import MocapSource
+from humdex.mocap.base import MocapSource, Sample
 from humdex.mocap.body_model import Skeleton, _qmul, _qrot
 
 DEFAULT_HOST = "127.0.0.1"
@@ -220,26 +220,37 @@ class VmcDecoder:
     def complete(self) -> bool:
         return all(b in self.bones for b in REQUIRED_BONES)
 
-    def frame(self, timestamp: float):
+    def pose(self) -> tuple[dict, tuple]:
+        """A snapshot of the decoded pose (cheap: the entries are immutable tuples)."""
+        return dict(self.bones), self.root
+
+    def frame(self, timestamp: float, pose: tuple[dict, tuple] | None = None):
+        """The HumanFrame of `pose` (default: the current one), by FK over the skeleton."""
+        bones, (root_pos, root_quat) = pose if pose is not None else self.pose()
         ident = (1.0, 0.0, 0.0, 0.0)
-        local = np.empty((len(CANONICAL_JOINTS), 4))
+        local: list = [ident] * len(CANONICAL_JOINTS)
         for joint, chain in UNITY_CHAINS.items():
             q = ident
             for bone in chain:
-                entry = self.bones.get(bone)
+                entry = bones.get(bone)
                 if entry is not None:
-                    q = _qmul(q, entry[1])
+                    q = entry[1] if q is ident else _qmul(q, entry[1])
             local[JOINT_INDEX[joint]] = q
-        root_pos, root_quat = self.root
-        local[JOINT_INDEX["pelvis"]] = _qmul(root_quat, local[JOINT_INDEX["pelvis"]])
-        offset = _qrot(root_quat, self.bones["Hips"][0])
+        pelvis_index = JOINT_INDEX["pelvis"]
+        local[pelvis_index] = _qmul(root_quat, local[pelvis_index])
+        offset = _qrot(root_quat, bones["Hips"][0])
         pelvis = [root_pos[0] + offset[0], root_pos[1] + offset[1], root_pos[2] + offset[2]]
         return self.skeleton.fk(local, pelvis, timestamp)
 
 
 class VmcSource(MocapSource):
     """UDP receiver of VMC/OSC; one HumanFrame per bundle (or per `/VMC/Ext/T` when a sender
-    does not bundle its messages)."""
+    does not bundle its messages).
+
+    The receiver thread only decodes (every number checked) and stores a pose snapshot; the
+    forward kinematics runs when a consumer asks for the frame (`latest`), once per frame, so
+    bundles arriving faster than the loop reads them (SlimeVR: 200/s) cost no FK.
+    """
 
     kind = "body"
     name = "vmc"
@@ -251,6 +262,8 @@ class VmcSource(MocapSource):
         self.decoder = VmcDecoder(skeleton or Skeleton.from_height())
         self.datagrams = 0
         self._dirty = False
+        self._fk_lock = threading.Lock()
+        self._fk_cache: Sample | None = None
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
@@ -304,7 +317,18 @@ class VmcSource(MocapSource):
         if not self.decoder.complete:
             self._count_malformed("incomplete skeleton")
             return False
-        return self._deliver(self.decoder.frame(now), now)
+        return self._deliver(self.decoder.pose(), now, validated=True)
+
+    def latest(self) -> Sample | None:
+        sample = super().latest()
+        if sample is None:
+            return None
+        with self._fk_lock:
+            cached = self._fk_cache
+            if cached is None or cached.seq != sample.seq:
+                frame = self.decoder.frame(sample.receive_time, sample.value)
+                cached = self._fk_cache = Sample(frame, sample.receive_time, sample.seq)
+        return cached
 
     def _run(self) -> None:
         sock = self._sock
