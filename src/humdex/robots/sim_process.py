@@ -120,7 +120,7 @@ class SimLoop:
                  if side in sample.hand_stamp_ms and now - sample.hand_stamp_ms[side] <= HAND_STALE_AFTER_S * 1000}
         self.robot.apply(RobotCommand(now / 1000.0, body, hands=hands, hand_mode=sample.hand_mode))
         self.robot.step()
-        self.bus.publish_state(self.robot.state(), stamp_ms=now)
+        self.bus.publish_state(self.robot.state(), stamp_ms=self.clock_ms())  # stamped when measured
         if self.camera is not None:
             self.camera.update(self.robot.data.qpos)
         self.stats.ticks += 1
