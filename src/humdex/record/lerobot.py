@@ -93,10 +93,15 @@ def robot_action(episode: Episode) -> np.ndarray:
 
 @dataclass
 class _EpisodeArrays:
-    episode: Episode
+    """What the exporter keeps of an episode: arrays and image paths, not its frame dicts."""
+
+    name: str
+    task: str
+    fps: float
     state: np.ndarray
     action: np.ndarray
-    frames: np.ndarray  # indices into episode.frames that are exported
+    frames: np.ndarray  # indices of the source frames that are exported
+    images: list[Path]  # their image files
 
 
 def _episode_arrays(episode: Episode, human: bool) -> _EpisodeArrays:
@@ -115,11 +120,13 @@ def _episode_arrays(episode: Episode, human: bool) -> _EpisodeArrays:
         if not np.isfinite(arr).all():
             bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
             raise DatasetError(f"{episode.name}: {name} of exported frame {bad} is NaN or infinite")
-    for i in kept:  # every exported frame needs its image, checked before anything is written
-        if not episode.image_path(int(i)).is_file():
+    images = [episode.image_path(int(i)) for i in kept]
+    for i, path in zip(kept, images, strict=True):  # checked before anything is written
+        if not path.is_file():
             raise DatasetError(f"{episode.name}: frame {int(i)}: image "
                                f"{episode.frames[int(i)]['rgb']} is missing")
-    return _EpisodeArrays(episode, state.astype(np.float32), action.astype(np.float32), kept)
+    return _EpisodeArrays(episode.name, episode.task or "", episode.fps,
+                          state.astype(np.float32), action.astype(np.float32), kept, images)
 
 
 # ------------------------------------------------------------------------------------- stats
@@ -245,7 +252,7 @@ class ExportSummary:
     embodiment: str
 
 
-def _load_complete(recording: Path, log: Callable[[str], None]) -> tuple[list[Episode], list[str]]:
+def _complete_dirs(recording: Path, log: Callable[[str], None]) -> tuple[list[Path], list[str]]:
     episodes, skipped = [], []
     for path in list_episode_dirs(recording):
         state = episode_state(path)
@@ -254,7 +261,7 @@ def _load_complete(recording: Path, log: Callable[[str], None]) -> tuple[list[Ep
             hint = "run `humdex dataset repair` first" if state == "interrupted" else "marked"
             log(f"skipping {path.name}: {state} ({hint})")
             continue
-        episodes.append(load_episode(path))
+        episodes.append(path)
     return episodes, skipped
 
 
@@ -267,23 +274,23 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     export never leaves something that looks like a dataset."""
     options = options or ExportOptions()
     recording, out = Path(recording), Path(out)
-    episodes, skipped = _load_complete(recording, log)
+    episodes, skipped = _complete_dirs(recording, log)
     if not episodes:
         raise DatasetError(f"{recording}: no complete episode to export")
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace it)")
-    prepared = [_episode_arrays(e, human) for e in episodes]
+    prepared = [_episode_arrays(load_episode(path), human) for path in episodes]  # one at a time
     prepared = [p for p in prepared if len(p.frames) > 0]
     if not prepared:
         raise DatasetError(f"{recording}: every episode is too short to export")
-    fps = int(round(prepared[0].episode.fps))
+    fps = int(round(prepared[0].fps))
     for p in prepared:
-        if int(round(p.episode.fps)) != fps:
-            raise DatasetError(f"{p.episode.name}: fps {p.episode.fps} differs from {fps}")
-    first = _decode_jpeg(prepared[0].episode.image_bytes(int(prepared[0].frames[0])))
+        if int(round(p.fps)) != fps:
+            raise DatasetError(f"{p.name}: fps {p.fps} differs from {fps}")
+    first = _decode_jpeg(prepared[0].images[0].read_bytes())
     height, width = first.shape[:2]
     embodiment = "human" if human else "robot"
-    tasks = sorted({p.episode.task or "" for p in prepared})
+    tasks = sorted({p.task for p in prepared})
     task_index = {t: i for i, t in enumerate(tasks)}
 
     partial = out.with_name(out.name + ".partial")
@@ -344,7 +351,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                 data_writer = pq.ParquetWriter(data_path, data_schema)
             frame_index = np.arange(n, dtype=np.int64)
             timestamps = (frame_index / fps).astype(np.float32)
-            t_idx = task_index[p.episode.task or ""]
+            t_idx = task_index[p.task]
             table = pa.table({
                 STATE_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.state.reshape(-1)), 71),
                 ACTION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.action.reshape(-1)), 75),
@@ -368,10 +375,10 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                     fps, width, height, options.codec, options.crf, options.gop, options.preset)
             from_ts = video.frames / fps
             samples = []
-            jpegs = (p.episode.image_bytes(int(i)) for i in p.frames)
+            jpegs = (path.read_bytes() for path in p.images)
             for k, rgb in enumerate(pool.map(_decode_jpeg, jpegs)):
                 if rgb.shape[:2] != (height, width):
-                    raise DatasetError(f"{p.episode.name}: frame {int(p.frames[k])} is "
+                    raise DatasetError(f"{p.name}: frame {int(p.frames[k])} is "
                                        f"{rgb.shape[1]}x{rgb.shape[0]}, expected {width}x{height}")
                 video.add(rgb)
                 if k % options.image_stats_every == 0:
@@ -392,7 +399,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
             }
             row = {
                 "episode_index": ep_index,
-                "tasks": [p.episode.task or ""],
+                "tasks": [p.task],
                 "length": n,
                 "data/chunk_index": data_cursor.chunk,
                 "data/file_index": data_cursor.file,
@@ -405,7 +412,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                 "meta/episodes/chunk_index": 0,
                 "meta/episodes/file_index": 0,
                 "embodiment": embodiment,
-                "source_episode": p.episode.name,
+                "source_episode": p.name,
             }
             for feature, stats in ep_stats.items():
                 for stat, value in stats.items():
