@@ -11,6 +11,7 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
 - a head camera where the G1's RealSense D435i sits (on the torso link, 0.058 m forward, 0.018 m
   left, 0.430 m up, pitched 0.83 rad down; 55° vertical field of view: the D435i colour sensor's
   69° horizontal at 4:3);
+- offscreen rendering without shadows and multisampling (llvmpipe: 2-3x faster at 640x480);
 - a floor plane and a light. Geom groups: 0 floor and hands, 1-2 robot visuals, 3 collision
   shapes, 4 decimated copies of the visuals the camera can see (humdex.robots.mesh_lod, ~8x
   fewer triangles); the camera renders groups 0 and 4 only (torso, pelvis and head, which it
@@ -140,6 +141,8 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
     spec.visual.quality.shadowsize = 0
+    # No multisampling offscreen: on CPU rendering (llvmpipe) 4x MSAA costs 2-3x the frame time.
+    spec.visual.quality.offsamples = 0
     checker = spec.add_texture(
         name="floor_checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
         rgb1=[0.32, 0.36, 0.40], rgb2=[0.22, 0.25, 0.28], width=256, height=256,
