@@ -50,8 +50,11 @@ def parse_models(items: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     import json
 
+    from humdex.config import load_config
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, run_session
+
+    load_config(LoopConfig, None, rate_hz=args.rate)  # a bad --rate is one line, up front
 
     if args.fast:
         from humdex.mocap.synthetic import CALIBRATION_SECONDS, PROGRAM_SECONDS, SyntheticOperator
@@ -71,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
         body="synthetic", hands="synthetic", robot="sim", redis_url=args.redis,
         seconds=args.seconds, robot_mode=args.robot_mode, fetch=not args.no_fetch,
         hand_method=args.hand_method, hand_models=parse_models(args.hand_model),
-        follow=True, loop=LoopConfig(rate_hz=args.rate), viz=args.viz, viz_port=args.viz_port,
+        follow=True, loop=load_config(LoopConfig, None, rate_hz=args.rate), viz=args.viz,
+        viz_port=args.viz_port,
         stats_path=args.stats, label="demo",
     )
     summary = run_session(options)

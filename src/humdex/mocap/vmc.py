@@ -25,7 +25,6 @@ import struct
 import threading
 import time
 
-import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
 from humdex.mocap.base import MocapSource, Sample

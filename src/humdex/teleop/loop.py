@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field
 
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
@@ -37,8 +38,10 @@ log = logging.getLogger("humdex.teleop")
 
 
 class LoopConfig(StrictModel):
-    rate_hz: float = 100.0
-    ramp_s: float = 1.0  #: cosine ramp length of every transition (e-stop excepted)
+    """The loop's settings (the `loop:` section of a teleop config file)."""
+
+    rate_hz: float = Field(100.0, gt=0, le=1000)
+    ramp_s: float = Field(1.0, ge=0)  #: cosine ramp length of every transition (e-stop excepted)
     auto_follow: bool = False  #: start following as soon as body frames arrive (demo, tests)
     spin_s: float = 0.0007  #: busy-wait this long before each deadline for sub-ms start jitter
     switch_interval_s: float = 0.0005  #: Python thread switch interval while the loop runs

@@ -22,7 +22,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 
 from humdex.mocap.body_model import PARENTS
-from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
+from humdex.frames import JOINT_INDEX
 
 _WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
 _BONES = [(JOINT_INDEX[p], JOINT_INDEX[c]) for c, p in PARENTS.items() if p]
