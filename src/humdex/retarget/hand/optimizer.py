@@ -67,7 +67,7 @@ class HandOptimizerConfig(StrictModel):
                                          description="metres of tip error per radian, per finger")
     smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
     max_iterations: int = Field(5, ge=1)
-    max_iterations_pinch: int = Field(10, ge=1, description="when a pinch term is active")
+    max_iterations_pinch: int = Field(8, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
     damping: float = Field(1e-7, ge=0)
     max_step: float = Field(0.5, gt=0, description="largest joint change per iteration (rad)")
@@ -247,7 +247,8 @@ class HandOptimizer(HandRetargeter):
         direction = np.where(norm > 1e-6, gap / np.maximum(norm, 1e-12), pinch_dir)
         return (gap - direction * pinch_dist[:, None]) * pinch_w[:, None]
 
-    def _costs(self, q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev) -> tuple[np.ndarray, np.ndarray]:
+    def _costs(self, q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev,
+               pinch_res=None) -> tuple[np.ndarray, np.ndarray]:
         """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,), of joints
         q (K, 20) whose fingertips are `tip` (K, 5, 3)."""
         err = tip - goal
@@ -256,7 +257,7 @@ class HandOptimizer(HandRetargeter):
             cost = cost + self._smooth2 * ((q - prev) ** 2).reshape(-1, 5, 4).sum(axis=-1)
         if not pinch_w.any():
             return cost, np.zeros(len(q))
-        pinch = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
+        pinch = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir) if pinch_res is None else pinch_res
         return cost, (pinch * pinch).sum(axis=(1, 2))
 
     def solve(self, targets, prev=None, init=None) -> np.ndarray:
@@ -303,7 +304,9 @@ class HandOptimizer(HandRetargeter):
             q20 = q.reshape(k, 20)
             tip, jac = self.kinematics.fingertips_and_jacobian(q20)
             if pinching:  # (K,): the pinch couples the fingers
-                finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir, prev)
+                pinch_res = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
+                finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir,
+                                                      prev, pinch_res)
                 cost = finger_cost.sum(axis=1) + pinch_cost
             else:  # (K, 5): each finger on its own
                 err = tip - goal
@@ -316,16 +319,20 @@ class HandOptimizer(HandRetargeter):
                     q = np.where(_expand(worse, q.ndim), q_prev, q)
                     tip = np.where(_expand(worse, 3), tip_prev, tip)
                     jac = np.where(_expand(worse, 4), jac_prev, jac)
+                    if pinching:
+                        pinch_res = np.where(_expand(worse, 3), pinch_res_prev, pinch_res)
                     cost = np.where(worse, cost_prev, cost)
                     step = np.where(_expand(worse, step.ndim), 0.5 * step, 0.0)
                     converged = converged and not worse.any()
                 else:
                     step = None
             q_prev, tip_prev, jac_prev, cost_prev = q, tip, jac, cost
+            if pinching:
+                pinch_res_prev = pinch_res
             if converged or iteration == iterations:
                 break
             if pinching:
-                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_dir)
+                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_res)
             else:
                 jt = np.swapaxes(jac, -1, -2)
                 hess = jt @ jac + blocks
@@ -357,7 +364,7 @@ class HandOptimizer(HandRetargeter):
         best = cost.argmin(axis=0)  # fingers are independent: the better branch per finger
         return q.reshape(k, 5, 4)[best, self._fingers].reshape(20)
 
-    def _dense_system(self, q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_dir):
+    def _dense_system(self, q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_res):
         """Normal equations of the whole hand, (K, 20, 20) and (K, 20), with the pinch terms
         that couple the thumb and the pinching fingers."""
         k = len(q)
@@ -376,7 +383,7 @@ class HandOptimizer(HandRetargeter):
         project = self._eye3 - shrink * (self._eye3 - u * np.swapaxes(u, -1, -2))  # (K, 4, 3, 3)
         jg = (dense[:, 1:] - dense[:, :1]) * pinch_w[:, None, None, None]  # (K, 4, 3, 5, 4)
         jp = (project @ jg.reshape(k, 4, 3, 20)).reshape(k, 12, 20)
-        ep = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).reshape(k, 12, 1)
+        ep = pinch_res.reshape(k, 12, 1)
         jpt = np.swapaxes(jp, 1, 2)
         return hess + jpt @ jp, grad + (jpt @ ep)[..., 0]
 
