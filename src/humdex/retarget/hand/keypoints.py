@@ -88,16 +88,16 @@ def _check_side(side: str) -> str:
     return side
 
 
-def _as_points(points, fmt: str) -> np.ndarray:
-    if fmt not in FORMAT_SIZES:
-        raise ParseError(f"unknown hand keypoint format {fmt!r}; expected one of {', '.join(HAND_FORMATS)}")
+def _as_points(points, format: str) -> np.ndarray:
+    if format not in FORMAT_SIZES:
+        raise ParseError(f"unknown hand keypoint format {format!r}; expected one of {', '.join(HAND_FORMATS)}")
     try:
         arr = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
-        raise ParseError(f"{fmt} keypoints must be numbers, got {type(points).__name__}") from None
-    n = FORMAT_SIZES[fmt]
+        raise ParseError(f"{format} keypoints must be numbers, got {type(points).__name__}") from None
+    n = FORMAT_SIZES[format]
     if arr.ndim not in (2, 3) or arr.shape[-2:] != (n, 3):
-        raise ParseError(f"{fmt} keypoints need shape ({n}, 3) or (T, {n}, 3), got {arr.shape}")
+        raise ParseError(f"{format} keypoints need shape ({n}, 3) or (T, {n}, 3), got {arr.shape}")
     return arr
 
 
@@ -129,45 +129,45 @@ def to_wrist_frame(points, origin, rotation) -> np.ndarray:
     return (np.asarray(points, dtype=float) - origin[..., None, :]) @ rotation
 
 
-def palm_points(points, fmt: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(wrist, index MCP, middle MCP, little MCP) of keypoints in `fmt`, each (..., 3)."""
-    arr = _as_points(points, fmt)
-    if fmt == "fingertips5":
+def palm_points(points, format: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(wrist, index MCP, middle MCP, little MCP) of keypoints in `format`, each (..., 3)."""
+    arr = _as_points(points, format)
+    if format == "fingertips5":
         raise ParseError("fingertips5 carries no palm points: it is already in the wrist frame")
-    if fmt == "vdhand20":
+    if format == "vdhand20":
         chains = arr.reshape(arr.shape[:-2] + (5, 4, 3))
         return chains[..., 1:, 0, :].mean(axis=-2), chains[..., 1, 1, :], chains[..., 2, 1, :], chains[..., 4, 1, :]
-    w, i, m, little = PALM_INDICES[fmt]
+    w, i, m, little = PALM_INDICES[format]
     return arr[..., w, :], arr[..., i, :], arr[..., m, :], arr[..., little, :]
 
 
-def fingertips(points, fmt: str) -> np.ndarray:
+def fingertips(points, format: str) -> np.ndarray:
     """The five fingertips (..., 5, 3) in the source coordinates (VDHand: extrapolated)."""
-    arr = _as_points(points, fmt)
-    if fmt == "vdhand20":
+    arr = _as_points(points, format)
+    if format == "vdhand20":
         chains = arr.reshape(arr.shape[:-2] + (5, 4, 3))
         last, before = chains[..., 3, :], chains[..., 2, :]
         return last + VDHAND_TIP_EXTENSION * (last - before)
-    return arr[..., list(FINGERTIP_INDICES[fmt]), :]
+    return arr[..., list(FINGERTIP_INDICES[format]), :]
 
 
-def fingertips_in_wrist(points, fmt: str, side: str) -> np.ndarray:
-    """Fingertips (..., 5, 3) in the wrist frame (see module docstring) from keypoints in `fmt`."""
+def fingertips_in_wrist(points, format: str, side: str) -> np.ndarray:
+    """Fingertips (..., 5, 3) in the wrist frame (see module docstring) from keypoints in `format`."""
     _check_side(side)
-    tips = fingertips(points, fmt)
-    if fmt == "fingertips5":
+    tips = fingertips(points, format)
+    if format == "fingertips5":
         return tips.copy()
-    origin, rotation = wrist_frame(*palm_points(points, fmt), side)
+    origin, rotation = wrist_frame(*palm_points(points, format), side)
     return to_wrist_frame(tips, origin, rotation)
 
 
-def keypoints_in_wrist(points, fmt: str, side: str) -> np.ndarray:
-    """All points (..., N, 3) of `fmt` in the wrist frame (for plots and hand-size estimates)."""
+def keypoints_in_wrist(points, format: str, side: str) -> np.ndarray:
+    """All points (..., N, 3) of `format` in the wrist frame (for plots and hand-size estimates)."""
     _check_side(side)
-    arr = _as_points(points, fmt)
-    if fmt == "fingertips5":
+    arr = _as_points(points, format)
+    if format == "fingertips5":
         return arr.copy()
-    origin, rotation = wrist_frame(*palm_points(arr, fmt), side)
+    origin, rotation = wrist_frame(*palm_points(arr, format), side)
     return to_wrist_frame(arr, origin, rotation)
 
 
