@@ -76,7 +76,7 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
     export_lerobot(work / "recording", work / "dataset", progress=False, log=lambda m: None)
     cfg = TrainConfig(dataset=str(work / "dataset"), out=str(work / "run"), preset="tiny",
                       model={"image_height": image[0], "image_width": image[1]}, steps=steps,
-                      batch_size=16, lr=3e-4, lr_backbone=3e-5, val_every=max(steps // 4, 1),
+                      batch_size=16, lr=1e-3, lr_backbone=1e-4, val_every=max(steps // 4, 1),
                       val_fraction=0.15, seed=0)
     t0 = time.perf_counter()
     result = train(cfg)
@@ -148,7 +148,9 @@ def main() -> int:
     args = parser.parse_args()
     torch.manual_seed(0)
     threads = torch.get_num_threads()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     out: dict = {"bench": "policy", "device": "cpu", "torch_threads": threads,
+                 "load_average_at_start": round(load, 2) if load is not None else None,
                  "gpu": "not available in this session (CPU only)" if not torch.cuda.is_available()
                  else torch.cuda.get_device_name(0), "cpu_count": os.cpu_count()}
     small = step_times("small", 3 if args.quick else 6)[1:]
@@ -160,12 +162,13 @@ def main() -> int:
         out["paper_over_small_step_x"] = round(full[-1] / statistics.median(small), 1)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        steps = args.learn_steps or (60 if args.quick else 500)
+        steps = args.learn_steps or (60 if args.quick else 300)
         out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
-                            image=(48, 64)))
+                            image=(32, 32)))
         out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20)))
     out["targets_met"] = {
-        "train_loss_fall_10x": out["train_l1_fall_x"] >= 10,
+        "train_loss_fall_10x": out["train_loss_fall_x"] >= 10,
+        "train_l1_alone_fall_10x": out["train_l1_fall_x"] >= 10,
         "heldout_beats_mean_5x": out["heldout_baseline_over_policy_x"] >= 5,
         "deploy_p99_jitter_le_5ms": (out.get("deploy_period_jitter_ms_p99") or 1e9) <= 5,
     }

@@ -30,8 +30,7 @@ from torch.utils.data.distributed import DistributedSampler
 
 from humdex.config import StrictModel
 from humdex.errors import ConfigError
-from humdex.policy.act.checkpoint import (load_checkpoint, load_training_state, load_weights_into,
-                                          read_checkpoint_files, save_checkpoint)
+from humdex.policy.act.checkpoint import load_training_state, load_weights_into, save_checkpoint
 from humdex.policy.act.configuration_act import ACTConfig, act_config
 from humdex.policy.act.data import (ChunkDataset, DatasetError, Episode, dataset_embodiment,
                                     load_lerobot_dataset, split_by_episode)
@@ -486,5 +485,4 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
     return TrainResult(out=out, best=out / "best", stages=metrics["stages"])
 
 
-__all__ = ["TrainConfig", "TrainingData", "TrainResult", "train", "evaluate", "plot_loss_curves",
-           "load_checkpoint", "read_checkpoint_files"]
+__all__ = ["TrainConfig", "TrainingData", "TrainResult", "train", "evaluate", "plot_loss_curves"]
