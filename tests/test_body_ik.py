@@ -28,6 +28,22 @@ def _qpos(q: np.ndarray, yaw: float = 0.0, z: float = 0.76) -> np.ndarray:
     return out
 
 
+def lowest_sole(qpos: np.ndarray, foot: int) -> float:
+    """Height of the lowest contact sphere under the left (0) or right (1) foot."""
+    import mujoco
+
+    from humdex.assets import load_g1
+
+    model = load_g1()
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    body = model.body(("left", "right")[foot] + "_ankle_roll_link").id
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]
+             and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+    return min(data.geom_xpos[g][2] - model.geom_size[g][0] for g in geoms)
+
+
 @pytest.fixture(scope="module")
 def retargeter() -> BodyRetargeter:
     rt = BodyRetargeter()
@@ -58,7 +74,13 @@ def test_known_robot_pose_is_recovered(retargeter, seed):
     others = np.setdiff1d(np.arange(29), twist)
     assert np.median(np.abs(out[7:] - q)) < 0.02
     assert np.abs(out[7:] - q)[others].max() < 0.1
-    assert abs(out[2] - truth[2]) < 0.01  # ground contact puts the feet where the human's are
+    # ground contact: the support foot's lowest sole point is as far off the floor as the human's
+    clearance = np.array([human.position(f"{s}_ankle")[2] for s in ("left", "right")]) - retargeter.calibration.floor_z
+    soles = np.array([lowest_sole(out, 0), lowest_sole(out, 1)])
+    foot = int(np.argmin(clearance))
+    on_human_height = abs(soles[foot] - clearance[foot]) < 1e-3 and soles.min() >= -1e-3
+    lifted_off_floor = abs(soles.min()) < 1e-3 and soles[foot] >= clearance[foot] - 1e-3
+    assert on_human_height or lifted_off_floor, (soles, clearance)
 
 
 def test_deterministic_and_within_limits(retargeter):
@@ -88,9 +110,19 @@ def test_velocity_limit_and_nan_frames_hold(retargeter):
     assert np.array_equal(held, second)
 
 
+def test_flat_feet_stand_on_the_floor(retargeter):
+    """A human standing flat (the calibration pose itself) puts the robot's soles at z = 0."""
+    stand = human_frame_from_robot(_qpos(np.zeros(29), z=0.793), conventions=CONVENTIONS)
+    retargeter.reset()
+    out = retargeter.retarget(stand)
+    assert lowest_sole(out, 0) == pytest.approx(0.0, abs=1e-3)
+    assert lowest_sole(out, 1) == pytest.approx(0.0, abs=3e-3)
+    assert out[2] == pytest.approx(0.793, abs=3e-3)
+
+
 def test_jump_stays_a_jump(retargeter):
-    stand = human_frame_from_robot(_qpos(Q_STAND, z=0.76), conventions=CONVENTIONS, timestamp=0.0)
-    up = human_frame_from_robot(_qpos(Q_STAND, z=0.96), conventions=CONVENTIONS, timestamp=0.5)
+    stand = human_frame_from_robot(_qpos(Q_STAND, z=0.82), conventions=CONVENTIONS, timestamp=0.0)
+    up = human_frame_from_robot(_qpos(Q_STAND, z=1.02), conventions=CONVENTIONS, timestamp=0.5)
     retargeter.reset()
     z0 = retargeter.retarget(stand)[2]
     z1 = retargeter.retarget(up)[2]

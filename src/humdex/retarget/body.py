@@ -81,8 +81,8 @@ class FrameTargets:
     ee_vectors: np.ndarray  # (T, E, 3) scaled human vector anchor -> end effector, times its weight
     link_mats: np.ndarray  # (T, L, 3, 3) target orientations of the orientation links
     link_valid: np.ndarray  # (L,) bool: human joint present and calibrated (L: weighted links)
-    foot_z: np.ndarray  # (T, 2) desired robot ankle height (left, right) from the human
-    foot_support: np.ndarray  # (T,) int: index of the lower human foot
+    foot_z: np.ndarray  # (T, 2) desired height of the robot's lowest sole point (left, right)
+    foot_support: np.ndarray  # (T,) int: the foot nearer the floor in the human (0 left, 1 right)
     valid: np.ndarray  # (T,) bool: finite input
 
 
@@ -233,6 +233,8 @@ class BodyRetargeter:
         self._rot_rows = np.array([JOINT_INDEX["pelvis"]] + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.active_links])
         self._ee_rows = np.array([JOINT_INDEX[j] for j in self.ee_joints], dtype=int)
         self._ankle_kp = np.array([KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]])
+        self._toe_rows = np.array([JOINT_INDEX["left_toe"], JOINT_INDEX["right_toe"]])
+        self._has_toes = False
         import mujoco
 
         self._mj = mujoco
@@ -282,7 +284,6 @@ class BodyRetargeter:
         self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
         self._hip_lateral = self._hip_local[0] - self._hip_local[1]  # pelvis frame
         ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
-        self._ankle_ids = (ankle_body, self.model.body(self.config.keypoints["right_ankle"]).id)
         foot = self.model.body("left_ankle_roll_link").id
         soles = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == foot
                  and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
@@ -291,6 +292,15 @@ class BodyRetargeter:
         self._zero_mats = {b: mats[i].copy() for i, b in enumerate(self.link_bodies)}
         sole_z = min(d.geom_xpos[g][2] - self.model.geom_size[g][0] for g in soles) if soles else d.xpos[foot][2]
         self.ankle_height = float(d.xpos[ankle_body][2] - sole_z)
+        sole_ids = []
+        for side in ("left", "right"):
+            body = self.model.body(f"{side}_ankle_roll_link").id
+            sole_ids.append([g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == body
+                             and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE])
+        if not sole_ids[0] or len(sole_ids[0]) != len(sole_ids[1]):
+            raise RetargetError("expected the same contact spheres under both G1 feet")
+        self._sole_ids = np.array(sole_ids, dtype=int)  # (2, spheres per foot)
+        self._sole_radii = self.model.geom_size[self._sole_ids, 0]
 
     def reset(self) -> None:
         """Forget the motion so far: the next frame starts from the standing pose."""
@@ -299,12 +309,15 @@ class BodyRetargeter:
         self._last_qpos: np.ndarray | None = None
 
     # ----------------------------------------------------------------- calibration
-    def calibrate(self, rest: HumanFrame, floor_z: float | None = None) -> cal.Calibration:
+    def calibrate(self, rest: HumanFrame, floor_z: float | None = None,
+                  floor_toe_z: float | None = None) -> cal.Calibration:
         """Compute the rotation offsets and scales from a calibration pose (see calibration.py).
 
-        `floor_z` is the human ankle height with a foot flat on the floor (world z); when None it
-        is estimated from the motion (retarget_motion) or the first streamed frame.
+        `floor_z` / `floor_toe_z` are the human ankle / toe heights (world z) with the foot flat
+        on the floor; None estimates them from the motion (retarget_motion) or from the first
+        streamed frame (the operator standing). Toes count only when the skeleton has them.
         """
+        toes = bool(rest.present[JOINT_INDEX["left_toe"]] and rest.present[JOINT_INDEX["right_toe"]])
         cal.check_calibration_pose(rest)
         cfg = self.config
         positions = np.asarray(rest.positions, dtype=float)
@@ -340,13 +353,14 @@ class BodyRetargeter:
         scale = cal.limb_scales(self.robot_segment_lengths, human_lengths, cfg.limb_scale.model_dump(),
                                 cfg.height, cfg.robot_height)
         self.set_calibration(cal.Calibration(offsets, pelvis_offset, self.robot_segment_lengths.copy(),
-                                             human_lengths, scale, q, floor_z))
+                                             human_lengths, scale, q, floor_z, floor_toe_z, toes))
         return self.calibration
 
     def set_calibration(self, calibration: cal.Calibration) -> None:
         """Use a calibration computed earlier (e.g. by another retargeter of the same config)."""
         self.calibration = calibration
         self.robot_segment_lengths = calibration.robot_segment_lengths
+        self._has_toes = calibration.toes
         self._cache_calibration()
         self.reset()
 
@@ -367,8 +381,9 @@ class BodyRetargeter:
         else:  # placeholders keep the arithmetic finite; those frames hold the previous pose
             pos = np.where(valid[:, None, None], positions, 0.0)
             quat = np.where(valid[:, None, None], quaternions, np.array([1.0, 0, 0, 0]))
-        if c.floor_z is None:
-            c.floor_z = estimate_floor(pos[valid] if valid.any() else pos)
+        if c.floor_z is None or (c.floor_toe_z is None and self._has_toes):
+            c.floor_z, c.floor_toe_z = estimate_floor(pos[valid] if valid.any() else pos, c.floor_z,
+                                                      self._has_toes)
         h_kp = pos[:, self._kp_rows]
         mats = cal.quat_to_matrix(quat[:, self._rot_rows])  # pelvis, then the links
         r_pelvis = mats[:, 0] @ c.pelvis_offset
@@ -389,13 +404,15 @@ class BodyRetargeter:
         link_mats = mats[:, 1:] @ self._link_offsets
         s_leg = c.scale["leg"]
         ankles = h_kp[:, self._ankle_kp, 2]
+        clearance = ankles - c.floor_z  # (T, 2): how far each human foot is off the floor
+        if self._has_toes:
+            clearance = np.minimum(clearance, pos[:, self._toe_rows, 2] - c.floor_toe_z)
         return FrameTargets(
             root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2],
             root_pos=np.concatenate([s_leg * h_kp[:, 0, :2], np.full((len(h_kp), 1), PELVIS_STAND_Z)], axis=1),
             root_z=self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z), segment_dirs=dirs,
             ee_vectors=ee, link_mats=link_mats, link_valid=self._link_valid,
-            foot_z=self.ankle_height + s_leg * (ankles - c.floor_z),
-            foot_support=np.argmin(ankles, axis=1), valid=valid,
+            foot_z=s_leg * clearance, foot_support=np.argmin(clearance, axis=1), valid=valid,
         )
 
     def _cache_calibration(self) -> None:
@@ -534,10 +551,12 @@ class BodyRetargeter:
                 raise RetargetError("the IK produced a non-finite pose on the first frame")
             return self._last_qpos.copy()
         if cfg.ground_contact:
-            foot = int(targets.foot_support[t])
+            # the foot nearer the floor in the human is as high as the human's (on the floor when
+            # the human stands on it, so a jump stays a jump), and no foot goes below the floor
             self.kin.forward(root_pos, root_quat, q)
-            ankle_z = self.kin.data.xpos[self._ankle_ids[foot], 2]
-            root_z = PELVIS_STAND_Z + targets.foot_z[t, foot] - ankle_z
+            soles = (self.kin.data.geom_xpos[self._sole_ids, 2] - self._sole_radii).min(axis=1)
+            foot = targets.foot_support[t]
+            root_z = PELVIS_STAND_Z + max(targets.foot_z[t, foot] - soles[foot], -soles.min())
         else:
             root_z = targets.root_z[t]
         qpos = np.empty(36)
@@ -703,10 +722,16 @@ def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None =
     return HumanFrame(timestamp, positions, quats, present)
 
 
-def estimate_floor(positions: np.ndarray) -> float:
-    """Human ankle height with a foot on the floor: a low percentile of the lower ankle's z."""
-    ankles = positions[:, [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]], 2]
-    return float(np.percentile(ankles.min(axis=1), 2.0))
+def estimate_floor(positions: np.ndarray, ankle_floor: float | None = None,
+                   toes: bool = False) -> tuple[float, float | None]:
+    """Human ankle (and toe) heights with a foot on the floor: a low percentile of the lower
+    ankle's (toe's) z over the frames. A given `ankle_floor` is kept."""
+    def low(rows: list[str]) -> float:
+        z = positions[:, [JOINT_INDEX[r] for r in rows], 2]
+        return float(np.percentile(z.min(axis=1), 2.0))
+
+    ankle = ankle_floor if ankle_floor is not None else low(["left_ankle", "right_ankle"])
+    return ankle, (low(["left_toe", "right_toe"]) if toes else None)
 
 
 def joint_limit_violations(qpos: np.ndarray, tolerance: float = 1e-6) -> int:

@@ -69,8 +69,11 @@ class Calibration:
     scale: dict[str, float]
     #: joint positions (29,) of the robot posed like the human at the calibration frame
     q_calibration: np.ndarray
-    #: the human ankle height when a foot is on the floor (world z); None: estimated later
+    #: the human ankle / toe heights when a foot is flat on the floor (world z); None: estimated
     floor_z: float | None = None
+    floor_toe_z: float | None = None
+    #: whether the skeleton has toe joints (then the lower of ankle and toe meets the floor)
+    toes: bool = False
 
 
 def human_segment_lengths(keypoints: np.ndarray) -> np.ndarray:
