@@ -11,8 +11,10 @@ position and velocity limits, solved by daqp), with the pelvis as the reference 
 - end-effector position tasks (hands, feet) relative to the pelvis, the human scaled per limb;
 - a posture regulariser towards the standing pose and Levenberg-Marquardt damping;
 - joint-position and velocity limits as bounds of the QP (from mink's limit objects, built once);
-- root height from ground contact: the lower human foot's height above the floor, scaled, sets the
-  robot's foot height, so feet neither float nor sink and a jump stays a jump.
+- root height from ground contact: the human foot nearer the floor (its lower of ankle and toe,
+  above the floor level estimated from the clip) sets the height of that robot foot's lowest
+  contact sphere, scaled, and no robot foot goes below the floor: feet neither float nor sink,
+  and a jump stays a jump.
 
 Where this bypasses mink, and why: mink's `solve_ik` walks one Python task object per link, each
 taking its Jacobian through `mj_jacBody`, then assembles and converts the QP in Python every step
