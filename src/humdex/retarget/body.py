@@ -243,6 +243,8 @@ class BodyRetargeter:
         self._linear_operator()
         self._robot_geometry()
         self.calibration: cal.Calibration | None = None
+        #: where the calibration pose came from when retarget_motion chose it ("rest pose", "frame N")
+        self.calibration_source: str | None = None
         self.reset()
 
     def _linear_operator(self) -> None:
