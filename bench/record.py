@@ -285,6 +285,7 @@ def main() -> None:
     if args.role == "publisher":
         publisher(args.redis, args.endpoint)
         return
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # clean up children on kill
     work = Path(tempfile.mkdtemp(prefix="humdex_bench_record_"))
     redis, redis_url = start_redis(work)
     endpoint = f"tcp://127.0.0.1:{free_port()}"
