@@ -84,8 +84,11 @@ class BvhReplay(_Paced):
 
     @property
     def rest(self) -> HumanFrame:
-        """The calibration pose: the file's zero-rotation pose, else its first frame."""
-        return self.motion.rest if self.motion.rest is not None else self.motion.frame(0)
+        """The calibration pose, chosen as the body retargeter chooses it for a whole motion
+        (the file's zero-rotation pose when it is a usable T-pose, else a frame of the clip)."""
+        from humdex.retarget.calibration import choose_calibration_frame
+
+        return choose_calibration_frame(self.motion)[0]
 
     def _item(self, i: int, now: float) -> HumanFrame:
         m = self.motion
