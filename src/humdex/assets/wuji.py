@@ -51,7 +51,6 @@ _T = WujiTip
 
 # Per side: 5 fingers (thumb first), each 4 joints (joint1..joint4) then the tip frame.
 _RIGHT_TABLE = (
-
     (
         _J((0.0084399, 0.020587, 0.028893), (-1.328, -0.37161, -0.7307), +1, 0.0475, 1.6033, 0.4452, 0.0075),
         _J((-0.0047549, -0.0058191, 0.014132), (0.57428, 0.23677, -1.3382), +1, -0.1387, 0.9324, 0.4259, 0.0248),
@@ -89,7 +88,6 @@ _RIGHT_TABLE = (
     ),
 )
 _LEFT_TABLE = (
-
     (
         _J((0.0084399, -0.020587, 0.028893), (1.328, -0.37161, 0.7307), +1, 0.0475, 1.6033, 0.4452, 0.0075),
         _J((-0.0047549, 0.0058191, 0.014132), (0.57428, -0.23677, -1.8034), -1, -0.1387, 0.9324, 0.4259, 0.0248),
@@ -127,10 +125,8 @@ _LEFT_TABLE = (
     ),
 )
 
-#: Palm link mass and centre of mass (URDF inertial), per side.
+#: Palm link mass (URDF inertial), both sides.
 _PALM_MASS = 0.16914
-_PALM_COM = {"right": (-0.002979471, 0.0004557176, 0.03665409),
-             "left": (-0.002978793, -0.0004525509, 0.03665471)}
 
 #: The kinematic table: WUJI_TABLE[side][finger] = (joint1, joint2, joint3, joint4, tip).
 WUJI_TABLE: dict[str, tuple] = {"right": _RIGHT_TABLE, "left": _LEFT_TABLE}
