@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
-from humdex.errors import HumdexError, SkeletonError
+from humdex.errors import HumdexError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
