@@ -66,7 +66,7 @@ class HandOptimizerConfig(StrictModel):
     coupling_weight: list[float] = Field([0.01] * 5, min_length=5, max_length=5,
                                          description="metres of tip error per radian, per finger")
     smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
-    max_iterations: int = Field(5, ge=1)
+    max_iterations: int = Field(4, ge=1)
     max_iterations_pinch: int = Field(8, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
     damping: float = Field(1e-7, ge=0)
