@@ -100,3 +100,19 @@ def test_unknown_format_and_wrong_model_side_are_one_line_errors(tiny_model, tmp
         done = subprocess.run(base + extra, capture_output=True, text=True)
         assert done.returncode == 2
         assert len(done.stderr.strip().splitlines()) == 1 and message in done.stderr
+
+
+def test_shipped_default_model_is_used_without_model_and_tracks_the_real_hand(tmp_path, capsys):
+    from conftest import shared_path
+
+    from humdex.retarget.hand.evaluation import REAL_RECORDING, default_model_path
+
+    assert default_model_path("right").is_file()
+    assert default_model_path("right").stat().st_size < 1_000_000
+    recording = shared_path(*REAL_RECORDING)
+    errors = {}
+    for method in ("opt", "mlp"):
+        assert main(["retarget", "hand", str(recording), "--format", "mediapipe21", "--side", "right",
+                     "--method", method, "--out", str(tmp_path / f"{method}.npz"), "--quiet"]) == 0
+        errors[method] = _last_json(capsys)["mean_fingertip_error_mm"]
+    assert errors["mlp"] < errors["opt"] + 3.0, errors
