@@ -34,12 +34,12 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORDING = ROOT.parent / "shared" / "data" / "hands" / "mediapipe21_right_dexretargeting.npy"
 
 
-def _median_us(fn, items) -> tuple[float, float, list]:
+def _median_us(fn, items, clock=time.perf_counter) -> tuple[float, float, list]:
     times, out = [], []
     for item in items:
-        start = time.perf_counter()
+        start = clock()
         out.append(fn(item))
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return float(np.median(times) * 1e6), float(np.percentile(times, 95) * 1e6), out
 
 
@@ -153,6 +153,8 @@ def main() -> int:
     opt = HandOptimizer("right")
     solve_us, solve_p95, solved = _median_us(opt.solve, tips)
     solved = np.array(solved)
+    # CPU time of this process: what the solve costs when other processes share the core.
+    cpu_us, cpu_p95, _ = _median_us(opt.solve, tips, clock=time.process_time)
     opt.reset()
     call_us, _, called = _median_us(opt, tips)
     called = np.array(called)
@@ -169,6 +171,7 @@ def main() -> int:
                           - subset * opt.scale[:, None], axis=-1) * 1e3
     result.update(
         frames=len(tips), optimizer_median_us=round(solve_us), optimizer_p95_us=round(solve_p95),
+        optimizer_cpu_median_us=round(cpu_us), optimizer_cpu_p95_us=round(cpu_p95),
         optimizer_call_median_us=round(call_us),
         scipy_least_squares_median_us=round(scipy_us), speedup_vs_scipy=round(scipy_us / solve_us, 1),
         mean_fingertip_error_mm=round(float(error.mean()), 2),
