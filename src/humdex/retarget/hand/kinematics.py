@@ -121,7 +121,9 @@ class MujocoHandKinematics:
         self.model = wuji_hand_model(side, actuators=False, builtin=True)
         self._data = [mujoco.MjData(self.model) for _ in range(slots)]
         self._sites = [self.model.site(name).id for name in WUJI_TIP_SITES[side]]
-        self._jacp = np.zeros((3, self.model.nv))
+        self._fingers = np.arange(5)
+        if self.model.nv != 20:
+            raise HumdexError(f"the built Wuji model has {self.model.nv} DoF, expected 20")
         self.lower, self.upper = wuji_joint_limits(side)
 
     @property
@@ -156,17 +158,17 @@ class MujocoHandKinematics:
             raise HumdexError(f"Wuji joint vectors must have shape (20,) or (K, 20), got {q.shape}")
         flat = q.reshape(-1, 20)
         tip = np.empty((len(flat), 5, 3))
-        jac = np.empty((len(flat), 5, 3, 4))
-        jacp = self._jacp
+        full = np.empty((len(flat), 5, 3, 20))  # each site's Jacobian, written in place
         for c, row in enumerate(flat):
             data = self._slot(c)
             data.qpos[:] = row
             mj.mj_kinematics(self.model, data)
             mj.mj_comPos(self.model, data)
             for f, site in enumerate(self._sites):
-                mj.mj_jacSite(self.model, data, jacp, None, site)
-                jac[c, f] = jacp[:, 4 * f:4 * f + 4]
+                mj.mj_jacSite(self.model, data, full[c, f], None, site)
             tip[c] = data.site_xpos[self._sites]
+        jac = full.reshape(len(flat), 5, 3, 5, 4)[:, self._fingers, :, self._fingers, :]  # (5, K, 3, 4)
+        jac = np.swapaxes(jac, 0, 1)
         if q.ndim == 1:
             return tip[0], jac[0]
         return tip, jac
