@@ -30,7 +30,7 @@ def _setup(ax, title: str) -> None:
     ax.set_ylim(-0.08, 0.08)
     ax.set_zlim(0.0, 0.20)
     ax.set_box_aspect((0.16, 0.16, 0.20))
-    ax.view_init(elev=15, azim=-150)
+    ax.view_init(elev=12, azim=25)  # from the palm side, thumb to the left
     ax.set_xlabel("x (palm)", fontsize=7)
     ax.set_ylabel("y", fontsize=7)
     ax.set_zlabel("z (fingers)", fontsize=7)
