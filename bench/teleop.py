@@ -14,7 +14,8 @@ Sections (durations are options; the defaults are the issue's targets):
 - e2e: the physics robot in simulated time (`run_fast`) driven by the synthetic operator and the
   two reference BVH clips: fall, mean joint tracking error.
 
-    python bench/teleop.py [--loop-seconds 60] [--vmc-seconds 10] [--e2e-seconds 20] [--quick]
+    python bench/teleop.py [--loop-seconds 60] [--vmc-seconds 10] [--e2e-seconds 20]
+                           [--realtime-priority 10] [--quick]
 """
 
 from __future__ import annotations
@@ -69,10 +70,10 @@ def _hand_stages():
     return stages, "mlp (untrained weights: same cost, timing only)"
 
 
-def bench_loop(seconds: float, with_retargeting: bool) -> dict:
+def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None = None) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.mocap.synthetic import SyntheticOperator
-    from humdex.teleop.loop import LoopConfig
+    from humdex.teleop.loop import LoopConfig, realtime_scheduling
     from humdex.teleop.retargeting import BodyStage
     from humdex.teleop.session import build_loop
     from humdex.teleop.state_machine import IDLE_BODY
@@ -85,15 +86,17 @@ def bench_loop(seconds: float, with_retargeting: bool) -> dict:
     else:
         body, hands, hands_desc = (lambda f: IDLE_BODY), {}, "none"
     loop = build_loop(op, op.hands, body, hands, InProcessBus(),
-                      LoopConfig(rate_hz=100.0, auto_follow=True))
-    op.start()
-    try:
-        s = loop.run(seconds=seconds)
-    finally:
-        op.stop()
+                      LoopConfig(rate_hz=100.0, auto_follow=True, realtime_priority=rt_priority))
+    with realtime_scheduling(rt_priority):  # before the source starts: its thread inherits it
+        op.start()
+        try:
+            s = loop.run(seconds=seconds)
+        finally:
+            op.stop()
     return {"hands": hands_desc, "ticks": s["ticks"], "rate_hz": s["rate_hz"],
             "missed_ticks": s["missed_ticks"], "jitter_ms": s["jitter_ms"],
-            "latency_ms": s["latency_ms"], "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"]}
+            "latency_ms": s["latency_ms"], "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"],
+            "phase_locked": s["phase_locked"], "realtime_priority": s["realtime_priority"]}
 
 
 _RECEIVER = """
@@ -342,6 +345,8 @@ def main() -> None:
     p.add_argument("--vmc-seconds", type=float, default=10.0)
     p.add_argument("--vmc-rate", type=float, default=200.0)
     p.add_argument("--e2e-seconds", type=float, default=20.0)
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="run the loop thread under SCHED_FIFO priority N (both loop runs)")
     p.add_argument("--quick", action="store_true", help="short runs (smoke test)")
     a = p.parse_args()
     if a.quick:
@@ -350,8 +355,8 @@ def main() -> None:
 
     torch.set_num_threads(1)
     result: dict = {"bench": "teleop", "cpu_count": os.cpu_count()}
-    base = bench_loop(a.baseline_seconds, False)
-    full = bench_loop(a.loop_seconds, True)
+    base = bench_loop(a.baseline_seconds, False, a.realtime_priority)
+    full = bench_loop(a.loop_seconds, True, a.realtime_priority)
     result["loop"] = full
     result["loop_baseline_bare"] = {k: base[k] for k in ("rate_hz", "missed_ticks", "jitter_ms",
                                                           "latency_ms", "tick_ms")}

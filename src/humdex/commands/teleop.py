@@ -42,6 +42,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE")
     parser.add_argument("--key-device", metavar="PATH", default=None,
                         help="evdev device for keys/pedals, e.g. /dev/input/by-id/...-event-kbd")
+    parser.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                        help="run the session under SCHED_FIFO priority N (Linux, root or "
+                        "CAP_SYS_NICE): low jitter on a busy machine")
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
     parser.add_argument("--viz-port", type=int, default=8765)
     parser.add_argument("--stats", metavar="FILE", default=None, help="write the JSON summary")
@@ -61,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
         keys: KeyConfig = KeyConfig()
 
     cfg = load_config(TeleopFile, args.config)
+    if args.realtime_priority is not None:
+        loop_cfg = cfg.loop.model_dump()
+        loop_cfg["realtime_priority"] = args.realtime_priority
+        cfg = cfg.model_copy(update={"loop": load_config(LoopConfig, None, **loop_cfg)})
     keys = cfg.keys.model_copy(update={"device": args.key_device}) if args.key_device else cfg.keys
     options = SessionOptions(
         body=args.body, hands=args.hands, robot=args.robot, redis_url=args.redis,

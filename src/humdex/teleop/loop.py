@@ -10,7 +10,9 @@ late skips the missed deadlines (counted) instead of bursting to catch up.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -49,7 +51,41 @@ class LoopConfig(StrictModel):
     #: its frames arrive (the period never changes), so frames do not wait most of a period
     sync_to_source: bool = True
     sync_lead_s: float = 0.0005  #: tick this long after the expected arrival
+    #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
+    #: jitter and latency low on a busy machine. The session applies it before starting the
+    #: sources (see realtime_scheduling); None: normal scheduling.
+    realtime_priority: int | None = Field(None, ge=1, le=99)
     safety: SafetyConfig = SafetyConfig()
+
+
+def _enter_realtime(priority: int | None):
+    """Switch the calling thread to SCHED_FIFO; returns how to switch back (None if unchanged)."""
+    if priority is None or not hasattr(os, "sched_setscheduler"):
+        return None
+    try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
+        if old[0] == os.SCHED_FIFO and old[1].sched_priority == priority:
+            return None
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        log.warning("real-time priority %d refused (%s); running with normal scheduling",
+                    priority, exc.strerror)
+        return None
+    return old
+
+
+@contextlib.contextmanager
+def realtime_scheduling(priority: int | None):
+    """SCHED_FIFO for the calling thread and every thread it starts meanwhile (Linux threads
+    inherit the policy): enter it *before* starting the sources, so that their receiver
+    threads deliver on time too; otherwise a busy machine delays them by milliseconds."""
+    old = _enter_realtime(priority)
+    try:
+        yield old is not None or (priority is not None and hasattr(os, "sched_getscheduler")
+                                  and os.sched_getscheduler(0) == os.SCHED_FIFO)
+    finally:
+        if old is not None:
+            os.sched_setscheduler(0, old[0], old[1])
 
 
 class DeadlineScheduler:
@@ -94,10 +130,11 @@ class DeadlineScheduler:
         remaining = deadline - self.clock()
         if remaining > self.spin_s:
             self.sleep(remaining - self.spin_s)
-        while True:
+        while True:  # the last stretch: spin, releasing the GIL so sources can deliver
             now = self.clock()
             if now >= deadline:
                 return deadline, now - deadline
+            self.sleep(0)
 
 
 class PhaseLock:
@@ -331,6 +368,9 @@ class TeleopLoop:
         """Tick at the configured rate for `seconds` (None: until `stop()` or a quit key)."""
         old_interval = sys.getswitchinterval()
         sys.setswitchinterval(self.config.switch_interval_s)
+        old_policy = _enter_realtime(self.config.realtime_priority)
+        self.realtime = self.config.realtime_priority is not None and hasattr(
+            os, "sched_getscheduler") and os.sched_getscheduler(0) == os.SCHED_FIFO
         sched = self.scheduler
         try:
             start = sched.start()
@@ -346,6 +386,8 @@ class TeleopLoop:
                     sched.slew(self.phase.observe(self._last_body_ok, self._body_seq, sched.t0))
         finally:
             sys.setswitchinterval(old_interval)
+            if old_policy is not None:
+                os.sched_setscheduler(0, old_policy[0], old_policy[1])
             self.stats.ended = self.clock()
         return self.summary()
 
@@ -361,6 +403,8 @@ class TeleopLoop:
                       "outages_s": [round(o, 3) for o in self.bus.outages]}
         out["clamped_ticks"] = self.guard.clamped_ticks
         out["phase_locked"] = bool(self.phase and self.phase.locked)
+        out["realtime_priority"] = self.config.realtime_priority if getattr(
+            self, "realtime", False) else None
         sources = {}
         for src in (self.body_source, self.hand_source):
             if src is not None:

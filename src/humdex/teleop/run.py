@@ -82,6 +82,7 @@ def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.synthetic import SyntheticOperator
     from humdex.teleop.calibration import TPoseCalibration
     from humdex.teleop.keys import open_keys
+    from humdex.teleop.loop import realtime_scheduling
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
     from humdex.teleop.session import (
         SimRobotRunner,
@@ -135,6 +136,8 @@ def run_session(o: SessionOptions) -> dict:
         say(f"keys: {bound}" + (f"; device {o.keys.device}" if o.keys.device else ""))
     view = loop = None
     started = []
+    realtime = realtime_scheduling(config.realtime_priority)  # threads started inside inherit it
+    realtime.__enter__()
     try:
         if runner is not None:
             runner.start()
@@ -167,6 +170,7 @@ def run_session(o: SessionOptions) -> dict:
             item.stop()
         if view is not None:
             view.stop()
+        realtime.__exit__(None, None, None)
     if StatusPrinter(loop).enabled:
         print(file=sys.stderr)
     if runner is not None:
