@@ -6,8 +6,10 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
 - physics timestep 1 ms (the PD rate);
 - each Wuji hand (humdex.assets.wuji) replaces the rubber hand on the wrist-yaw link: its root sits
   at the rubber hand's mount point, 41.5 mm along the link's x axis (the forearm direction) and
-  ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right) and
-  fingers pointing along x; the hand's own inertials add its mass to the arm;
+  ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right),
+  thumb up and fingers pointing along x (a handshake posture, like Unitree's own hands); the
+  hand's own inertials (~0.5 kg) add its mass to the arm; its names are prefixed `left_hand/`,
+  `right_hand/`; the rubber hand's visual mesh is hidden (group 5);
 - a head camera where the G1's RealSense D435i sits (on the torso link, 0.058 m forward, 0.018 m
   left, 0.430 m up, pitched 0.83 rad down; 55° vertical field of view: the D435i colour sensor's
   69° horizontal at 4:3);
