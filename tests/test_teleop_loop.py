@@ -192,3 +192,24 @@ def test_phase_lock_moves_ticks_just_after_arrivals_without_changing_the_period(
     other = PhaseLock(period, lead=0.0005)
     assert all(other.observe(k / 120, k + 1, 0.0) == 0.0 for k in range(200))
     assert not other.locked
+
+
+def test_realtime_scheduling_is_inherited_and_restored():
+    import os
+    import threading
+
+    from humdex.teleop.loop import realtime_scheduling
+
+    if not hasattr(os, "sched_getscheduler"):
+        pytest.skip("no POSIX scheduling API on this platform")
+    before = os.sched_getscheduler(0)
+    seen = {}
+    with realtime_scheduling(5) as active:
+        if not active:
+            pytest.skip("SCHED_FIFO not permitted here (needs root or CAP_SYS_NICE)")
+        t = threading.Thread(target=lambda: seen.update(policy=os.sched_getscheduler(0)))
+        t.start()
+        t.join()
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    assert seen["policy"] == os.SCHED_FIFO  # a source thread started inside inherits it
+    assert os.sched_getscheduler(0) == before
