@@ -82,12 +82,17 @@ def bench_headless(url: str, seconds: float) -> dict:
     for _ in range(n):
         bare.step()
     bare_rtf = seconds / (time.perf_counter() - t)
+    from humdex.bus.inprocess import InProcessBus
+
+    local = SimRobot(mode="policy", hands=True, camera=False)
+    local_stats = SimLoop(local, InProcessBus()).run(seconds=seconds, fast=True)
     robot = SimRobot(mode="policy", hands=True, camera=False)
     stats = SimLoop(robot, RedisBus.from_url(url)).run(seconds=seconds, fast=True)
     rtf = stats.sim_s / stats.wall_s
     policy = np.array(robot.policy_ms)
     return {"headless_fast_rtf": round(rtf, 2), "bare_policy_loop_rtf": round(bare_rtf, 2),
             "headless_vs_bare_ratio": round(rtf / bare_rtf, 3),
+            "headless_fast_inprocess_bus_rtf": round(local_stats.sim_s / local_stats.wall_s, 2),
             "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
             "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
 
