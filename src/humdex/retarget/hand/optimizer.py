@@ -66,7 +66,7 @@ class HandOptimizerConfig(StrictModel):
     coupling_weight: list[float] = Field([0.01] * 5, min_length=5, max_length=5,
                                          description="metres of tip error per radian, per finger")
     smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
-    max_iterations: int = Field(4, ge=1)
+    max_iterations: int = Field(3, ge=1)
     max_iterations_pinch: int = Field(8, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
     damping: float = Field(1e-7, ge=0)
@@ -81,9 +81,9 @@ class HandOptimizerConfig(StrictModel):
         [0.3, 0.3, 0.3, 0.3], min_length=4, max_length=4,
         description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4")
     contact_distance: float = Field(0.01, gt=0, description="table pose pairs closer than this seed pinches (m)")
-    contact_samples: int = Field(1024, ge=16, description="thumb poses sampled for the pinch seeds")
+    contact_samples: int = Field(512, ge=16, description="thumb poses sampled for the pinch seeds")
     branch_separation: float = Field(0.6, gt=0, description="rad (joint-space distance): how far the second start differs")
-    lookup_grid: list[int] = Field([10, 5, 10], min_length=3, max_length=3,
+    lookup_grid: list[int] = Field([16, 7, 16], min_length=3, max_length=3,
                                    description="lookup table samples of joint1, joint2, joint3")
 
 
