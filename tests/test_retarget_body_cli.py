@@ -65,6 +65,7 @@ def test_synthetic_skeleton_fails_with_the_unknown_skeleton_message(tmp_path, ca
     (["--frames", "x"], "expected A:B"),
     (["--render", "o.gif"], ".png or .mp4"),
     (["--calibration-frame", "99999"], "calibration-frame"),
+    (["--command-rate", "0"], "command-rate"),
 ])
 def test_bad_options_give_one_line(tmp_path, capsys, extra, message):
     bvh = shared_path("data", "mocap", "freebvh_mixamo.bvh")
@@ -102,3 +103,15 @@ def test_render_mp4(tmp_path, capsys):
     with av.open(str(mp4)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
     assert len(frames) >= 5 and frames[0].std() > 5
+
+
+def test_commands_resampled_on_request(tmp_path, capsys):
+    bvh = shared_path("data", "mocap", "cmu_01_01.bvh")
+    out = tmp_path / "o.npz"
+    code, _, _ = run_cli(capsys, str(bvh), "--out", str(out), "--frames", "0:121", "--command-rate", "50")
+    assert code == 0
+    data = np.load(out)
+    assert data["command"].shape == (121, 35)
+    duration = data["timestamps"][-1]
+    assert data["command_resampled"].shape == (int(np.floor(duration * 50 + 1e-9)) + 1, 35)
+    assert np.allclose(np.diff(data["command_timestamps"]), 0.02)

@@ -25,6 +25,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration-frame", default="auto", metavar="auto|rest|N",
                         help="pose for the rest-pose offsets: the zero pose when it is a standing "
                         "pose, else the first standing frame (auto); the zero pose (rest); frame N")
+    parser.add_argument("--command-rate", type=float, default=None, metavar="HZ",
+                        help="also store the commands resampled to HZ (50 = the TWIST2 policy rate) "
+                        "as command_resampled / command_timestamps")
     parser.add_argument("--render", default=None, metavar="OUT.png|OUT.mp4",
                         help="also draw the human beside the robot (PNG: 4 frames; MP4: the motion)")
 
@@ -79,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: folder {out.parent} does not exist")
     if args.render and Path(args.render).suffix.lower() not in (".png", ".mp4"):
         raise ConfigError(f"--render {args.render}: expected a .png or .mp4 file name")
+    if args.command_rate is not None and not 1.0 <= args.command_rate <= 1000.0:
+        raise ConfigError(f"--command-rate {args.command_rate}: expected 1..1000 Hz")
     config = load_body_config(args.config, height=args.height)
 
     motion = load_bvh_motion(source, profile=args.profile)
@@ -109,7 +114,12 @@ def run(args: argparse.Namespace) -> int:
     _, command = build_commands(qpos, timestamps)
     errors = limb_direction_errors(human_keypoints(clip.positions), robot_keypoints(qpos, config.keypoints))
     errors = errors[np.isfinite(errors).all(axis=1)]
-    np.savez(out, qpos=qpos, command=command, timestamps=timestamps, joint_names=np.array(G1_JOINT_NAMES))
+    arrays = {"qpos": qpos, "command": command, "timestamps": timestamps,
+              "joint_names": np.array(G1_JOINT_NAMES)}
+    if args.command_rate is not None:
+        arrays["command_timestamps"], arrays["command_resampled"] = build_commands(
+            qpos, timestamps, resample_hz=args.command_rate)
+    np.savez(out, **arrays)
     summary = {
         "input": str(source),
         "skeleton": motion.source.rsplit(":", 1)[-1],
