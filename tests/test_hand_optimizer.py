@@ -164,3 +164,20 @@ def test_scales_and_config(tmp_path):
         load_config(HandOptimizerConfig, path)
     with pytest.raises(HumdexError, match="pinch_full"):
         HandOptimizer("left", HandOptimizerConfig(pinch_full=0.04))
+
+
+def test_converged_solution_is_a_local_minimum_of_the_documented_cost():
+    """Jacobians, pinch terms and priors agree with `residuals`: a general bounded solver
+    started at our converged solution cannot lower the cost."""
+    from scipy.optimize import least_squares
+
+    opt = HandOptimizer("right", HandOptimizerConfig(max_iterations=60, max_iterations_pinch=60,
+                                                     tolerance=1e-10))
+    loose = opt.kinematics.fingertips(coupled_poses("right", 1, seed=4)[0]) / opt.scale[:, None]
+    pinched = _pinch_targets(opt, 0.008)
+    for human in (loose * 1.05, pinched):
+        q = opt.solve(human)
+        cost = np.sum(opt.residuals(q, human) ** 2)
+        better = least_squares(lambda x: opt.residuals(x, human), q, bounds=opt.joint_limits,
+                               xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        assert 2 * better.cost > cost * (1 - 1e-4)

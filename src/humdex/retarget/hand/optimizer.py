@@ -14,9 +14,9 @@ weight):
   soft constraint that makes a 4-DoF finger's solution unique for a 3-D target;
 - smoothness: q - q_prev with a small weight, only when a previous solution is given.
 
-Solver: joint limits are hard bounds (a joint at its limit whose gradient points outward is held
-for the step); a step that raises the cost is taken back and retried at half length, so the cost
-never rises. Without pinch terms the fingers are independent: five 4x4 systems instead of one
+Solver: Levenberg-Marquardt with joint limits as hard bounds (a joint at its limit whose
+gradient points outward is held for the step); a step that raises the cost is taken back and
+retried with more damping, so the cost never rises. Without pinch terms the fingers are independent: five 4x4 systems instead of one
 20x20. Two starts are solved side by side (the nearest pose of a fixed table, and the nearest of
 another branch: a finger reaches most points with the MCP flexed and the PIP straight or the
 other way round), the better one kept per finger; in a pinch the first start's thumb and finger
@@ -69,7 +69,8 @@ class HandOptimizerConfig(StrictModel):
     max_iterations: int = Field(3, ge=1)
     max_iterations_pinch: int = Field(8, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
-    damping: float = Field(1e-7, ge=0)
+    damping: float = Field(1e-7, ge=0, description="smallest Levenberg-Marquardt damping (m^2/rad^2)")
+    damping_start: float = Field(1e-4, ge=0, description="first Levenberg-Marquardt damping")
     max_step: float = Field(0.5, gt=0, description="largest joint change per iteration (rad)")
     kinematics: Literal["mujoco", "numpy"] = Field(
         "mujoco", description="fingertips + Jacobians per iteration: MuJoCo on the built model "
@@ -130,7 +131,7 @@ class HandOptimizer(HandRetargeter):
         coupling /= config.position_weight
         self._coupling = coupling
         self._smooth2 = (config.smooth_weight / config.position_weight) ** 2
-        self._hess_prior = coupling.T @ coupling + config.damping * np.eye(20)
+        self._hess_prior = coupling.T @ coupling
         self._hess_smooth = self._hess_prior + self._smooth2 * np.eye(20)
         self._blocks_prior = self._diagonal_blocks(self._hess_prior)
         self._blocks_smooth = self._diagonal_blocks(self._hess_smooth)
@@ -296,9 +297,11 @@ class HandOptimizer(HandRetargeter):
         diag = np.arange(shape[-1])
         max_step, tolerance = self.config.max_step, self.config.tolerance
         iterations = self.config.max_iterations_pinch if pinching else self.config.max_iterations
-        # Levenberg-style acceptance: a move that raises the cost (of a finger, or of the hand
-        # when pinch terms couple the fingers) is taken back and retried at half the step.
-        cost_prev = tip_prev = jac_prev = q_prev = step = None
+        # Levenberg-Marquardt: a move that raises the cost (of a finger, or of the hand when
+        # pinch terms couple the fingers) is taken back and retried with 10x the damping; an
+        # accepted one lowers the damping 3x. So the cost never rises.
+        cost_prev = tip_prev = jac_prev = q_prev = damping = None
+        grow, shrink = 10.0, 1.0 / 3.0
         converged = False
         for iteration in range(iterations + 1):
             q20 = q.reshape(k, 20)
@@ -313,7 +316,9 @@ class HandOptimizer(HandRetargeter):
                 cost = (err * err).sum(axis=-1) + (q20 @ self._coupling.T) ** 2
                 if prev is not None:
                     cost += self._smooth2 * ((q - prev.reshape(5, 4)) ** 2).sum(axis=-1)
-            if cost_prev is not None:
+            if cost_prev is None:
+                damping = np.full(cost.shape, self.config.damping_start)
+            else:
                 worse = cost > cost_prev
                 if worse.any():
                     q = np.where(_expand(worse, q.ndim), q_prev, q)
@@ -322,10 +327,8 @@ class HandOptimizer(HandRetargeter):
                     if pinching:
                         pinch_res = np.where(_expand(worse, 3), pinch_res_prev, pinch_res)
                     cost = np.where(worse, cost_prev, cost)
-                    step = np.where(_expand(worse, step.ndim), 0.5 * step, 0.0)
-                    converged = converged and not worse.any()
-                else:
-                    step = None
+                    converged = False
+                damping = np.maximum(damping * np.where(worse, grow, shrink), self.config.damping)
             q_prev, tip_prev, jac_prev, cost_prev = q, tip, jac, cost
             if pinching:
                 pinch_res_prev = pinch_res
@@ -338,6 +341,7 @@ class HandOptimizer(HandRetargeter):
                 hess = jt @ jac + blocks
                 grad = (jt @ (tip - goal)[..., None] + blocks @ q[..., None])[..., 0]
             grad -= rhs
+            hess[..., diag, diag] += damping[..., None]
             # Bounds: a joint at its limit whose gradient pushes outward stays there this step.
             at_lower, at_upper = q <= lower, q >= upper
             if at_lower.any() or at_upper.any():
@@ -350,8 +354,6 @@ class HandOptimizer(HandRetargeter):
             if np.abs(new_step).max() > max_step:  # scale long steps, keeping their direction
                 largest = np.abs(new_step).max(axis=-1, keepdims=True)
                 new_step *= np.minimum(1.0, max_step / np.maximum(largest, 1e-12))
-            if step is not None:  # retried moves keep their (halved) step
-                new_step = np.where(step != 0.0, step, new_step)
             moved = np.minimum(np.maximum(q + new_step, lower), upper)
             step = moved - q  # what the bounds let through
             converged = np.abs(step).max() < tolerance
