@@ -264,16 +264,15 @@ class SyntheticOperator(MocapSource):
         return hands_pose(program_time(t, self.loop))
 
     def _tick(self, k: int) -> bool:
-        now = time.monotonic()
-        t = now - self._t0
+        t = time.monotonic() - self._t0
         if not self.loop and t > PROGRAM_SECONDS:
             return False
-        frame = self.frame_at(t)
+        frame, hands = self.frame_at(t), self.hands_at(t)
+        now = time.monotonic()  # "received" when available, as a network source's frame is
         frame.timestamp = now
-        self._deliver(frame, now)
-        hands = self.hands_at(t)
         for h in hands.values():
             h.timestamp = now
+        self._deliver(frame, now)
         self.hands._deliver(hands, now)
         return True
 

@@ -46,11 +46,11 @@ class LoopConfig(StrictModel):
     ramp_s: float = Field(1.0, ge=0)  #: cosine ramp length of every transition (e-stop excepted)
     auto_follow: bool = False  #: start following as soon as body frames arrive (demo, tests)
     spin_s: float = 0.0007  #: busy-wait this long before each deadline for sub-ms start jitter
-    switch_interval_s: float = 0.0005  #: Python thread switch interval while the loop runs
+    switch_interval_s: float = 0.0002  #: Python thread switch interval while the loop runs
     #: when the body source runs at the loop's rate, slowly shift the tick phase to just after
     #: its frames arrive (the period never changes), so frames do not wait most of a period
     sync_to_source: bool = True
-    sync_lead_s: float = 0.0005  #: tick this long after the expected arrival
+    sync_lead_s: float = 0.0003  #: tick this long after the expected arrival
     #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
     #: jitter and latency low on a busy machine. The session applies it before starting the
     #: sources (see realtime_scheduling); None: normal scheduling.
