@@ -67,7 +67,7 @@ class HandOptimizerConfig(StrictModel):
                                          description="metres of tip error per radian, per finger")
     smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
     max_iterations: int = Field(3, ge=1)
-    max_iterations_pinch: int = Field(8, ge=1, description="when a pinch term is active")
+    max_iterations_pinch: int = Field(6, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
     damping: float = Field(1e-7, ge=0, description="smallest Levenberg-Marquardt damping (m^2/rad^2)")
     damping_start: float = Field(1e-4, ge=0, description="first Levenberg-Marquardt damping")
