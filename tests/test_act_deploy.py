@@ -135,6 +135,50 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
     assert np.isfinite(np.array(json.loads(raw.get(keys.action_body())))).all()
 
 
+def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
+    from conftest import free_port
+
+    from humdex.bus.camera import CameraPublisher
+    from humdex.record.cameras import ZmqJpegCamera
+
+    cfg = act_config("tiny", image_height=32, image_width=32)
+    rng = np.random.default_rng(0)
+    stats = compute_stats(rng.normal(size=(32, 71)), rng.normal(size=(32, 75)) * 0.05)
+    ckpt = load_checkpoint(save_checkpoint(tmp_path / "img", ACTPolicy(cfg, Normalizer({"robot": stats}))))
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    publisher, camera = CameraPublisher(endpoint), ZmqJpegCamera(endpoint)
+    streaming = threading.Event()
+    streaming.set()
+    done = threading.Event()
+
+    def stream():
+        frame = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
+        while not done.is_set():
+            if streaming.is_set():
+                publisher.publish(frame)
+            time.sleep(1 / 30)
+
+    feeder = threading.Thread(target=stream, daemon=True)
+    feeder.start()
+    bus = InProcessBus()
+    loop = DeployLoop(ckpt, bus, camera, DeployConfig(policy="-", seconds=0.7, camera_timeout_s=0.2))
+    try:
+        with FakeRobot(bus):
+            loop.wait_until_ready()
+            live = loop.run()
+            assert live["predictions"] > 0 and live["stale_camera_ticks"] <= 2
+            streaming.clear()
+            frozen = loop.run(seconds=0.7)
+    finally:
+        done.set()
+        feeder.join(1)
+        loop.close()
+        camera.close()
+        publisher.close()
+    assert frozen["stale_camera_ticks"] - live["stale_camera_ticks"] >= 10
+    assert frozen["held_ticks"] - live["held_ticks"] >= 10
+
+
 def test_human_only_policies_are_refused_unless_asked(tmp_path):
     ckpt = _checkpoint(tmp_path, embodiment="human")
     with pytest.raises(DeployError, match="human"):

@@ -72,6 +72,7 @@ class DeployConfig(StrictModel):
     #: core when its deadline comes; a forward pass can wait.
     background_nice: int = 10
     state_timeout_s: float = 0.2
+    camera_timeout_s: float = 0.5          # an older camera frame also holds (frozen stream)
     start_timeout_s: float = 20.0
     input: Literal["none", "keyboard"] = "none"   # "none": run at once
     sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
@@ -245,6 +246,7 @@ class DeployStats:
     published: int = 0
     held_ticks: int = 0
     stale_state_ticks: int = 0
+    stale_camera_ticks: int = 0
     waiting_ticks: int = 0
     rejected_nonfinite: int = 0
     predictions: int = 0
@@ -267,7 +269,8 @@ class DeployStats:
             "period_jitter_ms_p50": pct(dev, 50), "period_jitter_ms_p99": pct(dev, 99),
             "start_jitter_ms_p99": pct(self.start_jitter_ms, 99),
             "missed_deadlines": self.missed_deadlines, "held_ticks": self.held_ticks,
-            "stale_state_ticks": self.stale_state_ticks, "waiting_ticks": self.waiting_ticks,
+            "stale_state_ticks": self.stale_state_ticks,
+            "stale_camera_ticks": self.stale_camera_ticks, "waiting_ticks": self.waiting_ticks,
             "rejected_nonfinite": self.rejected_nonfinite,
             "clamped_ticks": guard.clamped_ticks if guard is not None else 0,
         }
@@ -322,7 +325,8 @@ class DeployLoop:
         jpeg = None
         if self.act.use_images:
             frame = self.camera.latest()
-            if frame is None:
+            if frame is None or time.time() * 1000 - frame.t_ms > self.cfg.camera_timeout_s * 1000:
+                self.stats.stale_camera_ticks += 1
                 return None
             jpeg = frame.jpeg
         return Observation(tick, vec, jpeg)
