@@ -109,6 +109,7 @@ class MujocoHandKinematics:
     For one configuration at a time MuJoCo's C code is faster than NumPy's per-call overhead
     (see bench/hand_optimizer.py), so the optimizer uses it by default; `WujiHandKinematics`
     stays the batched path and the reference the tests compare both with.
+    It keeps MjData buffers: use one instance per thread.
     """
 
     def __init__(self, side: str, slots: int = 2):
