@@ -107,8 +107,11 @@ def test_shipped_default_model_is_used_without_model_and_tracks_the_real_hand(tm
 
     from humdex.retarget.hand.evaluation import REAL_RECORDING, default_model_path
 
-    assert default_model_path("right").is_file()
-    assert default_model_path("right").stat().st_size < 1_000_000
+    from humdex.retarget.hand.evaluation import make_retargeter
+
+    for side in ("left", "right"):
+        assert default_model_path(side).stat().st_size < 1_000_000
+        assert make_retargeter("mlp", side).side == side
     recording = shared_path(*REAL_RECORDING)
     errors = {}
     for method in ("opt", "mlp"):
