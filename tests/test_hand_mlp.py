@@ -52,7 +52,8 @@ def test_training_reduces_the_loss(trained):
     result, _ = trained
     history = result.history
     assert history[-1]["train_mse"] < 0.3 * history[0]["train_mse"]
-    assert result.config.training["best_val_mse"] < 0.3 * history[0]["val_mse"]
+    assert result.config.training["best_val_loss"] < 0.3 * history[0]["val_mse"]
+    assert result.config.training["best_val_joint_rmse_rad"] ** 2 == pytest.approx(min(h["val_joint_mse"] for h in history))
 
 
 def test_numpy_inference_equals_torch(trained):

@@ -50,6 +50,6 @@ def run(args: argparse.Namespace) -> int:
     t = result.config.training
     print(json.dumps({"out": str(path), "side": side, "pairs": int(len(data["qpos"])),
                       "epochs_run": t["epochs_run"], "best_epoch": t["best_epoch"],
-                      "best_val_rmse_rad": round(float(t["best_val_mse"]) ** 0.5, 5),
+                      "best_val_joint_rmse_rad": round(float(t["best_val_joint_rmse_rad"]), 5),
                       "train_seconds": round(result.seconds, 2)}))
     return 0

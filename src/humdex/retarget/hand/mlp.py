@@ -229,8 +229,11 @@ def train(
             total += float(loss.detach()) * len(idx)
         model.eval()
         with torch.no_grad():
-            val = float(loss_fn(torch_forward(model, x_val, config), y_val, w_val)) if n_val else total
-        history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val})
+            pred = torch_forward(model, x_val, config) if n_val else None
+            val = float(loss_fn(pred, y_val, w_val)) if n_val else total
+            val_joint = float(((pred - y_val) ** 2).mean()) if n_val else float("nan")
+        history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val,
+                        "val_joint_mse": val_joint})
         bar.set_postfix(train=f"{total / len(x_train):.2e}", val=f"{val:.2e}")
         if val < best[0]:
             best = (val, {k: v.clone() for k, v in model.state_dict().items()}, epoch)
@@ -240,7 +243,8 @@ def train(
     model.load_state_dict(best[1])
     model.eval()
     seconds = time.perf_counter() - start
-    config.training.update({"epochs_run": len(history), "best_epoch": best[2], "best_val_mse": best[0],
+    config.training.update({"epochs_run": len(history), "best_epoch": best[2], "best_val_loss": best[0],
+                            "best_val_joint_rmse_rad": history[best[2]]["val_joint_mse"] ** 0.5,
                             "seconds": seconds})
     return TrainResult(model, config, history, seconds)
 
