@@ -64,6 +64,7 @@ def test_synthetic_skeleton_fails_with_the_unknown_skeleton_message(tmp_path, ca
     (["--frames", "5:5"], "selects no frame"),
     (["--frames", "x"], "expected A:B"),
     (["--render", "o.gif"], ".png or .mp4"),
+    (["--render", "no/such/folder/o.png"], "does not exist"),
     (["--calibration-frame", "99999"], "calibration-frame"),
     (["--command-rate", "0"], "command-rate"),
 ])

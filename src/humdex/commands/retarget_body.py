@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: folder {out.parent} does not exist")
     if args.render and Path(args.render).suffix.lower() not in (".png", ".mp4"):
         raise ConfigError(f"--render {args.render}: expected a .png or .mp4 file name")
+    if args.render and not Path(args.render).parent.is_dir():
+        raise ConfigError(f"--render {args.render}: folder {Path(args.render).parent} does not exist")
     if args.command_rate is not None and not 1.0 <= args.command_rate <= 1000.0:
         raise ConfigError(f"--command-rate {args.command_rate}: expected 1..1000 Hz")
     config = load_body_config(args.config, height=args.height)
