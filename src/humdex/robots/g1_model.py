@@ -3,7 +3,9 @@
 Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offline:
 - the 29 position actuators become torque motors (TWIST2's PD runs in Python at 1 kHz, with its own
   gains; MuJoCo's built-in position servos would add a second, different controller);
-- physics timestep 1 ms (the PD rate);
+- physics timestep 1 ms (the PD rate); constraint-island discovery off (the robot and its hands
+  touching the floor are one island, so discovering islands is pure overhead: ~5% of a step, same
+  result to round-off);
 - each Wuji hand (humdex.assets.wuji) replaces the rubber hand on the wrist-yaw link: its root sits
   at the rubber hand's mount point, 41.5 mm along the link's x axis (the forearm direction) and
   ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right),
@@ -132,6 +134,7 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     spec.meshdir = str((xml.parent / (spec.meshdir or ".")).resolve())
     spec.modelname = "g1_wuji" if hands else "g1"
     spec.option.timestep = PHYSICS_DT
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     for actuator in spec.actuators:
         actuator.set_to_motor()
         actuator.ctrllimited = False  # the joints' actuatorfrcrange still bounds the torque

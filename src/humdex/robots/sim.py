@@ -8,6 +8,14 @@ Two modes, chosen by whether the TWIST2 policy file is in the asset cache:
   recording and viewing still work, only nothing can fall.
 In both modes the hands are physical: their joints follow the 20-D targets through MuJoCo position
 servos (a PD) within the real hand's limits, and report measured positions.
+
+The body PD of policy mode runs inside MuJoCo by default (`pd="native"`): each body actuator is
+an affine actuator whose force is kp·ctrl − kp·q − kd·q̇ clamped to ±kp, with ctrl = the policy's
+target, i.e. TWIST2's law re-evaluated by MuJoCo at every 1 ms step; one `mj_step(nstep=20)` per
+policy tick then replaces 20 Python round trips. The only numerical difference to the Python
+reference (`pd="python"`: torques computed in NumPy before each step, kept for comparison) is that
+MuJoCo's implicitfast integrator treats the kd·q̇ term implicitly, as it already does for joint
+damping and the hands' servos; tests bound the difference on a 1 s trajectory.
 """
 
 from __future__ import annotations
@@ -25,6 +33,8 @@ HAND_DOF = 20
 SIDES = ("left", "right")
 #: Hand modes of the contract: follow the target, hold the last one, return to the default pose.
 HAND_MODES = ("follow", "hold", "default")
+#: Where the body PD of policy mode is evaluated (see the module docstring).
+PD_IMPLEMENTATIONS = ("native", "python")
 
 
 class SimRobot(Robot):
@@ -33,13 +43,15 @@ class SimRobot(Robot):
     control_dt = 1.0 / tw.POLICY_HZ
 
     def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None, wrist_gains: str = "auto"):
+                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native"):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
 
         if mode not in ("auto", "policy", "kinematic"):
             raise HumdexError(f"unknown sim mode {mode!r}: use policy, kinematic or auto")
+        if pd not in PD_IMPLEMENTATIONS:
+            raise HumdexError(f"unknown PD implementation {pd!r}: use native or python")
         if mode == "auto":
             from humdex.assets.twist2 import twist2_policy_available
 
@@ -57,6 +69,10 @@ class SimRobot(Robot):
         self._mj = mujoco
         self.substeps = int(round(self.control_dt / self.model.opt.timestep))
         self._index_model()
+        # Kinematic mode keeps plain torque motors at zero: a native PD there would pull joints to 0.
+        self.pd = pd if mode == "policy" else "python"
+        if self.pd == "native":
+            self._make_body_pd_native()
         self.policy_ms: list[float] = []
         self.reset()
 
@@ -87,10 +103,28 @@ class SimRobot(Robot):
         self.pelvis_id = m.body("pelvis").id
         # Preallocated buffers: the 1 kHz PD loop gathers q / dq without allocating.
         n = len(self._qadr)
-        self._q_buf, self._dq_buf, self._tau_buf = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._q_buf, self._dq_buf, self._tau_buf, self._tmp_buf = (np.zeros(n) for _ in range(4))
         self._act_slice = slice(int(self._body_act[0]), int(self._body_act[0]) + n)
         if not np.array_equal(self._body_act, np.arange(self._act_slice.start, self._act_slice.stop)):
             raise AssetError("unexpected G1 actuator order in the sim model")
+
+    def _make_body_pd_native(self) -> None:
+        """Turn the body's torque motors into TWIST2's PD: force = kp·ctrl − kp·q − kd·q̇, |force| ≤ limit."""
+        mj, m = self._mj, self.model
+        act = self._act_slice
+        if not (np.all(m.actuator_trntype[act] == mj.mjtTrn.mjTRN_JOINT) and np.all(m.actuator_gear[act, 0] == 1.0)):
+            raise AssetError("the G1 body actuators must drive their joints directly (gear 1) for the native PD")
+        kp, kd, limit = self.gains
+        m.actuator_gaintype[act] = mj.mjtGain.mjGAIN_FIXED
+        m.actuator_gainprm[act] = 0.0
+        m.actuator_gainprm[act, 0] = kp
+        m.actuator_biastype[act] = mj.mjtBias.mjBIAS_AFFINE
+        m.actuator_biasprm[act] = 0.0
+        m.actuator_biasprm[act, 1] = -kp
+        m.actuator_biasprm[act, 2] = -kd
+        m.actuator_forcelimited[act] = True
+        m.actuator_forcerange[act, 0] = -limit
+        m.actuator_forcerange[act, 1] = limit
 
     # ---- Robot interface ------------------------------------------------------------------
     def reset(self) -> None:
@@ -156,17 +190,27 @@ class SimRobot(Robot):
             self.body_command, d.qvel[3:6], rpy, d.qpos[self._qadr], d.qvel[self._vadr]
         )
         self.policy_ms.append((time.perf_counter() - t0) * 1e3)
+        if self.pd == "native":
+            d.ctrl[self._act_slice] = self._targets  # MuJoCo re-evaluates the PD at every 1 ms step
+            mj.mj_step(m, d, nstep=self.substeps)
+            return
         kp, kd, limit = self.gains
-        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        qpos, qvel, ctrl, step = d.qpos, d.qvel, d.ctrl, mj.mj_step
         qadr, vadr, act = self._qadr, self._vadr, self._act_slice
-        q, dq, tau = self._q_buf, self._dq_buf, self._tau_buf
+        q, dq, tau, tmp = self._q_buf, self._dq_buf, self._tau_buf, self._tmp_buf
+        neg_limit = -limit
         bias = kp * self._targets  # τ = kp·(target − q) − kd·dq = bias − kp·q − kd·dq
-        for _ in range(self.substeps):
-            np.take(qpos, qadr, out=q)
-            np.take(qvel, vadr, out=dq)
-            np.clip(bias - kp * q - kd * dq, -limit, limit, out=tau)
+        for _ in range(self.substeps):  # ufuncs into preallocated buffers: no allocation per step
+            qpos.take(qadr, out=q)
+            qvel.take(vadr, out=dq)
+            np.multiply(kp, q, out=tmp)
+            np.subtract(bias, tmp, out=tau)
+            np.multiply(kd, dq, out=tmp)
+            np.subtract(tau, tmp, out=tau)
+            np.minimum(tau, limit, out=tau)
+            np.maximum(tau, neg_limit, out=tau)
             ctrl[act] = tau
-            mj.mj_step(m, d)
+            step(m, d)
 
     def _step_kinematic(self) -> None:
         """Pose the body from the command (root xy/yaw integrated); physics only moves the hands."""
