@@ -20,9 +20,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-fraction", type=float, default=0.1)
     parser.add_argument("--pinch-weight", type=float, default=1.0,
                         help="weight of frames with a human thumb-finger gap under 3 cm in the MSE (1: plain MSE)")
-    parser.add_argument("--tip-weight", type=float, default=0.0,
+    parser.add_argument("--tip-weight", type=float, default=0.2,
                         help="add this weight times the MSE of fingertips and thumb-finger gaps (cm) through "
-                        "differentiable kinematics (0: the seed's joint MSE only)")
+                        "differentiable kinematics (default 0.2, as the shipped models; 0: the seed's joint MSE "
+                        "only, which averages the optimizer's two-branch labels and misses tips by ~1 mm more)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
