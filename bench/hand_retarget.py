@@ -7,6 +7,7 @@ Prints ONE JSON line: MLP us/frame (single frame, median of repeated timings; th
 and the checked call teleop uses) with the same network in eager torch as the in-run baseline,
 optimizer ms/frame (median), fingertip errors and jerk of both on the real MediaPipe recording
 and on held-out generated sequences, pinch success rates (human gap < 1.5 cm -> robot < 1 cm),
+also for mlp_pinch (the MLP plus one optimizer step on pinch frames),
 and the MLP training time for 20k pairs: read from the model's training record unless
 --train-frames asks to re-run dataset + training here.
 """
@@ -39,8 +40,8 @@ def pin_one_core() -> int | None:
         return None
 
 
-def time_single(fn, inputs: np.ndarray, repeats: int = 15, number: int = 400) -> float:
-    """Median over `repeats` of the mean time (us) of `number` single-frame calls."""
+def time_single(fn, inputs: np.ndarray, repeats: int = 15, number: int = 400, reduce=np.median) -> float:
+    """Median (or `reduce`) over `repeats` of the mean time (us) of `number` single-frame calls."""
     runs = []
     for r in range(repeats):
         x = inputs[r % len(inputs)]
@@ -48,7 +49,7 @@ def time_single(fn, inputs: np.ndarray, repeats: int = 15, number: int = 400) ->
         for _ in range(number):
             fn(x)
         runs.append((time.perf_counter() - start) / number * 1e6)
-    return float(np.median(runs))
+    return float(reduce(runs))
 
 
 def torch_baseline_us(model_path: Path, inputs: np.ndarray) -> float | None:
@@ -94,12 +95,13 @@ def main() -> None:
     core = pin_one_core()
 
     from humdex.retarget.hand import evaluation as ev
-    from humdex.retarget.hand.mlp import MLPRetargeter, load_tensors
+    from humdex.retarget.hand.mlp import MLPRetargeter, PinchRefinedMLP, load_tensors
     from humdex.retarget.hand.optimizer import HandOptimizer
 
     model_path = Path(args.model) if args.model else ev.default_model_path(args.side)
     net = MLPRetargeter.from_file(model_path)
     opt = HandOptimizer(args.side)
+    pinch = PinchRefinedMLP(net)
     real = ev.real_recording(args.side, SHARED if SHARED.is_dir() else None)
     heldout, seq = ev.heldout_sequences(args.heldout_frames, args.side, seed=1000)
     sample = (real if real is not None else heldout)[:200]
@@ -107,6 +109,7 @@ def main() -> None:
     out: dict = {"bench": "hand_retarget", "side": args.side, "model": model_path.name, "pinned_core": core}
     out["mlp_us_per_frame"] = time_single(net.infer, sample)
     out["mlp_checked_us_per_frame"] = time_single(net, sample)
+    out["mlp_us_per_frame_best"] = time_single(net.infer, sample, reduce=min)  # least disturbed run
     base = torch_baseline_us(model_path, sample)
     out["torch_eager_us_per_frame"] = base
     out["mlp_speedup_vs_torch"] = base / out["mlp_us_per_frame"] if base else None
@@ -122,7 +125,7 @@ def main() -> None:
     if real is not None:
         sets = {"real": (real, None), **sets}
     for name, (tips, ids) in sets.items():
-        for method, rt in (("opt", opt), ("mlp", net)):
+        for method, rt in (("opt", opt), ("mlp", net), ("mlp_pinch", pinch)):
             m = ev.metrics(ev.retarget_sequence(rt, tips, ids), tips, ids)
             out[f"{name}_{method}_mean_error_mm"] = m["mean_fingertip_error_mm"]
             out[f"{name}_{method}_p95_error_mm"] = m["p95_fingertip_error_mm"]
@@ -134,6 +137,7 @@ def main() -> None:
         out["real_mlp_minus_opt_error_mm"] = out["real_mlp_mean_error_mm"] - out["real_opt_mean_error_mm"]
         out["real_jerk_ratio_mlp_over_opt"] = out["real_mlp_mean_jerk"] / out["real_opt_mean_jerk"]
     out["heldout_jerk_ratio_mlp_over_opt"] = out["heldout_mlp_mean_jerk"] / out["heldout_opt_mean_jerk"]
+    out["heldout_jerk_ratio_mlp_pinch_over_opt"] = out["heldout_mlp_pinch_mean_jerk"] / out["heldout_opt_mean_jerk"]
 
     training = load_tensors(model_path)[1].training
     if args.train_frames:

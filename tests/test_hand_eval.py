@@ -106,3 +106,14 @@ def test_real_recording_is_used_when_present(tiny_model):
     left = ev.real_recording("left", SHARED)
     # The mirror image is a left hand; the left wrist frame is the mirrored one (+y to the little finger).
     np.testing.assert_allclose(left, tips * np.array([1.0, -1.0, 1.0]), atol=1e-12)
+
+
+def test_pinch_step_closes_the_shipped_mlps_pinches():
+    rts = {m: ev.make_retargeter(m, "right") for m in ("mlp", "mlp_pinch")}
+    rows = ev.canonical_study(rts, "right")
+    pinches = [r for r in rows if r["pose"].startswith("pinch_")]
+    refined = [r for r in pinches if r["method"] == "mlp_pinch"]
+    assert all(r["reached"] for r in refined), [r["detail"] for r in refined]
+    # Outside pinches it is the bare network.
+    open_rows = {r["method"]: r["qpos"] for r in rows if r["pose"] == "open"}
+    np.testing.assert_array_equal(open_rows["mlp"], open_rows["mlp_pinch"])

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 FINGER_COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:blue", "tab:purple")
-METHOD_STYLES = {"opt": ("-", "opt (optimizer)"), "mlp": ("--", "mlp (learned)")}
+METHOD_STYLES = {"opt": ("-", "opt (optimizer)"), "mlp": ("--", "mlp (learned)"),
+                 "mlp_pinch": (":", "mlp_pinch (learned + pinch step)")}
 
 
 def _pyplot():

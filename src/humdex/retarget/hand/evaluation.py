@@ -34,7 +34,9 @@ CONTACT_REACHED = {3: 0.010, 2: 0.015}  # robot thumb-to-target gap counted as c
 TIP_REACHED = 0.015  # a moved finger's tip within this of its target counts as reached
 LIMIT_TOLERANCE = 1e-6  # rad: float32 rounding of an output at its limit is not a violation
 UNINVOLVED_MOVED = 0.10  # rad: an uninvolved finger moving more than this vs the open hand
-METHODS = ("opt", "mlp")
+#: opt: the optimizer; mlp: the learned network alone; mlp_pinch: the network plus one optimizer
+#: iteration from its output while the human pinches (humdex.retarget.hand.mlp.PinchRefinedMLP).
+METHODS = ("opt", "mlp", "mlp_pinch")
 REAL_RECORDING = ("data", "hands", "mediapipe21_right_dexretargeting.npy")
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parent
 
@@ -45,14 +47,14 @@ def default_model_path(side: str) -> Path:
 
 
 def make_retargeter(method: str, side: str, model: str | Path | None = None) -> HandRetargeter:
-    """The retargeter of `method` ('opt' or 'mlp') for one hand; MLP from `model` or the default."""
+    """The retargeter of `method` (see METHODS) for one hand; MLP from `model` or the default."""
     if method == "opt":
         from humdex.retarget.hand.optimizer import HandOptimizer
 
         return HandOptimizer(side)
-    if method != "mlp":
-        raise HumdexError(f"unknown hand retargeting method {method!r}; expected opt or mlp")
-    from humdex.retarget.hand.mlp import MLPRetargeter
+    if method not in METHODS:
+        raise HumdexError(f"unknown hand retargeting method {method!r}; expected one of {', '.join(METHODS)}")
+    from humdex.retarget.hand.mlp import MLPRetargeter, PinchRefinedMLP
 
     path = Path(model) if model is not None else default_model_path(side)
     if model is None and not path.is_file():
@@ -62,7 +64,7 @@ def make_retargeter(method: str, side: str, model: str | Path | None = None) -> 
     net = MLPRetargeter.from_file(path)
     if net.side != side:
         raise HumdexError(f"{path} is a {net.side} hand model, but --side is {side}")
-    return net
+    return PinchRefinedMLP(net) if method == "mlp_pinch" else net
 
 
 @dataclass

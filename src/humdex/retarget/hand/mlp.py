@@ -409,3 +409,33 @@ class MLPRetargeter(HandRetargeter):
             h = np.maximum(h, self.config.negative_slope * h)
             out[:, 4 * f : 4 * f + 4] = np.tanh(h @ a3.T + c3)
         return (self.lower + self.upper) / 2 + out * (self.upper - self.lower) / 2
+
+
+class PinchRefinedMLP(HandRetargeter):
+    """The MLP, plus one optimizer iteration started from its output while the human pinches.
+
+    Why: the finger-wise networks each miss their tip by a few millimetres, independently, so a
+    thumb-finger contact (which needs the gap right to ~5 mm) mostly fails. When a human thumb-
+    finger gap is under the optimizer's `pinch_start` (3 cm), one Gauss-Newton step of the
+    optimizer's cost (tips + pinch terms), from the MLP's joints, closes the gap; other frames are
+    the bare MLP. Cost: one optimizer iteration (~0.1 ms) on pinch frames only.
+    """
+
+    def __init__(self, net: MLPRetargeter, iterations: int = 1):
+        from humdex.retarget.hand.optimizer import HandOptimizer, HandOptimizerConfig
+
+        self.net = net
+        self.side = net.side
+        self.joint_limits = net.joint_limits
+        self.refiner = HandOptimizer(net.side, HandOptimizerConfig(max_iterations=iterations))
+        self._pinch_start2 = self.refiner.config.pinch_start ** 2
+
+    def pinching(self, fingertips: np.ndarray) -> bool:
+        gap = fingertips[1:] - fingertips[0]
+        return bool((gap * gap).sum(axis=1).min() < self._pinch_start2)
+
+    def retarget(self, fingertips: np.ndarray) -> np.ndarray:
+        q = self.net.infer(fingertips)
+        if self.pinching(fingertips):
+            q = self.refiner.solve(fingertips, init=q)
+        return q
