@@ -92,7 +92,7 @@ def test_slow_inference_never_stalls_the_30hz_output(tmp_path):
     ckpt.policy.predict_chunk = slow
     bus = InProcessBus()
     loop = DeployLoop(ckpt, bus, None, DeployConfig(policy="-", seconds=1.5, execution="chunk",
-                                                    replan_every=5))
+                                                    replan_every=5, inference="thread"))
     with FakeRobot(bus):
         loop.wait_until_ready()
         report = loop.run()
@@ -127,7 +127,8 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
 
     nan_ckpt = _checkpoint(tmp_path / "nan")
     nan_ckpt.policy.normalizer.action_std.fill_(float("nan"))
-    loop = DeployLoop(nan_ckpt, bus, None, DeployConfig(policy="-", seconds=0.4))
+    loop = DeployLoop(nan_ckpt, bus, None, DeployConfig(policy="-", seconds=0.4,
+                                                        inference="thread"))  # edited in memory
     with FakeRobot(RedisBus.from_url(redis_server.url)):
         report = loop.run()
     loop.close()

@@ -68,6 +68,8 @@ class DeployConfig(StrictModel):
     embodiment: str | None = None          # stats to use; default: the checkpoint's deploy choice
     device: str = "cpu"
     threads: int = 1                       # torch threads for inference (leave cores to the loop)
+    #: where inference runs: a child process (no GIL shared with the 30 Hz loop) or a thread
+    inference: Literal["process", "thread"] = "process"
     #: OS niceness added to the inference thread: on a shared CPU the 30 Hz loop must win the
     #: core when its deadline comes; a forward pass can wait.
     background_nice: int = 10
@@ -77,6 +79,9 @@ class DeployConfig(StrictModel):
     input: Literal["none", "keyboard"] = "none"   # "none": run at once
     sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
     sim_camera: str = "160x120@30"         # head camera of --robot sim when the policy uses images
+    #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
+    #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
+    sim_nice: int = 0
 
 
 # --------------------------------------------------------------------------- chunk combination
@@ -228,6 +233,93 @@ class AsyncPolicy:
         self._thread.join(5)
 
 
+def _inference_process(conn, policy_dir: str, embodiment: str, device: str, threads: int,
+                       nice: int) -> None:
+    """Child side of ProcessPolicy: load the checkpoint, answer observations until told to stop."""
+    try:
+        if nice > 0:
+            os.nice(nice)
+        from humdex.policy.act.checkpoint import load_checkpoint
+
+        ckpt = load_checkpoint(policy_dir, device)
+        worker = AsyncPolicy.__new__(AsyncPolicy)  # reuse predict() without starting a thread
+        import torch
+
+        torch.set_num_threads(threads)
+        worker.torch, worker.policy, worker.device = torch, ckpt.policy, torch.device(device)
+        worker.emb = torch.tensor([ckpt.policy.normalizer.index(embodiment)], device=worker.device)
+        conn.send(("ready", None))
+        while True:
+            obs = conn.recv()
+            if obs is None:
+                return
+            t0 = time.perf_counter()
+            chunk = worker.predict(obs)
+            conn.send(("chunk", Prediction(obs.tick, chunk, (time.perf_counter() - t0) * 1000)))
+    except (EOFError, KeyboardInterrupt):
+        return
+    except Exception as exc:  # noqa: BLE001 - sent to the loop, which stops with one line
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except (OSError, EOFError):
+            pass
+
+
+class ProcessPolicy:
+    """The policy in a child process, with AsyncPolicy's interface: the 30 Hz loop shares no GIL
+    with a forward pass, and at most one observation is in flight (submitted only when idle)."""
+
+    def __init__(self, policy_dir: str, embodiment: str, device: str = "cpu", threads: int = 1,
+                 nice: int = 0, start_timeout_s: float = 60.0):
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_inference_process, name="act-inference", daemon=True,
+                                 args=(child, str(policy_dir), embodiment, device, threads, nice))
+        self._proc.start()
+        child.close()
+        self.error: str | None = None
+        self.busy = False
+        if not self._conn.poll(start_timeout_s):
+            self.close()
+            raise DeployError(f"the inference process did not start within {start_timeout_s:.0f} s")
+        kind, payload = self._conn.recv()
+        if kind != "ready":
+            self.close()
+            raise DeployError(f"the inference process failed: {payload}")
+
+    def submit(self, obs: Observation) -> None:
+        if not self.busy:
+            self._conn.send(obs)
+            self.busy = True
+
+    def results(self) -> list[Prediction]:
+        out = []
+        try:
+            while self._conn.poll():
+                kind, payload = self._conn.recv()
+                self.busy = False
+                if kind == "chunk":
+                    out.append(payload)
+                else:
+                    self.error = payload
+        except (EOFError, OSError):
+            self.error = self.error or "the inference process exited"
+        return out
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+        except (OSError, EOFError, BrokenPipeError):
+            pass
+        self._proc.join(5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(2)
+        self._conn.close()
+
+
 # --------------------------------------------------------------------------- the loop
 
 def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
@@ -300,8 +392,13 @@ class DeployLoop:
             raise DeployError(f"this checkpoint has only {emb!r} normalisation stats (a human-"
                               "only stage); pass --embodiment to deploy it anyway")
         self.embodiment = emb
-        self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
-                                     config.threads, config.background_nice)
+        policy.normalizer.index(emb)  # a clear error now if the stats are missing
+        if config.inference == "process" and checkpoint.path is not None:
+            self.inference = ProcessPolicy(checkpoint.path, emb, config.device, config.threads,
+                                           config.background_nice)
+        else:
+            self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
+                                         config.threads, config.background_nice)
         lo, hi = g1_joint_limits()
         hl = hand_limits()
         self.guard = CommandGuard(SafetyConfig(), lo, hi, *(hl if hl is not None else (None, None)))
@@ -516,7 +613,7 @@ def deploy(config: DeployConfig) -> dict:
         if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
             config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
         sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
-                              config.camera)
+                              config.camera, config.sim_nice)
         bus = sim.connect(config.robot_key)
     elif config.robot.startswith(("redis://", "rediss://")):
         from humdex.bus.redis_bus import RedisBus
