@@ -11,6 +11,7 @@ late skips the missed deadlines (counted) instead of bursting to catch up.
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import os
 import sys
@@ -368,6 +369,9 @@ class TeleopLoop:
         """Tick at the configured rate for `seconds` (None: until `stop()` or a quit key)."""
         old_interval = sys.getswitchinterval()
         sys.setswitchinterval(self.config.switch_interval_s)
+        # everything allocated so far (models, torch, MuJoCo) moves to a permanent generation:
+        # the collector then scans only what ticks allocate, and its pauses stay sub-millisecond
+        gc.freeze()
         old_policy = _enter_realtime(self.config.realtime_priority)
         self.realtime = self.config.realtime_priority is not None and hasattr(
             os, "sched_getscheduler") and os.sched_getscheduler(0) == os.SCHED_FIFO
@@ -386,6 +390,7 @@ class TeleopLoop:
                     sched.slew(self.phase.observe(self._last_body_ok, self._body_seq, sched.t0))
         finally:
             sys.setswitchinterval(old_interval)
+            gc.unfreeze()
             if old_policy is not None:
                 os.sched_setscheduler(0, old_policy[0], old_policy[1])
             self.stats.ended = self.clock()
