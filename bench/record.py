@@ -143,8 +143,8 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     ep = load_episode(out / "episode_0000")
     mono = ep.stamps("t_record_mono_ms")
     period = 1000 / 30
-    offset = mono - period * np.arange(len(mono))
-    grid_err = np.abs(offset - np.median(offset))  # distance from the 30 Hz grid
+    dt = np.diff(mono)
+    interval_dev = np.abs(dt[dt < 1.5 * period] - period)  # frame-to-frame, dropped ticks aside
     seqs = np.array([f["camera_seq"] for f in ep.frames])
     half = [r for t, r in rss if t < seconds / 2]
     second = [r for t, r in rss if t >= seconds / 2]
@@ -156,7 +156,7 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
         "duplicated_images": int((np.diff(seqs) == 0).sum()),
         "skipped_images": int((np.diff(seqs) > 1).sum()),
         "tick_jitter_p99_ms": ep.info["recorder"]["jitter_p99_ms"],
-        "record_time_dev_p99_ms": round(float(np.percentile(grid_err, 99)), 3),
+        "record_interval_dev_p99_ms": round(float(np.percentile(interval_dev, 99)), 3),
         "recorder_cpu_pct_one_core": round(100 * (cpu1 - cpu0) / (t1 - t0), 1) if t1 else None,
         "rss_mb_first_half_median": round(float(np.median(half)), 1) if half else None,
         "rss_mb_second_half_median": round(float(np.median(second)), 1) if second else None,

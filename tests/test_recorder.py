@@ -262,3 +262,36 @@ def test_sigterm_closes_the_running_episode(tmp_path, redis_server, publishers):
             child.kill()
     assert episode_state(out / "episode_0000") == "complete"
     assert len(load_episode(out / "episode_0000")) >= 10
+
+
+class _StubCamera:
+    """A camera whose newest frame is set by the test (the phase logic only reads stamps)."""
+
+    def __init__(self):
+        self.frame = None
+
+    def latest(self):
+        return self.frame
+
+    def close(self):
+        pass
+
+
+def test_phase_lock_steers_sampling_to_mid_frame(tmp_path, redis_server):
+    from humdex.record.cameras import CameraFrame
+
+    camera = _StubCamera()
+    rec = _recorder(tmp_path, redis_server.url, camera)
+    try:
+        period = 1 / 30
+        camera.frame = CameraFrame(1, 0, W, H, jpeg=b"", t_mono=100.0)
+        late = rec.phase_correction(100.0 + 0.9 * period)  # sampled just before the next arrival
+        assert late == pytest.approx(-0.05 * 0.4 * period)  # sample earlier
+        assert rec.phase_correction(100.0 + 0.9 * period) == 0.0  # same frame: no new evidence
+        camera.frame = CameraFrame(2, 0, W, H, jpeg=b"", t_mono=200.0)
+        early = rec.phase_correction(200.0 + 0.4 * period)
+        assert early == pytest.approx(-0.05 * (0.4 - 0.5) * period)  # a little later
+        camera.frame = CameraFrame(3, 0, W, H, jpeg=b"", t_mono=None)
+        assert rec.phase_correction(300.0) == 0.0  # no arrival stamp (file source)
+    finally:
+        rec.close()

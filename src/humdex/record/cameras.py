@@ -36,6 +36,7 @@ class CameraFrame:
     height: int
     jpeg: bytes | None = None
     rgb: np.ndarray | None = None
+    t_mono: float | None = None  # monotonic seconds of arrival (None: no real arrival time)
 
 
 class CameraSource:
@@ -100,7 +101,8 @@ class ZmqJpegCamera(CameraSource):
                 self.bad_messages += 1
                 continue
             self._seq += 1
-            self._latest = CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg)
+            self._latest = CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
+                                       t_mono=time.monotonic())
 
     def latest(self) -> CameraFrame | None:
         return self._latest
@@ -147,7 +149,8 @@ class RealSenseCamera(CameraSource):
                 continue
             rgb = np.asanyarray(color.get_data()).copy()
             self._seq += 1
-            self._latest = CameraFrame(self._seq, _now_ms(), rgb.shape[1], rgb.shape[0], rgb=rgb)
+            self._latest = CameraFrame(self._seq, _now_ms(), rgb.shape[1], rgb.shape[0], rgb=rgb,
+                                       t_mono=time.monotonic())
 
     def latest(self) -> CameraFrame | None:
         return self._latest

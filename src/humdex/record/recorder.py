@@ -56,6 +56,11 @@ class RecorderConfig(StrictModel):
     spin_s: float = 0.0005  #: busy-wait before each deadline, for sub-ms start jitter
     queue_frames: int = 300  #: writer backlog before the sampler waits (10 s at 30 Hz)
     status_interval_s: float = 0.5
+    #: slew the sampling phase to half a frame after the camera's arrivals, so sampler and
+    #: camera jitter do not straddle an arrival (which records one image twice, skips the next)
+    camera_phase_lock: bool = True
+    phase_gain: float = 0.05  #: fraction of the phase error corrected per tick
+    phase_max_step_s: float = 0.001  #: largest correction per tick (3% of a period)
     input: InputConfig = InputConfig()
 
 
@@ -261,6 +266,7 @@ class Recorder:
         self.discarded = 0
         self.finished: list[dict] = []
         self._waiting_reason = ""
+        self._phase_seq: int | None = None
 
     # ---------------------------------------------------------------- hooks
     def request(self, action: str) -> None:
@@ -373,6 +379,21 @@ class Recorder:
         self._put(("frame", frame, camera))
         stats.frames += 1
 
+    def phase_correction(self, now_mono: float) -> float:
+        """Seconds to shift the sampling schedule by, from the age of a fresh camera frame."""
+        if not self.config.camera_phase_lock:
+            return 0.0
+        frame = self.camera.latest()
+        if frame is None or frame.t_mono is None or frame.seq == self._phase_seq:
+            return 0.0
+        self._phase_seq = frame.seq
+        period = 1.0 / self.config.fps
+        age = now_mono - frame.t_mono
+        if not 0.0 <= age < period:
+            return 0.0  # stale or slower camera: nothing to lock to
+        step = self.config.phase_gain * (age - period / 2)
+        return -max(-self.config.phase_max_step_s, min(self.config.phase_max_step_s, step))
+
     def status_line(self) -> str:
         saved = len(self.finished)
         if self.recording:
@@ -402,6 +423,7 @@ class Recorder:
                 _, jitter = sched.wait_next()
                 missed, missed_seen = sched.missed - missed_seen, sched.missed
                 self.tick(jitter, missed)
+                sched.t0 += self.phase_correction(time.monotonic())  # slews later deadlines
                 if frames_per_episode and self.recording and self.current.frames >= frames_per_episode:
                     self._stop()
                     if episodes is None or len(self.finished) < episodes:
