@@ -256,20 +256,21 @@ def canonical_pose(name: str, shape: HandShape | None = None,
     elif name == "rock":
         q[2] = q[3] = _CURLED
         q[0] = _THUMB_TUCKED
-    flex, gap = 1.0, CONTACT_GAP
+    flex, gap, spread = 1.0, CONTACT_GAP, 0.0
     if rng is not None:
         q = clip_to_ranges(q + rng.normal(0.0, 0.08, size=q.shape))
-        flex, gap = rng.uniform(0.6, 1.4), rng.uniform(0.003, 0.012)
+        flex, gap, spread = rng.uniform(0.6, 1.4), rng.uniform(0.003, 0.012), None
     if spec.contact is not None:
-        q = _solve_contact(q, spec.contact, shape, flex, gap)
+        q = _solve_contact(q, spec.contact, shape, flex, gap, spread)
     return q
 
 
 def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, flex: float = 1.0,
-                   gap: float = CONTACT_GAP) -> np.ndarray:
+                   gap: float = CONTACT_GAP, spread: float | None = 0.0) -> np.ndarray:
     """Move the thumb (and the touched finger's flexion) until the thumb tip is `gap` from the target.
 
-    `flex` scales the touched finger's preset flexion (where along its range the contact happens).
+    `flex` scales the touched finger's preset flexion (where along its range the contact happens);
+    `spread` is its abduction (None: keep the one in `q`).
     """
     from scipy.optimize import least_squares
 
@@ -277,7 +278,7 @@ def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, fl
     target_index = FINGER_KEYPOINTS[finger][keypoint]
     preset = np.array([0.75, 0.0, 0.55, 0.37]) if keypoint == 3 else np.array([0.95, 0.0, 0.95, 0.63])
     preset = clip_to_ranges(np.tile(preset * flex, (5, 1)))[finger]
-    preset[1] = q[finger, 1] if flex != 1.0 else 0.0
+    preset[1] = q[finger, 1] if spread is None else spread
     q = q.copy()
     q[finger] = preset
     free = [(0, 0), (0, 1), (0, 2), (0, 3), (finger, 0), (finger, 2)]
