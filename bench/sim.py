@@ -1,10 +1,13 @@
 """Benchmark of the simulated robot (issue targets), printing ONE JSON line.
 
 - tracking: the three TWIST2 reference motions, hands mounted, policy mode: fell, mean joint
-  error (target <= 0.08 rad), root height error;
+  error (target <= 0.08 rad), root height error; with the native (MuJoCo) body PD that the robot
+  uses and, as the behavioural reference, with the old Python PD (`tracking_python_pd`);
 - headless speed: `humdex sim --fast` equivalent (SimLoop on a real redis-server, hands, no
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
-  measured in the same run as the baseline and their ratio;
+  measured in the same run as the baseline and their ratio; also as CPU-time factor (robot
+  time / CPU seconds this process used: on a shared machine wall time mostly measures the other
+  processes), and the old Python-PD path on the in-process bus in the same run (`native_pd_speedup`);
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
 - Redis round trip inside one tick: client writes a command, the robot reads and applies it,
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
@@ -47,6 +50,13 @@ def _start_redis(workdir: str) -> tuple[subprocess.Popen, str]:
     proc = subprocess.Popen([shutil.which("redis-server") or "redis-server", "--port", str(port), "--bind",
                              "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", workdir],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # A `nice`d bench must not hand its niceness to the server: on a loaded machine a niced
+    # redis-server wakes late for every request, which is the scheduler's latency, not the bus's.
+    # Best effort (lowering niceness needs the privilege); the JSON line reports the value used.
+    try:
+        os.setpriority(os.PRIO_PROCESS, proc.pid, 0)
+    except OSError:
+        pass
     for _ in range(500):
         try:
             socket.create_connection(("127.0.0.1", port), timeout=0.1).close()
@@ -56,14 +66,14 @@ def _start_redis(workdir: str) -> tuple[subprocess.Popen, str]:
     raise RuntimeError("redis-server did not start")
 
 
-def bench_tracking(seconds: float) -> dict:
+def bench_tracking(seconds: float, pd: str = "native") -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.robots.replay import replay
     from humdex.robots.sim import SimRobot
 
     out = {}
     for name in MOTIONS:
-        robot = SimRobot(mode="policy", hands=True, camera=False)
+        robot = SimRobot(mode="policy", hands=True, camera=False, pd=pd)
         report = replay(robot, InProcessBus(), SHARED_ASSETS / "twist2" / name, seconds=seconds)
         out[name.removesuffix(".npz")] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
                                           "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
@@ -76,6 +86,12 @@ def bench_headless(url: str, seconds: float) -> dict:
     from humdex.robots.sim import SimRobot
     from humdex.robots.sim_process import SimLoop
 
+    def timed_run(robot, bus) -> tuple[float, float]:
+        """(wall, CPU-time) real-time factors of `seconds` of SimLoop --fast."""
+        cpu = time.process_time()
+        stats = SimLoop(robot, bus).run(seconds=seconds, fast=True)
+        return stats.sim_s / stats.wall_s, stats.sim_s / (time.process_time() - cpu)
+
     bare = SimRobot(mode="policy", hands=False, camera=False)
     n = int(seconds / bare.control_dt)
     t = time.perf_counter()
@@ -84,15 +100,17 @@ def bench_headless(url: str, seconds: float) -> dict:
     bare_rtf = seconds / (time.perf_counter() - t)
     from humdex.bus.inprocess import InProcessBus
 
-    local = SimRobot(mode="policy", hands=True, camera=False)
-    local_stats = SimLoop(local, InProcessBus()).run(seconds=seconds, fast=True)
+    local_rtf, local_cpu_rtf = timed_run(SimRobot(mode="policy", hands=True, camera=False), InProcessBus())
+    old_rtf, old_cpu_rtf = timed_run(SimRobot(mode="policy", hands=True, camera=False, pd="python"), InProcessBus())
     robot = SimRobot(mode="policy", hands=True, camera=False)
-    stats = SimLoop(robot, RedisBus.from_url(url)).run(seconds=seconds, fast=True)
-    rtf = stats.sim_s / stats.wall_s
+    rtf, cpu_rtf = timed_run(robot, RedisBus.from_url(url))
     policy = np.array(robot.policy_ms)
-    return {"headless_fast_rtf": round(rtf, 2), "bare_policy_loop_rtf": round(bare_rtf, 2),
-            "headless_vs_bare_ratio": round(rtf / bare_rtf, 3),
-            "headless_fast_inprocess_bus_rtf": round(local_stats.sim_s / local_stats.wall_s, 2),
+    return {"headless_fast_rtf": round(rtf, 2), "headless_fast_cpu_rtf": round(cpu_rtf, 2),
+            "bare_policy_loop_rtf": round(bare_rtf, 2), "headless_vs_bare_ratio": round(rtf / bare_rtf, 3),
+            "headless_fast_inprocess_bus_rtf": round(local_rtf, 2),
+            "headless_fast_inprocess_bus_cpu_rtf": round(local_cpu_rtf, 2),
+            "python_pd_inprocess_bus_rtf": round(old_rtf, 2), "python_pd_inprocess_bus_cpu_rtf": round(old_cpu_rtf, 2),
+            "native_pd_speedup": round(local_rtf / old_rtf, 3), "native_pd_cpu_speedup": round(local_cpu_rtf / old_cpu_rtf, 3),
             "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
             "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
 
@@ -178,11 +196,17 @@ def main() -> int:
     workdir = tempfile.mkdtemp(prefix="humdex-bench-")
     redis_proc, url = _start_redis(workdir)
     try:
-        result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering"}
-        result["tracking"] = bench_tracking(5.0 if args.quick else 20.0)
+        result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering",
+                  "bench_nice": os.getpriority(os.PRIO_PROCESS, 0),
+                  "redis_server_nice": os.getpriority(os.PRIO_PROCESS, redis_proc.pid),
+                  "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count()}
+        tracking_s = 5.0 if args.quick else 20.0
+        result["tracking"] = bench_tracking(tracking_s)
+        result["tracking_python_pd"] = bench_tracking(tracking_s, pd="python")
         result.update(bench_headless(url, 3.0 if args.quick else 10.0))
         result.update(bench_camera(url, [(640, 480), (320, 240)], 2.0 if args.quick else 5.0))
         result.update(bench_roundtrip(url, 100 if args.quick else 500))
+        result["load_average_1min_end"] = round(os.getloadavg()[0], 2)
     finally:
         redis_proc.kill()
         redis_proc.wait()
