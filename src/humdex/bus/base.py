@@ -89,7 +89,7 @@ class Bus(ABC):
         except (ValueError, TypeError):
             self._warn(name, "non-numeric entries")
             return None
-        if vec.shape != (dim,) or not np.all(np.isfinite(vec)):
+        if vec.shape != (dim,) or not np.isfinite(vec).all():
             self._warn(name, "NaN, inf or nested entries")
             return None
         return vec
@@ -197,7 +197,7 @@ class Bus(ABC):
 def _dump_vector(values, dim: int) -> str:
     """JSON list of `dim` finite floats; anything else is a programming error, refused loudly."""
     vec = np.asarray(values, dtype=np.float64).reshape(-1)
-    if vec.shape != (dim,) or not np.all(np.isfinite(vec)):
+    if vec.shape != (dim,) or not np.isfinite(vec).all():
         raise ValueError(f"refusing to publish a vector of shape {vec.shape} with non-finite values"
                          if vec.shape == (dim,) else f"expected {dim} values, got {vec.shape[0]}")
     return json.dumps(vec.tolist())

@@ -152,7 +152,7 @@ class SimRobot(Robot):
 
     def apply(self, command: RobotCommand) -> None:
         body = np.asarray(command.body, dtype=np.float64)
-        if body.shape != (tw.COMMAND_DIM,) or not np.all(np.isfinite(body)):
+        if body.shape != (tw.COMMAND_DIM,) or not np.isfinite(body).all():
             raise HumdexError(f"body command must be {tw.COMMAND_DIM} finite floats, got shape {body.shape}")
         body = body.copy()
         body[6:] = np.clip(body[6:], self.joint_lower, self.joint_upper)
@@ -167,7 +167,7 @@ class SimRobot(Robot):
                 self.hand_targets[side] = self.hand_default(side)
             elif mode == "follow" and target is not None:
                 target = np.asarray(target, dtype=np.float64)
-                if target.shape == (HAND_DOF,) and np.all(np.isfinite(target)):
+                if target.shape == (HAND_DOF,) and np.isfinite(target).all():
                     self.hand_targets[side] = np.clip(target, self.hand_lower[side], self.hand_upper[side])
             # "hold": keep the last target
         self._apply_hand_targets()
