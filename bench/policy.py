@@ -117,7 +117,7 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
     }
 
 
-def deployment(work: Path, seconds: float, sim_nice: int = 0) -> dict:
+def deployment(work: Path, seconds: float, sim_nice: int = 0, realtime: int = 0) -> dict:
     """30 Hz deployment of a small-config policy (with images) on the simulated robot."""
     from humdex.policy.act.checkpoint import save_checkpoint
     from humdex.policy.act.configuration_act import act_config
@@ -135,7 +135,7 @@ def deployment(work: Path, seconds: float, sim_nice: int = 0) -> dict:
     port = 20000 + os.getpid() % 20000
     report = deploy(DeployConfig(policy=str(path), robot="sim", seconds=seconds, threads=1,
                                  camera=f"tcp://127.0.0.1:{port}", start_timeout_s=120,
-                                 sim_nice=sim_nice))
+                                 sim_nice=sim_nice, realtime_priority=realtime))
     out = {f"deploy_{k}": v for k, v in report.items() if k not in ("policy", "embodiment")}
     out["deploy_sim_nice"] = sim_nice
     return out

@@ -184,10 +184,12 @@ def test_human_only_policies_are_refused_unless_asked(tmp_path):
     ckpt = _checkpoint(tmp_path, embodiment="human")
     with pytest.raises(DeployError, match="human"):
         DeployLoop(ckpt, InProcessBus(), None, DeployConfig(policy="-"))
-    DeployLoop(ckpt, InProcessBus(), None, DeployConfig(policy="-", embodiment="human")).close()
+    DeployLoop(ckpt, InProcessBus(), None,
+               DeployConfig(policy="-", embodiment="human", inference="thread")).close()
     with pytest.raises(DeployError, match="no fresh robot state"):
         loop = DeployLoop(ckpt, InProcessBus(), None,
-                          DeployConfig(policy="-", embodiment="human", start_timeout_s=0.2))
+                          DeployConfig(policy="-", embodiment="human", start_timeout_s=0.2,
+                                       inference="thread"))
         try:
             loop.wait_until_ready()
         finally:

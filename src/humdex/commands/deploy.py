@@ -26,6 +26,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-mode", choices=("auto", "policy", "kinematic"), default=None)
     parser.add_argument("--threads", type=int, default=None, help="torch threads for inference")
     parser.add_argument("--device", default=None, help="cpu (default) or cuda")
+    parser.add_argument("--realtime-priority", type=int, default=None,
+                        help="SCHED_FIFO priority of the 30 Hz loop thread (needs CAP_SYS_NICE)")
+    parser.add_argument("--sim-nice", type=int, default=None,
+                        help="--robot sim: niceness of the simulator child on a shared CPU")
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
     parser.add_argument("--report", help="also write the JSON report to this file")
 
@@ -40,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
                       seconds=args.seconds, camera=args.camera, execution=args.execution,
                       replan_every=args.replan_every, ensemble_k=args.ensemble_k,
                       embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
-                      threads=args.threads, device=args.device)
+                      threads=args.threads, device=args.device,
+                      realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
     report = deploy(cfg)
     line = json.dumps(report)
     print(line)

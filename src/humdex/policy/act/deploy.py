@@ -82,6 +82,9 @@ class DeployConfig(StrictModel):
     #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
     #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
     sim_nice: int = 0
+    #: SCHED_FIFO priority (1-99) for the loop thread where the OS allows it (root or
+    #: CAP_SYS_NICE); 0 leaves normal scheduling. The report says whether it took effect.
+    realtime_priority: int = 0
 
 
 # --------------------------------------------------------------------------- chunk combination
@@ -284,7 +287,10 @@ class ProcessPolicy:
         if not self._conn.poll(start_timeout_s):
             self.close()
             raise DeployError(f"the inference process did not start within {start_timeout_s:.0f} s")
-        kind, payload = self._conn.recv()
+        try:
+            kind, payload = self._conn.recv()
+        except (EOFError, OSError):
+            kind, payload = "error", f"it exited with code {self._proc.exitcode}"
         if kind != "ready":
             self.close()
             raise DeployError(f"the inference process failed: {payload}")
@@ -481,6 +487,7 @@ class DeployLoop:
         scheduler = DeadlineScheduler(self.cfg.rate_hz)
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # the inference thread must not hold the GIL for 5 ms
+        self.realtime = self._enter_realtime()
         scheduler.start()
         tick = 0
         fresh = False  # whether the last observation was fresh (else this tick holds)
@@ -518,7 +525,24 @@ class DeployLoop:
             self.stats.missed_deadlines = scheduler.missed
         finally:
             sys.setswitchinterval(old_switch)
-        return self.stats.report(self.cfg.rate_hz, self.guard)
+            if self.realtime:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        report = self.stats.report(self.cfg.rate_hz, self.guard)
+        report["realtime_priority"] = self.cfg.realtime_priority if self.realtime else 0
+        return report
+
+    def _enter_realtime(self) -> bool:
+        """Put the calling (loop) thread under SCHED_FIFO if asked and permitted."""
+        prio = self.cfg.realtime_priority
+        if prio <= 0 or not hasattr(os, "sched_setscheduler"):
+            return False
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(prio, 99)))
+            return True
+        except (PermissionError, OSError) as exc:
+            print(f"humdex deploy: realtime priority refused ({exc}); normal scheduling",
+                  file=sys.stderr)
+            return False
 
     def close(self) -> None:
         self.inference.close()
