@@ -167,7 +167,8 @@ def main() -> int:
         steps = args.learn_steps or (60 if args.quick else 300)
         out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
                             image=(32, 32)))
-        out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20)))
+        # the simulator yields the CPU to the loop (a real robot computes on its own machine)
+        out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20), sim_nice=10))
     out["targets_met"] = {
         "train_loss_fall_10x": out["train_loss_fall_x"] >= 10,
         "train_l1_alone_fall_10x": out["train_l1_fall_x"] >= 10,
