@@ -182,3 +182,9 @@ def test_vertex_clustering_cuts_triangles_and_keeps_the_shape():
     np.testing.assert_allclose(small_v.min(0), verts.min(0), atol=0.005)
     np.testing.assert_allclose(small_v.max(0), verts.max(0), atol=0.005)
     assert small_f.max() < len(small_v)
+
+
+def test_unknown_pd_implementation_is_one_clear_error():
+    with pytest.raises(HumdexError, match="native or python"):
+        SimRobot(mode="kinematic", hands=False, camera=False, pd="cuda")
+    assert SimRobot(mode="kinematic", hands=False, camera=False).pd == "python"  # motors stay unpowered

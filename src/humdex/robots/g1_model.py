@@ -1,8 +1,9 @@
 """The simulated robot's MuJoCo model: Menagerie G1 + two Wuji hands + floor + head camera.
 
 Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offline:
-- the 29 position actuators become torque motors (TWIST2's PD runs in Python at 1 kHz, with its own
-  gains; MuJoCo's built-in position servos would add a second, different controller);
+- the 29 position actuators become torque motors (Menagerie's position servos have other gains than
+  TWIST2's); in policy mode humdex.robots.sim turns them into TWIST2's own PD (gains, torque limits)
+  on the loaded model, in kinematic mode they stay unpowered motors;
 - physics timestep 1 ms (the PD rate); constraint-island discovery off (the robot and its hands
   touching the floor are one island, so discovering islands is pure overhead: ~5% of a step, same
   result to round-off);
