@@ -9,7 +9,7 @@ import redis
 
 from humdex.bus import keys
 from humdex.bus.inprocess import InProcessBus
-from humdex.bus.redis_bus import BusConnectionError, RedisBus, parse_redis_url
+from humdex.bus.redis_bus import BusConnectionError, RedisBus, parse_redis_url, resp_command
 from humdex.errors import ConfigError
 from humdex.frames import RobotCommand, RobotState
 
@@ -134,3 +134,12 @@ def test_unreachable_server_is_one_clear_error():
     bus = RedisBus.from_url(f"redis://127.0.0.1:{free_port()}/0", timeout_s=0.2)
     with pytest.raises(BusConnectionError, match="cannot reach Redis"):
         bus.ping()
+
+
+def test_packed_commands_are_the_wire_bytes_redis_py_would_send(redis_server):
+    args = ("MSET", "state_body_x", "[0.5, -1e-07]", "mode_é", "follow")
+    assert resp_command(*args) == b"".join(redis.Connection().pack_command(*args))
+    bus = RedisBus.from_url(redis_server.url)
+    bus._set_many({"mode_é": "hold", "empty": ""})
+    assert bus._get_many(["mode_é", "empty", "absent"]) == [b"hold", b"", None]
+    bus.close()

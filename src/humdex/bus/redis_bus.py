@@ -5,11 +5,17 @@ works against the simulator and the real robot alike. Configured by one URL,
 `redis://[:password@]host:port/db` (default redis://127.0.0.1:6379/0). A Redis restart does not
 end a session: a failed read returns nothing (counted in `connection_errors`) and the next call
 reconnects.
+
+The two calls of every control tick (MGET of the command keys, MSET of the state keys) go as
+ready-made protocol bytes over one connection the bus holds: redis-py's per-command pool checkout,
+retry wrapper and argument encoding cost several times the loopback round trip in CPU, which a
+50 Hz loop running 8x real time pays 800 times a second.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Sequence
 from urllib.parse import urlparse
 
@@ -19,6 +25,15 @@ from humdex.errors import ConfigError, HumdexError
 
 log = logging.getLogger("humdex.bus")
 DEFAULT_REDIS_URL = "redis://127.0.0.1:6379/0"
+
+
+def resp_command(*parts: str) -> bytes:
+    """One Redis command in the wire protocol (RESP arrays of bulk strings)."""
+    out = [b"*%d\r\n" % len(parts)]
+    for part in parts:
+        data = part.encode()
+        out += (b"$%d\r\n" % len(data), data, b"\r\n")
+    return b"".join(out)
 
 
 class BusConnectionError(HumdexError):
@@ -57,6 +72,9 @@ class RedisBus(Bus):
                                   socket_timeout=timeout_s, socket_connect_timeout=timeout_s,
                                   health_check_interval=0, retry=Retry(NoBackoff(), 0))
         self.connection_errors = 0
+        self._connection = None  # held for the bus's life; reconnects by itself after a loss
+        self._lock = threading.Lock()  # one request/response at a time on it, whatever the threads
+        self._mget_packed: dict[tuple[str, ...], bytes] = {}  # the tick's key lists never change
 
     @classmethod
     def from_url(cls, url: str = DEFAULT_REDIS_URL, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5) -> RedisBus:
@@ -73,16 +91,30 @@ class RedisBus(Bus):
                 f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass --redis URL"
             ) from exc
 
+    def _request(self, packed: bytes):
+        """Send one packed command on the held connection and return its parsed reply."""
+        with self._lock:
+            if self._connection is None:
+                self._connection = self.client.connection_pool.get_connection()
+            self._connection.send_packed_command([packed], check_health=False)
+            return self._connection.read_response()
+
     def _lost(self, exc: Exception) -> None:
         self.connection_errors += 1
         if self.connection_errors == 1 or self.connection_errors % 100 == 0:
             log.warning("Redis at %s unreachable (%s); retrying on the next call (%d errors)",
                         self.address, exc, self.connection_errors)
         self.client.connection_pool.disconnect()
+        if self._connection is not None:
+            self._connection.disconnect()  # the next request connects again (AUTH, SELECT included)
 
     def _get_many(self, names: Sequence[str]) -> list[bytes | None]:
+        key = tuple(names)
+        packed = self._mget_packed.get(key)
+        if packed is None:
+            packed = self._mget_packed[key] = resp_command("MGET", *key)
         try:
-            return list(self.client.mget(list(names)))
+            return list(self._request(packed))
         except self._redis.exceptions.RedisError as exc:
             self._lost(exc)
             return [None] * len(names)
@@ -90,8 +122,11 @@ class RedisBus(Bus):
     def _set_many(self, values: dict[str, str]) -> None:
         if not values:
             return
+        parts = ["MSET"]
+        for name, value in values.items():
+            parts += (name, value)
         try:
-            self.client.mset(values)
+            self._request(resp_command(*parts))
         except self._redis.exceptions.RedisError as exc:
             self._lost(exc)
 
@@ -100,4 +135,9 @@ class RedisBus(Bus):
         self.client.set(name, value)
 
     def close(self) -> None:
+        with self._lock:
+            if self._connection is not None:
+                self._connection.disconnect()
+                self.client.connection_pool.release(self._connection)
+                self._connection = None
         self.client.close()
