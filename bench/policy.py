@@ -153,7 +153,7 @@ def main() -> int:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     out: dict = {"bench": "policy", "device": "cpu", "torch_threads": threads,
                  "load_average_at_start": round(load, 2) if load is not None else None,
-                 "gpu": "not available in this session (CPU only)" if not torch.cuda.is_available()
+                 "gpu": "none available here (CPU only)" if not torch.cuda.is_available()
                  else torch.cuda.get_device_name(0), "cpu_count": os.cpu_count()}
     small = step_times("small", 3 if args.quick else 6)[1:]
     out["small_step_s_median"] = round(statistics.median(small), 3)

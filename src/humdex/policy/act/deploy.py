@@ -488,6 +488,9 @@ class DeployLoop:
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # the inference thread must not hold the GIL for 5 ms
         self.realtime = self._enter_realtime()
+        import gc
+
+        gc.freeze()  # objects made before the loop are never rescanned: short collector pauses
         scheduler.start()
         tick = 0
         fresh = False  # whether the last observation was fresh (else this tick holds)
