@@ -6,8 +6,9 @@
 - headless speed: `humdex sim --fast` equivalent (SimLoop on a real redis-server, hands, no
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
   measured in the same run as the baseline and their ratio; also as CPU-time factor (robot
-  time / CPU seconds this process used: on a shared machine wall time mostly measures the other
-  processes), and the old Python-PD path on the in-process bus in the same run (`native_pd_speedup`);
+  time / CPU seconds of the robot's thread: on a shared machine wall time mostly measures the
+  other processes), and the old Python-PD path on the in-process bus (`native_pd_speedup`); all
+  variants interleaved in 0.5 s chunks (medians), so that they see the same load;
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
 - Redis round trip inside one tick: client writes a command, the robot reads and applies it,
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
@@ -81,36 +82,57 @@ def bench_tracking(seconds: float, pd: str = "native") -> dict:
     return out
 
 
-def bench_headless(url: str, seconds: float) -> dict:
+def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
+    """Real-time factors of the headless robot, the variants interleaved chunk by chunk.
+
+    On a shared machine the load changes from second to second: running each variant for its
+    whole duration in turn would compare different loads. Each round runs `chunk_s` of robot time
+    of every variant back to back; the factor is chunk_s over the median chunk time (wall, and
+    CPU time of this thread, which the other processes inflate far less).
+    """
+    from humdex.bus.inprocess import InProcessBus
     from humdex.bus.redis_bus import RedisBus
     from humdex.robots.sim import SimRobot
     from humdex.robots.sim_process import SimLoop
 
-    def timed_run(robot, bus) -> tuple[float, float]:
-        """(wall, CPU-time) real-time factors of `seconds` of SimLoop --fast."""
-        cpu = time.process_time()
-        stats = SimLoop(robot, bus).run(seconds=seconds, fast=True)
-        return stats.sim_s / stats.wall_s, stats.sim_s / (time.process_time() - cpu)
-
     bare = SimRobot(mode="policy", hands=False, camera=False)
-    n = int(seconds / bare.control_dt)
-    t = time.perf_counter()
-    for _ in range(n):
-        bare.step()
-    bare_rtf = seconds / (time.perf_counter() - t)
-    from humdex.bus.inprocess import InProcessBus
+    ticks = int(round(chunk_s / bare.control_dt))
 
-    local_rtf, local_cpu_rtf = timed_run(SimRobot(mode="policy", hands=True, camera=False), InProcessBus())
-    old_rtf, old_cpu_rtf = timed_run(SimRobot(mode="policy", hands=True, camera=False, pd="python"), InProcessBus())
-    robot = SimRobot(mode="policy", hands=True, camera=False)
-    rtf, cpu_rtf = timed_run(robot, RedisBus.from_url(url))
-    policy = np.array(robot.policy_ms)
-    return {"headless_fast_rtf": round(rtf, 2), "headless_fast_cpu_rtf": round(cpu_rtf, 2),
-            "bare_policy_loop_rtf": round(bare_rtf, 2), "headless_vs_bare_ratio": round(rtf / bare_rtf, 3),
-            "headless_fast_inprocess_bus_rtf": round(local_rtf, 2),
-            "headless_fast_inprocess_bus_cpu_rtf": round(local_cpu_rtf, 2),
-            "python_pd_inprocess_bus_rtf": round(old_rtf, 2), "python_pd_inprocess_bus_cpu_rtf": round(old_cpu_rtf, 2),
-            "native_pd_speedup": round(local_rtf / old_rtf, 3), "native_pd_cpu_speedup": round(local_cpu_rtf / old_cpu_rtf, 3),
+    def bare_chunk():
+        for _ in range(ticks):
+            bare.step()
+
+    def loop_chunk(loop):
+        return lambda: loop.run(seconds=chunk_s, fast=True)
+
+    redis_robot = SimRobot(mode="policy", hands=True, camera=False)
+    variants = {
+        "bare": bare_chunk,
+        "redis": loop_chunk(SimLoop(redis_robot, RedisBus.from_url(url))),
+        "inprocess": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False), InProcessBus())),
+        "inprocess_python_pd": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False, pd="python"),
+                                                  InProcessBus())),
+    }
+    wall = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
+    for _ in range(max(3, int(round(seconds / chunk_s)))):
+        for name, run_chunk in variants.items():
+            w, c = time.perf_counter(), time.thread_time()
+            run_chunk()
+            cpu[name].append(time.thread_time() - c)
+            wall[name].append(time.perf_counter() - w)
+    rtf = {name: chunk_s / float(np.median(v)) for name, v in wall.items()}
+    cpu_rtf = {name: chunk_s / float(np.median(v)) for name, v in cpu.items()}
+    policy = np.array(redis_robot.policy_ms)
+    return {"headless_fast_rtf": round(rtf["redis"], 2), "headless_fast_cpu_rtf": round(cpu_rtf["redis"], 2),
+            "bare_policy_loop_rtf": round(rtf["bare"], 2), "bare_policy_loop_cpu_rtf": round(cpu_rtf["bare"], 2),
+            "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
+            "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
+            "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
+            "python_pd_inprocess_bus_rtf": round(rtf["inprocess_python_pd"], 2),
+            "python_pd_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess_python_pd"], 2),
+            "native_pd_speedup": round(rtf["inprocess"] / rtf["inprocess_python_pd"], 3),
+            "native_pd_cpu_speedup": round(cpu_rtf["inprocess"] / cpu_rtf["inprocess_python_pd"], 3),
             "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
             "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
 

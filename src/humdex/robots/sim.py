@@ -15,7 +15,10 @@ target, i.e. TWIST2's law re-evaluated by MuJoCo at every 1 ms step; one `mj_ste
 policy tick then replaces 20 Python round trips. The only numerical difference to the Python
 reference (`pd="python"`: torques computed in NumPy before each step, kept for comparison) is that
 MuJoCo's implicitfast integrator treats the kd·q̇ term implicitly, as it already does for joint
-damping and the hands' servos; tests bound the difference on a 1 s trajectory.
+damping and the hands' servos. Tests check both: under an explicit (Euler) integrator the two
+paths give the same trajectory to 1e-9 rad, torque saturation included; under the model's
+implicitfast they stay within 0.03 rad over 1 s of walking (measured ~0.015, a transient), and the
+bench tracks the three reference motions equally well with either.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ PD_IMPLEMENTATIONS = ("native", "python")
 
 
 class SimRobot(Robot):
-    """The simulated robot. `mode`: "policy", "kinematic" or "auto" (policy when the file is present)."""
+    """The simulated robot. `mode`: "policy", "kinematic" or "auto" (policy when the file is present);
+    `pd`: "native" (MuJoCo evaluates TWIST2's PD, the fast default) or "python" (the reference)."""
 
     control_dt = 1.0 / tw.POLICY_HZ
 
