@@ -295,3 +295,14 @@ def test_phase_lock_steers_sampling_to_mid_frame(tmp_path, redis_server):
         assert rec.phase_correction(300.0) == 0.0  # no arrival stamp (file source)
     finally:
         rec.close()
+
+
+def test_a_late_tick_takes_the_older_of_two_new_frames():
+    from humdex.record.cameras import CameraFrame, _RecentFrames
+
+    recent = _RecentFrames()
+    for seq in (1, 2, 3):
+        recent.frames.append(CameraFrame(seq, 0, W, H, jpeg=b""))
+    assert recent.next_after(1).seq == 2 and recent.next_after(2).seq == 3
+    assert recent.next_after(3).seq == 3  # nothing new: the latest again (counted as duplicate)
+    assert recent.next_after(None).seq == 3 and recent.latest().seq == 3

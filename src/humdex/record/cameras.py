@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +46,12 @@ class CameraSource:
     def latest(self) -> CameraFrame | None:
         raise NotImplementedError
 
+    def next_after(self, seq: int | None) -> CameraFrame | None:
+        """The oldest buffered frame newer than `seq`, else the latest: a tick that comes late
+        (two frames arrived since the last one) takes the older and the next tick the newer,
+        instead of skipping one and recording the other twice."""
+        return self.latest()
+
     def close(self) -> None:
         pass
 
@@ -59,8 +66,27 @@ def _now_ms() -> int:
     return int(time.time() * 1000)
 
 
+class _RecentFrames:
+    """The last few frames a receiver thread delivered (appends and snapshots are atomic)."""
+
+    def __init__(self, depth: int = 3):
+        self.frames: deque[CameraFrame] = deque(maxlen=depth)
+
+    def latest(self) -> CameraFrame | None:
+        frames = list(self.frames)
+        return frames[-1] if frames else None
+
+    def next_after(self, seq: int | None) -> CameraFrame | None:
+        frames = list(self.frames)
+        if seq is not None:
+            for frame in frames:
+                if frame.seq > seq:
+                    return frame
+        return frames[-1] if frames else None
+
+
 class ZmqJpegCamera(CameraSource):
-    """Subscriber of the TWIST2 camera stream; a background thread keeps the newest frame."""
+    """Subscriber of the TWIST2 camera stream; a background thread keeps the newest frames."""
 
     def __init__(self, endpoint: str = "tcp://127.0.0.1:5555"):
         import zmq
@@ -76,7 +102,7 @@ class ZmqJpegCamera(CameraSource):
         except zmq.ZMQError as exc:
             self._sock.close()
             raise CameraError(f"cannot connect to camera stream {endpoint}: {exc}") from exc
-        self._latest: CameraFrame | None = None
+        self._recent = _RecentFrames()
         self._seq = 0
         self.bad_messages = 0
         self._stop = threading.Event()
@@ -101,11 +127,14 @@ class ZmqJpegCamera(CameraSource):
                 self.bad_messages += 1
                 continue
             self._seq += 1
-            self._latest = CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
-                                       t_mono=time.monotonic())
+            self._recent.frames.append(CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
+                                                   t_mono=time.monotonic()))
 
     def latest(self) -> CameraFrame | None:
-        return self._latest
+        return self._recent.latest()
+
+    def next_after(self, seq: int | None) -> CameraFrame | None:
+        return self._recent.next_after(seq)
 
     def close(self) -> None:
         self._stop.set()
@@ -132,7 +161,7 @@ class RealSenseCamera(CameraSource):
             self._pipeline.start(config)
         except RuntimeError as exc:
             raise CameraError(f"no RealSense camera could be started: {exc}") from exc
-        self._latest: CameraFrame | None = None
+        self._recent = _RecentFrames()
         self._seq = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._receive, name="realsense-rx", daemon=True)
@@ -149,11 +178,14 @@ class RealSenseCamera(CameraSource):
                 continue
             rgb = np.asanyarray(color.get_data()).copy()
             self._seq += 1
-            self._latest = CameraFrame(self._seq, _now_ms(), rgb.shape[1], rgb.shape[0], rgb=rgb,
-                                       t_mono=time.monotonic())
+            self._recent.frames.append(CameraFrame(self._seq, _now_ms(), rgb.shape[1],
+                                                   rgb.shape[0], rgb=rgb, t_mono=time.monotonic()))
 
     def latest(self) -> CameraFrame | None:
-        return self._latest
+        return self._recent.latest()
+
+    def next_after(self, seq: int | None) -> CameraFrame | None:
+        return self._recent.next_after(seq)
 
     def close(self) -> None:
         self._stop.set()

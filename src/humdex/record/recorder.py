@@ -370,7 +370,7 @@ class Recorder:
         t_record_ms = int(time.time() * 1000)
         mono_ms = time.monotonic() * 1000
         values = self.sampler.sample()
-        camera: CameraFrame = self.camera.latest()
+        camera: CameraFrame = self.camera.next_after(self._last_seq)
         if camera.seq == self._last_seq:
             stats.duplicate_images += 1
         self._last_seq = camera.seq
