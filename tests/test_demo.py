@@ -6,6 +6,16 @@ import os
 import subprocess
 import sys
 
+import pytest
+
+
+def assert_loop_accounting(loop: dict, seconds: float) -> None:
+    """What a loop summary must satisfy however slow the machine: it ticked, every tick is in
+    exactly one mode, the rate it reports is its own ticks over its own time, and ticks plus
+    skipped deadlines never exceed the deadlines in the run (the scheduler skips, never bursts)."""
+    assert loop["ticks"] > 0 and sum(loop["mode_ticks"].values()) == loop["ticks"]
+    assert loop["rate_hz"] == pytest.approx(loop["ticks"] / loop["seconds"], rel=1e-3, abs=1e-2)
+    assert loop["ticks"] + loop["missed_ticks"] <= seconds * loop["target_rate_hz"] + 3
 
 
 def _demo(*extra, timeout=240):
@@ -24,8 +34,9 @@ def test_demo_runs_end_to_end(tmp_path):
     assert summary["fell"] is False
     assert summary["robot_steps"] > 100  # the robot ran at its 50 Hz for seconds
     assert summary["joint_tracking_error_rad"]["mean"] < 0.2
-    assert summary["loop_rate_hz"] > 20  # a correctness check; bench/teleop.py measures rates
-    assert summary["latency_ms"]["p50"] > 0 and "p99" in summary["latency_ms"]
+    assert_loop_accounting(summary["loop"], seconds=5.0)  # speed itself is bench/teleop.py's job
+    assert summary["loop_rate_hz"] == summary["loop"]["rate_hz"]
+    assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["p99"]
     assert summary["transitions"][0]["to"] == "follow"
     assert summary["robot_error"] is None and isinstance(summary["faults"], dict)
     assert json.loads(stats.read_text())["loop_rate_hz"] == summary["loop_rate_hz"]
@@ -83,7 +94,8 @@ def test_teleop_from_slimevr_packets_on_loopback(tmp_path):
     assert summary["loop"]["sources"]["vmc"]["received"] > 100
     assert summary["transitions"][0]["to"] == "follow"
     assert summary["fell"] is False and summary["robot_steps"] > 50
-    assert summary["latency_ms"]["p50"] < 20
+    assert_loop_accounting(summary["loop"], seconds=4.0)
+    assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["p99"]
 
 
 def test_teleop_publishes_the_contract_keys_to_redis(redis_server):
@@ -99,3 +111,31 @@ def test_teleop_publishes_the_contract_keys_to_redis(redis_server):
     assert sample.body_age_s() < 60
     assert set(sample.hands) == {"left", "right"}
     assert set(sample.hand_mode.values()) <= {"follow", "hold", "default"}
+
+
+def test_demo_gives_up_on_an_unresponsive_network_promptly(tmp_path, monkeypatch):
+    """A network that swallows packets (resolver or connect never answers) must not stall the
+    demo's start: the reachability probe gives up after its budget and kinematic mode says why."""
+    import socket
+    import threading
+
+    from humdex.assets import twist2
+    from humdex.teleop import session
+
+    monkeypatch.setenv("HUMDEX_ASSET_DIR", str(tmp_path))  # an empty cache: the policy is absent
+    release = threading.Event()
+
+    def never_answers(*args, **kwargs):
+        release.wait(60)
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(socket, "create_connection", never_answers)
+    downloads = []
+    monkeypatch.setattr(twist2, "fetch_twist2", lambda **k: downloads.append(k))
+    monkeypatch.setattr(session, "REACH_TIMEOUT_S", 0.2)
+    try:
+        mode, why = session.choose_robot_mode("auto", fetch=True)
+    finally:
+        release.set()
+    assert mode == "kinematic" and "did not answer within 0.2 s" in why
+    assert downloads == []  # no download started against a host that never answered

@@ -27,10 +27,45 @@ FALL_HEIGHT_M = 0.4  #: pelvis below this (or tilted past FALL_TILT_RAD) counts 
 FALL_TILT_RAD = 1.0
 
 
+REACH_TIMEOUT_S = 3.0  #: how long the demo waits to learn whether the policy's host answers
+
+
+def _check_reachable(url: str, timeout_s: float = REACH_TIMEOUT_S) -> None:
+    """Raise AssetError unless `url`'s host resolves and accepts a TCP connection within `timeout_s`.
+
+    The download's own socket timeout bounds neither name resolution nor the sum of tries over
+    several addresses, so on a network that drops packets the demo could wait minutes before
+    saying it runs offline. The probe runs in a daemon thread, so a stuck resolver is abandoned.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    from humdex.errors import AssetError
+
+    parts = urlsplit(url)
+    host, port = parts.hostname, parts.port or (443 if parts.scheme == "https" else 80)
+    outcome: list[BaseException | None] = []
+
+    def probe() -> None:
+        try:
+            socket.create_connection((host, port), timeout=timeout_s).close()
+            outcome.append(None)
+        except OSError as exc:
+            outcome.append(exc)
+
+    thread = threading.Thread(target=probe, name="humdex-reach", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if not outcome:
+        raise AssetError(f"cannot download the TWIST2 policy: {host} did not answer within {timeout_s:g} s")
+    if outcome[0] is not None:
+        raise AssetError(f"cannot download the TWIST2 policy: cannot reach {host}: {outcome[0]}")
+
+
 def choose_robot_mode(requested: str = "auto", fetch: bool = True) -> tuple[str, str]:
     """("policy" | "kinematic", why): policy when the TWIST2 policy is present or can be fetched
     and verified now; kinematic otherwise, with the reason."""
-    from humdex.assets.twist2 import fetch_twist2, twist2_policy_available
+    from humdex.assets.twist2 import TWIST2_POLICY_URL, fetch_twist2, twist2_policy_available
 
     if requested == "kinematic":
         return "kinematic", "kinematic mode requested"
@@ -38,6 +73,7 @@ def choose_robot_mode(requested: str = "auto", fetch: bool = True) -> tuple[str,
         return "policy", "TWIST2 policy found in the asset cache (checksum verified)"
     if fetch:
         try:
+            _check_reachable(TWIST2_POLICY_URL, REACH_TIMEOUT_S)
             fetch_twist2(progress=False)
             return "policy", "TWIST2 policy fetched and verified just now"
         except HumdexError as exc:
