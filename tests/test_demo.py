@@ -139,3 +139,20 @@ def test_demo_gives_up_on_an_unresponsive_network_promptly(tmp_path, monkeypatch
         release.set()
     assert mode == "kinematic" and "did not answer within 0.2 s" in why
     assert downloads == []  # no download started against a host that never answered
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["teleop", "--seconds", "nan"], "--seconds must be a positive number"),  # never ended
+    (["teleop", "--seconds", "-1"], "--seconds must be a positive number"),  # ran zero ticks
+    (["demo", "--fast", "--seconds", "nan"], "--seconds must be a positive number"),
+    (["teleop", "--hands", "synthetic", "--hand-model", "right=nowhere.safetensors"], "file not found"),
+    (["teleop", "--hand-model", "right=nowhere.safetensors"], "no hands are retargeted"),
+    (["demo", "--rate", "nan"], "finite number"),
+])
+def test_bad_session_options_fail_before_anything_starts(argv, message, capsys):
+    from humdex.cli import main
+
+    assert main([*argv, "--no-fetch"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1] and err[-1].startswith("humdex: error:")
+    assert not any("robot:" in line for line in err)  # refused before a robot was set up

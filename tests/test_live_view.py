@@ -97,3 +97,17 @@ def test_headless_chromium_screenshot_shows_the_robot(view, tmp_path):
     cols = np.nonzero(orange.any(axis=0))[0]
     assert orange.sum() > 500 and green.sum() > 500
     assert cols.min() > 460  # the robot is drawn in its own panel, right of the operator
+
+
+def test_port_in_use_is_one_clear_error():
+    from humdex.errors import ConfigError
+
+    holder = socket.socket()
+    holder.bind(("127.0.0.1", 0))
+    holder.listen()
+    try:
+        port = holder.getsockname()[1]
+        with pytest.raises(ConfigError, match=f"127.0.0.1:{port}.*--viz-port"):
+            LiveView(port=port).start()
+    finally:
+        holder.close()

@@ -242,6 +242,15 @@ def test_keypoint_replay_from_npy(tmp_path):
     np.save(bad, np.zeros((5, 3)))
     with pytest.raises(ParseError):
         KeypointReplay(bad)
+    np.save(bad, np.zeros((7, 5, 3)))  # fingertips5 data read as mediapipe21: refused at open
+    with pytest.raises(ParseError, match="21 points per hand, the file has 5"):
+        KeypointReplay(bad, format="mediapipe21")
+    with pytest.raises(ParseError, match="positive number of Hz"):
+        KeypointReplay(path, rate_hz=float("nan"))
+    bad.write_text("junk")
+    with pytest.raises(ParseError, match="not a .npy array file") as info:
+        KeypointReplay(bad)
+    assert "allow_pickle" not in str(info.value)
 
 
 # --- VDMocap / VDHand --------------------------------------------------------------------------

@@ -77,7 +77,7 @@ def test_fingertips5_input_and_the_optimizer_quality(tmp_path, capsys):
     (lambda p: np.save(p, np.zeros((4, 20, 3))), "shape"),
     (lambda p: np.save(p, np.full((3, 21, 3), np.nan)), "no frame has finite keypoints"),
     (lambda p: np.savez(p, x=np.zeros(3)), "npz"),
-    (lambda p: p.write_text("not numpy"), "readable"),
+    (lambda p: p.write_text("not numpy"), "not a .npy array file"),
 ])
 def test_bad_inputs_give_one_error_line(make, message, tmp_path, capsys):
     path = tmp_path / "bad.npy"
@@ -87,7 +87,8 @@ def test_bad_inputs_give_one_error_line(make, message, tmp_path, capsys):
     code = main(["retarget", "hand", str(path), "--format", "mediapipe21", "--side", "right", "--method", "opt",
                  "--out", str(tmp_path / "o.npz")])
     assert code == 2
-    assert message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and "allow_pickle" not in err  # never advise unpickling a file
 
 
 def test_unknown_format_and_wrong_model_side_are_one_line_errors(tiny_model, tmp_path):

@@ -52,9 +52,11 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.config import load_config
     from humdex.teleop.loop import LoopConfig
-    from humdex.teleop.run import SessionOptions, run_session
+    from humdex.teleop.run import SessionOptions, check_options, run_session
 
     load_config(LoopConfig, None, rate_hz=args.rate)  # a bad --rate is one line, up front
+    check_options(SessionOptions(seconds=args.seconds, hand_models=parse_models(args.hand_model),
+                                 hand_method=args.hand_method, viz_port=args.viz_port))
 
     if args.fast:
         from humdex.mocap.synthetic import CALIBRATION_SECONDS, PROGRAM_SECONDS, SyntheticOperator

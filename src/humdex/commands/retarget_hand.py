@@ -39,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParseError(f"input not found: {path}")
     try:
         points = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise ParseError(f"{path}: not a readable .npy array: {exc}") from exc
+    except (OSError, ValueError):  # numpy's own text suggests unpickling: never do that here
+        raise ParseError(f"{path}: not a .npy array file (no NumPy header; pickled files are never loaded)") from None
     if not isinstance(points, np.ndarray):
         points.close()
         raise ParseError(f"{path}: expected one .npy array of keypoints, got an .npz archive")

@@ -18,6 +18,7 @@ import numpy as np
 
 from humdex.errors import ParseError
 from humdex.frames import HAND_FORMATS, HandKeypoints, HumanFrame, HumanMotion
+from humdex.retarget.hand.keypoints import FORMAT_SIZES
 from humdex.mocap.base import MocapSource, PacedThread
 
 
@@ -110,9 +111,14 @@ class KeypointReplay(_Paced):
                 raise ParseError(f"hand keypoint file not found: {path}")
             try:
                 points = np.load(path, allow_pickle=False)
-            except ValueError as exc:
-                raise ParseError(f"{path}: not a plain .npy array ({exc})") from exc
+            except (OSError, ValueError):
+                raise ParseError(f"{path}: not a .npy array file (no NumPy header; pickled files are never loaded)") from None
+        if not isinstance(points, np.ndarray) or not np.issubdtype(points.dtype, np.number):
+            raise ParseError(f"hand keypoints must be a numeric (T, N, 3) array, got {type(points).__name__}")
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ParseError(f"keypoint replay rate must be a positive number of Hz, got {rate_hz}")
         points = np.asarray(points, dtype=float)
+        shape = points.shape
         if points.ndim == 3:
             self.sides = (side,)
             points = points[:, None]
@@ -122,6 +128,10 @@ class KeypointReplay(_Paced):
             raise ParseError(f"hand keypoints must be (T, N, 3) or (T, 2, N, 3), got {points.shape}")
         if points.shape[-1] != 3 or len(points) == 0:
             raise ParseError(f"hand keypoints must end in 3 coordinates, got {points.shape}")
+        n = FORMAT_SIZES[format]
+        if points.shape[-2] != n:  # caught here, once, not as a warning on every tick
+            raise ParseError(f"{format} keypoints have {n} points per hand, the file has "
+                             f"{points.shape[-2]} (shape {shape}); check ?format=")
         self.points = points
         self.format = format
         super().__init__(np.arange(len(points)) / rate_hz, loop)

@@ -60,7 +60,7 @@ class BodyRetargetConfig(StrictModel):
     #: joint speed limit (rad/s), applied between consecutive frames from their timestamps
     max_joint_velocity: float = Field(25.0, gt=0)
     #: operator height in metres; None estimates the scale from the calibration pose
-    height: float | None = Field(None, gt=0.5, lt=2.6)
+    height: float | None = Field(None, gt=0.5, lt=2.6, allow_inf_nan=False)
     #: the robot's standing height used with `height` (G1, feet to head top)
     robot_height: float = Field(1.32, gt=0)
     limb_scale: LimbScale = Field(default_factory=LimbScale)

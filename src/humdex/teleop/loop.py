@@ -43,7 +43,7 @@ log = logging.getLogger("humdex.teleop")
 class LoopConfig(StrictModel):
     """The loop's settings (the `loop:` section of a teleop config file)."""
 
-    rate_hz: float = Field(100.0, gt=0, le=1000)
+    rate_hz: float = Field(100.0, gt=0, le=1000, allow_inf_nan=False)
     ramp_s: float = Field(1.0, ge=0)  #: cosine ramp length of every transition (e-stop excepted)
     auto_follow: bool = False  #: start following as soon as body frames arrive (demo, tests)
     spin_s: float = 0.0007  #: busy-wait this long before each deadline for sub-ms start jitter

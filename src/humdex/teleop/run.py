@@ -77,6 +77,24 @@ def _log_to_stderr() -> None:
         log.setLevel(logging.INFO)
 
 
+def check_options(o: SessionOptions) -> None:
+    """Refuse options that cannot work before anything starts (a robot, a port, a T-pose wait):
+    a NaN duration would never end, a negative one would end before the first tick, and a hand
+    model file that is not there must not be silently ignored."""
+    import math
+
+    if o.seconds is not None and not (math.isfinite(o.seconds) and o.seconds > 0):
+        raise ConfigError(f"--seconds must be a positive number, got {o.seconds}")
+    if o.hand_models and (o.hands in (None, "none") or o.hand_method == "none"):
+        raise ConfigError("--hand-model given but no hands are retargeted (--hands none or "
+                          "--hand-method none)")
+    for side, path in o.hand_models.items():
+        if not Path(path).is_file():
+            raise ConfigError(f"--hand-model {side}={path}: file not found")
+    if not 0 <= o.viz_port <= 65535:
+        raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
+
+
 def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import SyntheticOperator
@@ -95,6 +113,7 @@ def run_session(o: SessionOptions) -> dict:
     from humdex.teleop.sources import open_body_source, open_hand_source
     from humdex.teleop.stats import write_json
 
+    check_options(o)
     say = lambda m: _say(o.label, m)  # noqa: E731
     _log_to_stderr()
     summary: dict = {}

@@ -22,6 +22,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 
 from humdex.mocap.body_model import PARENTS
+from humdex.errors import ConfigError
 from humdex.frames import JOINT_INDEX
 
 _WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
@@ -184,7 +185,11 @@ class LiveView:
                 self.end_headers()
                 self.wfile.write(body)
 
-        self._server = ThreadingHTTPServer((self.host, self.port), Handler)
+        try:
+            self._server = ThreadingHTTPServer((self.host, self.port), Handler)
+        except OSError as exc:
+            raise ConfigError(f"cannot serve the live view on {self.host}:{self.port}: "
+                              f"{exc.strerror or exc}; pick another --viz-port") from None
         self._server.daemon_threads = True
         self.port = self._server.server_address[1]
         self._halt.clear()
