@@ -117,3 +117,13 @@ def test_pinch_step_closes_the_shipped_mlps_pinches():
     # Outside pinches it is the bare network.
     open_rows = {r["method"]: r["qpos"] for r in rows if r["pose"] == "open"}
     np.testing.assert_array_equal(open_rows["mlp"], open_rows["mlp_pinch"])
+
+
+def test_eval_with_a_wrong_shared_folder_is_an_error_not_a_silent_skip(tmp_path, capsys):
+    from humdex.cli import main
+
+    code = main(["hand", "eval", "--report", str(tmp_path / "r"), "--shared", str(tmp_path),
+                 "--quiet", "--no-render"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "mediapipe21_right_dexretargeting.npy not found" in err[-1]
+    assert not (tmp_path / "r").exists()  # refused before any work

@@ -22,10 +22,11 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     from pathlib import Path
 
     from humdex.errors import HumdexError
-    from humdex.retarget.hand.evaluation import evaluate
+    from humdex.retarget.hand.evaluation import REAL_RECORDING, evaluate
     from humdex.retarget.hand.mlp import load_tensors
 
     side = args.side
@@ -38,10 +39,17 @@ def run(args: argparse.Namespace) -> int:
     if args.heldout_frames < 10:
         raise HumdexError("--heldout-frames must be at least 10")
     shared = Path(args.shared) if args.shared else Path.cwd().parent / "shared"
+    recording = shared.joinpath(*REAL_RECORDING)
+    if not recording.is_file():
+        if args.shared:  # asked for explicitly: a wrong folder is an error, not a silent skip
+            raise HumdexError(f"--shared {args.shared}: {'/'.join(REAL_RECORDING)} not found there")
+        print(f"humdex hand eval: the real recording {'/'.join(REAL_RECORDING)} is not under "
+              f"{shared}; evaluating generated sequences only (give --shared DIR)", file=sys.stderr)
     report = evaluate(args.model, side, args.report, args.heldout_frames, args.seed,
-                      shared if shared.is_dir() else None, render=not args.no_render,
+                      shared if recording.is_file() else None, render=not args.no_render,
                       progress=not args.quiet)
-    summary = {"report": args.report, "side": side}
+    summary = {"report": args.report, "side": side,
+               "real_recording": str(recording) if recording.is_file() else None}
     for name, block in report["sets"].items():
         for method, m in block.items():
             summary[f"{name}.{method}.mean_fingertip_error_mm"] = round(m["mean_fingertip_error_mm"], 3)
