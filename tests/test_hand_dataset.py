@@ -51,8 +51,9 @@ def test_save_load_round_trip_and_bad_files(small, tmp_path):
     with pytest.raises(ParseError, match="not found"):
         ds.load(tmp_path / "missing.npz")
     (tmp_path / "junk.npz").write_bytes(b"junk")
-    with pytest.raises(ParseError, match="readable"):
+    with pytest.raises(ParseError, match="readable") as info:
         ds.load(tmp_path / "junk.npz")
+    assert "allow_pickle" not in str(info.value)  # never advise unpickling a file
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ParseError, match="not a hand dataset"):
         ds.load(tmp_path / "other.npz")
@@ -65,3 +66,12 @@ def test_cli_writes_a_dataset_and_one_json_line(tmp_path, capsys):
     assert line["frames"] == 30 and line["side"] == "left"
     assert ds.load(out)["qpos"].shape == (30, 20)
     assert main(["hand", "dataset", "--frames", "0", "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize("option", ["--lr", "--tip-weight", "--pinch-weight", "--val-fraction"])
+def test_train_refuses_nan_options_in_one_line(small, tmp_path, capsys, option):
+    path = ds.save(small, tmp_path / "pairs.npz")
+    code = main(["hand", "train", str(path), "--out", str(tmp_path / "m.safetensors"), option, "nan",
+                 "--quiet"])
+    assert code == 2 and "finite numbers" in capsys.readouterr().err  # NaN slipped past < and >
+    assert not (tmp_path / "m.safetensors").exists()

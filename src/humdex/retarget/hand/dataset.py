@@ -168,8 +168,9 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:
-        raise ParseError(f"{path}: not a readable .npz dataset: {exc}") from exc
+    except (OSError, ValueError):  # numpy's own text suggests unpickling: never do that here
+        raise ParseError(f"{path}: not a readable .npz dataset (not a NumPy archive; pickled files "
+                         "are never loaded)") from None
     for key in ("fingertips", "qpos", "side"):
         if key not in data:
             raise ParseError(f"{path}: not a hand dataset (no {key!r}; make one with `humdex hand dataset`)")
