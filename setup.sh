@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One-command set-up on a fresh Debian/Ubuntu machine: system packages (Redis for the bus,
-# Mesa for offscreen MuJoCo rendering) and the Python package with its test tools.
+# Mesa for offscreen MuJoCo rendering, Chromium for the live-view browser test) and the Python
+# package with its test tools.
 # torch is pinned to the CPU build so pip does not pull a multi-GB CUDA build; on a GPU
 # machine install the torch you want first and this keeps it.
 set -euo pipefail
@@ -11,9 +12,10 @@ if command -v apt-get >/dev/null; then
     need_apt=0
     command -v redis-server >/dev/null || need_apt=1
     ldconfig -p | grep -q libOSMesa || need_apt=1
+    command -v chromium >/dev/null || need_apt=1
     if [ "$need_apt" = "1" ]; then
         $SUDO apt-get update -qq
-        $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq redis-server libosmesa6 libegl-mesa0 >/dev/null
+        $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq redis-server libosmesa6 libegl-mesa0 chromium >/dev/null
     fi
 fi
 PY="${PYTHON:-python3}"
