@@ -148,6 +148,7 @@ def test_demo_gives_up_on_an_unresponsive_network_promptly(tmp_path, monkeypatch
     (["teleop", "--hands", "synthetic", "--hand-model", "right=nowhere.safetensors"], "file not found"),
     (["teleop", "--hand-model", "right=nowhere.safetensors"], "no hands are retargeted"),
     (["demo", "--rate", "nan"], "finite number"),
+    (["teleop", "--height", "0.1"], "operator's height in metres"),  # was silently accepted
 ])
 def test_bad_session_options_fail_before_anything_starts(argv, message, capsys):
     from humdex.cli import main

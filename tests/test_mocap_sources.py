@@ -317,3 +317,18 @@ int VDMocap_Disconnect(void) { return 0; }
     k = sample.seq - 1  # the library's frame counter when this sample was read
     assert np.allclose(left.points.ravel(), 0.001 * (np.arange(60) + k), atol=1e-6)
     assert np.allclose(right.points.ravel(), 0.001 * (np.arange(60, 120) + k), atol=1e-6)
+
+
+@pytest.mark.parametrize("kind, uri, message", [
+    ("hands", "keypoints:glove.npy?rate=abc", "expected a number of Hz"),  # was a ValueError traceback
+    ("hands", "keypoints:glove.npy?side=middle", "side must be left or right"),  # was ignored
+    ("hands", "keypoints:glove.npy?rat=30", "unknown option rat"),  # a typo was ignored
+    ("body", "bvh:walk.bvh?loop=maybe", "expected 1/0"),  # was read as "no"
+])
+def test_source_uri_options_are_checked(kind, uri, message):
+    from humdex.errors import ConfigError
+    from humdex.teleop.sources import open_body_source, open_hand_source
+
+    opener = open_hand_source if kind == "hands" else open_body_source
+    with pytest.raises(ConfigError, match=message):
+        opener(uri, synthetic=SyntheticOperator())

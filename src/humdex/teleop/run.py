@@ -91,6 +91,8 @@ def check_options(o: SessionOptions) -> None:
     for side, path in o.hand_models.items():
         if not Path(path).is_file():
             raise ConfigError(f"--hand-model {side}={path}: file not found")
+    if o.height_m is not None and not (math.isfinite(o.height_m) and 0.5 < o.height_m < 2.6):
+        raise ConfigError(f"--height is the operator's height in metres (0.5 to 2.6), got {o.height_m}")
     if not 0 <= o.viz_port <= 65535:
         raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
 

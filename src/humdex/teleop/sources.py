@@ -35,13 +35,40 @@ def _host_port(uri: str, default_port: int) -> tuple[str, int]:
         raise ConfigError(f"bad port in {uri!r}") from exc
 
 
+#: the `?name=value` options each scheme understands; any other name is a typo, refused
+SCHEME_OPTIONS = {"bvh": {"loop", "profile"}, "manus": {"left", "right", "connect"},
+                  "keypoints": {"rate", "side", "format", "loop"}, "vdhand-csv": {"side", "loop"}}
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _check_options(uri: str, scheme: str, options: dict[str, str]) -> dict[str, str]:
+    unknown = set(options) - SCHEME_OPTIONS.get(scheme, set())
+    if unknown:
+        allowed = ", ".join(sorted(SCHEME_OPTIONS.get(scheme, ()))) or "none"
+        raise ConfigError(f"{uri!r}: unknown option {', '.join(sorted(unknown))} (allowed: {allowed})")
+    if options.get("side", "right") not in ("left", "right"):
+        raise ConfigError(f"{uri!r}: side must be left or right, got {options['side']!r}")
+    return options
+
+
 def _flag(options: dict[str, str], name: str, default: bool = False) -> bool:
-    return options.get(name, "1" if default else "0").lower() in ("1", "true", "yes", "on")
+    value = options.get(name, "1" if default else "0").lower()
+    if value not in _TRUE + _FALSE:
+        raise ConfigError(f"option {name}={options[name]!r}: expected 1/0, true/false, yes/no or on/off")
+    return value in _TRUE
+
+
+def _rate(options: dict[str, str], default: float) -> float:
+    try:
+        return float(options.get("rate", default))
+    except ValueError:
+        raise ConfigError(f"option rate={options['rate']!r}: expected a number of Hz") from None
 
 
 def open_body_source(uri: str, skeleton=None, synthetic=None) -> MocapSource:
     """A body source (not yet started) for a CLI URI."""
     scheme, path, options = _split(uri)
+    _check_options(uri, scheme, options)
     if scheme == "synthetic":
         return synthetic
     if scheme == "vmc":
@@ -61,6 +88,7 @@ def open_hand_source(uri: str | None, synthetic=None) -> MocapSource | None:
     if uri in (None, "", "none"):
         return None
     scheme, path, options = _split(uri)
+    _check_options(uri, scheme, options)
     if scheme == "synthetic":
         return synthetic.hands
     if scheme == "manus":
@@ -76,7 +104,7 @@ def open_hand_source(uri: str | None, synthetic=None) -> MocapSource | None:
     if scheme == "keypoints":
         from humdex.mocap.replay import KeypointReplay
 
-        return KeypointReplay(path, rate_hz=float(options.get("rate", 30.0)),
+        return KeypointReplay(path, rate_hz=_rate(options, 30.0),
                               format=options.get("format", "mediapipe21"),
                               side=options.get("side", "right"), loop=_flag(options, "loop", True))
     if scheme == "vdhand-csv":
