@@ -75,3 +75,17 @@ def test_train_refuses_nan_options_in_one_line(small, tmp_path, capsys, option):
                  "--quiet"])
     assert code == 2 and "finite numbers" in capsys.readouterr().err  # NaN slipped past < and >
     assert not (tmp_path / "m.safetensors").exists()
+
+
+def test_output_in_a_missing_folder_is_refused_before_any_work(small, tmp_path, capsys):
+    pairs = ds.save(small, tmp_path / "pairs.npz")
+    glove = tmp_path / "glove.npy"
+    np.save(glove, np.zeros((2, 5, 3)) + [[0.0, 0.0, 0.1]])
+    nowhere = str(tmp_path / "no" / "such" / "out")
+    for argv in (["hand", "dataset", "--frames", "5", "--out", nowhere + ".npz"],
+                 ["hand", "train", str(pairs), "--out", nowhere + ".safetensors"],
+                 ["retarget", "hand", str(glove), "--format", "fingertips5", "--side", "right",
+                  "--out", nowhere + ".npz"]):
+        assert main([*argv, "--quiet"]) == 2
+        assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()

@@ -21,10 +21,12 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from humdex.errors import HumdexError
+    from humdex.commands.retarget_hand import check_out_folder
     from humdex.retarget.hand import dataset
 
     if args.frames < 1:
         raise HumdexError(f"--frames must be at least 1, got {args.frames}")
+    check_out_folder(args.out)
     start = time.perf_counter()
     data = dataset.build(args.frames, args.side, args.seed, progress=not args.quiet)
     path = dataset.save(data, args.out)

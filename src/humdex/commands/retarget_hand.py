@@ -10,6 +10,19 @@ HELP = "retarget recorded hand keypoints onto the Wuji hand (optimizer or learne
 FORMATS = ("mediapipe21", "openxr26", "manus25", "vdhand20", "fingertips5")
 
 
+def check_out_folder(out: str, option: str = "--out"):
+    """The output's folder must exist before any work (as in `humdex retarget body`): a mistyped
+    path is one error line at once, not a folder tree created after minutes of labelling."""
+    from pathlib import Path
+
+    from humdex.errors import ConfigError
+
+    path = Path(out)
+    if not path.parent.is_dir():
+        raise ConfigError(f"{option} {path}: folder {path.parent} does not exist")
+    return path
+
+
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)")
     parser.add_argument("--format", required=True, metavar="{" + ",".join(FORMATS) + "}",
@@ -34,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.format not in FORMATS:
         raise ParseError(f"unknown hand keypoint format {args.format!r}; expected one of {', '.join(FORMATS)}")
+    out = check_out_folder(args.out)
     path = Path(args.input)
     if not path.is_file():
         raise ParseError(f"input not found: {path}")
@@ -57,8 +71,6 @@ def run(args: argparse.Namespace) -> int:
         raise ParseError(f"{path}: no frame has finite keypoints")
     retargeter = make_retargeter(args.method, args.side, args.model)
     result = retarget_sequence(retargeter, tips, progress=not args.quiet)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, qpos=result.qpos, fingertips_target=result.fingertips_target,
              fingertips_robot=result.fingertips_robot, fingertips_human=tips, valid=valid,
              side=np.array(args.side), method=np.array(args.method))
