@@ -149,7 +149,7 @@ def run_session(o: SessionOptions) -> dict:
     hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
         ({}, "hands: off (no hand source)")
     say(hands_desc)
-    summary["hands"] = hands_desc
+    summary["hands"] = hands_desc.removeprefix("hands: ")  # the value, not the log line
     keys = open_keys(o.keys)
     config = o.loop.model_copy(update={"auto_follow": o.follow or not keys.readers})
     if keys.readers:
