@@ -221,3 +221,21 @@ def test_realtime_scheduling_is_inherited_and_restored():
         assert os.sched_getscheduler(0) == os.SCHED_FIFO
     assert seen["policy"] == os.SCHED_FIFO  # a source thread started inside inherits it
     assert os.sched_getscheduler(0) == before
+
+
+def test_teleop_hands_close_the_operators_pinches_by_default():
+    """The default teleop hand stage (auto: the shipped MLP + pinch step) makes the robot's thumb
+    meet the finger the operator pinches; the bare MLP misses most such contacts by millimetres."""
+    from humdex.frames import HandKeypoints
+    from humdex.retarget.hand import human_hand as hh
+    from humdex.retarget.hand.kinematics import WujiHandKinematics
+    from humdex.teleop.retargeting import build_hand_stages
+
+    stages, desc = build_hand_stages("auto")
+    assert "pinch step" in desc and set(stages) == {"left", "right"}
+    kin = WujiHandKinematics("right")
+    poses = hh.canonical_keypoints(side="right")
+    for finger, name in enumerate(("pinch_index", "pinch_middle", "pinch_ring", "pinch_little"), 1):
+        q = stages["right"](HandKeypoints(0.0, "right", "mediapipe21", poses[name]))
+        tips = kin.fingertips(q)
+        assert np.linalg.norm(tips[finger] - tips[0]) < 0.01, name

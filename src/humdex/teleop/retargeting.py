@@ -78,27 +78,31 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
     """Hand stages per side and a one-line description of what runs (and why).
 
     "mlp": the finger-wise MLP from `models` (per side) or the model shipped with the package;
-    "optimizer": the optimization retargeter (no model needed); "auto": the MLP when a model is
-    there, else the optimizer; "none": hands stay at their default pose.
+    "mlp_pinch": that MLP plus one optimizer step from its output while the operator pinches (the
+    bare network misses most thumb-finger contacts by a few mm); "optimizer": the optimization
+    retargeter (no model needed); "auto": mlp_pinch when a model is there, else the optimizer;
+    "none": hands stay at their default pose.
     """
     models = {side: Path(p) for side, p in (models or {}).items()}
     if method == "none":
         return {}, "hands: off"
-    if method in ("mlp", "auto"):
+    if method in ("mlp", "mlp_pinch", "auto"):
         for side in ("left", "right"):
             if side not in models and (shipped := _shipped_model(side)) is not None:
                 models[side] = shipped
         if models:
-            from humdex.retarget.hand.mlp import MLPRetargeter
+            from humdex.retarget.hand.mlp import MLPRetargeter, PinchRefinedMLP
 
+            pinch = method != "mlp"
             stages = {}
             for side, path in models.items():
                 net = MLPRetargeter.from_file(path)
                 if net.side != side:
                     raise AssetError(f"{path} is a {net.side} hand model, given for the {side} hand")
-                stages[side] = HandStage(side, net)
-            return stages, f"hands: MLP ({', '.join(sorted(stages))})"
-        if method == "mlp":
+                stages[side] = HandStage(side, PinchRefinedMLP(net) if pinch else net)
+            kind = "MLP + pinch step" if pinch else "MLP"
+            return stages, f"hands: {kind} ({', '.join(sorted(stages))})"
+        if method in ("mlp", "mlp_pinch"):
             raise AssetError("no trained hand MLP: pass --hand-model SIDE=FILE (train one with "
                              "`humdex hand train`) or use --hand-method optimizer")
     if method in ("optimizer", "auto"):
@@ -107,7 +111,7 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
         stages = {side: HandStage(side, HandOptimizer(side)) for side in ("left", "right")}
         why = " (no trained MLP found)" if method == "auto" else ""
         return stages, f"hands: optimizer (left, right){why}"
-    raise HumdexError(f"unknown hand method {method!r}: use auto, mlp, optimizer or none")
+    raise HumdexError(f"unknown hand method {method!r}: use auto, mlp, mlp_pinch, optimizer or none")
 
 
 def hand_limits() -> tuple[np.ndarray, np.ndarray] | None:
