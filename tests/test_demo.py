@@ -158,3 +158,28 @@ def test_bad_session_options_fail_before_anything_starts(argv, message, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1] and err[-1].startswith("humdex: error:")
     assert not any("robot:" in line for line in err)  # refused before a robot was set up
+
+
+def test_sigterm_ends_the_demo_with_its_summary(tmp_path):
+    """`kill`/`docker stop` send SIGTERM: the session stops like Ctrl-C and the summary survives."""
+    import signal
+    import time
+
+    stats = tmp_path / "stats.json"
+    proc = subprocess.Popen([sys.executable, "-m", "humdex", "demo", "--no-fetch", "--hand-method",
+                             "none", "--stats", str(stats)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        lines = []
+        while not any("following" in line for line in lines):  # the loop is running
+            assert time.monotonic() < deadline and proc.poll() is None
+            lines.append(proc.stderr.readline())
+        time.sleep(1.0)  # let it tick a while (how many ticks is not the point)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "stopped (SIGTERM)" in err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert "ticks" in summary["loop"] and json.loads(stats.read_text())["loop"] == summary["loop"]

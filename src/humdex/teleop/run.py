@@ -77,6 +77,25 @@ def _log_to_stderr() -> None:
         log.setLevel(logging.INFO)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: the session ends as on Ctrl-C (sources stopped, summary printed/written)."""
+
+
+def _terminate_like_ctrl_c():
+    """Make SIGTERM (kill, docker stop, systemd) stop the loop the way Ctrl-C does, so the JSON
+    summary and --stats file are not lost; returns the previous handler (None off the main thread)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
 def check_options(o: SessionOptions) -> None:
     """Refuse options that cannot work before anything starts (a robot, a port, a T-pose wait):
     a NaN duration would never end, a negative one would end before the first tick, and a hand
@@ -159,6 +178,7 @@ def run_session(o: SessionOptions) -> dict:
     started = []
     realtime = realtime_scheduling(config.realtime_priority)  # threads started inside inherit it
     realtime.__enter__()
+    previous_sigterm = _terminate_like_ctrl_c()  # before calibration: a kill then is "interrupted"
     try:
         if runner is not None:
             runner.start()
@@ -183,9 +203,13 @@ def run_session(o: SessionOptions) -> dict:
             "space e-stop, q quit")
         try:
             loop.run(seconds=o.seconds)
-        except KeyboardInterrupt:
-            say("stopped (Ctrl-C)")
+        except KeyboardInterrupt as stop:
+            say("stopped (SIGTERM)" if isinstance(stop, Terminated) else "stopped (Ctrl-C)")
     finally:
+        if previous_sigterm is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous_sigterm)
         keys.stop()
         for item in reversed(started):
             item.stop()
