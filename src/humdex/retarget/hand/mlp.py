@@ -420,7 +420,8 @@ class PinchRefinedMLP(HandRetargeter):
     thumb-finger contact (which needs the gap right to ~5 mm) mostly fails. When a human thumb-
     finger gap is under the optimizer's `pinch_start` (3 cm), one Gauss-Newton step of the
     optimizer's cost (tips + pinch terms), from the MLP's joints, closes the gap; other frames are
-    the bare MLP. Cost: one optimizer iteration (~0.1 ms) on pinch frames only.
+    the bare MLP. Cost: one optimizer call on pinch frames only (measured ~0.7 ms per pinching hand
+    on the 2-core dev machine under load, against ~0.07 ms for the bare network stage).
     """
 
     def __init__(self, net: MLPRetargeter, iterations: int = 1):
