@@ -1,13 +1,13 @@
 """Benchmark of the simulated robot (issue targets), printing ONE JSON line.
 
 - tracking: the three TWIST2 reference motions, hands mounted, policy mode: fell, mean joint
-  error (target <= 0.08 rad), root height error; with the native (MuJoCo) body PD that the robot
-  uses and, as the behavioural reference, with the old Python PD (`tracking_python_pd`);
+  error (target <= 0.08 rad), root height error; with the robot's default body PD (TWIST2's explicit
+  law in NumPy) and with the optional MuJoCo-native PD (`tracking_native_pd`);
 - headless speed: `humdex sim --fast` equivalent (SimLoop on a real redis-server, hands, no
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
   measured in the same run as the baseline and their ratio; also as CPU-time factor (robot
   time / CPU seconds of the robot's thread: on a shared machine wall time mostly measures the
-  other processes), and the old Python-PD path on the in-process bus (`native_pd_speedup`); all
+  other processes), and the native-PD option on the in-process bus (`native_pd_speedup`); all
   variants interleaved in 0.5 s chunks (medians), so that they see the same load;
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
 - Redis round trip inside one tick: client writes a command, the robot reads and applies it,
@@ -67,7 +67,7 @@ def _start_redis(workdir: str) -> tuple[subprocess.Popen, str]:
     raise RuntimeError("redis-server did not start")
 
 
-def bench_tracking(seconds: float, pd: str = "native") -> dict:
+def bench_tracking(seconds: float, pd: str = "python") -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.robots.replay import replay
     from humdex.robots.sim import SimRobot
@@ -110,7 +110,7 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
         "bare": bare_chunk,
         "redis": loop_chunk(SimLoop(redis_robot, RedisBus.from_url(url))),
         "inprocess": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False), InProcessBus())),
-        "inprocess_python_pd": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False, pd="python"),
+        "inprocess_native_pd": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False, pd="native"),
                                                   InProcessBus())),
     }
     wall = {name: [] for name in variants}
@@ -129,10 +129,10 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
             "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
             "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
             "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
-            "python_pd_inprocess_bus_rtf": round(rtf["inprocess_python_pd"], 2),
-            "python_pd_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess_python_pd"], 2),
-            "native_pd_speedup": round(rtf["inprocess"] / rtf["inprocess_python_pd"], 3),
-            "native_pd_cpu_speedup": round(cpu_rtf["inprocess"] / cpu_rtf["inprocess_python_pd"], 3),
+            "native_pd_inprocess_bus_rtf": round(rtf["inprocess_native_pd"], 2),
+            "native_pd_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess_native_pd"], 2),
+            "native_pd_speedup": round(rtf["inprocess_native_pd"] / rtf["inprocess"], 3),
+            "native_pd_cpu_speedup": round(cpu_rtf["inprocess_native_pd"] / cpu_rtf["inprocess"], 3),
             "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
             "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
 
@@ -224,7 +224,7 @@ def main() -> int:
                   "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count()}
         tracking_s = 5.0 if args.quick else 20.0
         result["tracking"] = bench_tracking(tracking_s)
-        result["tracking_python_pd"] = bench_tracking(tracking_s, pd="python")
+        result["tracking_native_pd"] = bench_tracking(tracking_s, pd="native")
         result.update(bench_headless(url, 3.0 if args.quick else 10.0))
         result.update(bench_camera(url, [(640, 480), (320, 240)], 2.0 if args.quick else 5.0))
         result.update(bench_roundtrip(url, 100 if args.quick else 500))

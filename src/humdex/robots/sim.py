@@ -9,16 +9,14 @@ Two modes, chosen by whether the TWIST2 policy file is in the asset cache:
 In both modes the hands are physical: their joints follow the 20-D targets through MuJoCo position
 servos (a PD) within the real hand's limits, and report measured positions.
 
-The body PD of policy mode runs inside MuJoCo by default (`pd="native"`): each body actuator is
-an affine actuator whose force is kp·ctrl − kp·q − kd·q̇ clamped to ±kp, with ctrl = the policy's
-target, i.e. TWIST2's law re-evaluated by MuJoCo at every 1 ms step; one `mj_step(nstep=20)` per
-policy tick then replaces 20 Python round trips. The only numerical difference to the Python
-reference (`pd="python"`: torques computed in NumPy before each step, kept for comparison) is that
-MuJoCo's implicitfast integrator treats the kd·q̇ term implicitly, as it already does for joint
-damping and the hands' servos. Tests check both: under an explicit (Euler) integrator the two
-paths give the same trajectory to 1e-9 rad, torque saturation included; under the model's
-implicitfast they stay within 0.03 rad over 1 s of walking (measured ~0.015, a transient), and the
-bench tracks the three reference motions equally well with either.
+The body PD of policy mode is TWIST2's explicit law, torques computed in NumPy before each 1 ms
+step (`pd="python"`, the default), as TWIST2's own sim2sim does. `pd="native"` lets MuJoCo evaluate
+the same law (an affine actuator, force kp·ctrl − kp·q − kd·q̇ clamped to ±kp; one
+`mj_step(nstep=20)` per policy tick). Its only numerical difference is that MuJoCo's implicitfast
+integrator treats the kd·q̇ term implicitly: under an explicit (Euler) integrator the two paths give
+the same trajectory to 1e-9 rad, under implicitfast they differ by up to ~0.015 rad (a transient).
+The benchmark measured no reliable speed gain from it (0.98x to 1.09x across runs), so the default
+stays with the reference law; the option remains for comparison.
 """
 
 from __future__ import annotations
@@ -42,12 +40,12 @@ PD_IMPLEMENTATIONS = ("native", "python")
 
 class SimRobot(Robot):
     """The simulated robot. `mode`: "policy", "kinematic" or "auto" (policy when the file is present);
-    `pd`: "native" (MuJoCo evaluates TWIST2's PD, the fast default) or "python" (the reference)."""
+    `pd`: "python" (TWIST2's explicit PD in NumPy, the default) or "native" (MuJoCo evaluates it)."""
 
     control_dt = 1.0 / tw.POLICY_HZ
 
     def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native"):
+                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "python"):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
