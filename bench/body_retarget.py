@@ -21,21 +21,12 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 DEFAULT_CLIPS = [SHARED / "cmu_01_01.bvh", SHARED / "bandai1_bow_active_001.bvh"]
 TARGETS = {"frames_per_second": 3500.0, "p99_latency_ms": 0.5, "mean_deg": 3.0, "p95_deg": 7.5,
            "min_root_height_m": 0.4}
-
-
-def pin_one_core() -> int | None:
-    """Pin this process to one core (the issue's 'one core of this 2-core machine')."""
-    try:
-        core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
-        return core
-    except (AttributeError, OSError):
-        return None
 
 
 def quality(motion, qpos, keypoints) -> dict:

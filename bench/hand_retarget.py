@@ -25,19 +25,11 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 TARGETS = {"mlp_us_per_frame": 10.0, "optimizer_ms_per_frame": 0.5, "mlp_error_margin_mm": 2.0,
            "pinch_success_rate": 0.95, "train_seconds_20k": 600.0}
-
-
-def pin_one_core() -> int | None:
-    try:
-        core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
-        return core
-    except (AttributeError, OSError):
-        return None
 
 
 def time_single(fn, inputs: np.ndarray, repeats: int = 15, number: int = 400, reduce=np.median) -> float:

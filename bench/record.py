@@ -22,7 +22,6 @@ import os
 import random
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -30,14 +29,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import free_port, start_redis
 
 W, H = 640, 480
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def jpeg_pool(n: int = 30) -> list[bytes]:
@@ -82,20 +76,6 @@ def publisher(redis_url: str, endpoint: str) -> None:
             sock.send(encode_camera_message(W, H, pool[k_cam % len(pool)]))
             k_cam += 1
         time.sleep(max(0.0, min(k_bus / 50, k_cam / 30) - (time.monotonic() - t0)))
-
-
-def start_redis(workdir: Path) -> tuple[subprocess.Popen, str]:
-    port = free_port()
-    proc = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save",
-                             "", "--appendonly", "no", "--dir", str(workdir)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    for _ in range(200):
-        try:
-            socket.create_connection(("127.0.0.1", port), 0.2).close()
-            break
-        except OSError:
-            time.sleep(0.02)
-    return proc, f"redis://127.0.0.1:{port}/0"
 
 
 def proc_cpu_s(pid: int) -> float:

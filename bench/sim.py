@@ -23,14 +23,13 @@ import argparse
 import json
 import os
 import shutil
-import socket
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import free_port, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_ASSETS = ROOT.parent / "shared" / "assets"
@@ -38,33 +37,6 @@ if "HUMDEX_ASSET_DIR" not in os.environ and SHARED_ASSETS.is_dir():
     os.environ["HUMDEX_ASSET_DIR"] = str(SHARED_ASSETS)
 os.environ.setdefault("MUJOCO_GL", "egl")
 MOTIONS = ("0807_yanjie_walk_001.npz", "0807_yanjie_walk_006.npz", "accad_A3___Swing_t2.npz")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _start_redis(workdir: str) -> tuple[subprocess.Popen, str]:
-    port = _free_port()
-    proc = subprocess.Popen([shutil.which("redis-server") or "redis-server", "--port", str(port), "--bind",
-                             "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", workdir],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    # A `nice`d bench must not hand its niceness to the server: on a loaded machine a niced
-    # redis-server wakes late for every request, which is the scheduler's latency, not the bus's.
-    # Best effort (lowering niceness needs the privilege); the JSON line reports the value used.
-    try:
-        os.setpriority(os.PRIO_PROCESS, proc.pid, 0)
-    except OSError:
-        pass
-    for _ in range(500):
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.1).close()
-            return proc, f"redis://127.0.0.1:{port}/0"
-        except OSError:
-            time.sleep(0.02)
-    raise RuntimeError("redis-server did not start")
 
 
 def bench_tracking(seconds: float, pd: str = "python") -> dict:
@@ -147,7 +119,7 @@ def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -
     out = {}
     for w, h in resolutions:
         robot = SimRobot(mode="policy", hands=True, camera=True)
-        port = _free_port()
+        port = free_port()
         stream = CameraStream(robot.model.nq, True, CameraSpec(w, h, 30), f"tcp://127.0.0.1:{port}")
         sub = CameraSubscriber(f"tcp://127.0.0.1:{port}", conflate=False)
         loop = SimLoop(robot, RedisBus.from_url(url), camera=stream)
@@ -216,7 +188,7 @@ def main() -> int:
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "src"))
     workdir = tempfile.mkdtemp(prefix="humdex-bench-")
-    redis_proc, url = _start_redis(workdir)
+    redis_proc, url = start_redis(workdir)
     try:
         result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering",
                   "bench_nice": os.getpriority(os.PRIO_PROCESS, 0),

@@ -32,17 +32,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import free_port, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():
     os.environ["HUMDEX_ASSET_DIR"] = str(SHARED / "assets")
-
-
-def _free_port(kind=socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _hand_stages():
@@ -133,7 +128,7 @@ def bench_vmc(seconds: float, rate: float) -> dict:
     bundles = [slimevr_bundle(*body_locals(t, sk), t) for t in np.arange(0, PROGRAM_SECONDS, 0.05)]
 
     def run(send: bool) -> dict:
-        port = _free_port(socket.SOCK_DGRAM)
+        port = free_port(socket.SOCK_DGRAM)
         proc = subprocess.Popen([sys.executable, "-c", _RECEIVER, str(port), "0.5", str(seconds)],
                                 stdout=subprocess.PIPE, text=True)
         assert proc.stdout.readline().strip() == "ready"
@@ -206,20 +201,11 @@ def drill_redis(seconds: float = 6.0) -> dict:
     from humdex.teleop.session import build_loop
     from humdex.teleop.state_machine import IDLE_BODY
 
-    port = _free_port()
+    port = free_port()
     workdir = tempfile.mkdtemp()
 
     def start():
-        p = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "",
-                              "--appendonly", "no", "--dir", workdir],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for _ in range(500):
-            try:
-                socket.create_connection(("127.0.0.1", port), 0.1).close()
-                return p
-            except OSError:
-                time.sleep(0.01)
-        raise RuntimeError("redis-server did not start")
+        return start_redis(workdir, port)[0]
 
     server = start()
     bus = RedisBus.from_url(f"redis://127.0.0.1:{port}/0", timeout_s=0.05)
