@@ -95,3 +95,14 @@ def test_loopback_test_driver_runs_from_the_cli(redis_server, capsys):
                  "--seconds", "0.2"]) == 0
     client = redis.Redis(port=redis_server.port)
     assert len(json.loads(client.get("state_wuji_hand_left_unitree_g1_with_hands"))) == 20
+
+
+@pytest.mark.parametrize("option, value", [("--rate", "nan"), ("--rate", "-5"), ("--cutoff", "-1"),
+                                           ("--cutoff", "inf")])
+def test_rates_that_would_make_the_filter_unsafe_are_one_line_errors(redis_server, capsys, option, value):
+    from humdex.cli import main
+
+    code = main(["hand-server", "--side", "right", "--redis", redis_server.url, "--driver", "loopback-test",
+                 "--seconds", "0.2", option, value])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and option.lstrip("-") in err[0].replace("_hz", "")

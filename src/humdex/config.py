@@ -32,8 +32,11 @@ def load_config(model: type[M], path: str | Path | None = None, **overrides) -> 
             raise ConfigError(f"config file not found: {path}")
         try:
             loaded = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+        except yaml.YAMLError as exc:  # PyYAML's message spans lines; keep its position and cause
+            mark = getattr(exc, "problem_mark", None)
+            where = f":{mark.line + 1}" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ConfigError(f"{path}{where}: not valid YAML: {problem}") from exc
         if not isinstance(loaded, dict):
             raise ConfigError(f"{path}: expected a mapping at the top level")
         data.update(loaded)
@@ -43,7 +46,8 @@ def load_config(model: type[M], path: str | Path | None = None, **overrides) -> 
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"{path or 'config'}: {where}: {first['msg']}") from exc
+        source = path or "options"
+        raise ConfigError(f"{source}: {where}: {first['msg']}") from exc
 
 
 def dump_config(config: BaseModel, path: str | Path) -> None:

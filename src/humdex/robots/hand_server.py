@@ -21,6 +21,7 @@ from collections import Counter
 from collections.abc import Callable
 
 import numpy as np
+from pydantic import Field
 
 from humdex.bus.base import Bus, now_ms
 from humdex.config import StrictModel
@@ -34,9 +35,11 @@ class HandServerConfig(StrictModel):
     side: str = "right"
     redis: str = "redis://127.0.0.1:6379/0"
     robot_key: str = "unitree_g1_with_hands"
-    rate_hz: float = 100.0
-    cutoff_hz: float = 5.0  # first-order low-pass on the targets
-    stale_after_s: float = STALE_AFTER_S
+    # Bounds matter: a NaN or negative rate or cutoff would make the low-pass gain NaN or negative,
+    # and that is what the hand would receive.
+    rate_hz: float = Field(100.0, gt=0, le=1000, allow_inf_nan=False)
+    cutoff_hz: float = Field(5.0, gt=0, allow_inf_nan=False)  # first-order low-pass on the targets
+    stale_after_s: float = Field(STALE_AFTER_S, gt=0, allow_inf_nan=False)
     serial: str | None = None  # Wuji hand serial number; None: the only one connected
     driver: str = "wujihandpy"  # or "loopback-test" (a no-hardware stand-in for testing)
 
