@@ -85,7 +85,41 @@ class _RecentFrames:
         return frames[-1] if frames else None
 
 
-class ZmqJpegCamera(CameraSource):
+class _ReceiverCamera(CameraSource):
+    """A source whose device is read by a background thread into the last few frames."""
+
+    def _start_receiver(self, name: str) -> None:
+        self._recent = _RecentFrames()
+        self._seq = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, name=name, daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        raise NotImplementedError
+
+    def _deliver(self, width: int, height: int, jpeg: bytes | None = None,
+                 rgb: np.ndarray | None = None) -> None:
+        self._seq += 1
+        self._recent.frames.append(CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
+                                               rgb=rgb, t_mono=time.monotonic()))
+
+    def latest(self) -> CameraFrame | None:
+        return self._recent.latest()
+
+    def next_after(self, seq: int | None) -> CameraFrame | None:
+        return self._recent.next_after(seq)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self._close_device()
+
+    def _close_device(self) -> None:
+        raise NotImplementedError
+
+
+class ZmqJpegCamera(_ReceiverCamera):
     """Subscriber of the TWIST2 camera stream; a background thread keeps the newest frames."""
 
     def __init__(self, endpoint: str = "tcp://127.0.0.1:5555"):
@@ -102,12 +136,8 @@ class ZmqJpegCamera(CameraSource):
         except zmq.ZMQError as exc:
             self._sock.close()
             raise CameraError(f"cannot connect to camera stream {endpoint}: {exc}") from exc
-        self._recent = _RecentFrames()
-        self._seq = 0
         self.bad_messages = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._receive, name="camera-rx", daemon=True)
-        self._thread.start()
+        self._start_receiver("camera-rx")
 
     def _receive(self) -> None:
         import zmq
@@ -126,23 +156,13 @@ class ZmqJpegCamera(CameraSource):
             except ParseError:
                 self.bad_messages += 1
                 continue
-            self._seq += 1
-            self._recent.frames.append(CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
-                                                   t_mono=time.monotonic()))
+            self._deliver(width, height, jpeg=jpeg)
 
-    def latest(self) -> CameraFrame | None:
-        return self._recent.latest()
-
-    def next_after(self, seq: int | None) -> CameraFrame | None:
-        return self._recent.next_after(seq)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1.0)
+    def _close_device(self) -> None:
         self._sock.close()
 
 
-class RealSenseCamera(CameraSource):
+class RealSenseCamera(_ReceiverCamera):
     """Colour stream of an Intel RealSense (needs `pyrealsense2` and a connected device)."""
 
     def __init__(self, width: int = 640, height: int = 480, fps: int = 30, serial: str | None = None):
@@ -161,11 +181,7 @@ class RealSenseCamera(CameraSource):
             self._pipeline.start(config)
         except RuntimeError as exc:
             raise CameraError(f"no RealSense camera could be started: {exc}") from exc
-        self._recent = _RecentFrames()
-        self._seq = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._receive, name="realsense-rx", daemon=True)
-        self._thread.start()
+        self._start_receiver("realsense-rx")
 
     def _receive(self) -> None:
         while not self._stop.is_set():
@@ -177,19 +193,9 @@ class RealSenseCamera(CameraSource):
             if not color:
                 continue
             rgb = np.asanyarray(color.get_data()).copy()
-            self._seq += 1
-            self._recent.frames.append(CameraFrame(self._seq, _now_ms(), rgb.shape[1],
-                                                   rgb.shape[0], rgb=rgb, t_mono=time.monotonic()))
+            self._deliver(rgb.shape[1], rgb.shape[0], rgb=rgb)
 
-    def latest(self) -> CameraFrame | None:
-        return self._recent.latest()
-
-    def next_after(self, seq: int | None) -> CameraFrame | None:
-        return self._recent.next_after(seq)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
+    def _close_device(self) -> None:
         self._pipeline.stop()
 
 
