@@ -127,6 +127,34 @@ class MocapSource:
             self.health.errors[reason] = self.health.errors.get(reason, 0) + 1
 
 
+class SocketReceiverSource(MocapSource):
+    """A source that reads one socket in a background thread (`_run`, until `_halt` is set);
+    subclasses open the socket in `_start` and hand it to `_launch`."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._sock: Any = None
+        self._thread: threading.Thread | None = None
+        self._halt = threading.Event()
+
+    def _launch(self, sock: Any, thread_name: str) -> None:
+        self._sock = sock
+        self._halt.clear()
+        self._thread = threading.Thread(target=self._run, name=thread_name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+    def _stop(self) -> None:
+        self._halt.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
 class PacedThread:
     """Calls `tick(k)` at `rate` Hz on a monotonic deadline schedule in a daemon thread (for
     sources that generate or replay data rather than receive it)."""

@@ -15,14 +15,13 @@ records in this format.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 
 import numpy as np
 
 from humdex.errors import HumdexError
 from humdex.frames import HandKeypoints
-from humdex.mocap.base import MocapSource
+from humdex.mocap.base import SocketReceiverSource
 
 log = logging.getLogger("humdex.mocap")
 
@@ -44,7 +43,7 @@ def parse_record(line: str) -> tuple[str, np.ndarray, np.ndarray]:
     return serial, values[:, :3].copy(), quats
 
 
-class ManusSource(MocapSource):
+class ManusSource(SocketReceiverSource):
     """Hand source: `{side: HandKeypoints("manus25")}` per message."""
 
     kind = "hands"
@@ -61,9 +60,6 @@ class ManusSource(MocapSource):
             if side not in ("left", "right"):
                 raise HumdexError(f"glove side must be left or right, got {side!r}")
         self._ctx = None
-        self._sock = None
-        self._thread: threading.Thread | None = None
-        self._halt = threading.Event()
         self._current: dict[str, HandKeypoints] = {}
         self.endpoint = f"tcp://{host}:{port}"
 
@@ -114,10 +110,7 @@ class ManusSource(MocapSource):
             raise HumdexError(f"cannot open the Manus PULL socket {self.endpoint}: {exc}") from exc
         if not self.connect and self.port == 0:
             self.endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)
-        self._sock = sock
-        self._halt.clear()
-        self._thread = threading.Thread(target=self._run, name="manus-receiver", daemon=True)
-        self._thread.start()
+        self._launch(sock, "manus-receiver")
 
     def _run(self) -> None:
         import zmq
@@ -130,11 +123,3 @@ class ManusSource(MocapSource):
             except zmq.ZMQError:
                 return
             self.handle_message(payload)
-
-    def _stop(self) -> None:
-        self._halt.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None

@@ -27,7 +27,7 @@ import time
 
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
-from humdex.mocap.base import MocapSource, Sample
+from humdex.mocap.base import Sample, SocketReceiverSource
 from humdex.mocap.body_model import Skeleton, _qmul, _qrot
 
 DEFAULT_HOST = "127.0.0.1"
@@ -242,7 +242,7 @@ class VmcDecoder:
         return self.skeleton.fk(local, pelvis, timestamp)
 
 
-class VmcSource(MocapSource):
+class VmcSource(SocketReceiverSource):
     """UDP receiver of VMC/OSC; one HumanFrame per bundle (or per `/VMC/Ext/T` when a sender
     does not bundle its messages).
 
@@ -263,9 +263,6 @@ class VmcSource(MocapSource):
         self._dirty = False
         self._fk_lock = threading.Lock()
         self._fk_cache: Sample | None = None
-        self._sock: socket.socket | None = None
-        self._thread: threading.Thread | None = None
-        self._halt = threading.Event()
 
     @property
     def address(self) -> tuple[str, int]:
@@ -282,18 +279,7 @@ class VmcSource(MocapSource):
 
             raise HumdexError(f"cannot listen for VMC on {self.host}:{self.port}: {exc}") from exc
         sock.settimeout(0.2)
-        self._sock = sock
-        self._halt.clear()
-        self._thread = threading.Thread(target=self._run, name="vmc-receiver", daemon=True)
-        self._thread.start()
-
-    def _stop(self) -> None:
-        self._halt.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        self._launch(sock, "vmc-receiver")
 
     def handle_datagram(self, data: bytes, receive_time: float | None = None) -> bool:
         """Decode one datagram; True when it completed a frame (delivered)."""
