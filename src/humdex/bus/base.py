@@ -63,6 +63,12 @@ class Bus(ABC):
     def _set_many(self, values: dict[str, str]) -> None:
         """Write all values (atomically where the backend can)."""
 
+    def get_many(self, names: Sequence[str]) -> list[str | bytes | None]:
+        """Raw values of any keys in one round trip (None when absent or unreachable): for
+        readers of keys beyond the command/state contract, such as the recorder's stamps and
+        hand tracking. Decoding and validation are the caller's."""
+        return self._get_many(names)
+
     def close(self) -> None:
         """Release the connection; the default has none."""
 

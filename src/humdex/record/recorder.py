@@ -93,8 +93,9 @@ def _specs(mode: str, robot: str) -> list[_Spec]:
 class BusSampler:
     """Reads every key a mode records in one round trip and validates each value.
 
-    Works on the project's `humdex.bus.Bus` (its multi-get; the Bus has no public raw read of
-    hand tracking and hand-state stamps, so this adapter does the decoding itself). A value
+    Works on the project's `humdex.bus.Bus` through its raw multi-key read (`get_many`); the
+    recorder's keys go beyond the command/state contract (hand tracking, hand-state stamps), so
+    this adapter does the decoding itself. A value
     that is not what the contract says is recorded as None and counted in `malformed`.
     """
 
@@ -102,7 +103,6 @@ class BusSampler:
         self.bus = bus
         self.specs = _specs(mode, robot)
         self.names = [s.key for s in self.specs]
-        self._get_many = getattr(bus, "get_many", None) or bus._get_many
         self.malformed: dict[str, int] = {}
 
     def _bad(self, name: str) -> None:
@@ -110,7 +110,7 @@ class BusSampler:
 
     def sample(self) -> dict:
         values = {}
-        for spec, raw in zip(self.specs, self._get_many(self.names), strict=True):
+        for spec, raw in zip(self.specs, self.bus.get_many(self.names), strict=True):
             values[spec.field] = None if raw is None else self._decode(spec, raw)
             if spec.kind == "json":
                 tracking = values[spec.field]
