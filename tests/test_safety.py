@@ -5,25 +5,15 @@ import logging
 import time
 
 import numpy as np
-import pytest
 
 from humdex.assets import g1_joint_limits
 from humdex.frames import RobotCommand
-from humdex.mocap.base import MocapSource
+from humdex.teleop.session import ManualSource
 from humdex.mocap.synthetic import SyntheticOperator
 from humdex.teleop.loop import LoopConfig, TeleopLoop
 from humdex.teleop.safety import BusGuard, CommandGuard, FaultLog, FreshnessWatchdog, SafetyConfig
 from test_demo import assert_loop_accounting
 from humdex.teleop.state_machine import IDLE_BODY, Command
-
-
-class ManualSource(MocapSource):
-    """A source fed by the test, with explicit receive times."""
-
-    name = "manual"
-
-    def push(self, value, t):
-        return self._deliver(value, t)
 
 
 def _reach_retarget(frame):
