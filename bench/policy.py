@@ -4,13 +4,16 @@ comparison), proof of learning on a dataset written through the project's export
 
     python bench/policy.py            # everything (several minutes on a CPU)
     python bench/policy.py --quick    # fewer steps, for a smoke run
+    python bench/policy.py --sim-data # learn on episodes recorded from the simulated robot
 
 Learning data: synthetic episodes (`humdex.policy.act.data.synthetic_episodes`: a goal shown in
 the image, a periodic motion, state = previous action) written as a recording in the episode
 format, exported with `humdex.record.lerobot.export_lerobot` and read back with the training
-loader, i.e. the same path as recorded robot data. Baselines measured in the same run: a
-constant-mean predictor (training-set mean action) for the held-out replay error, and the small
-config's step time for the full one.
+loader, i.e. the same path as recorded robot data. With --sim-data the episodes are really
+recorded: `humdex sim --no-policy` (kinematic, low CPU) + `humdex teleop --body synthetic` +
+`humdex record --robot-data` over a private redis-server, then `humdex dataset export`.
+Baselines measured in the same run: a constant-mean predictor (training-set mean action) for
+the held-out replay error, and the small config's step time for the full one.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -65,16 +69,28 @@ def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[fl
 
 
 def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int]) -> dict:
-    """Train on an exported dataset; training-loss fall and held-out replay error vs the mean."""
-    from humdex.policy.act.checkpoint import load_checkpoint
-    from humdex.policy.act.data import load_lerobot_dataset, synthetic_episodes, write_recording
-    from humdex.policy.act.train import TrainConfig, train
+    """Train on synthetic episodes exported as a dataset; loss fall and held-out replay error."""
+    from humdex.policy.act.data import synthetic_episodes, write_recording
     from humdex.record.lerobot import export_lerobot
 
     source = synthetic_episodes(episodes, length, image_size=(96, 128), seed=7)
     write_recording(source, work / "recording")
     export_lerobot(work / "recording", work / "dataset", progress=False, log=lambda m: None)
-    cfg = TrainConfig(dataset=str(work / "dataset"), out=str(work / "run"), preset="tiny",
+    out = {"learn_data": "synthetic episodes written through the project's episode writer + "
+                         "LeRobot exporter (no simulated-robot recording)",
+           "learn_episodes": episodes, "learn_frames_per_episode": length}
+    out.update(train_and_replay(work / "dataset", work / "run", steps, image))
+    return out
+
+
+def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int]) -> dict:
+    """Train the tiny preset on `dataset`; training-loss fall (total and L1 alone) and the
+    held-out episodes' replay L1 against the training-set mean action (same run's baseline)."""
+    from humdex.policy.act.checkpoint import load_checkpoint
+    from humdex.policy.act.data import load_lerobot_dataset
+    from humdex.policy.act.train import TrainConfig, train
+
+    cfg = TrainConfig(dataset=str(dataset), out=str(run), preset="tiny",
                       model={"image_height": image[0], "image_width": image[1]}, steps=steps,
                       batch_size=16, lr=1e-3, lr_backbone=1e-4, val_every=max(steps // 4, 1),
                       val_fraction=0.15, seed=0)
@@ -87,7 +103,7 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
 
     # held-out replay: every frame of the validation episodes, the first action of each chunk
     ckpt = load_checkpoint(result.best)
-    loaded = load_lerobot_dataset(work / "dataset", image_size=image)
+    loaded = load_lerobot_dataset(dataset, image_size=image)
     held = [loaded.episodes[i] for i in stage["val_episodes"]]
     train_eps = [loaded.episodes[i] for i in stage["train_episodes"]]
     mean_action = np.concatenate([e.actions for e in train_eps]).mean(0)
@@ -102,9 +118,6 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
             baseline.append(np.abs(mean_action - ep.actions[t]).mean())
     policy_err, base_err = float(np.mean(errors)), float(np.mean(baseline))
     return {
-        "learn_data": "synthetic episodes written through the project's episode writer + LeRobot "
-                      "exporter (no simulated-robot recording)",
-        "learn_episodes": episodes, "learn_frames_per_episode": length,
         "learn_preset": f"tiny at {image[0]}x{image[1]}", "learn_steps": steps,
         "learn_train_s": round(train_s, 1),
         "train_loss_first": round(statistics.median(total[:k]), 4),
@@ -115,6 +128,101 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
         "heldout_l1_policy": round(policy_err, 5), "heldout_l1_mean_baseline": round(base_err, 5),
         "heldout_baseline_over_policy_x": round(base_err / policy_err, 2),
     }
+
+
+def _humdex(*args: str, log: Path) -> subprocess.Popen:
+    """One `humdex` CLI child, its output to `log` (read back when it fails)."""
+    with open(log, "wb") as fh:
+        return subprocess.Popen([sys.executable, "-m", "humdex", *args], stdout=fh,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+
+def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """Terminate a child (SIGTERM lets the CLI print its summary), kill it if it lingers."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _wait_for(proc: subprocess.Popen, log: Path, text: str, timeout_s: float) -> None:
+    """Block until `text` shows in a child's log; a clear error if it exits or stays silent."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in log.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            break
+        time.sleep(0.1)
+    tail = log.read_text(errors="replace").strip().splitlines()[-3:]
+    raise RuntimeError(f"{log.stem} never printed {text!r} (rc {proc.poll()}): {' | '.join(tail)}")
+
+
+def record_sim_dataset(work: Path, episodes: int, episode_s: float) -> tuple[Path, dict]:
+    """Record robot-data episodes from the simulated G1 (kinematic mode: low CPU) driven by the
+    synthetic operator, over a private redis-server and camera port, then export them with
+    `humdex dataset export`: the whole user path, each part its own process."""
+    from _common import free_port, start_redis
+
+    redis, url = start_redis(work)
+    camera = f"tcp://127.0.0.1:{free_port()}"
+    logs = {name: work / f"{name}.log" for name in ("sim", "teleop", "record")}
+    children: list[subprocess.Popen] = []
+    try:
+        sim = _humdex("sim", "--redis", url, "--camera", "160x120@30", "--camera-endpoint", camera,
+                      "--no-policy", log=logs["sim"])
+        children.append(sim)
+        _wait_for(sim, logs["sim"], "serving on", 120)
+        teleop = _humdex("teleop", "--body", "synthetic", "--hands", "synthetic", "--robot", url,
+                         "--follow", log=logs["teleop"])
+        children.append(teleop)
+        _wait_for(teleop, logs["teleop"], "following", 120)
+        t0 = time.perf_counter()
+        rec = _humdex("record", "--robot-data", "--redis", url, "--camera", camera,
+                      "--out", str(work / "sim_recording"), "--keys", "none", "--quiet",
+                      "--episode-seconds", str(episode_s), "--episodes", str(episodes),
+                      log=logs["record"])
+        children.append(rec)
+        rc = rec.wait(episodes * episode_s + 120)
+        record_s = time.perf_counter() - t0
+        if rc != 0:
+            raise RuntimeError(f"humdex record failed (rc {rc}): "
+                               + logs["record"].read_text(errors="replace")[-300:])
+    finally:
+        for proc in reversed(children):
+            _stop(proc)
+        _stop(redis)
+    export = subprocess.run([sys.executable, "-m", "humdex", "dataset", "export",
+                             str(work / "sim_recording"), "--out", str(work / "sim_dataset"),
+                             "--no-progress"], check=False, capture_output=True, text=True,
+                             timeout=300)
+    if export.returncode != 0:
+        raise RuntimeError(f"humdex dataset export failed: {export.stderr.strip()[-300:]}")
+    return work / "sim_dataset", {
+        "learn_data": "recorded from the simulated G1 in kinematic mode (--no-policy: joints and "
+                      "root set from the command, low CPU) driven by the synthetic operator "
+                      "(body + hands) over a private redis-server, camera 160x120@30, "
+                      "exported with `humdex dataset export`",
+        "learn_episodes_requested": episodes, "learn_episode_s": episode_s,
+        "learn_record_wall_s": round(record_s, 1),
+    }
+
+
+def sim_learning(work: Path, steps: int, episodes: int, episode_s: float,
+                 image: tuple[int, int]) -> dict:
+    """The learning target on data recorded from the simulated robot (see record_sim_dataset)."""
+    from humdex.policy.act.data import load_lerobot_dataset
+
+    dataset, out = record_sim_dataset(work, episodes, episode_s)
+    eps = load_lerobot_dataset(dataset, image_size=None).episodes
+    out["learn_episodes"] = len(eps)
+    out["learn_frames"] = int(sum(len(e) for e in eps))
+    out["learn_frames_per_episode"] = [len(e) for e in eps]
+    out.update(train_and_replay(dataset, work / "sim_run", steps, image))
+    return out
 
 
 def deployment(work: Path, seconds: float, sim_nice: int = 0, realtime: int = 0) -> dict:
@@ -147,6 +255,11 @@ def main() -> int:
     parser.add_argument("--skip-full", action="store_true", help="skip the 480x640 config")
     parser.add_argument("--learn-steps", type=int, default=None)
     parser.add_argument("--deploy-seconds", type=float, default=None)
+    parser.add_argument("--sim-data", action="store_true",
+                        help="learn on episodes recorded from the simulated robot (sim + synthetic "
+                             "teleop + recorder + export) instead of synthetic episodes")
+    parser.add_argument("--sim-episodes", type=int, default=10)
+    parser.add_argument("--sim-episode-seconds", type=float, default=4.0)
     args = parser.parse_args()
     torch.manual_seed(0)
     threads = torch.get_num_threads()
@@ -165,8 +278,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         steps = args.learn_steps or (60 if args.quick else 300)
-        out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
-                            image=(32, 32)))
+        if args.sim_data:
+            out.update(sim_learning(work, steps, args.sim_episodes, args.sim_episode_seconds,
+                                    image=(32, 32)))
+        else:
+            out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
+                                image=(32, 32)))
         # the simulator yields the CPU to the loop (a real robot computes on its own machine)
         out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20), sim_nice=10))
     out["targets_met"] = {
