@@ -22,14 +22,28 @@ log = logging.getLogger("humdex.teleop")
 
 
 class BodyStage:
-    """HumanFrame -> 35-D command through the IK and the command builder."""
+    """HumanFrame -> 35-D command through the IK and the command builder.
 
-    def __init__(self, config_path: str | Path | None = None) -> None:
+    Live teleop drives a physical robot, so the IK's torso avoidance (elbows and wrists kept
+    outside a capsule around the torso) is on by default here, although the shipped IK config
+    leaves it off for offline retargeting. Without it, an operator whose hands rest against the
+    belly (a bow, clasped hands) makes the G1 press its hands into its own hips: the contact
+    twists the wrist against its torque limit (0.7 rad off its target on
+    bandai1_bow_active_001.bvh) and the policy fights it with the legs.
+    `torso_avoidance=None` means: on with the default config, as written with `config_path`.
+    """
+
+    def __init__(self, config_path: str | Path | None = None,
+                 torso_avoidance: bool | None = None) -> None:
         from humdex.retarget.body import BodyRetargeter
         from humdex.retarget.body_config import load_body_config
         from humdex.retarget.command import CommandStream
 
         config = load_body_config(config_path) if config_path else load_body_config()
+        if torso_avoidance is None:
+            torso_avoidance = True if not config_path else config.collision.enabled
+        config = config.model_copy(update={
+            "collision": config.collision.model_copy(update={"enabled": bool(torso_avoidance)})})
         self.ik = BodyRetargeter(config)
         self.commands = CommandStream()
         self.last_qpos: np.ndarray | None = None
