@@ -111,7 +111,7 @@ def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int
     emb = torch.zeros(1, dtype=torch.long)
     for ep in held:
         for t in range(len(ep)):
-            state = torch.from_numpy(ep.states[t])[None]
+            state = torch.from_numpy(np.array(ep.states[t]))[None]  # copy: the array is read-only
             img = torch.from_numpy(np.ascontiguousarray(ep.frames[t])).permute(2, 0, 1)[None]
             pred = ckpt.policy.predict_chunk(state, img, emb)[0, 0].numpy()
             errors.append(np.abs(pred - ep.actions[t]).mean())
@@ -206,7 +206,7 @@ def record_sim_dataset(work: Path, episodes: int, episode_s: float) -> tuple[Pat
                       "root set from the command, low CPU) driven by the synthetic operator "
                       "(body + hands) over a private redis-server, camera 160x120@30, "
                       "exported with `humdex dataset export`",
-        "learn_episodes_requested": episodes, "learn_episode_s": episode_s,
+        "learn_sim_mode": "kinematic", "learn_episodes_requested": episodes, "learn_episode_s": episode_s,
         "learn_record_wall_s": round(record_s, 1),
     }
 
@@ -277,7 +277,8 @@ def main() -> int:
         out["paper_over_small_step_x"] = round(full[-1] / statistics.median(small), 1)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        steps = args.learn_steps or (60 if args.quick else 300)
+        # recorded sim data (10 x 120 frames, 75-D) needs more steps than the synthetic episodes
+        steps = args.learn_steps or (60 if args.quick else 1000 if args.sim_data else 300)
         if args.sim_data:
             out.update(sim_learning(work, steps, args.sim_episodes, args.sim_episode_seconds,
                                     image=(32, 32)))
