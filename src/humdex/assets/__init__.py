@@ -8,8 +8,7 @@ Names are resolved lazily so that `import humdex.assets` stays cheap.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from humdex._lazy import lazy_getattr
 
 _EXPORTS: dict[str, str] = {
     "G1_JOINT_NAMES": "g1",
@@ -31,11 +30,6 @@ _EXPORTS: dict[str, str] = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'humdex.assets' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"humdex.assets.{module}"), name)
-
+__getattr__ = lazy_getattr(__name__, _EXPORTS)
 
 __all__ = sorted(_EXPORTS)

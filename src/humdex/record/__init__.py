@@ -11,8 +11,7 @@ Names are resolved lazily so that `import humdex.record` stays cheap.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from humdex._lazy import lazy_getattr
 
 _EXPORTS: dict[str, str] = {
     "EpisodeWriter": "episode",
@@ -34,11 +33,6 @@ _EXPORTS: dict[str, str] = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'humdex.record' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"humdex.record.{module}"), name)
-
+__getattr__ = lazy_getattr(__name__, _EXPORTS)
 
 __all__ = sorted(_EXPORTS)
