@@ -127,7 +127,7 @@ def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -
 
         def before_tick(k):
             while (frame := sub.receive(timeout_s=0)) is not None:
-                received.append(frame.received_at)
+                received.append(frame.t_mono)
 
         loop.run(seconds=1.0, fast=False, before_tick=before_tick)  # warm up, subscription joins
         received.clear()

@@ -139,15 +139,14 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
 def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     from conftest import free_port
 
-    from humdex.bus.camera import CameraPublisher
-    from humdex.record.cameras import ZmqJpegCamera
+    from humdex.bus.camera import CameraPublisher, CameraSubscriber
 
     cfg = act_config("tiny", image_height=32, image_width=32)
     rng = np.random.default_rng(0)
     stats = compute_stats(rng.normal(size=(32, 71)), rng.normal(size=(32, 75)) * 0.05)
     ckpt = load_checkpoint(save_checkpoint(tmp_path / "img", ACTPolicy(cfg, Normalizer({"robot": stats}))))
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    publisher, camera = CameraPublisher(endpoint), ZmqJpegCamera(endpoint)
+    publisher, camera = CameraPublisher(endpoint), CameraSubscriber(endpoint)
     streaming = threading.Event()
     streaming.set()
     done = threading.Event()

@@ -124,3 +124,27 @@ def test_simulated_head_camera_streams_rendered_frames():
     finally:
         sub.close()
         stream.close()
+
+
+def test_subscriber_buffers_every_frame_in_order_and_knows_the_latest():
+    """One subscriber for every reader: the recorder's oldest-first reads, the policy's latest."""
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    pub, sub = CameraPublisher(endpoint), CameraSubscriber(endpoint, conflate=False)
+    try:
+        jpeg = encode_jpeg(_gradient(16, 16))
+        joined = _receive_after_join(pub, sub, lambda: pub.publish_jpeg(16, 16, jpeg))
+        assert joined is not None
+        while sub.receive(timeout_s=0.2) is not None:  # drain the join's extra copies
+            pass
+        for width in (17, 18, 19, 20):  # none read yet: the buffer keeps all, nothing conflated
+            assert pub.publish_jpeg(width, 16, jpeg) > 0
+            time.sleep(0.02)  # the publisher's own 2-message queue drops a burst
+        got = [sub.receive(timeout_s=5) for _ in range(4)]
+        assert [f.width for f in got] == [17, 18, 19, 20]
+        assert np.diff([f.seq for f in got]).tolist() == [1, 1, 1]
+        assert [f.t_mono for f in got] == sorted(f.t_mono for f in got)
+        assert sub.latest().width == 20 and sub.next_after(got[1].seq).width == 19
+        assert sub.receive(timeout_s=0) is None  # nothing new
+    finally:
+        pub.close()
+        sub.close()

@@ -264,45 +264,103 @@ def test_sigterm_closes_the_running_episode(tmp_path, redis_server, publishers):
     assert len(load_episode(out / "episode_0000")) >= 10
 
 
-class _StubCamera:
-    """A camera whose newest frame is set by the test (the phase logic only reads stamps)."""
+class _PushedCamera:
+    """A camera whose frames the test pushes (real FrameBuffer, real arrival stamps)."""
 
     def __init__(self):
-        self.frame = None
+        from humdex.bus.camera import FrameBuffer
+
+        self.buffer = FrameBuffer(depth=8)
+        self.jpeg = _jpeg(0)
+
+    def push(self):
+        return self.buffer.push(W, H, jpeg=self.jpeg)
 
     def latest(self):
-        return self.frame
+        return self.buffer.latest()
 
-    def close(self):
-        pass
+    def next_after(self, seq):
+        return self.buffer.next_after(seq)
+
+    def wait_after(self, seq, timeout_s):
+        return self.buffer.wait_after(seq, timeout_s)
 
 
-def test_phase_lock_steers_sampling_to_mid_frame(tmp_path, redis_server):
-    from humdex.record.cameras import CameraFrame
+def test_camera_paced_clock_records_each_frame_once_and_counts_stalls():
+    from humdex.record.pacing import CameraPacedClock
 
-    camera = _StubCamera()
-    rec = _recorder(tmp_path, redis_server.url, camera)
+    camera = _PushedCamera()
+    clock = CameraPacedClock(camera, fps=30)
+    camera.push()
+    first = clock.wait()
+    assert first.frame.seq == 1 and not first.stalled
+    # a tick that came late finds three new frames: it takes the oldest, and the next two
+    # follow at half a period each (catching up without skipping or repeating any)
+    for _ in range(3):
+        camera.push()
+    seqs = [clock.wait() for _ in range(3)]
+    assert [t.frame.seq for t in seqs] == [2, 3, 4] and not any(t.stalled for t in seqs)
+    gaps = np.diff([first.t_trigger] + [t.t_trigger for t in seqs])
+    assert (gaps >= 0.5 / 30 - 1e-6).all()
+    # the camera goes silent: stall ticks repeat the last image, 1.5 periods then 1 period apart
+    stall1, stall2 = clock.wait(), clock.wait()
+    assert stall1.stalled and stall2.stalled and stall1.frame.seq == stall2.frame.seq == 4
+    assert stall1.t_trigger - seqs[-1].t_trigger == pytest.approx(1.5 / 30)
+    assert stall2.t_trigger - stall1.t_trigger == pytest.approx(1 / 30)
+    # the camera comes back: the tick fires on the new frame's arrival, not on the grid
+    pusher = threading.Timer(0.01, camera.push)
+    pusher.start()
+    back = clock.wait()
+    pusher.join()
+    assert back.frame.seq == 5 and not back.stalled
+    assert back.t_trigger == pytest.approx(camera.latest().t_mono)
+
+
+def test_drifting_camera_clock_is_recorded_without_duplicates_or_skips(tmp_path, redis_server):
+    """A camera 1% fast (its own free-running clock): every frame is recorded exactly once."""
+    bus = RedisBus.from_url(redis_server.url)
+    bus.publish_command(RobotCommand(0.0, np.zeros(35), {"left": np.zeros(20), "right": np.zeros(20)}))
+    bus.publish_state(RobotState(0.0, np.zeros(34), {"left": np.zeros(20), "right": np.zeros(20)}))
+    camera = _PushedCamera()
+    stop = threading.Event()
+
+    def stream():
+        t0, k = time.monotonic(), 0
+        while not stop.is_set():
+            camera.push()
+            k += 1
+            time.sleep(max(0.0, t0 + k / 30.3 - time.monotonic()))
+
+    feeder = threading.Thread(target=stream, daemon=True)
+    feeder.start()
     try:
-        period = 1 / 30
-        camera.frame = CameraFrame(1, 0, W, H, jpeg=b"", t_mono=100.0)
-        late = rec.phase_correction(100.0 + 0.9 * period)  # sampled just before the next arrival
-        assert late == pytest.approx(-0.05 * 0.4 * period)  # sample earlier
-        assert rec.phase_correction(100.0 + 0.9 * period) == 0.0  # same frame: no new evidence
-        camera.frame = CameraFrame(2, 0, W, H, jpeg=b"", t_mono=200.0)
-        early = rec.phase_correction(200.0 + 0.4 * period)
-        assert early == pytest.approx(-0.05 * (0.4 - 0.5) * period)  # a little later
-        camera.frame = CameraFrame(3, 0, W, H, jpeg=b"", t_mono=None)
-        assert rec.phase_correction(300.0) == 0.0  # no arrival stamp (file source)
+        summary = _recorder(tmp_path, redis_server.url, camera).run(episodes=1, episode_seconds=2.0)
     finally:
-        rec.close()
+        stop.set()
+        feeder.join(2)
+        bus.close()
+    episode = load_episode(summary.saved[0])
+    seqs = np.array([f["camera_seq"] for f in episode.frames])
+    assert len(seqs) == 60 and (np.diff(seqs) == 1).all()
+    info = episode.info["recorder"]
+    assert info["duplicate_images"] == info["skipped_images"] == info["camera_stall_ticks"] == 0
+    assert not any(f["camera_stalled"] for f in episode.frames)
+    assert info["camera_fps_measured"] == pytest.approx(30.3, rel=0.05)
 
 
-def test_a_late_tick_takes_the_older_of_two_new_frames():
-    from humdex.record.cameras import CameraFrame, _RecentFrames
+def test_frame_buffer_gives_the_oldest_new_frame_and_wakes_on_arrival():
+    from humdex.bus.camera import FrameBuffer
 
-    recent = _RecentFrames()
-    for seq in (1, 2, 3):
-        recent.frames.append(CameraFrame(seq, 0, W, H, jpeg=b""))
-    assert recent.next_after(1).seq == 2 and recent.next_after(2).seq == 3
-    assert recent.next_after(3).seq == 3  # nothing new: the latest again (counted as duplicate)
-    assert recent.next_after(None).seq == 3 and recent.latest().seq == 3
+    buffer = FrameBuffer(depth=3)
+    assert buffer.latest() is None and buffer.wait_after(None, 0.0) is None
+    for _ in range(4):
+        buffer.push(W, H, jpeg=b"")
+    assert buffer.next_after(1).seq == 2  # frame 1 fell out of the depth-3 buffer
+    assert buffer.next_after(2).seq == 3 and buffer.next_after(3).seq == 4
+    assert buffer.next_after(4).seq == 4  # nothing new: the latest again
+    assert buffer.next_after(None).seq == 4 and buffer.latest().seq == 4
+    t = time.monotonic()
+    assert buffer.wait_after(4, 0.05) is None and time.monotonic() - t >= 0.05
+    threading.Timer(0.02, lambda: buffer.push(W, H, jpeg=b"")).start()
+    frame = buffer.wait_after(4, 5.0)
+    assert frame.seq == 5 and frame.t_mono <= time.monotonic()

@@ -1,25 +1,23 @@
-"""Camera sources for the recorder: the latest frame, with the time it arrived.
+"""Camera sources for the recorder, all giving `humdex.bus.camera.CameraFrame`s.
 
-- `ZmqJpegCamera`: the TWIST2/HumDex stream (ZMQ SUB, `struct("iii") + jpeg`); a receiver
-  thread keeps only the newest message, so the sampler never waits and JPEG bytes are stored
-  exactly as they arrived (no re-encode).
+- the TWIST2/HumDex stream: `humdex.bus.camera.CameraSubscriber` (ZMQ SUB, `struct("iii") +
+  jpeg`; JPEG bytes stored exactly as they arrived, no re-encode).
 - `RealSenseCamera`: an Intel RealSense colour stream via `pyrealsense2` (the head-worn camera
   for human data); raw RGB, JPEG-encoded later by the writer thread, off the sampling thread.
-- `FileCamera`: a folder of JPEGs or a video file played at its fps, for tests and replays.
+- `FileCamera`: a folder of JPEGs or a video file played at its fps, for tests and replays; its
+  frames "arrive" on their fps grid, so it paces the recorder like a live camera.
 
 `open_camera(spec)` picks one from a string: `tcp://host:port`, `realsense`, or a path.
 """
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from humdex.bus.camera import BufferedCamera, CameraFrame, CameraSource, CameraSubscriber
 from humdex.errors import HumdexError
 
 
@@ -27,142 +25,11 @@ class CameraError(HumdexError):
     """A camera cannot be opened or stopped delivering frames."""
 
 
-@dataclass
-class CameraFrame:
-    """One image: `jpeg` bytes when the source gives JPEG, else `rgb` (H, W, 3) uint8."""
-
-    seq: int
-    t_ms: int  # wall-clock ms when it arrived (the stream has no capture stamp)
-    width: int
-    height: int
-    jpeg: bytes | None = None
-    rgb: np.ndarray | None = None
-    t_mono: float | None = None  # monotonic seconds of arrival (None: no real arrival time)
-
-
-class CameraSource:
-    """Base class: `latest()` returns the newest frame (or None before the first)."""
-
-    def latest(self) -> CameraFrame | None:
-        raise NotImplementedError
-
-    def next_after(self, seq: int | None) -> CameraFrame | None:
-        """The oldest buffered frame newer than `seq`, else the latest: a tick that comes late
-        (two frames arrived since the last one) takes the older and the next tick the newer,
-        instead of skipping one and recording the other twice."""
-        return self.latest()
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
 def _now_ms() -> int:
     return int(time.time() * 1000)
 
 
-class _RecentFrames:
-    """The last few frames a receiver thread delivered (appends and snapshots are atomic)."""
-
-    def __init__(self, depth: int = 3):
-        self.frames: deque[CameraFrame] = deque(maxlen=depth)
-
-    def latest(self) -> CameraFrame | None:
-        frames = list(self.frames)
-        return frames[-1] if frames else None
-
-    def next_after(self, seq: int | None) -> CameraFrame | None:
-        frames = list(self.frames)
-        if seq is not None:
-            for frame in frames:
-                if frame.seq > seq:
-                    return frame
-        return frames[-1] if frames else None
-
-
-class _ReceiverCamera(CameraSource):
-    """A source whose device is read by a background thread into the last few frames."""
-
-    def _start_receiver(self, name: str) -> None:
-        self._recent = _RecentFrames()
-        self._seq = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._receive, name=name, daemon=True)
-        self._thread.start()
-
-    def _receive(self) -> None:
-        raise NotImplementedError
-
-    def _deliver(self, width: int, height: int, jpeg: bytes | None = None,
-                 rgb: np.ndarray | None = None) -> None:
-        self._seq += 1
-        self._recent.frames.append(CameraFrame(self._seq, _now_ms(), width, height, jpeg=jpeg,
-                                               rgb=rgb, t_mono=time.monotonic()))
-
-    def latest(self) -> CameraFrame | None:
-        return self._recent.latest()
-
-    def next_after(self, seq: int | None) -> CameraFrame | None:
-        return self._recent.next_after(seq)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self._close_device()
-
-    def _close_device(self) -> None:
-        raise NotImplementedError
-
-
-class ZmqJpegCamera(_ReceiverCamera):
-    """Subscriber of the TWIST2 camera stream; a background thread keeps the newest frames."""
-
-    def __init__(self, endpoint: str = "tcp://127.0.0.1:5555"):
-        import zmq
-
-        self.endpoint = endpoint
-        self._ctx = zmq.Context.instance()
-        self._sock = self._ctx.socket(zmq.SUB)
-        self._sock.setsockopt(zmq.SUBSCRIBE, b"")
-        self._sock.setsockopt(zmq.RCVHWM, 4)
-        self._sock.setsockopt(zmq.LINGER, 0)
-        try:
-            self._sock.connect(endpoint)
-        except zmq.ZMQError as exc:
-            self._sock.close()
-            raise CameraError(f"cannot connect to camera stream {endpoint}: {exc}") from exc
-        self.bad_messages = 0
-        self._start_receiver("camera-rx")
-
-    def _receive(self) -> None:
-        import zmq
-
-        from humdex.bus.camera_codec import decode_camera_message
-        from humdex.errors import ParseError
-
-        poller = zmq.Poller()
-        poller.register(self._sock, zmq.POLLIN)
-        while not self._stop.is_set():
-            if not poller.poll(100):
-                continue
-            message = self._sock.recv()
-            try:
-                width, height, jpeg = decode_camera_message(message)
-            except ParseError:
-                self.bad_messages += 1
-                continue
-            self._deliver(width, height, jpeg=jpeg)
-
-    def _close_device(self) -> None:
-        self._sock.close()
-
-
-class RealSenseCamera(_ReceiverCamera):
+class RealSenseCamera(BufferedCamera):
     """Colour stream of an Intel RealSense (needs `pyrealsense2` and a connected device)."""
 
     def __init__(self, width: int = 640, height: int = 480, fps: int = 30, serial: str | None = None):
@@ -193,7 +60,7 @@ class RealSenseCamera(_ReceiverCamera):
             if not color:
                 continue
             rgb = np.asanyarray(color.get_data()).copy()
-            self._deliver(rgb.shape[1], rgb.shape[0], rgb=rgb)
+            self.buffer.push(rgb.shape[1], rgb.shape[0], rgb=rgb)
 
     def _close_device(self) -> None:
         self._pipeline.stop()
@@ -237,19 +104,45 @@ class FileCamera(CameraSource):
         with Image.open(io.BytesIO(self._jpegs[0])) as img:
             return img.size
 
-    def latest(self) -> CameraFrame:
-        k = int((time.monotonic() - self._t0) * self.fps)
+    def _frame(self, seq: int) -> CameraFrame:
+        """Frame `seq` (1, 2, ...), due at t0 + (seq - 1) / fps, the clip looped."""
         n = len(self._jpegs) or len(self._rgb)
         width, height = self._size
+        due = self._t0 + (seq - 1) / self.fps
+        wall_ms = _now_ms() - int(round((time.monotonic() - due) * 1000))
         if self._jpegs:
-            return CameraFrame(k + 1, _now_ms(), width, height, jpeg=self._jpegs[k % n])
-        return CameraFrame(k + 1, _now_ms(), width, height, rgb=self._rgb[k % n])
+            return CameraFrame(seq, wall_ms, width, height, jpeg=self._jpegs[(seq - 1) % n],
+                               t_mono=due)
+        return CameraFrame(seq, wall_ms, width, height, rgb=self._rgb[(seq - 1) % n], t_mono=due)
+
+    def _latest_seq(self) -> int:
+        return int((time.monotonic() - self._t0) * self.fps) + 1
+
+    def latest(self) -> CameraFrame:
+        return self._frame(self._latest_seq())
+
+    def next_after(self, seq: int | None) -> CameraFrame:
+        newest = self._latest_seq()
+        if seq is None or seq >= newest:
+            return self._frame(newest)
+        return self._frame(max(seq + 1, newest - 7))  # as deep as a receiver's buffer
+
+    def wait_after(self, seq: int | None, timeout_s: float) -> CameraFrame | None:
+        if seq is None or seq < self._latest_seq():
+            return self.next_after(seq)
+        due = self._t0 + seq / self.fps  # when frame seq + 1 arrives
+        wait = due - time.monotonic()
+        if wait > timeout_s:
+            time.sleep(max(0.0, timeout_s))
+            return None
+        time.sleep(max(0.0, wait))
+        return self._frame(seq + 1)
 
 
 def open_camera(spec: str, fps: float = 30.0) -> CameraSource:
     """A camera from its spec: `tcp://...` (ZMQ stream), `realsense[:SERIAL]`, or a path."""
     if spec.startswith(("tcp://", "ipc://", "inproc://")):
-        return ZmqJpegCamera(spec)
+        return CameraSubscriber(spec, conflate=False)
     if spec == "realsense" or spec.startswith("realsense:"):
         serial = spec.split(":", 1)[1] if ":" in spec else None
         return RealSenseCamera(fps=int(fps), serial=serial)

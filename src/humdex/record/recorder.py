@@ -1,12 +1,13 @@
-"""The 30 Hz demonstration recorder: samples the bus and the camera on a deadline schedule and
-hands each frame to a writer thread, which writes it to the current episode at once.
+"""The 30 Hz demonstration recorder: ticks on each camera frame's arrival (with a deadline
+fallback, see `pacing`), samples the bus at that instant and hands the frame to a writer
+thread, which writes it to the current episode at once.
 
 Robot mode records, per frame, the ego camera's JPEG (as it arrived), body state (34), hand
 states (2 x 20), body action (35), hand actions (2 x 20), the operator's hand tracking, and each
 value's own stamp next to the record time. Human mode records the operator camera and the
 retargeted body (35) and hand (2 x 20) targets the teleop loop publishes; no robot.
 
-Threads: the sampling thread only reads (one Redis MGET, the camera's newest frame) and queues;
+Threads: the sampling thread only reads (one Redis MGET, the camera's next frame) and queues;
 the writer thread does all disk work, including JPEG encoding of raw camera images, so a slow
 disk shows up as queue depth, not as jitter. Start/stop/discard arrive as actions ("toggle",
 "discard", "quit") from an input source or from `Recorder.request` (the hook for other code,
@@ -31,7 +32,7 @@ import numpy as np
 from humdex.bus import keys
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
-from humdex.record.cameras import CameraFrame, CameraSource
+from humdex.bus.camera import CameraSource
 from humdex.record.episode import (
     FORMAT_VERSION,
     EpisodeError,
@@ -40,6 +41,7 @@ from humdex.record.episode import (
     next_episode_index,
 )
 from humdex.record.input import InputConfig
+from humdex.record.pacing import CameraPacedClock, Tick
 
 
 class RecorderConfig(StrictModel):
@@ -53,14 +55,12 @@ class RecorderConfig(StrictModel):
     task: str = ""
     jpeg_quality: int = 90  #: only for cameras that deliver raw images (RealSense, video files)
     fsync_every: int = 30  #: journal fsync interval in frames (power-cut loss bound)
-    spin_s: float = 0.0005  #: busy-wait before each deadline, for sub-ms start jitter
     queue_frames: int = 300  #: writer backlog before the sampler waits (10 s at 30 Hz)
     status_interval_s: float = 0.5
-    #: slew the sampling phase to half a frame after the camera's arrivals, so sampler and
-    #: camera jitter do not straddle an arrival (which records one image twice, skips the next)
-    camera_phase_lock: bool = True
-    phase_gain: float = 0.05  #: fraction of the phase error corrected per tick
-    phase_max_step_s: float = 0.001  #: largest correction per tick (3% of a period)
+    #: a camera tick waits at least this many periods after the previous tick
+    min_gap_periods: float = 0.5
+    #: no new frame this many periods after a frame's due time: tick anyway (a camera stall)
+    stall_grace_periods: float = 0.5
     input: InputConfig = InputConfig()
 
 
@@ -140,7 +140,7 @@ class BusSampler:
 
 
 class _JitterHistogram:
-    """p50/p99 of tick jitter in constant memory (0.1 ms bins up to 100 ms)."""
+    """p50/p99 of tick latency in constant memory (0.1 ms bins up to 100 ms)."""
 
     def __init__(self):
         self.bins = np.zeros(1001, dtype=np.int64)
@@ -215,18 +215,37 @@ class _WriterThread(threading.Thread):
 
 @dataclass
 class EpisodeStats:
+    """Per-episode accounting, kept apart by whose fault it is: the recorder's (dropped ticks,
+    duplicate or skipped images) or the camera's (stall ticks: no new frame in time)."""
+
     name: str
     frames: int = 0
-    dropped_ticks: int = 0
-    duplicate_images: int = 0
+    dropped_ticks: int = 0  #: whole periods with no tick (the recorder itself stalled)
+    duplicate_images: int = 0  #: a camera tick recorded an image already recorded (never expected)
+    skipped_images: int = 0  #: frames the camera delivered that were never recorded
+    camera_stall_ticks: int = 0  #: ticks with no new frame in time (the last image repeated)
     jitter: _JitterHistogram = field(default_factory=_JitterHistogram)
+    first_image: tuple[int, float] | None = None  #: (seq, arrival) for the camera's real rate
+    last_image: tuple[int, float] | None = None
+
+    def camera_fps(self) -> float | None:
+        """The camera's delivered rate over the episode (frames by arrival stamps)."""
+        if self.first_image is None or self.last_image is None:
+            return None
+        (s0, t0), (s1, t1) = self.first_image, self.last_image
+        return (s1 - s0) / (t1 - t0) if t1 > t0 else None
 
     def as_info(self) -> dict:
         return {"recorder": {"dropped_ticks": self.dropped_ticks,
                              "duplicate_images": self.duplicate_images,
+                             "skipped_images": self.skipped_images,
+                             "camera_stall_ticks": self.camera_stall_ticks,
                              "jitter_p50_ms": self.jitter.quantile(0.5),
                              "jitter_p99_ms": self.jitter.quantile(0.99),
-                             "jitter_max_ms": round(self.jitter.max, 3)}}
+                             "jitter_max_ms": round(self.jitter.max, 3),
+                             "jitter_is": "trigger (frame arrival or stall deadline) to sample",
+                             "camera_fps_measured": (None if self.camera_fps() is None
+                                                     else round(self.camera_fps(), 3))}}
 
 
 @dataclass
@@ -261,12 +280,11 @@ class Recorder:
         self.current: EpisodeStats | None = None
         self._episode_t0 = 0.0
         self._pending_start = False
-        self._last_seq: int | None = None
+        self._last_seq: int | None = None  # the last image recorded in this episode
         self._quit = False
         self.discarded = 0
         self.finished: list[dict] = []
         self._waiting_reason = ""
-        self._phase_seq: int | None = None
 
     # ---------------------------------------------------------------- hooks
     def request(self, action: str) -> None:
@@ -320,6 +338,11 @@ class Recorder:
         self._put(("close", stats.as_info()))
         self.finished.append({"name": stats.name, "frames": stats.frames, **stats.as_info()["recorder"]})
         self._cue(f"■ saved {stats.name}: {stats.frames} frames, {stats.frames / self.config.fps:.1f} s")
+        camera_fps = stats.camera_fps()
+        if camera_fps and stats.frames > self.config.fps and \
+                abs(camera_fps / self.config.fps - 1) > 0.1:
+            self._cue(f"warning: the camera delivered {camera_fps:.1f} frames/s, not "
+                      f"{self.config.fps:g}: the recorder ticks on its frames, so set --fps to match")
 
     def _discard(self) -> None:
         name = self.current.name
@@ -353,8 +376,8 @@ class Recorder:
             raise self._writer.error
 
     # ---------------------------------------------------------------- sampling
-    def tick(self, jitter_s: float = 0.0, missed: int = 0) -> None:
-        """One sampling step: apply requests, then record a frame if an episode is running."""
+    def tick(self, tick: Tick) -> None:
+        """One sampling step: apply requests, then record `tick.frame` if an episode is running."""
         self._check_writer()
         if self.inputs is not None:
             self._requests.extend(self.inputs.poll())
@@ -365,34 +388,27 @@ class Recorder:
         if not self.recording:
             return
         stats = self.current
-        stats.dropped_ticks += missed
-        stats.jitter.add(jitter_s)
+        stats.dropped_ticks += tick.missed
+        stats.jitter.add(tick.latency_s)
         t_record_ms = int(time.time() * 1000)
         mono_ms = time.monotonic() * 1000
         values = self.sampler.sample()
-        camera: CameraFrame = self.camera.next_after(self._last_seq)
-        if camera.seq == self._last_seq:
+        camera = tick.frame
+        if tick.stalled:
+            stats.camera_stall_ticks += 1
+        elif self._last_seq is not None and camera.seq <= self._last_seq:
             stats.duplicate_images += 1
+        elif self._last_seq is not None:
+            stats.skipped_images += camera.seq - self._last_seq - 1
         self._last_seq = camera.seq
+        if camera.t_mono is not None and not tick.stalled:
+            stats.last_image = (camera.seq, camera.t_mono)
+            stats.first_image = stats.first_image or stats.last_image
         frame = {"t_img": camera.t_ms, "t_record_ms": t_record_ms,
-                 "t_record_mono_ms": round(mono_ms, 3), "camera_seq": camera.seq, **values}
+                 "t_record_mono_ms": round(mono_ms, 3), "camera_seq": camera.seq,
+                 "camera_stalled": tick.stalled, **values}
         self._put(("frame", frame, camera))
         stats.frames += 1
-
-    def phase_correction(self, now_mono: float) -> float:
-        """Seconds to shift the sampling schedule by, from the age of a fresh camera frame."""
-        if not self.config.camera_phase_lock:
-            return 0.0
-        frame = self.camera.latest()
-        if frame is None or frame.t_mono is None or frame.seq == self._phase_seq:
-            return 0.0
-        self._phase_seq = frame.seq
-        period = 1.0 / self.config.fps
-        age = now_mono - frame.t_mono
-        if not 0.0 <= age < period:
-            return 0.0  # stale or slower camera: nothing to lock to
-        step = self.config.phase_gain * (age - period / 2)
-        return -max(-self.config.phase_max_step_s, min(self.config.phase_max_step_s, step))
 
     def status_line(self) -> str:
         saved = len(self.finished)
@@ -400,7 +416,8 @@ class Recorder:
             s = self.current
             secs = time.monotonic() - self._episode_t0
             return (f"● REC {s.name}  {int(secs // 60):02d}:{secs % 60:04.1f}  frames {s.frames}  "
-                    f"dropped {s.dropped_ticks}  dup {s.duplicate_images}  saved {saved}")
+                    f"dropped {s.dropped_ticks}  dup {s.duplicate_images}  "
+                    f"camera stalls {s.camera_stall_ticks}  saved {saved}")
         wait = f"  ({self._waiting_reason})" if self._waiting_reason else ""
         return f"  idle  saved {saved} episodes{wait}  [space] start/stop  [d] discard  [q] quit"
 
@@ -408,22 +425,16 @@ class Recorder:
             duration_s: float | None = None, show_status: bool = True) -> RecorderSummary:
         """Sample until quit; with `episode_seconds`, record back-to-back episodes of that
         length (`episodes` of them) without waiting for input."""
-        from humdex.teleop.loop import DeadlineScheduler
-
         frames_per_episode = round(episode_seconds * self.config.fps) if episode_seconds else None
-        sched = DeadlineScheduler(self.config.fps, spin_s=self.config.spin_s)
+        clock = CameraPacedClock(self.camera, self.config.fps, self.config.min_gap_periods,
+                                 self.config.stall_grace_periods)
         t_end = time.monotonic() + duration_s if duration_s else math.inf
         next_status = 0.0
         if frames_per_episode:
             self.request("start")
-        sched.start()
-        missed_seen = 0
         try:
             while not self._quit and time.monotonic() < t_end:
-                _, jitter = sched.wait_next()
-                missed, missed_seen = sched.missed - missed_seen, sched.missed
-                self.tick(jitter, missed)
-                sched.t0 += self.phase_correction(time.monotonic())  # slews later deadlines
+                self.tick(clock.wait())
                 if frames_per_episode and self.recording and self.current.frames >= frames_per_episode:
                     self._stop()
                     if episodes is None or len(self.finished) < episodes:

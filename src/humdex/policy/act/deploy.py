@@ -629,7 +629,7 @@ def deploy(config: DeployConfig) -> dict:
     import torch
 
     from humdex.policy.act.checkpoint import load_checkpoint
-    from humdex.record.cameras import ZmqJpegCamera
+    from humdex.bus.camera import CameraSubscriber
     from humdex.record.input import InputConfig, open_input
 
     torch.set_num_threads(config.threads)
@@ -649,7 +649,7 @@ def deploy(config: DeployConfig) -> dict:
         bus.ping()
     else:
         raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
-    camera = ZmqJpegCamera(config.camera) if uses_images else None
+    camera = CameraSubscriber(config.camera) if uses_images else None
     user_input = open_input(InputConfig(kind=config.input)) if config.input != "none" else None
     loop = None
     try:
