@@ -111,11 +111,68 @@ def test_loop_runs_at_rate_with_synthetic_operator():
     finally:
         op.stop()
     assert_loop_accounting(summary, seconds=1.0)  # how fast it ran is bench/teleop.py's job
-    assert 0 < summary["fresh_body_frames"] <= summary["ticks"]
-    assert len(sent) == summary["ticks"] == summary["published"]
+    # every tick publishes: one per period on the grid, plus event ticks woken by fresh frames
+    assert 0 < summary["fresh_body_frames"] <= summary["ticks"] + summary["event_ticks"]
+    assert len(sent) == summary["ticks"] + summary["event_ticks"] == summary["published"]
     assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["p99"]
     assert summary["transitions"][0]["to"] == "follow"
     assert all(np.isfinite(c.body).all() for c in sent)
+
+
+def _run_with_off_grid_source(event_driven: bool, seconds: float = 0.6):
+    """A 40 Hz source (never phase-locked to the 100 Hz grid) pushing from its own thread;
+    returns the loop summary and, per retargeted frame, (was it an event tick, its latency)."""
+    import threading
+
+    op = SyntheticOperator()
+    src = CountingSource()
+    frame = op.frame_at(5.0)
+    done = threading.Event()
+
+    def feed():
+        while not done.wait(0.025):
+            src.push(frame, time.monotonic())
+
+    lo, hi = g1_joint_limits()
+    loop = TeleopLoop(body_source=src, hand_source=None, body_retarget=lambda f: IDLE_BODY,
+                      hand_retarget={}, publish=lambda c: None, joint_limits=(lo, hi),
+                      config=LoopConfig(auto_follow=True, event_driven=event_driven))
+    served = []
+    tick = loop.tick
+
+    def spy(now=None, jitter=0.0):
+        n = len(loop.stats.latency_body)
+        result = tick(now, jitter)
+        if len(loop.stats.latency_body) > n:
+            served.append((jitter is None, loop.stats.latency_body[-1]))
+        return result
+
+    loop.tick = spy
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    try:
+        summary = loop.run(seconds=seconds)
+    finally:
+        done.set()
+        feeder.join(1)
+    return summary, served
+
+
+def test_event_driven_loop_retargets_frames_on_arrival_and_keeps_the_grid():
+    summary, served = _run_with_off_grid_source(event_driven=True)
+    assert_loop_accounting(summary, seconds=0.6)  # the grid still ticks every period
+    assert summary["event_ticks"] > 0 and len(served) >= 10
+    by_event = [lat for ev, lat in served if ev]
+    # frames are picked up when they arrive, not at the next grid tick (however loaded the
+    # machine, most of them: a frame landing in the spin just before a grid tick is left to it)
+    assert len(by_event) >= len(served) / 2
+    assert np.median(by_event) < 0.5 * 0.01  # well under the up-to-a-period wait of polling
+    assert summary["published"] == summary["ticks"] + summary["event_ticks"]
+
+
+def test_polling_loop_picks_frames_up_at_grid_ticks_only():
+    summary, served = _run_with_off_grid_source(event_driven=False)
+    assert summary["event_ticks"] == 0 and served and not any(ev for ev, _ in served)
 
 
 # --- keys ----------------------------------------------------------------------------------------

@@ -2,7 +2,9 @@
 
 A source runs its own receiver (a thread, a socket) and keeps only the newest sample, stamped
 with the monotonic time it was *received* here; the teleop loop polls `latest()` at its own rate
-and retargets a sample only when its sequence number is new. Health counters say what arrived,
+and retargets a sample only when its sequence number is new. Listeners (`add_listener`) are
+called from the receiver thread after each delivery, so a loop can wake on a fresh sample at once
+instead of finding it at its next tick. Health counters say what arrived,
 what was dropped and why, so faults are counted rather than hidden.
 
 Body sources deliver `HumanFrame`s; hand sources deliver `{"left": HandKeypoints, ...}`.
@@ -74,6 +76,7 @@ class MocapSource:
         self._sample: Sample | None = None
         self._seq = 0
         self._running = False
+        self._listeners: tuple = ()
 
     # --- lifecycle ------------------------------------------------------------------------
     def start(self) -> "MocapSource":
@@ -100,6 +103,20 @@ class MocapSource:
         pass
 
     # --- data -----------------------------------------------------------------------------
+    @property
+    def seq(self) -> int:
+        """Sequence number of the newest sample (0 before the first): a cheap freshness check
+        that, unlike `latest()`, never builds the sample's value."""
+        return self._seq
+
+    def add_listener(self, callback) -> None:
+        """Call `callback()` (from the receiver thread; keep it short, e.g. `Event.set`) after
+        every delivered sample."""
+        self._listeners = (*self._listeners, callback)
+
+    def remove_listener(self, callback) -> None:
+        self._listeners = tuple(c for c in self._listeners if c is not callback)
+
     def latest(self) -> Sample | None:
         """The newest sample, or None before the first one arrived."""
         with self._lock:
@@ -119,6 +136,8 @@ class MocapSource:
             self._sample = Sample(value, now, self._seq)
             self.health.received += 1
             self.health.last_receive = now
+        for callback in self._listeners:
+            callback()
         return True
 
     def _count_malformed(self, reason: str) -> None:

@@ -6,6 +6,14 @@ Only *fresh* samples are retargeted (a sample whose sequence number was already 
 so a slow source costs nothing and its staleness is visible to the watchdog. The schedule is
 `t0 + k * period` (never `sleep(1/fps)`, which drifts); a tick that starts more than a period
 late skips the missed deadlines (counted) instead of bursting to catch up.
+
+Frames arrive asynchronously to that grid, so a frame polled only at the next tick waits up to a
+whole period before it is even retargeted. With `event_driven` (the default) the sources wake the
+loop as they deliver: a fresh frame is retargeted and published at once (an *event tick*), while
+the grid ticks still publish every period, carrying the hold/idle ramps, the watchdog and the
+safety limits, so the robot gets a command every period whether frames come or not. A source at
+the loop's rate is phase-locked to arrive half a period after a grid tick, so event ticks do
+not push grid ticks late.
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ import gc
 import logging
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,7 +60,12 @@ class LoopConfig(StrictModel):
     #: when the body source runs at the loop's rate, slowly shift the tick phase to just after
     #: its frames arrive (the period never changes), so frames do not wait most of a period
     sync_to_source: bool = True
-    sync_lead_s: float = 0.0003  #: tick this long after the expected arrival
+    sync_lead_s: float = 0.0003  #: tick this long after the expected arrival (polling mode)
+    #: retarget and publish a fresh frame as soon as its source delivers it (an event tick),
+    #: between the grid ticks; False: frames are only picked up by the grid ticks
+    event_driven: bool = True
+    #: at most one event tick per this many seconds (a 200 Hz sender must not double the work)
+    event_min_interval_s: float = Field(0.004, ge=0)
     #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
     #: jitter and latency low on a busy machine. The session applies it before starting the
     #: sources (see realtime_scheduling); None: normal scheduling.
@@ -118,24 +132,32 @@ class DeadlineScheduler:
         """Move all future deadlines by `shift` seconds (kept small per tick by the caller)."""
         self.t0 += shift
 
-    def wait_next(self) -> tuple[float, float]:
-        """Advance to the next deadline, wait for it; returns (deadline, start jitter)."""
+    def advance(self) -> float:
+        """Move to the next deadline (skipping, and counting, whole periods already missed)."""
         self.k += 1
-        now = self.clock()
-        late = now - self.deadline
+        late = self.clock() - self.deadline
         if late > self.period:  # whole periods missed: skip them, never burst
             skip = int(late / self.period) + 1
             self.k += skip
             self.missed += skip
-        deadline = self.deadline
+        return self.deadline
+
+    def spin_until(self, deadline: float) -> float:
+        """Sleep until `spin_s` before `deadline`, then spin (releasing the GIL so sources can
+        deliver) until it; returns the start jitter (how late we are)."""
         remaining = deadline - self.clock()
         if remaining > self.spin_s:
             self.sleep(remaining - self.spin_s)
-        while True:  # the last stretch: spin, releasing the GIL so sources can deliver
+        while True:
             now = self.clock()
             if now >= deadline:
-                return deadline, now - deadline
+                return now - deadline
             self.sleep(0)
+
+    def wait_next(self) -> tuple[float, float]:
+        """Advance to the next deadline, wait for it; returns (deadline, start jitter)."""
+        deadline = self.advance()
+        return deadline, self.spin_until(deadline)
 
 
 class PhaseLock:
@@ -225,7 +247,10 @@ class TeleopLoop:
         self.bus = BusGuard(publish, self.faults, c.safety.bus_retry_s, c.safety.bus_report_every_s)
         self.stats = LoopStats(c.rate_hz)
         self.scheduler = DeadlineScheduler(c.rate_hz, c.spin_s, clock)
-        self.phase = PhaseLock(1.0 / c.rate_hz, c.sync_lead_s) if c.sync_to_source else None
+        # event-driven: frames retargeted on arrival, so keep them away from the grid ticks
+        # (half a period after one); polling: the grid tick comes just after the arrival
+        lead = 0.5 / c.rate_hz if c.event_driven else c.sync_lead_s
+        self.phase = PhaseLock(1.0 / c.rate_hz, lead) if c.sync_to_source else None
         self.requested = "follow" if c.auto_follow else "idle"
         self.estopped = False
         self.quit = False
@@ -236,6 +261,7 @@ class TeleopLoop:
         self._last_frame: HumanFrame | None = None
         self._last_hands: dict[str, HandKeypoints] = {}
         self._prev_tick: float | None = None
+        self._last_event_tick = -float("inf")
 
     # --- operator input -------------------------------------------------------------------
     def handle_action(self, action: str, now: float) -> None:
@@ -318,7 +344,14 @@ class TeleopLoop:
             done.append(side)
         return tuple(done), sample.receive_time if done else None
 
-    def tick(self, now: float | None = None, jitter: float = 0.0) -> TickResult:
+    def has_fresh(self) -> bool:
+        """A body or hand sample has arrived that no tick has retargeted yet."""
+        return bool((self.body_source and self.body_source.seq != self._body_seq)
+                    or (self.hand_source and self.hand_source.seq != self._hand_seq))
+
+    def tick(self, now: float | None = None, jitter: float | None = 0.0) -> TickResult:
+        """One pass: keys, fresh samples retargeted, mode, safety, publish. `jitter` is how
+        late a grid tick started; None marks an event tick (woken by a frame, off the grid)."""
         now = self.clock() if now is None else now
         dt = 0.0 if self._prev_tick is None else now - self._prev_tick
         self._prev_tick = now
@@ -358,6 +391,9 @@ class TeleopLoop:
         st.fresh_hands += bool(fresh_hands)
         st.record_tick(jitter, {"read": t0 - t_read, "body": t1 - t0, "hands": t2 - t1,
                                 "publish": t3 - t2}, mode)
+        if self.phase is not None and body_received is not None and self.scheduler.t0 is not None:
+            self.scheduler.slew(self.phase.observe(body_received, self._body_seq,
+                                                   self.scheduler.t0))
         result = TickResult(now, mode, safe, published, body_received is not None, fresh_hands,
                             self._last_frame, dict(self._last_hands))
         if self.on_tick is not None:
@@ -376,25 +412,56 @@ class TeleopLoop:
         self.realtime = self.config.realtime_priority is not None and hasattr(
             os, "sched_getscheduler") and os.sched_getscheduler(0) == os.SCHED_FIFO
         sched = self.scheduler
+        wake = threading.Event() if self.config.event_driven else None
+        sources = [s for s in (self.body_source, self.hand_source) if s is not None]
+        if wake is not None:
+            for src in sources:
+                src.add_listener(wake.set)
         try:
             start = sched.start()
             self.stats.started = start
             self.tick(start, 0.0)
             while not self.quit and not (stop and stop()):
-                deadline, jitter = sched.wait_next()
+                deadline = sched.advance()
                 if seconds is not None and deadline - start >= seconds:
                     break
+                if wake is not None:
+                    self._serve_events(wake, deadline)
+                jitter = sched.spin_until(deadline)
                 self.stats.missed_ticks = sched.missed
-                result = self.tick(deadline, jitter)
-                if self.phase is not None and result.fresh_body:
-                    sched.slew(self.phase.observe(self._last_body_ok, self._body_seq, sched.t0))
+                self.tick(deadline, jitter)
         finally:
+            for src in sources:
+                src.remove_listener(wake.set) if wake is not None else None
             sys.setswitchinterval(old_interval)
             gc.unfreeze()
             if old_policy is not None:
                 os.sched_setscheduler(0, old_policy[0], old_policy[1])
             self.stats.ended = self.clock()
         return self.summary()
+
+    def _serve_events(self, wake: threading.Event, deadline: float) -> None:
+        """Until the spin before `deadline`: whenever a source has delivered something new, run
+        an event tick (at most one per `event_min_interval_s`). A frame arriving in the spin
+        window is left to the grid tick, which is about to retarget it anyway."""
+        clock = self.clock
+        until = deadline - self.scheduler.spin_s
+        gap = self.config.event_min_interval_s
+        while True:
+            now = clock()
+            if now >= until:
+                return
+            if not self.has_fresh():
+                wake.clear()
+                if not self.has_fresh():  # (a delivery after this check sets `wake` again)
+                    wake.wait(until - now)
+                continue
+            ready = self._last_event_tick + gap
+            if now < ready:
+                time.sleep(min(ready, until) - now)
+                continue
+            self.tick(now, None)
+            self._last_event_tick = now
 
     def summary(self) -> dict:
         out = self.stats.summary()

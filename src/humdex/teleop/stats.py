@@ -39,7 +39,8 @@ class LoopStats:
         self.tick_total: list[float] = []
         self.latency_body: list[float] = []
         self.latency_hands: list[float] = []
-        self.ticks = 0
+        self.ticks = 0  #: grid ticks (one per period)
+        self.event_ticks = 0  #: extra ticks woken by a fresh frame between grid ticks
         self.missed_ticks = 0
         self.fresh_body = 0
         self.fresh_hands = 0
@@ -48,16 +49,21 @@ class LoopStats:
         self.ended: float | None = None
         self.mode_ticks: dict[str, int] = {}
 
-    def record_tick(self, jitter: float, phases: dict[str, float], mode: str) -> None:
-        self.ticks += 1
-        self.jitter.append(jitter)
+    def record_tick(self, jitter: float | None, phases: dict[str, float], mode: str) -> None:
+        """One tick's timings; `jitter` None marks an event tick (off the grid: counted apart,
+        its phase times and latency kept, no start jitter)."""
+        if jitter is None:
+            self.event_ticks += 1
+        else:
+            self.ticks += 1
+            self.jitter.append(jitter)
+            self.mode_ticks[mode] = self.mode_ticks.get(mode, 0) + 1
         total = 0.0
         for p in PHASES:
             v = phases.get(p, 0.0)
             self.phase[p].append(v)
             total += v
         self.tick_total.append(total)
-        self.mode_ticks[mode] = self.mode_ticks.get(mode, 0) + 1
 
     def elapsed(self) -> float:
         return (self.ended or time.monotonic()) - self.started
@@ -81,6 +87,7 @@ class LoopStats:
             "rate_hz": round(self.ticks / elapsed, 3) if elapsed > 0 else 0.0,
             "target_rate_hz": self.rate_hz,
             "missed_ticks": self.missed_ticks,
+            "event_ticks": self.event_ticks,
             "fresh_body_frames": self.fresh_body,
             "fresh_hand_frames": self.fresh_hands,
             "published": self.published,
