@@ -96,7 +96,7 @@ def test_stands_still_for_20_seconds_on_the_idle_command():
     assert robot.sim_time == pytest.approx(20.0, abs=0.01)
 
 
-def _pd_twins_trajectories(integrator=None):
+def _pd_twins_trajectories():
     """The same 1.2 s (walking, then PD targets that saturate the torques) under both PD paths."""
     from humdex.frames import RobotCommand
     from humdex.robots.replay import load_reference_motion, motion_commands
@@ -109,8 +109,6 @@ def _pd_twins_trajectories(integrator=None):
     saturated = False
     for k in range(60):
         for pd, robot in robots.items():
-            if integrator is not None:
-                robot.model.opt.integrator = integrator
             if k == 50:  # PD targets 2 rad off: |kp·e| far above the torque limits
                 extreme = tw.Q_DEFAULT + np.where(np.arange(tw.NUM_JOINTS) % 2 == 0, 2.0, -2.0)
                 robot.controller.act = lambda *state, targets=extreme: targets
@@ -123,17 +121,11 @@ def _pd_twins_trajectories(integrator=None):
 
 
 def test_native_pd_is_twist2s_pd_law_exactly():
-    """With an explicit integrator both paths integrate the same forces: the law itself is identical."""
+    """The default (native) PD and the NumPy reference integrate the same forces under the model's
+    explicit integrator: one trajectory, torque saturation included."""
     import mujoco
 
-    robot, traj, saturated = _pd_twins_trajectories(mujoco.mjtIntegrator.mjINT_EULER)
+    robot, traj, saturated = _pd_twins_trajectories()
+    assert robot.pd == "native" and robot.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     assert saturated  # the torque limit was exercised, not only the linear part
     np.testing.assert_allclose(traj["native"], traj["python"], rtol=0, atol=1e-9)
-
-
-def test_native_pd_tracks_the_python_pd_under_the_models_integrator():
-    """implicitfast treats the native kd·q̇ implicitly (like joint damping): a small, bounded difference."""
-    robot, traj, _ = _pd_twins_trajectories()
-    diff = np.abs(traj["native"] - traj["python"])[:50]  # the walking second
-    assert diff[:, robot._qadr].max() < 0.03
-    assert diff[:, :3].max() < 0.01

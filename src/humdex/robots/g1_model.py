@@ -7,6 +7,11 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
 - physics timestep 1 ms (the PD rate); constraint-island discovery off (the robot and its hands
   touching the floor are one island, so discovering islands is pure overhead: ~5% of a step, same
   result to round-off);
+- MuJoCo's explicit (semi-implicit Euler) integrator, as TWIST2's own sim2sim model (its XML sets
+  none, so MuJoCo's default), instead of Menagerie's implicitfast: TWIST2's PD law is explicit, and
+  under Euler MuJoCo's native actuators evaluate exactly that law inside one `mj_step(nstep=20)`
+  (humdex.robots.sim), where implicitfast would damp the kd·q̇ term implicitly and change the
+  trajectory; Euler also skips implicitfast's velocity-derivative factorization (~4% of a step);
 - each Wuji hand (humdex.assets.wuji) replaces the rubber hand on the wrist-yaw link: its root sits
   at the rubber hand's mount point, 41.5 mm along the link's x axis (the forearm direction) and
   ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right),
@@ -136,6 +141,7 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     spec.modelname = "g1_wuji" if hands else "g1"
     spec.option.timestep = PHYSICS_DT
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     for actuator in spec.actuators:
         actuator.set_to_motor()
         actuator.ctrllimited = False  # the joints' actuatorfrcrange still bounds the torque

@@ -9,14 +9,16 @@ Two modes, chosen by whether the TWIST2 policy file is in the asset cache:
 In both modes the hands are physical: their joints follow the 20-D targets through MuJoCo position
 servos (a PD) within the real hand's limits, and report measured positions.
 
-The body PD of policy mode is TWIST2's explicit law, torques computed in NumPy before each 1 ms
-step (`pd="python"`, the default), as TWIST2's own sim2sim does. `pd="native"` lets MuJoCo evaluate
-the same law (an affine actuator, force kp·ctrl − kp·q − kd·q̇ clamped to ±kp; one
-`mj_step(nstep=20)` per policy tick). Its only numerical difference is that MuJoCo's implicitfast
-integrator treats the kd·q̇ term implicitly: under an explicit (Euler) integrator the two paths give
-the same trajectory to 1e-9 rad, under implicitfast they differ by up to ~0.015 rad (a transient).
-The benchmark measured no reliable speed gain from it (0.98x to 1.09x across runs), so the default
-stays with the reference law; the option remains for comparison.
+The body PD of policy mode is TWIST2's explicit law, τ = clip(kp·(target − q) − kd·q̇, ±kp), at
+every 1 ms step. By default (`pd="native"`) MuJoCo evaluates it: each body actuator is an affine
+actuator, force kp·ctrl − kp·q − kd·q̇ clamped to ±kp, and one `mj_step(nstep=20)` runs a whole
+policy tick in C. The model uses MuJoCo's explicit Euler integrator (TWIST2's own sim2sim model
+does too; see humdex.robots.g1_model), under which this is the same law as the NumPy reference
+(`pd="python"`: torques computed before each step, as TWIST2's sim script does): the two give
+the same trajectory to 1e-9 rad (tests/test_twist2.py). The native path saves the 20 Python
+round trips per tick (~10 µs each: gathering q, q̇, six ufuncs, writing ctrl, the binding call),
+about 10% of a tick. (Under an implicit integrator the paths would differ: implicitfast treats
+the native kd·q̇ implicitly, which moved joints by up to 0.015 rad.)
 """
 
 from __future__ import annotations
@@ -40,12 +42,12 @@ PD_IMPLEMENTATIONS = ("native", "python")
 
 class SimRobot(Robot):
     """The simulated robot. `mode`: "policy", "kinematic" or "auto" (policy when the file is present);
-    `pd`: "python" (TWIST2's explicit PD in NumPy, the default) or "native" (MuJoCo evaluates it)."""
+    `pd`: "native" (MuJoCo evaluates TWIST2's PD law, the default) or "python" (the same law in NumPy)."""
 
     control_dt = 1.0 / tw.POLICY_HZ
 
     def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "python"):
+                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native"):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
