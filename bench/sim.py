@@ -1,20 +1,23 @@
 """Benchmark of the simulated robot (issue targets), printing ONE JSON line.
 
 - tracking: the three TWIST2 reference motions, hands mounted, policy mode: fell, mean joint
-  error (target <= 0.08 rad), root height error; with the robot's default body PD (TWIST2's explicit
-  law in NumPy) and with the optional MuJoCo-native PD (`tracking_native_pd`);
+  error (target <= 0.08 rad), root height error; with the robot's defaults (Euler integrator,
+  TWIST2's PD evaluated by MuJoCo) and with the previous configuration (`tracking_previous_config`:
+  Menagerie's implicitfast integrator, the PD in NumPy before each 1 ms step) for comparison;
 - headless speed: `humdex sim --fast` equivalent (SimLoop on a real redis-server, hands, no
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
   measured in the same run as the baseline and their ratio; also as CPU-time factor (robot
   time / CPU seconds of the robot's thread: on a shared machine wall time mostly measures the
-  other processes), and the native-PD option on the in-process bus (`native_pd_speedup`); all
+  other processes), on the in-process bus, with unchained ticks (`unchained_ticks_*`: state
+  publish and next command read as two round trips) and in the previous configuration on Redis
+  (`previous_config_*`: implicitfast, NumPy PD, unchained; `speedup_vs_previous_config`); all
   variants interleaved in 0.5 s chunks (medians), so that they see the same load;
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
 - Redis round trip inside one tick: client writes a command, the robot reads and applies it,
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
   step of the tick is timed separately and excluded), and the same including the physics step.
 
-Usage: python bench/sim.py [--quick]   (needs redis-server and ../shared/assets or a fetched policy)
+Usage: python bench/sim.py [--quick] [--only SECTION ...]   (needs redis-server and ../shared/assets or a fetched policy)
 """
 
 from __future__ import annotations
@@ -36,18 +39,32 @@ SHARED_ASSETS = ROOT.parent / "shared" / "assets"
 if "HUMDEX_ASSET_DIR" not in os.environ and SHARED_ASSETS.is_dir():
     os.environ["HUMDEX_ASSET_DIR"] = str(SHARED_ASSETS)
 os.environ.setdefault("MUJOCO_GL", "egl")
+SECTIONS = ("tracking", "headless", "camera", "roundtrip")
 MOTIONS = ("0807_yanjie_walk_001.npz", "0807_yanjie_walk_006.npz", "accad_A3___Swing_t2.npz")
 
 
-def bench_tracking(seconds: float, pd: str = "python") -> dict:
+def previous_config(robot):
+    """The robot's physics as configured before the Euler/native-PD change (implicitfast, PD in NumPy)."""
+    import mujoco
+
+    robot.model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    return robot
+
+
+def make_robot(previous: bool = False, hands: bool = True):
+    from humdex.robots.sim import SimRobot
+
+    robot = SimRobot(mode="policy", hands=hands, camera=False, pd="python" if previous else "native")
+    return previous_config(robot) if previous else robot
+
+
+def bench_tracking(seconds: float, previous: bool = False) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.robots.replay import replay
-    from humdex.robots.sim import SimRobot
 
     out = {}
     for name in MOTIONS:
-        robot = SimRobot(mode="policy", hands=True, camera=False, pd=pd)
-        report = replay(robot, InProcessBus(), SHARED_ASSETS / "twist2" / name, seconds=seconds)
+        report = replay(make_robot(previous), InProcessBus(), SHARED_ASSETS / "twist2" / name, seconds=seconds)
         out[name.removesuffix(".npz")] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
                                           "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
                                           "seconds": report.seconds}
@@ -64,26 +81,28 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
     """
     from humdex.bus.inprocess import InProcessBus
     from humdex.bus.redis_bus import RedisBus
-    from humdex.robots.sim import SimRobot
     from humdex.robots.sim_process import SimLoop
 
-    bare = SimRobot(mode="policy", hands=False, camera=False)
+    bare = make_robot(hands=False)
     ticks = int(round(chunk_s / bare.control_dt))
 
     def bare_chunk():
         for _ in range(ticks):
             bare.step()
 
-    def loop_chunk(loop):
-        return lambda: loop.run(seconds=chunk_s, fast=True)
+    def loop_chunk(loop, chained=True):
+        # a before_tick callback makes SimLoop read each command at its own tick's start (two bus
+        # round trips per tick), as it did before ticks were chained
+        hook = None if chained else (lambda k: None)
+        return lambda: loop.run(seconds=chunk_s, fast=True, before_tick=hook)
 
-    redis_robot = SimRobot(mode="policy", hands=True, camera=False)
+    redis_robot = make_robot()
     variants = {
         "bare": bare_chunk,
         "redis": loop_chunk(SimLoop(redis_robot, RedisBus.from_url(url))),
-        "inprocess": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False), InProcessBus())),
-        "inprocess_native_pd": loop_chunk(SimLoop(SimRobot(mode="policy", hands=True, camera=False, pd="native"),
-                                                  InProcessBus())),
+        "inprocess": loop_chunk(SimLoop(make_robot(), InProcessBus())),
+        "redis_unchained": loop_chunk(SimLoop(make_robot(), RedisBus.from_url(url)), chained=False),
+        "redis_previous": loop_chunk(SimLoop(make_robot(previous=True), RedisBus.from_url(url)), chained=False),
     }
     wall = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
@@ -101,10 +120,12 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
             "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
             "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
             "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
-            "native_pd_inprocess_bus_rtf": round(rtf["inprocess_native_pd"], 2),
-            "native_pd_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess_native_pd"], 2),
-            "native_pd_speedup": round(rtf["inprocess_native_pd"] / rtf["inprocess"], 3),
-            "native_pd_cpu_speedup": round(cpu_rtf["inprocess_native_pd"] / cpu_rtf["inprocess"], 3),
+            "unchained_ticks_headless_fast_rtf": round(rtf["redis_unchained"], 2),
+            "unchained_ticks_headless_fast_cpu_rtf": round(cpu_rtf["redis_unchained"], 2),
+            "previous_config_headless_fast_rtf": round(rtf["redis_previous"], 2),
+            "previous_config_headless_fast_cpu_rtf": round(cpu_rtf["redis_previous"], 2),
+            "speedup_vs_previous_config": round(rtf["redis"] / rtf["redis_previous"], 3),
+            "cpu_speedup_vs_previous_config": round(cpu_rtf["redis"] / cpu_rtf["redis_previous"], 3),
             "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
             "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
 
@@ -185,7 +206,10 @@ def bench_roundtrip(url: str, ticks: int) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
+    parser.add_argument("--only", choices=SECTIONS, action="append",
+                        help="run only this section (repeatable); default: all")
     args = parser.parse_args()
+    sections = args.only or SECTIONS
     sys.path.insert(0, str(ROOT / "src"))
     workdir = tempfile.mkdtemp(prefix="humdex-bench-")
     redis_proc, url = start_redis(workdir)
@@ -195,11 +219,15 @@ def main() -> int:
                   "redis_server_nice": os.getpriority(os.PRIO_PROCESS, redis_proc.pid),
                   "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count()}
         tracking_s = 5.0 if args.quick else 20.0
-        result["tracking"] = bench_tracking(tracking_s)
-        result["tracking_native_pd"] = bench_tracking(tracking_s, pd="native")
-        result.update(bench_headless(url, 3.0 if args.quick else 10.0))
-        result.update(bench_camera(url, [(640, 480), (320, 240)], 2.0 if args.quick else 5.0))
-        result.update(bench_roundtrip(url, 100 if args.quick else 500))
+        if "tracking" in sections:
+            result["tracking"] = bench_tracking(tracking_s)
+            result["tracking_previous_config"] = bench_tracking(tracking_s, previous=True)
+        if "headless" in sections:
+            result.update(bench_headless(url, 3.0 if args.quick else 10.0))
+        if "camera" in sections:
+            result.update(bench_camera(url, [(640, 480), (320, 240)], 2.0 if args.quick else 5.0))
+        if "roundtrip" in sections:
+            result.update(bench_roundtrip(url, 100 if args.quick else 500))
         result["load_average_1min_end"] = round(os.getloadavg()[0], 2)
     finally:
         redis_proc.kill()
