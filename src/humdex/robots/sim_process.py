@@ -150,7 +150,8 @@ class SimLoop:
         """Run for `seconds` of robot time (forever when None); `before_tick(k)` returning False stops.
 
         Paced: tick k starts at t0 + k·dt (deadline schedule); a tick that overruns is counted and
-        the schedule restarts from now rather than bursting to catch up.
+        the schedule restarts from now rather than bursting to catch up. Fast without `before_tick`:
+        ticks are chained (`_tick_chained`), one bus round trip each instead of two.
         """
         dt = self.robot.control_dt
         total = None if seconds is None else int(round(seconds / dt))
@@ -162,8 +163,8 @@ class SimLoop:
         # Fast and uninterrupted: chain the ticks (state of one and command of the next in one
         # round trip). Paced, a command is read at its tick's start, never one sleep earlier.
         chained = fast and before_tick is None
-        sample = self.bus.read_command() if chained and total != 0 else None
         start = time.perf_counter()
+        sample = self.bus.read_command() if chained and total != 0 else None
         schedule = start
         k = 0
         try:
