@@ -192,3 +192,25 @@ def test_random_and_truncated_datagrams_never_crash():
     assert src.datagrams == sent + 1
     assert src.health.malformed + src.health.received + src.health.dropped_nonfinite >= sent - 5
     assert src.latest() is not None  # the good bundle still got through
+
+
+def test_bundle_fast_path_checks_every_bone_and_stop_wakes_the_blocked_receiver():
+    sk = Skeleton.from_height(1.75)
+    src = VmcSource("127.0.0.1", 0, skeleton=sk).start()
+    local, pelvis = body_locals(9.0, sk)
+    good = slimevr_bundle(local, pelvis, 0.0)
+    hips = osc_message("/VMC/Ext/Bone/Pos", "Hips", 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    nan_bone = osc_message("/VMC/Ext/Bone/Pos", "LeftHand", 0.0, float("inf"), 0.0, 0.0, 0.0,
+                           0.0, 1.0)
+    long_quat = osc_message("/VMC/Ext/Bone/Pos", "LeftHand", 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 2.0)
+    try:
+        for bad in (osc_bundle(hips, nan_bone), osc_bundle(hips, long_quat)):
+            assert not src.handle_datagram(bad)
+        assert src.health.errors == {"/VMC/Ext/Bone/Pos": 1,
+                                     "/VMC/Ext/Bone/Pos rotation is not a unit quaternion": 1}
+        assert src.handle_datagram(good) and src.decoder.sender_time == 0.0
+        assert np.allclose(src.latest().value.positions, body_pose(9.0, sk).positions, atol=2e-5)
+    finally:
+        t0 = time.monotonic()
+        src.stop()
+    assert time.monotonic() - t0 < 1.0 and not src._thread.is_alive()  # no recv timeout to wait

@@ -15,10 +15,14 @@ root's translation plus the Hips bone's local position) is taken from the data.
 
 The OSC parser here is strict and allocation-light (a VMC bundle is ~25 messages, 200 per
 second): every malformed datagram is counted by reason, never raised into the receiver loop.
+A bundle is walked in one pass (`VmcDecoder.apply_bundle`): each `Bone/Pos` is checked (finite,
+unit rotation) and stored as its raw seven floats; the change of axes and the forward kinematics
+run only when a consumer asks for a frame (the loop reads 100 of SlimeVR's 200 frames a second).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
 import struct
@@ -26,9 +30,11 @@ import threading
 import time
 
 
-from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX
+import numpy as np
+
+from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame
 from humdex.mocap.base import Sample, SocketReceiverSource
-from humdex.mocap.body_model import Skeleton, _qmul, _qrot
+from humdex.mocap.body_model import PARENTS, Skeleton, _normalized, _qmul, _qrot
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 39539
@@ -63,10 +69,16 @@ REQUIRED_BONES = ("Hips", "LeftUpperArm", "LeftLowerArm", "LeftHand", "RightUppe
                   "RightLowerArm", "RightHand", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot",
                   "RightUpperLeg", "RightLowerLeg", "RightFoot")
 KNOWN_BONES = frozenset(b for chain in UNITY_CHAINS.values() for b in chain)
+_BONE_BYTES = {b.encode(): b for b in KNOWN_BONES}
 
 
 _BONE_HEAD = b"/VMC/Ext/Bone/Pos\0\0\0,sfffffff\0\0\0"  # address + type tags, padded
 _SEVEN_FLOATS = struct.Struct(">7f")
+_TIME_MESSAGE = b"/VMC/Ext/T\0\0,f\0\0"  # + one float: 20 bytes
+_OK_MESSAGE = b"/VMC/Ext/OK\0,i\0\0"  # + one int: 20 bytes (tracking status, unused)
+_SIZE = struct.Struct(">i")
+_FLOAT = struct.Struct(">f")
+
 
 
 class OscError(ValueError):
@@ -185,12 +197,32 @@ def _finite(values) -> bool:
         return False
 
 
+def _check_pose(address: str, x: float, y: float, z: float, qx: float, qy: float, qz: float,
+                qw: float) -> None:
+    """Raise OscError unless the position is finite and the rotation a unit quaternion
+    (a NaN or inf anywhere makes the sums non-finite or fails the range test)."""
+    n2 = qx * qx + qy * qy + qz * qz + qw * qw
+    if not math.isfinite(x + y + z + n2):
+        raise OscError(f"{address} needs a name and 7 finite floats")
+    if not 0.25 < n2 < 2.25:  # |q| within 0.5..1.5
+        raise OscError(f"{address} rotation is not a unit quaternion")
+
+
+#: FK order (every parent before its children): (joint index, parent index or -1, Unity bones)
+_FK_PLAN = tuple((JOINT_INDEX[j], -1 if PARENTS[j] is None else JOINT_INDEX[PARENTS[j]],
+                  UNITY_CHAINS.get(j, ())) for j in CANONICAL_JOINTS)
+assert all(parent < i for i, parent, _ in _FK_PLAN)
+
+
 class VmcDecoder:
-    """Accumulates VMC messages; `frame()` turns the latest bone rotations into a HumanFrame."""
+    """Accumulates VMC messages; `frame()` turns the latest bone rotations into a HumanFrame.
+
+    Bones are kept as the sender's raw (x, y, z, qx, qy, qz, qw) in Unity axes (checked, not yet
+    converted): converting 20 bones 200 times a second for frames nobody reads is wasted work."""
 
     def __init__(self, skeleton: Skeleton) -> None:
         self.skeleton = skeleton
-        self.bones: dict[str, tuple[tuple, tuple]] = {}  # name -> (local pos, local quat) ours
+        self.bones: dict[str, tuple] = {}  # name -> raw (x, y, z, qx, qy, qz, qw), Unity axes
         self.root: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.sender_time: float | None = None
 
@@ -199,21 +231,64 @@ class VmcDecoder:
         if address in ("/VMC/Ext/Bone/Pos", "/VMC/Ext/Root/Pos"):
             if len(args) < 8 or not isinstance(args[0], str) or not _finite(args[1:8]):
                 raise OscError(f"{address} needs a name and 7 finite floats")
-            x, y, z, qx, qy, qz, qw = args[1:8]
-            pos = (z, -x, y)  # unity_to_ours_vector, inlined: this runs ~5000 times a second
-            n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-            if not 0.5 < n < 1.5:
-                raise OscError(f"{address} rotation is not a unit quaternion")
-            quat = (qw / n, -qz / n, qx / n, -qy / n)  # unity_to_ours_quat
+            raw = tuple(args[1:8])
+            _check_pose(address, *raw)
             if address == "/VMC/Ext/Root/Pos":
-                self.root = (pos, quat)
+                x, y, z, qx, qy, qz, qw = raw
+                n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+                self.root = ((z, -x, y), (qw / n, -qz / n, qx / n, -qy / n))  # to our axes
             elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
-                self.bones[args[0]] = (pos, quat)
+                self.bones[args[0]] = raw
             return True
         if address == "/VMC/Ext/T":
             if args and isinstance(args[0], float) and math.isfinite(args[0]):
                 self.sender_time = args[0]
         return False
+
+    def apply_bundle(self, data: bytes) -> tuple[bool, bool]:
+        """Take every message of a top-level OSC bundle in one pass: (pose changed, a
+        `/VMC/Ext/T` seen). `Bone/Pos` elements are parsed in place; any other element goes
+        through the general parser. Raises OscError at the first malformed element."""
+        n = len(data)
+        if n < 16:
+            raise OscError("truncated bundle header")
+        bones, head, head_len = self.bones, _BONE_HEAD, len(_BONE_HEAD)
+        changed = saw_time = False
+        pos = 16  # "#bundle\0" + 8-byte time tag
+        while pos < n:
+            if pos + 4 > n:
+                raise OscError("truncated bundle element size")
+            size = _SIZE.unpack_from(data, pos)[0]
+            pos += 4
+            end = pos + size
+            if size <= 0 or size % 4 or end > n:
+                raise OscError("bad bundle element size")
+            if data.startswith(head, pos):  # ~20 per bundle: parsed inline
+                stop = data.find(b"\0", pos + head_len, end)
+                if stop < 0:
+                    raise OscError("unterminated string")
+                floats = ((stop - pos + 4) & ~3) + pos
+                if floats + 28 != end:
+                    raise OscError("truncated argument" if floats + 28 > end else "trailing bytes")
+                raw = _SEVEN_FLOATS.unpack_from(data, floats)
+                _check_pose("/VMC/Ext/Bone/Pos", *raw)
+                name = _BONE_BYTES.get(data[pos + head_len:stop])
+                if name is not None:
+                    bones[name] = raw
+                changed = True
+            elif size == 20 and data.startswith(_TIME_MESSAGE, pos):
+                t = _FLOAT.unpack_from(data, pos + 16)[0]
+                if math.isfinite(t):
+                    self.sender_time = t
+                saw_time = True
+            elif size == 20 and data.startswith(_OK_MESSAGE, pos):
+                pass
+            else:
+                for address, args in iter_messages(data[pos:end], 1):
+                    changed |= self.apply(address, args)
+                    saw_time |= address == "/VMC/Ext/T"
+            pos = end
+        return changed, saw_time
 
     @property
     def complete(self) -> bool:
@@ -223,23 +298,45 @@ class VmcDecoder:
         """A snapshot of the decoded pose (cheap: the entries are immutable tuples)."""
         return dict(self.bones), self.root
 
-    def frame(self, timestamp: float, pose: tuple[dict, tuple] | None = None):
-        """The HumanFrame of `pose` (default: the current one), by FK over the skeleton."""
+    def frame(self, timestamp: float, pose: tuple[dict, tuple] | None = None) -> HumanFrame:
+        """The HumanFrame of `pose` (default: the current one), by FK over the skeleton.
+
+        The change of axes, the composition of Unity bone chains into our joints and the
+        forward kinematics are done in one pass over plain floats (the math of `Skeleton.fk`,
+        which the tests compare it with): run 100 times a second, the per-joint numpy
+        conversions and calls of the general path would cost more than parsing the bundles."""
         bones, (root_pos, root_quat) = pose if pose is not None else self.pose()
-        ident = (1.0, 0.0, 0.0, 0.0)
-        local: list = [ident] * len(CANONICAL_JOINTS)
-        for joint, chain in UNITY_CHAINS.items():
-            q = ident
+        offsets = self.skeleton.offsets.tolist()
+        quats: list = [None] * len(_FK_PLAN)
+        positions: list = [None] * len(_FK_PLAN)
+        flat_q: list[float] = []
+        flat_p: list[float] = []
+        for i, parent, chain in _FK_PLAN:
+            local = None
             for bone in chain:
-                entry = bones.get(bone)
-                if entry is not None:
-                    q = entry[1] if q is ident else _qmul(q, entry[1])
-            local[JOINT_INDEX[joint]] = q
-        pelvis_index = JOINT_INDEX["pelvis"]
-        local[pelvis_index] = _qmul(root_quat, local[pelvis_index])
-        offset = _qrot(root_quat, bones["Hips"][0])
-        pelvis = [root_pos[0] + offset[0], root_pos[1] + offset[1], root_pos[2] + offset[2]]
-        return self.skeleton.fk(local, pelvis, timestamp)
+                e = bones.get(bone)
+                if e is not None:  # Unity (x, y, z, w) -> ours (w, -z, x, -y), unnormalised
+                    r = (e[6], -e[5], e[3], -e[4])
+                    local = r if local is None else _qmul(local, r)
+            if parent < 0:  # the pelvis: the root's pose, then the Hips bone's
+                x, y, z = bones["Hips"][:3]
+                o = _qrot(root_quat, (z, -x, y))
+                p = [root_pos[0] + o[0], root_pos[1] + o[1], root_pos[2] + o[2]]
+                q = root_quat if local is None else _qmul(root_quat, local)
+            else:
+                qp, pp = quats[parent], positions[parent]
+                o = _qrot(qp, offsets[i])
+                p = [pp[0] + o[0], pp[1] + o[1], pp[2] + o[2]]
+                q = qp if local is None else _qmul(qp, local)
+            q = _normalized(q)
+            quats[i], positions[i] = q, p
+            flat_q += q
+            flat_p += p
+        n = len(_FK_PLAN)
+        return HumanFrame(timestamp, np.array(flat_p).reshape(n, 3),
+                          np.array(flat_q).reshape(n, 4), np.ones(n, dtype=bool))
+
+
 
 
 class VmcSource(SocketReceiverSource):
@@ -278,8 +375,16 @@ class VmcSource(SocketReceiverSource):
             from humdex.errors import HumdexError
 
             raise HumdexError(f"cannot listen for VMC on {self.host}:{self.port}: {exc}") from exc
-        sock.settimeout(0.2)
-        self._launch(sock, "vmc-receiver")
+        self._launch(sock, "vmc-receiver")  # blocking: one syscall per datagram, no polling
+
+    def _stop(self) -> None:
+        self._halt.set()
+        if self._sock is not None:  # wake the blocked recv with an empty datagram
+            with contextlib.suppress(OSError):
+                wake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                wake.sendto(b"", self._sock.getsockname())
+                wake.close()
+        super()._stop()
 
     def handle_datagram(self, data: bytes, receive_time: float | None = None) -> bool:
         """Decode one datagram; True when it completed a frame (delivered)."""
@@ -288,10 +393,13 @@ class VmcSource(SocketReceiverSource):
         changed = False
         end_of_frame = data[:8] == b"#bundle\0"
         try:
-            for address, args in iter_messages(data):
-                changed |= self.decoder.apply(address, args)
-                if address == "/VMC/Ext/T":
-                    end_of_frame = True
+            if end_of_frame:
+                changed = self.decoder.apply_bundle(data)[0]
+            else:
+                for address, args in iter_messages(data):
+                    changed |= self.decoder.apply(address, args)
+                    if address == "/VMC/Ext/T":
+                        end_of_frame = True
         except OscError as exc:
             self._count_malformed(str(exc).split(" needs")[0])
             return False
@@ -317,11 +425,12 @@ class VmcSource(SocketReceiverSource):
 
     def _run(self) -> None:
         sock = self._sock
-        while not self._halt.is_set():
+        halt = self._halt
+        while True:
             try:
                 data = sock.recv(MAX_DATAGRAM)
-            except socket.timeout:
-                continue
             except OSError:
+                return
+            if halt.is_set():
                 return
             self.handle_datagram(data)
