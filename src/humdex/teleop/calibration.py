@@ -141,4 +141,4 @@ def capture_tpose(source: MocapSource, seconds: float = 1.0, timeout_s: float = 
                 if sample.receive_time - started >= seconds and len(window) >= 3:
                     return TPoseCalibration.from_frame(average_frames(window))
         time.sleep(poll_s)
-    raise CalibrationError(f"calibration timed out after {timeout_s:.0f} s: {reason}")
+    raise CalibrationError(f"calibration timed out after {timeout_s:g} s: {reason}")

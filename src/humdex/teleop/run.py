@@ -46,6 +46,19 @@ def _say(label: str, message: str) -> None:
     print(f"humdex {label}: {message}", file=sys.stderr, flush=True)
 
 
+CALIBRATION_TIMEOUT_S = 30.0  #: longest wait for the operator's T-pose
+CALIBRATION_WINDOW_S = 1.0  #: seconds of still T-pose averaged into the rest pose
+
+
+def calibration_timeout(seconds: float | None) -> float:
+    """How long a session waits for the T-pose: CALIBRATION_TIMEOUT_S, or the run's own length
+    when `--seconds` is shorter (a 5 s run must not hang 30 s on an operator who is not there),
+    but never less than the capture window plus half a second, so a short run can calibrate."""
+    if seconds is None:
+        return CALIBRATION_TIMEOUT_S
+    return min(CALIBRATION_TIMEOUT_S, max(seconds, CALIBRATION_WINDOW_S + 0.5))
+
+
 def _calibrate(o: SessionOptions, source, body_stage, say):
     """Load or capture the T-pose calibration and calibrate the IK on it."""
     from humdex.teleop.calibration import TPoseCalibration, capture_tpose
@@ -58,8 +71,10 @@ def _calibrate(o: SessionOptions, source, body_stage, say):
         say("calibrated on the recording's rest pose")
         return None
     else:
-        say("calibrating: stand in a T-pose (arms straight out to the sides)")
-        cal = capture_tpose(source, seconds=1.0, timeout_s=30.0)
+        timeout = calibration_timeout(o.seconds)
+        say(f"calibrating: stand in a T-pose (arms straight out to the sides); waiting up to "
+            f"{timeout:g} s")
+        cal = capture_tpose(source, seconds=CALIBRATION_WINDOW_S, timeout_s=timeout)
         say(f"calibrated: operator height {cal.height_m:.2f} m")
         if o.calibration:
             cal.save(o.calibration)
