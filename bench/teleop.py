@@ -1,11 +1,20 @@
 """Benchmark of live teleoperation; prints ONE JSON line.
 
 Sections (durations are options; the defaults are the issue's targets):
-- loop: the 100 Hz loop with body IK and both hands for --loop-seconds (default 60): tick-start
-  jitter, missed ticks, receive->publish latency (and, separately, the in-tick processing time;
-  receive->publish also contains the wait for the next tick, up to one period, because the
-  source is not synchronised with the loop), against a bare loop (no retargeting) measured in the
-  same run as the baseline;
+- loop: the 100 Hz loop with body IK and both hands for --loop-seconds (default 60), once with
+  the bare MLP hands (`loop`, the issue's target) and once with teleop's default `mlp_pinch`
+  (`loop_mlp_pinch`: one optimizer step on pinching hands): tick-start jitter and missed ticks of
+  the grid ticks, and the latency from a body frame's *receive* time (stamped by the source when
+  it delivers the frame) to the end of the publish that carried its retargeted command. The
+  metric is unchanged from the polling loop: the wait between arrival and retargeting stays in
+  it. What changed is the loop: it is event-driven (woken by the source, it retargets and
+  publishes a fresh frame at once; the grid ticks still publish every period). The same loop in
+  polling mode (frames picked up only at grid ticks, phase-locked to arrive just before one) is
+  measured for --baseline-seconds in the same run (`loop_polling_mlp`), and so is a bare loop
+  without retargeting (`loop_baseline_bare`); ratios against both are in `loop`. `tick_ms` is
+  the in-tick processing time alone. The 1-minute load average at start and end says how busy
+  the machine was (other processes evict the loop's caches while it sleeps: the same body IK
+  costs ~0.35 ms back to back and ~0.8 ms of CPU time per tick under load);
 - vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds, with a
   consumer reading frames at 100 Hz: its CPU use as % of one core, against the same process
   with no traffic;
@@ -40,18 +49,25 @@ if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():
     os.environ["HUMDEX_ASSET_DIR"] = str(SHARED / "assets")
 
 
-def _hand_stages():
-    """MLP hands (a shipped/trained model if there is one, else an untrained network of the same
-    size: identical cost, timing only), falling back to the optimizer without torch."""
+def _hand_stages(method: str = "mlp"):
+    """MLP hands, bare (`mlp`) or with the pinch step (`mlp_pinch`, teleop's default): a
+    shipped/trained model if there is one, else an untrained network of the same size (identical
+    cost, timing only), falling back to the optimizer without torch."""
     from humdex.teleop.retargeting import HandStage, _shipped_model, build_hand_stages
 
     if all(_shipped_model(s) for s in ("left", "right")):
-        return build_hand_stages("mlp")[0], "mlp (shipped model)"
+        return build_hand_stages(method)[0], f"{method} (shipped model)"
     try:
         import torch
 
         from humdex.retarget.hand.kinematics import WujiHandKinematics
-        from humdex.retarget.hand.mlp import MLPConfig, MLPRetargeter, save, torch_model
+        from humdex.retarget.hand.mlp import (
+            MLPConfig,
+            MLPRetargeter,
+            PinchRefinedMLP,
+            save,
+            torch_model,
+        )
     except ImportError:
         return build_hand_stages("optimizer")[0], "optimizer (torch missing for the MLP)"
     torch.manual_seed(0)
@@ -61,11 +77,13 @@ def _hand_stages():
         lo, hi = WujiHandKinematics(side).joint_limits
         cfg = MLPConfig(side=side, joint_lower=lo.tolist(), joint_upper=hi.tolist())
         model = torch_model(cfg).eval()
-        stages[side] = HandStage(side, MLPRetargeter.from_file(save(model, cfg, tmp / f"{side}.st")))
-    return stages, "mlp (untrained weights: same cost, timing only)"
+        net = MLPRetargeter.from_file(save(model, cfg, tmp / f"{side}.st"))
+        stages[side] = HandStage(side, PinchRefinedMLP(net) if method == "mlp_pinch" else net)
+    return stages, f"{method} (untrained weights: same cost, timing only)"
 
 
-def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None = None) -> dict:
+def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None = None,
+               hand_method: str = "mlp", event_driven: bool = True) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.mocap.synthetic import SyntheticOperator
     from humdex.teleop.loop import LoopConfig, realtime_scheduling
@@ -77,20 +95,23 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
     if with_retargeting:
         body = BodyStage()
         body.calibrate(op.frame_at(1.0))
-        hands, hands_desc = _hand_stages()
+        hands, hands_desc = _hand_stages(hand_method)
     else:
         body, hands, hands_desc = (lambda f: IDLE_BODY), {}, "none"
     loop = build_loop(op, op.hands, body, hands, InProcessBus(),
-                      LoopConfig(rate_hz=100.0, auto_follow=True, realtime_priority=rt_priority))
+                      LoopConfig(rate_hz=100.0, auto_follow=True, realtime_priority=rt_priority,
+                                 event_driven=event_driven))
     with realtime_scheduling(rt_priority):  # before the source starts: its thread inherits it
         op.start()
         try:
             s = loop.run(seconds=seconds)
         finally:
             op.stop()
-    return {"hands": hands_desc, "ticks": s["ticks"], "rate_hz": s["rate_hz"],
+    return {"hands": hands_desc, "event_driven": event_driven, "ticks": s["ticks"],
+            "event_ticks": s["event_ticks"], "rate_hz": s["rate_hz"],
             "missed_ticks": s["missed_ticks"], "jitter_ms": s["jitter_ms"],
-            "latency_ms": s["latency_ms"], "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"],
+            "latency_ms": s["latency_ms"], "hand_latency_ms": s["hand_latency_ms"],
+            "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"],
             "phase_locked": s["phase_locked"], "realtime_priority": s["realtime_priority"]}
 
 
@@ -341,25 +362,40 @@ def main() -> None:
 
     torch.set_num_threads(1)
     result: dict = {"bench": "teleop", "cpu_count": os.cpu_count()}
+    result["load_average_1min"] = round(os.getloadavg()[0], 2)
     base = bench_loop(a.baseline_seconds, False, a.realtime_priority)
-    full = bench_loop(a.loop_seconds, True, a.realtime_priority)
+    full = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp")
+    pinch = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp_pinch")
+    polling = bench_loop(a.baseline_seconds, True, a.realtime_priority, "mlp", event_driven=False)
     result["loop"] = full
-    result["loop_baseline_bare"] = {k: base[k] for k in ("rate_hz", "missed_ticks", "jitter_ms",
-                                                          "latency_ms", "tick_ms")}
-    result["loop"]["jitter_p99_ratio_vs_bare"] = round(
-        full["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2)
+    result["loop_mlp_pinch"] = pinch
+    keep = ("rate_hz", "missed_ticks", "jitter_ms", "latency_ms", "tick_ms")
+    result["loop_baseline_bare"] = {k: base[k] for k in keep}
+    result["loop_polling_mlp"] = {k: polling[k] for k in ("hands", "event_driven", *keep)}
+    for lp in (full, pinch):
+        lp["jitter_p99_ratio_vs_bare"] = round(
+            lp["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2)
+        lp["latency_p50_ratio_vs_polling"] = round(
+            lp["latency_ms"]["p50"] / max(polling["latency_ms"]["p50"], 1e-6), 2)
     result["vmc"] = _section(bench_vmc, a.vmc_seconds, a.vmc_rate)
     result["drills"] = {"garbage_datagrams": _section(drill_garbage),
                         "redis_restart": _section(drill_redis),
                         "source_silenced_2s": _section(drill_silence)}
     result["e2e_fast"] = _section(bench_e2e, a.e2e_seconds)
     lp, d = result["loop"], result["drills"]
+    result["load_average_1min_end"] = round(os.getloadavg()[0], 2)
     e2e = [v for v in result["e2e_fast"].values() if isinstance(v, dict) and "fell" in v]
     try:
         result["targets"] = _targets(lp, d, result["vmc"], e2e)
+        result["targets_mlp_pinch_loop"] = {k: v for k, v in _targets(
+            result["loop_mlp_pinch"], d, result["vmc"], e2e).items() if k in _LOOP_TARGETS}
     except (KeyError, TypeError) as exc:
         result["targets"] = {"error": f"a section failed: {exc}"}
     print(json.dumps(result))
+
+
+_LOOP_TARGETS = ("jitter_p99_le_1ms", "no_missed_ticks", "latency_p50_le_1.5ms",
+                 "latency_p99_le_3ms")
 
 
 def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
