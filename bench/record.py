@@ -2,10 +2,14 @@
 
 1. Recorder: a real redis-server, a publisher of robot state/commands (50 Hz) and a ZMQ camera
    stream of 640x480 JPEGs (30 Hz), and `humdex record` as a child process for --minutes:
-   frames recorded vs expected, dropped ticks, duplicated images, tick jitter p99, recorder CPU
-   (% of one core, from /proc) and RSS growth (second half vs first half).
+   frames recorded vs expected; the recorder's own faults (dropped ticks, duplicated and
+   skipped images) apart from the camera's (stall ticks: no new frame within 1.75 periods, the
+   last image repeated); tick latency p99 (frame arrival, or stall deadline, to the bus sample:
+   the recorder's jitter), the spacing of record times and of camera arrivals (the camera's
+   own jitter, which camera-paced ticks inherit), recorder CPU (% of one core, from /proc) and
+   RSS growth (second half vs first half), and the load average during the run.
    The publisher is synthetic (its own process) unless --sim is given, which runs `humdex sim`
-   (on a CPU its renderer cannot feed a 30 Hz camera, so the default is synthetic).
+   (the MuJoCo G1 and its rendered 640x480 head camera) as the publisher.
 2. Export: --export-episodes x --export-seconds of recorded-format episodes exported to LeRobot
    v3, frames/s; read-back frames/s (sequential episodes and random frames) against a baseline
    measured in the same run: decoding the episodes' own JPEG files.
@@ -50,8 +54,9 @@ def jpeg_pool(n: int = 30) -> list[bytes]:
     return pool
 
 
-def publisher(redis_url: str, endpoint: str) -> None:
-    """Synthetic robot: state/commands on Redis at 50 Hz, camera on ZMQ at 30 Hz."""
+def publisher(redis_url: str, endpoint: str | None) -> None:
+    """Synthetic robot: state/commands on Redis at 50 Hz, camera on ZMQ at 30 Hz; without an
+    endpoint only the operator's commands (for `humdex sim`, which publishes state and camera)."""
     import zmq
 
     from humdex.bus.camera_codec import encode_camera_message
@@ -59,8 +64,10 @@ def publisher(redis_url: str, endpoint: str) -> None:
     from humdex.frames import RobotCommand, RobotState
 
     bus = RedisBus.from_url(redis_url)
-    sock = zmq.Context.instance().socket(zmq.PUB)
-    sock.bind(endpoint)
+    sock = None
+    if endpoint:
+        sock = zmq.Context.instance().socket(zmq.PUB)
+        sock.bind(endpoint)
     pool = jpeg_pool()
     t0 = time.monotonic()
     k_bus = k_cam = 0
@@ -69,10 +76,13 @@ def publisher(redis_url: str, endpoint: str) -> None:
         if now >= k_bus / 50:
             s = np.sin(0.1 * k_bus + np.arange(35))
             hands = {"left": np.full(20, 0.1 * s[0]), "right": np.full(20, -0.1 * s[0])}
-            bus.publish_command(RobotCommand(0.0, s, hands))
-            bus.publish_state(RobotState(0.0, s[:34] * 0.9, hands))
+            bus.publish_command(RobotCommand(0.0, s * 0.1, hands))
+            if sock is not None:
+                bus.publish_state(RobotState(0.0, s[:34] * 0.09, hands))
             k_bus += 1
-        if now >= k_cam / 30:
+        if sock is None:
+            k_cam = 10**12  # no camera: wait for the bus only
+        elif now >= k_cam / 30:
             sock.send(encode_camera_message(W, H, pool[k_cam % len(pool)]))
             k_cam += 1
         time.sleep(max(0.0, min(k_bus / 50, k_cam / 30) - (time.monotonic() - t0)))
@@ -104,7 +114,12 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     child = subprocess.Popen(record_cmd(redis_url, endpoint, out, seconds, 1),
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     journal = out / "episode_0000" / "frames.jsonl"
+    waited = time.monotonic()
     while not journal.exists() and child.poll() is None:
+        if time.monotonic() - waited > 120:
+            child.kill()
+            raise SystemExit("the recorder did not start an episode within 120 s "
+                             f"(no camera or bus data?): {child.stderr.read().decode()[-300:]}")
         time.sleep(0.01)
     cpu0, t0 = proc_cpu_s(child.pid), time.monotonic()
     rss = []
@@ -120,26 +135,38 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     err = child.stderr.read().decode()
     if child.wait() != 0:
         raise SystemExit(f"recorder failed: {err.strip()[-300:]}")
+    load_end = os.getloadavg()
     ep = load_episode(out / "episode_0000")
-    mono = ep.stamps("t_record_mono_ms")
     period = 1000 / 30
-    dt = np.diff(mono)
-    interval_dev = np.abs(dt[dt < 1.5 * period] - period)  # frame-to-frame, dropped ticks aside
+    dt = np.diff(ep.stamps("t_record_mono_ms"))
+    interval_dev = np.abs(dt - period)
+    arrivals = np.array([f["t_img_mono_ms"] for f in ep.frames if not f["camera_stalled"]])
+    arrival_dev = np.abs(np.diff(arrivals) - period)
     seqs = np.array([f["camera_seq"] for f in ep.frames])
+    stalled = np.array([f["camera_stalled"] for f in ep.frames])
+    info = ep.info["recorder"]
     half = [r for t, r in rss if t < seconds / 2]
     second = [r for t, r in rss if t >= seconds / 2]
     shutil.rmtree(out)
     return {
         "record_minutes": minutes,
         "frames": len(ep), "frames_expected": int(round(seconds * 30)),
-        "dropped_ticks": ep.info["recorder"]["dropped_ticks"],
-        "duplicated_images": int((np.diff(seqs) == 0).sum()),
+        "dropped_ticks": info["dropped_ticks"],
+        "duplicated_images": int(((np.diff(seqs) == 0) & ~stalled[1:]).sum()),
         "skipped_images": int((np.diff(seqs) > 1).sum()),
-        "tick_jitter_p99_ms": ep.info["recorder"]["jitter_p99_ms"],
+        "camera_stall_ticks": int(stalled.sum()),
+        "camera_fps_measured": info["camera_fps_measured"],
+        "tick_latency_p99_ms": info["jitter_p99_ms"],
+        "tick_latency_is": info["jitter_is"],
         "record_interval_dev_p99_ms": round(float(np.percentile(interval_dev, 99)), 3),
+        "camera_arrival_interval_dev_p99_ms": round(float(np.percentile(arrival_dev, 99)), 3),
+        "camera_arrival_gaps_over_1_75_periods": int((np.diff(arrivals) > 1.75 * period).sum()),
+        "record_minus_arrival_p99_ms": round(float(np.percentile(
+            ep.stamps("t_record_mono_ms")[~stalled] - arrivals, 99)), 3),
         "recorder_cpu_pct_one_core": round(100 * (cpu1 - cpu0) / (t1 - t0), 1) if t1 else None,
         "rss_mb_first_half_median": round(float(np.median(half)), 1) if half else None,
         "rss_mb_second_half_median": round(float(np.median(second)), 1) if second else None,
+        "loadavg_1_5_15_at_end": [round(x, 2) for x in load_end],
     }
 
 
@@ -276,6 +303,10 @@ def main() -> None:
         pub_cmd = [sys.executable, __file__, "--role", "publisher", "--redis", redis_url,
                    "--endpoint", endpoint]
     pub = subprocess.Popen(pub_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    operator = None
+    if args.sim:  # the sim publishes state and camera; the operator's commands come from here
+        operator = subprocess.Popen([sys.executable, __file__, "--role", "publisher", "--redis",
+                                     redis_url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     result = {"bench": "record", "publisher": "humdex sim" if args.sim else "synthetic"}
     try:
         time.sleep(1.5)
@@ -287,6 +318,8 @@ def main() -> None:
             result.update(bench_export(work, args.export_episodes, args.export_seconds))
     finally:
         pub.kill()
+        if operator is not None:
+            operator.kill()
         redis.kill()
         shutil.rmtree(work, ignore_errors=True)
     print(json.dumps(result))

@@ -302,10 +302,10 @@ def test_camera_paced_clock_records_each_frame_once_and_counts_stalls():
     assert [t.frame.seq for t in seqs] == [2, 3, 4] and not any(t.stalled for t in seqs)
     gaps = np.diff([first.t_trigger] + [t.t_trigger for t in seqs])
     assert (gaps >= 0.5 / 30 - 1e-6).all()
-    # the camera goes silent: stall ticks repeat the last image, 1.5 periods then 1 period apart
+    # the camera goes silent: stall ticks repeat the last image, 1.75 periods then 1 apart
     stall1, stall2 = clock.wait(), clock.wait()
     assert stall1.stalled and stall2.stalled and stall1.frame.seq == stall2.frame.seq == 4
-    assert stall1.t_trigger - seqs[-1].t_trigger == pytest.approx(1.5 / 30)
+    assert stall1.t_trigger - seqs[-1].t_trigger == pytest.approx(1.75 / 30)
     assert stall2.t_trigger - stall1.t_trigger == pytest.approx(1 / 30)
     # the camera comes back: the tick fires on the new frame's arrival, not on the grid
     pusher = threading.Timer(0.01, camera.push)

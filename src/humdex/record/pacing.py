@@ -42,7 +42,7 @@ class CameraPacedClock:
     """Yields ticks paced by a camera's frame arrivals (see the module docstring)."""
 
     def __init__(self, camera: CameraSource, fps: float, min_gap: float = 0.5,
-                 grace: float = 0.5, clock: Callable[[], float] = time.monotonic):
+                 grace: float = 0.75, clock: Callable[[], float] = time.monotonic):
         if not fps > 0:
             raise ValueError("fps must be positive")
         self.camera = camera

@@ -59,8 +59,9 @@ class RecorderConfig(StrictModel):
     status_interval_s: float = 0.5
     #: a camera tick waits at least this many periods after the previous tick
     min_gap_periods: float = 0.5
-    #: no new frame this many periods after a frame's due time: tick anyway (a camera stall)
-    stall_grace_periods: float = 0.5
+    #: no new frame this many periods after a frame's due time: tick anyway (a camera stall);
+    #: under 1 so a stall tick cannot race the next frame, generous for a late-but-coming one
+    stall_grace_periods: float = 0.75
     input: InputConfig = InputConfig()
 
 
@@ -405,6 +406,7 @@ class Recorder:
             stats.last_image = (camera.seq, camera.t_mono)
             stats.first_image = stats.first_image or stats.last_image
         frame = {"t_img": camera.t_ms, "t_record_ms": t_record_ms,
+                 "t_img_mono_ms": None if camera.t_mono is None else round(camera.t_mono * 1000, 3),
                  "t_record_mono_ms": round(mono_ms, 3), "camera_seq": camera.seq,
                  "camera_stalled": tick.stalled, **values}
         self._put(("frame", frame, camera))
