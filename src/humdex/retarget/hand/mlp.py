@@ -319,9 +319,14 @@ class MLPRetargeter(HandRetargeter):
     misshapen input and clips to the joint limits (float32 rounding of tanh(.) = 1 could otherwise
     overshoot a limit by 1e-7). It keeps no state between frames.
 
-    The five finger networks are stacked: layer 1 is one (640, 16) block matrix acting on
-    [fingertips (15), 1] (bias as the last column), layer 2 one batched (5, 1, 128) x (5, 128, 128) product,
-    layer 3 one (20, 640) block matrix; every intermediate lives in a preallocated buffer.
+    The five finger networks are stacked so that one frame costs ten NumPy calls after copying the input in, no allocation
+    but the result, and no bias additions: every layer carries a constant unit. Layer 1 is one
+    (16, 5 x 129) matrix acting on [fingertips (15), 1]; per finger it yields 128 hidden units plus a
+    unit fixed at 1 (zero weights, bias 1; LeakyReLU(1) = 1). Layer 2 is one batched
+    (5, 1, 129) x (5, 129, 129) product whose last input row holds the bias and which passes the
+    constant unit on; layer 3 one (20, 5 x 129) block matrix with the bias in the constant columns.
+    The operand orders are those that OpenBLAS's kernels run in the fewest instructions here
+    (row vector times matrix for layers 1-2, matrix times vector for layer 3; counted with callgrind).
     """
 
     def __init__(self, tensors: dict[str, np.ndarray], config: MLPConfig, dtype=np.float32):
@@ -333,34 +338,38 @@ class MLPRetargeter(HandRetargeter):
             raise AssetError("hand MLP config: joint limits must have 20 values")
         self.joint_limits = (self.lower, self.upper)
         h = config.hidden
+        u = h + 1  # hidden units per finger, plus the constant one
         layers = [_fold(tensors, name, config) for name in FINGER_NAMES]
         self._layers64 = layers
-        w1 = np.zeros((5 * h, 16))  # block rows per finger, columns [x (15), 1]
-        w3 = np.zeros((20, 5 * h))  # block matrix of the five output layers
-        for f, ((a1, c1), _, (a3, _c3)) in enumerate(layers):
-            w1[f * h : (f + 1) * h, 3 * f : 3 * f + 3] = a1
-            w1[f * h : (f + 1) * h, 15] = c1
-            w3[4 * f : 4 * f + 4, f * h : (f + 1) * h] = a3
-        self._w1, self._w3 = w1.astype(dtype), w3.astype(dtype)
-        # Layer 2 as row vectors times transposed weights, (5, 1, h) @ (5, h, h): measured ~15%
-        # faster here than the column form (5, h, h) @ (5, h, 1).
-        self._w2t = np.ascontiguousarray(np.stack([l[1][0] for l in layers]).transpose(0, 2, 1)).astype(dtype)
-        self._b2 = np.stack([l[1][1] for l in layers])[:, None, :].astype(dtype)
-        self._b3 = np.concatenate([l[2][1] for l in layers]).astype(dtype)
+        w1t = np.zeros((16, 5 * u))
+        w2 = np.zeros((5, u, u))
+        w3 = np.zeros((20, 5 * u))
+        for f, ((a1, c1), (a2, c2), (a3, c3)) in enumerate(layers):
+            cols = slice(f * u, f * u + h)
+            w1t[3 * f : 3 * f + 3, cols] = a1.T
+            w1t[15, cols] = c1
+            w1t[15, f * u + h] = 1.0
+            w2[f, :h, :h] = a2.T
+            w2[f, h, :h] = c2
+            w2[f, h, h] = 1.0
+            w3[4 * f : 4 * f + 4, cols] = a3
+            w3[4 * f : 4 * f + 4, f * u + h] = c3
+        self._w1t, self._w2, self._w3 = (np.ascontiguousarray(w, dtype=dtype) for w in (w1t, w2, w3))
         # Preallocated, contiguous buffers and views made once: inside the call, allocating,
         # slicing or writing through strides would cost as much as the arithmetic.
         self._x = np.ones(16, dtype)  # [fingertips, 1]
-        self._a1 = np.empty(5 * h, dtype)
-        self._s1 = np.empty(5 * h, dtype)
-        self._h1 = np.empty((5, 1, h), dtype)
+        self._x_tips = self._x[:15].reshape(5, 3)  # a view: assigning (5, 3) into it is the cheapest copy
+        self._a1 = np.empty(5 * u, dtype)
+        self._s1 = np.empty(5 * u, dtype)
+        self._h1 = np.empty((5, 1, u), dtype)
         self._h1_flat = self._h1.reshape(-1)
-        self._a2 = np.empty((5, 1, h), dtype)
-        self._s2 = np.empty((5, 1, h), dtype)
-        self._h2 = np.empty((5, 1, h), dtype)
+        self._a2 = np.empty((5, 1, u), dtype)
+        self._s2 = np.empty((5, 1, u), dtype)
+        self._h2 = np.empty((5, 1, u), dtype)
         self._h2_flat = self._h2.reshape(-1)
         self._y = np.empty(20, dtype)
-        self._slope1 = np.full(5 * h, config.negative_slope, dtype)
-        self._slope2 = np.full((5, 1, h), config.negative_slope, dtype)
+        self._slope1 = np.full(5 * u, config.negative_slope, dtype)
+        self._slope2 = np.full((5, 1, u), config.negative_slope, dtype)
         self._half = ((self.upper - self.lower) / 2).astype(dtype)
         self._mid = (self.upper + self.lower) / 2  # float64: the result is float64
 
@@ -385,17 +394,15 @@ class MLPRetargeter(HandRetargeter):
 
     def infer(self, fingertips: np.ndarray) -> np.ndarray:
         """The bare network: 20 joint angles for fingertips (5, 3) in the wrist frame (metres)."""
-        self._x[:15] = fingertips.reshape(15)
+        self._x_tips[...] = fingertips
         a1, s1, a2, s2, y = self._a1, self._s1, self._a2, self._s2, self._y
-        np.dot(self._w1, self._x, out=a1)
+        np.dot(self._x, self._w1t, out=a1)
         np.multiply(a1, self._slope1, out=s1)
         np.maximum(a1, s1, out=self._h1_flat)  # LeakyReLU as max(a, slope * a)
-        np.matmul(self._h1, self._w2t, out=a2)
-        np.add(a2, self._b2, out=a2)
+        np.matmul(self._h1, self._w2, out=a2)
         np.multiply(a2, self._slope2, out=s2)
         np.maximum(a2, s2, out=self._h2)
         np.dot(self._w3, self._h2_flat, out=y)
-        np.add(y, self._b3, out=y)
         np.tanh(y, out=y)
         np.multiply(y, self._half, out=y)
         return y + self._mid
