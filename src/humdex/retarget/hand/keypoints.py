@@ -22,9 +22,12 @@ Formats (`HAND_FORMATS` in humdex.frames), each an (N, 3) point list per frame:
 - ``openxr26``: XR_EXT_hand_tracking order, what HumDex's `hand_tracking_*` messages carry:
   0 Palm, 1 Wrist, 2-5 Thumb Metacarpal, Proximal, Distal, Tip, 6-10 Index Metacarpal, Proximal,
   Intermediate, Distal, Tip, 11-15 Middle, 16-20 Ring, 21-25 Little (`openxr26_from_message`).
-- ``manus25``: Manus SDK raw skeleton of one hand, assumed as 0 hand root (wrist), 1-4 thumb
-  metacarpal, proximal, distal, tip, then index, middle, ring, pinky with five nodes each
-  (metacarpal, proximal, intermediate, distal, tip).
+- ``manus25``: Manus SDK raw skeleton of one hand: 0 hand root (wrist), 1-4 thumb metacarpal,
+  proximal, distal, tip, then index, middle, ring, pinky with five nodes each (metacarpal,
+  proximal, intermediate, distal, tip). This is the order that the public Manus-SDK ZMQ bridges
+  (the LEAP-hand/Bidex ones, which this port-8000 CSV format comes from) document: "thumb to
+  pinky, palm out to fingertip". Their authors warn that the Windows SDK orders joints
+  differently; that, and the order on a real glove, could not be checked here.
 - ``vdhand20``: VDHand joint chains, assumed as 5 fingers (thumb first) x 4 points from proximal
   to distal (thumb: CM base, CM, MP, IP; fingers: metacarpal base, MP, PIP, DIP), no fingertip and
   no wrist: the tip is extrapolated from the last segment by `VDHAND_TIP_EXTENSION` of its length,
