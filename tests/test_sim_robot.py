@@ -216,6 +216,11 @@ def test_model_mounts_hands_as_documented():
     assert m.camera(HEAD_CAMERA).id >= 0
     lod = m.geom_group == CAMERA_LOD_GROUP
     assert lod.sum() > 10 and np.all(m.geom_contype[lod] == 0) and np.all(m.body_mass >= 0)
+    # physics options chosen for TWIST2's explicit PD and for speed (humdex.robots.g1_model)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    sensors = {m.sensor(i).name: m.sensor_type[i] for i in range(m.nsensor)}
+    assert mujoco.mjtSensor.mjSENS_ACCELEROMETER not in sensors.values()
+    assert sensors["imu-pelvis-angular-velocity"] == mujoco.mjtSensor.mjSENS_GYRO
 
 
 def test_vertex_clustering_cuts_triangles_and_keeps_the_shape():

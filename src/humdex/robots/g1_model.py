@@ -138,6 +138,13 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     xml = g1_xml_path()
     spec = mujoco.MjSpec.from_file(str(xml))
     spec.meshdir = str((xml.parent / (spec.meshdir or ".")).resolve())
+    # Nothing reads MuJoCo's sensors (the state comes from qpos/qvel, as TWIST2's server reads it),
+    # and an accelerometer makes every step run an extra dynamics pass (mj_rnePostConstraint) over
+    # all 73 bodies: ~2-3% of a step. The gyros cost nothing and stay. (Deleted before the hands
+    # are attached: deleting from a spec with attachments crashes MuJoCo 3.x/4.0.)
+    for sensor in list(spec.sensors):
+        if sensor.type == mujoco.mjtSensor.mjSENS_ACCELEROMETER:
+            spec.delete(sensor)
     spec.modelname = "g1_wuji" if hands else "g1"
     spec.option.timestep = PHYSICS_DT
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
