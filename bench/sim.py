@@ -44,7 +44,10 @@ MOTIONS = ("0807_yanjie_walk_001.npz", "0807_yanjie_walk_006.npz", "accad_A3___S
 
 
 def previous_config(robot):
-    """The robot's physics as configured before the Euler/native-PD change (implicitfast, PD in NumPy)."""
+    """The robot's physics as configured before the Euler/native-PD change (implicitfast, PD in NumPy).
+
+    Not undone: the unused accelerometers are gone from the model (~2-3% of a step), so the
+    previous code was that much slower than this variant; run the older tree's bench for it."""
     import mujoco
 
     robot.model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
