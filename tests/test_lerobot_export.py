@@ -161,3 +161,35 @@ def test_reader_pickles_for_dataloader_workers(exported):
     first = ds[3]["observation.images.ego"]
     clone = pickle.loads(pickle.dumps(ds))  # as a spawned DataLoader worker receives it
     np.testing.assert_array_equal(clone[3]["observation.images.ego"], first)
+
+
+# the fields of LeRobot 0.6's DatasetInfo (lerobot/datasets/utils.py); any other key of
+# info.json is dropped with a warning on each LeRobot load and lost when LeRobot rewrites it
+LEROBOT_INFO_FIELDS = {"codebase_version", "fps", "features", "total_episodes", "total_frames",
+                       "total_tasks", "chunks_size", "data_files_size_in_mb",
+                       "video_files_size_in_mb", "data_path", "video_path", "robot_type",
+                       "splits", "tools"}
+
+
+def test_info_json_has_only_lerobot_fields_and_embodiment_is_per_episode(exported, tmp_path):
+    info = json.loads((exported / "meta/info.json").read_text())
+    assert set(info) <= LEROBOT_INFO_FIELDS, set(info) - LEROBOT_INFO_FIELDS
+    eps = pq.read_table(exported / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
+    assert eps["embodiment"] == ["robot"] * 3
+    assert LeRobotDataset(exported).info["embodiment"] == "robot"
+    # an earlier export that declared it in info.json still reads as declared
+    old = tmp_path / "old"
+    import shutil
+
+    shutil.copytree(exported, old)
+    (old / "meta/info.json").write_text(json.dumps({**info, "embodiment": "human"}))
+    assert LeRobotDataset(old).embodiment == "human"
+
+
+def test_export_options_lerobot_would_refuse_are_one_line_errors():
+    from humdex.record.lerobot import ExportOptions
+
+    for bad in ({"video_files_size_in_mb": 0}, {"data_files_size_in_mb": -1},
+                {"chunks_size": 0}, {"gop": 2.5}):
+        with pytest.raises(DatasetError, match="must be a positive integer"):
+            ExportOptions(**bad)

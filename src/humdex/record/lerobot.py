@@ -14,8 +14,14 @@ Features: `observation.state` (71: roll, pitch, 29 body joints, 20 left, 20 righ
 `action` (75: the 35-D TWIST2 body command, 20 left, 20 right hand targets), and the ego camera
 as H.264 (libx264, yuv420p, `tune=fastdecode`, no B-frames, a keyframe every `gop` frames so a
 random frame costs at most `gop` decodes). Timestamps are frame_index / fps, as LeRobot checks.
-The embodiment ("robot" or "human") is in info.json and in a per-episode column, so robot and
-human datasets can be mixed with per-embodiment normalisation.
+The embodiment ("robot" or "human") is a per-episode column of meta/episodes, so robot and
+human datasets can be mixed with per-embodiment normalisation. info.json holds only the fields
+of LeRobot's `DatasetInfo` (an extra key is dropped with a warning on every LeRobot load, and
+lost when LeRobot rewrites the file); the reader below still accepts the info-level
+`embodiment` of earlier exports. Checked against lerobot 0.6.1 itself (Python 3.12): its
+`LeRobotDataset` loads these datasets (single and rolled-over chunk/file layouts, robot and
+human) with both its pyav and torchcodec backends, to the same numbers and pixels as this
+reader.
 """
 
 from __future__ import annotations
@@ -242,6 +248,14 @@ class ExportOptions:
     image_stats_every: int = 15
     decode_threads: int = 2
 
+    def __post_init__(self) -> None:
+        # LeRobot refuses an info.json whose sizes are not positive; catch it before any work
+        for name in ("crf", "gop", "chunks_size", "data_files_size_in_mb",
+                     "video_files_size_in_mb", "image_stats_every", "decode_threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise DatasetError(f"export option {name} must be a positive integer, got {value!r}")
+
 
 @dataclass
 class ExportSummary:
@@ -460,7 +474,6 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
         "data_path": DATA_PATH,
         "video_path": VIDEO_PATH,
         "features": _features(fps, width, height, options.codec),
-        "embodiment": embodiment,
     }
     (out / INFO_PATH).write_text(json.dumps(info, indent=4))
     return n_all
@@ -607,7 +620,6 @@ class LeRobotDataset:
                                f", this reader reads {CODEBASE_VERSION}")
         self.fps = float(self.info["fps"])
         self.features = self.info["features"]
-        self.embodiment = self.info.get("embodiment", "robot")
         self.stats = json.loads((self.root / STATS_PATH).read_text()) \
             if (self.root / STATS_PATH).is_file() else {}
         tasks = pq.read_table(self.root / TASKS_PATH).to_pydict()
@@ -619,6 +631,13 @@ class LeRobotDataset:
             keep = [c for c in table.column_names if not c.startswith("stats/")]
             self._episodes.extend(table.select(keep).to_pylist())
         self._episodes.sort(key=lambda r: r["episode_index"])
+        # embodiment: the episodes' column (info.json in earlier exports; none: LeRobot's own
+        # robot datasets); exposed in `info` too, where callers of earlier exports look
+        declared = {r.get("embodiment") for r in self._episodes} - {None}
+        self.embodiment = self.info.get("embodiment") or (
+            "robot" if not declared else declared.pop() if len(declared) == 1 else "mixed")
+        if self.embodiment != "mixed":
+            self.info.setdefault("embodiment", self.embodiment)
         self._starts = np.array([r["dataset_from_index"] for r in self._episodes], dtype=np.int64)
         self._data_cache: dict[tuple[int, int], dict[str, np.ndarray]] = {}
         self._videos: dict[tuple[str, int, int], _VideoReader] = {}
