@@ -203,3 +203,4 @@ def test_short_run_against_the_simulated_robot(tmp_path):
     assert report["published"] >= 40 and report["predictions"] >= 5
     assert report["stale_state_ticks"] < 15  # the robot kept publishing fresh state
     assert report["inference_ms_p50"] is not None and report["period_jitter_ms_p99"] is not None
+    assert report["send_period_jitter_ms_p99"] is not None

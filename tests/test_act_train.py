@@ -10,13 +10,14 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from humdex.config import load_config
 from humdex.errors import ConfigError
-from humdex.policy.act.checkpoint import load_checkpoint
+from humdex.policy.act.checkpoint import load_checkpoint, load_training_state
 from humdex.policy.act.configuration_act import act_config
 from humdex.policy.act.modeling_act import ACTPolicy
 from humdex.policy.act.normalization import Normalizer, compute_stats
 from humdex.policy.act.data import synthetic_episodes
-from humdex.policy.act.train import TrainConfig, TrainingData, train
+from humdex.policy.act.train import TrainConfig, TrainingData, lr_factor, train
 
 torch.set_num_threads(1)
 TINY = {"image_height": 24, "image_width": 24}
@@ -75,6 +76,25 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     assert load_checkpoint(resumed.out / "last").meta["step"] == 9
     moved = load_file(str(resumed.out / "last" / "model.safetensors"))
     assert not torch.equal(moved["action_head.weight"], weights["action_head.weight"])
+
+
+def test_lr_schedule_warms_up_decays_and_drives_the_optimizer(tmp_path):
+    assert lr_factor(50, 100, "constant", 0) == 1.0
+    assert lr_factor(5, 100, "constant", 10) == 0.5
+    cosine = [lr_factor(s, 100, "cosine", 10) for s in range(1, 101)]
+    assert cosine[:10] == [s / 10 for s in range(1, 11)]
+    assert all(a > b for a, b in zip(cosine[9:], cosine[10:]))  # strictly decaying after warm-up
+    assert 0 < cosine[-1] < 1e-3  # the last step still moves
+    # the run's optimizer follows it (the saved state holds the last step's lr), per group
+    cfg = _cfg(tmp_path, "cos", steps=6, val_every=6, lr=1e-3, lr_backbone=1e-4,
+               lr_schedule="cosine", warmup_steps=2)
+    result = train(cfg, TrainingData(robot=synthetic_episodes(2, 12, image_size=(24, 24))))
+    groups = load_training_state(result.out / "last")["optimizer"]["param_groups"]
+    factor = lr_factor(6, 6, "cosine", 2)
+    assert 0 < factor < 0.2
+    assert [g["lr"] for g in groups] == pytest.approx([1e-3 * factor, 1e-4 * factor])
+    with pytest.raises(ConfigError, match="warmup_steps"):
+        load_config(TrainConfig, None, warmup_steps=-1)
 
 
 def test_stage_two_starts_from_stage_one_weights_with_robot_stats(tmp_path):

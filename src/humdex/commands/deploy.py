@@ -27,7 +27,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch threads for inference")
     parser.add_argument("--device", default=None, help="cpu (default) or cuda")
     parser.add_argument("--realtime-priority", type=int, default=None,
-                        help="SCHED_FIFO priority of the 30 Hz loop thread (needs CAP_SYS_NICE)")
+                        help="SCHED_FIFO priority (1-99) of the 30 Hz loop thread, and of the "
+                        "private redis-server of --robot sim (needs root or CAP_SYS_NICE); on a "
+                        "loaded CPU this is what holds the 30 Hz period")
     parser.add_argument("--sim-nice", type=int, default=None,
                         help="--robot sim: niceness of the simulator child on a shared CPU")
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")

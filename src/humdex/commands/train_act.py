@@ -39,10 +39,13 @@ def register(parser: argparse.ArgumentParser) -> None:
     opt = parser.add_argument_group("optimisation")
     for name, kind in (("batch_size", int), ("lr", float), ("lr_backbone", float),
                        ("pretrain_lr", float), ("pretrain_lr_backbone", float),
-                       ("weight_decay", float), ("grad_clip", float), ("seed", int),
+                       ("weight_decay", float), ("warmup_steps", int), ("grad_clip", float),
+                       ("seed", int),
                        ("val_fraction", float), ("val_every", int), ("num_workers", int),
                        ("state_noise_std", float), ("state_dropout", float)):
         opt.add_argument("--" + name.replace("_", "-"), type=kind, dest=name)
+    opt.add_argument("--lr-schedule", choices=("constant", "cosine"), dest="lr_schedule",
+                     help="constant (default, as the seed) or cosine decay to 0 over each stage")
     opt.add_argument("--device", help="auto (default), cpu, cuda, cuda:1")
     opt.add_argument("--no-amp", action="store_true", help="disable mixed precision on GPU")
     opt.add_argument("--backbone-weights", help="torchvision resnet18 ImageNet weights "
@@ -82,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     overrides = {k: getattr(args, k) for k in (
         "dataset", "pretrain", "mix", "out", "preset", "steps", "epochs", "pretrain_steps",
         "pretrain_epochs", "batch_size", "lr", "lr_backbone", "pretrain_lr", "pretrain_lr_backbone",
-        "weight_decay", "grad_clip", "seed",
+        "weight_decay", "lr_schedule", "warmup_steps", "grad_clip", "seed",
         "val_fraction", "val_every", "num_workers", "state_noise_std", "state_dropout", "device",
         "backbone_weights", "init_from")}
     if args.no_amp:

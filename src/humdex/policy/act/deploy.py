@@ -1,9 +1,11 @@
 """Deploy an ACT policy in place of the operator: a 30 Hz loop on the same bus keys as teleop.
 
-Each tick (deadline schedule, never `sleep(1/fps)`) the loop reads the robot state, hands the
-newest observation to the inference thread, takes the action for this tick from the chunks that
-have come back, passes it through the teleop safety guard (joint/hand limits, rate limits, finite
-values) and publishes the 35-D body command and both 20-D hand targets. Inference is
+Each tick (deadline schedule, never `sleep(1/fps)`) the loop first publishes the command it
+prepared in the previous tick (the 35-D body command and both 20-D hand targets: one bus write is
+all that happens at the deadline), then takes in the chunks that have come back, reads the robot
+state, hands the newest observation to the inference process, and prepares the next tick's
+command: the action from the chunks in hand, through the teleop safety guard (joint/hand limits,
+rate limits, finite values). Inference is
 asynchronous: a forward pass slower than a period only delays when new chunks arrive, never the
 30 Hz output. Chunks are combined by ACT's temporal ensembling (weights exp(-k i), i = 0 the
 oldest prediction) or executed open loop with re-planning every `replan_every` ticks.
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from humdex.bus import keys
 from humdex.config import StrictModel
@@ -82,9 +85,12 @@ class DeployConfig(StrictModel):
     #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
     #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
     sim_nice: int = 0
-    #: SCHED_FIFO priority (1-99) for the loop thread where the OS allows it (root or
-    #: CAP_SYS_NICE); 0 leaves normal scheduling. The report says whether it took effect.
-    realtime_priority: int = 0
+    #: SCHED_FIFO priority (1-99) for the loop thread (and one below it for the private
+    #: redis-server of --robot sim) where the OS allows it (root or CAP_SYS_NICE); 0 leaves normal
+    #: scheduling. The report says whether it took effect. On a CPU shared with other work the
+    #: period jitter is the scheduler's wake-up delay of the loop and of the bus server, which
+    #: only a priority removes (measured in bench/policy.py).
+    realtime_priority: int = Field(0, ge=0, le=99)
 
 
 # --------------------------------------------------------------------------- chunk combination
@@ -350,21 +356,27 @@ class DeployStats:
     predictions: int = 0
     missed_deadlines: int = 0
     latencies_ms: list[float] = field(default_factory=list)
-    publish_times: list[float] = field(default_factory=list)
+    publish_times: list[float] = field(default_factory=list)   # bus write acknowledged
+    send_times: list[float] = field(default_factory=list)      # bus write issued
     start_jitter_ms: list[float] = field(default_factory=list)
 
     def report(self, rate_hz: float, guard=None) -> dict:
-        period = np.diff(self.publish_times) * 1000 if len(self.publish_times) > 1 else np.zeros(0)
-        dev = np.abs(period - 1000.0 / rate_hz)
+        def deviation(times):
+            period = np.diff(times) * 1000 if len(times) > 1 else np.zeros(0)
+            return period, np.abs(period - 1000.0 / rate_hz)
 
         def pct(values, q):
             return round(float(np.percentile(values, q)), 3) if len(values) else None
+
+        period, dev = deviation(self.publish_times)
+        send_dev = deviation(self.send_times)[1]
 
         return {
             "ticks": self.ticks, "published": self.published, "predictions": self.predictions,
             "inference_ms_p50": pct(self.latencies_ms, 50), "inference_ms_p99": pct(self.latencies_ms, 99),
             "period_ms_p50": pct(period, 50),
             "period_jitter_ms_p50": pct(dev, 50), "period_jitter_ms_p99": pct(dev, 99),
+            "send_period_jitter_ms_p99": pct(send_dev, 99),
             "start_jitter_ms_p99": pct(self.start_jitter_ms, 99),
             "missed_deadlines": self.missed_deadlines, "held_ticks": self.held_ticks,
             "stale_state_ticks": self.stale_state_ticks,
@@ -413,7 +425,7 @@ class DeployLoop:
         else:
             self.combiner = ChunkPlayer(config.replan_every or self.act.chunk_size)
         self.stats = DeployStats()
-        self.last_sent = None
+        self.outgoing = None
         self.running = user_input is None
 
     def _observe(self, tick: int) -> Observation | None:
@@ -446,22 +458,30 @@ class DeployLoop:
                 print("policy running" if self.running else "holding", file=sys.stderr)
         return True
 
-    def _publish(self, action: np.ndarray | None, dt: float) -> None:
-        from humdex.frames import RobotCommand
+    def _prepare(self, action: np.ndarray | None, dt: float) -> None:
+        """The next tick's command: `action` through the safety guard; None (or a refused
+        action) keeps the last safe command, which then is sent again."""
         from humdex.teleop.state_machine import Command
 
-        if action is not None:
-            cmd = Command(action[BODY_ACTION].copy(),
-                          {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
-            safe = self.guard.apply(cmd, dt)
-            if safe is None:
-                self.stats.rejected_nonfinite += 1
-            else:
-                self.last_sent = safe
-        if self.last_sent is None:
+        if action is None:
+            return
+        cmd = Command(action[BODY_ACTION].copy(),
+                      {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
+        safe = self.guard.apply(cmd, dt)
+        if safe is None:
+            self.stats.rejected_nonfinite += 1
+        else:
+            self.outgoing = safe
+
+    def _publish(self) -> None:
+        """The one bus write of a tick (the prepared command, stamped now)."""
+        from humdex.frames import RobotCommand
+
+        if self.outgoing is None:
             return  # nothing safe to send yet: the robot keeps (then blends to) its idle command
-        self.bus.publish_command(RobotCommand(time.time(), self.last_sent.body,
-                                              dict(self.last_sent.hands)))
+        command = RobotCommand(time.time(), self.outgoing.body, dict(self.outgoing.hands))
+        self.stats.send_times.append(time.perf_counter())
+        self.bus.publish_command(command)
         self.stats.published += 1
         self.stats.publish_times.append(time.perf_counter())
 
@@ -493,13 +513,14 @@ class DeployLoop:
         gc.freeze()  # objects made before the loop are never rescanned: short collector pauses
         scheduler.start()
         tick = 0
-        fresh = False  # whether the last observation was fresh (else this tick holds)
         try:
             for _ in range(n_ticks):
                 deadline, late = scheduler.wait_next()
                 tick = int(round((deadline - scheduler.t0) / period))
                 self.stats.ticks += 1
                 self.stats.start_jitter_ms.append(late * 1000)
+                # the deadline's only work: send what the previous tick prepared
+                self._publish()
                 if stop is not None and stop.is_set() or not self._poll_input():
                     break
                 if self.inference.error:
@@ -508,16 +529,6 @@ class DeployLoop:
                     self.combiner.add(pred.tick, pred.chunk)
                     self.stats.predictions += 1
                     self.stats.latencies_ms.append(pred.latency_ms)
-                # publish first, right at the deadline: this tick's action comes from chunks
-                # already in hand, so bus reads and inference requests never delay the output
-                action = None
-                if not self.running or not fresh:
-                    self.stats.held_ticks += 1
-                else:
-                    action = self.combiner.action(tick)
-                    if action is None:
-                        self.stats.waiting_ticks += 1
-                self._publish(action, period)
                 fresh = False
                 if self.running:
                     obs = self._observe(tick)
@@ -525,6 +536,15 @@ class DeployLoop:
                     want = self.cfg.execution == "ensemble" or self.combiner.wants_plan(tick)
                     if fresh and want and not self.inference.busy:
                         self.inference.submit(obs)
+                # the next tick's command, from the chunks in hand (a stale input holds)
+                action = None
+                if not self.running or not fresh:
+                    self.stats.held_ticks += 1
+                else:
+                    action = self.combiner.action(tick + 1)
+                    if action is None:
+                        self.stats.waiting_ticks += 1
+                self._prepare(action, period)
             self.stats.missed_deadlines = scheduler.missed
         finally:
             sys.setswitchinterval(old_switch)
@@ -537,15 +557,13 @@ class DeployLoop:
     def _enter_realtime(self) -> bool:
         """Put the calling (loop) thread under SCHED_FIFO if asked and permitted."""
         prio = self.cfg.realtime_priority
-        if prio <= 0 or not hasattr(os, "sched_setscheduler"):
+        if prio <= 0:
             return False
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(prio, 99)))
+        if _realtime(0, prio):
             return True
-        except (PermissionError, OSError) as exc:
-            print(f"humdex deploy: realtime priority refused ({exc}); normal scheduling",
-                  file=sys.stderr)
-            return False
+        print("humdex deploy: realtime priority refused (needs root or CAP_SYS_NICE); "
+              "normal scheduling", file=sys.stderr)
+        return False
 
     def close(self) -> None:
         self.inference.close()
@@ -553,13 +571,26 @@ class DeployLoop:
 
 # --------------------------------------------------------------------------- the simulated robot
 
+def _realtime(pid: int, priority: int) -> bool:
+    """SCHED_FIFO for `pid` (0: the calling thread) where the OS permits it (root or
+    CAP_SYS_NICE); False where it does not."""
+    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
+        return True
+    except OSError:
+        return False
+
+
 class SimRobotProcess:
     """`--robot sim`: a private redis-server on a free loopback port and `humdex sim` as a child
     process on it, so the deployment talks to the simulated robot over exactly the bus a real
     robot uses, and the physics never competes with the 30 Hz loop for this process's GIL."""
 
     def __init__(self, mode: str = "auto", camera_spec: str | None = None,
-                 camera_endpoint: str = "tcp://127.0.0.1:5555", nice: int = 0):
+                 camera_endpoint: str = "tcp://127.0.0.1:5555", nice: int = 0,
+                 realtime_priority: int = 0):
         import shutil
         import subprocess
         import tempfile
@@ -574,6 +605,8 @@ class SimRobotProcess:
         self.redis = subprocess.Popen(
             [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
              "--dir", self._dir.name], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        # the bus server is on the output path: every command is one round trip to it
+        self.redis_realtime = _realtime(self.redis.pid, realtime_priority - 1)
         cmd = [sys.executable, "-m", "humdex", "sim", "--redis", self.url]
         if camera_spec is not None:
             cmd += ["--camera", camera_spec, "--camera-endpoint", camera_endpoint]
@@ -609,7 +642,8 @@ class SimRobotProcess:
         return lines[-1] if lines else "no output"
 
     def describe(self) -> str:
-        return "sim (humdex sim child process on a private redis-server)"
+        return ("sim (humdex sim child process on a private redis-server"
+                + (", the server under SCHED_FIFO)" if self.redis_realtime else ")"))
 
     def close(self) -> None:
         for proc in (self.sim, self.redis):
@@ -640,7 +674,7 @@ def deploy(config: DeployConfig) -> dict:
         if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
             config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
         sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
-                              config.camera, config.sim_nice)
+                              config.camera, config.sim_nice, config.realtime_priority)
         bus = sim.connect(config.robot_key)
     elif config.robot.startswith(("redis://", "rediss://")):
         from humdex.bus.redis_bus import RedisBus

@@ -25,6 +25,7 @@ from typing import Literal
 
 import numpy as np
 import torch
+from pydantic import NonNegativeInt
 from torch.utils.data import DataLoader, RandomSampler
 from torch.utils.data.distributed import DistributedSampler
 
@@ -57,6 +58,11 @@ class TrainConfig(StrictModel):
     pretrain_lr: float | None = None      # stage 1 learning rates (default: lr, lr_backbone)
     pretrain_lr_backbone: float | None = None
     weight_decay: float = 1e-4
+    #: "constant" is the seed's ACT recipe. "cosine" decays every group's lr to 0 over the stage:
+    #: with an L1 loss the gradient's size does not shrink near the optimum, so at a constant lr
+    #: Adam keeps jumping around it and the training L1 stalls; the decay lets it settle.
+    lr_schedule: Literal["constant", "cosine"] = "constant"
+    warmup_steps: NonNegativeInt = 0      # linear warm-up from 0 (both schedules)
     grad_clip: float = 10.0
     amp: bool = True                      # mixed precision, on GPU only
     seed: int = 0
@@ -237,6 +243,18 @@ def evaluate(policy: ACTPolicy, loader: DataLoader, device: torch.device, max_ba
     return {k: v / max(n, 1) for k, v in totals.items()}
 
 
+def lr_factor(step: int, total_steps: int, schedule: str, warmup_steps: int) -> float:
+    """Multiplier of the base learning rates at optimizer step `step` (1-based). A pure function
+    of the step, so a resumed run continues the same schedule."""
+    if warmup_steps > 0 and step <= warmup_steps:
+        return step / warmup_steps
+    if schedule == "constant":
+        return 1.0
+    # the last step still moves (progress < 1): a step at lr 0 would be wasted
+    progress = min(1.0, (step - warmup_steps) / max(1, total_steps - warmup_steps + 1))
+    return 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
 def _stage_steps(stage: Stage, n_items: int, cfg: TrainConfig, rt: Runtime) -> int:
     if stage.steps is not None:
         return int(stage.steps)
@@ -281,6 +299,7 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
             print(f"backbone: {report.summary()}")
     policy.to(rt.device).train()
     optimizer = _optimizer(policy, cfg, stage)
+    base_lrs = [g["lr"] for g in optimizer.param_groups]  # before a resume overwrites them
     total_steps = _stage_steps(stage, len(train_ds), cfg, rt)
     entry = {"name": stage.name, "steps": total_steps, "train_loss": [], "train_l1": [],
              "val": [], "best_val": None, "best_step": None, "init_from": init_note,
@@ -333,6 +352,9 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
     t0 = time.perf_counter()
     for step in range(start + 1, total_steps + 1):
         batch = _to(next(batches), rt.device)
+        factor = lr_factor(step, total_steps, cfg.lr_schedule, cfg.warmup_steps)
+        for group, base in zip(optimizer.param_groups, base_lrs):
+            group["lr"] = base * factor
         with torch.autocast(rt.device.type, dtype=amp_dtype, enabled=use_amp):
             loss, parts = model(batch)
         optimizer.zero_grad(set_to_none=True)
@@ -485,4 +507,5 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
     return TrainResult(out=out, best=out / "best", stages=metrics["stages"])
 
 
-__all__ = ["TrainConfig", "TrainingData", "TrainResult", "train", "evaluate", "plot_loss_curves"]
+__all__ = ["TrainConfig", "TrainingData", "TrainResult", "train", "evaluate", "lr_factor",
+           "plot_loss_curves"]
