@@ -13,7 +13,16 @@ loader, i.e. the same path as recorded robot data. With --sim-data the episodes 
 recorded: `humdex sim --no-policy` (kinematic, low CPU) + `humdex teleop --body synthetic` +
 `humdex record --robot-data` over a private redis-server, then `humdex dataset export`.
 Baselines measured in the same run: a constant-mean predictor (training-set mean action) for
-the held-out replay error, and the small config's step time for the full one.
+the held-out replay error, the small config's step time for the full one, and the deployment at
+normal priority for the SCHED_FIFO one.
+
+Learning runs use LEARN_RECIPE (cosine lr decay, no dropout; see there), one per seed (each seed
+its own train/held-out split and initialisation). On --sim-data they are state-only: the head
+camera at 32x32 changed neither train nor validation L1 measurably and costs ~14x per step here.
+The L1 fall is reported two ways: first 5% of steps against the last 5% (`train_l1_fall_x`, the
+target's definition, which counts the fast first descent as "first"), and from the initial loss
+(median of the first 10 steps). `learn_data_roughness_l1` is the actions' frame-to-frame part
+that no smooth policy predicts, in the loss's units.
 """
 
 from __future__ import annotations
@@ -68,7 +77,19 @@ def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[fl
     return times
 
 
-def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int]) -> dict:
+#: The learning runs' recipe (tiny preset). The seed's `humdex train act` defaults (constant lr,
+#: dropout 0.1) stay as they are; for a short proof on a CPU two changes matter, both measured
+#: on the recorded sim data and on the synthetic episodes: a cosine decay of the lr to 0 (with an
+#: L1 loss the gradient does not shrink near the optimum, so at a constant lr Adam keeps hopping
+#: around it) and no dropout (it adds noise to the very training loss being measured). Synthetic
+#: data, 1000 steps: L1 fall 4.1x (constant lr, dropout 0.1) -> 13.2x (cosine, no dropout).
+LEARN_RECIPE = dict(preset="tiny", batch_size=16, lr=1e-3, lr_backbone=1e-4,
+                    lr_schedule="cosine", warmup_steps=100, val_fraction=0.15)
+LEARN_MODEL = dict(dropout=0.0)
+
+
+def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int] | None,
+             seeds: int) -> dict:
     """Train on synthetic episodes exported as a dataset; loss fall and held-out replay error."""
     from humdex.policy.act.data import synthetic_episodes, write_recording
     from humdex.record.lerobot import export_lerobot
@@ -79,21 +100,39 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
     out = {"learn_data": "synthetic episodes written through the project's episode writer + "
                          "LeRobot exporter (no simulated-robot recording)",
            "learn_episodes": episodes, "learn_frames_per_episode": length}
-    out.update(train_and_replay(work / "dataset", work / "run", steps, image))
+    out.update(learn_over_seeds(work / "dataset", work / "run", steps, image, seeds))
     return out
 
 
-def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int]) -> dict:
-    """Train the tiny preset on `dataset`; training-loss fall (total and L1 alone) and the
-    held-out episodes' replay L1 against the training-set mean action (same run's baseline)."""
+def data_roughness(dataset: Path) -> float:
+    """Mean |a_t - (a_(t-1) + a_(t+1)) / 2| in the loss's units (per-dimension std, floored):
+    the frame-to-frame part of the actions that no smooth function of the observation predicts
+    (sampling-phase and rate-limit steps of a 100 Hz operator read at 30 Hz). A floor for the L1."""
+    from humdex.policy.act.data import load_lerobot_dataset
+    from humdex.policy.act.normalization import compute_stats
+
+    eps = load_lerobot_dataset(dataset, image_size=None).episodes
+    stats = compute_stats(np.concatenate([e.states for e in eps]),
+                          np.concatenate([e.actions for e in eps]))
+    std = np.asarray(stats.action_std)
+    rough = [np.abs(e.actions[1:-1] - (e.actions[:-2] + e.actions[2:]) / 2) / std for e in eps]
+    return float(np.concatenate(rough).mean())
+
+
+def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int] | None,
+                     seed: int = 0) -> dict:
+    """Train the tiny preset (LEARN_RECIPE) on `dataset`; training-loss fall (total and L1 alone)
+    and the held-out episodes' replay L1 against the training-set mean action (same run's
+    baseline). `image` None trains the state-only ACT (no camera)."""
     from humdex.policy.act.checkpoint import load_checkpoint
     from humdex.policy.act.data import load_lerobot_dataset
     from humdex.policy.act.train import TrainConfig, train
 
-    cfg = TrainConfig(dataset=str(dataset), out=str(run), preset="tiny",
-                      model={"image_height": image[0], "image_width": image[1]}, steps=steps,
-                      batch_size=16, lr=1e-3, lr_backbone=1e-4, val_every=max(steps // 4, 1),
-                      val_fraction=0.15, seed=0)
+    model = dict(LEARN_MODEL)
+    model.update({"use_images": False} if image is None else
+                 {"image_height": image[0], "image_width": image[1]})
+    cfg = TrainConfig(dataset=str(dataset), out=str(run), model=model, steps=steps,
+                      val_every=max(steps // 4, 1), seed=seed, **LEARN_RECIPE)
     t0 = time.perf_counter()
     result = train(cfg)
     train_s = time.perf_counter() - t0
@@ -108,26 +147,52 @@ def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int
     train_eps = [loaded.episodes[i] for i in stage["train_episodes"]]
     mean_action = np.concatenate([e.actions for e in train_eps]).mean(0)
     errors, baseline = [], []
-    emb = torch.zeros(1, dtype=torch.long)
     for ep in held:
-        for t in range(len(ep)):
-            state = torch.from_numpy(np.array(ep.states[t]))[None]  # copy: the array is read-only
-            img = torch.from_numpy(np.ascontiguousarray(ep.frames[t])).permute(2, 0, 1)[None]
-            pred = ckpt.policy.predict_chunk(state, img, emb)[0, 0].numpy()
-            errors.append(np.abs(pred - ep.actions[t]).mean())
-            baseline.append(np.abs(mean_action - ep.actions[t]).mean())
-    policy_err, base_err = float(np.mean(errors)), float(np.mean(baseline))
+        state = torch.from_numpy(np.array(ep.states))  # copy: the array is read-only
+        img = None
+        if image is not None:
+            img = torch.from_numpy(np.ascontiguousarray(ep.frames)).permute(0, 3, 1, 2)
+        emb = torch.zeros(len(ep), dtype=torch.long)
+        pred = ckpt.policy.predict_chunk(state, img, emb)[:, 0].numpy()
+        errors.append(np.abs(pred - ep.actions).mean(1))
+        baseline.append(np.abs(mean_action - ep.actions).mean(1))
+    policy_err = float(np.concatenate(errors).mean())
+    base_err = float(np.concatenate(baseline).mean())
     return {
-        "learn_preset": f"tiny at {image[0]}x{image[1]}", "learn_steps": steps,
-        "learn_train_s": round(train_s, 1),
+        "seed": seed, "train_s": round(train_s, 1),
         "train_loss_first": round(statistics.median(total[:k]), 4),
         "train_loss_last": round(statistics.median(total[-k:]), 4),
         "train_loss_fall_x": round(statistics.median(total[:k]) / statistics.median(total[-k:]), 2),
+        "train_l1_first": round(statistics.median(l1[:k]), 4),
+        "train_l1_initial": round(statistics.median(l1[:10]), 4),
+        "train_l1_last": round(statistics.median(l1[-k:]), 4),
         "train_l1_fall_x": round(statistics.median(l1[:k]) / statistics.median(l1[-k:]), 2),
+        "train_l1_fall_from_initial_x": round(statistics.median(l1[:10])
+                                              / statistics.median(l1[-k:]), 2),
         "heldout_episodes": len(held),
         "heldout_l1_policy": round(policy_err, 5), "heldout_l1_mean_baseline": round(base_err, 5),
         "heldout_baseline_over_policy_x": round(base_err / policy_err, 2),
     }
+
+
+def learn_over_seeds(dataset: Path, run: Path, steps: int, image: tuple[int, int] | None,
+                     seeds: int) -> dict:
+    """train_and_replay once per seed (each seed: its own train/held-out split and
+    initialisation); seed 0's numbers at the top level, every seed's and the spread below."""
+    runs = [train_and_replay(dataset, run / f"seed{s}", steps, image, s) for s in range(seeds)]
+    out = {"learn_preset": "tiny, " + ("state only (no camera)" if image is None
+                                       else f"camera at {image[0]}x{image[1]}"),
+           "learn_recipe": dict(LEARN_RECIPE, **LEARN_MODEL), "learn_steps": steps,
+           "learn_train_s": runs[0]["train_s"]}
+    out.update({k: v for k, v in runs[0].items() if k not in ("seed", "train_s")})
+    out["learn_data_roughness_l1"] = round(data_roughness(dataset), 4)
+    if seeds > 1:
+        for key in ("train_l1_fall_x", "train_loss_fall_x", "heldout_baseline_over_policy_x"):
+            values = [r[key] for r in runs]
+            out[f"{key}_over_seeds"] = {"median": round(statistics.median(values), 2),
+                                        "min": min(values), "max": max(values), "all": values}
+        out["learn_seeds"] = seeds
+    return out
 
 
 def _humdex(*args: str, log: Path) -> subprocess.Popen:
@@ -212,7 +277,7 @@ def record_sim_dataset(work: Path, episodes: int, episode_s: float) -> tuple[Pat
 
 
 def sim_learning(work: Path, steps: int, episodes: int, episode_s: float,
-                 image: tuple[int, int]) -> dict:
+                 image: tuple[int, int] | None, seeds: int) -> dict:
     """The learning target on data recorded from the simulated robot (see record_sim_dataset)."""
     from humdex.policy.act.data import load_lerobot_dataset
 
@@ -221,7 +286,7 @@ def sim_learning(work: Path, steps: int, episodes: int, episode_s: float,
     out["learn_episodes"] = len(eps)
     out["learn_frames"] = int(sum(len(e) for e in eps))
     out["learn_frames_per_episode"] = [len(e) for e in eps]
-    out.update(train_and_replay(dataset, work / "sim_run", steps, image))
+    out.update(learn_over_seeds(dataset, work / "sim_run", steps, image, seeds))
     return out
 
 
@@ -239,13 +304,33 @@ def deployment(work: Path, seconds: float, sim_nice: int = 0, realtime: int = 0)
     idle = np.concatenate([tw.IDLE_COMMAND, np.zeros(40)])
     stats = compute_stats(rng.normal(size=(64, 71)) * 0.05,
                           idle + rng.normal(size=(64, 75)) * 0.02)
-    path = save_checkpoint(work / "small_policy", ACTPolicy(cfg, Normalizer({"robot": stats})))
-    port = 20000 + os.getpid() % 20000
+    path = save_checkpoint(work / f"small_policy_rt{realtime}",
+                           ACTPolicy(cfg, Normalizer({"robot": stats})))
     report = deploy(DeployConfig(policy=str(path), robot="sim", seconds=seconds, threads=1,
-                                 camera=f"tcp://127.0.0.1:{port}", start_timeout_s=120,
-                                 sim_nice=sim_nice, realtime_priority=realtime))
+                                 start_timeout_s=120, sim_nice=sim_nice,
+                                 realtime_priority=realtime))
     out = {f"deploy_{k}": v for k, v in report.items() if k not in ("policy", "embodiment")}
     out["deploy_sim_nice"] = sim_nice
+    return out
+
+
+#: What the normal-priority baseline run reports (the same deployment without SCHED_FIFO).
+BASELINE_KEYS = ("period_jitter_ms_p50", "period_jitter_ms_p99", "send_period_jitter_ms_p99",
+                 "start_jitter_ms_p99", "missed_deadlines", "inference_ms_p50")
+
+
+def deployments(work: Path, seconds: float, realtime: int) -> dict:
+    """The deployment under SCHED_FIFO (loop thread and the sim's redis-server) and, in the same
+    run, at normal priority as the baseline. On a CPU shared with other work the normal-priority
+    jitter is the scheduler waking the loop late (start jitter) and the bus server's round trip;
+    the simulator yields the CPU to the loop (niced: a real robot computes on its own machine)."""
+    out = deployment(work, seconds, sim_nice=10, realtime=realtime)
+    if out.get("deploy_realtime_priority"):
+        base = deployment(work, seconds, sim_nice=10, realtime=0)
+        out.update({f"deploy_normal_priority_{k}": base[f"deploy_{k}"] for k in BASELINE_KEYS})
+        p99, base_p99 = out["deploy_period_jitter_ms_p99"], base["deploy_period_jitter_ms_p99"]
+        if p99 and base_p99:
+            out["deploy_normal_over_realtime_jitter_p99_x"] = round(base_p99 / p99, 2)
     return out
 
 
@@ -258,13 +343,23 @@ def main() -> int:
     parser.add_argument("--sim-data", action="store_true",
                         help="learn on episodes recorded from the simulated robot (sim + synthetic "
                              "teleop + recorder + export) instead of synthetic episodes")
-    parser.add_argument("--sim-episodes", type=int, default=10)
+    parser.add_argument("--sim-episodes", type=int, default=20,
+                        help="20 x 4 s covers the synthetic operator's 31.5 s program 2.5 times, "
+                             "so a held-out episode's motion also occurs in training")
     parser.add_argument("--sim-episode-seconds", type=float, default=4.0)
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="learning runs, each its own split and initialisation "
+                             "(default 3 with --sim-data, 1 on the synthetic episodes)")
+    parser.add_argument("--learn-camera", action="store_true",
+                        help="--sim-data: train with the head camera at 32x32 too (~14x slower "
+                             "per step here; it changed neither train nor val L1 measurably)")
+    parser.add_argument("--realtime-priority", type=int, default=50,
+                        help="SCHED_FIFO priority of the deployment (0: normal scheduling only)")
     args = parser.parse_args()
     torch.manual_seed(0)
-    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the learning runs and the step times: one core, as the others share
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    out: dict = {"bench": "policy", "device": "cpu", "torch_threads": threads,
+    out: dict = {"bench": "policy", "device": "cpu", "torch_threads": 1,
                  "load_average_at_start": round(load, 2) if load is not None else None,
                  "gpu": "none available here (CPU only)" if not torch.cuda.is_available()
                  else torch.cuda.get_device_name(0), "cpu_count": os.cpu_count()}
@@ -277,16 +372,18 @@ def main() -> int:
         out["paper_over_small_step_x"] = round(full[-1] / statistics.median(small), 1)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        # recorded sim data (10 x 120 frames, 75-D) needs more steps than the synthetic episodes
-        steps = args.learn_steps or (60 if args.quick else 1000 if args.sim_data else 300)
+        seeds = args.seeds or (1 if args.quick or not args.sim_data else 3)
         if args.sim_data:
+            # 2400 recorded frames: the tiny preset's L1 still falls between 1000 and 2000 steps
+            steps = args.learn_steps or (100 if args.quick else 2000)
             out.update(sim_learning(work, steps, args.sim_episodes, args.sim_episode_seconds,
-                                    image=(32, 32)))
-        else:
+                                    image=(32, 32) if args.learn_camera else None, seeds=seeds))
+        else:  # the synthetic task shows its goal only in the image: keep the camera
+            steps = args.learn_steps or (60 if args.quick else 300)
             out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
-                                image=(32, 32)))
-        # the simulator yields the CPU to the loop (a real robot computes on its own machine)
-        out.update(deployment(work, args.deploy_seconds or (5 if args.quick else 20), sim_nice=10))
+                                image=(32, 32), seeds=seeds))
+        out.update(deployments(work, args.deploy_seconds or (5 if args.quick else 20),
+                               args.realtime_priority))
     out["targets_met"] = {
         "train_loss_fall_10x": out["train_loss_fall_x"] >= 10,
         "train_l1_alone_fall_10x": out["train_l1_fall_x"] >= 10,
