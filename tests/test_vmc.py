@@ -214,3 +214,33 @@ def test_bundle_fast_path_checks_every_bone_and_stop_wakes_the_blocked_receiver(
         t0 = time.monotonic()
         src.stop()
     assert time.monotonic() - t0 < 1.0 and not src._thread.is_alive()  # no recv timeout to wait
+
+
+def test_learnt_bundle_layout_reads_the_same_and_falls_back_on_any_difference():
+    sk = Skeleton.from_height(1.75)
+    src = VmcSource("127.0.0.1", 0, skeleton=sk)
+    for t in (1.0, 9.0, 13.0, 21.0, 30.2):  # the same layout every frame: read by the layout
+        assert src.handle_datagram(slimevr_bundle(*body_locals(t, sk), t))
+        assert np.allclose(src.latest().value.positions, body_pose(t, sk).positions, atol=2e-5)
+        assert src.decoder.sender_time == pytest.approx(t)
+    assert src.decoder.layout_hits == 4
+    fresh = VmcSource("127.0.0.1", 0, skeleton=sk)  # full parse only: identical numbers
+    fresh.handle_datagram(slimevr_bundle(*body_locals(30.2, sk), 30.2))
+    assert fresh.decoder.bones == src.decoder.bones and fresh.decoder.root == src.decoder.root
+    # the same layout with a NaN in a bone: the layout refuses it, the full parser counts it
+    good = slimevr_bundle(*body_locals(9.0, sk), 0.5)
+    at = good.index(b"LeftHand\0") + 12  # LeftHand's first float
+    nan = good[:at] + struct.pack(">f", float("nan")) + good[at + 4:]
+    before = dict(src.decoder.bones)
+    assert not src.handle_datagram(nan)
+    assert src.health.errors == {"/VMC/Ext/Bone/Pos": 1} and src.decoder.layout is None
+    assert src.decoder.bones["LeftHand"] == before["LeftHand"]  # the bad pose was not stored
+    assert src.handle_datagram(good) and src.decoder.layout is not None  # relearnt
+    long_quat = good[:at + 12] + struct.pack(">f", 2.0) + good[at + 16:]  # LeftHand's qx = 2
+    assert not src.handle_datagram(long_quat)
+    assert src.health.errors["/VMC/Ext/Bone/Pos rotation is not a unit quaternion"] == 1
+    # a different bone name in the same place (same size): not the layout, parsed in full
+    assert src.handle_datagram(good)
+    hits = src.decoder.layout_hits
+    assert src.handle_datagram(good.replace(b"LeftToes\0", b"LeftToez\0"))
+    assert src.decoder.layout_hits == hits and src.health.malformed == 2

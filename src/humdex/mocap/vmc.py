@@ -16,14 +16,17 @@ root's translation plus the Hips bone's local position) is taken from the data.
 The OSC parser here is strict and allocation-light (a VMC bundle is ~25 messages, 200 per
 second): every malformed datagram is counted by reason, never raised into the receiver loop.
 A bundle is walked in one pass (`VmcDecoder.apply_bundle`): each `Bone/Pos` is checked (finite,
-unit rotation) and stored as its raw seven floats; the change of axes and the forward kinematics
-run only when a consumer asks for a frame (the loop reads 100 of SlimeVR's 200 frames a second).
+unit rotation) and stored as its raw seven floats, and the bundle's layout is learnt, so that the
+next bundles (a sender repeats the same one with new numbers) are matched and read in two C calls
+(`BundleLayout`); the change of axes and the forward kinematics run only when a consumer asks
+for a frame (the loop reads 100 of SlimeVR's 200 frames a second).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import re
 import socket
 import struct
 import threading
@@ -214,6 +217,67 @@ _FK_PLAN = tuple((JOINT_INDEX[j], -1 if PARENTS[j] is None else JOINT_INDEX[PARE
 assert all(parent < i for i, parent, _ in _FK_PLAN)
 
 
+def _root_pose(raw) -> tuple[tuple, tuple]:
+    """The root's raw Unity (x, y, z, qx, qy, qz, qw) -> (position, unit quaternion) ours."""
+    x, y, z, qx, qy, qz, qw = raw
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    return (z, -x, y), (qw / n, -qz / n, qx / n, -qy / n)
+
+
+_POSE_TAGS = b",sfffffff\0\0\0"  # a name and 7 floats: Bone/Pos, Root/Pos, Hmd/Pos, ...
+
+
+def _pose_numbers_at(message: bytes) -> int | None:
+    """Offset of the 7 floats in a valid (already parsed) single OSC message typed ",sfffffff"
+    (a name and 7 floats), or None for any other message."""
+    if message[:1] != b"/":
+        return None
+    tags = (message.find(b"\0") + 4) & ~3
+    if message[tags:tags + len(_POSE_TAGS)] != _POSE_TAGS:
+        return None
+    at = (message.find(b"\0", tags + len(_POSE_TAGS)) + 4) & ~3
+    return at if at + 28 == len(message) else None
+
+
+class BundleLayout:
+    """Where the numbers sit in a sender's bundle, learnt from one fully parsed bundle.
+
+    A sender repeats the same bundle every frame (same bones, order and names); only the time
+    tag and the numbers change. A bundle whose other bytes equal the learnt ones (one regular
+    expression match) has the structure already validated, and its numbers are read by one
+    `struct` call instead of walking ~25 messages in Python. Any difference, or a number that
+    fails its check, sends the bundle to the full parser, which counts the fault by reason and
+    learns the new layout. (A numpy version needed fewer instructions but more CPU time: its
+    many small calls run cold in a receiver that wakes 200 times a second.)"""
+
+    def __init__(self, data: bytes, dynamic: list[tuple[int, int]],
+                 poses: list[tuple[int, str | None]], root: int | None,
+                 time_at: int | None) -> None:
+        pieces, last = [], 0
+        for start, end in sorted([(8, 16), *dynamic]):  # the time tag varies too
+            pieces += [re.escape(data[last:start]), b".{%d}" % (end - start)]
+            last = end
+        pieces.append(re.escape(data[last:]))
+        self.size = len(data)
+        self.pattern = re.compile(b"".join(pieces), re.DOTALL)
+        wanted = sorted([(at, 7, "pose", name) for at, name in poses]
+                        + ([(root, 7, "root", None)] if root is not None else [])
+                        + ([(time_at, 1, "time", None)] if time_at is not None else []))
+        fmt, pos, index = ">", 0, 0
+        self.fields: list[tuple[str, str | None, int]] = []  # (kind, bone, index in numbers)
+        for at, count, kind, name in wanted:  # in bundle order, as the full parser goes
+            fmt += f"{at - pos}x{count}f"
+            pos = at + 4 * count
+            self.fields.append((kind, name, index))
+            index += count
+        self.numbers = struct.Struct(fmt)
+        self.has_time = time_at is not None
+        self.has_pose = bool(poses) or root is not None
+
+    def matches(self, data: bytes) -> bool:
+        return len(data) == self.size and self.pattern.fullmatch(data) is not None
+
+
 class VmcDecoder:
     """Accumulates VMC messages; `frame()` turns the latest bone rotations into a HumanFrame.
 
@@ -225,6 +289,8 @@ class VmcDecoder:
         self.bones: dict[str, tuple] = {}  # name -> raw (x, y, z, qx, qy, qz, qw), Unity axes
         self.root: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.sender_time: float | None = None
+        self.layout: BundleLayout | None = None
+        self.layout_hits = 0  #: bundles read through the learnt layout
 
     def apply(self, address: str, args: list) -> bool:
         """Take one message; True when it changed the pose. Raises OscError when malformed."""
@@ -234,9 +300,7 @@ class VmcDecoder:
             raw = tuple(args[1:8])
             _check_pose(address, *raw)
             if address == "/VMC/Ext/Root/Pos":
-                x, y, z, qx, qy, qz, qw = raw
-                n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-                self.root = ((z, -x, y), (qw / n, -qz / n, qx / n, -qy / n))  # to our axes
+                self.root = _root_pose(raw)
             elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
                 self.bones[args[0]] = raw
             return True
@@ -246,9 +310,44 @@ class VmcDecoder:
         return False
 
     def apply_bundle(self, data: bytes) -> tuple[bool, bool]:
-        """Take every message of a top-level OSC bundle in one pass: (pose changed, a
-        `/VMC/Ext/T` seen). `Bone/Pos` elements are parsed in place; any other element goes
-        through the general parser. Raises OscError at the first malformed element."""
+        """Take every message of a top-level OSC bundle: (pose changed, a `/VMC/Ext/T` seen).
+        Through the learnt `BundleLayout` when the bundle has it, else parsed in full (which
+        learns its layout). Raises OscError at the first malformed element."""
+        layout = self.layout
+        if layout is not None and layout.matches(data) and self._apply_layout(layout, data):
+            self.layout_hits += 1
+            return layout.has_pose, layout.has_time
+        return self._parse_bundle(data)
+
+    def _apply_layout(self, layout: BundleLayout, data: bytes) -> bool:
+        """Store the numbers of a bundle that has `layout`, in bundle order; False at the first
+        number that fails its check (the full parser then redoes the bundle and counts it)."""
+        v = layout.numbers.unpack_from(data)
+        if not math.isfinite(sum(v)):  # float32 numbers: a finite sum cannot overflow
+            return False
+        bones = self.bones
+        for kind, name, i in layout.fields:
+            if kind == "time":
+                self.sender_time = v[i]
+                continue
+            qx, qy, qz, qw = v[i + 3:i + 7]
+            if not 0.25 < qx * qx + qy * qy + qz * qz + qw * qw < 2.25:  # as _check_pose
+                return False
+            if kind == "root":
+                self.root = _root_pose(v[i:i + 7])
+            elif name is not None:
+                bones[name] = v[i:i + 7]
+        return True
+
+    def _parse_bundle(self, data: bytes) -> tuple[bool, bool]:
+        """The full one-pass walk: `Bone/Pos`, `T` and `OK` parsed in place, any other element
+        through the general parser; learns the bundle's layout when every element has a fixed
+        one (a name and 7 floats, or T / OK)."""
+        self.layout = None
+        dynamic: list[tuple[int, int]] = []
+        poses: list[tuple[int, str | None]] = []
+        root = time_at = None
+        fixed = True
         n = len(data)
         if n < 16:
             raise OscError("truncated bundle header")
@@ -276,18 +375,32 @@ class VmcDecoder:
                 if name is not None:
                     bones[name] = raw
                 changed = True
+                dynamic.append((floats, end))
+                poses.append((floats, name))
             elif size == 20 and data.startswith(_TIME_MESSAGE, pos):
                 t = _FLOAT.unpack_from(data, pos + 16)[0]
                 if math.isfinite(t):
                     self.sender_time = t
                 saw_time = True
+                dynamic.append((pos + 16, end))
+                time_at = pos + 16
             elif size == 20 and data.startswith(_OK_MESSAGE, pos):
-                pass
+                dynamic.append((pos + 16, end))  # the status number varies; unused
             else:
-                for address, args in iter_messages(data[pos:end], 1):
+                element = data[pos:end]
+                for address, args in iter_messages(element, 1):
                     changed |= self.apply(address, args)
                     saw_time |= address == "/VMC/Ext/T"
+                at = _pose_numbers_at(element)
+                if at is None:
+                    fixed = False
+                else:  # a name and 7 floats (Root/Pos, Hmd/Pos...): the numbers vary
+                    dynamic.append((pos + at, end))
+                    if element.startswith(b"/VMC/Ext/Root/Pos\0"):
+                        root = pos + at
             pos = end
+        if fixed:
+            self.layout = BundleLayout(data, dynamic, poses, root, time_at)
         return changed, saw_time
 
     @property
