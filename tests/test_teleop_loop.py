@@ -155,11 +155,12 @@ def _run_with_off_grid_source(event_driven: bool, seconds: float = 0.6):
     finally:
         done.set()
         feeder.join(1)
-    return summary, served
+    assert src.seq > 0
+    return summary, served, src
 
 
 def test_event_driven_loop_retargets_frames_on_arrival_and_keeps_the_grid():
-    summary, served = _run_with_off_grid_source(event_driven=True)
+    summary, served, src = _run_with_off_grid_source(event_driven=True)
     assert_loop_accounting(summary, seconds=0.6)  # the grid still ticks every period
     assert summary["event_ticks"] > 0 and len(served) >= 10
     by_event = [lat for ev, lat in served if ev]
@@ -168,10 +169,11 @@ def test_event_driven_loop_retargets_frames_on_arrival_and_keeps_the_grid():
     assert len(by_event) >= len(served) / 2
     assert np.median(by_event) < 0.5 * 0.01  # well under the up-to-a-period wait of polling
     assert summary["published"] == summary["ticks"] + summary["event_ticks"]
+    assert not src._listeners  # the loop stopped listening when it ended
 
 
 def test_polling_loop_picks_frames_up_at_grid_ticks_only():
-    summary, served = _run_with_off_grid_source(event_driven=False)
+    summary, served, _ = _run_with_off_grid_source(event_driven=False)
     assert summary["event_ticks"] == 0 and served and not any(ev for ev, _ in served)
 
 

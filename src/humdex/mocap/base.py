@@ -115,7 +115,7 @@ class MocapSource:
         self._listeners = (*self._listeners, callback)
 
     def remove_listener(self, callback) -> None:
-        self._listeners = tuple(c for c in self._listeners if c is not callback)
+        self._listeners = tuple(c for c in self._listeners if c != callback)
 
     def latest(self) -> Sample | None:
         """The newest sample, or None before the first one arrived."""

@@ -414,9 +414,10 @@ class TeleopLoop:
         sched = self.scheduler
         wake = threading.Event() if self.config.event_driven else None
         sources = [s for s in (self.body_source, self.hand_source) if s is not None]
-        if wake is not None:
+        notify = wake.set if wake is not None else None  # one bound method: removable below
+        if notify is not None:
             for src in sources:
-                src.add_listener(wake.set)
+                src.add_listener(notify)
         try:
             start = sched.start()
             self.stats.started = start
@@ -431,8 +432,9 @@ class TeleopLoop:
                 self.stats.missed_ticks = sched.missed
                 self.tick(deadline, jitter)
         finally:
-            for src in sources:
-                src.remove_listener(wake.set) if wake is not None else None
+            if notify is not None:
+                for src in sources:
+                    src.remove_listener(notify)
             sys.setswitchinterval(old_interval)
             gc.unfreeze()
             if old_policy is not None:
