@@ -3,11 +3,12 @@
 1. Recorder: a real redis-server, a publisher of robot state/commands (50 Hz) and a ZMQ camera
    stream of 640x480 JPEGs (30 Hz), and `humdex record` as a child process for --minutes:
    frames recorded vs expected; the recorder's own faults (dropped ticks, duplicated and
-   skipped images) apart from the camera's (stall ticks: no new frame within 1.75 periods, the
-   last image repeated); tick latency p99 (frame arrival, or stall deadline, to the bus sample:
-   the recorder's jitter), the spacing of record times and of camera arrivals (the camera's
-   own jitter, which camera-paced ticks inherit), recorder CPU (% of one core, from /proc) and
-   RSS growth (second half vs first half), and the load average during the run.
+   skipped images) apart from the camera's (stall ticks: no new frame by 3/4 period after its
+   slot, the last image repeated); tick latency p99 (frame arrival, or stall deadline, to the
+   bus sample: the recorder's jitter); the spacing of slots (the timebase), of record times
+   and of camera arrivals (the camera's own jitter, which camera-locked ticks inherit);
+   recorder CPU (% of one core, from /proc), RSS growth (second half vs first half) and the
+   load average at the end.
    The publisher is synthetic (its own process) unless --sim is given, which runs `humdex sim`
    (the MuJoCo G1 and its rendered 640x480 head camera) as the publisher.
 2. Export: --export-episodes x --export-seconds of recorded-format episodes exported to LeRobot
@@ -159,6 +160,8 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
         "tick_latency_p99_ms": info["jitter_p99_ms"],
         "tick_latency_is": info["jitter_is"],
         "record_interval_dev_p99_ms": round(float(np.percentile(interval_dev, 99)), 3),
+        "slot_interval_dev_max_ms": round(float(np.abs(
+            np.diff(ep.stamps("t_slot_mono_ms")) - period).max()), 3),
         "camera_arrival_interval_dev_p99_ms": round(float(np.percentile(arrival_dev, 99)), 3),
         "camera_arrival_gaps_over_1_75_periods": int((np.diff(arrivals) > 1.75 * period).sum()),
         "record_minus_arrival_p99_ms": round(float(np.percentile(

@@ -289,38 +289,59 @@ class _PushedCamera:
 def test_camera_paced_clock_records_each_frame_once_and_counts_stalls():
     from humdex.record.pacing import CameraPacedClock
 
+    period = 1 / 30
     camera = _PushedCamera()
     clock = CameraPacedClock(camera, fps=30)
     camera.push()
     first = clock.wait()
-    assert first.frame.seq == 1 and not first.stalled
-    # a tick that came late finds three new frames: it takes the oldest, and the next two
-    # follow at half a period each (catching up without skipping or repeating any)
+    assert first.frame.seq == 1 and not first.stalled and first.slot == first.frame.t_mono
+    # the recorder falls behind while three frames arrive on time: it catches up slot by slot
+    # from the buffer, each frame in its own slot, none skipped or repeated
     for _ in range(3):
+        time.sleep(period)
         camera.push()
-    seqs = [clock.wait() for _ in range(3)]
-    assert [t.frame.seq for t in seqs] == [2, 3, 4] and not any(t.stalled for t in seqs)
-    gaps = np.diff([first.t_trigger] + [t.t_trigger for t in seqs])
-    assert (gaps >= 0.5 / 30 - 1e-6).all()
-    # the camera goes silent: stall ticks repeat the last image, 1.75 periods then 1 apart
+    ticks = [clock.wait() for _ in range(3)]
+    assert [t.frame.seq for t in ticks] == [2, 3, 4] and not any(t.stalled for t in ticks)
+    slots = np.diff([first.slot] + [t.slot for t in ticks])
+    assert np.allclose(slots, period, atol=0.03 * period + 1e-9)  # the grid, slewed <= 3%
+    # the camera goes silent: stall ticks fill the slots, 3/4 period after each, last image
     stall1, stall2 = clock.wait(), clock.wait()
     assert stall1.stalled and stall2.stalled and stall1.frame.seq == stall2.frame.seq == 4
-    assert stall1.t_trigger - seqs[-1].t_trigger == pytest.approx(1.75 / 30)
-    assert stall2.t_trigger - stall1.t_trigger == pytest.approx(1 / 30)
-    # the camera comes back: the tick fires on the new frame's arrival, not on the grid
-    pusher = threading.Timer(0.01, camera.push)
-    pusher.start()
+    assert stall1.t_trigger == pytest.approx(stall1.slot + 0.75 * period)
+    assert stall2.slot - stall1.slot == pytest.approx(period)
+    # the camera comes back: the grid re-anchors on the new frame's arrival
+    threading.Timer(0.01, camera.push).start()  # before the next stall deadline
     back = clock.wait()
-    pusher.join()
     assert back.frame.seq == 5 and not back.stalled
     assert back.t_trigger == pytest.approx(camera.latest().t_mono)
+    # a burst of two frames, then a gap: the second fills the next slot, no stall, no skip
+    camera.push()
+    camera.push()
+    burst = [clock.wait(), clock.wait()]
+    assert [t.frame.seq for t in burst] == [6, 7] and not any(t.stalled for t in burst)
 
 
-def test_drifting_camera_clock_is_recorded_without_duplicates_or_skips(tmp_path, redis_server):
-    """A camera 1% fast (its own free-running clock): every frame is recorded exactly once."""
+def test_slow_camera_keeps_the_30hz_timebase_with_counted_stalls(tmp_path, redis_server):
+    """A 20 Hz camera: slots stay 30 Hz (the dataset's timebase), each frame recorded once,
+    the slots without a frame counted as camera stalls."""
+    episode = _record_pushed(tmp_path, redis_server, camera_hz=20.0, seconds=1.5)
+    stalled = np.array([f["camera_stalled"] for f in episode.frames])
+    seqs = np.array([f["camera_seq"] for f in episode.frames])[~stalled]
+    assert (np.diff(seqs) == 1).all()  # every camera frame once, in order
+    assert 0.2 < stalled.mean() < 0.45  # about 1 slot in 3 has no frame
+    info = episode.info["recorder"]
+    assert info["camera_stall_ticks"] == stalled.sum() and info["duplicate_images"] == 0
+    slots = np.diff(episode.stamps("t_slot_mono_ms"))
+    assert np.allclose(slots, 1000 / 30, atol=0.04 * 1000 / 30)  # the grid, not 50 ms
+    span = np.ptp(episode.stamps("t_record_mono_ms")) / (len(episode) - 1)
+    assert abs(span - 1000 / 30) < 3  # record times: 30 per second on average
+
+
+def _record_pushed(tmp_path, redis_server, camera_hz: float, seconds: float):
     bus = RedisBus.from_url(redis_server.url)
-    bus.publish_command(RobotCommand(0.0, np.zeros(35), {"left": np.zeros(20), "right": np.zeros(20)}))
-    bus.publish_state(RobotState(0.0, np.zeros(34), {"left": np.zeros(20), "right": np.zeros(20)}))
+    hands = {"left": np.zeros(20), "right": np.zeros(20)}
+    bus.publish_command(RobotCommand(0.0, np.zeros(35), hands))
+    bus.publish_state(RobotState(0.0, np.zeros(34), hands))
     camera = _PushedCamera()
     stop = threading.Event()
 
@@ -329,17 +350,23 @@ def test_drifting_camera_clock_is_recorded_without_duplicates_or_skips(tmp_path,
         while not stop.is_set():
             camera.push()
             k += 1
-            time.sleep(max(0.0, t0 + k / 30.3 - time.monotonic()))
+            time.sleep(max(0.0, t0 + k / camera_hz - time.monotonic()))
 
     feeder = threading.Thread(target=stream, daemon=True)
     feeder.start()
     try:
-        summary = _recorder(tmp_path, redis_server.url, camera).run(episodes=1, episode_seconds=2.0)
+        summary = _recorder(tmp_path, redis_server.url, camera).run(episodes=1,
+                                                                     episode_seconds=seconds)
     finally:
         stop.set()
         feeder.join(2)
         bus.close()
-    episode = load_episode(summary.saved[0])
+    return load_episode(summary.saved[0])
+
+
+def test_drifting_camera_clock_is_recorded_without_duplicates_or_skips(tmp_path, redis_server):
+    """A camera 1% fast (its own free-running clock): every frame is recorded exactly once."""
+    episode = _record_pushed(tmp_path, redis_server, camera_hz=30.3, seconds=2.0)
     seqs = np.array([f["camera_seq"] for f in episode.frames])
     assert len(seqs) == 60 and (np.diff(seqs) == 1).all()
     info = episode.info["recorder"]

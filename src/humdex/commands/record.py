@@ -19,7 +19,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", help="tcp://HOST:PORT (ZMQ JPEG stream), realsense, or a path")
     parser.add_argument("--out", help="recording folder (episodes are added after existing ones)")
     parser.add_argument("--task", help="task text stored with every episode")
-    parser.add_argument("--fps", type=float, help="sampling rate (default 30)")
+    parser.add_argument("--fps", type=float,
+                        help="sampling rate (default 30); ticks lock to the camera's frames, "
+                             "so set the camera's rate")
     parser.add_argument("--keys", choices=["keyboard", "evdev", "none"],
                         help="start/stop input: terminal keys, an evdev foot pedal, or none")
     parser.add_argument("--pedal-device", help="evdev device of the foot pedal")

@@ -2,7 +2,9 @@
 
 - `episode`: the on-disk episode (HumDex/TWIST2 layout), its crash-safe writer and its loader.
 - `recorder`: the 30 Hz sampler of bus + camera (`Recorder`, `RecorderConfig`).
-- `cameras`: ZMQ JPEG stream, RealSense, file/video sources.
+- `pacing`: when it ticks: a slot grid phase-locked to the camera's frame arrivals.
+- `cameras`: RealSense and file/video sources, `open_camera` (the ZMQ stream and the frame
+  type are `humdex.bus.camera`'s).
 - `lerobot`: LeRobot v3 export (`export_lerobot`) and reader (`LeRobotDataset`).
 - `human`: state_t := action_{t-1} for human data. `repair`: interrupted episodes.
 

@@ -1,87 +1,128 @@
-"""When the recorder ticks: on each camera frame's arrival, with a deadline fallback.
+"""When the recorder ticks: on a 30 Hz slot grid phase-locked to the camera's frame arrivals.
 
-Why not a free-running 30 Hz deadline schedule: the camera runs its own 30 Hz clock. Two free
+Why not a free-running deadline schedule: the camera runs its own 30 Hz clock. Two free
 clocks drift in phase, and whenever the recorder's deadline sits next to a frame's arrival,
 jitter on either side makes one tick see the same newest frame twice and the next skip one (the
-10-minute bench recorded 11 duplicated images in 18,000 that way, even with a phase slew). So
-the camera drives the tick: each frame newer than the last recorded one triggers a tick at its
-arrival, and the bus is sampled at that instant. Every camera frame is recorded exactly once.
+10-minute bench recorded 11 duplicated images in 18,000 that way, even with a phase slew). And
+why not simply tick on every arrival: a camera slower than the rate would then set the
+dataset's timebase, which LeRobot takes as frame_index / fps.
 
-- A frame that arrives less than `min_gap` periods after the previous tick waits until then
-  (a camera faster than the rate is decimated; a backlog after a stall drains at up to
-  1/min_gap times the rate, oldest frame first, so none is skipped).
-- When no new frame came within `1 + grace` periods of the previous camera tick, the clock
-  ticks anyway (a *stall* tick): the bus is still sampled, the image is the last one again, and
-  the episode counts it as the camera's stall, not as a recorder duplicate. While the camera
-  stays silent, stall ticks keep the plain period, on a grid that skips whole missed periods.
+So ticks live on slots `d_k = d_0 + k * period` (slewed a little toward the camera after each
+frame, so the grid follows its phase and a crystal's worth of rate difference):
 
-`Tick.latency_s` is the recorder's own jitter: from the trigger (the frame's arrival, or the
-stall deadline) to the moment the tick starts sampling. It is what the <= 5 ms p99 target
-bounds; the spacing of record times also carries the camera's arrival jitter, reported apart.
+- Slot k is triggered by the oldest frame not yet recorded that arrived by `d_k + late`, at its
+  arrival (but not before `d_k - early`), and the bus is sampled at that instant: every camera
+  frame is recorded exactly once, in order.
+- No such frame by `d_k + late`: a *stall* tick. The bus is still sampled, the image is the
+  last one again, and it is counted as the camera's stall, not as a recorder duplicate. After
+  two stalls in a row (the camera paused) the grid re-anchors on the next arrival.
+- A recorder that fell behind (CPU starved, disk) catches up slot by slot from the camera's
+  buffer, using the arrival stamps, so no frame is skipped while the buffer holds them; frames
+  more than a slot older than their window (a camera faster than the rate) are skipped, and
+  the sequence numbers count them.
+
+`Tick.latency_s` is the recorder's own jitter: from the trigger (the frame's arrival or the
+window's opening, or the stall deadline) to the moment the tick starts sampling. It is what the
+<= 5 ms p99 target bounds; the spacing of record times also carries the camera's arrival
+jitter, which is reported apart.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from humdex.bus.camera import CameraFrame, CameraSource
 
 
 @dataclass
 class Tick:
+    slot: float  #: monotonic seconds of the slot this tick fills
     t_trigger: float  #: monotonic seconds of the trigger (frame arrival or stall deadline)
     latency_s: float  #: trigger to tick start: the recorder's own jitter
     frame: CameraFrame | None  #: the frame to record (None only before any frame arrived)
     stalled: bool  #: no new frame in time: `frame` is the last one again
-    missed: int = 0  #: whole periods with no tick at all (the recorder itself was stalled)
 
 
 class CameraPacedClock:
-    """Yields ticks paced by a camera's frame arrivals (see the module docstring)."""
+    """Yields ticks on a slot grid phase-locked to a camera (see the module docstring)."""
 
-    def __init__(self, camera: CameraSource, fps: float, min_gap: float = 0.5,
-                 grace: float = 0.75, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, camera: CameraSource, fps: float, early: float = 0.5, late: float = 0.75,
+                 gain: float = 0.1, max_slew: float = 0.03,
+                 clock: Callable[[], float] = time.monotonic):
         if not fps > 0:
             raise ValueError("fps must be positive")
         self.camera = camera
         self.period = 1.0 / fps
-        self.min_gap = min_gap
-        self.grace = grace
+        self.early, self.late = early * self.period, late * self.period
+        self.gain, self.max_slew = gain, max_slew * self.period
         self.clock = clock
         self.last_seq: int | None = None
-        self._t_last: float | None = None
-        self._last_stalled = False
+        self.slot: float | None = None  # the next slot to fill
+        self.stalls_in_a_row = 0
 
     def wait(self) -> Tick:
-        """Block until the next tick is due and return it."""
-        now = self.clock()
-        if self._t_last is None:
-            earliest, fallback = now, now + self.period * (1 + self.grace)
-        else:
-            earliest = self._t_last + self.min_gap * self.period
-            fallback = self._t_last + self.period * (1 + (0 if self._last_stalled else self.grace))
-        if now < earliest:
-            time.sleep(earliest - now)
-        frame = self.camera.wait_after(self.last_seq, fallback - self.clock())
-        now = self.clock()
-        if frame is not None and (self.last_seq is None or frame.seq > self.last_seq):
-            arrival = frame.t_mono if frame.t_mono is not None else now
-            trigger = max(arrival, earliest)
-            self._last_stalled = False
-            self.last_seq = frame.seq
-            return self._tick(trigger, now, frame, stalled=False)
-        missed = 0
-        if now - fallback >= self.period:  # whole periods slept through: skip, never burst
-            missed = int((now - fallback) / self.period)
-            fallback += missed * self.period
-        self._last_stalled = True
-        latest = self.camera.latest()
-        if latest is not None and self.last_seq is None:
-            self.last_seq = latest.seq
-        return self._tick(fallback, now, latest, stalled=True, missed=missed)
+        """Block until the next slot is decided and return its tick."""
+        if self.slot is None:
+            return self._first()
+        deadline = self.slot + self.late
+        while True:
+            frame = self._unrecorded()
+            if frame is not None and self.stalls_in_a_row >= 2:
+                self.slot = max(frame.t_mono, self.slot)  # the camera is back: re-anchor
+                deadline = self.slot + self.late
+            if frame is not None and frame.t_mono <= deadline:
+                return self._camera_tick(frame)
+            now = self.clock()
+            if now >= deadline:
+                return self._stall_tick(deadline, now)
+            self.camera.wait_after(self.last_seq, deadline - now)
 
-    def _tick(self, trigger: float, now: float, frame, stalled: bool, missed: int = 0) -> Tick:
-        self._t_last = trigger
-        return Tick(trigger, max(0.0, now - trigger), frame, stalled, missed)
+    # ------------------------------------------------------------------ internals
+    def _unrecorded(self) -> CameraFrame | None:
+        """The oldest frame newer than the last recorded one (with an arrival stamp), passing
+        over frames more than a slot older than the current window while newer ones wait."""
+        while True:
+            frame = self.camera.next_after(self.last_seq)
+            if frame is None or (self.last_seq is not None and frame.seq <= self.last_seq):
+                return None
+            if frame.t_mono is None:  # a source without arrival stamps: it arrives when seen
+                frame.t_mono = self.clock()
+            too_old = self.slot is not None and \
+                frame.t_mono < self.slot - self.early - self.period
+            newest = self.camera.latest()
+            if not too_old or newest is None or newest.seq <= frame.seq:
+                return frame
+            self.last_seq = frame.seq  # skipped: the recorder sees the gap in seq
+
+    def _first(self) -> Tick:
+        frame = self.camera.wait_after(None, self.period * (1 + self.late / self.period))
+        now = self.clock()
+        if frame is None:
+            return Tick(now, now, 0.0, None, stalled=True)
+        self.slot = frame.t_mono if frame.t_mono is not None else now
+        return self._camera_tick(frame)
+
+    def _camera_tick(self, frame: CameraFrame) -> Tick:
+        slot = self.slot
+        trigger = max(frame.t_mono, slot - self.early)
+        now = self.clock()
+        if now < trigger:
+            time.sleep(trigger - now)
+            now = self.clock()
+        self.last_seq = frame.seq
+        self.stalls_in_a_row = 0
+        error = frame.t_mono - slot
+        slew = max(-self.max_slew, min(self.max_slew, self.gain * error))
+        self.slot = slot + self.period + slew
+        return Tick(slot, trigger, max(0.0, now - trigger), frame, stalled=False)
+
+    def _stall_tick(self, deadline: float, now: float) -> Tick:
+        slot = self.slot
+        self.slot = slot + self.period
+        self.stalls_in_a_row += 1
+        latest = self.camera.latest()
+        if latest is not None and self.last_seq is not None and latest.seq > self.last_seq:
+            latest = self.camera.next_after(self.last_seq - 1)  # the last recorded one
+        return Tick(slot, deadline, max(0.0, now - deadline), latest, stalled=True)

@@ -1,6 +1,7 @@
-"""The 30 Hz demonstration recorder: ticks on each camera frame's arrival (with a deadline
-fallback, see `pacing`), samples the bus at that instant and hands the frame to a writer
-thread, which writes it to the current episode at once.
+"""The 30 Hz demonstration recorder: ticks on a slot grid phase-locked to the camera (each
+frame triggers its slot's tick at its arrival, a stall deadline fills slots without one; see
+`pacing`), samples the bus at that instant and hands the frame to a writer thread, which
+writes it to the current episode at once.
 
 Robot mode records, per frame, the ego camera's JPEG (as it arrived), body state (34), hand
 states (2 x 20), body action (35), hand actions (2 x 20), the operator's hand tracking, and each
@@ -57,11 +58,11 @@ class RecorderConfig(StrictModel):
     fsync_every: int = 30  #: journal fsync interval in frames (power-cut loss bound)
     queue_frames: int = 300  #: writer backlog before the sampler waits (10 s at 30 Hz)
     status_interval_s: float = 0.5
-    #: a camera tick waits at least this many periods after the previous tick
-    min_gap_periods: float = 0.5
-    #: no new frame this many periods after a frame's due time: tick anyway (a camera stall);
-    #: under 1 so a stall tick cannot race the next frame, generous for a late-but-coming one
-    stall_grace_periods: float = 0.75
+    #: a frame opens its slot's tick at most this many periods before the slot
+    slot_early_periods: float = 0.5
+    #: no new frame this many periods after the slot: tick anyway (a camera stall); under 1
+    #: so a stall tick cannot race the next frame, generous for a late-but-coming one
+    slot_late_periods: float = 0.75
     input: InputConfig = InputConfig()
 
 
@@ -221,7 +222,7 @@ class EpisodeStats:
 
     name: str
     frames: int = 0
-    dropped_ticks: int = 0  #: whole periods with no tick (the recorder itself stalled)
+    dropped_ticks: int = 0  #: ticks sampled over a period after their trigger (recorder stalled)
     duplicate_images: int = 0  #: a camera tick recorded an image already recorded (never expected)
     skipped_images: int = 0  #: frames the camera delivered that were never recorded
     camera_stall_ticks: int = 0  #: ticks with no new frame in time (the last image repeated)
@@ -343,7 +344,8 @@ class Recorder:
         if camera_fps and stats.frames > self.config.fps and \
                 abs(camera_fps / self.config.fps - 1) > 0.1:
             self._cue(f"warning: the camera delivered {camera_fps:.1f} frames/s, not "
-                      f"{self.config.fps:g}: the recorder ticks on its frames, so set --fps to match")
+                      f"{self.config.fps:g}: {stats.camera_stall_ticks} ticks repeated an image, "
+                      f"{stats.skipped_images} frames were skipped; set --fps to the camera's rate")
 
     def _discard(self) -> None:
         name = self.current.name
@@ -389,7 +391,7 @@ class Recorder:
         if not self.recording:
             return
         stats = self.current
-        stats.dropped_ticks += tick.missed
+        stats.dropped_ticks += tick.latency_s > 1.0 / self.config.fps
         stats.jitter.add(tick.latency_s)
         t_record_ms = int(time.time() * 1000)
         mono_ms = time.monotonic() * 1000
@@ -407,7 +409,8 @@ class Recorder:
             stats.first_image = stats.first_image or stats.last_image
         frame = {"t_img": camera.t_ms, "t_record_ms": t_record_ms,
                  "t_img_mono_ms": None if camera.t_mono is None else round(camera.t_mono * 1000, 3),
-                 "t_record_mono_ms": round(mono_ms, 3), "camera_seq": camera.seq,
+                 "t_record_mono_ms": round(mono_ms, 3), "t_slot_mono_ms": round(tick.slot * 1000, 3),
+                 "camera_seq": camera.seq,
                  "camera_stalled": tick.stalled, **values}
         self._put(("frame", frame, camera))
         stats.frames += 1
@@ -428,8 +431,8 @@ class Recorder:
         """Sample until quit; with `episode_seconds`, record back-to-back episodes of that
         length (`episodes` of them) without waiting for input."""
         frames_per_episode = round(episode_seconds * self.config.fps) if episode_seconds else None
-        clock = CameraPacedClock(self.camera, self.config.fps, self.config.min_gap_periods,
-                                 self.config.stall_grace_periods)
+        clock = CameraPacedClock(self.camera, self.config.fps, self.config.slot_early_periods,
+                                 self.config.slot_late_periods)
         t_end = time.monotonic() + duration_s if duration_s else math.inf
         next_status = 0.0
         if frames_per_episode:
