@@ -244,3 +244,24 @@ def test_learnt_bundle_layout_reads_the_same_and_falls_back_on_any_difference():
     hits = src.decoder.layout_hits
     assert src.handle_datagram(good.replace(b"LeftToes\0", b"LeftToez\0"))
     assert src.decoder.layout_hits == hits and src.health.malformed == 2
+
+
+def test_opposite_infinities_are_a_counted_fault_not_a_dead_receiver():
+    sk = Skeleton.from_height(1.75)
+    src = VmcSource("127.0.0.1", 0, skeleton=sk).start()
+    inf = float("inf")
+    root = osc_message("/VMC/Ext/Root/Pos", "root", inf, -inf, 0.0, 0.0, 0.0, 0.0, 1.0)
+    bone = osc_message("/VMC/Ext/Bone/Pos", "Hips", inf, -inf, 0.0, 0.0, 0.0, 0.0, 1.0)
+    good = slimevr_bundle(*body_locals(9.0, sk), 0.0)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for data in (osc_bundle(root), bone, good):
+            tx.sendto(data, src.address)
+        deadline = time.monotonic() + 2
+        while src.datagrams < 3 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert src._thread.is_alive() and src.health.malformed == 2
+        assert src.health.received == 1
+    finally:
+        tx.close()
+        src.stop()

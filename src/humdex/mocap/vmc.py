@@ -192,10 +192,11 @@ def iter_messages(data: bytes, depth: int = 0):
 # --- VMC state -> HumanFrame ---------------------------------------------------------------------
 
 def _finite(values) -> bool:
-    """All numbers and finite (a NaN or inf anywhere makes the sum non-finite; OSC floats are
-    float32, so a sum of seven cannot overflow)."""
+    """All numbers and finite (a NaN or inf anywhere makes the plain sum non-finite, +inf and
+    -inf together make NaN; `math.fsum` would raise on those instead; OSC floats are float32, so
+    a sum of seven cannot overflow)."""
     try:
-        return math.isfinite(math.fsum(values))
+        return math.isfinite(sum(values))
     except TypeError:  # a string where a number belongs
         return False
 
