@@ -104,6 +104,52 @@ def test_slow_inference_never_stalls_the_30hz_output(tmp_path):
     assert report["inference_ms_p50"] >= 150
 
 
+def test_the_deadline_only_sends_what_the_previous_tick_prepared(tmp_path, monkeypatch):
+    from humdex.teleop.loop import DeadlineScheduler
+
+    calls = []
+
+    class LoggingBus(InProcessBus):
+        def publish_command(self, *args, **kwargs):
+            calls.append("publish")
+            return super().publish_command(*args, **kwargs)
+
+        def read_state(self, *args, **kwargs):
+            calls.append("read")
+            return super().read_state(*args, **kwargs)
+
+    wait_next = DeadlineScheduler.wait_next
+
+    def logged_wait_next(self):
+        result = wait_next(self)
+        calls.append("deadline")
+        return result
+
+    monkeypatch.setattr(DeadlineScheduler, "wait_next", logged_wait_next)
+    bus = LoggingBus()
+    loop = DeployLoop(_checkpoint(tmp_path), bus, None,
+                      DeployConfig(policy="-", seconds=0.6, inference="thread"))
+    guard_apply = loop.guard.apply
+
+    def logged_apply(*args, **kwargs):
+        calls.append("guard")
+        return guard_apply(*args, **kwargs)
+
+    loop.guard.apply = logged_apply
+    with FakeRobot(bus):
+        loop.wait_until_ready()
+        calls.clear()
+        report = loop.run()
+    loop.close()
+    # once a command exists, each deadline is followed at once by its write; reading the robot
+    # and preparing (guarding) the next command come after it
+    first = calls.index("publish") - 1
+    ticks = " ".join(calls[first:]).split("deadline")[1:]
+    assert report["published"] >= 5 and len(ticks) == report["published"]
+    assert all(t.split()[:2] == ["publish", "read"] for t in ticks)
+    assert sum(t.split() == ["publish", "read", "guard"] for t in ticks) >= len(ticks) - 3
+
+
 def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_server):
     ckpt = _checkpoint(tmp_path, action_offset=50.0)  # a policy asking for absurd joint angles
     bus = RedisBus.from_url(redis_server.url)
