@@ -172,6 +172,11 @@ def test_model_mounts_hands_as_documented():
     assert lod.sum() > 10 and np.all(m.geom_contype[lod] == 0) and np.all(m.body_mass >= 0)
     # physics options chosen for TWIST2's explicit PD and for speed (humdex.robots.g1_model)
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    # joint damping integrated explicitly: fine because only the hand joints are damped, lightly
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    damped = np.nonzero(m.dof_damping)[0]
+    assert all(m.body(m.dof_bodyid[i]).name.split("/")[0].endswith("_hand") for i in damped)
+    assert np.all(m.opt.timestep * m.dof_damping[damped] / m.dof_armature[damped] < 0.05)
     sensors = {m.sensor(i).name: m.sensor_type[i] for i in range(m.nsensor)}
     assert mujoco.mjtSensor.mjSENS_ACCELEROMETER not in sensors.values()
     assert sensors["imu-pelvis-angular-velocity"] == mujoco.mjtSensor.mjSENS_GYRO

@@ -12,6 +12,9 @@ Built with `mujoco.MjSpec` from the G1 of the PyPI data wheel so it loads offlin
   under Euler MuJoCo's native actuators evaluate exactly that law inside one `mj_step(nstep=20)`
   (humdex.robots.sim), where implicitfast would damp the kd·q̇ term implicitly and change the
   trajectory; Euler also skips implicitfast's velocity-derivative factorization (~4% of a step);
+  its implicit joint damping ("eulerdamp") is off too: only the hand joints are damped (0.002
+  N·m·s/rad on ≥ 0.0005 kg·m² of armature, h·d/I = 0.004, far inside explicit stability), and
+  integrating that implicitly cost a second factorization of the 75-DoF mass matrix per step (~5%);
 - each Wuji hand (humdex.assets.wuji) replaces the rubber hand on the wrist-yaw link: its root sits
   at the rubber hand's mount point, 41.5 mm along the link's x axis (the forearm direction) and
   ±3 mm sideways, palm facing the body's midline (−y for the left hand, +y for the right),
@@ -149,6 +152,7 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     spec.option.timestep = PHYSICS_DT
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     for actuator in spec.actuators:
         actuator.set_to_motor()
         actuator.ctrllimited = False  # the joints' actuatorfrcrange still bounds the torque
