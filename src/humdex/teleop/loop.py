@@ -12,8 +12,10 @@ whole period before it is even retargeted. With `event_driven` (the default) the
 loop as they deliver: a fresh frame is retargeted and published at once (an *event tick*), while
 the grid ticks still publish every period, carrying the hold/idle ramps, the watchdog and the
 safety limits, so the robot gets a command every period whether frames come or not. A source at
-the loop's rate is phase-locked to arrive half a period after a grid tick, so event ticks do
-not push grid ticks late.
+the loop's rate is phase-locked to arrive just after a grid tick (`event_phase_s`), so each
+event tick has nearly a whole period before the next grid tick: on a busy machine a preempted
+event tick that starts mid-period made the next grid tick late or missed (A/B under load:
+2-72 missed ticks in 8 s against 2-14 for polling).
 """
 
 from __future__ import annotations
@@ -66,6 +68,8 @@ class LoopConfig(StrictModel):
     event_driven: bool = True
     #: at most one event tick per this many seconds (a 200 Hz sender must not double the work)
     event_min_interval_s: float = Field(0.004, ge=0)
+    #: event-driven: phase-lock a rate-matched source to arrive this long after a grid tick
+    event_phase_s: float = Field(0.001, ge=0)
     #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
     #: jitter and latency low on a busy machine. The session applies it before starting the
     #: sources (see realtime_scheduling); None: normal scheduling.
@@ -247,9 +251,9 @@ class TeleopLoop:
         self.bus = BusGuard(publish, self.faults, c.safety.bus_retry_s, c.safety.bus_report_every_s)
         self.stats = LoopStats(c.rate_hz)
         self.scheduler = DeadlineScheduler(c.rate_hz, c.spin_s, clock)
-        # event-driven: frames retargeted on arrival, so keep them away from the grid ticks
-        # (half a period after one); polling: the grid tick comes just after the arrival
-        lead = 0.5 / c.rate_hz if c.event_driven else c.sync_lead_s
+        # event-driven: frames retargeted on arrival, just after a grid tick (the next grid
+        # tick is a period minus event_phase_s after the arrival); polling: just before one
+        lead = 1.0 / c.rate_hz - c.event_phase_s if c.event_driven else c.sync_lead_s
         self.phase = PhaseLock(1.0 / c.rate_hz, lead) if c.sync_to_source else None
         self.requested = "follow" if c.auto_follow else "idle"
         self.estopped = False
