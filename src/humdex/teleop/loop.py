@@ -70,6 +70,9 @@ class LoopConfig(StrictModel):
     event_min_interval_s: float = Field(0.004, ge=0)
     #: event-driven: phase-lock a rate-matched source to arrive this long after a grid tick
     event_phase_s: float = Field(0.001, ge=0)
+    #: no event tick starts closer than this to a grid deadline (about an event tick's p99
+    #: length): a frame arriving then is left to the grid tick, which must not start late
+    event_guard_s: float = Field(0.0015, ge=0)
     #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
     #: jitter and latency low on a busy machine. The session applies it before starting the
     #: sources (see realtime_scheduling); None: normal scheduling.
@@ -447,11 +450,12 @@ class TeleopLoop:
         return self.summary()
 
     def _serve_events(self, wake: threading.Event, deadline: float) -> None:
-        """Until the spin before `deadline`: whenever a source has delivered something new, run
-        an event tick (at most one per `event_min_interval_s`). A frame arriving in the spin
-        window is left to the grid tick, which is about to retarget it anyway."""
+        """Until `event_guard_s` (or the spin) before `deadline`: whenever a source has
+        delivered something new, run an event tick (at most one per `event_min_interval_s`).
+        A frame arriving later is left to the grid tick, which is about to retarget it anyway
+        (a source out of step with the loop: some frames wait up to the guard)."""
         clock = self.clock
-        until = deadline - self.scheduler.spin_s
+        until = deadline - max(self.scheduler.spin_s, self.config.event_guard_s)
         gap = self.config.event_min_interval_s
         while True:
             now = clock()
