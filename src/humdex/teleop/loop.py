@@ -12,8 +12,8 @@ whole period before it is even retargeted. With `event_driven` (the default) the
 loop as they deliver: a fresh frame is retargeted and published at once (an *event tick*), while
 the grid ticks still publish every period, carrying the hold/idle ramps, the watchdog and the
 safety limits, so the robot gets a command every period whether frames come or not. A source at
-the loop's rate is phase-locked to arrive just after a grid tick (`event_phase_s`), so each
-event tick has nearly a whole period before the next grid tick: on a busy machine a preempted
+the loop's rate is phase-locked to arrive soon after a grid tick (`event_phase_s`), so each
+event tick has most of a period before the next grid tick: on a busy machine a preempted
 event tick that starts mid-period made the next grid tick late or missed (A/B under load:
 2-72 missed ticks in 8 s against 2-14 for polling).
 """
@@ -69,7 +69,10 @@ class LoopConfig(StrictModel):
     #: at most one event tick per this many seconds (a 200 Hz sender must not double the work)
     event_min_interval_s: float = Field(0.004, ge=0)
     #: event-driven: phase-lock a rate-matched source to arrive this long after a grid tick
-    event_phase_s: float = Field(0.001, ge=0)
+    #: (far enough that a source which computes its frames, as the synthetic operator does for
+    #: ~0.5-1 ms, does not hold the GIL across the grid deadline: 1 ms gave a 1.4 ms p99 start
+    #: jitter under SCHED_FIFO, 3 ms 0.6 ms)
+    event_phase_s: float = Field(0.003, ge=0)
     #: no event tick starts closer than this to a grid deadline (about an event tick's p99
     #: length): a frame arriving then is left to the grid tick, which must not start late
     event_guard_s: float = Field(0.0015, ge=0)
