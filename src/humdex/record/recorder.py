@@ -388,7 +388,7 @@ class Recorder:
             self._apply(self._requests.popleft())
         if self._pending_start and not self.recording:
             self._try_start()
-        if not self.recording:
+        if not self.recording or tick.frame is None:  # no image yet: nothing to record
             return
         stats = self.current
         stats.dropped_ticks += tick.latency_s > 1.0 / self.config.fps
