@@ -10,6 +10,7 @@ frame (wrist at the origin, fingers along +X, palm facing -Z, right thumb on +Y)
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -21,8 +22,8 @@ from humdex.mocap.body_model import (
     DEFAULT_HEIGHT_M,
     IDENTITY,
     Skeleton,
-    quat_from_axis_angle,
-    quat_mul,
+    _qmul,
+    _qrot,
 )
 
 #: Pose parameters the program animates (radians unless noted; grasp/pinch/squat/step 0..1).
@@ -105,59 +106,69 @@ def params_at(t: float) -> dict[str, float]:
     return dict(zip(PARAMS, v.tolist()))
 
 
-_X, _Y, _Z = np.eye(3)
+_X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    return quat_from_axis_angle(axis, angle)
+def _rot(axis: tuple[float, float, float], angle: float) -> list[float]:
+    """The rotation by `angle` about a unit `axis` (wxyz; plain floats: this runs ~15 times per
+    frame in the source thread, where numpy's per-call cost would hold the GIL for longer)."""
+    c, s = math.cos(0.5 * angle), math.sin(0.5 * angle)
+    return [c, s * axis[0], s * axis[1], s * axis[2]]
 
 
-def _mirror_quat(q: np.ndarray) -> np.ndarray:
+def _mirror_quat(q) -> list[float]:
     """Reflect a rotation across the XZ plane (left side -> right side)."""
-    return np.array([q[0], -q[1], q[2], -q[3]])
+    return [q[0], -q[1], q[2], -q[3]]
 
 
-def body_locals(t: float, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """Local joint rotations (J, 4) (identity = T-pose) and the pelvis position at program
-    time t, with the feet kept on the ground."""
+def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
+    """Local rotations, pelvis position and the HumanFrame at program time t, with the feet
+    kept on the ground (one forward kinematics pass: placing the feet only translates it)."""
     p = params_at(t)
-    local = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
+    local = [list(IDENTITY) for _ in CANONICAL_JOINTS]
     j = JOINT_INDEX
     local[j["pelvis"]] = _rot(_Z, p["yaw"])
     local[j["spine"]] = _rot(_Y, 0.6 * p["lean"])
     local[j["chest"]] = _rot(_Y, 0.4 * p["lean"])
     for side, sign in (("left", 1.0), ("right", -1.0)):
         s = side[0]
-        shoulder = quat_mul(_rot(_X, -p[f"{s}_down"]), _rot(_Z, -p[f"{s}_fwd"]))
+        shoulder = _qmul(_rot(_X, -p[f"{s}_down"]), _rot(_Z, -p[f"{s}_fwd"]))
         elbow = _rot(_Z, -p[f"{s}_elbow"])
         if sign < 0:
             shoulder, elbow = _mirror_quat(shoulder), _mirror_quat(elbow)
         local[j[f"{side}_shoulder"]] = shoulder
         local[j[f"{side}_elbow"]] = elbow
         # legs: squat flexes both; stepping lifts the legs in turn (knee up, foot flat)
-        phase = np.sin(2 * np.pi * STEP_HZ * t + (0.0 if sign > 0 else np.pi))
+        phase = math.sin(2 * math.pi * STEP_HZ * t + (0.0 if sign > 0 else math.pi))
         lift = p["step"] * max(phase, 0.0)
         hip = 0.9 * p["squat"] + 0.6 * lift
         knee = 1.6 * p["squat"] + 1.1 * lift
         local[j[f"{side}_hip"]] = _rot(_Y, -hip)
         local[j[f"{side}_knee"]] = _rot(_Y, knee)
         local[j[f"{side}_ankle"]] = _rot(_Y, hip - knee)
-    root = skeleton.offsets[j["pelvis"]].copy()
+    root = skeleton.offsets[j["pelvis"]].tolist()
     frame = skeleton.fk(local, root, t)
     # keep the lowest ankle at its standing height: the operator stays on the floor
     # (the lower ankle keeps its standing place, turned with the heading)
-    ankle_ids = [j["left_ankle"], j["right_ankle"]]
-    stance = ankle_ids[int(np.argmin(frame.positions[ankle_ids, 2]))]
-    upright = np.tile(IDENTITY, (len(CANONICAL_JOINTS), 1))
-    upright[j["pelvis"]] = local[j["pelvis"]]
-    standing = skeleton.fk(upright, root).positions
-    return local, root + standing[stance] - frame.positions[stance]
+    side = "left" if frame.positions[j["left_ankle"], 2] <= frame.positions[
+        j["right_ankle"], 2] else "right"
+    leg = skeleton.offsets[[j[f"{side}_hip"], j[f"{side}_knee"], j[f"{side}_ankle"]]].sum(axis=0)
+    standing = _qrot(local[j["pelvis"]], leg.tolist())  # upright: only the heading turns it
+    shift = np.asarray(standing) + root - frame.positions[j[f"{side}_ankle"]]
+    frame.positions += shift
+    return local, (np.asarray(root) + shift).tolist(), frame
+
+
+def body_locals(t: float, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Local joint rotations (J, 4) (identity = T-pose) and the pelvis position at program
+    time t, with the feet kept on the ground."""
+    local, pelvis, _ = _pose(t, skeleton)
+    return np.array(local), np.array(pelvis)
 
 
 def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
     """The operator's HumanFrame at program time t."""
-    local, pelvis = body_locals(t, skeleton)
-    return skeleton.fk(local, pelvis, t)
+    return _pose(t, skeleton)[2]
 
 
 # --- hands (MediaPipe 21, right hand in its wrist frame; left mirrors Y) ----------------------
@@ -179,11 +190,13 @@ _THUMB_CLOSED = np.array([[0.025, 0.022, -0.010], [0.045, 0.035, -0.030], [0.060
 def _finger(name: str, flex: tuple[float, float, float]) -> np.ndarray:
     """MCP, PIP, DIP, tip of a long finger bent by per-joint flexion (toward the palm, -Z)."""
     x, y = _MCP[name]
-    points = [np.array([x, y, 0.0])]
-    angle = 0.0
+    points = [[x, y, 0.0]]
+    angle, z = 0.0, 0.0
     for length, bend in zip(_PHALANX[name], flex):
         angle += bend
-        points.append(points[-1] + length * np.array([np.cos(angle), 0.0, -np.sin(angle)]))
+        x += length * math.cos(angle)
+        z -= length * math.sin(angle)
+        points.append([x, y, z])
     return np.array(points)
 
 
@@ -205,10 +218,10 @@ def hand_points(grasp: float, pinch: float, pinch_middle: float, side: str) -> n
     """(21, 3) MediaPipe keypoints of one hand in its wrist frame."""
     fingers = {}
     for name in ("index", "middle", "ring", "little"):
-        flex = tuple(grasp * np.array((1.2, 1.5, 1.0)))
+        flex = (grasp * 1.2, grasp * 1.5, grasp * 1.0)
         for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
             if name == who:
-                flex = tuple((1 - weight) * np.array(flex) + weight * np.array(_PINCH_FLEX))
+                flex = tuple((1 - weight) * f + weight * g for f, g in zip(flex, _PINCH_FLEX))
         fingers[name] = _finger(name, flex)
     thumb = (1 - grasp) * _THUMB_OPEN + grasp * _THUMB_CLOSED
     for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
