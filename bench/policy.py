@@ -332,7 +332,26 @@ def deployments(work: Path, seconds: float, realtime: int) -> dict:
     run, at normal priority as the baseline. On a CPU shared with other work the normal-priority
     jitter is the scheduler waking the loop late (start jitter) and the bus server's round trip;
     the simulator yields the CPU to the loop (niced: a real robot computes on its own machine)."""
+    # a `nice`d bench would hand its niceness to the loop and skew the normal-priority baseline:
+    # the deployment runs at the niceness a user starts it with (best effort: needs the privilege)
+    niceness = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, 0)
+    except OSError:
+        pass
+    try:
+        out = _deployments(work, seconds, realtime)
+    finally:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, niceness)
+        except OSError:
+            pass
+    return out
+
+
+def _deployments(work: Path, seconds: float, realtime: int) -> dict:
     out = deployment(work, seconds, sim_nice=10, realtime=realtime)
+    out["deploy_loop_nice"] = os.getpriority(os.PRIO_PROCESS, 0)
     if out.get("deploy_realtime_priority"):
         base = deployment(work, seconds, sim_nice=10, realtime=0)
         out.update({f"deploy_normal_priority_{k}": base[f"deploy_{k}"] for k in BASELINE_KEYS})
