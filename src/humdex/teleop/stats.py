@@ -3,7 +3,9 @@ status and the JSON summary written at exit (`--stats FILE`).
 
 Per tick it records when the tick started relative to its deadline (jitter), the time spent
 reading sources, retargeting the body and the hands, and publishing, and for every freshly
-retargeted frame the latency from its receive time to the end of the publish.
+retargeted frame the latency from its receive time to the end of the publish. Event ticks (woken
+by a fresh frame between deadlines) are counted apart: they have phase times and latencies but no
+deadline, so `ticks`, `rate_hz`, `jitter_ms` and `mode_ticks` describe the fixed-rate grid only.
 """
 
 from __future__ import annotations
