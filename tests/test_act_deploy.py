@@ -157,6 +157,7 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
     with FakeRobot(RedisBus.from_url(redis_server.url)):
         loop.wait_until_ready()
         report = loop.run()
+        ended_ms = time.time() * 1000  # before close(), which may wait on a busy machine
     loop.close()
     assert report["published"] > 5 and report["clamped_ticks"] > 0
     import redis
@@ -169,7 +170,7 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
     for side in keys.SIDES:
         assert len(json.loads(raw.get(keys.hand_action(side)))) == 20
         assert int(raw.get(keys.t_hand_action(side))) > 0
-    assert abs(int(raw.get(keys.T_ACTION)) - time.time() * 1000) < 5000
+    assert 0 <= ended_ms - int(raw.get(keys.T_ACTION)) < 2000  # stamped by the loop's last write
 
     nan_ckpt = _checkpoint(tmp_path / "nan")
     nan_ckpt.policy.normalizer.action_std.fill_(float("nan"))
