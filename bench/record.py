@@ -114,28 +114,32 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     seconds = minutes * 60
     child = subprocess.Popen(record_cmd(redis_url, endpoint, out, seconds, 1),
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    journal = out / "episode_0000" / "frames.jsonl"
-    waited = time.monotonic()
-    while not journal.exists() and child.poll() is None:
-        if time.monotonic() - waited > 120:
+    try:  # the recorder never outlives the bench (a stuck start, an interrupt)
+        journal = out / "episode_0000" / "frames.jsonl"
+        waited = time.monotonic()
+        while not journal.exists() and child.poll() is None:
+            if time.monotonic() - waited > 120:
+                child.kill()
+                raise SystemExit("the recorder did not start an episode within 120 s "
+                                 f"(no camera or bus data?): {child.stderr.read().decode()[-300:]}")
+            time.sleep(0.01)
+        cpu0, t0 = proc_cpu_s(child.pid), time.monotonic()
+        rss = []
+        cpu1 = t1 = None
+        while child.poll() is None:
+            try:
+                rss.append((time.monotonic() - t0, proc_rss_mb(child.pid)))
+                if time.monotonic() - t0 < seconds - 0.5:
+                    cpu1, t1 = proc_cpu_s(child.pid), time.monotonic()
+            except (FileNotFoundError, ProcessLookupError):
+                break
+            time.sleep(0.5)
+        err = child.stderr.read().decode()
+        if child.wait() != 0:
+            raise SystemExit(f"recorder failed: {err.strip()[-300:]}")
+    finally:
+        if child.poll() is None:
             child.kill()
-            raise SystemExit("the recorder did not start an episode within 120 s "
-                             f"(no camera or bus data?): {child.stderr.read().decode()[-300:]}")
-        time.sleep(0.01)
-    cpu0, t0 = proc_cpu_s(child.pid), time.monotonic()
-    rss = []
-    cpu1 = t1 = None
-    while child.poll() is None:
-        try:
-            rss.append((time.monotonic() - t0, proc_rss_mb(child.pid)))
-            if time.monotonic() - t0 < seconds - 0.5:
-                cpu1, t1 = proc_cpu_s(child.pid), time.monotonic()
-        except (FileNotFoundError, ProcessLookupError):
-            break
-        time.sleep(0.5)
-    err = child.stderr.read().decode()
-    if child.wait() != 0:
-        raise SystemExit(f"recorder failed: {err.strip()[-300:]}")
     load_end = os.getloadavg()
     ep = load_episode(out / "episode_0000")
     period = 1000 / 30
