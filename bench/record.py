@@ -16,6 +16,10 @@
    measured in the same run: decoding the episodes' own JPEG files.
 3. Kill drill: --kills runs of a recorder SIGKILLed at a random time; every complete episode
    must load, every interrupted one must be repaired or marked.
+4. With --lerobot-python: exports (one file, and rolled over chunks/files) loaded by LeRobot's
+   own `LeRobotDataset` in that interpreter, compared with the project's reader (max absolute
+   difference of state, action and pixels; indices). LeRobot cannot be installed beside the
+   project (Python >= 3.12, its own torch), which is why this is not a test.
 """
 
 from __future__ import annotations
@@ -285,6 +289,68 @@ def bench_kills(work: Path, redis_url: str, endpoint: str, runs: int) -> dict:
             "kill_load_failures": failures}
 
 
+
+# Runs inside the LeRobot interpreter: loads the export with LeRobot's own dataset class.
+_LEROBOT_LOAD = """
+import os, sys
+os.environ["HF_HUB_OFFLINE"] = "1"
+import numpy as np
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+root, out, backend = sys.argv[1:4]
+ds = LeRobotDataset("local/humdex", root=root, video_backend=backend)
+items = [ds[i] for i in range(ds.num_frames)]
+np.savez(out, episodes=ds.num_episodes,
+         state=np.stack([it["observation.state"].numpy() for it in items]),
+         action=np.stack([it["action"].numpy() for it in items]),
+         episode=np.array([int(it["episode_index"]) for it in items]),
+         frame=np.array([int(it["frame_index"]) for it in items]),
+         image=np.stack([(it["observation.images.ego"].numpy().transpose(1, 2, 0) * 255)
+                         .round().astype(np.uint8) for it in items]))
+"""
+
+
+def bench_lerobot(work: Path, python: str, backend: str) -> dict:
+    """Exports (one file, and rolled over several chunks/files) loaded by LeRobot itself, in
+    its own interpreter (it needs Python >= 3.12 and its own torch), against our reader."""
+    from humdex.record.lerobot import ExportOptions, LeRobotDataset, export_lerobot
+
+    rec = work / "compat_rec"
+    synth_recording(rec, episodes=3, seconds=0.5)
+    script = work / "lerobot_load.py"
+    script.write_text(_LEROBOT_LOAD)
+    out: dict = {"lerobot_backend": backend}
+    for name, options in (("one_file", ExportOptions()), ("rolled", ExportOptions(chunks_size=2))):
+        if name == "rolled":  # past validation: 0 MB starts a new file per episode
+            options.data_files_size_in_mb = options.video_files_size_in_mb = 0
+        ds_dir = work / f"compat_{name}"
+        export_lerobot(rec, ds_dir, options=options, progress=False, log=lambda m: None)
+        if name == "rolled":  # what info.json declares for later writers; LeRobot wants it positive
+            info_path = ds_dir / "meta/info.json"
+            info = json.loads(info_path.read_text())
+            info["data_files_size_in_mb"] = info["video_files_size_in_mb"] = 1
+            info_path.write_text(json.dumps(info))
+        npz = work / f"compat_{name}.npz"
+        res = subprocess.run([python, str(script), str(ds_dir), str(npz), backend],
+                             capture_output=True, text=True, timeout=600)
+        if res.returncode != 0:
+            out[f"lerobot_{name}_loads"] = False
+            out[f"lerobot_{name}_error"] = res.stderr.strip().splitlines()[-1:] or ["(no output)"]
+            continue
+        got, ours = np.load(npz), LeRobotDataset(ds_dir)
+        items = [ours[i] for i in range(len(ours))]
+        diff = {key: float(np.abs(got[arr].astype(float) - np.stack([it[key] for it in items])).max())
+                for arr, key in (("state", "observation.state"), ("action", "action"),
+                                 ("image", "observation.images.ego"))}
+        same_index = all((got["episode"][i], got["frame"][i]) == (it["episode_index"], it["frame_index"])
+                         for i, it in enumerate(items))
+        out.update({f"lerobot_{name}_loads": True,
+                    f"lerobot_{name}_episodes": int(got["episodes"]),
+                    f"lerobot_{name}_same_indices": same_index,
+                    f"lerobot_{name}_warned_unknown_fields": "Unknown fields in DatasetInfo" in res.stderr,
+                    **{f"lerobot_{name}_max_diff_{k.split('.')[-1]}": v for k, v in diff.items()}})
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="recorder run length")
@@ -292,6 +358,10 @@ def main() -> None:
     parser.add_argument("--export-seconds", type=float, default=30.0)
     parser.add_argument("--kills", type=int, default=20)
     parser.add_argument("--sim", action="store_true", help="publish with `humdex sim`")
+    parser.add_argument("--lerobot-python", metavar="PYTHON",
+                        help="also load exports with LeRobot itself: the interpreter of a separate "
+                             "environment with `lerobot[dataset]` (Python >= 3.12)")
+    parser.add_argument("--lerobot-backend", default="pyav", choices=["pyav", "torchcodec"])
     parser.add_argument("--role", default="bench", help=argparse.SUPPRESS)
     parser.add_argument("--redis", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
@@ -323,6 +393,8 @@ def main() -> None:
             result.update(bench_kills(work, redis_url, endpoint, args.kills))
         if args.export_episodes > 0:
             result.update(bench_export(work, args.export_episodes, args.export_seconds))
+        if args.lerobot_python:
+            result.update(bench_lerobot(work, args.lerobot_python, args.lerobot_backend))
     finally:
         pub.kill()
         if operator is not None:
