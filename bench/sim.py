@@ -8,8 +8,10 @@
   camera) as real-time factor (target >= 8), with the bare policy loop (no hands, no bus)
   measured in the same run as the baseline and their ratio; also as CPU-time factor (robot
   time / CPU seconds of the robot's thread: on a shared machine wall time mostly measures the
-  other processes), on the in-process bus, and in the previous configuration on Redis
-  (`previous_config_*`: implicitfast, NumPy PD; `speedup_vs_previous_config`); all
+  other processes), on the in-process bus, with unchained ticks (`unchained_ticks_*`: state
+  publish and next command read as two round trips, `chained_ticks_speedup`) and in the previous
+  configuration on Redis (`previous_config_*`: implicitfast, NumPy PD, unchained;
+  `speedup_vs_previous_config`); all
   variants interleaved in 0.5 s chunks, their order rotated each round (medians), so that they
   see the same load;
 - camera: achieved frame rate at a ZMQ subscriber while physics runs paced, per resolution;
@@ -93,15 +95,19 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
         for _ in range(ticks):
             bare.step()
 
-    def loop_chunk(loop):
-        return lambda: loop.run(seconds=chunk_s, fast=True)
+    def loop_chunk(loop, chained=True):
+        # a before_tick callback makes SimLoop read each command at its own tick's start: two
+        # bus round trips per tick instead of one (see SimLoop.run)
+        hook = None if chained else (lambda k: None)
+        return lambda: loop.run(seconds=chunk_s, fast=True, before_tick=hook)
 
     redis_robot = make_robot()
     variants = {
         "bare": bare_chunk,
         "redis": loop_chunk(SimLoop(redis_robot, RedisBus.from_url(url))),
         "inprocess": loop_chunk(SimLoop(make_robot(), InProcessBus())),
-        "redis_previous": loop_chunk(SimLoop(make_robot(previous=True), RedisBus.from_url(url))),
+        "redis_unchained": loop_chunk(SimLoop(make_robot(), RedisBus.from_url(url)), chained=False),
+        "redis_previous": loop_chunk(SimLoop(make_robot(previous=True), RedisBus.from_url(url)), chained=False),
     }
     wall = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
@@ -124,6 +130,10 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
             "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
             "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
             "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
+            "unchained_ticks_headless_fast_rtf": round(rtf["redis_unchained"], 2),
+            "unchained_ticks_headless_fast_cpu_rtf": round(cpu_rtf["redis_unchained"], 2),
+            "chained_ticks_speedup": round(rtf["redis"] / rtf["redis_unchained"], 3),
+            "chained_ticks_cpu_speedup": round(cpu_rtf["redis"] / cpu_rtf["redis_unchained"], 3),
             "previous_config_headless_fast_rtf": round(rtf["redis_previous"], 2),
             "previous_config_headless_fast_cpu_rtf": round(cpu_rtf["redis_previous"], 2),
             "speedup_vs_previous_config": round(rtf["redis"] / rtf["redis_previous"], 3),

@@ -143,3 +143,35 @@ def test_packed_commands_are_the_wire_bytes_redis_py_would_send(redis_server):
     bus._set_many({"mode_é": "hold", "empty": ""})
     assert bus._get_many(["mode_é", "empty", "absent"]) == [b"hold", b"", None]
     bus.close()
+
+
+def test_state_publish_and_next_command_read_share_one_round_trip(any_bus):
+    cmd = _command(3)
+    any_bus.publish_command(cmd, stamp_ms=77)
+    state = RobotState(0.0, np.linspace(-1, 1, 34), hands={"left": np.full(20, 0.25)})
+    sends = []
+    if isinstance(any_bus, RedisBus):  # count the writes on the held connection
+        any_bus.read_command()
+        conn = any_bus._connection
+        send = conn.send_packed_command
+        conn.send_packed_command = lambda packed, **kw: (sends.append(len(packed)), send(packed, **kw))[1]
+    sample = any_bus.publish_state_read_command(state, stamp_ms=88)
+    np.testing.assert_allclose(sample.body, cmd.body)
+    assert sample.body_stamp_ms == 77 and sample.hand_mode == {"left": "follow", "right": "hold"}
+    got = any_bus.read_state()
+    np.testing.assert_allclose(got.body, state.body)
+    assert got.timestamp == pytest.approx(0.088) and set(got.hands) == {"left"}
+    if isinstance(any_bus, RedisBus):
+        assert sends[0] == 2  # MSET and MGET in one write
+
+
+def test_pipelined_round_trip_survives_a_redis_restart(redis_server):
+    bus = RedisBus.from_url(redis_server.url, timeout_s=0.2)
+    state = RobotState(0.0, np.zeros(34))
+    redis_server.stop()
+    assert bus.publish_state_read_command(state).body is None
+    assert bus.connection_errors >= 1
+    redis_server.start()
+    bus.publish_command(_command(2))
+    np.testing.assert_allclose(bus.publish_state_read_command(state, stamp_ms=5).body, _command(2).body)
+    assert bus.read_state().timestamp == pytest.approx(0.005)

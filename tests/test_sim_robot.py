@@ -126,6 +126,52 @@ def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
     assert bus.read_state().body[5:] == pytest.approx(tw.Q_DEFAULT)
 
 
+class _CountingBus(InProcessBus):
+    """The in-process bus, counting the backend calls (one per Redis round trip)."""
+
+    def __init__(self):
+        super().__init__()
+        self.round_trips = 0
+
+    def _get_many(self, names):
+        self.round_trips += 1
+        return super()._get_many(names)
+
+    def _set_many(self, values):
+        self.round_trips += 1
+        super()._set_many(values)
+
+    def _set_then_get(self, values, names):
+        self.round_trips += 1
+        with self._lock:
+            self._store.update(values)
+            return [self._store.get(n) for n in names]
+
+
+def test_fast_run_chains_ticks_with_the_same_result_as_tick_by_tick(kinematic):
+    """`run(fast=True)` reads each next command in the round trip that publishes the state: one
+    round trip per tick instead of two, and the same commands applied, the same states published."""
+    results = {}
+    for how in ("tick", "run"):
+        kinematic.reset()
+        bus = _CountingBus()
+        loop = SimLoop(kinematic, bus, clock_ms=lambda: 1_000_000)
+        cmd = _command(i2=0.7)
+        cmd[6 + 18] = 0.9
+        bus.publish_command(RobotCommand(0.0, cmd, hands={"right": np.full(20, 0.4)}), stamp_ms=1_000_000)
+        bus.round_trips = 0
+        if how == "tick":
+            for _ in range(5):
+                loop.tick()
+        else:
+            loop.run(seconds=5 * kinematic.control_dt, fast=True)
+        results[how] = (bus.round_trips, dict(bus._store), kinematic.data.qpos.copy(), loop.stats.ticks)
+    assert results["tick"][0] == 10 and results["run"][0] == 6  # 1 read, 4 chained, 1 last publish
+    assert results["run"][1] == results["tick"][1]
+    np.testing.assert_array_equal(results["run"][2], results["tick"][2])
+    assert results["run"][3] == results["tick"][3] == 5
+
+
 def test_real_robot_bridge_drives_a_robot_on_the_other_side_of_redis(redis_server, kinematic):
     """RealRobot only speaks the bus; here the simulator plays the robot's TWIST2 server."""
     from humdex.bus.redis_bus import RedisBus

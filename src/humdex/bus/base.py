@@ -63,6 +63,12 @@ class Bus(ABC):
     def _set_many(self, values: dict[str, str]) -> None:
         """Write all values (atomically where the backend can)."""
 
+    def _set_then_get(self, values: dict[str, str], names: Sequence[str]) -> list[str | bytes | None]:
+        """Write `values`, then read `names`, in that order; backends that can send both in one
+        round trip override it (Redis pipelines MSET and MGET)."""
+        self._set_many(values)
+        return self._get_many(names)
+
     def get_many(self, names: Sequence[str]) -> list[str | bytes | None]:
         """Raw values of any keys in one round trip (None when absent or unreachable): for
         readers of keys beyond the command/state contract, such as the recorder's stamps and
@@ -145,11 +151,18 @@ class Bus(ABC):
         self._set_many(values)
 
     def read_command(self, sides: Sequence[str] = keys.SIDES) -> CommandSample:
+        names = self._command_names(tuple(sides))
+        return self._decode_command(names, self._get_many(names), tuple(sides))
+
+    def _command_names(self, sides: tuple[str, ...]) -> list[str]:
+        """The command keys for `sides`: body, t_action, then target, stamp and mode per side."""
         names = [keys.action_body(self.robot), keys.T_ACTION]
         for side in sides:
             names += [keys.hand_action(side, self.robot), keys.t_hand_action(side, self.robot),
                       keys.hand_mode(side, self.robot)]
-        raw = self._get_many(names)
+        return names
+
+    def _decode_command(self, names: list[str], raw: list, sides: tuple[str, ...]) -> CommandSample:
         sample = CommandSample()
         body = self._vector(names[0], raw[0], keys.BODY_ACTION_DIM)
         stamp = self._stamp(names[1], raw[1])
@@ -171,13 +184,24 @@ class Bus(ABC):
     # ---- state side ---------------------------------------------------------------------
     def publish_state(self, state: RobotState, stamp_ms: int | None = None) -> None:
         """Write the 34-D body state, hand states and their stamps."""
-        stamp = now_ms() if stamp_ms is None else int(stamp_ms)
-        values = {keys.state_body(self.robot): _dump_vector(state.body, keys.BODY_STATE_DIM),
-                  keys.T_STATE: str(stamp)}
+        self._set_many(self._state_values(state, stamp_ms))
+
+    def publish_state_read_command(self, state: RobotState, stamp_ms: int | None = None,
+                                   sides: Sequence[str] = keys.SIDES) -> CommandSample:
+        """`publish_state` then `read_command`, in one round trip where the backend allows: the
+        boundary between two back-to-back control ticks (the state of one, the command of the next)."""
+        sides = tuple(sides)
+        names = self._command_names(sides)
+        raw = self._set_then_get(self._state_values(state, stamp_ms), names)
+        return self._decode_command(names, raw, sides)
+
+    def _state_values(self, state: RobotState, stamp_ms: int | None) -> dict[str, str]:
+        stamp = str(now_ms() if stamp_ms is None else int(stamp_ms))
+        values = {keys.state_body(self.robot): _dump_vector(state.body, keys.BODY_STATE_DIM), keys.T_STATE: stamp}
         for side, q in state.hands.items():
             values[keys.hand_state(side, self.robot)] = _dump_vector(q, keys.HAND_DOF)
-            values[keys.t_hand_state(side, self.robot)] = str(stamp)
-        self._set_many(values)
+            values[keys.t_hand_state(side, self.robot)] = stamp
+        return values
 
     def publish_hand_state(self, side: str, q: np.ndarray, stamp_ms: int | None = None) -> None:
         stamp = now_ms() if stamp_ms is None else int(stamp_ms)

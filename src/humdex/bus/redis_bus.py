@@ -9,7 +9,11 @@ reconnects.
 The two calls of every control tick (MGET of the command keys, MSET of the state keys) go as
 ready-made protocol bytes over one connection the bus holds: redis-py's per-command pool checkout,
 retry wrapper and argument encoding cost several times the loopback round trip in CPU, which a
-50 Hz loop running 8x real time pays 800 times a second.
+50 Hz loop running 8x real time pays 800 times a second. Between back-to-back ticks the state MSET
+and the next MGET are pipelined (`publish_state_read_command`): one write and one wait instead of
+two. What a round trip costs is mostly not the bytes but waking redis-server: on an otherwise idle
+2-core VM one measured ~200 µs of wall time and ~100 µs of this thread's CPU (kernel time in the
+send), against ~8 µs when the server is already awake; busy-polling the reply does not help.
 """
 
 from __future__ import annotations
@@ -91,13 +95,13 @@ class RedisBus(Bus):
                 f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass --redis URL"
             ) from exc
 
-    def _request(self, packed: bytes):
-        """Send one packed command on the held connection and return its parsed reply."""
+    def _request(self, *packed: bytes) -> list:
+        """Send packed commands on the held connection in one write; return their parsed replies."""
         with self._lock:
             if self._connection is None:
                 self._connection = self.client.connection_pool.get_connection()
-            self._connection.send_packed_command([packed], check_health=False)
-            return self._connection.read_response()
+            self._connection.send_packed_command(list(packed), check_health=False)
+            return [self._connection.read_response() for _ in packed]
 
     def _lost(self, exc: Exception) -> None:
         self.connection_errors += 1
@@ -108,13 +112,23 @@ class RedisBus(Bus):
         if self._connection is not None:
             self._connection.disconnect()  # the next request connects again (AUTH, SELECT included)
 
-    def _get_many(self, names: Sequence[str]) -> list[bytes | None]:
+    def _mget(self, names: Sequence[str]) -> bytes:
         key = tuple(names)
         packed = self._mget_packed.get(key)
         if packed is None:
             packed = self._mget_packed[key] = resp_command("MGET", *key)
+        return packed
+
+    @staticmethod
+    def _mset(values: dict[str, str]) -> bytes:
+        parts = ["MSET"]
+        for name, value in values.items():
+            parts += (name, value)
+        return resp_command(*parts)
+
+    def _get_many(self, names: Sequence[str]) -> list[bytes | None]:
         try:
-            return list(self._request(packed))
+            return list(self._request(self._mget(names))[0])
         except self._redis.exceptions.RedisError as exc:
             self._lost(exc)
             return [None] * len(names)
@@ -122,13 +136,20 @@ class RedisBus(Bus):
     def _set_many(self, values: dict[str, str]) -> None:
         if not values:
             return
-        parts = ["MSET"]
-        for name, value in values.items():
-            parts += (name, value)
         try:
-            self._request(resp_command(*parts))
+            self._request(self._mset(values))
         except self._redis.exceptions.RedisError as exc:
             self._lost(exc)
+
+    def _set_then_get(self, values: dict[str, str], names: Sequence[str]) -> list[bytes | None]:
+        """MSET and MGET pipelined: one write, one wait; Redis runs them in order."""
+        if not values:
+            return self._get_many(names)
+        try:
+            return list(self._request(self._mset(values), self._mget(names))[1])
+        except self._redis.exceptions.RedisError as exc:
+            self._lost(exc)
+            return [None] * len(names)
 
     def set_raw(self, name: str, value: str) -> None:
         """Write an arbitrary string under `name` (tests inject malformed values with it)."""

@@ -111,7 +111,25 @@ class SimLoop:
 
     def tick(self) -> None:
         """Read → judge age → apply → step → publish (one control period of robot time)."""
-        sample: CommandSample = self.bus.read_command()
+        self._advance(self.bus.read_command())
+        self.bus.publish_state(self.robot.state(), stamp_ms=self.clock_ms())  # stamped when measured
+        self._after_publish()
+
+    def _tick_chained(self, sample: CommandSample, last: bool) -> CommandSample | None:
+        """The same tick with its command already read; unless it is the last, it reads the next
+        tick's command in the same bus round trip as it publishes its state (back-to-back ticks:
+        nothing runs between the two, so the bus sees exactly the sequence `tick` gives)."""
+        self._advance(sample)
+        state, stamp = self.robot.state(), self.clock_ms()
+        if last:
+            self.bus.publish_state(state, stamp_ms=stamp)
+            sample = None
+        else:
+            sample = self.bus.publish_state_read_command(state, stamp_ms=stamp)
+        self._after_publish()
+        return sample
+
+    def _advance(self, sample: CommandSample) -> None:
         now = self.clock_ms()
         body = self.watchdog.select(sample.body, sample.body_stamp_ms, now)
         self.stats.status_ticks[self.watchdog.status] += 1
@@ -120,7 +138,8 @@ class SimLoop:
                  if side in sample.hand_stamp_ms and now - sample.hand_stamp_ms[side] <= HAND_STALE_AFTER_S * 1000}
         self.robot.apply(RobotCommand(now / 1000.0, body, hands=hands, hand_mode=sample.hand_mode))
         self.robot.step()
-        self.bus.publish_state(self.robot.state(), stamp_ms=self.clock_ms())  # stamped when measured
+
+    def _after_publish(self) -> None:
         if self.camera is not None:
             self.camera.update(self.robot.data.qpos)
         self.stats.ticks += 1
@@ -131,7 +150,8 @@ class SimLoop:
         """Run for `seconds` of robot time (forever when None); `before_tick(k)` returning False stops.
 
         Paced: tick k starts at t0 + k·dt (deadline schedule); a tick that overruns is counted and
-        the schedule restarts from now rather than bursting to catch up.
+        the schedule restarts from now rather than bursting to catch up. Fast without `before_tick`:
+        ticks are chained (`_tick_chained`), one bus round trip each instead of two.
         """
         dt = self.robot.control_dt
         total = None if seconds is None else int(round(seconds / dt))
@@ -140,14 +160,21 @@ class SimLoop:
             from tqdm import tqdm
 
             bar = tqdm(total=total, unit="tick", desc="sim", leave=False)
+        # Fast and uninterrupted: chain the ticks (state of one and command of the next in one
+        # round trip). Paced, a command is read at its tick's start, never one sleep earlier.
+        chained = fast and before_tick is None
         start = time.perf_counter()
+        sample = self.bus.read_command() if chained and total != 0 else None
         schedule = start
         k = 0
         try:
             while total is None or k < total:
                 if before_tick is not None and before_tick(k) is False:
                     break
-                self.tick()
+                if chained:
+                    sample = self._tick_chained(sample, last=total is not None and k == total - 1)
+                else:
+                    self.tick()
                 k += 1
                 if bar is not None:
                     bar.update(1)
