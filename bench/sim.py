@@ -19,7 +19,7 @@
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
   step of the tick is timed separately and excluded), and the same including the physics step.
 
-Usage: python bench/sim.py [--quick] [--only SECTION ...]   (needs redis-server and ../shared/assets or a fetched policy)
+Usage: python bench/sim.py [--quick] [--only SECTION ...] [--pin]   (needs redis-server and ../shared/assets or a fetched policy)
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import free_port, start_redis
+from _common import free_port, pin_one_core, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_ASSETS = ROOT.parent / "shared" / "assets"
@@ -220,16 +220,23 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
     parser.add_argument("--only", choices=SECTIONS, action="append",
                         help="run only this section (repeatable); default: all")
+    parser.add_argument("--pin", action="store_true",
+                        help="pin the bench and its redis-server to one core (the issue's 'one core of "
+                             "this machine'; on a loaded machine this can be slower)")
     args = parser.parse_args()
     sections = args.only or SECTIONS
     sys.path.insert(0, str(ROOT / "src"))
+    # Pinned before redis-server starts, which inherits the core: a round trip to a server on the
+    # other core has to wake that core (~200 us on this VM when it idles), on the same core not.
+    pinned_core = pin_one_core() if args.pin else None
     workdir = tempfile.mkdtemp(prefix="humdex-bench-")
     redis_proc, url = start_redis(workdir)
     try:
         result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering",
                   "bench_nice": os.getpriority(os.PRIO_PROCESS, 0),
                   "redis_server_nice": os.getpriority(os.PRIO_PROCESS, redis_proc.pid),
-                  "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count()}
+                  "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count(),
+                  "pinned_core": pinned_core}
         tracking_s = 5.0 if args.quick else 20.0
         if "tracking" in sections:
             result["tracking"] = bench_tracking(tracking_s)
