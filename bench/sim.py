@@ -19,7 +19,7 @@
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
   step of the tick is timed separately and excluded), and the same including the physics step.
 
-Usage: python bench/sim.py [--quick] [--only SECTION ...] [--pin]   (needs redis-server and ../shared/assets or a fetched policy)
+Usage: python bench/sim.py [--quick] [--only SECTION ...] [--no-pin]   (needs redis-server and ../shared/assets or a fetched policy)
 """
 
 from __future__ import annotations
@@ -220,9 +220,9 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
     parser.add_argument("--only", choices=SECTIONS, action="append",
                         help="run only this section (repeatable); default: all")
-    parser.add_argument("--pin", action="store_true",
-                        help="pin the bench and its redis-server to one core (the issue's 'one core of "
-                             "this machine'; on a loaded machine this can be slower)")
+    parser.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
+                        help="pin the bench and its redis-server to one core (default: the issue's "
+                             "'one core of this machine'; on a loaded machine this can be slower)")
     args = parser.parse_args()
     sections = args.only or SECTIONS
     sys.path.insert(0, str(ROOT / "src"))
