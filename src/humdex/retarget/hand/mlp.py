@@ -18,6 +18,7 @@ it (`<name>.json`) for people to read. The loader reads only the safetensors fil
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -312,6 +313,21 @@ def _fold(tensors: dict[str, np.ndarray], name: str, config: MLPConfig) -> list[
     return layers
 
 
+# Module-level names for the per-frame calls: each `np.` attribute lookup costs ~40 ns, 4% here.
+_dot, _matmul, _multiply, _maximum, _minimum, _tanh = (np.dot, np.matmul, np.multiply, np.maximum,
+                                                      np.minimum, np.tanh)
+
+
+def _aligned(values: np.ndarray, dtype, alignment: int = 64) -> np.ndarray:
+    """A C-contiguous copy of `values` whose data starts on an `alignment`-byte boundary."""
+    dtype = np.dtype(dtype)
+    raw = np.empty(values.size * dtype.itemsize + alignment, np.uint8)
+    start = -raw.ctypes.data % alignment
+    out = raw[start : start + values.size * dtype.itemsize].view(dtype).reshape(values.shape)
+    out[...] = values
+    return out
+
+
 class MLPRetargeter(HandRetargeter):
     """NumPy inference of a saved finger-wise MLP: fingertips (5, 3) -> 20 joint angles.
 
@@ -319,14 +335,16 @@ class MLPRetargeter(HandRetargeter):
     misshapen input and clips to the joint limits (float32 rounding of tanh(.) = 1 could otherwise
     overshoot a limit by 1e-7). It keeps no state between frames.
 
-    The five finger networks are stacked so that one frame costs ten NumPy calls after copying the input in, no allocation
-    but the result, and no bias additions: every layer carries a constant unit. Layer 1 is one
-    (16, 5 x 129) matrix acting on [fingertips (15), 1]; per finger it yields 128 hidden units plus a
-    unit fixed at 1 (zero weights, bias 1; LeakyReLU(1) = 1). Layer 2 is one batched
-    (5, 1, 129) x (5, 129, 129) product whose last input row holds the bias and which passes the
-    constant unit on; layer 3 one (20, 5 x 129) block matrix with the bias in the constant columns.
-    The operand orders are those that OpenBLAS's kernels run in the fewest instructions here
-    (row vector times matrix for layers 1-2, matrix times vector for layer 3; counted with callgrind).
+    The five finger networks are stacked so that one frame costs ten NumPy calls after copying
+    the input in, no allocation but the result, and no bias additions: constant units carry the
+    biases. Layer 1 is one (16, 5 x 129) matrix acting on [fingertips (15), 1]; per finger it
+    yields the 128 hidden units plus a unit fixed at 1 (zero weights, bias 1; LeakyReLU(1) = 1).
+    Layer 2 is one batched (5, 1, 129) x (5, 129, 128) product whose last input row is the bias;
+    layer 3 one (20, 5 x 128 + 1) block matrix acting on [hidden (640), 1], bias in the last
+    column. Measured on the dev machine: OpenBLAS's small kernels run ~25% slower on operands
+    that are not 32-byte aligned or whose rows are not (a 129-wide output), so every array here
+    is 64-byte aligned and every output row 128 wide; row vector times matrix for layers 1-2 and
+    matrix times vector for layer 3 are the orders with the fewest instructions (callgrind).
     """
 
     def __init__(self, tensors: dict[str, np.ndarray], config: MLPConfig, dtype=np.float32):
@@ -338,39 +356,34 @@ class MLPRetargeter(HandRetargeter):
             raise AssetError("hand MLP config: joint limits must have 20 values")
         self.joint_limits = (self.lower, self.upper)
         h = config.hidden
-        u = h + 1  # hidden units per finger, plus the constant one
+        u = h + 1  # layer-1 units per finger: the hidden ones and the constant one
         layers = [_fold(tensors, name, config) for name in FINGER_NAMES]
         self._layers64 = layers
         w1t = np.zeros((16, 5 * u))
-        w2 = np.zeros((5, u, u))
-        w3 = np.zeros((20, 5 * u))
+        w2 = np.zeros((5, u, h))
+        w3 = np.zeros((20, 5 * h + 1))
         for f, ((a1, c1), (a2, c2), (a3, c3)) in enumerate(layers):
-            cols = slice(f * u, f * u + h)
-            w1t[3 * f : 3 * f + 3, cols] = a1.T
-            w1t[15, cols] = c1
+            w1t[3 * f : 3 * f + 3, f * u : f * u + h] = a1.T
+            w1t[15, f * u : f * u + h] = c1
             w1t[15, f * u + h] = 1.0
-            w2[f, :h, :h] = a2.T
-            w2[f, h, :h] = c2
-            w2[f, h, h] = 1.0
-            w3[4 * f : 4 * f + 4, cols] = a3
-            w3[4 * f : 4 * f + 4, f * u + h] = c3
-        self._w1t, self._w2, self._w3 = (np.ascontiguousarray(w, dtype=dtype) for w in (w1t, w2, w3))
+            w2[f, :h] = a2.T
+            w2[f, h] = c2
+            w3[4 * f : 4 * f + 4, f * h : (f + 1) * h] = a3
+            w3[4 * f : 4 * f + 4, 5 * h] = c3
+        self._w1t, self._w2, self._w3 = (_aligned(w, dtype) for w in (w1t, w2, w3))
         # Preallocated, contiguous buffers and views made once: inside the call, allocating,
         # slicing or writing through strides would cost as much as the arithmetic.
-        self._x = np.ones(16, dtype)  # [fingertips, 1]
+        self._x = _aligned(np.ones(16), dtype)  # [fingertips, 1]
         self._x_tips = self._x[:15].reshape(5, 3)  # a view: assigning (5, 3) into it is the cheapest copy
-        self._a1 = np.empty(5 * u, dtype)
-        self._s1 = np.empty(5 * u, dtype)
-        self._h1 = np.empty((5, 1, u), dtype)
-        self._h1_flat = self._h1.reshape(-1)
-        self._a2 = np.empty((5, 1, u), dtype)
-        self._s2 = np.empty((5, 1, u), dtype)
-        self._h2 = np.empty((5, 1, u), dtype)
-        self._h2_flat = self._h2.reshape(-1)
-        self._y = np.empty(20, dtype)
-        self._slope1 = np.full(5 * u, config.negative_slope, dtype)
-        self._slope2 = np.full((5, 1, u), config.negative_slope, dtype)
-        self._half = ((self.upper - self.lower) / 2).astype(dtype)
+        self._a1, self._s1, self._h1 = (_aligned(np.zeros((5, 1, u)), dtype) for _ in range(3))
+        self._a1_flat, self._s1_flat, self._h1_flat = (b.reshape(-1) for b in (self._a1, self._s1, self._h1))
+        self._a2, self._s2 = (_aligned(np.zeros((5, 1, h)), dtype) for _ in range(2))
+        self._h2_flat = _aligned(np.ones(5 * h + 1), dtype)  # [hidden, 1]
+        self._h2 = self._h2_flat[: 5 * h].reshape(5, 1, h)
+        self._y = _aligned(np.zeros(20), dtype)
+        self._slope1 = _aligned(np.full(5 * u, config.negative_slope), dtype)
+        self._slope2 = _aligned(np.full((5, 1, h), config.negative_slope), dtype)
+        self._half = _aligned((self.upper - self.lower) / 2, dtype)
         self._mid = (self.upper + self.lower) / 2  # float64: the result is float64
 
     @classmethod
@@ -384,10 +397,10 @@ class MLPRetargeter(HandRetargeter):
         if tips.shape != (5, 3):
             raise HandRetargetError(f"fingertips must have shape (5, 3) (thumb first, metres), got {tips.shape}")
         q = self.infer(tips)
-        if not np.isfinite(self._x.sum()):  # NaN/inf in, or tanh would hide an infinity
+        if not math.isfinite(self._x.sum()):  # NaN/inf in, or tanh would hide an infinity
             raise HandRetargetError("fingertips contain NaN or infinite values")
-        np.clip(q, self.lower, self.upper, out=q)
-        return q
+        # two in-place bounds: about half the cost of np.clip on 20 values
+        return _minimum(_maximum(q, self.lower, out=q), self.upper, out=q)
 
     def retarget(self, fingertips: np.ndarray) -> np.ndarray:
         return self.infer(fingertips)
@@ -395,16 +408,16 @@ class MLPRetargeter(HandRetargeter):
     def infer(self, fingertips: np.ndarray) -> np.ndarray:
         """The bare network: 20 joint angles for fingertips (5, 3) in the wrist frame (metres)."""
         self._x_tips[...] = fingertips
-        a1, s1, a2, s2, y = self._a1, self._s1, self._a2, self._s2, self._y
-        np.dot(self._x, self._w1t, out=a1)
-        np.multiply(a1, self._slope1, out=s1)
-        np.maximum(a1, s1, out=self._h1_flat)  # LeakyReLU as max(a, slope * a)
-        np.matmul(self._h1, self._w2, out=a2)
-        np.multiply(a2, self._slope2, out=s2)
-        np.maximum(a2, s2, out=self._h2)
-        np.dot(self._w3, self._h2_flat, out=y)
-        np.tanh(y, out=y)
-        np.multiply(y, self._half, out=y)
+        a1, s1, a2, s2, y = self._a1_flat, self._s1_flat, self._a2, self._s2, self._y
+        _dot(self._x, self._w1t, out=a1)
+        _multiply(a1, self._slope1, out=s1)
+        _maximum(a1, s1, out=self._h1_flat)  # LeakyReLU as max(a, slope * a)
+        _matmul(self._h1, self._w2, out=a2)
+        _multiply(a2, self._slope2, out=s2)
+        _maximum(a2, s2, out=self._h2)
+        _dot(self._w3, self._h2_flat, out=y)
+        _tanh(y, out=y)
+        _multiply(y, self._half, out=y)
         return y + self._mid
 
     def batch(self, fingertips: np.ndarray) -> np.ndarray:
