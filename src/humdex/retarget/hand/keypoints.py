@@ -105,9 +105,18 @@ def _as_points(points, format: str) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", divide="ignore"):
-        norm = np.linalg.norm(v, axis=-1, keepdims=True)
-        return np.where(norm > 1e-9, v / norm, np.nan)
+    """v / |v| along the last axis; NaN where |v| <= 1e-9. (Plain ufuncs: np.linalg.norm and
+    np.errstate cost more than the arithmetic on one frame, which teleop converts at 100 Hz.)"""
+    norm = np.sqrt((v * v).sum(axis=-1, keepdims=True))
+    return np.divide(v, norm, out=np.full(v.shape, np.nan), where=norm > 1e-9)
+
+
+_ROLL1, _ROLL2 = [1, 2, 0], [2, 0, 1]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b along the last axis (np.cross is several times slower on a single vector)."""
+    return a[..., _ROLL1] * b[..., _ROLL2] - a[..., _ROLL2] * b[..., _ROLL1]
 
 
 def wrist_frame(wrist, index_mcp, middle_mcp, little_mcp, side: str) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +132,7 @@ def wrist_frame(wrist, index_mcp, middle_mcp, little_mcp, side: str) -> tuple[np
     if side == "left":
         across = -across
     y = _unit(across - np.sum(across * z, axis=-1, keepdims=True) * z)
-    x = np.cross(y, z)
+    x = _cross(y, z)
     return wrist, np.stack([x, y, z], axis=-1)
 
 
