@@ -86,7 +86,8 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
                hand_method: str = "mlp", event_driven: bool = True) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.mocap.synthetic import SyntheticOperator
-    from humdex.teleop.loop import LoopConfig, realtime_scheduling
+    from humdex.realtime import realtime_scheduling
+    from humdex.teleop.loop import LoopConfig
     from humdex.teleop.retargeting import BodyStage
     from humdex.teleop.session import build_loop
     from humdex.teleop.state_machine import IDLE_BODY

@@ -265,7 +265,7 @@ def test_realtime_scheduling_is_inherited_and_restored():
     import os
     import threading
 
-    from humdex.teleop.loop import realtime_scheduling
+    from humdex.realtime import realtime_scheduling
 
     if not hasattr(os, "sched_getscheduler"):
         pytest.skip("no POSIX scheduling API on this platform")

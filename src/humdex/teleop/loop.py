@@ -20,10 +20,8 @@ event tick that starts mid-period made the next grid tick late or missed (A/B un
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import logging
-import os
 import sys
 import threading
 import time
@@ -37,6 +35,7 @@ from humdex.config import StrictModel
 from humdex.errors import HumdexError
 from humdex.frames import HandKeypoints, HumanFrame, RobotCommand
 from humdex.mocap.base import MocapSource, sample_is_finite
+from humdex.realtime import enter_fifo, is_fifo, leave_fifo
 from humdex.teleop.safety import (
     BusGuard,
     CommandGuard,
@@ -78,39 +77,9 @@ class LoopConfig(StrictModel):
     event_guard_s: float = Field(0.0015, ge=0)
     #: run under SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or root): keeps tick
     #: jitter and latency low on a busy machine. The session applies it before starting the
-    #: sources (see realtime_scheduling); None: normal scheduling.
+    #: sources (see humdex.realtime.realtime_scheduling); None: normal scheduling.
     realtime_priority: int | None = Field(None, ge=1, le=99)
     safety: SafetyConfig = SafetyConfig()
-
-
-def _enter_realtime(priority: int | None):
-    """Switch the calling thread to SCHED_FIFO; returns how to switch back (None if unchanged)."""
-    if priority is None or not hasattr(os, "sched_setscheduler"):
-        return None
-    try:
-        old = (os.sched_getscheduler(0), os.sched_getparam(0))
-        if old[0] == os.SCHED_FIFO and old[1].sched_priority == priority:
-            return None
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError as exc:
-        log.warning("real-time priority %d refused (%s); running with normal scheduling",
-                    priority, exc.strerror)
-        return None
-    return old
-
-
-@contextlib.contextmanager
-def realtime_scheduling(priority: int | None):
-    """SCHED_FIFO for the calling thread and every thread it starts meanwhile (Linux threads
-    inherit the policy): enter it *before* starting the sources, so that their receiver
-    threads deliver on time too; otherwise a busy machine delays them by milliseconds."""
-    old = _enter_realtime(priority)
-    try:
-        yield old is not None or (priority is not None and hasattr(os, "sched_getscheduler")
-                                  and os.sched_getscheduler(0) == os.SCHED_FIFO)
-    finally:
-        if old is not None:
-            os.sched_setscheduler(0, old[0], old[1])
 
 
 class DeadlineScheduler:
@@ -418,9 +387,8 @@ class TeleopLoop:
         # everything allocated so far (models, torch, MuJoCo) moves to a permanent generation:
         # the collector then scans only what ticks allocate, and its pauses stay sub-millisecond
         gc.freeze()
-        old_policy = _enter_realtime(self.config.realtime_priority)
-        self.realtime = self.config.realtime_priority is not None and hasattr(
-            os, "sched_getscheduler") and os.sched_getscheduler(0) == os.SCHED_FIFO
+        old_policy = enter_fifo(self.config.realtime_priority, "teleop loop")
+        self.realtime = self.config.realtime_priority is not None and is_fifo()
         sched = self.scheduler
         wake = threading.Event() if self.config.event_driven else None
         sources = [s for s in (self.body_source, self.hand_source) if s is not None]
@@ -447,8 +415,7 @@ class TeleopLoop:
                     src.remove_listener(notify)
             sys.setswitchinterval(old_interval)
             gc.unfreeze()
-            if old_policy is not None:
-                os.sched_setscheduler(0, old_policy[0], old_policy[1])
+            leave_fifo(old_policy)
             self.stats.ended = self.clock()
         return self.summary()
 

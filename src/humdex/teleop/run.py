@@ -136,7 +136,7 @@ def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.synthetic import SyntheticOperator
     from humdex.teleop.calibration import TPoseCalibration
     from humdex.teleop.keys import open_keys
-    from humdex.teleop.loop import realtime_scheduling
+    from humdex.realtime import realtime_scheduling
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
     from humdex.teleop.session import (
         SimRobotRunner,

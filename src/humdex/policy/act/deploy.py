@@ -33,6 +33,7 @@ from pydantic import Field
 from humdex.bus import keys
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
+from humdex.realtime import enter_fifo, is_fifo, leave_fifo, set_fifo
 
 #: Layout of the policy's vectors (see the LeRobot export): state 71 = roll, pitch, 29 joints of
 #: the 34-D body state (after its 3 angular velocities), then 20 + 20 hand joints.
@@ -507,7 +508,8 @@ class DeployLoop:
         scheduler = DeadlineScheduler(self.cfg.rate_hz)
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # the inference thread must not hold the GIL for 5 ms
-        self.realtime = self._enter_realtime()
+        self._previous_policy = enter_fifo(self.cfg.realtime_priority, "humdex deploy")
+        self.realtime = self.cfg.realtime_priority > 0 and is_fifo()
         import gc
 
         gc.freeze()  # objects made before the loop are never rescanned: short collector pauses
@@ -548,40 +550,16 @@ class DeployLoop:
             self.stats.missed_deadlines = scheduler.missed
         finally:
             sys.setswitchinterval(old_switch)
-            if self.realtime:
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            leave_fifo(self._previous_policy)
         report = self.stats.report(self.cfg.rate_hz, self.guard)
         report["realtime_priority"] = self.cfg.realtime_priority if self.realtime else 0
         return report
-
-    def _enter_realtime(self) -> bool:
-        """Put the calling (loop) thread under SCHED_FIFO if asked and permitted."""
-        prio = self.cfg.realtime_priority
-        if prio <= 0:
-            return False
-        if _realtime(0, prio):
-            return True
-        print("humdex deploy: realtime priority refused (needs root or CAP_SYS_NICE); "
-              "normal scheduling", file=sys.stderr)
-        return False
 
     def close(self) -> None:
         self.inference.close()
 
 
 # --------------------------------------------------------------------------- the simulated robot
-
-def _realtime(pid: int, priority: int) -> bool:
-    """SCHED_FIFO for `pid` (0: the calling thread) where the OS permits it (root or
-    CAP_SYS_NICE); False where it does not."""
-    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
-        return False
-    try:
-        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
-        return True
-    except OSError:
-        return False
-
 
 class SimRobotProcess:
     """`--robot sim`: a private redis-server on a free loopback port and `humdex sim` as a child
@@ -606,7 +584,7 @@ class SimRobotProcess:
             [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
              "--dir", self._dir.name], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         # the bus server is on the output path: every command is one round trip to it
-        self.redis_realtime = _realtime(self.redis.pid, realtime_priority - 1)
+        self.redis_realtime = set_fifo(realtime_priority - 1, self.redis.pid)
         cmd = [sys.executable, "-m", "humdex", "sim", "--redis", self.url]
         if camera_spec is not None:
             cmd += ["--camera", camera_spec, "--camera-endpoint", camera_endpoint]
