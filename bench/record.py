@@ -9,7 +9,9 @@
    and of camera arrivals (the camera's own jitter, which camera-locked ticks inherit);
    recorder CPU (% of one core, from /proc), RSS growth (second half vs first half) and the
    load average at the end.
-   The publisher is synthetic (its own process) unless --sim is given, which runs `humdex sim`
+   The publisher is synthetic (its own process, under SCHED_FIFO where permitted, as a camera's
+   hardware clock would be: at normal priority it paused >58 ms a few times in 10 minutes on a
+   2-core VM, which shows as camera stalls) unless --sim is given, which runs `humdex sim`
    (the MuJoCo G1 and its rendered 640x480 head camera) as the publisher.
 2. Export: --export-episodes x --export-seconds of recorded-format episodes exported to LeRobot
    v3, frames/s; read-back frames/s (sequential episodes and random frames) against a baseline
@@ -358,6 +360,10 @@ def main() -> None:
     parser.add_argument("--export-seconds", type=float, default=30.0)
     parser.add_argument("--kills", type=int, default=20)
     parser.add_argument("--sim", action="store_true", help="publish with `humdex sim`")
+    parser.add_argument("--publisher-priority", type=int, default=20, metavar="N",
+                        help="SCHED_FIFO priority of the synthetic publisher, the stand-in for a "
+                             "camera's hardware clock (0: normal scheduling; needs root or "
+                             "CAP_SYS_NICE, reported as publisher_sched_fifo)")
     parser.add_argument("--lerobot-python", metavar="PYTHON",
                         help="also load exports with LeRobot itself: the interpreter of a separate "
                              "environment with `lerobot[dataset]` (Python >= 3.12)")
@@ -385,6 +391,10 @@ def main() -> None:
         operator = subprocess.Popen([sys.executable, __file__, "--role", "publisher", "--redis",
                                      redis_url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     result = {"bench": "record", "publisher": "humdex sim" if args.sim else "synthetic"}
+    if not args.sim:  # a hardware camera keeps its clock; the stand-in process should too
+        from humdex.realtime import set_fifo
+
+        result["publisher_sched_fifo"] = set_fifo(args.publisher_priority, pub.pid)
     try:
         time.sleep(1.5)
         if args.minutes > 0:
