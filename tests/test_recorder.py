@@ -321,6 +321,28 @@ def test_camera_paced_clock_records_each_frame_once_and_counts_stalls():
     assert [t.frame.seq for t in burst] == [6, 7] and not any(t.stalled for t in burst)
 
 
+def test_a_recorder_woken_late_grants_the_camera_a_grace_before_a_stall():
+    """A pause of the whole machine holds up the recorder and the camera's frame alike: a frame
+    stamped after the stall deadline but found when the recorder wakes (late) fills its slot; a
+    camera that really is silent still stalls, `grace` after the late wake-up."""
+    from humdex.record.pacing import CameraPacedClock
+
+    period = 1 / 30
+    camera = _PushedCamera()
+    clock = CameraPacedClock(camera, fps=30)
+    camera.push()
+    assert clock.wait().frame.seq == 1
+    time.sleep(2.2 * period)  # past slot 2's stall deadline (1.75 periods after the first)
+    camera.push()  # arrived after that deadline, before the recorder ran again
+    tick = clock.wait()
+    assert not tick.stalled and tick.frame.seq == 2
+    time.sleep(2.2 * period)
+    woke = time.monotonic()
+    stall = clock.wait()
+    assert stall.stalled and stall.frame.seq == 2
+    assert time.monotonic() - woke >= 0.9 * clock.grace
+
+
 def test_slow_camera_keeps_the_30hz_timebase_with_counted_stalls(tmp_path, redis_server):
     """A 20 Hz camera: slots stay 30 Hz (the dataset's timebase), each frame recorded once,
     the slots without a frame counted as camera stalls."""

@@ -13,7 +13,10 @@ frame, so the grid follows its phase and a crystal's worth of rate difference):
 - Slot k is triggered by the oldest frame not yet recorded that arrived by `d_k + late`, at its
   arrival (but not before `d_k - early`), and the bus is sampled at that instant: every camera
   frame is recorded exactly once, in order.
-- No such frame by `d_k + late`: a *stall* tick. The bus is still sampled, the image is the
+- No such frame by `d_k + late`: a *stall* tick (if the recorder itself woke more than `grace`
+  past that deadline, as when the whole machine paused, the frame gets `grace` from the wake-up
+  first: it was most likely held up by the same pause; 10-minute runs on a 2-core VM had 6-11
+  such stalls and a skipped frame after each burst without this). The bus is still sampled, the image is the
   last one again, and it is counted as the camera's stall, not as a recorder duplicate. After
   two stalls in a row (the camera paused) the grid re-anchors on the next arrival.
 - A recorder that fell behind (CPU starved, disk) catches up slot by slot from the camera's
@@ -49,13 +52,14 @@ class CameraPacedClock:
     """Yields ticks on a slot grid phase-locked to a camera (see the module docstring)."""
 
     def __init__(self, camera: CameraSource, fps: float, early: float = 0.5, late: float = 0.75,
-                 gain: float = 0.1, max_slew: float = 0.03,
+                 gain: float = 0.1, max_slew: float = 0.03, grace: float = 0.25,
                  clock: Callable[[], float] = time.monotonic):
         if not fps > 0:
             raise ValueError("fps must be positive")
         self.camera = camera
         self.period = 1.0 / fps
         self.early, self.late = early * self.period, late * self.period
+        self.grace = grace * self.period
         self.gain, self.max_slew = gain, max_slew * self.period
         self.clock = clock
         self.last_seq: int | None = None
@@ -67,6 +71,7 @@ class CameraPacedClock:
         if self.slot is None:
             return self._first()
         deadline = self.slot + self.late
+        granted = False
         while True:
             frame = self._unrecorded()
             if frame is not None and self.stalls_in_a_row >= 2:
@@ -76,6 +81,12 @@ class CameraPacedClock:
                 return self._camera_tick(frame)
             now = self.clock()
             if now >= deadline:
+                if not granted and now - deadline > self.grace:
+                    # We were not running at the deadline (the whole VM paused, or we were
+                    # busy): the camera's frame is most likely delayed by the same pause, not
+                    # missing. Give it `grace` from now before calling this slot a stall.
+                    deadline, granted = now + self.grace, True
+                    continue
                 return self._stall_tick(deadline, now)
             self.camera.wait_after(self.last_seq, deadline - now)
 
