@@ -206,7 +206,8 @@ def synth_recording(root: Path, episodes: int, seconds: float) -> int:
 
 def bench_export(work: Path, episodes: int, seconds: float) -> dict:
     from humdex.record.episode import list_episode_dirs, load_episode
-    from humdex.record.lerobot import LeRobotDataset, _decode_jpeg, export_lerobot
+    from humdex.bus.camera import decode_jpeg
+    from humdex.record.lerobot import LeRobotDataset, export_lerobot
 
     rec, ds_dir = work / "exp_rec", work / "exp_ds"
     frames = synth_recording(rec, episodes, seconds)
@@ -215,7 +216,7 @@ def bench_export(work: Path, episodes: int, seconds: float) -> dict:
     n_base = min(len(ep0), 300)
     t = time.perf_counter()
     for i in range(n_base):
-        _decode_jpeg(ep0.image_bytes(i))
+        decode_jpeg(ep0.image_bytes(i))
     jpeg_fps = n_base / (time.perf_counter() - t)
     t = time.perf_counter()
     export_lerobot(rec, ds_dir, progress=False, log=lambda m: None)

@@ -26,7 +26,6 @@ reader.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import shutil
@@ -38,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humdex.bus.camera import decode_jpeg
 from humdex.errors import HumdexError
 from humdex.record.episode import Episode, EpisodeError, episode_state, list_episode_dirs, load_episode
 
@@ -224,13 +224,6 @@ class _VideoFile:
         self.container.close()
 
 
-def _decode_jpeg(data: bytes) -> np.ndarray:
-    from PIL import Image
-
-    with Image.open(io.BytesIO(data)) as img:
-        return np.asarray(img.convert("RGB"))
-
-
 # ------------------------------------------------------------------------------------ export
 
 
@@ -301,11 +294,10 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     for p in prepared:
         if int(round(p.fps)) != fps:
             raise DatasetError(f"{p.name}: fps {p.fps} differs from {fps}")
-    first = _decode_jpeg(prepared[0].images[0].read_bytes())
+    first = decode_jpeg(prepared[0].images[0].read_bytes())
     height, width = first.shape[:2]
     embodiment = "human" if human else "robot"
     tasks = sorted({p.task for p in prepared})
-    task_index = {t: i for i, t in enumerate(tasks)}
 
     partial = out.with_name(out.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
@@ -390,7 +382,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
             from_ts = video.frames / fps
             samples = []
             jpegs = (path.read_bytes() for path in p.images)
-            for k, rgb in enumerate(pool.map(_decode_jpeg, jpegs)):
+            for k, rgb in enumerate(pool.map(decode_jpeg, jpegs)):
                 if rgb.shape[:2] != (height, width):
                     raise DatasetError(f"{p.name}: frame {int(p.frames[k])} is "
                                        f"{rgb.shape[1]}x{rgb.shape[0]}, expected {width}x{height}")

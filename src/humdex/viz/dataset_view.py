@@ -74,10 +74,10 @@ def load_view(path: str | Path, episode: int) -> EpisodeView:
         state = robot_state(raw)
     except EpisodeError:
         state = None  # human data: no robot state
-    from humdex.record.lerobot import _decode_jpeg
+    from humdex.bus.camera import decode_jpeg
 
     def frames(indices):
-        return np.stack([_decode_jpeg(raw.image_bytes(i)) for i in indices])
+        return np.stack([decode_jpeg(raw.image_bytes(i)) for i in indices])
 
     return EpisodeView(f"{folder.name}: {raw.task}", raw.fps, state, robot_action(raw), frames)
 
