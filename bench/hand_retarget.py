@@ -7,7 +7,7 @@ Prints ONE JSON line: MLP us/frame (single frame, median of repeated timings; th
 and the checked call teleop uses) with the same network in eager torch as the in-run baseline,
 optimizer ms/frame (median), fingertip errors and jerk of both on the real MediaPipe recording
 and on held-out generated sequences, pinch success rates (human gap < 1.5 cm -> robot < 1 cm),
-also for mlp_pinch (the MLP plus one optimizer step on pinch frames),
+also for mlp_pinch (the MLP plus the pinch closure on pinch frames, and its time on them),
 and the MLP training time for 20k pairs: read from the model's training record unless
 --train-frames asks to re-run dataset + training here.
 """
@@ -118,7 +118,13 @@ def main() -> None:
         sets = {"real": (real, None), **sets}
     for name, (tips, ids) in sets.items():
         for method, rt in (("opt", opt), ("mlp", net), ("mlp_pinch", pinch)):
-            m = ev.metrics(ev.retarget_sequence(rt, tips, ids), tips, ids)
+            result = ev.retarget_sequence(rt, tips, ids)
+            m = ev.metrics(result, tips, ids)
+            if method == "mlp_pinch":  # its cost where the closure runs (other frames: the MLP)
+                closing = np.array([pinch.pinching(x) for x in tips]) & result.valid
+                out[f"{name}_mlp_pinch_closure_frames"] = int(closing.sum())
+                out[f"{name}_mlp_pinch_us_per_closure_frame"] = (
+                    float(np.median(result.latency_us[closing])) if closing.any() else None)
             out[f"{name}_{method}_mean_error_mm"] = m["mean_fingertip_error_mm"]
             out[f"{name}_{method}_p95_error_mm"] = m["p95_fingertip_error_mm"]
             out[f"{name}_{method}_mean_jerk"] = m["mean_jerk"]

@@ -22,7 +22,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-fetch", action="store_true",
                         help="never download the TWIST2 policy (auto then means kinematic)")
     parser.add_argument("--hand-method", choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
-                        default="auto", help="auto: mlp_pinch (the MLP, plus one optimizer step while "
+                        default="auto", help="auto: mlp_pinch (the MLP, plus the pinch closure while "
                         "the operator pinches) when a trained model is there, else the optimizer")
     parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE",
                         help="trained MLP per side, e.g. --hand-model right=right.safetensors")

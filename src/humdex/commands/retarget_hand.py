@@ -29,8 +29,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="keypoint layout of the input")
     parser.add_argument("--side", required=True, choices=["left", "right"])
     parser.add_argument("--method", choices=["opt", "mlp", "mlp_pinch"], default="mlp",
-                        help="opt: optimizer; mlp: learned network; mlp_pinch: network + one optimizer "
-                        "step while the human pinches (default mlp)")
+                        help="opt: optimizer; mlp: learned network; mlp_pinch: network + pinch "
+                        "closure while the human pinches (default mlp)")
     parser.add_argument("--model", help="MLP .safetensors (default: the model shipped for --side)")
     parser.add_argument("--out", required=True, help="output .npz: qpos, fingertips_target, fingertips_robot")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

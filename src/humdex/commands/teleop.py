@@ -38,7 +38,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto")
     parser.add_argument("--no-fetch", action="store_true", help="never download the policy")
     parser.add_argument("--hand-method", choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
-                        default="auto", help="auto: mlp_pinch (the MLP, plus one optimizer step while "
+                        default="auto", help="auto: mlp_pinch (the MLP, plus the pinch closure while "
                         "the operator pinches) when a trained model is there, else the optimizer")
     parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE")
     parser.add_argument("--key-device", metavar="PATH", default=None,

@@ -92,9 +92,9 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
     """Hand stages per side and a one-line description of what runs (and why).
 
     "mlp": the finger-wise MLP from `models` (per side) or the model shipped with the package;
-    "mlp_pinch": that MLP plus one optimizer step from its output while the operator pinches (the
-    bare network misses most thumb-finger contacts by a few mm; the step costs ~0.7 ms per pinching
-    hand here, against ~0.07 ms for the network); "optimizer": the optimization
+    "mlp_pinch": that MLP plus the pinch closure from its output while the operator pinches (the
+    bare network misses most thumb-finger contacts by a few mm; the closure costs ~0.1 ms per
+    pinching hand here, against ~0.01 ms for the network); "optimizer": the optimization
     retargeter (no model needed); "auto": mlp_pinch when a model is there, else the optimizer;
     "none": hands stay at their default pose.
     """

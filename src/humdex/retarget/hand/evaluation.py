@@ -34,8 +34,8 @@ CONTACT_REACHED = {3: 0.010, 2: 0.015}  # robot thumb-to-target gap counted as c
 TIP_REACHED = 0.015  # a moved finger's tip within this of its target counts as reached
 LIMIT_TOLERANCE = 1e-6  # rad: float32 rounding of an output at its limit is not a violation
 UNINVOLVED_MOVED = 0.10  # rad: an uninvolved finger moving more than this vs the open hand
-#: opt: the optimizer; mlp: the learned network alone; mlp_pinch: the network plus one optimizer
-#: iteration from its output while the human pinches (humdex.retarget.hand.mlp.PinchRefinedMLP).
+#: opt: the optimizer; mlp: the learned network alone; mlp_pinch: the network plus the pinch
+#: closure from its output while the human pinches (humdex.retarget.hand.mlp.PinchRefinedMLP).
 METHODS = ("opt", "mlp", "mlp_pinch")
 REAL_RECORDING = ("data", "hands", "mediapipe21_right_dexretargeting.npy")
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parent

@@ -434,31 +434,29 @@ class MLPRetargeter(HandRetargeter):
 
 
 class PinchRefinedMLP(HandRetargeter):
-    """The MLP, plus one optimizer iteration started from its output while the human pinches.
+    """The MLP, plus the pinch closure (`humdex.retarget.hand.pinch`) while the human pinches.
 
     Why: the finger-wise networks each miss their tip by a few millimetres, independently, so a
-    thumb-finger contact (which needs the gap right to ~5 mm) mostly fails. When a human thumb-
-    finger gap is under the optimizer's `pinch_start` (3 cm), one Gauss-Newton step of the
-    optimizer's cost (tips + pinch terms), from the MLP's joints, closes the gap; other frames are
-    the bare MLP. Cost: one optimizer call on pinch frames only (measured ~0.7 ms per pinching hand
-    on the 2-core dev machine under load, against ~0.07 ms for the bare network stage).
+    thumb-finger contact (which needs the gap right to ~5 mm) mostly fails: a network that sees
+    one fingertip cannot know where the thumb is. When a human thumb-finger gap is under the
+    optimizer's `pinch_start` (3 cm), a few Gauss-Newton steps on the gaps alone, from the MLP's
+    joints, close them; other frames are the bare MLP. Cost on pinch frames: ~0.1 ms per pinching
+    hand on the 2-core dev machine (bench/hand_retarget.py), against ~0.01 ms for the network.
     """
 
-    def __init__(self, net: MLPRetargeter, iterations: int = 1):
-        from humdex.retarget.hand.optimizer import HandOptimizer, HandOptimizerConfig
+    def __init__(self, net: MLPRetargeter, iterations: int = 3):
+        from humdex.retarget.hand.pinch import PinchCloser
 
         self.net = net
         self.side = net.side
         self.joint_limits = net.joint_limits
-        self.refiner = HandOptimizer(net.side, HandOptimizerConfig(max_iterations=iterations))
-        self._pinch_start2 = self.refiner.config.pinch_start ** 2
+        self.closer = PinchCloser(net.side, iterations=iterations)
 
     def pinching(self, fingertips: np.ndarray) -> bool:
-        gap = fingertips[1:] - fingertips[0]
-        return bool((gap * gap).sum(axis=1).min() < self._pinch_start2)
+        return self.closer.pinching(fingertips)
 
     def retarget(self, fingertips: np.ndarray) -> np.ndarray:
         q = self.net.infer(fingertips)
-        if self.pinching(fingertips):
-            q = self.refiner.solve(fingertips, init=q)
+        if self.closer.pinching(fingertips):
+            q = self.closer.close(q, fingertips)
         return q
