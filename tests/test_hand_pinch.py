@@ -17,7 +17,7 @@ def human_with_gaps(gaps_m: dict[int, float]) -> np.ndarray:
     """Human fingertips whose thumb -> finger f gap is gaps_m[f] (others 10 cm away)."""
     tips = np.tile([0.0, 0.0, 0.1], (5, 1))
     for f in range(1, 5):
-        tips[f] = tips[0] + np.array([0.0, 0.1 if f not in gaps_m else gaps_m[f], 0.0])
+        tips[f] = tips[0] + np.array([0.0, gaps_m.get(f, 0.1), 0.0])
     return tips
 
 
@@ -52,7 +52,10 @@ def test_the_mlps_missed_pinches_are_closed_to_the_rule_and_only_the_pair_moves(
     assert not moved[untouched].any()
     # Each moved finger keeps its coupling (joint4 - ratio * joint3 unchanged).
     ratio = np.asarray(closer.config.coupling_ratio)
-    coupling = lambda x: x.reshape(5, 4)[:, 3] - ratio * x.reshape(5, 4)[:, 2]  # noqa: E731
+
+    def coupling(x: np.ndarray) -> np.ndarray:
+        return x.reshape(5, 4)[:, 3] - ratio * x.reshape(5, 4)[:, 2]
+
     np.testing.assert_allclose(coupling(q), coupling(q0), atol=1e-9)
 
 
