@@ -96,6 +96,18 @@ def test_stands_still_for_20_seconds_on_the_idle_command():
     assert robot.sim_time == pytest.approx(20.0, abs=0.01)
 
 
+def test_policy_call_times_are_kept_bounded_and_counted(monkeypatch):
+    shared_path("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.robots import sim
+
+    monkeypatch.setattr(sim, "POLICY_TIMES_KEPT", 5)
+    robot = sim.SimRobot(mode="policy", camera=False)
+    for _ in range(12):
+        robot.step()
+    assert robot.policy_calls == 12 and len(robot.policy_ms) == 5  # a long run does not grow
+    assert all(t > 0 for t in robot.policy_ms)
+
+
 def _pd_twins_trajectories():
     """The same 1.2 s (walking, then PD targets that saturate the torques) under both PD paths."""
     from humdex.frames import RobotCommand

@@ -113,7 +113,7 @@ def replay(robot, bus, motion_path: str | Path, seconds: float | None = None, fa
     loop = SimLoop(robot, bus)
     joint_err, z_err = [], []
     fell_at = None
-    policy_start = len(getattr(robot, "policy_ms", []))
+    policy_start = getattr(robot, "policy_calls", 0)
 
     def before_tick(k: int):
         nonlocal fell_at
@@ -132,7 +132,8 @@ def replay(robot, bus, motion_path: str | Path, seconds: float | None = None, fa
 
     stats = loop.run(seconds=(len(commands) + 1) * robot.control_dt, fast=fast, before_tick=before_tick,
                      progress=progress)
-    policy_ms = np.array(getattr(robot, "policy_ms", [])[policy_start:])
+    calls = getattr(robot, "policy_calls", 0) - policy_start  # this replay's, of the kept ones
+    policy_ms = np.array(list(getattr(robot, "policy_ms", ()))[-calls:] if calls else [])
     return ReplayReport(
         motion=Path(motion_path).name, seconds=round(stats.sim_s, 3), fell=fell_at is not None, fell_at_s=fell_at,
         mean_joint_error_rad=float(np.mean(joint_err)) if joint_err else float("nan"),

@@ -24,6 +24,7 @@ the native kd·q̇ implicitly, which moved joints by up to 0.015 rad.)
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 
@@ -38,6 +39,9 @@ SIDES = ("left", "right")
 HAND_MODES = ("follow", "hold", "default")
 #: Where the body PD of policy mode is evaluated (see the module docstring).
 PD_IMPLEMENTATIONS = ("native", "python")
+
+#: Policy call times kept for statistics: the last hour at the 50 Hz control rate.
+POLICY_TIMES_KEPT = 180_000
 
 
 class SimRobot(Robot):
@@ -77,7 +81,9 @@ class SimRobot(Robot):
         self.pd = pd if mode == "policy" else "python"
         if self.pd == "native":
             self._make_body_pd_native()
-        self.policy_ms: list[float] = []
+        # The latest policy call times (ms), bounded: a sim left running for days must not grow.
+        self.policy_ms: deque[float] = deque(maxlen=POLICY_TIMES_KEPT)
+        self.policy_calls = 0
         self.reset()
 
     # ---- model layout -------------------------------------------------------------------
@@ -194,6 +200,7 @@ class SimRobot(Robot):
             self.body_command, d.qvel[3:6], rpy, d.qpos[self._qadr], d.qvel[self._vadr]
         )
         self.policy_ms.append((time.perf_counter() - t0) * 1e3)
+        self.policy_calls += 1
         if self.pd == "native":
             d.ctrl[self._act_slice] = self._targets  # MuJoCo re-evaluates the PD at every 1 ms step
             mj.mj_step(m, d, nstep=self.substeps)
