@@ -154,6 +154,16 @@ def test_missing_image_fails_before_writing_anything(tmp_path):
     assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()
 
 
+def test_corrupt_image_is_one_error_naming_the_file_and_leaves_no_dataset(tmp_path, capsys):
+    (path,) = make_recording(tmp_path / "rec", episodes=1, frames=4, size=SIZE)
+    (path / "rgb" / "000003.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
+    code = main(["dataset", "export", str(tmp_path / "rec"), "--to", "lerobot", "--out", str(tmp_path / "ds")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and "Traceback" not in "\n".join(err)
+    assert "rgb/000003.jpg" in err[-1] and "not a valid JPEG" in err[-1]
+    assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()
+
+
 def test_reader_pickles_for_dataloader_workers(exported):
     import pickle
 

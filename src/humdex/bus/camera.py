@@ -47,7 +47,9 @@ def decode_jpeg(jpeg: bytes) -> np.ndarray:
     try:
         with Image.open(io.BytesIO(jpeg)) as image:
             return np.asarray(image.convert("RGB"))
-    except (UnidentifiedImageError, OSError) as exc:
+    except UnidentifiedImageError:  # its message names a BytesIO object, not the problem
+        raise ParseError("camera frame is not a valid JPEG (no image format recognised)") from None
+    except OSError as exc:  # a truncated or damaged JPEG
         raise ParseError(f"camera frame is not a valid JPEG: {exc}") from exc
 
 

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from humdex.bus.camera import decode_jpeg
-from humdex.errors import HumdexError
+from humdex.errors import HumdexError, ParseError
 from humdex.record.episode import Episode, EpisodeError, episode_state, list_episode_dirs, load_episode
 
 CODEBASE_VERSION = "v3.0"
@@ -59,6 +59,14 @@ INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_in
 
 class DatasetError(HumdexError):
     """A dataset cannot be exported or read."""
+
+
+def _decode_image(path: Path) -> np.ndarray:
+    """RGB of one recorded JPEG; a corrupt one is a DatasetError that names the file."""
+    try:
+        return decode_jpeg(path.read_bytes())
+    except (ParseError, OSError) as exc:
+        raise DatasetError(f"{path}: {exc}") from exc
 
 
 def _hand_names(side: str) -> list[str]:
@@ -294,7 +302,7 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     for p in prepared:
         if int(round(p.fps)) != fps:
             raise DatasetError(f"{p.name}: fps {p.fps} differs from {fps}")
-    first = decode_jpeg(prepared[0].images[0].read_bytes())
+    first = _decode_image(prepared[0].images[0])
     height, width = first.shape[:2]
     embodiment = "human" if human else "robot"
     tasks = sorted({p.task for p in prepared})
@@ -381,8 +389,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                     fps, width, height, options.codec, options.crf, options.gop, options.preset)
             from_ts = video.frames / fps
             samples = []
-            jpegs = (path.read_bytes() for path in p.images)
-            for k, rgb in enumerate(pool.map(decode_jpeg, jpegs)):
+            for k, rgb in enumerate(pool.map(_decode_image, p.images)):
                 if rgb.shape[:2] != (height, width):
                     raise DatasetError(f"{p.name}: frame {int(p.frames[k])} is "
                                        f"{rgb.shape[1]}x{rgb.shape[0]}, expected {width}x{height}")
