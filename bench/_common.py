@@ -1,12 +1,15 @@
 """Helpers shared by the benchmark scripts (run as `python bench/<name>.py`, which puts this
-folder on sys.path): loopback ports, a private redis-server, pinning to one core."""
+folder on sys.path): loopback ports, a private redis-server, pinning to one core, and a probe
+that tells machine stalls from the code's own."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
 import subprocess
+import sys
 import time
 
 
@@ -50,3 +53,66 @@ def start_redis(workdir: str | os.PathLike, port: int | None = None) -> tuple[su
             time.sleep(0.02)
     proc.kill()
     raise RuntimeError("redis-server did not start")
+
+
+_PROBE = """
+import json, os, select, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+threshold, wait = float(sys.argv[2]), float(sys.argv[3])
+print("ready", flush=True)
+gaps, last = [], time.monotonic()
+while not select.select([sys.stdin], [], [], wait)[0]:  # wait, until stdin closes
+    now = time.monotonic()
+    if now - last > threshold:
+        gaps.append((now, now - last))
+    last = now
+print(json.dumps(gaps), flush=True)
+"""
+
+
+class MachineStallProbe:
+    """Sleeping probe processes, one pinned to each core, that log every `wait_s` wait which
+    took longer than `threshold_s`: when that happens to a process doing nothing, the machine (a
+    virtual CPU not scheduled, the host busy) stalled, not the code being measured. They wake
+    250 times a second, which costs the measured code little (a 1 ms probe slowed the teleop
+    loop's ticks by ~30%).
+
+    `stalls` after the block: (monotonic end, seconds, core) per stall, monotonic time being
+    shared by all processes; `overlaps(start, end)` says whether any stall touched that span.
+    """
+
+    def __init__(self, threshold_s: float = 0.009, wait_s: float = 0.004) -> None:
+        self.threshold_s, self.wait_s = threshold_s, wait_s
+        self.stalls: list[tuple[float, float, int]] = []
+        self._procs: list[tuple[int, subprocess.Popen]] = []
+
+    def __enter__(self) -> MachineStallProbe:
+        for core in sorted(os.sched_getaffinity(0)):
+            proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(core), str(self.threshold_s),
+                                     str(self.wait_s)],
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+            self._procs.append((core, proc))
+        for _, proc in self._procs:
+            proc.stdout.readline()  # "ready"
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for core, proc in self._procs:
+            proc.stdin.close()
+            line = proc.stdout.readline()
+            proc.wait(10)
+            self.stalls += [(end, length, core) for end, length in (json.loads(line) if line else [])]
+        self.stalls.sort()
+
+    def overlaps(self, start: float, end: float) -> bool:
+        return any(s_end >= start and s_end - length <= end for s_end, length, _ in self.stalls)
+
+    def attribute(self, events, period: float, since: float, until: float) -> dict:
+        """Missed-tick `events` (noticed at, deadlines skipped, seconds late) of a loop that ran
+        from `since` to `until`: how many fall inside a machine stall (the loop was blocked from
+        a period before its late deadline until it noticed), and the stalls of that window."""
+        outside = sum(n for t, n, late in events if not self.overlaps(t - late - period, t))
+        window = [length for end, length, _ in self.stalls if since <= end <= until]
+        return {"missed_ticks_outside_machine_stalls": outside,
+                "machine_stalls": len(window),
+                "longest_machine_stall_ms": round(max(window) * 1e3, 1) if window else 0.0}

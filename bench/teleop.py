@@ -14,7 +14,11 @@ Sections (durations are options; the defaults are the issue's targets):
   without retargeting (`loop_baseline_bare`); ratios against both are in `loop`. `tick_ms` is
   the in-tick processing time alone. The 1-minute load average at start and end says how busy
   the machine was (other processes evict the loop's caches while it sleeps: the same body IK
-  costs ~0.35 ms back to back and ~0.8 ms of CPU time per tick under load);
+  costs ~0.35 ms back to back and ~0.8 ms of CPU time per tick under load). Missed ticks are
+  set against machine stalls: while the loops run, an idle probe process per core logs every
+  1 ms wait that took over 5 ms; `missed_ticks_outside_machine_stalls` counts the missed ticks
+  no probe saw a stall around (on a virtual machine whose CPUs the host deschedules for tens of
+  ms, a stall stops every process alike, and no schedule can keep a deadline through it);
 - vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds, with a
   consumer reading frames at 100 Hz: its CPU use as % of one core, against the same process
   with no traffic;
@@ -41,7 +45,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import free_port, start_redis
+from _common import MachineStallProbe, free_port, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
@@ -108,9 +112,12 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
             s = loop.run(seconds=seconds)
         finally:
             op.stop()
+    # for MachineStallProbe.attribute once the probe has stopped (removed before printing)
+    span = (list(loop.stats.missed_events), loop.scheduler.period, loop.stats.started, loop.stats.ended)
     return {"hands": hands_desc, "event_driven": event_driven, "ticks": s["ticks"],
             "event_ticks": s["event_ticks"], "rate_hz": s["rate_hz"],
-            "missed_ticks": s["missed_ticks"], "jitter_ms": s["jitter_ms"],
+            "missed_ticks": s["missed_ticks"], "missed_tick_events": s["missed_tick_events"],
+            "_span": span, "jitter_ms": s["jitter_ms"],
             "latency_ms": s["latency_ms"], "hand_latency_ms": s["hand_latency_ms"],
             "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"],
             "phase_locked": s["phase_locked"], "realtime_priority": s["realtime_priority"]}
@@ -364,13 +371,17 @@ def main() -> None:
     torch.set_num_threads(1)
     result: dict = {"bench": "teleop", "cpu_count": os.cpu_count()}
     result["load_average_1min"] = round(os.getloadavg()[0], 2)
-    base = bench_loop(a.baseline_seconds, False, a.realtime_priority)
-    full = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp")
-    pinch = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp_pinch")
-    polling = bench_loop(a.baseline_seconds, True, a.realtime_priority, "mlp", event_driven=False)
+    with MachineStallProbe() as probe:
+        base = bench_loop(a.baseline_seconds, False, a.realtime_priority)
+        full = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp")
+        pinch = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp_pinch")
+        polling = bench_loop(a.baseline_seconds, True, a.realtime_priority, "mlp", event_driven=False)
+    for lp in (base, full, pinch, polling):
+        lp.update(probe.attribute(*lp.pop("_span")))
     result["loop"] = full
     result["loop_mlp_pinch"] = pinch
-    keep = ("rate_hz", "missed_ticks", "jitter_ms", "latency_ms", "tick_ms")
+    keep = ("rate_hz", "missed_ticks", "missed_ticks_outside_machine_stalls", "machine_stalls",
+            "jitter_ms", "latency_ms", "tick_ms")
     result["loop_baseline_bare"] = {k: base[k] for k in keep}
     result["loop_polling_mlp"] = {k: polling[k] for k in ("hands", "event_driven", *keep)}
     for lp in (full, pinch):
@@ -395,14 +406,15 @@ def main() -> None:
     print(json.dumps(result))
 
 
-_LOOP_TARGETS = ("jitter_p99_le_1ms", "no_missed_ticks", "latency_p50_le_1.5ms",
-                 "latency_p99_le_3ms")
+_LOOP_TARGETS = ("jitter_p99_le_1ms", "no_missed_ticks", "no_missed_ticks_outside_machine_stalls",
+                 "latency_p50_le_1.5ms", "latency_p99_le_3ms")
 
 
 def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
     return {
         "jitter_p99_le_1ms": lp["jitter_ms"]["p99"] <= 1.0,
         "no_missed_ticks": lp["missed_ticks"] == 0,
+        "no_missed_ticks_outside_machine_stalls": lp["missed_ticks_outside_machine_stalls"] == 0,
         "latency_p50_le_1.5ms": lp["latency_ms"]["p50"] <= 1.5,
         "latency_p99_le_3ms": lp["latency_ms"]["p99"] <= 3.0,
         "vmc_cpu_lt_5pct": vmc["cpu_pct"] < 5.0,

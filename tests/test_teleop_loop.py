@@ -47,6 +47,8 @@ def test_scheduler_skips_missed_ticks_instead_of_bursting():
     deadline, _ = s.wait_next()
     assert s.missed == 3
     assert deadline == pytest.approx(t0 + 0.04)
+    ((noticed, skipped, late),) = s.missed_events  # when, how many, how late: for attribution
+    assert noticed == pytest.approx(t0 + 0.035) and skipped == 3 and late == pytest.approx(0.025)
     deadline, _ = s.wait_next()
     assert deadline == pytest.approx(t0 + 0.05)
 

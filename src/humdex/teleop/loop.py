@@ -25,6 +25,7 @@ import logging
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -97,6 +98,9 @@ class DeadlineScheduler:
         self.t0: float | None = None
         self.k = 0
         self.missed = 0
+        #: (clock time it was noticed, deadlines skipped, seconds late) of each late wake-up,
+        #: the latest 1000: when they happened says whether the machine stalled (bench/teleop.py)
+        self.missed_events: deque[tuple[float, int, float]] = deque(maxlen=1000)
 
     def start(self, t0: float | None = None) -> float:
         self.t0 = self.clock() if t0 is None else t0
@@ -114,11 +118,13 @@ class DeadlineScheduler:
     def advance(self) -> float:
         """Move to the next deadline (skipping, and counting, whole periods already missed)."""
         self.k += 1
-        late = self.clock() - self.deadline
+        now = self.clock()
+        late = now - self.deadline
         if late > self.period:  # whole periods missed: skip them, never burst
             skip = int(late / self.period) + 1
             self.k += skip
             self.missed += skip
+            self.missed_events.append((now, skip, late))
         return self.deadline
 
     def spin_until(self, deadline: float) -> float:
@@ -407,7 +413,9 @@ class TeleopLoop:
                 if wake is not None:
                     self._serve_events(wake, deadline)
                 jitter = sched.spin_until(deadline)
-                self.stats.missed_ticks = sched.missed
+                if sched.missed != self.stats.missed_ticks:
+                    self.stats.missed_ticks = sched.missed
+                    self.stats.missed_events = list(sched.missed_events)
                 self.tick(deadline, jitter)
         finally:
             if notify is not None:
