@@ -107,12 +107,34 @@ class MachineStallProbe:
     def overlaps(self, start: float, end: float) -> bool:
         return any(s_end >= start and s_end - length <= end for s_end, length, _ in self.stalls)
 
-    def attribute(self, events, period: float, since: float, until: float) -> dict:
+    def outside(self, starts, ends):
+        """Mask of the spans [starts[i], ends[i]] that no stall touched (vectorised overlaps)."""
+        import numpy as np
+
+        starts, ends = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
+        keep = np.ones(starts.shape, dtype=bool)
+        for s_end, length, _ in self.stalls:
+            keep &= ~((ends >= s_end - length) & (starts <= s_end))
+        return keep
+
+    def attribute(self, events, period: float, since: float, until: float,
+                  received=None, latency=None) -> dict:
         """Missed-tick `events` (noticed at, deadlines skipped, seconds late) of a loop that ran
         from `since` to `until`: how many fall inside a machine stall (the loop was blocked from
-        a period before its late deadline until it noticed), and the stalls of that window."""
+        a period before its late deadline until it noticed), and the stalls of that window.
+        With the frames' receive times and latencies (s): the latency percentiles (ms) of the
+        frames whose way from receive to publish no stall touched."""
+        import numpy as np
+
         outside = sum(n for t, n, late in events if not self.overlaps(t - late - period, t))
         window = [length for end, length, _ in self.stalls if since <= end <= until]
-        return {"missed_ticks_outside_machine_stalls": outside,
-                "machine_stalls": len(window),
-                "longest_machine_stall_ms": round(max(window) * 1e3, 1) if window else 0.0}
+        out = {"missed_ticks_outside_machine_stalls": outside,
+               "machine_stalls": len(window),
+               "longest_machine_stall_ms": round(max(window) * 1e3, 1) if window else 0.0}
+        if received is not None and len(received):
+            received, latency = np.asarray(received), np.asarray(latency)
+            keep = self.outside(received, received + latency)
+            out["latency_ms_outside_machine_stalls"] = {
+                f"p{q}": round(float(np.percentile(latency[keep], q)) * 1e3, 4) for q in (50, 90, 99)}
+            out["frames_in_machine_stalls"] = int((~keep).sum())
+        return out

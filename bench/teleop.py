@@ -18,7 +18,9 @@ Sections (durations are options; the defaults are the issue's targets):
   set against machine stalls: while the loops run, an idle probe process per core logs every
   1 ms wait that took over 5 ms; `missed_ticks_outside_machine_stalls` counts the missed ticks
   no probe saw a stall around (on a virtual machine whose CPUs the host deschedules for tens of
-  ms, a stall stops every process alike, and no schedule can keep a deadline through it);
+  ms, a stall stops every process alike, and no schedule can keep a deadline through it), and
+  so are latencies: `latency_ms_outside_machine_stalls` leaves out the frames whose way from
+  receive to publish a stall touched (`frames_in_machine_stalls` of them);
 - vmc: a receiver process under --vmc-rate bundles/s (SlimeVR's 200) for --vmc-seconds, with a
   consumer reading frames at 100 Hz: its CPU use as % of one core, against the same process
   with no traffic;
@@ -113,7 +115,8 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
         finally:
             op.stop()
     # for MachineStallProbe.attribute once the probe has stopped (removed before printing)
-    span = (list(loop.stats.missed_events), loop.scheduler.period, loop.stats.started, loop.stats.ended)
+    span = (list(loop.stats.missed_events), loop.scheduler.period, loop.stats.started, loop.stats.ended,
+            np.asarray(loop.stats.latency_body_received), np.asarray(loop.stats.latency_body))
     return {"hands": hands_desc, "event_driven": event_driven, "ticks": s["ticks"],
             "event_ticks": s["event_ticks"], "rate_hz": s["rate_hz"],
             "missed_ticks": s["missed_ticks"], "missed_tick_events": s["missed_tick_events"],
@@ -381,7 +384,7 @@ def main() -> None:
     result["loop"] = full
     result["loop_mlp_pinch"] = pinch
     keep = ("rate_hz", "missed_ticks", "missed_ticks_outside_machine_stalls", "machine_stalls",
-            "jitter_ms", "latency_ms", "tick_ms")
+            "jitter_ms", "latency_ms", "latency_ms_outside_machine_stalls", "tick_ms")
     result["loop_baseline_bare"] = {k: base[k] for k in keep}
     result["loop_polling_mlp"] = {k: polling[k] for k in ("hands", "event_driven", *keep)}
     for lp in (full, pinch):
@@ -407,7 +410,7 @@ def main() -> None:
 
 
 _LOOP_TARGETS = ("jitter_p99_le_1ms", "no_missed_ticks", "no_missed_ticks_outside_machine_stalls",
-                 "latency_p50_le_1.5ms", "latency_p99_le_3ms")
+                 "latency_p50_le_1.5ms", "latency_p99_le_3ms", "latency_p99_le_3ms_outside_machine_stalls")
 
 
 def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
@@ -417,6 +420,8 @@ def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
         "no_missed_ticks_outside_machine_stalls": lp["missed_ticks_outside_machine_stalls"] == 0,
         "latency_p50_le_1.5ms": lp["latency_ms"]["p50"] <= 1.5,
         "latency_p99_le_3ms": lp["latency_ms"]["p99"] <= 3.0,
+        "latency_p99_le_3ms_outside_machine_stalls":
+            lp.get("latency_ms_outside_machine_stalls", {}).get("p99", float("inf")) <= 3.0,
         "vmc_cpu_lt_5pct": vmc["cpu_pct"] < 5.0,
         "garbage_all_counted": d["garbage_datagrams"]["seen"] == d["garbage_datagrams"]["sent"]
         and d["garbage_datagrams"]["receiver_alive"],

@@ -300,3 +300,25 @@ def test_teleop_hands_close_the_operators_pinches_by_default():
         q = stages["right"](HandKeypoints(0.0, "right", "mediapipe21", poses[name]))
         tips = kin.fingertips(q)
         assert np.linalg.norm(tips[finger] - tips[0]) < 0.01, name
+
+
+def test_recent_samples_keep_the_latest_in_order_in_constant_memory():
+    from humdex.teleop.stats import LoopStats, RecentSamples, percentiles
+
+    ring = RecentSamples(capacity=4)
+    for v in range(1, 4):
+        ring.append(float(v))
+    np.testing.assert_array_equal(np.asarray(ring), [1, 2, 3])
+    for v in range(4, 11):
+        ring.append(float(v))
+    assert len(ring) == 4 and ring.total == 10
+    np.testing.assert_array_equal(np.asarray(ring), [7, 8, 9, 10])  # oldest first after wrapping
+    assert ring[-1] == 10 and ring[0] == 7
+    np.testing.assert_array_equal(ring.latest(2), [9, 10])
+    assert percentiles(ring, (50,)) == {"p50": 8.5}
+    # LoopStats reads them as arrays: summary and status line work on a fresh and a used one.
+    stats = LoopStats(100.0)
+    assert "nan" in stats.status_line("idle", 0, True) and stats.summary()["latency_ms"] == {}
+    stats.latency_body.append(0.002)
+    stats.jitter.append(-0.0001)
+    assert stats.summary()["latency_ms"]["p50"] == 2.0 and stats.summary()["jitter_ms"]["p50"] == 0.1

@@ -370,6 +370,7 @@ class TeleopLoop:
             st.published += 1
             if body_received is not None:
                 st.latency_body.append(t3 - body_received)
+                st.latency_body_received.append(body_received)
             if hands_received is not None:
                 st.latency_hands.append(t3 - hands_received)
         st.fresh_body += body_received is not None

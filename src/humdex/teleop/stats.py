@@ -6,6 +6,7 @@ reading sources, retargeting the body and the hands, and publishing, and for eve
 retargeted frame the latency from its receive time to the end of the publish. Event ticks (woken
 by a fresh frame between deadlines) are counted apart: they have phase times and latencies but no
 deadline, so `ticks`, `rate_hz`, `jitter_ms` and `mode_ticks` describe the fixed-rate grid only.
+Percentiles cover the latest `RECENT_SAMPLES` samples of each measurement (counts cover the run).
 """
 
 from __future__ import annotations
@@ -31,16 +32,61 @@ def _ms(d: dict[str, float]) -> dict[str, float]:
     return {k: round(v * 1e3, 4) for k, v in d.items()}
 
 
+#: Samples kept per measurement: the latest 10 minutes at 100 Hz (~0.5 MB each).
+RECENT_SAMPLES = 60_000
+
+
+class RecentSamples:
+    """The latest `capacity` float samples in constant memory (a ring), oldest first on read.
+
+    Why not a list: a teleop session runs for hours, and its nine per-tick measurements grew by
+    ~180 MB an hour. Reads as a NumPy array (`np.asarray`), by index and by `latest(n)`.
+    """
+
+    def __init__(self, capacity: int = RECENT_SAMPLES) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, got {capacity}")
+        self._buf = np.empty(capacity)
+        self.total = 0  #: samples ever appended (len() is how many are kept)
+
+    def append(self, value: float) -> None:
+        self._buf[self.total % len(self._buf)] = value
+        self.total += 1
+
+    def __len__(self) -> int:
+        return min(self.total, len(self._buf))
+
+    def values(self) -> np.ndarray:
+        """The kept samples, oldest first (a copy)."""
+        cap = len(self._buf)
+        if self.total <= cap:
+            return self._buf[: self.total].copy()
+        start = self.total % cap
+        return np.concatenate((self._buf[start:], self._buf[:start]))
+
+    def latest(self, n: int) -> np.ndarray:
+        return self.values()[-n:] if n > 0 else np.empty(0)
+
+    def __getitem__(self, index):
+        return self.values()[index]
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        values = self.values()
+        return values if dtype is None else values.astype(dtype)
+
+
 class LoopStats:
-    """Accumulates per-tick measurements (seconds) in growable arrays."""
+    """Accumulates per-tick measurements (seconds), the latest `RECENT_SAMPLES` of each."""
 
     def __init__(self, rate_hz: float) -> None:
         self.rate_hz = rate_hz
-        self.jitter: list[float] = []  #: tick start minus its deadline
-        self.phase: dict[str, list[float]] = {p: [] for p in PHASES}
-        self.tick_total: list[float] = []
-        self.latency_body: list[float] = []
-        self.latency_hands: list[float] = []
+        self.jitter = RecentSamples()  #: tick start minus its deadline
+        self.phase = {p: RecentSamples() for p in PHASES}
+        self.tick_total = RecentSamples()
+        self.latency_body = RecentSamples()
+        #: receive time of the frame behind each latency_body sample (to line it up with events)
+        self.latency_body_received = RecentSamples()
+        self.latency_hands = RecentSamples()
         self.ticks = 0  #: grid ticks (one per period)
         self.event_ticks = 0  #: extra ticks woken by a fresh frame between grid ticks
         self.missed_ticks = 0
@@ -74,13 +120,12 @@ class LoopStats:
 
     def status_line(self, mode: str, faults: int, bus_up: bool) -> str:
         """One line for the terminal: mode, achieved rate, latency, jitter, faults."""
-        recent = slice(-int(self.rate_hz), None)
-        lat = self.latency_body[recent]
-        jit = self.jitter[recent]
+        lat = self.latency_body.latest(int(self.rate_hz))
+        jit = self.jitter.latest(int(self.rate_hz))
         rate = self.ticks / max(self.elapsed(), 1e-9)
         return (f"mode {mode:7s} | {rate:6.1f} Hz | latency p50 "
-                f"{(np.median(lat) * 1e3 if lat else float('nan')):5.2f} ms | jitter max "
-                f"{(max(jit) * 1e3 if jit else float('nan')):5.2f} ms | missed {self.missed_ticks}"
+                f"{(np.median(lat) * 1e3 if lat.size else float('nan')):5.2f} ms | jitter max "
+                f"{(jit.max() * 1e3 if jit.size else float('nan')):5.2f} ms | missed {self.missed_ticks}"
                 f" | faults {faults} | bus {'up' if bus_up else 'DOWN'}")
 
     def summary(self) -> dict:
