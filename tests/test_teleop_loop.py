@@ -315,6 +315,7 @@ def test_recent_samples_keep_the_latest_in_order_in_constant_memory():
     np.testing.assert_array_equal(np.asarray(ring), [7, 8, 9, 10])  # oldest first after wrapping
     assert ring[-1] == 10 and ring[0] == 7
     np.testing.assert_array_equal(ring.latest(2), [9, 10])
+    np.testing.assert_array_equal(ring.latest(10), [7, 8, 9, 10])  # no more than are kept
     assert percentiles(ring, (50,)) == {"p50": 8.5}
     # LoopStats reads them as arrays: summary and status line work on a fresh and a used one.
     stats = LoopStats(100.0)

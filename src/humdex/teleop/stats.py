@@ -39,8 +39,9 @@ RECENT_SAMPLES = 60_000
 class RecentSamples:
     """The latest `capacity` float samples in constant memory (a ring), oldest first on read.
 
-    Why not a list: a teleop session runs for hours, and its nine per-tick measurements grew by
-    ~180 MB an hour. Reads as a NumPy array (`np.asarray`), by index and by `latest(n)`.
+    Why not a list: a teleop session runs for hours, and its per-tick lists of Python floats
+    (~1,300 a second at 100 Hz with event ticks) grew by ~150 MB an hour. Reads as a NumPy
+    array (`np.asarray`), by index and by `latest(n)`.
     """
 
     def __init__(self, capacity: int = RECENT_SAMPLES) -> None:
@@ -65,7 +66,11 @@ class RecentSamples:
         return np.concatenate((self._buf[start:], self._buf[:start]))
 
     def latest(self, n: int) -> np.ndarray:
-        return self.values()[-n:] if n > 0 else np.empty(0)
+        """The newest `n` samples (fewer when fewer are kept), oldest first."""
+        n = min(n, len(self))
+        if n <= 0:
+            return np.empty(0)
+        return self._buf[np.arange(self.total - n, self.total) % len(self._buf)]
 
     def __getitem__(self, index):
         return self.values()[index]
