@@ -12,6 +12,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
     """A free loopback port (TCP by default, `socket.SOCK_DGRAM` for UDP)."""
@@ -109,8 +111,6 @@ class MachineStallProbe:
 
     def outside(self, starts, ends):
         """Mask of the spans [starts[i], ends[i]] that no stall touched (vectorised overlaps)."""
-        import numpy as np
-
         starts, ends = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
         keep = np.ones(starts.shape, dtype=bool)
         for s_end, length, _ in self.stalls:
@@ -124,8 +124,6 @@ class MachineStallProbe:
         a period before its late deadline until it noticed), and the stalls of that window.
         With the frames' receive times and latencies (s): the latency percentiles (ms) of the
         frames whose way from receive to publish no stall touched."""
-        import numpy as np
-
         outside = sum(n for t, n, late in events if not self.overlaps(t - late - period, t))
         window = [length for end, length, _ in self.stalls if since <= end <= until]
         out = {"missed_ticks_outside_machine_stalls": outside,

@@ -16,7 +16,7 @@ Sections (durations are options; the defaults are the issue's targets):
   the machine was (other processes evict the loop's caches while it sleeps: the same body IK
   costs ~0.35 ms back to back and ~0.8 ms of CPU time per tick under load). Missed ticks are
   set against machine stalls: while the loops run, an idle probe process per core logs every
-  1 ms wait that took over 5 ms; `missed_ticks_outside_machine_stalls` counts the missed ticks
+  4 ms wait that took over 9 ms; `missed_ticks_outside_machine_stalls` counts the missed ticks
   no probe saw a stall around (on a virtual machine whose CPUs the host deschedules for tens of
   ms, a stall stops every process alike, and no schedule can keep a deadline through it), and
   so are latencies: `latency_ms_outside_machine_stalls` leaves out the frames whose way from
