@@ -31,6 +31,7 @@ from typing import Literal
 import numpy as np
 
 from humdex.bus import keys
+from humdex.bus.base import now_ms
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
 from humdex.bus.camera import CameraSource
@@ -393,9 +394,10 @@ class Recorder:
         stats = self.current
         stats.dropped_ticks += tick.latency_s > 1.0 / self.config.fps
         stats.jitter.add(tick.latency_s)
-        t_record_ms = int(time.time() * 1000)
         mono_ms = time.monotonic() * 1000
         values = self.sampler.sample()
+        # stamped once the bus was read: t_record_ms - t_state is the state's age, never negative
+        t_record_ms = now_ms()
         camera = tick.frame
         if tick.stalled:
             stats.camera_stall_ticks += 1
