@@ -93,5 +93,9 @@ def test_quaternion_helpers_round_trip():
     q = Rotation.random(20, random_state=3).as_quat()[:, [3, 0, 1, 2]]
     q[q[:, 0] < 0] *= -1
     assert np.allclose(cal.matrix_to_quat(cal.quat_to_matrix(q)), q)
+    # against SciPy, any batch shape, and a quaternion that is not unit length
+    many = Rotation.random(60, random_state=4)
+    wxyz = many.as_quat()[:, [3, 0, 1, 2]].reshape(3, 20, 4) * 2.5
+    np.testing.assert_allclose(cal.quat_to_matrix(wxyz), many.as_matrix().reshape(3, 20, 3, 3), atol=1e-12)
     frame = HumanFrame(0.0, np.zeros((19, 3)), np.tile([1.0, 0, 0, 0], (19, 1)))
     assert cal.foot_yaw(frame, "left", 0.7) == 0.7
