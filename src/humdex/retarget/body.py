@@ -210,6 +210,9 @@ class BodyRetargeter:
         n_kp = len(KEYPOINTS)
         self._kp = slice(0, n_kp)
         self._torso_point = n_kp + len(self.ee_bodies)
+        self._shoulder_points = (KEYPOINT_INDEX["left_shoulder"], KEYPOINT_INDEX["right_shoulder"])
+        self._limb_points = np.array([KEYPOINT_INDEX[k] for k in ("left_elbow", "left_wrist",
+                                                                  "right_elbow", "right_wrist")])
         self._seg_c = segment_matrix()
 
         # Limits, built once: mink's limit objects give the bounds; the QP uses them as boxes.
@@ -485,7 +488,7 @@ class BodyRetargeter:
         lo = qlo - q
         hi = qhi - q
         if self.config.collision.enabled:
-            a, bu, bl, sense = self._collision_rows(pts, kin.point_jacobians(pts), hi, lo)
+            a, bu, bl, sense = self._collision_rows(pts, hi, lo)
         else:
             a, bu, bl, sense = self._no_rows, hi, lo, self._no_sense
         dq, _, flag, _ = daqp.solve(h, f, a, bu, bl, sense)
@@ -493,36 +496,32 @@ class BodyRetargeter:
             dq = np.clip(np.linalg.solve(h, -f), lo, hi)
         return np.clip(q + dq, qlo, qhi)
 
-    def _collision_rows(self, pts, jv, hi, lo):
-        """Bounds plus, when enabled, linearised 'stay outside the torso capsule' rows."""
+    def _collision_rows(self, pts, hi, lo):
+        """Bounds plus, when enabled, linearised 'stay outside the torso capsule' rows for the
+        elbows and wrists within 5 cm of the capsule's margin. Vectorised over the four points,
+        and the point Jacobians are computed only when one is that close (most frames: none)."""
         col = self.config.collision
         if not col.enabled:
             return self._no_rows, hi, lo, self._no_sense
         base = pts[self._torso_point]
-        top = 0.5 * (pts[KEYPOINT_INDEX["left_shoulder"]] + pts[KEYPOINT_INDEX["right_shoulder"]])
+        top = 0.5 * (pts[self._shoulder_points[0]] + pts[self._shoulder_points[1]])
         axis = top - base
-        length2 = float(axis @ axis)
-        rows, upper, lower = [], [], []
-        for name in ("left_elbow", "left_wrist", "right_elbow", "right_wrist"):
-            k = KEYPOINT_INDEX[name]
-            t = float(np.clip((pts[k] - base) @ axis / length2, 0.0, 1.0))
-            closest = base + t * axis
-            delta = pts[k] - closest
-            dist = float(np.linalg.norm(delta))
-            need = col.torso_radius + col.margin
-            if dist > need + 0.05 or dist < 1e-6:
-                continue
-            normal = delta / dist
-            j_closest = (1 - t) * jv[self._torso_point] + t * 0.5 * (
-                jv[KEYPOINT_INDEX["left_shoulder"]] + jv[KEYPOINT_INDEX["right_shoulder"]])
-            rows.append(normal @ (jv[k] - j_closest))
-            lower.append(need - dist)
-            upper.append(1e9)
-        if not rows:
+        limbs = pts[self._limb_points]  # (4, 3)
+        t = np.clip((limbs - base) @ axis / float(axis @ axis), 0.0, 1.0)
+        delta = limbs - (base + t[:, None] * axis)
+        dist = np.sqrt((delta * delta).sum(axis=1))
+        need = col.torso_radius + col.margin
+        near = (dist <= need + 0.05) & (dist >= 1e-6)
+        if not near.any():
             return self._no_rows, hi, lo, self._no_sense
-        a = np.array(rows)
-        sense = np.zeros(N_JOINTS + len(rows), dtype=np.int32)
-        return a, np.concatenate([hi, upper]), np.concatenate([lo, lower]), sense
+        t, delta, dist = t[near], delta[near], dist[near]
+        jv = self.kin.point_jacobians(pts)
+        j_shoulders = 0.5 * (jv[self._shoulder_points[0]] + jv[self._shoulder_points[1]])
+        j_closest = (1 - t)[:, None, None] * jv[self._torso_point] + t[:, None, None] * j_shoulders
+        normal = delta / dist[:, None]
+        a = np.einsum("mi,mij->mj", normal, jv[self._limb_points[near]] - j_closest)
+        sense = np.zeros(N_JOINTS + len(a), dtype=np.int32)
+        return a, np.concatenate([hi, np.full(len(a), 1e9)]), np.concatenate([lo, need - dist]), sense
 
     _no_rows = np.zeros((0, N_JOINTS))
     _no_sense = np.zeros(N_JOINTS, dtype=np.int32)
