@@ -13,6 +13,8 @@ the 50 Hz of the low-level controller) and `CommandStream.update(t, qpos)` for t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from humdex.errors import HumdexError
@@ -34,6 +36,17 @@ def root_euler(quat_wxyz: np.ndarray) -> np.ndarray:
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def _root_euler_one(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """root_euler of one quaternion in plain floats: the live command stream's per-tick path
+    (the vectorised form costs ~20 NumPy calls on one quaternion). Tests keep the two equal."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
@@ -124,13 +137,13 @@ class CommandStream:
         qpos = np.asarray(qpos, dtype=float)
         if qpos.shape != (36,) or not np.isfinite(qpos).all() or not np.isfinite(t):
             raise CommandError("qpos must be 36 finite values and t finite")
-        roll, pitch, yaw = root_euler(qpos[3:7])
+        roll, pitch, yaw = _root_euler_one(*qpos[3:7].tolist())
         if self._t is not None and t > self._t:
             dt = t - self._t
-            v = (qpos[:2] - self._xy) / dt
-            c, s = np.cos(yaw), np.sin(yaw)
-            self._rates = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1],
-                                    float(wrap_angle(yaw - self._yaw)) / dt])
+            vx, vy = ((qpos[:2] - self._xy) / dt).tolist()
+            c, s = math.cos(yaw), math.sin(yaw)
+            turn = -(((-(yaw - self._yaw) + math.pi) % (2 * math.pi)) - math.pi)  # wrap_angle
+            self._rates = np.array([c * vx + s * vy, -s * vx + c * vy, turn / dt])
         elif self._t is None:
             self._rates = np.zeros(3)
         if self._t is None or t > self._t:
