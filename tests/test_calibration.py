@@ -97,5 +97,9 @@ def test_quaternion_helpers_round_trip():
     many = Rotation.random(60, random_state=4)
     wxyz = many.as_quat()[:, [3, 0, 1, 2]].reshape(3, 20, 4) * 2.5
     np.testing.assert_allclose(cal.quat_to_matrix(wxyz), many.as_matrix().reshape(3, 20, 3, 3), atol=1e-12)
+    yaw = np.linspace(-4, 4, 12).reshape(3, 4)
+    np.testing.assert_allclose(cal.yaw_matrix(yaw), Rotation.from_euler("z", yaw.reshape(-1, 1)).as_matrix()
+                               .reshape(3, 4, 3, 3), atol=1e-12)
+    assert cal.yaw_matrix(0.5).shape == (3, 3)
     frame = HumanFrame(0.0, np.zeros((19, 3)), np.tile([1.0, 0, 0, 0], (19, 1)))
     assert cal.foot_yaw(frame, "left", 0.7) == 0.7
