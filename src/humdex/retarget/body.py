@@ -145,8 +145,9 @@ class G1Kinematics:
     def frames(self) -> np.ndarray:
         return self.data.xmat[self.frame_ids].reshape(-1, 3, 3)
 
-    def point_jacobians(self, points: np.ndarray) -> np.ndarray:
-        """(K, 3, 29) linear Jacobians of the given world points (one per point body)."""
+    def point_jacobians(self, points: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """(K, 3, 29) linear Jacobians of the given world points (one per point body; `rows`:
+        which point bodies they are, when only some are given)."""
         axis = self.data.xaxis[self.joint_ids]  # (29, 3)
         r = points[:, None, :] - self.data.xanchor[self.joint_ids][None]  # (K, 29, 3)
         ax, ay, az = axis[:, 0], axis[:, 1], axis[:, 2]
@@ -154,7 +155,7 @@ class G1Kinematics:
         jac[:, 0] = ay * r[..., 2] - az * r[..., 1]
         jac[:, 1] = az * r[..., 0] - ax * r[..., 2]
         jac[:, 2] = ax * r[..., 1] - ay * r[..., 0]
-        jac *= self.point_mask[:, None, :]
+        jac *= (self.point_mask if rows is None else self.point_mask[rows])[:, None, :]
         return jac
 
 
@@ -213,6 +214,7 @@ class BodyRetargeter:
         self._shoulder_points = (KEYPOINT_INDEX["left_shoulder"], KEYPOINT_INDEX["right_shoulder"])
         self._limb_points = np.array([KEYPOINT_INDEX[k] for k in ("left_elbow", "left_wrist",
                                                                   "right_elbow", "right_wrist")])
+        self._capsule_points = np.array([self._torso_point, *self._shoulder_points])
         self._seg_c = segment_matrix()
 
         # Limits, built once: mink's limit objects give the bounds; the QP uses them as boxes.
@@ -507,7 +509,8 @@ class BodyRetargeter:
         top = 0.5 * (pts[self._shoulder_points[0]] + pts[self._shoulder_points[1]])
         axis = top - base
         limbs = pts[self._limb_points]  # (4, 3)
-        t = np.clip((limbs - base) @ axis / float(axis @ axis), 0.0, 1.0)
+        # np.minimum/np.maximum: np.clip costs several times more on four values
+        t = np.minimum(np.maximum((limbs - base) @ axis / (axis @ axis), 0.0), 1.0)
         delta = limbs - (base + t[:, None] * axis)
         dist = np.sqrt((delta * delta).sum(axis=1))
         need = col.torso_radius + col.margin
@@ -515,11 +518,12 @@ class BodyRetargeter:
         if not near.any():
             return self._no_rows, hi, lo, self._no_sense
         t, delta, dist = t[near], delta[near], dist[near]
-        jv = self.kin.point_jacobians(pts)
-        j_shoulders = 0.5 * (jv[self._shoulder_points[0]] + jv[self._shoulder_points[1]])
-        j_closest = (1 - t)[:, None, None] * jv[self._torso_point] + t[:, None, None] * j_shoulders
+        # Jacobians of the torso point, the two shoulders and the near limbs only
+        rows = np.concatenate((self._capsule_points, self._limb_points[near]))
+        jv = self.kin.point_jacobians(pts[rows], rows)
+        j_closest = (1 - t)[:, None, None] * jv[0] + (0.5 * t)[:, None, None] * (jv[1] + jv[2])
         normal = delta / dist[:, None]
-        a = np.einsum("mi,mij->mj", normal, jv[self._limb_points[near]] - j_closest)
+        a = (normal[:, None, :] @ (jv[3:] - j_closest))[:, 0, :]
         sense = np.zeros(N_JOINTS + len(a), dtype=np.int32)
         return a, np.concatenate([hi, np.full(len(a), 1e9)]), np.concatenate([lo, need - dist]), sense
 
