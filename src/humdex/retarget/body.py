@@ -500,8 +500,8 @@ class BodyRetargeter:
 
     def _collision_rows(self, pts, hi, lo):
         """Bounds plus, when enabled, linearised 'stay outside the torso capsule' rows for the
-        elbows and wrists within 5 cm of the capsule's margin. Vectorised over the four points,
-        and the point Jacobians are computed only when one is that close (most frames: none)."""
+        elbows and wrists within 5 cm of the capsule's margin. Vectorised over the four points;
+        point Jacobians only for the capsule's points and the limbs that close."""
         col = self.config.collision
         if not col.enabled:
             return self._no_rows, hi, lo, self._no_sense
