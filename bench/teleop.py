@@ -56,7 +56,7 @@ if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():
 
 
 def _hand_stages(method: str = "mlp"):
-    """MLP hands, bare (`mlp`) or with the pinch step (`mlp_pinch`, teleop's default): a
+    """MLP hands, bare (`mlp`) or with the pinch closure (`mlp_pinch`, teleop's default): a
     shipped/trained model if there is one, else an untrained network of the same size (identical
     cost, timing only), falling back to the optimizer without torch."""
     from humdex.teleop.retargeting import HandStage, _shipped_model, build_hand_stages

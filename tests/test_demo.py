@@ -31,7 +31,7 @@ def test_demo_runs_end_to_end(tmp_path):
     summary, err = _demo("--stats", str(stats))
     assert summary["robot_mode"] in ("policy", "kinematic")
     assert summary["robot_mode_reason"] and "mode" in err  # says which mode and why
-    assert summary["hands"].startswith("MLP + pinch step (") and f"hands: {summary['hands']}" in err
+    assert summary["hands"].startswith("MLP + pinch closure (") and f"hands: {summary['hands']}" in err
     assert summary["fell"] is False
     assert summary["robot_steps"] > 100  # the robot ran at its 50 Hz for seconds
     assert summary["joint_tracking_error_rad"]["mean"] < 0.2

@@ -285,7 +285,7 @@ def test_realtime_scheduling_is_inherited_and_restored():
 
 
 def test_teleop_hands_close_the_operators_pinches_by_default():
-    """The default teleop hand stage (auto: the shipped MLP + pinch step) makes the robot's thumb
+    """The default teleop hand stage (auto: the shipped MLP + pinch closure) makes the robot's thumb
     meet the finger the operator pinches; the bare MLP misses most such contacts by millimetres."""
     from humdex.frames import HandKeypoints
     from humdex.retarget.hand import human_hand as hh
@@ -293,7 +293,7 @@ def test_teleop_hands_close_the_operators_pinches_by_default():
     from humdex.teleop.retargeting import build_hand_stages
 
     stages, desc = build_hand_stages("auto")
-    assert "pinch step" in desc and set(stages) == {"left", "right"}
+    assert "pinch closure" in desc and set(stages) == {"left", "right"}
     kin = WujiHandKinematics("right")
     poses = hh.canonical_keypoints(side="right")
     for finger, name in enumerate(("pinch_index", "pinch_middle", "pinch_ring", "pinch_little"), 1):

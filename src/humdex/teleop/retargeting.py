@@ -115,7 +115,7 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
                 if net.side != side:
                     raise AssetError(f"{path} is a {net.side} hand model, given for the {side} hand")
                 stages[side] = HandStage(side, PinchRefinedMLP(net) if pinch else net)
-            kind = "MLP + pinch step" if pinch else "MLP"
+            kind = "MLP + pinch closure" if pinch else "MLP"
             return stages, f"hands: {kind} ({', '.join(sorted(stages))})"
         if method in ("mlp", "mlp_pinch"):
             raise AssetError("no trained hand MLP: pass --hand-model SIDE=FILE (train one with "

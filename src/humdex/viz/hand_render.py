@@ -13,7 +13,7 @@ import numpy as np
 
 FINGER_COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:blue", "tab:purple")
 METHOD_STYLES = {"opt": ("-", "opt (optimizer)"), "mlp": ("--", "mlp (learned)"),
-                 "mlp_pinch": (":", "mlp_pinch (learned + pinch step)")}
+                 "mlp_pinch": (":", "mlp_pinch (learned + pinch closure)")}
 
 
 def _pyplot():
