@@ -114,9 +114,12 @@ def test_shipped_default_model_is_used_without_model_and_tracks_the_real_hand(tm
         assert default_model_path(side).stat().st_size < 1_000_000
         assert make_retargeter("mlp", side).side == side
     recording = shared_path(*REAL_RECORDING)
-    errors = {}
-    for method in ("opt", "mlp"):
+    errors, pinch = {}, {}
+    for method in ("opt", "mlp", "mlp_pinch"):
         assert main(["retarget", "hand", str(recording), "--format", "mediapipe21", "--side", "right",
                      "--method", method, "--out", str(tmp_path / f"{method}.npz"), "--quiet"]) == 0
-        errors[method] = _last_json(capsys)["mean_fingertip_error_mm"]
-    assert errors["mlp"] < errors["opt"] + 3.0, errors
+        line = _last_json(capsys)
+        errors[method], pinch[method] = line["mean_fingertip_error_mm"], line["pinch_success_rate"]
+    assert errors["mlp"] < errors["opt"] + 3.0 and errors["mlp_pinch"] < errors["opt"] + 3.0, errors
+    # the real hand's pinches: the bare network misses them, the pinch closure makes them
+    assert pinch["mlp_pinch"] >= 0.95 and pinch["mlp"] < pinch["mlp_pinch"], pinch
