@@ -103,6 +103,19 @@ def finger_scales(side: str, human_reach: Sequence[float] = REFERENCE_HUMAN_REAC
     return robot_finger_reach(side) / human
 
 
+def pinch_rule(human: np.ndarray, config: HandOptimizerConfig
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pinch rule for human fingertips (5, 3), per thumb-finger pair (4,): the share in
+    [0, 1] (smoothstep from `pinch_start` down to `pinch_full`), the robot distance it asks for
+    (d^2 / pinch_start: a 1.5 cm human pinch asks for 0.75 cm), the human thumb->finger vectors
+    (4, 3) and their lengths. The optimizer's pinch terms and the MLP's pinch closure share it."""
+    gap = human[1:] - human[0]
+    dist = np.sqrt((gap * gap).sum(axis=1))
+    t = np.minimum(np.maximum((config.pinch_start - dist) / (config.pinch_start - config.pinch_full),
+                              0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t), dist * dist / config.pinch_start, gap, dist
+
+
 class HandOptimizer(HandRetargeter):
     """Per-frame optimization retargeter of one Wuji hand (see module docstring)."""
 
@@ -218,12 +231,9 @@ class HandOptimizer(HandRetargeter):
     def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Weights (4,), target robot thumb-finger distances (4,) and the human thumb->finger
         directions (4, 3) from the human tips."""
-        cfg = self.config
-        gap = human[1:] - human[0]
-        dist = np.sqrt((gap * gap).sum(axis=1))
-        t = np.minimum(np.maximum((cfg.pinch_start - dist) / (cfg.pinch_start - cfg.pinch_full), 0.0), 1.0)
-        weight = cfg.pinch_weight / cfg.position_weight * t * t * (3.0 - 2.0 * t)
-        return weight, dist * dist / cfg.pinch_start, gap / np.maximum(dist, 1e-9)[:, None]
+        share, target, gap, dist = pinch_rule(human, self.config)
+        weight = self.config.pinch_weight / self.config.position_weight * share
+        return weight, target, gap / np.maximum(dist, 1e-9)[:, None]
 
     def _pinch_goal(self, goal, pinch_w, pinch_dist, pinch_dir) -> np.ndarray:
         """Fingertip goals moved toward the pinch (by its weight's share) to seed the lookup: the

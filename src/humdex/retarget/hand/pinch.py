@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from humdex.retarget.hand.kinematics import MujocoHandKinematics
-from humdex.retarget.hand.optimizer import HandOptimizerConfig
+from humdex.retarget.hand.optimizer import HandOptimizerConfig, pinch_rule
 
 _solve, _sqrt, _minimum, _maximum = np.linalg.solve, np.sqrt, np.minimum, np.maximum
 
@@ -48,23 +48,15 @@ class PinchCloser:
         self._basis = basis
         self._damping = damping * np.eye(15)  # m^2 per rad^2: keeps a step at a singular pose short
         self._pinch_start2 = config.pinch_start ** 2
-        self._ramp = 1.0 / (config.pinch_start - config.pinch_full)
 
     def pinching(self, fingertips: np.ndarray) -> bool:
         """Whether any human thumb-finger gap is inside the pinch zone (under `pinch_start`)."""
         gap = fingertips[1:] - fingertips[0]
         return bool((gap * gap).sum(axis=1).min() < self._pinch_start2)
 
-    def _pinch(self, human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Share s (4,) in [0, 1] (smoothstep, as the optimizer's weight) and robot distance (4,)."""
-        gap = human[1:] - human[0]
-        dist = _sqrt((gap * gap).sum(axis=1))
-        t = _minimum(_maximum((self.config.pinch_start - dist) * self._ramp, 0.0), 1.0)
-        return t * t * (3.0 - 2.0 * t), dist * dist / self.config.pinch_start
-
     def close(self, q: np.ndarray, fingertips: np.ndarray) -> np.ndarray:
         """Joints (20,): `q` with the thumb and pinching fingers moved to the wanted gaps."""
-        share, dist = self._pinch(np.asarray(fingertips, dtype=float))
+        share, dist, _, _ = pinch_rule(np.asarray(fingertips, dtype=float), self.config)
         active = np.flatnonzero(share > 0.0)
         q = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
         if not len(active):
