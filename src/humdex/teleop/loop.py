@@ -406,6 +406,7 @@ class TeleopLoop:
         try:
             start = sched.start()
             self.stats.started = start
+            self.stats.missed_events = sched.missed_events  # the scheduler's, read at summary
             self.tick(start, 0.0)
             while not self.quit and not (stop and stop()):
                 deadline = sched.advance()
@@ -414,9 +415,7 @@ class TeleopLoop:
                 if wake is not None:
                     self._serve_events(wake, deadline)
                 jitter = sched.spin_until(deadline)
-                if sched.missed != self.stats.missed_ticks:
-                    self.stats.missed_ticks = sched.missed
-                    self.stats.missed_events = list(sched.missed_events)
+                self.stats.missed_ticks = sched.missed
                 self.tick(deadline, jitter)
         finally:
             if notify is not None:

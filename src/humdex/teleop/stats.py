@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
@@ -95,8 +97,9 @@ class LoopStats:
         self.ticks = 0  #: grid ticks (one per period)
         self.event_ticks = 0  #: extra ticks woken by a fresh frame between grid ticks
         self.missed_ticks = 0
-        #: (monotonic time, deadlines skipped, seconds late) per late wake-up (the scheduler's)
-        self.missed_events: list[tuple[float, int, float]] = []
+        #: (monotonic time, deadlines skipped, seconds late) per late wake-up: the running
+        #: loop's scheduler records them (DeadlineScheduler.missed_events)
+        self.missed_events: Sequence[tuple[float, int, float]] = ()
         self.fresh_body = 0
         self.fresh_hands = 0
         self.published = 0
@@ -143,7 +146,7 @@ class LoopStats:
             "missed_ticks": self.missed_ticks,
             # when (s after the start), how many deadlines, how late (ms): the first 100
             "missed_tick_events": [[round(t - self.started, 3), n, round(late * 1e3, 1)]
-                                   for t, n, late in self.missed_events[:100]],
+                                   for t, n, late in islice(self.missed_events, 100)],
             "event_ticks": self.event_ticks,
             "fresh_body_frames": self.fresh_body,
             "fresh_hand_frames": self.fresh_hands,
