@@ -80,7 +80,7 @@ class MachineStallProbe:
     loop's ticks by ~30%).
 
     `stalls` after the block: (monotonic end, seconds, core) per stall, monotonic time being
-    shared by all processes; `overlaps(start, end)` says whether any stall touched that span.
+    shared by all processes; `outside(starts, ends)` says which spans no stall touched.
     """
 
     def __init__(self, threshold_s: float = 0.009, wait_s: float = 0.004) -> None:
@@ -106,9 +106,6 @@ class MachineStallProbe:
             self.stalls += [(end, length, core) for end, length in (json.loads(line) if line else [])]
         self.stalls.sort()
 
-    def overlaps(self, start: float, end: float) -> bool:
-        return any(s_end >= start and s_end - length <= end for s_end, length, _ in self.stalls)
-
     def outside(self, starts, ends):
         """Mask of the spans [starts[i], ends[i]] that no stall touched (vectorised overlaps)."""
         starts, ends = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
@@ -124,7 +121,8 @@ class MachineStallProbe:
         a period before its late deadline until it noticed), and the stalls of that window.
         With the frames' receive times and latencies (s): the latency percentiles (ms) of the
         frames whose way from receive to publish no stall touched."""
-        outside = sum(n for t, n, late in events if not self.overlaps(t - late - period, t))
+        noticed, skipped, late = np.asarray(events, dtype=float).reshape(-1, 3).T
+        outside = int(skipped[self.outside(noticed - late - period, noticed)].sum())
         window = [length for end, length, _ in self.stalls if since <= end <= until]
         out = {"missed_ticks_outside_machine_stalls": outside,
                "machine_stalls": len(window),
