@@ -115,6 +115,7 @@ def test_robot_mode_30hz_episodes_with_every_stamp(tmp_path, redis_server, publi
         assert first[name] is not None, name
     assert first["hand_tracking_right"] is None  # never published: recorded as absent
     assert episode.vector("state_body").shape == (30, 34)
+    assert episode.vector("action_neck").shape == (30, 2)  # HumDex's converter reads it
     # record times on the 30 Hz deadline grid (generous bounds: the CI machine is shared)
     dt = np.diff(episode.stamps("t_record_mono_ms"))
     assert abs(np.median(dt) - 1000 / 30) < 2.0 and dt.max() < 1000 / 30 + 25

@@ -95,3 +95,7 @@ def test_sim_process_speaks_the_contract(redis_server, tmp_path):
     assert "sim mode: kinematic" in err and "humdex assets fetch twist2" in err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["malformed_values"] >= 1 and summary["command_status_ticks"]["idle"] > 0
+    # this publisher writes only TWIST2's body key: the sim ran on and said so once, in one line
+    crash = [line for line in err.splitlines() if "TWIST2 low-level server would crash" in line]
+    assert len(crash) == 1 and "on action_hand_left_unitree_g1_with_hands (missing" in crash[0]
+    assert summary["twist2_gap_ticks"]["action_neck_unitree_g1_with_hands"] > 0

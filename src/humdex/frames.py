@@ -126,12 +126,16 @@ class RobotCommand:
 
     body: the 35-D TWIST2 command [vx, vy, root z, roll, pitch, yaw rate, 29 joints];
     hands: {"left": (20,), "right": (20,)} Wuji joint targets; hand_mode per side.
+    neck: (2,) [yaw, pitch] and dex3: {"left": (7,), "right": (7,)} Unitree Dex3 targets, the
+    rest of TWIST2's command keys; None / absent sides are published as zeros.
     """
 
     timestamp: float
     body: np.ndarray
     hands: dict[str, np.ndarray] = field(default_factory=dict)
     hand_mode: dict[str, str] = field(default_factory=dict)
+    neck: np.ndarray | None = None
+    dex3: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass

@@ -39,6 +39,9 @@ class CommandSample:
     hands: dict[str, np.ndarray] = field(default_factory=dict)
     hand_stamp_ms: dict[str, int] = field(default_factory=dict)
     hand_mode: dict[str, str] = field(default_factory=dict)
+    #: keys of TWIST2's command read set that are missing ("missing") or unusable ("malformed")
+    #: while a body command is on the bus: a TWIST2 low-level server would crash on each
+    twist2_gaps: dict[str, str] = field(default_factory=dict)
 
     def body_age_s(self, now: int | None = None) -> float:
         """Seconds since the body command was written (inf when there is none)."""
@@ -135,11 +138,20 @@ class Bus(ABC):
 
     # ---- command side -------------------------------------------------------------------
     def publish_command(self, command: RobotCommand, stamp_ms: int | None = None) -> None:
-        """Write body, hand targets and modes of `command` with one stamp (now by default)."""
+        """Write body, hand targets and modes of `command` with one stamp (now by default), in one
+        write. With a body it writes TWIST2's whole read set (`keys.twist2_read_set`): the Dex3
+        hand and neck targets too, zeros where the command has none, since TWIST2's low-level
+        server crashes on a missing key."""
         stamp = now_ms() if stamp_ms is None else int(stamp_ms)
         values: dict[str, str] = {}
         if command.body is not None:
             values[keys.action_body(self.robot)] = _dump_vector(command.body, keys.BODY_ACTION_DIM)
+            for side in keys.SIDES:
+                dex3 = command.dex3.get(side)
+                values[keys.dex3_hand_action(side, self.robot)] = _dump_vector(
+                    np.zeros(keys.DEX3_DOF) if dex3 is None else dex3, keys.DEX3_DOF)
+            neck = np.zeros(keys.NECK_DOF) if command.neck is None else command.neck
+            values[keys.action_neck(self.robot)] = _dump_vector(neck, keys.NECK_DOF)
             values[keys.T_ACTION] = str(stamp)
         for side, target in command.hands.items():
             values[keys.hand_action(side, self.robot)] = _dump_vector(target, keys.HAND_DOF)
@@ -155,12 +167,13 @@ class Bus(ABC):
         return self._decode_command(names, self._get_many(names), tuple(sides))
 
     def _command_names(self, sides: tuple[str, ...]) -> list[str]:
-        """The command keys for `sides`: body, t_action, then target, stamp and mode per side."""
+        """The command keys for `sides`: body, t_action, then target, stamp and mode per side,
+        then the rest of TWIST2's command keys (Dex3 hands, neck), read only to check them."""
         names = [keys.action_body(self.robot), keys.T_ACTION]
         for side in sides:
             names += [keys.hand_action(side, self.robot), keys.t_hand_action(side, self.robot),
                       keys.hand_mode(side, self.robot)]
-        return names
+        return names + list(keys.twist2_command_keys(self.robot))[1:]
 
     def _decode_command(self, names: list[str], raw: list, sides: tuple[str, ...]) -> CommandSample:
         sample = CommandSample()
@@ -179,6 +192,19 @@ class Bus(ABC):
             mode = self._mode(names[j + 2], raw[j + 2])
             if mode is not None:
                 sample.hand_mode[side] = mode
+        if raw[0] is not None:  # a publisher is on the bus: is its key set TWIST2's?
+            extra = len(keys.twist2_command_keys(self.robot)) - 1  # read last by _command_names
+            values = dict(zip(names[-extra:], raw[-extra:]))
+            for name, dim in keys.twist2_command_keys(self.robot).items():
+                if name == names[0]:
+                    value, decoded = raw[0], body
+                else:
+                    value = values[name]
+                    decoded = None if value is None else self._vector(name, value, dim)
+                if value is None:
+                    sample.twist2_gaps[name] = "missing"
+                elif decoded is None:
+                    sample.twist2_gaps[name] = "malformed"
         return sample
 
     # ---- state side ---------------------------------------------------------------------

@@ -42,6 +42,7 @@ EPISODE_PREFIX = "episode_"
 VECTOR_FIELDS: dict[str, int] = {
     "state_body": 34,
     "action_body": 35,
+    "action_neck": 2,
     "state_wuji_hand_left": 20,
     "state_wuji_hand_right": 20,
     "action_wuji_qpos_target_left": 20,

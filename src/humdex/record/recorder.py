@@ -4,7 +4,7 @@ frame triggers its slot's tick at its arrival, a stall deadline fills slots with
 writes it to the current episode at once.
 
 Robot mode records, per frame, the ego camera's JPEG (as it arrived), body state (34), hand
-states (2 x 20), body action (35), hand actions (2 x 20), the operator's hand tracking, and each
+states (2 x 20), body action (35), neck action (2), hand actions (2 x 20), the operator's hand tracking, and each
 value's own stamp next to the record time. Human mode records the operator camera and the
 retargeted body (35) and hand (2 x 20) targets the teleop loop publishes; no robot.
 
@@ -73,11 +73,15 @@ class _Spec:
     key: str
     kind: str  # vector | stamp | json
     dim: int = 0
+    absent: object = None  #: recorded when the key is not on the bus
 
 
 def _specs(mode: str, robot: str) -> list[_Spec]:
     specs = [_Spec("action_body", keys.action_body(robot), "vector", keys.BODY_ACTION_DIM),
-             _Spec("t_action", keys.T_ACTION, "stamp")]
+             _Spec("t_action", keys.T_ACTION, "stamp"),
+             # HumDex's converter reads it from every frame; zeros: the robot has no neck
+             _Spec("action_neck", keys.action_neck(robot), "vector", keys.NECK_DOF,
+                   absent=[0.0] * keys.NECK_DOF)]
     for side in keys.SIDES:
         specs += [_Spec(f"action_wuji_qpos_target_{side}", keys.hand_action(side, robot), "vector",
                         keys.HAND_DOF),
@@ -114,7 +118,7 @@ class BusSampler:
     def sample(self) -> dict:
         values = {}
         for spec, raw in zip(self.specs, self.bus.get_many(self.names), strict=True):
-            values[spec.field] = None if raw is None else self._decode(spec, raw)
+            values[spec.field] = spec.absent if raw is None else self._decode(spec, raw)
             if spec.kind == "json":
                 tracking = values[spec.field]
                 stamp = tracking.get("timestamp") if isinstance(tracking, dict) else None

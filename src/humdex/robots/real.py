@@ -10,6 +10,7 @@ Code written against SimRobot runs unchanged against this.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class RealRobot(Robot):
                 raise HumdexError(f"{side} hand target must be 20 finite floats, got shape {target.shape}")
             lo, hi = self.hand_limits[side]
             hands[side] = np.clip(target, lo, hi)
-        self.bus.publish_command(RobotCommand(command.timestamp, body, hands, dict(command.hand_mode)))
+        self.bus.publish_command(replace(command, body=body, hands=hands))  # neck, Dex3 as given
 
     def step(self) -> None:
         """Wait for the next control tick (deadline schedule; a late caller is not made later)."""

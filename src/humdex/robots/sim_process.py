@@ -9,10 +9,15 @@ Stale commands: the operator's process can die or stall. A command older than 20
 robot keeps doing the last thing it was told); after 1 s without a fresh one the command blends
 linearly, over 1 s, to the idle command (stand still at the default pose). A fresh command takes
 over at once.
+
+Contract check: each tick also reads the rest of TWIST2's command keys. Where a publisher leaves
+one out, the sim still runs (it needs only the body), but says once, in one line, which key a
+TWIST2 low-level server would crash on, and counts the ticks per key in its summary.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -89,25 +94,33 @@ class LoopStats:
     wall_s: float = 0.0
     sim_s: float = 0.0
     status_ticks: Counter = field(default_factory=Counter)
+    twist2_gap_ticks: Counter = field(default_factory=Counter)  #: ticks each TWIST2 key was unusable
 
     def as_dict(self) -> dict:
         return {"ticks": self.ticks, "overruns": self.overruns, "wall_s": round(self.wall_s, 3),
                 "sim_s": round(self.sim_s, 3),
                 "real_time_factor": round(self.sim_s / self.wall_s, 3) if self.wall_s > 0 else None,
-                "command_status_ticks": dict(self.status_ticks)}
+                "command_status_ticks": dict(self.status_ticks),
+                "twist2_gap_ticks": dict(self.twist2_gap_ticks)}
+
+
+def _stderr_line(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
 
 
 class SimLoop:
     """Bridges a Robot and a Bus (and optionally a camera stream) tick by tick."""
 
     def __init__(self, robot: Robot, bus: Bus, camera=None, watchdog: CommandWatchdog | None = None,
-                 clock_ms: Callable[[], int] = now_ms):
+                 clock_ms: Callable[[], int] = now_ms, warn: Callable[[str], None] = _stderr_line):
         self.robot = robot
         self.bus = bus
         self.camera = camera
         self.watchdog = watchdog or CommandWatchdog()
         self.clock_ms = clock_ms
+        self.warn = warn
         self.stats = LoopStats()
+        self._warned = False
 
     def tick(self) -> None:
         """Read → judge age → apply → step → publish (one control period of robot time)."""
@@ -129,7 +142,20 @@ class SimLoop:
         self._after_publish()
         return sample
 
+    def _check_twist2(self, sample: CommandSample) -> None:
+        """Count the TWIST2 keys this tick lacks; the first time, say which one in one line."""
+        self.stats.twist2_gap_ticks.update(sample.twist2_gaps.keys())
+        if sample.twist2_gaps and not self._warned:
+            self._warned = True
+            name, why = next(iter(sample.twist2_gaps.items()))  # the first one TWIST2 reads
+            others = [n for n in sample.twist2_gaps if n != name]
+            self.warn(f"humdex sim: warning: a TWIST2 low-level server would crash on {name} "
+                      f"({why} on the bus){'; also ' + ', '.join(others) if others else ''}: the "
+                      f"publisher must write the full key set each tick (see humdex.bus.keys); "
+                      f"the sim keeps running")
+
     def _advance(self, sample: CommandSample) -> None:
+        self._check_twist2(sample)
         now = self.clock_ms()
         body = self.watchdog.select(sample.body, sample.body_stamp_ms, now)
         self.stats.status_ticks[self.watchdog.status] += 1
