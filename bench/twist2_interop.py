@@ -1,0 +1,301 @@
+"""TWIST2 interop: TWIST2's own low-level server driven by `humdex teleop`, and the official HumDex
+converter reading a fresh `humdex record` recording, both run unchanged from local checkouts.
+
+    python bench/twist2_interop.py --twist2 TWIST2_CHECKOUT [--humdex HUMDEX_CHECKOUT]
+                                   [--bvh CLIP.bvh] [--seconds 20] [--policy-hz 50] [--python PY]
+
+Robot half: a private redis-server on 127.0.0.1:6379 (the port TWIST2 hard-codes; a taken port is
+reported, never shared), `humdex teleop` streaming the clip, then TWIST2's unchanged
+`deploy_real/server_low_level_g1_sim.py` (as its sim2sim.sh runs it, on the CPU) under a virtual
+display (Xvfb) for its passive viewer when there is no DISPLAY. Reported: whether the server was
+alive at the end, its policy rate (its own printed lines, and its GETs counted by Redis: four per
+policy tick), and roll/pitch read back from state_body_* (fell: |roll| or |pitch| > 1 rad).
+
+Data half (--humdex): `humdex sim` (kinematic, small camera) fed by `humdex teleop`, recorded by
+`humdex record`, then the checkout's `act/convert_to_hdf5.py --verify` on those episodes.
+
+Prints one JSON line. A missing checkout file or dependency is one line `twist2_interop: missing:
+...` on stderr (and `"missing"` in the JSON), exit status 2. TWIST2's code is run, never copied.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+TWIST2_PORT = 6379  # hard-coded in TWIST2's servers (redis.Redis(host='localhost', port=6379))
+SERVER = Path("deploy_real") / "server_low_level_g1_sim.py"
+XML = Path("assets") / "g1" / "g1_sim2sim_29dof.xml"
+POLICY = Path("assets") / "ckpts" / "twist2_1017_20k.onnx"
+CONVERTER = Path("act") / "convert_to_hdf5.py"
+TWIST2_MODULES = ("redis", "mujoco", "mujoco.viewer", "torch", "rich", "tqdm", "onnxruntime", "numpy")
+HUMDEX_MODULES = ("h5py", "numpy", "PIL", "tqdm")
+FALL_TILT_RAD = 1.0
+
+
+class Missing(Exception):
+    """A checkout file, a program or a Python module the check needs is not there."""
+
+
+def missing_modules(python: str, modules: tuple[str, ...]) -> list[str]:
+    code = ("import importlib, sys\nbad = []\nfor m in sys.argv[1:]:\n    try: importlib.import_module(m)\n"
+            "    except Exception: bad.append(m)\nprint(' '.join(bad))")
+    out = subprocess.run([python, "-c", code, *modules], capture_output=True, text=True, timeout=120)
+    return out.stdout.split() if out.returncode == 0 else list(modules)
+
+
+def check_inputs(args) -> None:
+    need = [args.twist2 / SERVER, args.twist2 / XML, args.twist2 / POLICY, args.bvh]
+    if args.humdex is not None:
+        need.append(args.humdex / CONVERTER)
+    absent = [str(p) for p in need if not p.is_file()]
+    if absent:
+        raise Missing(", ".join(absent))
+    if not shutil.which("redis-server"):
+        raise Missing("redis-server (apt-get install redis-server)")
+    if not os.environ.get("DISPLAY") and not shutil.which("Xvfb"):
+        raise Missing("a display for TWIST2's passive viewer: set DISPLAY or install Xvfb (apt-get install xvfb)")
+    bad = missing_modules(args.python, TWIST2_MODULES + (HUMDEX_MODULES if args.humdex else ()))
+    if bad:
+        raise Missing(f"Python modules {', '.join(bad)} in {args.python} (pip install {' '.join(bad)})")
+
+
+def port_taken(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+class Processes:
+    """The processes this check starts, each logging to a file; all stopped on exit."""
+
+    def __init__(self, workdir: Path):
+        self.workdir = workdir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, argv: list[str], **kw) -> subprocess.Popen:
+        log = open(self.workdir / f"{name}.log", "w")
+        self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **kw)
+        log.close()
+        return self.procs[name]
+
+    def log(self, name: str) -> str:
+        return (self.workdir / f"{name}.log").read_text(errors="replace")
+
+    def stop(self, name: str, sig: int = signal.SIGTERM) -> int | None:
+        proc = self.procs.pop(name, None)
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            proc.send_signal(sig)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        return proc.returncode
+
+    def stop_all(self) -> None:
+        for name in reversed(list(self.procs)):
+            self.stop(name)
+
+
+def wait_for(predicate, timeout_s: float, what: str, procs: Processes, watch: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        proc = procs.procs.get(watch)
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"{watch} exited before {what}: {procs.log(watch)[-800:]}")
+        time.sleep(0.1)
+    raise RuntimeError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def start_redis(procs: Processes) -> None:
+    procs.start("redis", ["redis-server", "--port", str(TWIST2_PORT), "--bind", "127.0.0.1", "--save", "",
+                          "--appendonly", "no", "--dir", str(procs.workdir)])
+    wait_for(lambda: port_taken(TWIST2_PORT), 10, "redis-server", procs, "redis")
+
+
+def start_display(procs: Processes, env: dict) -> None:
+    """A small virtual screen (the viewer's window, rendered in software, stays cheap); Xvfb picks
+    a free display number and writes it once it accepts clients."""
+    if os.environ.get("DISPLAY"):
+        return
+    proc = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "480x360x24", "-nolisten", "tcp"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    procs.procs["xvfb"] = proc
+    number = proc.stdout.readline().strip()
+    if not number.isdigit():
+        raise RuntimeError("Xvfb did not start")
+    env["DISPLAY"] = f":{number}"
+
+
+def teleop_argv(bvh: Path, seconds: float, hands: str = "none") -> list[str]:
+    return [sys.executable, "-m", "humdex", "teleop", "--body", f"bvh:{bvh}?loop=1", "--hands", hands,
+            "--robot", f"redis://127.0.0.1:{TWIST2_PORT}/0", "--seconds", f"{seconds:g}"]
+
+
+def robot_half(args, procs: Processes, client, env: dict) -> dict:
+    from humdex.bus import keys
+
+    start_display(procs, env)
+    # humdex first: TWIST2's server reads the command keys on its first tick
+    procs.start("teleop", teleop_argv(args.bvh, args.seconds + 90), env=env)
+    read_set = list(keys.twist2_read_set())
+    wait_for(lambda: all(v is not None for v in client.mget(read_set)), 90,
+             "humdex teleop to publish TWIST2's read set", procs, "teleop")
+    twist2_env = dict(env, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+                      LP_NUM_THREADS="1")
+    procs.start("twist2", [args.python, SERVER.name, "--xml", str(Path("..") / XML),
+                           "--policy", str((args.twist2 / POLICY).resolve()), "--device", "cpu",
+                           "--measure_fps", "1", "--policy_frequency", str(args.policy_hz),
+                           "--limit_fps", "1"], cwd=args.twist2 / "deploy_real", env=twist2_env)
+    state_key = keys.state_body()
+    wait_for(lambda: _state(client, state_key) is not None, 120, "TWIST2's first state", procs, "twist2")
+    gets0, t0 = _get_calls(client), time.monotonic()
+    roll = pitch = 0.0
+    fell_at = None
+    last_stamp, stamps_seen, action_age_max = None, 0, 0.0
+    while time.monotonic() - t0 < args.seconds and procs.procs["twist2"].poll() is None:
+        state = _state(client, state_key)
+        stamp, t_action = client.mget([keys.T_STATE, keys.T_ACTION])
+        action_age_max = max(action_age_max, time.time() - int(t_action) / 1000)
+        if state is not None:
+            roll, pitch = max(roll, abs(state[3])), max(pitch, abs(state[4]))
+            if fell_at is None and max(abs(state[3]), abs(state[4])) > FALL_TILT_RAD:
+                fell_at = round(time.monotonic() - t0, 2)
+        if stamp is not None and stamp != last_stamp:
+            last_stamp, stamps_seen = stamp, stamps_seen + 1
+        time.sleep(0.1)
+    elapsed = time.monotonic() - t0
+    rate_by_gets = (_get_calls(client) - gets0) / 4 / elapsed
+    state_age_s = None if last_stamp is None else round(time.time() - int(last_stamp) / 1000, 3)
+    alive = procs.procs["twist2"].poll() is None
+    teleop_alive = procs.procs["teleop"].poll() is None
+    log = procs.log("twist2")  # before the stop, whose KeyboardInterrupt it prints
+    code = procs.stop("twist2", signal.SIGINT)
+    procs.stop("teleop", signal.SIGINT)
+    procs.stop("xvfb")
+    printed = [float(x) for x in re.findall(r"Policy Execution FPS \(last 100 steps\): ([0-9.]+) Hz", log)]
+    crash = next((line for line in log.splitlines() if "Error" in line or "Traceback" in line), None)
+    return {"server": str(SERVER), "policy_hz_asked": args.policy_hz, "seconds": round(elapsed, 1),
+            "alive": alive and crash is None and state_age_s is not None and state_age_s < 1.0,
+            "crash": crash, "exit_code_after_stop": code,
+            "policy_hz_by_redis_gets": round(rate_by_gets, 1),
+            # its sim steps 1 kHz of robot time per wall second at best; below that the policy
+            # still runs at policy_hz of robot time, the machine is just slower than real time
+            "server_real_time_factor": round(rate_by_gets / args.policy_hz, 2),
+            "policy_hz_printed_median": sorted(printed)[len(printed) // 2] if printed else None,
+            "policy_hz_printed_min": min(printed) if printed else None,
+            "state_age_at_end_s": state_age_s,
+            "humdex_teleop_alive": teleop_alive, "t_action_max_age_s": round(action_age_max, 3),
+            "max_abs_roll_rad": round(roll, 3), "max_abs_pitch_rad": round(pitch, 3),
+            "fell": fell_at is not None, "fell_at_s": fell_at}
+
+
+def _state(client, key: str) -> list | None:
+    raw = client.get(key)
+    value = None if raw is None else json.loads(raw)
+    return value if isinstance(value, list) and len(value) == 34 else None  # its first write is 127 zeros
+
+
+def _get_calls(client) -> int:
+    return int(client.info("commandstats").get("cmdstat_get", {}).get("calls", 0))
+
+
+def data_half(args, procs: Processes, client, env: dict) -> dict:
+    client.flushdb()
+    url = f"redis://127.0.0.1:{TWIST2_PORT}/0"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    out = procs.workdir / "recording"
+    procs.start("sim", [sys.executable, "-m", "humdex", "sim", "--redis", url, "--no-policy",
+                        "--camera", "160x120@30", "--camera-endpoint", endpoint], env=env)
+    procs.start("teleop", teleop_argv(args.bvh, 120, hands="synthetic"), env=env)
+    from humdex.bus import keys
+
+    wait_for(lambda: client.get(keys.state_body()) is not None and client.get(keys.action_body()) is not None,
+             90, "humdex sim and teleop on the bus", procs, "sim")
+    record = subprocess.run([sys.executable, "-m", "humdex", "record", "--robot-data", "--redis", url,
+                             "--camera", endpoint, "--out", str(out), "--task", "twist2 interop",
+                             "--episode-seconds", "2", "--episodes", str(args.episodes), "--quiet"],
+                            capture_output=True, text=True, timeout=180, env=env)
+    procs.stop("teleop", signal.SIGINT)
+    procs.stop("sim", signal.SIGINT)
+    episodes = sorted(p.name for p in out.glob("episode_*")) if out.is_dir() else []
+    result = {"record_exit": record.returncode, "episodes": episodes}
+    if record.returncode != 0 or not episodes:
+        result["record_error"] = (record.stderr or record.stdout)[-600:]
+        return result
+    convert = subprocess.run([args.python, CONVERTER.name, "--dataset_dir", str(out),
+                              "--output", str(procs.workdir / "dataset.hdf5"), "--verify"],
+                             cwd=args.humdex / "act", capture_output=True, text=True, timeout=300,
+                             env=dict(env, OMP_NUM_THREADS="1"))
+    text = convert.stdout + convert.stderr
+    result.update({"converter": str(CONVERTER), "converter_exit": convert.returncode,
+                   "verified": convert.returncode == 0 and "All verification checks passed" in text})
+    if not result["verified"]:
+        result["converter_error"] = text.strip().splitlines()[-1] if text.strip() else ""
+    return result
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--twist2", type=Path, required=True, help="a local checkout of amazon-far/TWIST2")
+    p.add_argument("--humdex", type=Path, help="a local checkout of the official HumDex repository")
+    p.add_argument("--bvh", type=Path, default=SHARED / "data" / "mocap" / "cmu_01_01.bvh",
+                   help="the clip humdex teleop streams (looped)")
+    p.add_argument("--seconds", type=float, default=20.0, help="how long TWIST2's server runs")
+    p.add_argument("--policy-hz", type=int, default=50, help="TWIST2's --policy_frequency")
+    p.add_argument("--episodes", type=int, default=2, help="episodes recorded for the data half")
+    p.add_argument("--python", default=sys.executable,
+                   help="the interpreter that runs TWIST2's and HumDex's programs (their dependencies)")
+    args = p.parse_args()
+    result: dict = {"bench": "twist2_interop"}
+    try:
+        check_inputs(args)
+        if port_taken(TWIST2_PORT):
+            raise Missing(f"a free 127.0.0.1:{TWIST2_PORT} (TWIST2 hard-codes it; something listens there)")
+    except Missing as exc:
+        print(f"twist2_interop: missing: {exc}", file=sys.stderr)
+        print(json.dumps({**result, "missing": str(exc)}))
+        return 2
+    import redis
+
+    workdir = Path(tempfile.mkdtemp(prefix="twist2_interop_"))
+    procs = Processes(workdir)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT / "src"), os.environ.get("PYTHONPATH")])))
+    try:
+        start_redis(procs)
+        client = redis.Redis(port=TWIST2_PORT)
+        result["robot"] = robot_half(args, procs, client, env)
+        if args.humdex is not None:
+            result["data"] = data_half(args, procs, client, env)
+    except RuntimeError as exc:
+        result["error"] = str(exc)
+    finally:
+        procs.stop_all()
+        shutil.rmtree(workdir, ignore_errors=True)
+    print(json.dumps(result))
+    robot = result.get("robot", {})
+    ok = robot.get("alive") and robot.get("humdex_teleop_alive") and not robot["fell"] and \
+        (args.humdex is None or result.get("data", {}).get("verified"))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
