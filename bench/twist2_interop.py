@@ -2,7 +2,8 @@
 converter reading a fresh `humdex record` recording, both run unchanged from local checkouts.
 
     python bench/twist2_interop.py --twist2 TWIST2_CHECKOUT [--humdex HUMDEX_CHECKOUT]
-                                   [--bvh CLIP.bvh] [--seconds 20] [--policy-hz 50] [--python PY]
+                                   [--deploy CHECKPOINT] [--bvh CLIP.bvh] [--seconds 20]
+                                   [--policy-hz 50] [--python PY]
 
 Robot half: a private redis-server on 127.0.0.1:6379 (the port TWIST2 hard-codes; a taken port is
 reported, never shared), `humdex teleop` streaming the clip, then TWIST2's unchanged
@@ -10,6 +11,8 @@ reported, never shared), `humdex teleop` streaming the clip, then TWIST2's uncha
 display (Xvfb) for its passive viewer when there is no DISPLAY. Reported: whether the server was
 alive at the end, its policy rate (its own printed lines, and its GETs counted by Redis: four per
 policy tick), and roll/pitch read back from state_body_* (fell: |roll| or |pitch| > 1 rad).
+With --deploy CHECKPOINT the same server is then handed over to `humdex deploy` (Wuji hand states
+from `humdex hand-server --driver loopback-test`, the stand-in for the hands) and watched again.
 
 Data half (--humdex): `humdex sim` (kinematic, small camera) fed by `humdex teleop`, recorded by
 `humdex record`, then the checkout's `act/convert_to_hdf5.py --verify` on those episodes.
@@ -59,12 +62,16 @@ def missing_modules(python: str, modules: tuple[str, ...]) -> list[str]:
 
 
 def check_inputs(args) -> None:
-    need = [args.twist2 / SERVER, args.twist2 / XML, args.twist2 / POLICY, args.bvh]
+    need = {"a checkout of amazon-far/TWIST2 (--twist2)": [args.twist2 / f for f in (SERVER, XML, POLICY)],
+            "the clip (--bvh)": [args.bvh]}
     if args.humdex is not None:
-        need.append(args.humdex / CONVERTER)
-    absent = [str(p) for p in need if not p.is_file()]
-    if absent:
-        raise Missing(", ".join(absent))
+        need["a checkout of the official HumDex repository (--humdex)"] = [args.humdex / CONVERTER]
+    for what, files in need.items():
+        absent = [str(f) for f in files if not f.is_file()]
+        if absent:
+            raise Missing(f"{', '.join(absent)}: not {what}")
+    if args.deploy is not None and not args.deploy.is_dir():
+        raise Missing(f"{args.deploy}: not a checkpoint folder (--deploy)")
     if not shutil.which("redis-server"):
         raise Missing("redis-server (apt-get install redis-server)")
     if not os.environ.get("DISPLAY") and not shutil.which("Xvfb"):
@@ -151,11 +158,13 @@ def teleop_argv(bvh: Path, seconds: float, hands: str = "none") -> list[str]:
 
 
 def robot_half(args, procs: Processes, client, env: dict) -> dict:
+    """TWIST2's server started on humdex teleop's stream, then (with --deploy) handed over to
+    `humdex deploy` with loopback hand servers publishing the Wuji hand states it observes."""
     from humdex.bus import keys
 
     start_display(procs, env)
     # humdex first: TWIST2's server reads the command keys on its first tick
-    procs.start("teleop", teleop_argv(args.bvh, args.seconds + 90), env=env)
+    procs.start("teleop", teleop_argv(args.bvh, args.seconds + 120), env=env)
     read_set = list(keys.twist2_read_set())
     wait_for(lambda: all(v is not None for v in client.mget(read_set)), 90,
              "humdex teleop to publish TWIST2's read set", procs, "teleop")
@@ -165,45 +174,64 @@ def robot_half(args, procs: Processes, client, env: dict) -> dict:
                            "--policy", str((args.twist2 / POLICY).resolve()), "--device", "cpu",
                            "--measure_fps", "1", "--policy_frequency", str(args.policy_hz),
                            "--limit_fps", "1"], cwd=args.twist2 / "deploy_real", env=twist2_env)
-    state_key = keys.state_body()
-    wait_for(lambda: _state(client, state_key) is not None, 120, "TWIST2's first state", procs, "twist2")
+    wait_for(lambda: _state(client, keys.state_body()) is not None, 120, "TWIST2's first state",
+             procs, "twist2")
+    result = {"server": str(SERVER), "policy_hz_asked": args.policy_hz,
+              "teleop": watch_server(args, procs, client, "teleop")}
+    procs.stop("teleop", signal.SIGINT)
+    if args.deploy is not None and result["teleop"]["alive"]:
+        url = f"redis://127.0.0.1:{TWIST2_PORT}/0"
+        for side in keys.SIDES:
+            procs.start(f"hand_{side}", [sys.executable, "-m", "humdex", "hand-server", "--side", side,
+                                         "--driver", "loopback-test", "--redis", url], env=env)
+        before = client.get(keys.T_ACTION)
+        procs.start("deploy", [sys.executable, "-m", "humdex", "deploy", "--policy", str(args.deploy),
+                               "--robot", url, "--seconds", f"{args.seconds + 120:g}", "--threads", "1"],
+                    env=env)
+        wait_for(lambda: client.get(keys.T_ACTION) != before, 120, "humdex deploy to publish", procs, "deploy")
+        result["deploy"] = watch_server(args, procs, client, "deploy")
+        procs.stop("deploy", signal.SIGINT)
+    result["server_log_tail"] = procs.log("twist2")[-300:] if not result["teleop"]["alive"] else None
+    procs.stop("twist2", signal.SIGINT)
+    procs.stop("xvfb")
+    return result
+
+
+def watch_server(args, procs: Processes, client, publisher: str) -> dict:
+    """`args.seconds` of TWIST2's server on one humdex stream: alive, rate, tilt, command age."""
+    from humdex.bus import keys
+
+    log_start = len(procs.log("twist2"))
     gets0, t0 = _get_calls(client), time.monotonic()
-    roll = pitch = 0.0
-    fell_at = None
-    last_stamp, stamps_seen, action_age_max = None, 0, 0.0
+    roll = pitch = action_age_max = 0.0
+    fell_at = last_stamp = None
     while time.monotonic() - t0 < args.seconds and procs.procs["twist2"].poll() is None:
-        state = _state(client, state_key)
+        state = _state(client, keys.state_body())
         stamp, t_action = client.mget([keys.T_STATE, keys.T_ACTION])
         action_age_max = max(action_age_max, time.time() - int(t_action) / 1000)
         if state is not None:
             roll, pitch = max(roll, abs(state[3])), max(pitch, abs(state[4]))
             if fell_at is None and max(abs(state[3]), abs(state[4])) > FALL_TILT_RAD:
                 fell_at = round(time.monotonic() - t0, 2)
-        if stamp is not None and stamp != last_stamp:
-            last_stamp, stamps_seen = stamp, stamps_seen + 1
+        last_stamp = stamp or last_stamp
         time.sleep(0.1)
     elapsed = time.monotonic() - t0
-    rate_by_gets = (_get_calls(client) - gets0) / 4 / elapsed
+    rate = (_get_calls(client) - gets0) / 4 / elapsed
     state_age_s = None if last_stamp is None else round(time.time() - int(last_stamp) / 1000, 3)
     alive = procs.procs["twist2"].poll() is None
-    teleop_alive = procs.procs["teleop"].poll() is None
-    log = procs.log("twist2")  # before the stop, whose KeyboardInterrupt it prints
-    code = procs.stop("twist2", signal.SIGINT)
-    procs.stop("teleop", signal.SIGINT)
-    procs.stop("xvfb")
+    log = procs.log("twist2")[log_start:]
     printed = [float(x) for x in re.findall(r"Policy Execution FPS \(last 100 steps\): ([0-9.]+) Hz", log)]
     crash = next((line for line in log.splitlines() if "Error" in line or "Traceback" in line), None)
-    return {"server": str(SERVER), "policy_hz_asked": args.policy_hz, "seconds": round(elapsed, 1),
+    return {"seconds": round(elapsed, 1),
             "alive": alive and crash is None and state_age_s is not None and state_age_s < 1.0,
-            "crash": crash, "exit_code_after_stop": code,
-            "policy_hz_by_redis_gets": round(rate_by_gets, 1),
+            "crash": crash, "policy_hz_by_redis_gets": round(rate, 1),
             # its sim steps 1 kHz of robot time per wall second at best; below that the policy
             # still runs at policy_hz of robot time, the machine is just slower than real time
-            "server_real_time_factor": round(rate_by_gets / args.policy_hz, 2),
+            "server_real_time_factor": round(rate / args.policy_hz, 2),
             "policy_hz_printed_median": sorted(printed)[len(printed) // 2] if printed else None,
-            "policy_hz_printed_min": min(printed) if printed else None,
             "state_age_at_end_s": state_age_s,
-            "humdex_teleop_alive": teleop_alive, "t_action_max_age_s": round(action_age_max, 3),
+            f"humdex_{publisher}_alive": procs.procs[publisher].poll() is None,
+            "t_action_max_age_s": round(action_age_max, 3),
             "max_abs_roll_rad": round(roll, 3), "max_abs_pitch_rad": round(pitch, 3),
             "fell": fell_at is not None, "fell_at_s": fell_at}
 
@@ -253,6 +281,15 @@ def data_half(args, procs: Processes, client, env: dict) -> dict:
     return result
 
 
+def passed(result: dict, args) -> bool:
+    """Every stream kept the server alive and upright, its publisher alive; the data verified."""
+    robot = result.get("robot", {})
+    streams = [robot.get("teleop")] + ([robot.get("deploy")] if args.deploy else [])
+    good = all(w and w["alive"] and not w["fell"] and all(v for k, v in w.items() if k.startswith("humdex_"))
+               for w in streams)
+    return good and (args.humdex is None or bool(result.get("data", {}).get("verified")))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--twist2", type=Path, required=True, help="a local checkout of amazon-far/TWIST2")
@@ -261,6 +298,8 @@ def main() -> int:
                    help="the clip humdex teleop streams (looped)")
     p.add_argument("--seconds", type=float, default=20.0, help="how long TWIST2's server runs")
     p.add_argument("--policy-hz", type=int, default=50, help="TWIST2's --policy_frequency")
+    p.add_argument("--deploy", type=Path, help="an ACT checkpoint folder: also drive TWIST2's server "
+                   "with humdex deploy (Wuji hand states from loopback hand servers)")
     p.add_argument("--episodes", type=int, default=2, help="episodes recorded for the data half")
     p.add_argument("--python", default=sys.executable,
                    help="the interpreter that runs TWIST2's and HumDex's programs (their dependencies)")
@@ -291,9 +330,7 @@ def main() -> int:
         procs.stop_all()
         shutil.rmtree(workdir, ignore_errors=True)
     print(json.dumps(result))
-    robot = result.get("robot", {})
-    ok = robot.get("alive") and robot.get("humdex_teleop_alive") and not robot["fell"] and \
-        (args.humdex is None or result.get("data", {}).get("verified"))
+    ok = passed(result, args)
     return 0 if ok else 1
 
 
