@@ -57,7 +57,8 @@ class Missing(Exception):
 def missing_modules(python: str, modules: tuple[str, ...]) -> list[str]:
     code = ("import importlib, sys\nbad = []\nfor m in sys.argv[1:]:\n    try: importlib.import_module(m)\n"
             "    except Exception: bad.append(m)\nprint(' '.join(bad))")
-    out = subprocess.run([python, "-c", code, *modules], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([python, "-c", code, *modules], capture_output=True, text=True, timeout=120,
+                         check=False)
     return out.stdout.split() if out.returncode == 0 else list(modules)
 
 
@@ -94,9 +95,8 @@ class Processes:
         self.procs: dict[str, subprocess.Popen] = {}
 
     def start(self, name: str, argv: list[str], **kw) -> subprocess.Popen:
-        log = open(self.workdir / f"{name}.log", "w")
-        self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **kw)
-        log.close()
+        with open(self.workdir / f"{name}.log", "w") as log:
+            self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **kw)
         return self.procs[name]
 
     def log(self, name: str) -> str:
@@ -261,7 +261,7 @@ def data_half(args, procs: Processes, client, env: dict) -> dict:
     record = subprocess.run([sys.executable, "-m", "humdex", "record", "--robot-data", "--redis", url,
                              "--camera", endpoint, "--out", str(out), "--task", "twist2 interop",
                              "--episode-seconds", "2", "--episodes", str(args.episodes), "--quiet"],
-                            capture_output=True, text=True, timeout=180, env=env)
+                            capture_output=True, text=True, timeout=180, env=env, check=False)
     procs.stop("teleop", signal.SIGINT)
     procs.stop("sim", signal.SIGINT)
     episodes = sorted(p.name for p in out.glob("episode_*")) if out.is_dir() else []
@@ -272,7 +272,7 @@ def data_half(args, procs: Processes, client, env: dict) -> dict:
     convert = subprocess.run([args.python, CONVERTER.name, "--dataset_dir", str(out),
                               "--output", str(procs.workdir / "dataset.hdf5"), "--verify"],
                              cwd=args.humdex / "act", capture_output=True, text=True, timeout=300,
-                             env=dict(env, OMP_NUM_THREADS="1"))
+                             env=dict(env, OMP_NUM_THREADS="1"), check=False)
     text = convert.stdout + convert.stderr
     result.update({"converter": str(CONVERTER), "converter_exit": convert.returncode,
                    "verified": convert.returncode == 0 and "All verification checks passed" in text})

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 import redis
-
 from conftest import shared_path
+
 from humdex.bus import keys
 from humdex.bus.inprocess import InProcessBus
 from humdex.bus.redis_bus import RedisBus
