@@ -76,7 +76,8 @@ def test_deploy_tick(tmp_path, empty_bus, redis_server):
 
     from humdex.policy.act.deploy import DeployConfig, DeployLoop
 
-    loop = DeployLoop(_checkpoint(tmp_path), empty_bus, None, DeployConfig(policy="-", seconds=0.2))
+    loop = DeployLoop(_checkpoint(tmp_path), empty_bus, None, DeployConfig(policy="-", seconds=1.0,
+                                                                    inference="thread"))
     with FakeRobot(RedisBus.from_url(redis_server.url)):
         loop.wait_until_ready()
         report = loop.run()
