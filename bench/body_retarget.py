@@ -1,7 +1,7 @@
 """Whole-body retargeting benchmark: IK speed (frames/s, per-frame latency) and quality
 (limb-direction error), against plain mink with the same targets measured in the same run.
 
-    python bench/body_retarget.py [--runs 5] [--clips a.bvh b.bvh] [--gmr PATH]
+    python bench/body_retarget.py [--runs 5] [--clips a.bvh b.bvh] [--gmr PATH [--gmr-frames N]]
 
 Prints ONE JSON line. One thread (single-threaded BLAS; --pin also pins it to one CPU); file
 loading excluded. IK throughput = retarget_motion over the whole clip (targets + IK).
@@ -24,27 +24,41 @@ import numpy as np  # noqa: E402
 from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-DEFAULT_CLIPS = [SHARED / "cmu_01_01.bvh", SHARED / "bandai1_bow_active_001.bvh"]
+REPO_DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "bvh"
+DEFAULT_CLIPS = [SHARED / f"{n}.bvh" for n in ("cmu_01_01", "bandai1_bow_active_001", "freebvh_mixamo", "mocapbank")]
+DEFAULT_CLIPS += sorted(REPO_DATA.glob("*.bvh"))
 TARGETS = {"frames_per_second": 3500.0, "p99_latency_ms": 0.5, "mean_deg": 3.0, "p95_deg": 7.5,
-           "min_root_height_m": 0.4}
+           "min_root_height_m": 0.4, "lower_foot_median_m": [-0.02, 0.03], "speedup_vs_gmr": 10.0}
+#: the metric's old definition: upper arms and thighs from the shoulder- and hip-PITCH links,
+#: 4 and 5 cm inboard of the roll joints the limbs swing out about (reported so the change shows)
+PITCH_LINK_KEYPOINTS = {"left_shoulder": "left_shoulder_pitch_link", "right_shoulder": "right_shoulder_pitch_link",
+                        "left_hip": "left_hip_pitch_link", "right_hip": "right_hip_pitch_link"}
 
 
 def quality(motion, qpos, keypoints) -> dict:
+    """Limb-direction error (roll-link definition, and the old pitch-link one), joint limits,
+    NaNs, root height and the lower foot's sole height above the floor (z = 0)."""
     from humdex.retarget.body import joint_limit_violations
-    from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints, summarize
+    from humdex.retarget.metrics import robot_limb_errors, sole_heights, summarize
 
-    errors = limb_direction_errors(human_keypoints(motion.positions), robot_keypoints(qpos, keypoints))
-    s = summarize(errors)
+    s = summarize(robot_limb_errors(motion.positions, qpos, keypoints))
+    old = summarize(robot_limb_errors(motion.positions, qpos, {**keypoints, **PITCH_LINK_KEYPOINTS}))
+    lower = sole_heights(qpos).min(axis=1)
     return {
         "mean_limb_direction_error_deg": round(s["mean_limb_direction_error_deg"], 3),
         "p95_limb_direction_error_deg": round(s["p95_limb_direction_error_deg"], 3),
+        "pitch_link_metric": {"mean_deg": round(old["mean_limb_direction_error_deg"], 3),
+                              "p95_deg": round(old["p95_limb_direction_error_deg"], 3)},
         "joint_limit_violations": joint_limit_violations(qpos),
         "nan_values": int(np.isnan(qpos).sum()),
         "min_root_height_m": round(float(qpos[:, 2].min()), 4),
+        "lower_foot_median_m": round(float(np.median(lower)), 4),
+        "lower_foot_p5_p95_m": [round(float(v), 4) for v in np.percentile(lower, [5, 95])],
     }
 
 
-def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
+def bench_clip(path: Path, runs: int, baseline: bool, gmr: Path | None = None,
+               gmr_frames: int | None = None) -> dict:
     from humdex.mocap.bvh import load_bvh_motion
     from humdex.retarget import calibration as cal
     from humdex.retarget.body import BodyRetargeter, MinkBodyIK
@@ -105,44 +119,75 @@ def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
         mink_fps = len(motion) / (time.perf_counter() - start)
         result["plain_mink"] = {"frames_per_second": round(mink_fps, 1), **quality(motion, q_mink, rt.config.keypoints)}
         result["speedup_vs_plain_mink"] = round(result["frames_per_second"] / mink_fps, 2)
+    if gmr is not None:
+        result["gmr"] = bench_gmr(gmr, motion, rt, frame, gmr_frames)
+        if "frames_per_second" in result["gmr"]:
+            result["speedup_vs_gmr"] = round(result["frames_per_second"] / result["gmr"]["frames_per_second"], 1)
     return result
 
 
-def bench_gmr(gmr_path: Path, path: Path) -> dict:
-    """GMR (a local checkout, never committed) on the same canonical frames, same process."""
+#: GMR's BVH body names -> (canonical joint, humdex link whose calibrated offset GMR's target uses)
+_GMR_BODIES = {
+    "Hips": ("pelvis", None), "Spine2": ("chest", "torso_link"),
+    **{f"{S}{gmr}": (f"{s}_{joint}", f"{s}_{link}") for S, s in (("Left", "left"), ("Right", "right"))
+       for gmr, joint, link in (("UpLeg", "hip", "hip_yaw_link"), ("Leg", "knee", "knee_link"),
+                                ("FootMod", "ankle", "ankle_roll_link"), ("Arm", "shoulder", "shoulder_yaw_link"),
+                                ("ForeArm", "elbow", "elbow_link"), ("Hand", "wrist", "wrist_yaw_link"))},
+}
+
+
+def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None) -> dict:
+    """GMR (a local checkout, never committed) on the same canonical frames, same process.
+
+    GMR's BVH config carries rotation offsets for LAFAN1's bone axes, which other skeletons do
+    not share, so it gets a calibration computed for it from humdex's on the same pose: each
+    body's orientation is fed as R_human @ offset_humdex @ offset_gmr^-1, so GMR's target is
+    the same R_human @ offset_humdex that humdex's own orientation task uses. Positions are
+    shifted so that the human ankle on the floor, scaled by GMR, lands at the G1's standing
+    ankle height (GMR puts no foot on the floor of its own).
+    """
     sys.path.insert(0, str(gmr_path))
     try:
+        import mujoco
         from general_motion_retargeting import GeneralMotionRetargeting  # type: ignore
+        from scipy.spatial.transform import Rotation
 
-        from humdex.mocap.bvh import load_bvh_motion
-        from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints, summarize
-
-        motion = load_bvh_motion(path)
-        names = {"pelvis": "Hips", "spine": "Spine", "chest": "Spine2", "neck": "Neck", "head": "Head",
-                 "left_shoulder": "LeftArm", "left_elbow": "LeftForeArm", "left_wrist": "LeftHand",
-                 "right_shoulder": "RightArm", "right_elbow": "RightForeArm", "right_wrist": "RightHand",
-                 "left_hip": "LeftUpLeg", "left_knee": "LeftLeg", "left_ankle": "LeftFoot",
-                 "left_toe": "LeftToe", "right_hip": "RightUpLeg", "right_knee": "RightLeg",
-                 "right_ankle": "RightFoot", "right_toe": "RightToe"}
         from humdex.frames import JOINT_INDEX
+        from humdex.retarget.calibration import quat_to_matrix
+        from humdex.retarget.metrics import sole_geoms
 
-        def frame_dict(t):
-            out = {}
-            for canon, name in names.items():
-                j = JOINT_INDEX[canon]
-                if motion.present[j]:
-                    out[name] = (motion.positions[t, j], motion.quaternions[t, j])
-            out["LeftFootMod"], out["RightFootMod"] = out["LeftFoot"], out["RightFoot"]
-            return out
-
-        height = float(np.ptp(motion.positions[0][motion.present][:, 2])) + 0.1
-        gmr = GeneralMotionRetargeting(src_human="bvh_lafan1", tgt_robot="unitree_g1", actual_human_height=height)
-        frames = [frame_dict(t) for t in range(len(motion))]
+        c = rt.calibration
+        n = len(motion) if frames is None else min(frames, len(motion))
+        # GMR's height: the calibration pose's joint span, plus the head top and soles (~10 cm)
+        height = float(np.ptp(calibration_frame.positions[motion.present][:, 2])) + 0.1
+        gmr = GeneralMotionRetargeting(src_human="bvh", tgt_robot="unitree_g1", actual_human_height=height)
+        # ankle-roll-link height over the lowest sole sphere, G1 standing at the zero pose
+        data = mujoco.MjData(gmr.model)
+        data.qpos[2], data.qpos[3] = 0.793, 1.0
+        mujoco.mj_kinematics(gmr.model, data)
+        soles = sole_geoms(gmr.model)
+        sole = float((data.geom_xpos[soles, 2] - gmr.model.geom_size[soles, 0]).min())
+        ankle_link = float(data.xpos[gmr.model.body("left_ankle_roll_link").id][2]) - sole
+        scale = gmr.human_scale_table["Hips"]
+        shift = np.array([0.0, 0.0, c.floor_z - ankle_link / scale])
+        feeds = {}
+        for body, (joint, link) in _GMR_BODIES.items():
+            j = JOINT_INDEX[joint]
+            if not motion.present[j] or (link is not None and link not in c.link_offsets):
+                j, link = JOINT_INDEX["pelvis"], None
+            ours = c.pelvis_offset if link is None else c.link_offsets[link]
+            theirs = gmr.rot_offsets1[body].as_matrix()
+            mats = quat_to_matrix(motion.quaternions[:n, j]) @ ours @ theirs.T
+            quats = Rotation.from_matrix(mats).as_quat(scalar_first=True)
+            feeds[body] = (motion.positions[:n, j] - shift, quats)
+        inputs = [{b: [p[t], q[t]] for b, (p, q) in feeds.items()} for t in range(n)]
         start = time.perf_counter()
-        qpos = np.stack([np.asarray(gmr.retarget(f), dtype=float) for f in frames])
-        fps = len(frames) / (time.perf_counter() - start)
-        errors = limb_direction_errors(human_keypoints(motion.positions), robot_keypoints(qpos))
-        return {"frames_per_second": round(fps, 1), **{k: round(v, 3) for k, v in summarize(errors).items()}}
+        qpos = np.stack([np.asarray(gmr.retarget(f), dtype=float) for f in inputs])
+        fps = n / (time.perf_counter() - start)
+        clip = type(motion)(motion.timestamps[:n], motion.positions[:n], motion.quaternions[:n],
+                            motion.present, motion.source)
+        return {"frames": n, "human_height_m": round(height, 3), "frames_per_second": round(fps, 1),
+                **quality(clip, qpos, rt.config.keypoints)}
     except Exception as exc:  # a foreign checkout: report, never crash the benchmark
         return {"error": f"{type(exc).__name__}: {exc}"}
 
@@ -155,6 +200,7 @@ def main() -> int:
                         help="pin to one CPU (on a shared, loaded machine this can only be slower)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the plain-mink baseline")
     parser.add_argument("--gmr", type=Path, default=None, help="local GMR checkout to run side by side")
+    parser.add_argument("--gmr-frames", type=int, default=None, help="GMR on the first N frames of each clip only")
     args = parser.parse_args()
     core = pin_one_core() if args.pin else None
     missing = [str(c) for c in args.clips if not c.is_file()]
@@ -163,15 +209,15 @@ def main() -> int:
         return 2
     clips = {}
     for clip in args.clips:
-        clips[clip.stem] = bench_clip(clip, args.runs, not args.no_baseline)
-        if args.gmr is not None:
-            clips[clip.stem]["gmr"] = bench_gmr(args.gmr, clip)
+        clips[clip.stem] = bench_clip(clip, args.runs, not args.no_baseline, args.gmr, args.gmr_frames)
     met = all(
         c["frames_per_second"] >= TARGETS["frames_per_second"] and c["latency_ms_p99"] <= TARGETS["p99_latency_ms"]
         and c["mean_limb_direction_error_deg"] <= TARGETS["mean_deg"]
         and c["p95_limb_direction_error_deg"] <= TARGETS["p95_deg"]
         and c["joint_limit_violations"] == 0 and c["nan_values"] == 0
         and c["min_root_height_m"] >= TARGETS["min_root_height_m"]
+        and TARGETS["lower_foot_median_m"][0] <= c["lower_foot_median_m"] <= TARGETS["lower_foot_median_m"][1]
+        and c.get("speedup_vs_gmr", TARGETS["speedup_vs_gmr"]) >= TARGETS["speedup_vs_gmr"]
         for c in clips.values()
     )
     print(json.dumps({

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from humdex.retarget.body import BodyRetargeter, joint_limit_violations
     from humdex.retarget.body_config import load_body_config
     from humdex.retarget.command import build_commands
-    from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints, summarize
+    from humdex.retarget.metrics import robot_limb_errors, summarize
 
     source = Path(args.input)
     if not source.is_file():
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
     timestamps = clip.timestamps - clip.timestamps[0]
     _, command = build_commands(qpos, timestamps)
-    errors = limb_direction_errors(human_keypoints(clip.positions), robot_keypoints(qpos, config.keypoints))
+    errors = robot_limb_errors(clip.positions, qpos, config.keypoints)
     errors = errors[np.isfinite(errors).all(axis=1)]
     arrays = {"qpos": qpos, "command": command, "timestamps": timestamps,
               "joint_names": np.array(G1_JOINT_NAMES)}

@@ -9,7 +9,8 @@ Anatomy that the names hide: canonical `left_shoulder` is the glenohumeral joint
 arm starts. In CMU, LAFAN1, Mixamo, VDMocap and Unity "LeftShoulder" is the clavicle and the
 shoulder joint is "LeftArm" / "LeftUpperArm"; in the mocapbank (Biovision) style the clavicle is
 "LeftCollar" and "LeftShoulder" is the shoulder joint. `spine` is the first spine joint above the
-pelvis and `chest` the spine joint the clavicles hang from.
+pelvis and `chest` the spine joint the clavicles hang from (a three-bone torso, Hips-Spine-Head,
+hangs them from its one Spine, which then plays both).
 
 A user with another skeleton gives a YAML file `{canonical_name: source_joint_name}` as the profile.
 """
@@ -119,7 +120,7 @@ LAFAN1 = Profile(
     _ordered(_sided({
         "pelvis": ("Hips",),
         "spine": ("Spine",),
-        "chest": ("Spine2", "Spine1"),
+        "chest": ("Spine2", "Spine1", "Spine"),
         "neck": ("Neck",),
         "head": ("Head",),
         "{side}_shoulder": ("{S}Arm",),
@@ -140,7 +141,7 @@ MIXAMO = Profile(
     _ordered(_sided({
         "pelvis": ("Hips",),
         "spine": ("Spine",),
-        "chest": ("Spine2", "Spine1"),
+        "chest": ("Spine2", "Spine1", "Spine"),
         "neck": ("Neck",),
         "head": ("Head",),
         "{side}_shoulder": ("{S}Arm",),

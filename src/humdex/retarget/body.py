@@ -6,7 +6,8 @@ position and velocity limits, solved by daqp), with the pelvis as the reference 
 - the robot root is placed from the human pelvis (orientation through the calibrated offset,
   position scaled to the robot), so every task error is relative to the pelvis;
 - limb-direction tasks: the 9 segments of the quality metric (upper arms, forearms, thighs,
-  shins, pelvis to mid-shoulder) point where the human's do, in the heading frame;
+  shins, pelvis to mid-shoulder) point where the human's do (the upper arms and thighs from the
+  shoulder- and hip-roll links, about which they swing out);
 - orientation tasks on every mapped link (`R_human_i(t) @ offset_i`, offsets from calibration);
 - end-effector position tasks (hands, feet) relative to the pelvis, the human scaled per limb;
 - a posture regulariser towards the standing pose and Levenberg-Marquardt damping;
@@ -46,7 +47,7 @@ from humdex.errors import HumdexError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
-from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, heading_yaw, segment_matrix
+from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix, sole_geoms
 
 #: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
 Q_STAND = np.array(
@@ -170,6 +171,13 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     return v * scale[:, None]
 
 
+def _non_finite(targets: FrameTargets, t: int) -> str:
+    """': non-finite <fields>' naming the targets of frame t that hold a NaN/inf, or ''."""
+    bad = [name for name in ("root_quat", "root_pos", "segment_dirs", "ee_vectors", "link_mats", "foot_z")
+           if not np.isfinite(getattr(targets, name)[t]).all()]
+    return f": non-finite {', '.join(bad)} (check the calibration pose and the skeleton's joints)" if bad else ""
+
+
 class BodyRetargeter:
     """Whole-body retargeting of a canonical human onto the G1.
 
@@ -284,14 +292,13 @@ class BodyRetargeter:
 
     # ----------------------------------------------------------------- robot facts
     def _robot_geometry(self) -> None:
-        """Hip keypoints in the pelvis frame (heading), ankle height above the sole."""
+        """Hip keypoints in the pelvis frame, ankle height above the sole, the sole spheres."""
         import mujoco
 
         kin = self.kin
         kin.forward(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(N_JOINTS))
         pts = kin.points()
         self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
-        self._hip_lateral = self._hip_local[0] - self._hip_local[1]  # pelvis frame
         ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
         foot = self.model.body("left_ankle_roll_link").id
         soles = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == foot
@@ -301,14 +308,10 @@ class BodyRetargeter:
         self._zero_mats = {b: mats[i].copy() for i, b in enumerate(self.link_bodies)}
         sole_z = min(d.geom_xpos[g][2] - self.model.geom_size[g][0] for g in soles) if soles else d.xpos[foot][2]
         self.ankle_height = float(d.xpos[ankle_body][2] - sole_z)
-        sole_ids = []
-        for side in ("left", "right"):
-            body = self.model.body(f"{side}_ankle_roll_link").id
-            sole_ids.append([g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == body
-                             and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE])
-        if not sole_ids[0] or len(sole_ids[0]) != len(sole_ids[1]):
-            raise RetargetError("expected the same contact spheres under both G1 feet")
-        self._sole_ids = np.array(sole_ids, dtype=int)  # (2, spheres per foot)
+        try:
+            self._sole_ids = sole_geoms(self.model)  # (2, spheres per foot)
+        except ValueError as exc:
+            raise RetargetError(str(exc)) from None
         self._sole_radii = self.model.geom_size[self._sole_ids, 0]
 
     def reset(self) -> None:
@@ -394,7 +397,11 @@ class BodyRetargeter:
             c.floor_z, c.floor_toe_z = estimate_floor(pos[valid] if valid.any() else pos, c.floor_z,
                                                       self._has_toes)
         h_kp = pos[:, self._kp_rows]
-        mats = cal.quat_to_matrix(quat[:, self._rot_rows])  # pelvis, then the links
+        rot = quat[:, self._rot_rows]  # pelvis, then the links (fancy indexing: a copy)
+        # a link whose joint the skeleton lacks (a torso with no chest) has a NaN quaternion and
+        # weight 0; 0 * NaN is NaN, so give it the identity rather than poison the whole QP
+        rot[:, self._rot_absent] = (1.0, 0.0, 0.0, 0.0)
+        mats = cal.quat_to_matrix(rot)
         r_pelvis = mats[:, 0] @ c.pelvis_offset
         if len(r_pelvis) == 1:  # streaming: MuJoCo's converter beats scipy's setup cost
             root_quat = np.empty((1, 4))
@@ -403,13 +410,14 @@ class BodyRetargeter:
                 root_quat *= -1.0
         else:
             root_quat = cal.matrix_to_quat(r_pelvis)
-        # heading correction: rotate human vectors from the human's heading to the robot's
-        lat = r_pelvis @ self._hip_lateral
-        turn = cal.yaw_matrix(np.arctan2(-lat[:, 0], lat[:, 1]) - heading_yaw(h_kp))
-        turn_t = turn.transpose(0, 2, 1)
-        seg = (self._seg_c @ h_kp) @ turn_t
+        # world-frame directions: the root already turns with the human pelvis (calibrated), and
+        # on a skeleton the hips are fixed in the pelvis, so its hip line turns alike (within
+        # 1 deg on the shared captures). No re-heading by the hip line: the G1's thighs start at
+        # the hip-roll links, which swing 3 cm fore and aft with hip pitch, so a human made of
+        # G1 keypoints would have its heading turned by every stride.
+        seg = self._seg_c @ h_kp
         dirs = seg / np.maximum(np.sqrt(np.einsum("tsd,tsd->ts", seg, seg))[..., None], 1e-12)
-        ee = ((pos[:, self._ee_rows] - h_kp[:, self.ee_anchor]) @ turn_t) * self._ee_gain[:, None]
+        ee = (pos[:, self._ee_rows] - h_kp[:, self.ee_anchor]) * self._ee_gain[:, None]
         link_mats = mats[:, 1:] @ self._link_offsets
         s_leg = c.scale["leg"]
         ankles = h_kp[:, self._ankle_kp, 2]
@@ -428,6 +436,7 @@ class BodyRetargeter:
         """Arrays `prepare` reuses every frame, fixed once the calibration is known."""
         c = self.calibration
         self._link_valid = np.array([b in c.link_offsets for b in self.active_links], dtype=bool)
+        self._rot_absent = np.r_[False, ~self._link_valid]
         self._link_offsets = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.active_links]
                                       or [np.eye(3)])[: len(self.active_links)]
         self._ee_gain = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints]) * self._w_ee
@@ -555,7 +564,7 @@ class BodyRetargeter:
                            exact_rotation=first)
         if not np.isfinite(q).all():  # never hand on a NaN: hold the last good pose
             if self._last_qpos is None:
-                raise RetargetError("the IK produced a non-finite pose on the first frame")
+                raise RetargetError(f"the IK produced a non-finite pose on the first frame{_non_finite(targets, t)}")
             return self._last_qpos.copy()
         if cfg.ground_contact:
             # the foot nearer the floor in the human is as high as the human's (on the floor when

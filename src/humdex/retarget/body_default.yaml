@@ -40,18 +40,23 @@ flat_at_calibration: [left_ankle_roll_link, right_ankle_roll_link]
 
 # canonical keypoint: robot link whose origin is that keypoint (limb-direction tasks and metric).
 # Each is a joint centre fixed on the parent limb, as a human joint is (hips on the pelvis...).
+# Shoulders and hips are the ROLL links: the visible upper arm and thigh abduct about the roll
+# axes (x), which sit 4 cm (shoulder) and 5 cm (hip) outboard of the pitch joints. At the zero
+# pose the roll link -> elbow line hangs 5 deg from vertical and roll -> knee 0.4 deg, where the
+# pitch-link lines lean out 15 and 9 deg: aligning those with a relaxed human's limbs pulled
+# the arms into the torso and the knees inward.
 keypoints:
   pelvis: pelvis
-  left_shoulder: left_shoulder_pitch_link
+  left_shoulder: left_shoulder_roll_link
   left_elbow: left_elbow_link
   left_wrist: left_wrist_pitch_link
-  right_shoulder: right_shoulder_pitch_link
+  right_shoulder: right_shoulder_roll_link
   right_elbow: right_elbow_link
   right_wrist: right_wrist_pitch_link
-  left_hip: left_hip_pitch_link
+  left_hip: left_hip_roll_link
   left_knee: left_knee_link
   left_ankle: left_ankle_pitch_link
-  right_hip: right_hip_pitch_link
+  right_hip: right_hip_roll_link
   right_knee: right_knee_link
   right_ankle: right_ankle_pitch_link
 
