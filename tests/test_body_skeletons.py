@@ -126,3 +126,26 @@ def test_an_absent_orientation_joint_never_reaches_the_qp_as_nan(tmp_path):
     targets = rt.prepare(human.positions, quats, present)
     assert np.isfinite(targets.link_mats).all()
     assert np.isfinite(rt.solve_frame(targets, 0, 0.0)).all()
+
+
+@pytest.mark.parametrize("name,profile", [("rokoko_jesse_dance", "axis"), ("fair1_zombie", "vdmocap"),
+                                          ("cmu_daz_jumping_jacks", "mocapbank")])
+def test_public_captures_of_other_exporters(name, profile):
+    """Real captures from other exporters (tests/data/README.md): detected, calibrated on their
+    own, and retargeted within the project's quality targets; the robot's lower foot is as high
+    off the floor as the human's, scaled (the Rokoko video capture's root drifts up to 0.4 m
+    over its own floor, so its robot floats with it: the source's height is kept, not hidden)."""
+    human = load_bvh_motion(DATA / f"{name}.bvh")
+    assert human.source.endswith(f":{profile}")
+    rt = BodyRetargeter()
+    qpos = rt.retarget_motion(human)
+    assert joint_limit_violations(qpos) == 0 and np.isfinite(qpos).all()
+    s = summarize(robot_limb_errors(human.positions, qpos))
+    assert s["mean_limb_direction_error_deg"] <= 3.0 and s["p95_limb_direction_error_deg"] <= 7.5, s
+    c = rt.calibration
+    rows = lambda part: [JOINT_INDEX[f"{side}_{part}"] for side in ("left", "right")]  # noqa: E731
+    clearance = human.positions[:, rows("ankle"), 2] - c.floor_z
+    if c.toes:
+        clearance = np.minimum(clearance, human.positions[:, rows("toe"), 2] - c.floor_toe_z)
+    human_lower = c.scale["leg"] * clearance.min(axis=1)
+    assert np.median(np.abs(sole_heights(qpos).min(axis=1) - human_lower)) < 0.01

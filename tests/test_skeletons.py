@@ -44,6 +44,16 @@ VDMOCAP_SDK_NAMES = ["Hips", *_both("{S}UpperLeg", "{S}LowerLeg", "{S}Foot", "{S
 VDMOCAP_NAMES = ["Hips", *_both("{S}UpLeg", "{S}Leg", "{S}Foot", "{S}Toe"), "Spine", "Spine1", "Spine2",
                  "Spine3", "Neck", "Neck1", "Head",
                  *_both("{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand")]
+AXIS_NAMES = ["Hips", *_both("{S}UpLeg", "{S}Leg", "{S}Foot"), "Spine", "Spine1", "Spine2", "Spine3",
+              "Neck", "Head", *_both("{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand", "{S}HandThumb1",
+                                     "{S}InHandIndex", "{S}HandIndex1", "{S}InHandMiddle", "{S}InHandRing")]
+HUMANIK_NAMES = ["Reference", "Hips", *_both("{S}UpLeg", "{S}UpLegRoll", "{S}Leg", "{S}LegRoll", "{S}Foot",
+                                             "{S}ToeBase"),
+                 "Spine", "Spine1", "Spine2", "Spine3", "Spine4", "Neck", "Neck1", "Head",
+                 *_both("{S}Shoulder", "{S}Arm", "{S}ArmRoll", "{S}ForeArm", "{S}ForeArmRoll", "{S}Hand")]
+XSENS_NAMES = ["Pelvis", "L5", "L3", "T12", "T8", "Neck", "Head",
+               *_both("{S}Shoulder", "{S}UpperArm", "{S}ForeArm", "{S}Hand", "{S}UpperLeg", "{S}LowerLeg",
+                      "{S}Foot", "{S}Toe")]
 
 # (names, profile, a few canonical joints and the source joint expected for each)
 CASES = {
@@ -61,6 +71,12 @@ CASES = {
                             "left_knee": "LeftLowerLeg"}),
     "vdmocap": (VDMOCAP_NAMES, {"left_shoulder": "LeftArm", "chest": "Spine3", "spine": "Spine",
                                 "neck": "Neck"}),
+    "axis": (AXIS_NAMES, {"left_shoulder": "LeftArm", "chest": "Spine3", "left_wrist": "LeftHand",
+                          "right_ankle": "RightFoot"}),
+    "humanik": (HUMANIK_NAMES, {"left_shoulder": "LeftArm", "chest": "Spine4", "left_elbow": "LeftForeArm",
+                                "left_knee": "LeftLeg", "right_toe": "RightToeBase"}),
+    "xsens": (XSENS_NAMES, {"pelvis": "Pelvis", "left_shoulder": "LeftUpperArm", "chest": "T8", "spine": "L5",
+                            "right_knee": "RightLowerLeg", "left_toe": "LeftToe"}),
 }
 
 

@@ -245,9 +245,77 @@ UNITY = Profile(
     description="Unity HumanBodyBones, as sent over VMC by SlimeVR (LeftUpperArm, LeftLowerArm, LeftUpperLeg)",
 )
 
+# Noitom Axis Neuron / Axis Studio: Spine..Spine3 (Axis Studio: Spine2, Neck1), finger roots
+# "LeftInHandIndex"...; Rokoko's BVH export (Mixamo preset) copies the same hand layout.
+AXIS = Profile(
+    "axis",
+    _ordered(_sided({
+        "pelvis": ("Hips",),
+        "spine": ("Spine",),
+        "chest": ("Spine3", "Spine2", "Spine1", "Spine"),
+        "neck": ("Neck",),
+        "head": ("Head",),
+        "{side}_shoulder": ("{S}Arm",),
+        "{side}_elbow": ("{S}ForeArm",),
+        "{side}_wrist": ("{S}Hand",),
+        "{side}_hip": ("{S}UpLeg",),
+        "{side}_knee": ("{S}Leg",),
+        "{side}_ankle": ("{S}Foot",),
+        "{side}_toe": ("{S}ToeBase", "{S}Toe"),
+    })),
+    signature=("LeftInHandIndex", "RightInHandIndex", "LeftInHandMiddle", "RightInHandMiddle",
+               "LeftInHandRing", "RightInHandRing"),
+    description="Noitom Axis Neuron / Axis Studio, Rokoko (LeftInHandIndex, Spine..Spine3, LeftArm, LeftUpLeg)",
+)
+
+# Autodesk MotionBuilder / Maya HumanIK: a Reference root above Hips, Spine..Spine9, roll bones
+# (LeftArmRoll, LeftUpLegRoll...) between the limb joints. LeftShoulder is the clavicle.
+HUMANIK = Profile(
+    "humanik",
+    _ordered(_sided({
+        "pelvis": ("Hips",),
+        "spine": ("Spine",),
+        "chest": tuple(f"Spine{i}" for i in range(9, 0, -1)) + ("Spine",),
+        "neck": ("Neck",),
+        "head": ("Head",),
+        "{side}_shoulder": ("{S}Arm",),
+        "{side}_elbow": ("{S}ForeArm",),
+        "{side}_wrist": ("{S}Hand",),
+        "{side}_hip": ("{S}UpLeg",),
+        "{side}_knee": ("{S}Leg",),
+        "{side}_ankle": ("{S}Foot",),
+        "{side}_toe": ("{S}ToeBase",),
+    })),
+    signature=("Reference", "LeftArmRoll", "RightArmRoll", "LeftForeArmRoll", "RightForeArmRoll",
+               "LeftUpLegRoll", "RightUpLegRoll", "LeftLegRoll", "RightLegRoll"),
+    description="MotionBuilder/Maya HumanIK (Reference, Hips, LeftUpLeg, LeftArm, LeftArmRoll, Spine1..)",
+)
+
+# Xsens MVN Analyze segment names: Pelvis, L5, L3, T12, T8, Neck, Head; RightShoulder is the
+# clavicle, RightUpperArm the shoulder joint. (Older MVN BVH exports use the Biovision names.)
+XSENS = Profile(
+    "xsens",
+    _ordered(_sided({
+        "pelvis": ("Pelvis", "Hips"),
+        "spine": ("L5", "L3"),
+        "chest": ("T8", "T12"),
+        "neck": ("Neck",),
+        "head": ("Head",),
+        "{side}_shoulder": ("{S}UpperArm",),
+        "{side}_elbow": ("{S}ForeArm",),
+        "{side}_wrist": ("{S}Hand",),
+        "{side}_hip": ("{S}UpperLeg",),
+        "{side}_knee": ("{S}LowerLeg",),
+        "{side}_ankle": ("{S}Foot",),
+        "{side}_toe": ("{S}Toe",),
+    })),
+    signature=("L5", "L3", "T12", "T8"),
+    description="Xsens MVN (Pelvis, L5, L3, T12, T8, RightUpperArm, RightForeArm, RightUpperLeg)",
+)
+
 #: Built-in profiles by name; on equal scores the earlier one wins.
 PROFILES: dict[str, Profile] = {
-    p.name: p for p in (CMU, LAFAN1, MIXAMO, VDMOCAP, BANDAI, MOCAPBANK, UNITY)
+    p.name: p for p in (CMU, LAFAN1, MIXAMO, VDMOCAP, BANDAI, MOCAPBANK, UNITY, AXIS, HUMANIK, XSENS)
 }
 
 
