@@ -19,7 +19,13 @@
   publishes its state, the client reads it back (p50 / p99, target p99 <= 5 ms; the physics
   step of the tick is timed separately and excluded), and the same including the physics step.
 
-Usage: python bench/sim.py [--quick] [--only SECTION ...] [--no-pin]   (needs redis-server and ../shared/assets or a fetched policy)
+- `--motions DIR`: track every reference motion (.npz: fps, root_pos, root_rot_xyzw, dof_pos) in
+  DIR instead of the three shared ones; `--hands-ablation` adds, per motion, the robot without
+  hands, with the sim wrist gains, and with the hands at 1% of their mass (what of the hands
+  costs tracking: their weight, or their mounting and gains).
+
+Usage: python bench/sim.py [--quick] [--only SECTION ...] [--no-pin] [--motions DIR] [--hands-ablation]
+  (needs redis-server and ../shared/assets or a fetched policy)
 """
 
 from __future__ import annotations
@@ -56,24 +62,63 @@ def previous_config(robot):
     return robot
 
 
-def make_robot(previous: bool = False, hands: bool = True):
+def make_robot(previous: bool = False, hands: bool = True, wrist_gains: str = "auto",
+               hand_mass_scale: float = 1.0):
     from humdex.robots.sim import SimRobot
 
-    robot = SimRobot(mode="policy", hands=hands, camera=False, pd="python" if previous else "native")
+    robot = SimRobot(mode="policy", hands=hands, camera=False, pd="python" if previous else "native",
+                     wrist_gains=wrist_gains)
+    if hand_mass_scale != 1.0:
+        scale_hand_mass(robot, hand_mass_scale)
     return previous_config(robot) if previous else robot
 
 
-def bench_tracking(seconds: float, previous: bool = False) -> dict:
+def scale_hand_mass(robot, scale: float) -> None:
+    """Scale the mass and inertia of every body mounted below the wrist-yaw links (the hands),
+    keeping their geometry and mounting: separates the hands' weight from the rest of them."""
+    import mujoco
+
+    m = robot.model
+    for side in ("left", "right"):
+        wrist = m.body(f"{side}_wrist_yaw_link").id
+        for b in range(m.nbody):
+            parent = m.body_parentid[b]
+            while parent > 0 and parent != wrist:
+                parent = m.body_parentid[parent]
+            if parent == wrist:
+                m.body_mass[b] *= scale
+                m.body_inertia[b] *= scale
+    mujoco.mj_setConst(m, robot.data)
+
+
+def motion_files(directory: Path | None) -> list[Path]:
+    """The reference motions to track: every .npz in `directory`, else the three shared ones."""
+    if directory is None:
+        return [SHARED_ASSETS / "twist2" / name for name in MOTIONS]
+    return sorted(Path(directory).glob("*.npz"))
+
+
+def bench_tracking(seconds: float, previous: bool = False, motions: list[Path] | None = None, **robot) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.robots.replay import replay
 
     out = {}
-    for name in MOTIONS:
-        report = replay(make_robot(previous), InProcessBus(), SHARED_ASSETS / "twist2" / name, seconds=seconds)
-        out[name.removesuffix(".npz")] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
-                                          "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
-                                          "seconds": report.seconds}
+    for path in motions or motion_files(None):
+        report = replay(make_robot(previous, **robot), InProcessBus(), path, seconds=seconds)
+        out[path.stem] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
+                          "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
+                          "seconds": report.seconds}
     return out
+
+
+#: what the hands add, one factor at a time: their mounting (geometry, the wrist's real-robot
+#: gains), their mass, or both (the default robot)
+HAND_VARIANTS = {
+    "no_hands": {"hands": False},
+    "no_hands_real_wrist_gains": {"hands": False, "wrist_gains": "real"},
+    "hands_sim_wrist_gains": {"hands": True, "wrist_gains": "sim"},
+    "hands_1pct_mass": {"hands": True, "hand_mass_scale": 0.01},
+}
 
 
 def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
@@ -220,6 +265,10 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
     parser.add_argument("--only", choices=SECTIONS, action="append",
                         help="run only this section (repeatable); default: all")
+    parser.add_argument("--motions", type=Path, default=None,
+                        help="track every .npz reference motion in this folder (default: the three shared ones)")
+    parser.add_argument("--hands-ablation", action="store_true",
+                        help="also track each motion without hands, with the sim wrist gains and with 1%% hand mass")
     parser.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
                         help="pin the bench and its redis-server to one core (default: the issue's "
                              "'one core of this machine'; on a loaded machine this can be slower)")
@@ -239,8 +288,13 @@ def main() -> int:
                   "pinned_core": pinned_core}
         tracking_s = 5.0 if args.quick else 20.0
         if "tracking" in sections:
-            result["tracking"] = bench_tracking(tracking_s)
-            result["tracking_previous_config"] = bench_tracking(tracking_s, previous=True)
+            motions = motion_files(args.motions)
+            result["tracking"] = bench_tracking(tracking_s, motions=motions)
+            if args.hands_ablation:
+                result["tracking_hands"] = {name: bench_tracking(tracking_s, motions=motions, **variant)
+                                            for name, variant in HAND_VARIANTS.items()}
+            else:
+                result["tracking_previous_config"] = bench_tracking(tracking_s, previous=True, motions=motions)
         if "headless" in sections:
             result.update(bench_headless(url, 3.0 if args.quick else 10.0))
         if "camera" in sections:
