@@ -158,17 +158,25 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
 
         c = rt.calibration
         n = len(motion) if frames is None else min(frames, len(motion))
-        # GMR's height: the calibration pose's joint span, plus the head top and soles (~10 cm)
-        height = float(np.ptp(calibration_frame.positions[motion.present][:, 2])) + 0.1
-        gmr = GeneralMotionRetargeting(src_human="bvh", tgt_robot="unitree_g1", actual_human_height=height)
-        # ankle-roll-link height over the lowest sole sphere, G1 standing at the zero pose
+        gmr = GeneralMotionRetargeting(src_human="bvh", tgt_robot="unitree_g1")
+        # G1 standing at the zero pose: pelvis and ankle-roll link over the lowest sole sphere
         data = mujoco.MjData(gmr.model)
         data.qpos[2], data.qpos[3] = 0.793, 1.0
         mujoco.mj_kinematics(gmr.model, data)
         soles = sole_geoms(gmr.model)
         sole = float((data.geom_xpos[soles, 2] - gmr.model.geom_size[soles, 0]).min())
         ankle_link = float(data.xpos[gmr.model.body("left_ankle_roll_link").id][2]) - sole
-        scale = gmr.human_scale_table["Hips"]
+        # GMR scales every body about the pelvis by fixed factors times actual_human_height / 1.8
+        # (a taller skeleton is scaled UP: a 2.4 m-sized one floats the robot 0.5 m), with no
+        # offset between the human's hip-level root and the G1's pelvis, 13 cm above its hips.
+        # Calibrated here instead: the human's standing pelvis-to-ankle height maps to the G1's,
+        # the arms keep GMR's arm/leg factor ratio (0.75 / 0.9)
+        pelvis, ankles = JOINT_INDEX["pelvis"], [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]]
+        human_leg = calibration_frame.positions[pelvis, 2] - calibration_frame.positions[ankles, 2].mean()
+        scale = (0.793 - sole - ankle_link) / human_leg
+        for body in gmr.human_scale_table:
+            arm = any(part in body for part in ("Arm", "Hand"))
+            gmr.human_scale_table[body] = scale * (0.75 / 0.9 if arm else 1.0)
         shift = np.array([0.0, 0.0, c.floor_z - ankle_link / scale])
         feeds = {}
         for body, (joint, link) in _GMR_BODIES.items():
@@ -186,7 +194,7 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
         fps = n / (time.perf_counter() - start)
         clip = type(motion)(motion.timestamps[:n], motion.positions[:n], motion.quaternions[:n],
                             motion.present, motion.source)
-        return {"frames": n, "human_height_m": round(height, 3), "frames_per_second": round(fps, 1),
+        return {"frames": n, "frames_per_second": round(fps, 1),
                 **quality(clip, qpos, rt.config.keypoints)}
     except Exception as exc:  # a foreign checkout: report, never crash the benchmark
         return {"error": f"{type(exc).__name__}: {exc}"}
