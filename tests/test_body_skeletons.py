@@ -143,9 +143,10 @@ def test_public_captures_of_other_exporters(name, profile):
     s = summarize(robot_limb_errors(human.positions, qpos))
     assert s["mean_limb_direction_error_deg"] <= 3.0 and s["p95_limb_direction_error_deg"] <= 7.5, s
     c = rt.calibration
-    rows = lambda part: [JOINT_INDEX[f"{side}_{part}"] for side in ("left", "right")]  # noqa: E731
-    clearance = human.positions[:, rows("ankle"), 2] - c.floor_z
+    ankles = [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]]
+    toes = [JOINT_INDEX["left_toe"], JOINT_INDEX["right_toe"]]
+    clearance = human.positions[:, ankles, 2] - c.floor_z
     if c.toes:
-        clearance = np.minimum(clearance, human.positions[:, rows("toe"), 2] - c.floor_toe_z)
+        clearance = np.minimum(clearance, human.positions[:, toes, 2] - c.floor_toe_z)
     human_lower = c.scale["leg"] * clearance.min(axis=1)
     assert np.median(np.abs(sole_heights(qpos).min(axis=1) - human_lower)) < 0.01
