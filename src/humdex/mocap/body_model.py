@@ -14,7 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from humdex import geometry
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame
+from humdex.geometry import quat_mul_scalar, quat_normalize_scalar, quat_rotate_scalar
+
+# Old names of the quaternion helpers, kept until every importer uses humdex.geometry.
+IDENTITY, _qmul, _qrot = geometry.IDENTITY_QUAT, quat_mul_scalar, quat_rotate_scalar
+quat_mul, quat_rotate, quat_from_axis_angle = geometry.quat_mul, geometry.quat_rotate, geometry.quat_from_axis_angle
 
 #: Parent of each canonical joint (None for the root).
 PARENTS: dict[str, str | None] = {
@@ -95,61 +101,7 @@ def bone_lengths(offsets: np.ndarray) -> dict[str, float]:
     return {j: float(np.linalg.norm(offsets[i])) for i, j in enumerate(_ORDER) if PARENTS[j]}
 
 
-# --- quaternion helpers (wxyz), vectorised over leading axes -------------------------------
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vector(s) v by unit quaternion(s) q."""
-    q = np.asarray(q, dtype=float)
-    w = q[..., :1]
-    u = q[..., 1:]
-    v = np.asarray(v, dtype=float)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, dtype=float)
-    axis = axis / np.linalg.norm(axis)
-    half = 0.5 * angle
-    return np.concatenate([[np.cos(half)], np.sin(half) * axis])
-
-
-IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 _PARENTS_LIST = _PARENT_INDEX.tolist()
-
-
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
-
-
-def _qrot(q, v):
-    w, x, y, z = q
-    tx, ty, tz = 2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0])
-    return [v[0] + w * tx + y * tz - z * ty, v[1] + w * ty + z * tx - x * tz,
-            v[2] + w * tz + x * ty - y * tx]
-
-
-def _normalized(q):
-    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
-    return [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 
 
 @dataclass
@@ -178,11 +130,11 @@ class Skeleton:
         positions: list = [None] * len(_ORDER)
         for i, p in enumerate(_PARENTS_LIST):
             if p < 0:
-                quats[i] = _normalized(lq[i])
+                quats[i] = quat_normalize_scalar(lq[i])
                 positions[i] = [float(x) for x in root_position]
             else:
-                quats[i] = _normalized(_qmul(quats[p], lq[i]))
-                r = _qrot(quats[p], off[i])
+                quats[i] = quat_normalize_scalar(quat_mul_scalar(quats[p], lq[i]))
+                r = quat_rotate_scalar(quats[p], off[i])
                 pp = positions[p]
                 positions[i] = [pp[0] + r[0], pp[1] + r[1], pp[2] + r[2]]
         n = len(_ORDER)

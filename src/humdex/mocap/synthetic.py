@@ -17,14 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HandKeypoints, HumanFrame
+from humdex.geometry import IDENTITY_QUAT as IDENTITY
+from humdex.geometry import quat_mul_scalar, quat_rotate_scalar
 from humdex.mocap.base import MocapSource, PacedThread
-from humdex.mocap.body_model import (
-    DEFAULT_HEIGHT_M,
-    IDENTITY,
-    Skeleton,
-    _qmul,
-    _qrot,
-)
+from humdex.mocap.body_model import DEFAULT_HEIGHT_M, Skeleton
 
 #: Pose parameters the program animates (radians unless noted; grasp/pinch/squat/step 0..1).
 PARAMS = (
@@ -132,7 +128,7 @@ def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
     local[j["chest"]] = _rot(_Y, 0.4 * p["lean"])
     for side, sign in (("left", 1.0), ("right", -1.0)):
         s = side[0]
-        shoulder = _qmul(_rot(_X, -p[f"{s}_down"]), _rot(_Z, -p[f"{s}_fwd"]))
+        shoulder = quat_mul_scalar(_rot(_X, -p[f"{s}_down"]), _rot(_Z, -p[f"{s}_fwd"]))
         elbow = _rot(_Z, -p[f"{s}_elbow"])
         if sign < 0:
             shoulder, elbow = _mirror_quat(shoulder), _mirror_quat(elbow)
@@ -153,7 +149,7 @@ def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
     side = "left" if frame.positions[j["left_ankle"], 2] <= frame.positions[
         j["right_ankle"], 2] else "right"
     leg = skeleton.offsets[[j[f"{side}_hip"], j[f"{side}_knee"], j[f"{side}_ankle"]]].sum(axis=0)
-    standing = _qrot(local[j["pelvis"]], leg.tolist())  # upright: only the heading turns it
+    standing = quat_rotate_scalar(local[j["pelvis"]], leg.tolist())  # upright: only the heading turns it
     shift = np.asarray(standing) + root - frame.positions[j[f"{side}_ankle"]]
     frame.positions += shift
     return local, (np.asarray(root) + shift).tolist(), frame

@@ -32,12 +32,12 @@ import struct
 import threading
 import time
 
-
 import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame
+from humdex.geometry import quat_mul_scalar, quat_normalize_scalar, quat_rotate_scalar
 from humdex.mocap.base import Sample, SocketReceiverSource
-from humdex.mocap.body_model import PARENTS, Skeleton, _normalized, _qmul, _qrot
+from humdex.mocap.body_model import PARENTS, Skeleton
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 39539
@@ -431,18 +431,18 @@ class VmcDecoder:
                 e = bones.get(bone)
                 if e is not None:  # Unity (x, y, z, w) -> ours (w, -z, x, -y), unnormalised
                     r = (e[6], -e[5], e[3], -e[4])
-                    local = r if local is None else _qmul(local, r)
+                    local = r if local is None else quat_mul_scalar(local, r)
             if parent < 0:  # the pelvis: the root's pose, then the Hips bone's
                 x, y, z = bones["Hips"][:3]
-                o = _qrot(root_quat, (z, -x, y))
+                o = quat_rotate_scalar(root_quat, (z, -x, y))
                 p = [root_pos[0] + o[0], root_pos[1] + o[1], root_pos[2] + o[2]]
-                q = root_quat if local is None else _qmul(root_quat, local)
+                q = root_quat if local is None else quat_mul_scalar(root_quat, local)
             else:
                 qp, pp = quats[parent], positions[parent]
-                o = _qrot(qp, offsets[i])
+                o = quat_rotate_scalar(qp, offsets[i])
                 p = [pp[0] + o[0], pp[1] + o[1], pp[2] + o[2]]
-                q = qp if local is None else _qmul(qp, local)
-            q = _normalized(q)
+                q = qp if local is None else quat_mul_scalar(qp, local)
+            q = quat_normalize_scalar(q)
             quats[i], positions[i] = q, p
             flat_q += q
             flat_p += p
