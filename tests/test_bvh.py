@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from conftest import shared_path
 from humdex.errors import ParseError, SkeletonError
 from humdex.frames import JOINT_INDEX
-from humdex.mocap.bvh import Bvh, load_bvh_motion, matrix_to_quaternion, read_bvh
+from humdex.mocap.bvh import Bvh, load_bvh_motion, read_bvh
 
 EULER_ORDERS = ["".join(p) for p in itertools.permutations("XYZ")]
 SOURCE_METRES_PER_UNIT = {"cmu_01_01": 0.0254 / 0.45, "sinusoidal": 1.0}  # the others are cm
@@ -194,19 +194,6 @@ def test_position_channels_replace_the_offset(tmp_path):
     positions, quats = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0], [[0.5, 5.0, -2.0], [1.5, 12.0, -1.0]])
     np.testing.assert_allclose(quats[0], [[1, 0, 0, 0], [1, 0, 0, 0]])
-
-
-def test_matrix_to_quaternion_matches_scipy_including_half_turns():
-    rng = np.random.default_rng(3)
-    rots = Rotation.concatenate([
-        Rotation.random(200, random_state=4),
-        Rotation.from_rotvec(np.pi * np.eye(3)),
-        Rotation.from_rotvec((np.pi - 1e-7) * rng.normal(size=(20, 3)) / 1.0),
-    ])
-    q = matrix_to_quaternion(rots.as_matrix())
-    assert np.all(q[:, 0] >= 0)
-    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
-    assert_same_rotation(q, rots, atol=1e-9)
 
 
 def test_frame_subset_and_rest_pose(tmp_path):

@@ -89,17 +89,6 @@ def test_zero_pose_that_is_not_standing_is_replaced_by_a_frame():
     assert cal.choose_calibration_frame(cmu)[1] == "rest pose"
 
 
-def test_quaternion_helpers_round_trip():
-    q = Rotation.random(20, random_state=3).as_quat()[:, [3, 0, 1, 2]]
-    q[q[:, 0] < 0] *= -1
-    assert np.allclose(cal.matrix_to_quat(cal.quat_to_matrix(q)), q)
-    # against SciPy, any batch shape, and a quaternion that is not unit length
-    many = Rotation.random(60, random_state=4)
-    wxyz = many.as_quat()[:, [3, 0, 1, 2]].reshape(3, 20, 4) * 2.5
-    np.testing.assert_allclose(cal.quat_to_matrix(wxyz), many.as_matrix().reshape(3, 20, 3, 3), atol=1e-12)
-    yaw = np.linspace(-4, 4, 12).reshape(3, 4)
-    np.testing.assert_allclose(cal.yaw_matrix(yaw), Rotation.from_euler("z", yaw.reshape(-1, 1)).as_matrix()
-                               .reshape(3, 4, 3, 3), atol=1e-12)
-    assert cal.yaw_matrix(0.5).shape == (3, 3)
+def test_foot_yaw_falls_back_when_the_foot_has_no_length():
     frame = HumanFrame(0.0, np.zeros((19, 3)), np.tile([1.0, 0, 0, 0], (19, 1)))
     assert cal.foot_yaw(frame, "left", 0.7) == 0.7

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from humdex.errors import AssetError
+from humdex.geometry import matrix_to_quat, rpy_matrix
 
 SIDES: tuple[str, ...] = ("left", "right")
 
@@ -160,23 +161,8 @@ def check_side(side: str) -> str:
     return side
 
 
-def rpy_matrix(rpy) -> np.ndarray:
-    """Rotation matrix of URDF roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
 def _quat(rpy) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, rpy_matrix(rpy).reshape(-1))
-    return q
+    return matrix_to_quat(rpy_matrix(rpy))
 
 
 def wuji_joint_limits(side: str) -> tuple[np.ndarray, np.ndarray]:

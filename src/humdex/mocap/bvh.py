@@ -26,6 +26,7 @@ import numpy as np
 
 from humdex.errors import ParseError, SkeletonError
 from humdex.frames import CANONICAL_JOINTS, HumanFrame, HumanMotion
+from humdex.geometry import axis_rotation, matrix_to_quat
 from humdex.mocap.skeletons import Profile, detect_profile, load_profile, resolve_profile
 
 #: Metres per source unit for the `units=` argument of `load_bvh_motion`.
@@ -97,7 +98,7 @@ class Bvh:
                 axis = _ROTATION_CHANNELS.get(name)
                 if axis is None:
                     continue
-                step = _axis_rotations(axis, np.radians(self.motion[:, self.channel_start[j] + k]))
+                step = axis_rotation(axis, np.radians(self.motion[:, self.channel_start[j] + k]))
                 rot = step if rot is None else rot @ step
             if rot is not None:
                 out[:, j] = rot
@@ -150,7 +151,7 @@ def to_world(positions: np.ndarray, rotations: np.ndarray, scale: float, up: str
     """File-frame positions (..., 3) and rotation matrices (..., 3, 3) to humdex's Z-up metres:
     (scale C p, quaternion of C R C^T), C turning the source's `up` axis onto +Z."""
     conv = _UP_TO_ZUP[_check_up(up)]
-    return scale * positions @ conv.T, matrix_to_quaternion(conv @ rotations @ conv.T)
+    return scale * positions @ conv.T, matrix_to_quat(conv @ rotations @ conv.T)
 
 
 def _check_up(up: str) -> str:
@@ -158,58 +159,6 @@ def _check_up(up: str) -> str:
     if key not in _UP_TO_ZUP:
         raise ParseError(f"unknown up axis {up!r}: expected 'y', 'z' or 'auto'")
     return key
-
-
-def _axis_rotations(axis: int, angles: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) rotations by `angles` (radians) about the x, y or z axis."""
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros((len(angles), 3, 3))
-    i, k = [(1, 2), (2, 0), (0, 1)][axis]
-    out[:, axis, axis] = 1.0
-    out[:, i, i] = c
-    out[:, k, k] = c
-    out[:, i, k] = -s
-    out[:, k, i] = s
-    return out
-
-
-def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) to unit quaternions (..., 4) wxyz with w >= 0.
-
-    Uses the largest of the four squared components for each matrix so it is accurate near
-    180-degree rotations too.
-    """
-    m = rot.reshape(-1, 3, 3)
-    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    candidates = np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)
-    best = candidates.argmax(axis=1)
-    q = np.empty((len(m), 4))
-    for b in range(4):
-        sel = best == b
-        if not sel.any():
-            continue
-        r = m[sel]
-        if b == 0:
-            s = 2.0 * np.sqrt(1.0 + tr[sel])
-            q[sel] = np.stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s,
-                               (r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 1, 0] - r[:, 0, 1]) / s], 1)
-        else:
-            i = b - 1
-            j, k = (i + 1) % 3, (i + 2) % 3
-            s = 2.0 * np.sqrt(np.maximum(1.0 + r[:, i, i] - r[:, j, j] - r[:, k, k], 1e-300))
-            vals = np.empty((len(r), 4))
-            vals[:, 0] = (r[:, k, j] - r[:, j, k]) / s
-            vals[:, 1 + i] = 0.25 * s
-            vals[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / s
-            vals[:, 1 + k] = (r[:, k, i] + r[:, i, k]) / s
-            q[sel] = vals
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q.reshape(*rot.shape[:-2], 4)
-
-
-# ----------------------------------------------------------------------------------------------
-# Parsing
 
 
 class _Lines:
@@ -559,6 +508,6 @@ def _canonical_pose(transforms: tuple[np.ndarray, np.ndarray], rows: np.ndarray,
 
 
 __all__ = [
-    "Bvh", "read_bvh", "load_bvh_motion", "matrix_to_quaternion", "to_world", "detect_up_axis",
+    "Bvh", "read_bvh", "load_bvh_motion", "to_world", "detect_up_axis",
     "detect_scale", "UNIT_SCALES",
 ]

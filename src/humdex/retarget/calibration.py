@@ -16,62 +16,10 @@ import numpy as np
 
 from humdex.errors import SkeletonError
 from humdex.frames import JOINT_INDEX, HumanFrame
+from humdex.geometry import matrix_to_quat as matrix_to_quat  # re-export: old import path
+from humdex.geometry import quat_to_matrix
+from humdex.geometry import yaw_matrix as yaw_matrix  # re-export: old import path
 from humdex.retarget.metrics import KEYPOINTS, heading_yaw, human_keypoints, segment_matrix
-
-
-def _quaternion_quadratic_forms() -> np.ndarray:
-    """(16, 9): row a*4+b, column i*3+j holds the coefficient of q_a q_b in R_ij, for a unit
-    quaternion q = (w, x, y, z) (so R_00 = ww + xx - yy - zz needs no constant term)."""
-    w, x, y, z = range(4)
-    entries = (
-        ((w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)), ((x, y, 2), (w, z, -2)), ((x, z, 2), (w, y, 2)),
-        ((x, y, 2), (w, z, 2)), ((w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)), ((y, z, 2), (w, x, -2)),
-        ((x, z, 2), (w, y, -2)), ((y, z, 2), (w, x, 2)), ((w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)),
-    )
-    forms = np.zeros((4, 4, 9))
-    for k, terms in enumerate(entries):
-        for a, b, c in terms:  # split symmetrically: q_a q_b and q_b q_a each carry half
-            forms[a, b, k] += c / 2
-            forms[b, a, k] += c / 2
-    return forms.reshape(16, 9)
-
-
-_QUAT_FORMS = _quaternion_quadratic_forms()
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) wxyz -> rotation matrices (..., 3, 3).
-
-    One outer product and one matrix product: the teleop loop converts a frame's dozen link
-    quaternions every tick, where 20-odd elementwise NumPy calls cost ~5x as much."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.sqrt((q * q).sum(axis=-1, keepdims=True))
-    outer = (q[..., :, None] * q[..., None, :]).reshape(q.shape[:-1] + (16,))
-    return (outer @ _QUAT_FORMS).reshape(q.shape[:-1] + (3, 3))
-
-
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4) wxyz with w >= 0."""
-    from scipy.spatial.transform import Rotation
-
-    r = np.asarray(r, dtype=float)
-    xyzw = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat()
-    wxyz = xyzw[:, [3, 0, 1, 2]]
-    wxyz *= np.where(wxyz[:, :1] < 0, -1.0, 1.0)
-    return wxyz.reshape(r.shape[:-2] + (4,))
-
-
-def yaw_matrix(yaw: np.ndarray) -> np.ndarray:
-    """Rotations about world z, (...,) -> (..., 3, 3)."""
-    yaw = np.asarray(yaw, dtype=float)
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros(yaw.shape + (3, 3))  # filled in place: np.stack of nine parts costs 3x more
-    out[..., 0, 0] = c
-    out[..., 0, 1] = -s
-    out[..., 1, 0] = s
-    out[..., 1, 1] = c
-    out[..., 2, 2] = 1.0
-    return out
 
 
 @dataclass

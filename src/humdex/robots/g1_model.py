@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from humdex.errors import AssetError
+from humdex.geometry import quat_mul
 
 HEAD_CAMERA = "head_camera"
 HEAD_CAMERA_POS = (0.0576235, 0.01753, 0.42987)
@@ -71,17 +72,6 @@ def wuji_available() -> bool:
     return importlib.util.find_spec("humdex.assets.wuji") is not None
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
-
-
 def _head_camera_quat() -> np.ndarray:
     """Camera looking along the torso's +x (MuJoCo cameras look along their −z, y up), pitched down."""
     import mujoco
@@ -92,7 +82,7 @@ def _head_camera_quat() -> np.ndarray:
     mujoco.mju_mat2Quat(base, mat.flatten())
     half = HEAD_CAMERA_PITCH / 2.0
     pitch = np.array([np.cos(half), 0.0, np.sin(half), 0.0])
-    return _quat_mul(pitch, base)
+    return quat_mul(pitch, base)
 
 
 def hand_mount_quat(side: str) -> np.ndarray:
@@ -218,7 +208,10 @@ def _add_camera_lod(spec) -> None:
 
 
 def _cache_key(hands: bool, camera: bool) -> str:
+    import humdex.geometry as geometry
+
     digest = hashlib.sha256(inspect.getsource(inspect.getmodule(build_g1_spec)).encode())
+    digest.update(inspect.getsource(geometry).encode())
     if hands:
         import humdex.assets.wuji as wuji
 

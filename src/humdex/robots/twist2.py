@@ -9,13 +9,13 @@ the simulator and (through TWIST2's own server) the real robot, so nothing here 
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from pathlib import Path
 
 import numpy as np
 
 from humdex.errors import AssetError
+from humdex.geometry import roll_pitch_yaw_scalar
 
 NUM_JOINTS = 29
 COMMAND_DIM = 35
@@ -68,18 +68,8 @@ def pd_gains(wrists: str = "sim") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def quat_to_roll_pitch_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) of a unit wxyz quaternion, ZYX convention (as TWIST2's quatToEuler).
-
-    Scalar `math` on Python floats: called twice per control tick, NumPy scalar ops cost ~10x more.
-    """
-    w, x, y, z = (float(v) for v in quat_wxyz)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sin_pitch = 2.0 * (w * y - z * x)
-    if not -1.0 <= sin_pitch <= 1.0:  # round-off past ±1 is clipped; NaN stays NaN (as np.clip)
-        sin_pitch = math.copysign(1.0, sin_pitch) if sin_pitch == sin_pitch else math.nan
-    pitch = math.asin(sin_pitch)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
+    """(roll, pitch, yaw) of a wxyz quaternion, ZYX convention (as TWIST2's quatToEuler)."""
+    return np.array(roll_pitch_yaw_scalar(*quat_wxyz.tolist()))
 
 
 def proprio_observation(

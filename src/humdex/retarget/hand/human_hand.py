@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from humdex.errors import HumdexError
+from humdex.geometry import axis_rotation
 
 FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 
@@ -61,19 +62,6 @@ _FAN = np.array([0.0, 0.10, 0.0, -0.10, -0.22])  # rest spread of the fingers to
 _CONVERGE = np.array([0.0, -0.10, 0.0, 0.22, 0.40])
 
 
-def _rot_x(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([o, z, z, z, c, -s, z, s, c], axis=-1).reshape(a.shape + (3, 3))
-
-
-def _rot_y(a: np.ndarray) -> np.ndarray:
-    """Rotation about y: carries +z toward +x (flexion toward the palm side)."""
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([c, z, s, z, o, z, -s, z, c], axis=-1).reshape(a.shape + (3, 3))
-
-
 def _thumb_base() -> np.ndarray:
     """Rest orientation of the thumb metacarpal: columns x (curl side), y (flexion axis), z (along)."""
     z = np.array([0.18, 0.55, 0.82])
@@ -84,12 +72,7 @@ def _thumb_base() -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-def _rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-_FINGER_BASES = np.stack([_thumb_base()] + [_rot_x(np.array(-f)) @ _rot_z(g)
+_FINGER_BASES = np.stack([_thumb_base()] + [axis_rotation(0, -f) @ axis_rotation(2, g)
                                             for f, g in zip(_FAN[1:], _CONVERGE[1:])])
 
 
@@ -129,13 +112,13 @@ def keypoints(angles: np.ndarray, shape: HandShape | None = None, side: str = "r
     out = np.zeros(batch + (21, 3))
     for f in range(5):
         a = angles[..., f, :]
-        rot = _FINGER_BASES[f] @ _rot_x(-a[..., 1]) @ _rot_y(a[..., 0])
+        rot = _FINGER_BASES[f] @ axis_rotation(0, -a[..., 1]) @ axis_rotation(1, a[..., 0])
         point = np.broadcast_to(bases[f], batch + (3,)).copy()
         idx = FINGER_KEYPOINTS[f]
         out[..., idx[0], :] = point
         for k, joint_angle in enumerate((None, a[..., 2], a[..., 3])):
             if joint_angle is not None:
-                rot = rot @ _rot_y(joint_angle)
+                rot = rot @ axis_rotation(1, joint_angle)  # +z toward +x: flexion toward the palm
             point = point + rot[..., :, 2] * lengths[f, k]
             out[..., idx[k + 1], :] = point
     if side == "left":

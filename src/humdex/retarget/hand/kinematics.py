@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from humdex.assets.wuji import WUJI_TABLE, check_side, rpy_matrix, wuji_joint_limits
+from humdex.assets.wuji import WUJI_TABLE, check_side, wuji_joint_limits
 from humdex.errors import HumdexError
-
+from humdex.geometry import rpy_matrix
 
 #: Poses per block in large batches: the (4, n, 5, 3, 3) temporaries then stay in cache.
 _CHUNK = 512

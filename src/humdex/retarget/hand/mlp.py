@@ -102,7 +102,8 @@ class TorchFingertips:
     def __init__(self, side: str):
         import torch
 
-        from humdex.assets.wuji import WUJI_TABLE, rpy_matrix
+        from humdex.assets.wuji import WUJI_TABLE
+        from humdex.geometry import rpy_matrix
 
         table = WUJI_TABLE[side]
         self.fixed = torch.tensor(np.array([[rpy_matrix(j.rpy) for j in f[:4]] for f in table]), dtype=torch.float32)

@@ -310,7 +310,7 @@ class HandOptimizer(HandRetargeter):
         # Levenberg-Marquardt: a move that raises the cost (of a finger, or of the hand when
         # pinch terms couple the fingers) is taken back and retried with 10x the damping; an
         # accepted one lowers the damping 3x. So the cost never rises.
-        cost_prev = tip_prev = jac_prev = q_prev = damping = None
+        cost_prev = tip_prev = jac_prev = q_prev = damping = pinch_res_prev = None
         grow, shrink = 10.0, 1.0 / 3.0
         converged = False
         for iteration in range(iterations + 1):
