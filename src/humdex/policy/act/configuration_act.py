@@ -12,12 +12,11 @@ from pydantic import model_validator
 
 from humdex.config import StrictModel
 from humdex.errors import ConfigError
+from humdex.layout import PolicyAction, PolicyState
 
-#: Sizes of the project's LeRobot v3 datasets (see the exporter): observation.state is roll, pitch,
-#: 29 body joints, 20 left-hand and 20 right-hand joints; action is the 35-D TWIST2 body command,
-#: then 20 left-hand and 20 right-hand targets.
-DEFAULT_STATE_DIM = 71
-DEFAULT_ACTION_DIM = 75
+#: Sizes of the project's LeRobot v3 datasets (see humdex.layout).
+DEFAULT_STATE_DIM = PolicyState.DIM
+DEFAULT_ACTION_DIM = PolicyAction.DIM
 
 
 class ACTConfig(StrictModel):

@@ -16,8 +16,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from humdex.record.lerobot import ACTION_KEY, STATE_KEY, VIDEO_KEY, DatasetError, LeRobotDataset
+from humdex.layout import SIDES, BodyState, PolicyAction, PolicyState
 from humdex.policy.act.normalization import EmbodimentStats
+from humdex.record.lerobot import ACTION_KEY, STATE_KEY, VIDEO_KEY, DatasetError, LeRobotDataset
 
 DEFAULT_CAMERA_KEY = VIDEO_KEY
 EMBODIMENTS = ("robot", "human")
@@ -210,7 +211,8 @@ class ChunkDataset(Dataset):
         return np.asarray(state, dtype=np.float32)
 
 
-def synthetic_episodes(n_episodes: int, length: int, state_dim: int = 71, action_dim: int = 75,
+def synthetic_episodes(n_episodes: int, length: int, state_dim: int = PolicyState.DIM,
+                       action_dim: int = PolicyAction.DIM,
                        image_size: tuple[int, int] | None = (32, 32), embodiment: str = "robot",
                        seed: int = 0) -> list[Episode]:
     """A small learnable task for tests and benchmarks when no recorded dataset is at hand.
@@ -261,7 +263,8 @@ def write_recording(episodes: list[Episode], root: str | Path, fps: int = 30,
 
     root = Path(root)
     for e, ep in enumerate(episodes):
-        if ep.states.shape[1] != 71 or ep.actions.shape[1] != 75 or ep.frames is None:
+        dims = (ep.states.shape[1], ep.actions.shape[1])
+        if dims != (PolicyState.DIM, PolicyAction.DIM) or ep.frames is None:
             raise DatasetError("write_recording needs 71-D states, 75-D actions and frames")
         h, w = ep.frames.shape[1:3]
         info = {"version": FORMAT_VERSION, "fps": fps, "task": task,
@@ -271,14 +274,19 @@ def write_recording(episodes: list[Episode], root: str | Path, fps: int = 30,
         t0 = 1_700_000_000_000 + e * 10_000_000
         for i in range(len(ep)):
             t = t0 + int(i * 1000 / fps)
-            s, a = ep.states[i].tolist(), ep.actions[i].tolist()
-            frame = {"t_img": t, "t_record_ms": t, "action_body": a[:35], "t_action": t,
-                     "action_wuji_qpos_target_left": a[35:55], "t_action_wuji_hand_left": t,
-                     "action_wuji_qpos_target_right": a[55:75], "t_action_wuji_hand_right": t}
+            s, a = ep.states[i], ep.actions[i]
+            frame = {"t_img": t, "t_record_ms": t, "t_action": t,
+                     "action_body": a[PolicyAction.BODY].tolist()}
+            for side in SIDES:
+                frame[f"action_wuji_qpos_target_{side}"] = a[PolicyAction.HANDS[side]].tolist()
+                frame[f"t_action_wuji_hand_{side}"] = t
             if not human:
-                frame.update({"state_body": [0.0, 0.0, 0.0] + s[:31], "t_state": t,
-                              "state_wuji_hand_left": s[31:51], "t_state_wuji_hand_left": t,
-                              "state_wuji_hand_right": s[51:71], "t_state_wuji_hand_right": t})
+                body = np.zeros(BodyState.DIM)
+                body[BodyState.POLICY] = s[PolicyState.BODY]
+                frame.update({"state_body": body.tolist(), "t_state": t})
+                for side in SIDES:
+                    frame[f"state_wuji_hand_{side}"] = s[PolicyState.HANDS[side]].tolist()
+                    frame[f"t_state_wuji_hand_{side}"] = t
             buf = BytesIO()
             Image.fromarray(ep.frames[i]).save(buf, format="JPEG", quality=95)
             writer.add_frame(frame, buf.getvalue())
