@@ -4,6 +4,7 @@ that tells machine stalls from the code's own."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -43,10 +44,8 @@ def start_redis(workdir: str | os.PathLike, port: int | None = None) -> tuple[su
     # A `nice`d bench must not hand its niceness to the server: on a loaded machine a niced
     # redis-server wakes late for every request, which is the scheduler's latency, not the bus's.
     # Best effort (lowering niceness needs the privilege).
-    try:
+    with contextlib.suppress(OSError):
         os.setpriority(os.PRIO_PROCESS, proc.pid, 0)
-    except OSError:
-        pass
     for _ in range(500):
         try:
             socket.create_connection(("127.0.0.1", port), timeout=0.1).close()

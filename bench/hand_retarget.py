@@ -25,6 +25,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"

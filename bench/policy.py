@@ -29,6 +29,7 @@ frame-to-frame part that no smooth policy predicts, in the loss's units.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -335,17 +336,13 @@ def deployments(work: Path, seconds: float, realtime: int) -> dict:
     # a `nice`d bench would hand its niceness to the loop and skew the normal-priority baseline:
     # the deployment runs at the niceness a user starts it with (best effort: needs the privilege)
     niceness = os.getpriority(os.PRIO_PROCESS, 0)
-    try:
+    with contextlib.suppress(OSError):
         os.setpriority(os.PRIO_PROCESS, 0, 0)
-    except OSError:
-        pass
     try:
         out = _deployments(work, seconds, realtime)
     finally:
-        try:
+        with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, 0, niceness)
-        except OSError:
-            pass
     return out
 
 

@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from _common import free_port, start_redis
 
 W, H = 640, 480
@@ -161,7 +162,7 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     shutil.rmtree(out)
     return {
         "record_minutes": minutes,
-        "frames": len(ep), "frames_expected": int(round(seconds * 30)),
+        "frames": len(ep), "frames_expected": round(seconds * 30),
         "dropped_ticks": info["dropped_ticks"],
         "duplicated_images": int(((np.diff(seqs) == 0) & ~stalled[1:]).sum()),
         "skipped_images": int((np.diff(seqs) > 1).sum()),
@@ -205,8 +206,8 @@ def synth_recording(root: Path, episodes: int, seconds: float) -> int:
 
 
 def bench_export(work: Path, episodes: int, seconds: float) -> dict:
-    from humdex.record.episode import list_episode_dirs, load_episode
     from humdex.bus.camera import decode_jpeg
+    from humdex.record.episode import list_episode_dirs, load_episode
     from humdex.record.lerobot import LeRobotDataset, export_lerobot
 
     rec, ds_dir = work / "exp_rec", work / "exp_ds"
@@ -235,7 +236,7 @@ def bench_export(work: Path, episodes: int, seconds: float) -> dict:
     rand_fps = len(idx) / (time.perf_counter() - t)
     t = time.perf_counter()
     clips = 0
-    for i in range(50):  # training-style chunks: 10 consecutive frames at a random start
+    for _ in range(50):  # training-style chunks: 10 consecutive frames at a random start
         e = ds.episode(rng.randrange(ds.num_episodes))
         s = rng.randrange(e.length - 10)
         clips += len(e.frames(s, s + 10))

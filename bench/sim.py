@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from _common import free_port, pin_one_core, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,7 +135,7 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
     from humdex.robots.sim_process import SimLoop
 
     bare = make_robot(hands=False)
-    ticks = int(round(chunk_s / bare.control_dt))
+    ticks = round(chunk_s / bare.control_dt)
 
     def bare_chunk():
         for _ in range(ticks):
@@ -157,7 +158,7 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
     wall = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
     names = list(variants)
-    for round_no in range(max(3, int(round(seconds / chunk_s)))):
+    for round_no in range(max(3, round(seconds / chunk_s))):
         # rotate the order each round: the chunk after another kind (say, one without bus
         # traffic, after which redis-server's core has gone idle) must not always be the same
         shift = round_no % len(names)
@@ -203,7 +204,7 @@ def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -
         loop = SimLoop(robot, RedisBus.from_url(url), camera=stream)
         received = []
 
-        def before_tick(k):
+        def before_tick(k, sub=sub, received=received):
             while (frame := sub.receive(timeout_s=0)) is not None:
                 received.append(frame.t_mono)
 

@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from _common import MachineStallProbe, free_port, start_redis
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,10 +152,9 @@ print(json.dumps({'cpu_pct': 100 * (c1 - c0) / (w1 - w0), 'datagrams': n1 - n0,
 
 def bench_vmc(seconds: float, rate: float) -> dict:
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_vmc import slimevr_bundle
-
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import PROGRAM_SECONDS, body_locals
+    from test_vmc import slimevr_bundle
 
     sk = Skeleton.from_height(1.75)
     bundles = [slimevr_bundle(*body_locals(t, sk), t) for t in np.arange(0, PROGRAM_SECONDS, 0.05)]
@@ -188,25 +188,22 @@ def bench_vmc(seconds: float, rate: float) -> dict:
 
 def drill_garbage(n: int = 10_000) -> dict:
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_vmc import slimevr_bundle
-
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import body_locals
     from humdex.mocap.vmc import VmcSource
+    from test_vmc import slimevr_bundle
 
     sk = Skeleton.from_height(1.75)
     good = slimevr_bundle(*body_locals(9.0, sk), 0.0)
     src = VmcSource("127.0.0.1", 0, skeleton=sk).start()
     rng = np.random.default_rng(0)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sent = 0
-    for i in range(n):
+    for sent, i in enumerate(range(n), start=1):
         if i % 2:
             data = good[: int(rng.integers(1, len(good)))]
         else:
             data = rng.integers(0, 256, int(rng.integers(1, 1400)), dtype=np.uint8).tobytes()
         tx.sendto(data, src.address)
-        sent += 1
         if sent % 100 == 0:  # flow control: let the receiver drain, so the kernel drops none
             deadline = time.monotonic() + 2
             while src.datagrams < sent and time.monotonic() < deadline:

@@ -94,7 +94,7 @@ def test_mismatched_files_are_reported_by_key(tmp_path):
     state = torchvision_resnet18_state_dict()
     state["conv1.weight"] = torch.zeros(64, 1, 7, 7)
     save_file(state, str(tmp_path / "shape.safetensors"))
-    with pytest.raises(AssetError, match="conv1.weight"):
+    with pytest.raises(AssetError, match=r"conv1\.weight"):
         load_torchvision_weights(ResNet18Backbone(), tmp_path / "shape.safetensors")
     with pytest.raises(AssetError, match="not found"):
         load_torchvision_weights(ResNet18Backbone(), tmp_path / "absent.pth")

@@ -7,7 +7,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from humdex.frames import JOINT_INDEX, HumanMotion
-from humdex.retarget.body import Q_STAND, BodyRetargeter, human_frame_from_robot, joint_limit_violations
+from humdex.retarget.body import (
+    Q_STAND,
+    BodyRetargeter,
+    human_frame_from_robot,
+    joint_limit_violations,
+)
 from humdex.retarget.body_config import load_body_config
 from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints
 
@@ -205,7 +210,6 @@ def test_point_jacobians_match_mujoco(retargeter):
 
 def test_streaming_matches_the_batch_path():
     from conftest import shared_path
-
     from humdex.mocap.bvh import load_bvh_motion
     from humdex.retarget.calibration import choose_calibration_frame
 

@@ -4,8 +4,8 @@ for live teleop) and honours an explicit IK config."""
 import mujoco
 import numpy as np
 import pytest
-from conftest import shared_path
 
+from conftest import shared_path
 from humdex.teleop.retargeting import BodyStage
 
 BOW = ("data", "mocap", "bandai1_bow_active_001.bvh")

@@ -98,7 +98,7 @@ def reference_fk(joints, motion):
     T = len(motion)
     col = 0
     pos, rots = [], []
-    for name, parent, offset, channels in joints:
+    for _name, parent, offset, channels in joints:
         values = motion[:, col:col + len(channels)]
         col += len(channels)
         t = np.tile(offset, (T, 1))
@@ -141,12 +141,12 @@ def write(tmp_path: Path, text: str, name="gen.bvh", newline="") -> Path:
 def test_every_euler_order_matches_scipy(tmp_path, order):
     rng = np.random.default_rng(EULER_ORDERS.index(order))
     chans = tuple(f"{a}rotation" for a in order)
-    pos6 = ("Xposition", "Yposition", "Zposition") + chans
+    pos6 = ("Xposition", "Yposition", "Zposition", *chans)
     joints = [  # 6 channels on the root and on a middle joint, positions after rotations on one
         ("root", -1, np.array([1.0, 2.0, 3.0]), pos6),
         ("a", 0, np.array([0.0, 4.0, 0.5]), chans),
         ("b", 1, np.array([3.0, 0.0, -1.0]), pos6),
-        ("c", 2, np.array([0.0, 0.0, 2.0]), chans[:1] + ("Yposition",) + chans[1:]),
+        ("c", 2, np.array([0.0, 0.0, 2.0]), (*chans[:1], "Yposition", *chans[1:])),
         ("d", 0, np.array([-2.0, 1.0, 0.0]), chans),
     ]
     motion = random_motion(joints, 7, rng, degrees=170.0)
@@ -288,7 +288,7 @@ def test_units_and_up_axis_are_detected(tmp_path):
 
 
 def test_motion_timestamps_rest_and_missing_joints(tmp_path):
-    joints, ends = human_joints(drop=("LeftToe", "RightToe"))
+    joints, _ends = human_joints(drop=("LeftToe", "RightToe"))
     motion = random_motion(joints, 4, np.random.default_rng(2))
     m = load_bvh_motion(write(tmp_path, bvh_text(joints, motion, frame_time=0.025, end_sites={})))
     np.testing.assert_allclose(m.timestamps, [0, 0.025, 0.05, 0.075])
@@ -409,7 +409,7 @@ def test_malformed_input_names_line_and_expectation(tmp_path, text, line, expect
 def test_missing_and_empty_files(tmp_path):
     with pytest.raises(ParseError, match="cannot read"):
         read_bvh(tmp_path / "absent.bvh")
-    with pytest.raises(ParseError, match="empty.bvh:1: expected 'HIERARCHY'"):
+    with pytest.raises(ParseError, match=r"empty\.bvh:1: expected 'HIERARCHY'"):
         read_bvh(write(tmp_path, " \n\n", "empty.bvh"))
     assert isinstance(read_bvh(write(tmp_path, GOOD)), Bvh)
 
@@ -448,7 +448,7 @@ def test_shared_files_match_bvhio(tmp_path, name):
 def test_shared_files_load_as_human_motion(name):
     path = shared_path("data", "mocap", f"{name}.bvh")
     if name == "sinusoidal":
-        with pytest.raises(SkeletonError, match="unknown skeleton.*left_shoulder.*YAML"):
+        with pytest.raises(SkeletonError, match=r"unknown skeleton.*left_shoulder.*YAML"):
             load_bvh_motion(path)
         return
     bvh = read_bvh(path)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import shared_path
 from scipy.spatial.transform import Rotation
 
+from conftest import shared_path
 from humdex.errors import SkeletonError
 from humdex.frames import JOINT_INDEX, HumanFrame
 from humdex.retarget import calibration as cal

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from conftest import free_port
-from humdex.bus.camera import CameraPublisher, CameraStreamError, CameraSubscriber, decode_jpeg, encode_jpeg
+from humdex.bus.camera import (
+    CameraPublisher,
+    CameraStreamError,
+    CameraSubscriber,
+    decode_jpeg,
+    encode_jpeg,
+)
 from humdex.errors import ConfigError, ParseError
 from humdex.robots.sim_camera import CameraSpec
 
@@ -110,7 +116,7 @@ def test_simulated_head_camera_streams_rendered_frames():
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     try:
         stream = CameraStream(robot.model.nq, True, CameraSpec(160, 120, 10), endpoint)
-    except Exception as exc:  # no EGL/OSMesa on this machine
+    except Exception as exc:  # noqa: BLE001 - no EGL/OSMesa here: whatever the renderer raises
         pytest.skip(f"offscreen rendering unavailable: {exc}")
     sub = CameraSubscriber(endpoint)
     try:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import av
 import numpy as np
 from PIL import Image
-from test_episode import make_recording
 
 from humdex.cli import main
 from humdex.record.lerobot import export_lerobot
+from test_episode import make_recording
 
 
 def test_png_and_video_of_an_exported_episode(tmp_path, capsys):

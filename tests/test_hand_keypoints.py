@@ -134,7 +134,7 @@ def test_fingertips5_pass_through_and_hand_keypoints():
 def test_openxr_message_from_redis():
     points = _openxr(_HAND)
     message = {"is_active": True, "timestamp": 1}
-    message.update({f"LeftHand{n}": [list(p), [1, 0, 0, 0]] for n, p in zip(OPENXR26_JOINTS, points)})
+    message.update({f"LeftHand{n}": [list(p), [1, 0, 0, 0]] for n, p in zip(OPENXR26_JOINTS, points, strict=True)})
     np.testing.assert_allclose(openxr26_from_message(message, "left"), points)
     assert OPENXR26_JOINTS[1] == "Wrist" and OPENXR26_JOINTS[25] == "LittleTip"
     del message["LeftHandIndexTip"]

@@ -178,6 +178,6 @@ def test_converged_solution_is_a_local_minimum_of_the_documented_cost():
     for human in (loose * 1.05, pinched):
         q = opt.solve(human)
         cost = np.sum(opt.residuals(q, human) ** 2)
-        better = least_squares(lambda x: opt.residuals(x, human), q, bounds=opt.joint_limits,
+        better = least_squares(lambda x, human=human: opt.residuals(x, human), q, bounds=opt.joint_limits,
                                xtol=1e-12, ftol=1e-12, gtol=1e-12)
         assert 2 * better.cost > cost * (1 - 1e-4)

@@ -1,5 +1,7 @@
 """The parametric human hand: geometry, coupling, smooth motion and the canonical poses."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from humdex.retarget.hand import human_hand as hh
 def _segment_lengths(kp):
     out = []
     for chain in hh.FINGER_KEYPOINTS:
-        out.append([np.linalg.norm(kp[..., b, :] - kp[..., a, :], axis=-1) for a, b in zip(chain, chain[1:])])
+        out.append([np.linalg.norm(kp[..., b, :] - kp[..., a, :], axis=-1) for a, b in itertools.pairwise(chain)])
     return np.moveaxis(np.array(out), (0, 1), (-2, -1))  # (..., 5, 3)
 
 

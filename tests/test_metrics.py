@@ -6,7 +6,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from humdex.retarget.metrics import (
-    KEYPOINT_INDEX, SEGMENT_NAMES, limb_direction_errors, robot_keypoints, summarize,
+    KEYPOINT_INDEX,
+    SEGMENT_NAMES,
+    limb_direction_errors,
+    robot_keypoints,
+    summarize,
 )
 
 

@@ -167,9 +167,9 @@ def test_unknown_skeleton_lists_what_is_missing_and_how_to_map():
 
 def test_forced_profile_must_fit():
     assert resolve_profile(MIXAMO_NAMES, load_profile("lafan1")).name == "lafan1"
-    with pytest.raises(SkeletonError, match="profile unity does not fit.*left_shoulder"):
+    with pytest.raises(SkeletonError, match=r"profile unity does not fit.*left_shoulder"):
         resolve_profile(LAFAN_NAMES, load_profile("unity"))
-    with pytest.raises(SkeletonError, match="unknown skeleton profile 'smpl'.*cmu"):
+    with pytest.raises(SkeletonError, match=r"unknown skeleton profile 'smpl'.*cmu"):
         load_profile("smpl")
 
 

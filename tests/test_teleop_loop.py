@@ -192,7 +192,9 @@ def test_evdev_keys_parse_kernel_input_events(tmp_path):
     writer_fd = os.open(fifo, os.O_RDWR)  # keep the pipe open on both ends
     keys = EvdevKeys(str(fifo), {"KEY_B": "follow", "KEY_C": "estop", "30": "hold"}).start()
     try:
-        ev = lambda t, code, value: struct.pack(EVENT_FORMAT, 1, 0, t, code, value)
+        def ev(t, code, value):
+            return struct.pack(EVENT_FORMAT, 1, 0, t, code, value)
+
         data = (ev(1, KEY_CODES["KEY_B"], 1) + ev(0, 0, 0)  # press + SYN
                 + ev(1, KEY_CODES["KEY_B"], 2)  # auto-repeat: ignored
                 + ev(1, KEY_CODES["KEY_B"], 0)  # release: ignored

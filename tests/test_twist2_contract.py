@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 import redis
-from conftest import shared_path
 
+from conftest import shared_path
 from humdex.bus import keys
 from humdex.bus.inprocess import InProcessBus
 from humdex.bus.redis_bus import RedisBus
@@ -72,9 +72,8 @@ def test_teleop_loop_tick(empty_bus, redis_server):
 
 
 def test_deploy_tick(tmp_path, empty_bus, redis_server):
-    from test_act_deploy import FakeRobot, _checkpoint
-
     from humdex.policy.act.deploy import DeployConfig, DeployLoop
+    from test_act_deploy import FakeRobot, _checkpoint
 
     loop = DeployLoop(_checkpoint(tmp_path), empty_bus, None, DeployConfig(policy="-", seconds=1.0,
                                                                     inference="thread"))

@@ -107,7 +107,7 @@ def test_jacobian_matches_finite_differences():
 def test_mujoco_kinematics_equals_numpy_kinematics(side):
     numpy_kin, mujoco_kin = WujiHandKinematics(side), MujocoHandKinematics(side)
     q = np.random.default_rng(1).uniform(*numpy_kin.joint_limits, size=(3, 20))
-    for a, b in zip(numpy_kin.fingertips_and_jacobian(q), mujoco_kin.fingertips_and_jacobian(q)):
+    for a, b in zip(numpy_kin.fingertips_and_jacobian(q), mujoco_kin.fingertips_and_jacobian(q), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-12)
     np.testing.assert_allclose(mujoco_kin.fingertips(q[0]), numpy_kin.fingertips(q[0]), atol=1e-12)
 

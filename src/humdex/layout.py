@@ -12,6 +12,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
 import numpy as np
 
 from humdex.assets.g1 import G1_JOINT_NAMES
@@ -80,7 +83,7 @@ class PolicyState:
     BODY = slice(0, 31)
     ROLL_PITCH = slice(0, 2)
     JOINTS = slice(2, 31)
-    HANDS = {"left": slice(31, 51), "right": slice(51, 71)}
+    HANDS: Mapping[str, slice] = MappingProxyType({"left": slice(31, 51), "right": slice(51, 71)})
     NAMES = ("roll", "pitch", *G1_JOINT_NAMES, *hand_joint_names("left"), *hand_joint_names("right"))
 
 
@@ -89,7 +92,7 @@ class PolicyAction:
 
     DIM = 75
     BODY = slice(0, 35)
-    HANDS = {"left": slice(35, 55), "right": slice(55, 75)}
+    HANDS: Mapping[str, slice] = MappingProxyType({"left": slice(35, 55), "right": slice(55, 75)})
     NAMES = (*BodyCommand.NAMES, *(f"{n}_target" for n in hand_joint_names("left")),
              *(f"{n}_target" for n in hand_joint_names("right")))
 

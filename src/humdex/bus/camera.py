@@ -23,7 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from humdex.bus.camera_codec import DEFAULT_CAMERA_ENDPOINT, decode_camera_message, encode_camera_message
+from humdex.bus.camera_codec import (
+    DEFAULT_CAMERA_ENDPOINT,
+    decode_camera_message,
+    encode_camera_message,
+)
 from humdex.errors import HumdexError, ParseError
 
 

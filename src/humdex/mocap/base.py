@@ -79,7 +79,7 @@ class MocapSource:
         self._listeners: tuple = ()
 
     # --- lifecycle ------------------------------------------------------------------------
-    def start(self) -> "MocapSource":
+    def start(self) -> MocapSource:
         if not self._running:
             self._start()
             self._running = True
@@ -90,7 +90,7 @@ class MocapSource:
             self._running = False
             self._stop()
 
-    def __enter__(self) -> "MocapSource":
+    def __enter__(self) -> MocapSource:
         return self.start()
 
     def __exit__(self, *exc) -> None:

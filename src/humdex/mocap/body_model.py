@@ -115,7 +115,7 @@ class Skeleton:
         self._offsets_list = self.offsets.tolist()
 
     @classmethod
-    def from_height(cls, height_m: float = DEFAULT_HEIGHT_M) -> "Skeleton":
+    def from_height(cls, height_m: float = DEFAULT_HEIGHT_M) -> Skeleton:
         return cls(rest_offsets_from_height(height_m))
 
     def fk(self, local_quats: np.ndarray, root_position: np.ndarray, timestamp: float = 0.0

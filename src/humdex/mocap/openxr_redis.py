@@ -20,6 +20,7 @@ from humdex.frames import HandKeypoints
 from humdex.mocap.base import MocapSource, PacedThread
 from humdex.retarget.hand.keypoints import OPENXR26_JOINTS
 
+
 def parse_hand_message(raw, side: str) -> tuple[object, HandKeypoints] | None:
     """(timestamp, HandKeypoints "openxr26") of one key's value; None when inactive."""
     msg = json.loads(raw)
@@ -71,7 +72,7 @@ class OpenXRRedisSource(MocapSource):
             return False
         now = time.monotonic()
         got = False
-        for side, raw in zip(self.sides, raws):
+        for side, raw in zip(self.sides, raws, strict=True):
             if raw is None:
                 continue
             try:

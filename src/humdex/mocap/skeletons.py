@@ -17,9 +17,9 @@ A user with another skeleton gives a YAML file `{canonical_name: source_joint_na
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 from humdex.errors import SkeletonError
 from humdex.frames import CANONICAL_JOINTS, REQUIRED_JOINTS
@@ -275,7 +275,7 @@ HUMANIK = Profile(
     _ordered(_sided({
         "pelvis": ("Hips",),
         "spine": ("Spine",),
-        "chest": tuple(f"Spine{i}" for i in range(9, 0, -1)) + ("Spine",),
+        "chest": (*tuple(f"Spine{i}" for i in range(9, 0, -1)), "Spine"),
         "neck": ("Neck",),
         "head": ("Head",),
         "{side}_shoulder": ("{S}Arm",),
@@ -403,5 +403,10 @@ def resolve_profile(joint_names: Iterable[str], profile: Profile | None = None) 
 
 
 __all__ = [
-    "Profile", "PROFILES", "detect_profile", "load_profile", "resolve_profile", "normalize_name",
+    "PROFILES",
+    "Profile",
+    "detect_profile",
+    "load_profile",
+    "normalize_name",
+    "resolve_profile",
 ]

@@ -52,10 +52,7 @@ def load_vdhand_csv(path: str | Path, fps: float | None = None) -> tuple[np.ndar
         raise ParseError(f"{path}: non-numeric value ({exc})") from exc
     if data.shape[1] != len(header):
         raise ParseError(f"{path}: rows do not match the header width")
-    if has_time:
-        times = data[:, 0]
-    else:
-        times = np.arange(len(data)) / float(fps or 60.0)
+    times = data[:, 0] if has_time else np.arange(len(data)) / float(fps or 60.0)
     points = data[:, int(has_time):].reshape(len(data), width // (POINTS * 3), POINTS, 3)
     return times, points
 

@@ -305,9 +305,8 @@ class VmcDecoder:
             elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
                 self.bones[args[0]] = raw
             return True
-        if address == "/VMC/Ext/T":
-            if args and isinstance(args[0], float) and math.isfinite(args[0]):
-                self.sender_time = args[0]
+        if address == "/VMC/Ext/T" and args and isinstance(args[0], float) and math.isfinite(args[0]):
+            self.sender_time = args[0]
         return False
 
     def apply_bundle(self, data: bytes) -> tuple[bool, bool]:

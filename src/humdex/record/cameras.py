@@ -109,7 +109,7 @@ class FileCamera(CameraSource):
         n = len(self._jpegs) or len(self._rgb)
         width, height = self._size
         due = self._t0 + (seq - 1) / self.fps
-        wall_ms = _now_ms() - int(round((time.monotonic() - due) * 1000))
+        wall_ms = _now_ms() - round((time.monotonic() - due) * 1000)
         if self._jpegs:
             return CameraFrame(seq, wall_ms, width, height, jpeg=self._jpegs[(seq - 1) % n],
                                t_mono=due)

@@ -14,6 +14,7 @@ not a hand model.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from abc import ABC, abstractmethod
@@ -87,10 +88,9 @@ class WujihandpyDriver(HandDriver):
         self.hand.write_joint_target_position(np.asarray(q, dtype=np.float64).reshape(5, 4))
 
     def close(self) -> None:
-        try:
+        # best effort on shutdown: the device may already be gone, whatever the SDK raises then
+        with contextlib.suppress(Exception):
             self.hand.write_joint_enabled(False)
-        except Exception:  # best effort on shutdown: the device may already be gone
-            pass
 
 
 class LoopbackTestDriver(HandDriver):
@@ -152,7 +152,7 @@ class HandServer:
         return self.filtered
 
     def run(self, seconds: float | None = None) -> None:
-        total = None if seconds is None else int(round(seconds / self.dt))
+        total = None if seconds is None else round(seconds / self.dt)
         schedule = time.perf_counter()
         k = 0
         while total is None or k < total:

@@ -35,7 +35,7 @@ class TPoseCalibration:
     bone_lengths: dict[str, float]
 
     @classmethod
-    def from_frame(cls, rest: HumanFrame) -> "TPoseCalibration":
+    def from_frame(cls, rest: HumanFrame) -> TPoseCalibration:
         check_tpose(rest)
         p = rest.positions
         feet = min(p[JOINT_INDEX["left_ankle"], 2], p[JOINT_INDEX["right_ankle"], 2])
@@ -69,7 +69,7 @@ class TPoseCalibration:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "TPoseCalibration":
+    def load(cls, path: str | Path) -> TPoseCalibration:
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"calibration file not found: {path}")

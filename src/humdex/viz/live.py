@@ -12,6 +12,7 @@ Binds 127.0.0.1 by default.
 from __future__ import annotations
 
 import base64
+import contextlib
 import hashlib
 import json
 import socket
@@ -21,9 +22,9 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
-from humdex.mocap.body_model import PARENTS
 from humdex.errors import ConfigError
 from humdex.frames import JOINT_INDEX
+from humdex.mocap.body_model import PARENTS
 
 _WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
 _BONES = [(JOINT_INDEX[p], JOINT_INDEX[c]) for c, p in PARENTS.items() if p]
@@ -145,14 +146,14 @@ class LiveView:
         return out
 
     # --- serving --------------------------------------------------------------------------
-    def start(self) -> "LiveView":
+    def start(self) -> LiveView:
         view = self
 
         class Handler(BaseHTTPRequestHandler):
             def log_message(self, *args) -> None:  # quiet
                 pass
 
-            def do_GET(self) -> None:  # noqa: N802 - http.server API
+            def do_GET(self) -> None:  # the name is http.server's API
                 if self.path.startswith("/ws"):
                     key = self.headers.get("Sec-WebSocket-Key")
                     if not key or self.headers.get("Upgrade", "").lower() != "websocket":
@@ -224,10 +225,8 @@ class LiveView:
             self._server.server_close()
         with self._lock:
             for c in self._clients:
-                try:
+                with contextlib.suppress(OSError):
                     c.close()
-                except OSError:
-                    pass
             self._clients.clear()
 
 

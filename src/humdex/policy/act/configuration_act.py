@@ -49,7 +49,7 @@ class ACTConfig(StrictModel):
     replace_final_stride_with_dilation: bool = False
 
     @model_validator(mode="after")
-    def _check(self) -> "ACTConfig":
+    def _check(self) -> ACTConfig:
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
         for name in ("state_dim", "action_dim", "chunk_size", "image_height", "image_width",

@@ -135,7 +135,7 @@ def split_by_episode(episodes: list[Episode], val_fraction: float = 0.1,
         order = rng.permutation(len(own))
         n_val = 0
         if val_fraction > 0 and len(own) >= 2:
-            n_val = min(len(own) - 1, max(1, int(round(val_fraction * len(own)))))
+            n_val = min(len(own) - 1, max(1, round(val_fraction * len(own))))
         val += [own[i] for i in sorted(order[:n_val])]
         train += [own[i] for i in sorted(order[n_val:])]
     return train, val

@@ -15,7 +15,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from humdex.policy.act.backbone import IMAGENET_MEAN, IMAGENET_STD, RESNET18_CHANNELS, ResNet18Backbone
+from humdex.policy.act.backbone import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    RESNET18_CHANNELS,
+    ResNet18Backbone,
+)
 from humdex.policy.act.configuration_act import ACTConfig
 from humdex.policy.act.normalization import Normalizer
 

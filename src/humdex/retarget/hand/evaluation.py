@@ -162,7 +162,7 @@ def metrics(result: SequenceResult, human_tips: np.ndarray, sequence=None, fps: 
     j = jerk(result.qpos, sequence, fps)
     lat = result.latency_us[np.isfinite(result.latency_us)]
     out = {
-        "frames": int(len(result.qpos)),
+        "frames": len(result.qpos),
         "mean_fingertip_error_mm": float(err.mean()) if err.size else None,
         "p95_fingertip_error_mm": float(np.percentile(err, 95)) if err.size else None,
         "per_finger_mean_error_mm": err.mean(axis=0).round(3).tolist() if err.size else None,

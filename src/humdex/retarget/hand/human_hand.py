@@ -73,7 +73,7 @@ def _thumb_base() -> np.ndarray:
 
 
 _FINGER_BASES = np.stack([_thumb_base()] + [axis_rotation(0, -f) @ axis_rotation(2, g)
-                                            for f, g in zip(_FAN[1:], _CONVERGE[1:])])
+                                            for f, g in zip(_FAN[1:], _CONVERGE[1:], strict=True)])
 
 
 @dataclass
@@ -109,11 +109,11 @@ def keypoints(angles: np.ndarray, shape: HandShape | None = None, side: str = "r
     shape = shape or HandShape()
     lengths, bases = shape.bone_lengths, shape.bases
     batch = angles.shape[:-2]
-    out = np.zeros(batch + (21, 3))
+    out = np.zeros((*batch, 21, 3))
     for f in range(5):
         a = angles[..., f, :]
         rot = _FINGER_BASES[f] @ axis_rotation(0, -a[..., 1]) @ axis_rotation(1, a[..., 0])
-        point = np.broadcast_to(bases[f], batch + (3,)).copy()
+        point = np.broadcast_to(bases[f], (*batch, 3)).copy()
         idx = FINGER_KEYPOINTS[f]
         out[..., idx[0], :] = point
         for k, joint_angle in enumerate((None, a[..., 2], a[..., 3])):
@@ -270,7 +270,7 @@ def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, fl
 
     def pose(x):
         p = q.copy()
-        for (i, j), v in zip(free, x):
+        for (i, j), v in zip(free, x, strict=True):
             p[i, j] = v
         p[finger, 3] = (2.0 / 3.0) * p[finger, 2]
         return p

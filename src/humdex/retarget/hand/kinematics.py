@@ -56,9 +56,9 @@ class WujiHandKinematics:
             pad = (1,) * batch_dims
             arrays = tuple(a.reshape(a.shape[:1] + pad + a.shape[1:])
                            for a in (self._fixed, self._fixed_k, self._fixed_k2, self._offsets, self._sign))
-            to_front = (batch_dims + 1,) + tuple(range(batch_dims + 1))  # (*b, 5, 4) -> (4, *b, 5)
-            to_back = tuple(range(1, batch_dims + 3)) + (0,)  # (4, *b, 5, 3) -> (*b, 5, 3, 4)
-            self._layouts[batch_dims] = arrays + (to_front, to_back)
+            to_front = (batch_dims + 1, *range(batch_dims + 1))  # (*b, 5, 4) -> (4, *b, 5)
+            to_back = (*range(1, batch_dims + 3), 0)  # (4, *b, 5, 3) -> (*b, 5, 3, 4)
+            self._layouts[batch_dims] = (*arrays, to_front, to_back)
         return self._layouts[batch_dims]
 
     def _chain(self, q: np.ndarray):
@@ -69,7 +69,7 @@ class WujiHandKinematics:
         batch = q.shape[:-1]
         layout = self._layout(len(batch))
         fixed, fixed_k, fixed_k2, offsets = layout[:4]
-        angles = q.reshape(batch + (5, 4)).transpose(layout[5])[..., None, None]
+        angles = q.reshape((*batch, 5, 4)).transpose(layout[5])[..., None, None]
         steps = fixed + np.sin(angles) * fixed_k + (1.0 - np.cos(angles)) * fixed_k2
         rot = np.empty_like(steps)
         rot[0] = steps[0]
@@ -83,7 +83,7 @@ class WujiHandKinematics:
         if q.ndim > 1 and q.size > 20 * _CHUNK:  # keep the temporaries in cache
             flat = q.reshape(-1, q.shape[-1])
             out = np.concatenate([self.fingertips(flat[i:i + _CHUNK]) for i in range(0, len(flat), _CHUNK)])
-            return out.reshape(q.shape[:-1] + (5, 3))
+            return out.reshape((*q.shape[:-1], 5, 3))
         return self._base + self._chain(q)[1].sum(axis=0)
 
     def fingertips_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,7 +149,7 @@ class MujocoHandKinematics:
             data.qpos[:] = row
             self._mujoco.mj_kinematics(self.model, data)
             out[i] = data.site_xpos[self._sites]
-        return out.reshape(q.shape[:-1] + (5, 3))
+        return out.reshape((*q.shape[:-1], 5, 3))
 
     def fingertips_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fingertips (K, 5, 3) and d tip / d q per finger (K, 5, 3, 4) for q (K, 20) or (20,)."""

@@ -56,7 +56,7 @@ class MLPConfig:
         return json.dumps(asdict(self))
 
     @classmethod
-    def from_json(cls, text: str) -> "MLPConfig":
+    def from_json(cls, text: str) -> MLPConfig:
         data = json.loads(text)
         if data.get("format") != FORMAT:
             raise AssetError(f"not a humdex finger-wise MLP (format {data.get('format')!r})")
@@ -178,7 +178,7 @@ def train(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(fingertips))
-    n_val = max(1, int(round(val_fraction * len(order)))) if len(order) > 1 else 0
+    n_val = max(1, round(val_fraction * len(order))) if len(order) > 1 else 0
     val_idx, train_idx = order[:n_val], order[n_val:]
     if len(train_idx) < 2:
         raise HumdexError(f"need at least 3 training pairs, got {len(fingertips)}")
@@ -286,7 +286,7 @@ def load_tensors(path: str | Path) -> tuple[dict[str, np.ndarray], MLPConfig]:
     try:
         with safe_open(str(path), framework="np") as f:
             meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open is not iterable
     except (SafetensorError, OSError, ValueError) as exc:
         raise AssetError(f"{path}: not a readable safetensors file: {exc}") from exc
     if "config" not in meta:
@@ -388,7 +388,7 @@ class MLPRetargeter(HandRetargeter):
         self._mid = (self.upper + self.lower) / 2  # float64: the result is float64
 
     @classmethod
-    def from_file(cls, path: str | Path, dtype=np.float32) -> "MLPRetargeter":
+    def from_file(cls, path: str | Path, dtype=np.float32) -> MLPRetargeter:
         tensors, config = load_tensors(path)
         return cls(tensors, config, dtype)
 
