@@ -72,7 +72,9 @@ class CameraFrame:
 
     def image(self) -> np.ndarray:
         """(H, W, 3) uint8 RGB; ParseError when the JPEG does not match the header's size."""
-        rgb = self.rgb if self.rgb is not None else decode_jpeg(self.jpeg)
+        if self.rgb is None and self.jpeg is None:
+            raise ParseError(f"camera frame {self.seq} has neither pixels nor a JPEG")
+        rgb = self.rgb if self.rgb is not None else decode_jpeg(self.jpeg or b"")
         if rgb.shape[:2] != (self.height, self.width):
             raise ParseError(f"camera header says {self.width}x{self.height}, "
                              f"image is {rgb.shape[1]}x{rgb.shape[0]}")
@@ -195,7 +197,7 @@ class CameraPublisher:
 
         self.endpoint = endpoint
         self.quality = quality
-        self._context = zmq.Context.instance()
+        self._context: zmq.Context = zmq.Context.instance()
         self._socket = self._context.socket(zmq.PUB)
         self._socket.setsockopt(zmq.SNDHWM, 2)
         self._socket.setsockopt(zmq.LINGER, 0)
@@ -239,7 +241,7 @@ class CameraSubscriber(BufferedCamera):
 
         self.endpoint = endpoint
         self.conflate = conflate
-        self._socket = zmq.Context.instance().socket(zmq.SUB)
+        self._socket: zmq.Socket = zmq.Context.instance().socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.setsockopt(zmq.RCVHWM, 2 * depth)
         self._socket.setsockopt(zmq.SUBSCRIBE, b"")
@@ -275,7 +277,7 @@ class CameraSubscriber(BufferedCamera):
         if frame is None:
             return None
         if self.conflate:
-            frame = self.buffer.latest()
+            frame = self.buffer.latest() or frame
         self._cursor = frame.seq
         return frame
 

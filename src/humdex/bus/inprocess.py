@@ -18,7 +18,7 @@ class InProcessBus(Bus):
         self._store: dict[str, str] = {}
         self._lock = threading.Lock()
 
-    def _get_many(self, names: Sequence[str]) -> list[str | None]:
+    def _get_many(self, names: Sequence[str]) -> list[str | bytes | None]:
         with self._lock:
             return [self._store.get(n) for n in names]
 

@@ -67,7 +67,7 @@ DEFAULT_HEIGHT_M = 1.75
 #: Joints in an order where every parent precedes its children (CANONICAL_JOINTS already is).
 _ORDER = tuple(CANONICAL_JOINTS)
 _PARENT_INDEX = np.array(
-    [-1 if PARENTS[j] is None else JOINT_INDEX[PARENTS[j]] for j in _ORDER], dtype=np.int64
+    [-1 if (p := PARENTS[j]) is None else JOINT_INDEX[p] for j in _ORDER], dtype=np.int64
 )
 
 
@@ -122,7 +122,7 @@ class Skeleton:
            ) -> HumanFrame:
         """Global HumanFrame from (J, 4) local rotations (each relative to its parent's frame,
         identity = T-pose) and the root (pelvis) world position."""
-        # plain floats: ~10x faster than per-joint numpy calls for 19 joints
+        # plain floats: per-joint NumPy calls on 4-vectors cost more than the arithmetic
         lq = local_quats if isinstance(local_quats, list) else np.asarray(
             local_quats, dtype=float).tolist()
         off = self._offsets_list
@@ -137,7 +137,4 @@ class Skeleton:
                 r = quat_rotate_scalar(quats[p], off[i])
                 pp = positions[p]
                 positions[i] = [pp[0] + r[0], pp[1] + r[1], pp[2] + r[2]]
-        n = len(_ORDER)
-        positions = np.array(positions)
-        quats = np.array(quats)
-        return HumanFrame(timestamp, positions, quats, np.ones(n, dtype=bool))
+        return HumanFrame(timestamp, np.array(positions), np.array(quats), np.ones(len(_ORDER), dtype=bool))

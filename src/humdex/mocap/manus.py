@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 import numpy as np
 
@@ -59,7 +60,7 @@ class ManusSource(SocketReceiverSource):
         for side in self.serials.values():
             if side not in ("left", "right"):
                 raise HumdexError(f"glove side must be left or right, got {side!r}")
-        self._ctx = None
+        self._ctx: Any = None  # zmq.Context, imported when the source starts
         self._current: dict[str, HandKeypoints] = {}
         self.endpoint = f"tcp://{host}:{port}"
 

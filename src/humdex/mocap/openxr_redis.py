@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class OpenXRRedisSource(MocapSource):
         self.redis_errors = 0
         self._stamps: dict[str, object] = {}
         self._current: dict[str, HandKeypoints] = {}
-        self._client = None
+        self._client: Any = None  # redis.Redis, imported when the source starts
         self._thread: PacedThread | None = None
 
     def poll(self) -> bool:

@@ -95,7 +95,7 @@ class VdSdkSource(MocapSource):
         while not self._halt.is_set():
             if self.lib.VDMocap_GetFrame(self._buf) == 0:
                 now = time.monotonic()
-                pts = np.frombuffer(self._buf, dtype=np.float32).reshape(2, POINTS, 3)
+                pts = np.ctypeslib.as_array(self._buf).reshape(2, POINTS, 3)
                 self._deliver({s: HandKeypoints(now, s, "vdhand20", pts[i].astype(float))
                                for i, s in enumerate(("left", "right"))}, now)
             self._halt.wait(period)

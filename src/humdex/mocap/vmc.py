@@ -31,6 +31,7 @@ import socket
 import struct
 import threading
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -213,7 +214,7 @@ def _check_pose(address: str, x: float, y: float, z: float, qx: float, qy: float
 
 
 #: FK order (every parent before its children): (joint index, parent index or -1, Unity bones)
-_FK_PLAN = tuple((JOINT_INDEX[j], -1 if PARENTS[j] is None else JOINT_INDEX[PARENTS[j]],
+_FK_PLAN = tuple((JOINT_INDEX[j], -1 if (p := PARENTS[j]) is None else JOINT_INDEX[p],
                   UNITY_CHAINS.get(j, ())) for j in CANONICAL_JOINTS)
 assert all(parent < i for i, parent, _ in _FK_PLAN)
 
@@ -425,7 +426,7 @@ class VmcDecoder:
         flat_q: list[float] = []
         flat_p: list[float] = []
         for i, parent, chain in _FK_PLAN:
-            local = None
+            local: Sequence[float] | None = None
             for bone in chain:
                 e = bones.get(bone)
                 if e is not None:  # Unity (x, y, z, w) -> ours (w, -z, x, -y), unnormalised

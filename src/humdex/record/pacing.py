@@ -39,6 +39,13 @@ from dataclasses import dataclass
 from humdex.bus.camera import CameraFrame, CameraSource
 
 
+def _arrival(frame: CameraFrame) -> float:
+    """A frame's arrival stamp (`_unrecorded` stamps frames that came without one)."""
+    if frame.t_mono is None:
+        raise RuntimeError(f"camera frame {frame.seq} has no arrival time")
+    return frame.t_mono
+
+
 @dataclass
 class Tick:
     slot: float  #: monotonic seconds of the slot this tick fills
@@ -75,9 +82,9 @@ class CameraPacedClock:
         while True:
             frame = self._unrecorded()
             if frame is not None and self.stalls_in_a_row >= 2:
-                self.slot = max(frame.t_mono, self.slot)  # the camera is back: re-anchor
+                self.slot = max(_arrival(frame), self._next_slot())  # the camera is back: re-anchor
                 deadline = self.slot + self.late
-            if frame is not None and frame.t_mono <= deadline:
+            if frame is not None and _arrival(frame) <= deadline:
                 return self._camera_tick(frame)
             now = self.clock()
             if now >= deadline:
@@ -91,6 +98,11 @@ class CameraPacedClock:
             self.camera.wait_after(self.last_seq, deadline - now)
 
     # ------------------------------------------------------------------ internals
+    def _next_slot(self) -> float:
+        if self.slot is None:
+            raise RuntimeError("the clock has not seen its first frame")
+        return self.slot
+
     def _unrecorded(self) -> CameraFrame | None:
         """The oldest frame newer than the last recorded one (with an arrival stamp), passing
         over frames more than a slot older than the current window while newer ones wait."""
@@ -116,21 +128,21 @@ class CameraPacedClock:
         return self._camera_tick(frame)
 
     def _camera_tick(self, frame: CameraFrame) -> Tick:
-        slot = self.slot
-        trigger = max(frame.t_mono, slot - self.early)
+        slot, arrival = self._next_slot(), _arrival(frame)
+        trigger = max(arrival, slot - self.early)
         now = self.clock()
         if now < trigger:
             time.sleep(trigger - now)
             now = self.clock()
         self.last_seq = frame.seq
         self.stalls_in_a_row = 0
-        error = frame.t_mono - slot
+        error = arrival - slot
         slew = max(-self.max_slew, min(self.max_slew, self.gain * error))
         self.slot = slot + self.period + slew
         return Tick(slot, trigger, max(0.0, now - trigger), frame, stalled=False)
 
     def _stall_tick(self, deadline: float, now: float) -> Tick:
-        slot = self.slot
+        slot = self._next_slot()
         self.slot = slot + self.period
         self.stalls_in_a_row += 1
         latest = self.camera.latest()

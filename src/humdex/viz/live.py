@@ -137,7 +137,7 @@ class LiveView:
         if robot is not None:
             root = robot[1].copy()
             out["robot"] = _round(robot - root * [1, 1, 0])
-            out["robot_segments"] = self._robot.segments
+            out["robot_segments"] = self._robot.segments if self._robot is not None else []
         if r is not None:
             for side, kp in r.hands.items():
                 pts = np.asarray(kp.points, dtype=float)

@@ -24,6 +24,11 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 class FrozenBatchNorm2d(nn.Module):
     """Batch norm with fixed statistics and affine terms (buffers, never trained)."""
 
+    weight: torch.Tensor
+    bias: torch.Tensor
+    running_mean: torch.Tensor
+    running_var: torch.Tensor
+
     def __init__(self, channels: int, eps: float = 1e-5):
         super().__init__()
         self.eps = eps

@@ -86,7 +86,7 @@ def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = 
         raise DatasetError(f"{root}: camera {camera_key!r} not in the dataset "
                            f"(videos: {', '.join(dataset.video_keys) or 'none'})")
     emb = embodiment or dataset_embodiment(root)
-    store = None
+    store: np.ndarray | None = None
     if image_size is not None:
         shape = (dataset.num_frames, *image_size, 3)
         if cache_dir is not None:
@@ -103,7 +103,7 @@ def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = 
         for i in range(dataset.num_episodes):
             ep = dataset.episode(i)
             frames = None
-            if store is not None:
+            if store is not None and image_size is not None:
                 frames = store[offset: offset + len(ep)]
                 for start in range(0, len(ep), block):
                     stop = min(start + block, len(ep))
@@ -196,6 +196,8 @@ class ChunkDataset(Dataset):
             "embodiment": torch.tensor(self.emb_index[e], dtype=torch.long),
         }
         if self.use_images:
+            if ep.frames is None:
+                raise DatasetError(f"episode {ep.index} has no frames, and the policy uses images")
             item["image"] = torch.from_numpy(np.ascontiguousarray(ep.frames[t])).permute(2, 0, 1)
         return item
 

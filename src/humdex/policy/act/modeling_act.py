@@ -151,6 +151,8 @@ class Decoder(nn.Module):
 class ACTModel(nn.Module):
     """The ACT network on normalised state/action and ImageNet-normalised float images."""
 
+    vae_pos: torch.Tensor
+
     def __init__(self, cfg: ACTConfig):
         super().__init__()
         self.config = cfg
@@ -229,6 +231,9 @@ class ACTModel(nn.Module):
 class ACTPolicy(nn.Module):
     """ACTModel plus per-embodiment normalisation, image preprocessing and the training loss."""
 
+    image_mean: torch.Tensor
+    image_std: torch.Tensor
+
     def __init__(self, cfg: ACTConfig, normalizer: Normalizer):
         super().__init__()
         self.config = cfg
@@ -283,6 +288,10 @@ class ACTPolicy(nn.Module):
                       embodiment: torch.Tensor) -> torch.Tensor:
         """Un-normalised action chunk (B, chunk, A) with z = 0."""
         norm_state = self.normalizer.normalize_state(state, embodiment)
-        img = self.preprocess_image(image) if self.config.use_images else None
+        img = None
+        if self.config.use_images:
+            if image is None:
+                raise ValueError("this policy was trained with images: pass one")
+            img = self.preprocess_image(image)
         pred, _ = self.model(norm_state, img)
         return self.normalizer.unnormalize_action(pred, embodiment)

@@ -130,7 +130,7 @@ def fingertip_errors_mm(result: SequenceResult) -> np.ndarray:
     return np.linalg.norm(result.fingertips_robot[v] - result.fingertips_target[v], axis=-1) * 1000
 
 
-def pinch_stats(human: np.ndarray, robot: np.ndarray) -> dict[str, float | int]:
+def pinch_stats(human: np.ndarray, robot: np.ndarray) -> dict[str, float | int | None]:
     """Pinch success and distance error for the four thumb pairs (see module docstring)."""
     human_gap = np.linalg.norm(human[:, 1:] - human[:, :1], axis=-1)
     robot_gap = np.linalg.norm(robot[:, 1:] - robot[:, :1], axis=-1)

@@ -239,7 +239,8 @@ def canonical_pose(name: str, shape: HandShape | None = None,
     elif name == "rock":
         q[2] = q[3] = _CURLED
         q[0] = _THUMB_TUCKED
-    flex, gap, spread = 1.0, CONTACT_GAP, 0.0
+    flex, gap = 1.0, CONTACT_GAP
+    spread: float | None = 0.0  # None: keep the (randomised) abduction
     if rng is not None:
         q = clip_to_ranges(q + rng.normal(0.0, 0.08, size=q.shape))
         flex, gap, spread = rng.uniform(0.6, 1.4), rng.uniform(0.003, 0.012), None

@@ -41,7 +41,7 @@ class WujiHandKinematics:
         # Offset of the next joint origin (k < 3) or of the tip (k = 3) in link k: (4, 5, 3, 1).
         self._offsets = np.array([[f[k + 1].xyz if k < 3 else f[4].xyz for f in table]
                                   for k in range(4)])[..., None]
-        self._layouts: dict[int, tuple[np.ndarray, ...]] = {}
+        self._layouts: dict[int, tuple] = {}  # 5 arrays, then two axis orders
         self.lower, self.upper = wuji_joint_limits(side)
 
     @property

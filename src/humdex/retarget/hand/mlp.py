@@ -213,7 +213,7 @@ def train(
         return (per_frame * weight).mean()
 
     history: list[dict[str, float]] = []
-    best = (float("inf"), None, -1)
+    best: tuple[float, dict[str, torch.Tensor] | None, int] = (float("inf"), None, -1)
     start = time.perf_counter()
     bar = tqdm(range(epochs), desc="train hand MLP", unit="epoch", disable=not progress)
     for epoch in bar:
@@ -231,9 +231,12 @@ def train(
             total += float(loss.detach()) * len(idx)
         model.eval()
         with torch.no_grad():
-            pred = torch_forward(model, x_val, config) if n_val else None
-            val = float(loss_fn(pred, y_val, w_val)) if n_val else total
-            val_joint = float(((pred - y_val) ** 2).mean()) if n_val else float("nan")
+            if n_val:
+                pred = torch_forward(model, x_val, config)
+                val = float(loss_fn(pred, y_val, w_val))
+                val_joint = float(((pred - y_val) ** 2).mean())
+            else:
+                val, val_joint = total, float("nan")
         history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val,
                         "val_joint_mse": val_joint})
         bar.set_postfix(train=f"{total / len(x_train):.2e}", val=f"{val:.2e}")

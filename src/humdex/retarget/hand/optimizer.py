@@ -28,7 +28,7 @@ alone (`init_mode="fixed"`: one fixed guess), so a label depends only on its inp
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -310,7 +310,9 @@ class HandOptimizer(HandRetargeter):
         # Levenberg-Marquardt: a move that raises the cost (of a finger, or of the hand when
         # pinch terms couple the fingers) is taken back and retried with 10x the damping; an
         # accepted one lowers the damping 3x. So the cost never rises.
-        cost_prev = tip_prev = jac_prev = q_prev = damping = pinch_res_prev = None
+        # the last accepted iterate (all set together after the first iteration) and the damping
+        unset: Any = None
+        cost_prev = tip_prev = jac_prev = q_prev = damping = pinch_res_prev = unset
         grow, shrink = 10.0, 1.0 / 3.0
         converged = False
         for iteration in range(iterations + 1):
