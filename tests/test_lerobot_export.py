@@ -151,7 +151,7 @@ def test_missing_image_fails_before_writing_anything(tmp_path):
     (path / "rgb" / "000002.jpg").unlink()
     with pytest.raises(DatasetError, match=r"episode_0000: frame 2: image rgb/000002.jpg is missing"):
         export_lerobot(tmp_path / "rec", tmp_path / "ds", progress=False, log=lambda m: None)
-    assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()
+    assert not (tmp_path / "ds").exists() and not list(tmp_path.glob("*partial*"))
 
 
 def test_corrupt_image_is_one_error_naming_the_file_and_leaves_no_dataset(tmp_path, capsys):
@@ -161,7 +161,7 @@ def test_corrupt_image_is_one_error_naming_the_file_and_leaves_no_dataset(tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0 and "Traceback" not in "\n".join(err)
     assert "rgb/000003.jpg" in err[-1] and "not a valid JPEG" in err[-1]
-    assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.partial").exists()
+    assert not (tmp_path / "ds").exists() and not list(tmp_path.glob("*partial*"))
 
 
 def test_reader_pickles_for_dataloader_workers(exported):
@@ -203,3 +203,40 @@ def test_export_options_lerobot_would_refuse_are_one_line_errors():
                 {"chunks_size": 0}, {"gop": 2.5}):
         with pytest.raises(DatasetError, match="must be a positive integer"):
             ExportOptions(**bad)
+
+
+def _tree(root):
+    return {p.relative_to(root): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("where", ["same", "parent", "inside"])
+def test_export_never_writes_over_its_input(tmp_path, capsys, where):
+    rec = tmp_path / "rec"
+    make_recording(rec, episodes=1, frames=3, size=SIZE)
+    (tmp_path / "notes.txt").write_text("unrelated")
+    out = {"same": rec, "parent": tmp_path, "inside": rec / "ds"}[where]
+    before = _tree(tmp_path)
+    assert main(["dataset", "export", str(rec), "--out", str(out), "--overwrite",
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("humdex: error: --out") and "overlaps" in err[0]
+    assert _tree(tmp_path) == before
+
+
+def test_overwrite_replaces_only_a_previous_export(tmp_path, capsys):
+    rec = tmp_path / "rec"
+    make_recording(rec, episodes=1, frames=3, size=SIZE)
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "thesis.tex").write_text("keep me")
+    assert main(["dataset", "export", str(rec), "--out", str(other), "--overwrite",
+                 "--no-progress"]) == 2
+    assert "not a previous humdex export" in capsys.readouterr().err
+    assert (other / "thesis.tex").read_text() == "keep me"
+    ds = tmp_path / "ds"
+    assert main(["dataset", "export", str(rec), "--out", str(ds), "--no-progress"]) == 0
+    assert main(["dataset", "export", str(rec), "--out", str(ds), "--no-progress"]) == 2
+    assert main(["dataset", "export", str(rec), "--out", str(ds), "--overwrite",
+                 "--no-progress"]) == 0
+    assert LeRobotDataset(ds).num_episodes == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "mine", "rec"]

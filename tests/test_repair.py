@@ -49,3 +49,36 @@ def test_repair_command(tmp_path, capsys):
     assert "episode_0000" in out and "3 frames" in out
     assert json.loads((tmp_path / "episode_0000" / "data.json").read_text())["info"]["frames"] == 3
     assert main(["dataset", "repair", str(tmp_path / "nope")]) == 2
+
+
+def test_repair_rebuilds_a_torn_data_json_from_the_journal_and_keeps_it(tmp_path, capsys):
+    cut = _interrupted(tmp_path, 0, frames=5)
+    (cut / "data.json").write_text('{"in')
+    assert main(["dataset", "repair", str(tmp_path)]) == 0
+    assert "rebuilt from journal, 5 frames" in capsys.readouterr().out
+    assert len(load_episode(cut)) == 5
+    assert (cut / "data.json.broken").read_text() == '{"in'
+    assert not (cut / ep.JOURNAL_FILE).exists()  # gone only after the rebuilt episode loaded
+
+
+def test_repair_keeps_everything_when_it_cannot_rebuild(tmp_path, capsys, monkeypatch):
+    cut = _interrupted(tmp_path, 0, frames=3)
+    (cut / "data.json").write_text('{"in')
+    (lonely := tmp_path / episode_name(1)).mkdir()
+    (lonely / "data.json").write_text("[1, 2")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+
+    def failing_validation(path, expect_frames=None):
+        raise ep.EpisodeError(f"{path.name}: frame 0: image rgb/000000.jpg is missing or torn")
+
+    monkeypatch.setattr(ep, "validate_episode", failing_validation)
+    monkeypatch.setattr("humdex.record.repair.validate_episode", failing_validation)
+    assert main(["dataset", "repair", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert "no journal to rebuild it from; left as is" in captured.out
+    assert captured.err.strip().splitlines() == [
+        "humdex: error: cannot repair episode_0001 (see above); nothing was deleted"]
+    # the journal survives a rebuild that does not validate; the torn data.json is only moved
+    assert (cut / ep.JOURNAL_FILE).read_bytes() == before[cut / ep.JOURNAL_FILE]
+    assert (cut / "data.json.broken").read_bytes() == b'{"in'
+    assert (lonely / "data.json").read_bytes() == b"[1, 2"

@@ -11,7 +11,8 @@ Modules are discovered, so a new capability adds a file and touches nothing here
 modules import only the standard library at module level: heavy imports go inside `run`,
 which keeps `humdex --help` fast.
 
-User errors (`HumdexError`) are printed as one line `humdex: error: ...` with exit status 2.
+User errors (`HumdexError`) and bad arguments are printed as one line `humdex: error: ...`
+with exit status 2.
 """
 
 from __future__ import annotations
@@ -28,10 +29,23 @@ from humdex.errors import HumdexError
 _GROUP_HELP = {
     "retarget": "retarget human motion onto the robot (body, hands)",
     "hand": "hand retargeting models: dataset, training, evaluation",
-    "assets": "robot models and policies: list, fetch, verify",
+    "assets": "robot models and policies: list them, fetch them (checksums verified)",
     "dataset": "recorded episodes and LeRobot datasets: export, view, repair",
     "train": "train policies",
 }
+
+
+class _UsageError(HumdexError):
+    """A bad command line (argparse's error), reported like every other user error."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but its errors become one `humdex: error:` line naming the subcommand."""
+
+    def error(self, message: str):
+        command = self.prog.removeprefix("humdex").strip()
+        where = f"{command}: " if command else ""
+        raise _UsageError(f"{where}{message} (see `{self.prog} --help`)")
 
 
 def _command_modules():
@@ -46,7 +60,7 @@ def _command_modules():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="humdex",
         description="Humanoid whole-body dexterous teleoperation, data collection and imitation "
         "learning for the Unitree G1 with two Wuji hands.",
@@ -80,7 +94,11 @@ def _group_help(parser: argparse.ArgumentParser):
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        print(f"humdex: error: {exc}", file=sys.stderr)
+        return 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -19,5 +19,10 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         print(f"{r.episode}: {r.message}")
     bad = sum(r.after == "incomplete" for r in results)
+    broken = [r.episode for r in results if r.after == "broken"]
     print(f"{len(results)} episodes, {bad} incomplete")
+    if broken:
+        from humdex.errors import HumdexError
+
+        raise HumdexError(f"cannot repair {', '.join(broken)} (see above); nothing was deleted")
     return 0

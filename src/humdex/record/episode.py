@@ -255,8 +255,28 @@ def finalize_from_journal(path: Path, repaired: bool = False, extra_info: dict |
     info["frames"] = len(kept)
     document = {"info": info, "text": journal.header.get("text", {}), "data": kept}
     write_json_atomic(path / DATA_FILE, document)
+    try:  # the journal goes only once what was built from it reads back whole
+        validate_episode(path, expect_frames=len(kept))
+    except EpisodeError:
+        (path / DATA_FILE).unlink(missing_ok=True)
+        raise
     (path / JOURNAL_FILE).unlink(missing_ok=True)
     return len(kept)
+
+
+def validate_episode(path: Path, expect_frames: int | None = None) -> Episode:
+    """Load an episode and check it is whole: its frame count, and every image it names."""
+    episode = load_episode(path)
+    if expect_frames is not None and len(episode) != expect_frames:
+        raise EpisodeError(f"{episode.name}: data.json holds {len(episode)} frames, "
+                           f"expected {expect_frames}")
+    for i, frame in enumerate(episode.frames):
+        if not isinstance(frame, dict):
+            raise EpisodeError(f"{episode.name}: frame {i} is not an object")
+        rgb = frame.get("rgb")
+        if rgb is not None and not _image_ok(episode.path / rgb):
+            raise EpisodeError(f"{episode.name}: frame {i}: image {rgb} is missing or torn")
+    return episode
 
 
 def episode_state(path: Path) -> str:

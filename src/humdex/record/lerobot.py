@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ import numpy as np
 from humdex.bus.camera import decode_jpeg
 from humdex.errors import HumdexError, ParseError
 from humdex.record.episode import Episode, EpisodeError, episode_state, list_episode_dirs, load_episode
+from humdex.validate import check_writable_dir, refuse_overlap
 
 CODEBASE_VERSION = "v3.0"
 ROBOT_TYPE = "unitree_g1_with_hands"
@@ -55,6 +57,8 @@ DATA_PATH = "data/" + CHUNK_FILE + ".parquet"
 VIDEO_PATH = "videos/{video_key}/" + CHUNK_FILE + ".mp4"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+#: Written into every export: `--overwrite` replaces only a folder that holds it.
+EXPORT_MARKER = "meta/humdex_export.json"
 
 
 class DatasetError(HumdexError):
@@ -289,11 +293,10 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     export never leaves something that looks like a dataset."""
     options = options or ExportOptions()
     recording, out = Path(recording), Path(out)
+    _check_out(recording, out, overwrite)
     episodes, skipped = _complete_dirs(recording, log)
     if not episodes:
         raise DatasetError(f"{recording}: no complete episode to export")
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace it)")
     prepared = [_episode_arrays(load_episode(path), human) for path in episodes]  # one at a time
     prepared = [p for p in prepared if len(p.frames) > 0]
     if not prepared:
@@ -307,18 +310,36 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     embodiment = "human" if human else "robot"
     tasks = sorted({p.task for p in prepared})
 
-    partial = out.with_name(out.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
         frames = _write_dataset(partial, prepared, fps, width, height, tasks, embodiment, options,
                                 progress)
+        (partial / EXPORT_MARKER).write_text(json.dumps({"source": str(recording.resolve())}))
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
     if out.exists():
+        _check_out(recording, out, overwrite)  # still only our own previous export
         shutil.rmtree(out)
     os.replace(partial, out)
     return ExportSummary(out, len(prepared), frames, skipped, embodiment)
+
+
+def _check_out(recording: Path, out: Path, overwrite: bool) -> None:
+    """The exporter deletes only its own previous export: never its input, never a folder it
+    did not write (recognised by EXPORT_MARKER)."""
+    refuse_overlap(out, [recording], what="--out")
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out} is a file; --out wants a dataset folder")
+    check_writable_dir(out.parent if not out.exists() else out)
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace a "
+                               "previous export)")
+        if not (out / EXPORT_MARKER).is_file():
+            raise DatasetError(f"{out} is not a previous humdex export (no {EXPORT_MARKER}): "
+                               "--overwrite replaces only those; choose another --out")
 
 
 def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: int, height: int,
