@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+SHARED = Path(os.environ.get("HUMDEX_SHARED") or Path(__file__).resolve().parents[2] / "shared")
 
 # Tests read the TWIST2 policy from the shared asset folder (no internet in CI).
 if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():

@@ -30,7 +30,7 @@ def test_follow_is_low_pass_filtered_clipped_and_state_written_back(redis_server
     server = _server(redis_server.url, clock)
     client = redis.Redis(port=redis_server.port)
     lo, hi = wuji_joint_limits("right")
-    target = hi + 0.5  # beyond the limits
+    target = hi + 0.2  # beyond the limits, inside the margin: clipped
     _write(client, target, clock["ms"])
     first = server.tick().copy()
     assert np.all(first < hi)  # one tick does not jump to the target (low-pass)
@@ -106,3 +106,27 @@ def test_rates_that_would_make_the_filter_unsafe_are_one_line_errors(redis_serve
                  "--seconds", "0.2", option, value])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and option.lstrip("-") in err[0].replace("_hz", "")
+
+
+@pytest.mark.parametrize("bad", [1e20, -1e20, 4.0])
+def test_target_outside_the_physical_bounds_is_counted_and_never_sent(redis_server, bad):
+    clock = {"ms": 5_000_000}
+    server = _server(redis_server.url, clock)
+    client = redis.Redis(port=redis_server.port)
+    lo, hi = wuji_joint_limits("right")
+    mid = (lo + hi) / 2
+    for _ in range(50):
+        clock["ms"] += 10
+        _write(client, mid, clock["ms"])
+        server.tick()
+    before = server.tick().copy()
+    target = mid.copy()
+    target[7] = bad
+    for _ in range(20):
+        clock["ms"] += 10
+        _write(client, target, clock["ms"])
+        server.tick()
+    assert server.bus.malformed[KEY] == 20
+    sent = np.array(server.driver.sent[-20:])
+    assert np.all(np.isfinite(sent)) and np.all(sent >= lo) and np.all(sent <= hi)
+    np.testing.assert_allclose(sent[-1], before, atol=1e-5)  # held: the refused target is not news

@@ -15,8 +15,12 @@ from humdex.frames import RobotCommand, RobotState
 
 
 def _command(seed=0):
+    """A random command inside the robot's bounds (humdex.robots.limits)."""
+    from humdex.robots.limits import BODY_HIGH, BODY_LOW, hand_bounds
+
     rng = np.random.default_rng(seed)
-    return RobotCommand(0.0, rng.normal(size=35), hands={"left": rng.normal(size=20), "right": rng.normal(size=20)},
+    hands = {side: rng.uniform(*hand_bounds(side)) for side in ("left", "right")}
+    return RobotCommand(0.0, rng.uniform(BODY_LOW, BODY_HIGH), hands=hands,
                         hand_mode={"left": "follow", "right": "hold"})
 
 

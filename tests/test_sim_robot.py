@@ -29,8 +29,13 @@ def test_kinematic_mode_sets_joints_and_root_from_the_command(kinematic):
     robot.reset()
     body = _command(i2=0.7, i3=0.1, i0=0.5, i5=0.5)
     body[6 + 18] = 0.9  # left elbow
-    body[6 + 3] = 5.0  # knee far beyond its limit: clipped, never applied as is
+    body[6 + 3] = robot.joint_upper[3] + 0.2  # knee within the margin past its limit: clipped
     robot.apply(RobotCommand(0.0, body))
+    far = body.copy()
+    far[6 + 3] = 5.0  # far beyond: refused, counted, the last command stays
+    with pytest.raises(HumdexError, match="joint 3 target"):
+        robot.apply(RobotCommand(0.0, far))
+    assert robot.rejected["body"] == 1 and robot.body_command[6 + 3] == robot.joint_upper[3]
     for _ in range(50):
         robot.step()
     state = robot.state()
@@ -51,6 +56,8 @@ def test_hands_follow_within_limits_hold_and_default(kinematic):
     lo, hi = robot.hand_lower["right"], robot.hand_upper["right"]
     mid = (lo + hi) / 2
     robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": mid, "left": hi + 1.0}))
+    assert robot.rejected["hand_left"] == 1  # 1 rad past every limit: refused, never applied
+    robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": mid, "left": hi + 0.2}))
     for _ in range(25):
         robot.step()
     state = robot.state()
@@ -184,7 +191,12 @@ def test_real_robot_bridge_drives_a_robot_on_the_other_side_of_redis(redis_serve
     server = SimLoop(kinematic, RedisBus.from_url(redis_server.url))
     cmd = _command(i2=0.7)
     cmd[6 + 22] = 0.4  # right shoulder pitch
-    real.apply(RobotCommand(0.0, cmd, hands={"right": np.full(20, 9.0)}))  # hand beyond limits: clipped
+    from humdex.robots.limits import hand_bounds
+
+    near = hand_bounds("right")[1] - 0.01  # beyond the joint limits but inside the margin: clipped
+    real.apply(RobotCommand(0.0, cmd, hands={"right": near}))
+    with pytest.raises(HumdexError, match="right hand target refused"):
+        real.apply(RobotCommand(0.0, cmd, hands={"right": np.full(20, 9.0)}))
     server.tick()
     state = real.state()
     assert state.body[5 + 22] == pytest.approx(0.4)

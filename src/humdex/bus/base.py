@@ -3,7 +3,9 @@
 Everything about the contract (key names, JSON vectors, int-ms stamps, validation) lives here,
 once; a backend only moves strings. Reads are defensive because the other side may be any
 process: a value that is not JSON, has the wrong length or holds NaN/inf is ignored (counted in
-`malformed`, logged at its first occurrence and every 100th), never returned.
+`malformed`, logged at its first occurrence and every 100th), never returned. Command values
+must also lie inside the robot's physical bounds (humdex.robots.limits): a finite 1e20 is
+counted and dropped like a NaN.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from humdex.bus import keys
 from humdex.frames import RobotCommand, RobotState
+from humdex.robots.limits import body_command_problem, hand_target_problem
 
 log = logging.getLogger("humdex.bus")
 
@@ -106,6 +109,16 @@ class Bus(ABC):
             return None
         return vec
 
+    def _bounded(self, name: str, vec: np.ndarray | None, problem) -> np.ndarray | None:
+        """`vec` when `problem(vec)` finds nothing wrong; else None, counted as malformed."""
+        if vec is None:
+            return None
+        why = problem(vec)
+        if why is not None:
+            self._warn(name, f"out of bounds: {why}")
+            return None
+        return vec
+
     def _stamp(self, name: str, raw) -> int | None:
         if raw is None:
             return None
@@ -164,13 +177,15 @@ class Bus(ABC):
 
     def _decode_command(self, names: list[str], raw: list, sides: tuple[str, ...]) -> CommandSample:
         sample = CommandSample()
-        body = self._vector(names[0], raw[0], keys.BODY_ACTION_DIM)
+        body = self._bounded(names[0], self._vector(names[0], raw[0], keys.BODY_ACTION_DIM),
+                             body_command_problem)
         stamp = self._stamp(names[1], raw[1])
         if body is not None and stamp is not None:
             sample.body, sample.body_stamp_ms = body, stamp
         for i, side in enumerate(sides):
             j = 2 + 3 * i
-            target = self._vector(names[j], raw[j], keys.HAND_DOF)
+            target = self._bounded(names[j], self._vector(names[j], raw[j], keys.HAND_DOF),
+                                   lambda q, side=side: hand_target_problem(side, q))
             hand_stamp = self._stamp(names[j + 1], raw[j + 1])
             if target is not None:
                 sample.hands[side] = target

@@ -17,6 +17,7 @@ from humdex.bus.base import Bus
 from humdex.errors import HumdexError
 from humdex.frames import RobotCommand, RobotState
 from humdex.robots.base import Robot
+from humdex.robots.limits import body_command_problem, hand_target_problem
 
 STATE_TIMEOUT_S = 0.5
 
@@ -41,15 +42,17 @@ class RealRobot(Robot):
 
     def apply(self, command: RobotCommand) -> None:
         body = np.asarray(command.body, dtype=np.float64)
-        if body.shape != (35,) or not np.all(np.isfinite(body)):
-            raise HumdexError(f"body command must be 35 finite floats, got shape {body.shape}")
+        problem = body_command_problem(body)
+        if problem is not None:
+            raise HumdexError(f"body command refused: {problem}")
         body = body.copy()
         body[6:] = np.clip(body[6:], self.joint_lower, self.joint_upper)
         hands = {}
         for side, target in command.hands.items():
             target = np.asarray(target, dtype=np.float64)
-            if target.shape != (20,) or not np.all(np.isfinite(target)):
-                raise HumdexError(f"{side} hand target must be 20 finite floats, got shape {target.shape}")
+            problem = hand_target_problem(side, target)
+            if problem is not None:
+                raise HumdexError(f"{side} hand target refused: {problem}")
             lo, hi = self.hand_limits[side]
             hands[side] = np.clip(target, lo, hi)
         self.bus.publish_command(RobotCommand(command.timestamp, body, hands, dict(command.hand_mode)))

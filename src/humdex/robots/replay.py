@@ -50,10 +50,13 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
     except (KeyError, ValueError, OSError) as exc:
         raise ParseError(f"{path}: not a TWIST2 motion (needs fps, root_pos, root_rot_xyzw, dof_pos): {exc}") from exc
     n = len(root_pos)
-    if (root_pos.shape != (n, 3) or quat_xyzw.shape != (n, 4) or dof_pos.shape != (n, tw.NUM_JOINTS)
-            or n < 2 or not np.isfinite(fps) or fps <= 0):
+    if not np.isfinite(fps) or fps <= 0:
+        raise ParseError(f"{path}: fps must be a positive number, got {fps}")
+    if (root_pos.shape != (n, 3) or quat_xyzw.shape != (n, 4) or dof_pos.shape != (n, tw.NUM_JOINTS)):
         raise ParseError(f"{path}: inconsistent shapes root_pos {root_pos.shape}, root_rot_xyzw "
-                         f"{quat_xyzw.shape}, dof_pos {dof_pos.shape}, fps {fps}")
+                         f"{quat_xyzw.shape}, dof_pos {dof_pos.shape}")
+    if n < 2:
+        raise ParseError(f"{path}: a motion needs at least 2 frames, this one has {n}")
     if not (np.isfinite(root_pos).all() and np.isfinite(quat_xyzw).all() and np.isfinite(dof_pos).all()):
         raise ParseError(f"{path}: motion contains NaN or inf")
     norms = np.linalg.norm(quat_xyzw, axis=1, keepdims=True)
@@ -61,7 +64,23 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
         raise ParseError(f"{path}: root quaternions far from unit length (min |q| {norms.min():.3f})")
     quat = (quat_xyzw / norms)[:, [3, 0, 1, 2]]
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
-    return ReferenceMotion(fps, root_pos, quat, dof_pos)
+    motion = ReferenceMotion(fps, root_pos, quat, dof_pos)
+    _check_bounds(path, motion)
+    return motion
+
+
+def _check_bounds(path: Path, motion: ReferenceMotion) -> None:
+    """Refuse a motion whose commands would leave the robot's bounds (humdex.robots.limits):
+    a finite 1e20 height or joint angle is as unusable as a NaN."""
+    from humdex.robots.limits import body_command_problem
+
+    with np.errstate(all="ignore"):
+        commands, _, _ = motion_commands(motion)
+    for k, command in enumerate(commands):
+        problem = body_command_problem(command)
+        if problem is not None:
+            raise ParseError(f"{path}: at t = {k / tw.POLICY_HZ:.2f} s the command is outside the "
+                             f"robot's bounds: {problem}")
 
 
 def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,

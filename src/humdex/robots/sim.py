@@ -24,7 +24,7 @@ the native kd·q̇ implicitly, which moved joints by up to 0.015 rad.)
 from __future__ import annotations
 
 import time
-from collections import deque
+from collections import Counter, deque
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from humdex.errors import AssetError, HumdexError
 from humdex.frames import RobotCommand, RobotState
 from humdex.robots import twist2 as tw
 from humdex.robots.base import Robot
+from humdex.robots.limits import body_command_problem, hand_target_problem
 
 HAND_DOF = 20
 SIDES = ("left", "right")
@@ -84,6 +85,8 @@ class SimRobot(Robot):
         # The latest policy call times (ms), bounded: a sim left running for days must not grow.
         self.policy_ms: deque[float] = deque(maxlen=POLICY_TIMES_KEPT)
         self.policy_calls = 0
+        #: Commands refused because they were not finite or outside humdex.robots.limits.
+        self.rejected: Counter[str] = Counter()
         self.reset()
 
     # ---- model layout -------------------------------------------------------------------
@@ -162,8 +165,10 @@ class SimRobot(Robot):
 
     def apply(self, command: RobotCommand) -> None:
         body = np.asarray(command.body, dtype=np.float64)
-        if body.shape != (tw.COMMAND_DIM,) or not np.isfinite(body).all():
-            raise HumdexError(f"body command must be {tw.COMMAND_DIM} finite floats, got shape {body.shape}")
+        problem = body_command_problem(body)
+        if problem is not None:
+            self.rejected["body"] += 1
+            raise HumdexError(f"body command refused: {problem}")
         body = body.copy()
         body[6:] = np.clip(body[6:], self.joint_lower, self.joint_upper)
         self.body_command = body
@@ -177,8 +182,10 @@ class SimRobot(Robot):
                 self.hand_targets[side] = self.hand_default(side)
             elif mode == "follow" and target is not None:
                 target = np.asarray(target, dtype=np.float64)
-                if target.shape == (HAND_DOF,) and np.isfinite(target).all():
+                if hand_target_problem(side, target) is None:
                     self.hand_targets[side] = np.clip(target, self.hand_lower[side], self.hand_upper[side])
+                else:
+                    self.rejected[f"hand_{side}"] += 1  # never applied: the hand holds
             # "hold": keep the last target
         self._apply_hand_targets()
 

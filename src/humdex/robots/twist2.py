@@ -130,10 +130,15 @@ class Twist2Policy:
 
 
 class Twist2Controller:
-    """Holds the policy's memory (10-frame history, last action) and turns state + command into targets."""
+    """Holds the policy's memory (10-frame history, last action) and turns state + command into targets.
+
+    Its output is bounded by construction: a non-finite action is refused (counted in
+    `rejected_outputs`, the default pose commanded instead) and a finite one is clipped to
+    ±ACTION_CLIP, so every target lies within Q_DEFAULT ± ACTION_CLIP·ACTION_SCALE."""
 
     def __init__(self, policy: Twist2Policy | None = None):
         self.policy = policy if policy is not None else Twist2Policy()
+        self.rejected_outputs = 0
         self.reset()
 
     def reset(self) -> None:
@@ -158,6 +163,7 @@ class Twist2Controller:
         """One 50 Hz policy tick: the 29 PD position targets. The unclipped action is remembered."""
         raw = self.policy(self.observation(command, ang_vel, roll_pitch, q, dq))
         if not np.all(np.isfinite(raw)):
+            self.rejected_outputs += 1
             raw = np.zeros(NUM_JOINTS)  # never turn a NaN into a torque: fall back to the default pose
         self.last_action = raw
         return Q_DEFAULT + np.clip(raw, -ACTION_CLIP, ACTION_CLIP) * ACTION_SCALE
