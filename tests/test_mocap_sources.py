@@ -248,7 +248,7 @@ def test_keypoint_replay_from_npy(tmp_path):
     with pytest.raises(ParseError, match="positive number of Hz"):
         KeypointReplay(path, rate_hz=float("nan"))
     bad.write_text("junk")
-    with pytest.raises(ParseError, match="not a .npy array file") as info:
+    with pytest.raises(ParseError, match="not a readable .npy array") as info:
         KeypointReplay(bad)
     assert "allow_pickle" not in str(info.value)
 

@@ -67,7 +67,8 @@ def test_synthetic_skeleton_fails_with_the_unknown_skeleton_message(tmp_path, ca
     (["--render", "no/such/folder/o.png"], "does not exist"),
     (["--calibration-frame", "99999"], "calibration-frame"),
     (["--command-rate", "0"], "command-rate"),
-    (["--height", "nan"], "height: Input should be a finite number"),  # not "less than 2.6"
+    (["--height", "nan"], "height: expected a finite number"),  # not "less than 2.6"
+    (["--height", "175"], "in metres: 1.75?"),
 ])
 def test_bad_options_give_one_line(tmp_path, capsys, extra, message):
     bvh = shared_path("data", "mocap", "freebvh_mixamo.bvh")

@@ -77,7 +77,7 @@ def test_fingertips5_input_and_the_optimizer_quality(tmp_path, capsys):
     (lambda p: np.save(p, np.zeros((4, 20, 3))), "shape"),
     (lambda p: np.save(p, np.full((3, 21, 3), np.nan)), "no frame has finite keypoints"),
     (lambda p: np.savez(p, x=np.zeros(3)), "npz"),
-    (lambda p: p.write_text("not numpy"), "not a .npy array file"),
+    (lambda p: p.write_text("not numpy"), "not a readable .npy array"),
 ])
 def test_bad_inputs_give_one_error_line(make, message, tmp_path, capsys):
     path = tmp_path / "bad.npy"

@@ -85,6 +85,16 @@ def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], fl
     return parse
 
 
+def operator_height(text: str) -> float:
+    """An operator's height in metres (a value in centimetres is the usual slip)."""
+    value = _number(text, float)
+    if not 0.5 <= value <= 2.5:
+        hint = f" (in metres: {value / 100:g}?)" if 50 <= value <= 250 else ""
+        raise argparse.ArgumentTypeError(
+            f"expected the operator's height in metres, 0.5 to 2.5, got {text!r}{hint}")
+    return value
+
+
 def check_writable_file(path: str | Path, suffixes: Iterable[str] = ()) -> Path:
     """Refuse an output file that cannot be written (a folder, a missing or read-only parent,
     /proc) or has the wrong extension; creates nothing that was not there before."""
@@ -155,6 +165,6 @@ def existing_file(text: str) -> str:
     """argparse type of an input file that must exist."""
     path = Path(text)
     if not path.is_file():
-        raise argparse.ArgumentTypeError(f"{text}: no such file" if not path.exists()
+        raise argparse.ArgumentTypeError(f"{text}: file not found" if not path.exists()
                                          else f"{text} is a folder; expected a file")
     return text

@@ -11,12 +11,15 @@ LONG_CLIP_FRAMES = 1000
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="INPUT.bvh", help="motion capture file (BVH)")
-    parser.add_argument("--out", required=True, metavar="OUT.npz",
+    from humdex.validate import bounded_float, existing_file, operator_height, output_file
+
+    parser.add_argument("input", metavar="INPUT.bvh", type=existing_file,
+                        help="motion capture file (BVH)")
+    parser.add_argument("--out", required=True, metavar="OUT.npz", type=output_file(".npz"),
                         help="output: qpos (T,36), command (T,35), timestamps (T,), joint_names (29)")
     parser.add_argument("--profile", default="auto", metavar="NAME|FILE|auto",
                         help="skeleton profile name, a YAML joint-name mapping, or auto (detect)")
-    parser.add_argument("--height", type=float, default=None, metavar="M",
+    parser.add_argument("--height", type=operator_height, default=None, metavar="M",
                         help="operator height in metres (default: scale from the calibration pose)")
     parser.add_argument("--config", default=None, metavar="FILE",
                         help="retargeting config (YAML; keys of humdex/retarget/body_default.yaml)")
@@ -25,11 +28,31 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration-frame", default="auto", metavar="auto|rest|N",
                         help="pose for the rest-pose offsets: the zero pose when it is a standing "
                         "pose, else the first standing frame (auto); the zero pose (rest); frame N")
-    parser.add_argument("--command-rate", type=float, default=None, metavar="HZ",
+    parser.add_argument("--command-rate", type=bounded_float(1.0, 1000.0, "Hz"), default=None,
+                        metavar="HZ",
                         help="also store the commands resampled to HZ (50 = the TWIST2 policy rate) "
                         "as command_resampled / command_timestamps")
     parser.add_argument("--render", default=None, metavar="OUT.png|OUT.mp4",
+                        type=output_file(".png", ".mp4"),
                         help="also draw the human beside the robot (PNG: 4 frames; MP4: the motion)")
+
+
+def _check_output(source, qpos, command) -> None:
+    """Never write NaN or a command the robot would refuse (a wrong Frame Time or unit did)."""
+    import numpy as np
+
+    from humdex.errors import ParseError
+    from humdex.robots.limits import body_command_problem
+
+    nan = int((~np.isfinite(qpos)).sum() + (~np.isfinite(command)).sum())
+    if nan:
+        raise ParseError(f"{source}: retargeting gave {nan} non-finite values; is the file's "
+                         "Frame Time right?")
+    for k, row in enumerate(command):
+        problem = body_command_problem(row)
+        if problem is not None:
+            raise ParseError(f"{source}: frame {k}: the robot command leaves its bounds ({problem}); "
+                             "expected a human motion in the file's stated units")
 
 
 def parse_frames(text: str | None, total: int) -> slice:
@@ -114,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
 
     timestamps = clip.timestamps - clip.timestamps[0]
     _, command = build_commands(qpos, timestamps)
+    _check_output(source, qpos, command)
     errors = limb_direction_errors(human_keypoints(clip.positions), robot_keypoints(qpos, config.keypoints))
     errors = errors[np.isfinite(errors).all(axis=1)]
     arrays = {"qpos": qpos, "command": command, "timestamps": timestamps,

@@ -11,19 +11,20 @@ FORMATS = ("mediapipe21", "openxr26", "manus25", "vdhand20", "fingertips5")
 
 
 def check_out_folder(out: str, option: str = "--out"):
-    """The output's folder must exist before any work (as in `humdex retarget body`): a mistyped
-    path is one error line at once, not a folder tree created after minutes of labelling."""
-    from pathlib import Path
+    """The output's folder must exist before any work: a mistyped path is one error line at once,
+    not a folder tree created after minutes of labelling (humdex.validate does the check)."""
+    from humdex.errors import ConfigError, HumdexError
+    from humdex.validate import check_writable_file
 
-    from humdex.errors import ConfigError
-
-    path = Path(out)
-    if not path.parent.is_dir():
-        raise ConfigError(f"{option} {path}: folder {path.parent} does not exist")
-    return path
+    try:
+        return check_writable_file(out)
+    except HumdexError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import output_file
+
     parser.add_argument("input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)")
     parser.add_argument("--format", required=True, metavar="{" + ",".join(FORMATS) + "}",
                         help="keypoint layout of the input")
@@ -32,7 +33,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="opt: optimizer; mlp: learned network; mlp_pinch: network + pinch "
                         "closure while the human pinches (default mlp)")
     parser.add_argument("--model", help="MLP .safetensors (default: the model shipped for --side)")
-    parser.add_argument("--out", required=True, help="output .npz: qpos, fingertips_target, fingertips_robot")
+    parser.add_argument("--out", required=True, type=output_file(".npz"),
+                        help="output .npz: qpos, fingertips_target, fingertips_robot")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -42,24 +44,15 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from humdex.errors import ParseError
+    from humdex.npfiles import read_npy
     from humdex.retarget.hand.evaluation import make_retargeter, metrics, retarget_sequence
-    from humdex.retarget.hand.keypoints import fingertips_in_wrist
+    from humdex.retarget.hand.keypoints import check_metres, fingertips_in_wrist
 
     if args.format not in FORMATS:
         raise ParseError(f"unknown hand keypoint format {args.format!r}; expected one of {', '.join(FORMATS)}")
-    out = check_out_folder(args.out)
+    out = Path(args.out)
     path = Path(args.input)
-    if not path.is_file():
-        raise ParseError(f"input not found: {path}")
-    try:
-        points = np.load(path, allow_pickle=False)
-    except (OSError, ValueError):  # numpy's own text suggests unpickling: never do that here
-        raise ParseError(f"{path}: not a .npy array file (no NumPy header; pickled files are never loaded)") from None
-    if not isinstance(points, np.ndarray):
-        points.close()
-        raise ParseError(f"{path}: expected one .npy array of keypoints, got an .npz archive")
-    if not np.issubdtype(points.dtype, np.number):
-        raise ParseError(f"{path}: expected a numeric array, got dtype {points.dtype}")
+    points = read_npy(path, "hand keypoints")
     if points.ndim == 2:
         points = points[None]
     with np.errstate(invalid="ignore"):
@@ -69,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     tips[~valid] = np.nan
     if not valid.any():
         raise ParseError(f"{path}: no frame has finite keypoints")
+    check_metres(tips[valid], str(path))
     retargeter = make_retargeter(args.method, args.side, args.model)
     result = retarget_sequence(retargeter, tips, progress=not args.quiet)
     np.savez(out, qpos=result.qpos, fingertips_target=result.fingertips_target,

@@ -43,6 +43,12 @@ TYPICAL_HEIGHT_M = 1.7
 
 _ROTATION_CHANNELS = {"Xrotation": 0, "Yrotation": 1, "Zrotation": 2}
 _POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+#: Plausible Frame Time range: 10 kHz down to 0.1 Hz (a 1e-300 s frame time gave NaN motion).
+MIN_FRAME_TIME_S, MAX_FRAME_TIME_S = 1e-4, 10.0
+#: Largest |value| accepted in OFFSET and channel data: 10 km in cm, or a million degrees.
+MAX_ABS_VALUE = 1e6
+#: Deepest JOINT nesting accepted (the parser recurses once per level).
+MAX_JOINT_DEPTH = 256
 
 #: Source-to-humdex axis rotations, by source up axis (rows: humdex x, y, z).
 _UP_TO_ZUP: dict[str, np.ndarray] = {
@@ -262,8 +268,9 @@ class _Parser:
             raise src.error(lineno, f"expected 'MOTION' after the hierarchy, got {tokens[0]!r}")
         num_frames = self._header_value("Frames:", int)
         frame_time = self._header_value("Frame Time:", float)
-        if frame_time <= 0 or not math.isfinite(frame_time):
-            raise src.error(src.i, f"expected a positive Frame Time, got {frame_time}")
+        if not MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S:  # NaN fails too
+            raise src.error(src.i, f"expected a Frame Time in seconds from {MIN_FRAME_TIME_S:g} to "
+                                   f"{MAX_FRAME_TIME_S:g} (1/fps), got {frame_time}")
         counts = [len(c) for c in self.channels]
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
         motion = self._motion(num_frames, int(sum(counts)))
@@ -301,6 +308,9 @@ class _Parser:
             raise self.src.error(lineno, f"expected 3 numbers after OFFSET, got {got!r}") from None
         if not np.isfinite(values).all():
             raise self.src.error(lineno, "expected finite numbers after OFFSET")
+        if np.abs(values).max() > MAX_ABS_VALUE:
+            raise self.src.error(lineno, f"expected OFFSET values within ±{MAX_ABS_VALUE:g} "
+                                         f"(file units), got {np.abs(values).max():g}")
         return values
 
     def _channels(self, lineno: int, tokens: list[str]) -> tuple[str, ...]:
@@ -324,8 +334,11 @@ class _Parser:
             raise self.src.error(lineno, "expected each channel at most once")
         return names
 
-    def _joint(self, lineno: int, text: str, parent: int) -> None:
+    def _joint(self, lineno: int, text: str, parent: int, depth: int = 0) -> None:
         keyword = text.split()[0]
+        if depth > MAX_JOINT_DEPTH:
+            raise self.src.error(lineno, f"expected at most {MAX_JOINT_DEPTH} nested JOINT levels "
+                                         "(a human skeleton has a few dozen)")
         name, brace = self._name(lineno, text, keyword)
         self._open(brace, f"{keyword} name")
         index = len(self.names)
@@ -341,7 +354,7 @@ class _Parser:
                     raise self.src.error(lineno, f"expected one CHANNELS line in joint {name!r}")
                 self.channels[index] = self._channels(lineno, tokens)
             elif head == "JOINT":
-                self._joint(lineno, text, index)
+                self._joint(lineno, text, index, depth + 1)
             elif head == "End":
                 self._end_site(lineno, tokens, index)
             elif head == "}":
@@ -408,6 +421,11 @@ class _Parser:
         if not np.isfinite(motion).all():
             r = int(np.flatnonzero(~np.isfinite(motion).all(axis=1))[0])
             raise src.error(rows[r][0], "expected finite numbers, got NaN or infinity")
+        huge = np.abs(motion) > MAX_ABS_VALUE
+        if huge.any():
+            r, c = (int(v[0]) for v in np.nonzero(huge))
+            raise src.error(rows[r][0], f"expected channel values within ±{MAX_ABS_VALUE:g} "
+                                        f"(file units; degrees for rotations), got {motion[r, c]:g}")
         return motion
 
 

@@ -106,13 +106,9 @@ class KeypointReplay(_Paced):
         if format not in HAND_FORMATS:
             raise ParseError(f"unknown hand format {format!r}; one of {', '.join(HAND_FORMATS)}")
         if points is None:
-            path = Path(path)
-            if not path.is_file():
-                raise ParseError(f"hand keypoint file not found: {path}")
-            try:
-                points = np.load(path, allow_pickle=False)
-            except (OSError, ValueError):
-                raise ParseError(f"{path}: not a .npy array file (no NumPy header; pickled files are never loaded)") from None
+            from humdex.npfiles import read_npy
+
+            points = read_npy(path, "hand keypoints")
         if not isinstance(points, np.ndarray) or not np.issubdtype(points.dtype, np.number):
             raise ParseError(f"hand keypoints must be a numeric (T, N, 3) array, got {type(points).__name__}")
         if not (np.isfinite(rate_hz) and rate_hz > 0):

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from humdex.errors import ParseError
+from humdex.npfiles import read_npz
 from humdex.robots import twist2 as tw
 
 FALL_TILT_RAD = 1.0
@@ -39,16 +40,15 @@ class ReferenceMotion:
 def load_reference_motion(path: str | Path) -> ReferenceMotion:
     """Read a TWIST2 `.npz` motion; ParseError (one line) when it is not one."""
     path = Path(path)
+    data = read_npz(path, "a TWIST2 motion", keys=("fps", "root_pos", "root_rot_xyzw", "dof_pos"))
     try:
-        with np.load(path, allow_pickle=False) as data:
-            fps = float(data["fps"])
-            root_pos = np.asarray(data["root_pos"], dtype=np.float64)
-            quat_xyzw = np.asarray(data["root_rot_xyzw"], dtype=np.float64)
-            dof_pos = np.asarray(data["dof_pos"], dtype=np.float64)
-    except FileNotFoundError as exc:
-        raise ParseError(f"reference motion not found: {path}") from exc
-    except (KeyError, ValueError, OSError) as exc:
-        raise ParseError(f"{path}: not a TWIST2 motion (needs fps, root_pos, root_rot_xyzw, dof_pos): {exc}") from exc
+        fps = float(data["fps"])
+        root_pos = np.asarray(data["root_pos"], dtype=np.float64)
+        quat_xyzw = np.asarray(data["root_rot_xyzw"], dtype=np.float64)
+        dof_pos = np.asarray(data["dof_pos"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParseError(f"{path}: not a TWIST2 motion (fps, root_pos, root_rot_xyzw, dof_pos must "
+                         f"be numbers): {exc}") from None
     n = len(root_pos)
     if not np.isfinite(fps) or fps <= 0:
         raise ParseError(f"{path}: fps must be a positive number, got {fps}")

@@ -162,15 +162,10 @@ def save(data: dict[str, np.ndarray], path: str | Path) -> Path:
 
 def load(path: str | Path) -> dict[str, np.ndarray]:
     """A saved dataset, checked: fingertips (N, 5, 3) and qpos (N, 20), finite."""
+    from humdex.npfiles import read_npz
+
     path = Path(path)
-    if not path.is_file():
-        raise ParseError(f"dataset not found: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError):  # numpy's own text suggests unpickling: never do that here
-        raise ParseError(f"{path}: not a readable .npz dataset (not a NumPy archive; pickled files "
-                         "are never loaded)") from None
+    data = read_npz(path, "a hand dataset")
     for key in ("fingertips", "qpos", "side"):
         if key not in data:
             raise ParseError(f"{path}: not a hand dataset (no {key!r}; make one with `humdex hand dataset`)")

@@ -173,6 +173,30 @@ def fingertips_in_wrist(points, format: str, side: str) -> np.ndarray:
     return to_wrist_frame(tips, origin, rotation)
 
 
+#: Median wrist-to-fingertip distance of a human hand, metres (a child's to a large adult's).
+HUMAN_TIP_REACH_M = (0.04, 0.35)
+
+
+def check_metres(tips_in_wrist: np.ndarray, where: str) -> None:
+    """Refuse fingertips that are not a human hand in metres: a glove SDK giving millimetres
+    (or centimetres) would otherwise become joint angles that are silently wrong."""
+    from humdex.errors import ParseError
+
+    reach = np.linalg.norm(np.asarray(tips_in_wrist, dtype=np.float64), axis=-1)
+    reach = reach[np.isfinite(reach)]
+    if reach.size == 0:
+        return
+    median = float(np.median(reach))
+    low, high = HUMAN_TIP_REACH_M
+    if low <= median <= high:
+        return
+    guess = next((f"; it looks like {unit}: divide by {factor}" for unit, factor in
+                  (("millimetres", 1000), ("centimetres", 100))
+                  if low <= median / factor <= high), "")
+    raise ParseError(f"{where}: fingertips lie {median:.4g} from the wrist (median); expected "
+                     f"keypoints in metres, {low:g} to {high:g} for a human hand{guess}")
+
+
 def keypoints_in_wrist(points, format: str, side: str) -> np.ndarray:
     """All points (..., N, 3) of `format` in the wrist frame (for plots and hand-size estimates)."""
     _check_side(side)
