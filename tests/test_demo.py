@@ -143,9 +143,9 @@ def test_demo_gives_up_on_an_unresponsive_network_promptly(tmp_path, monkeypatch
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["teleop", "--seconds", "nan"], "--seconds must be a positive number"),  # never ended
-    (["teleop", "--seconds", "-1"], "--seconds must be a positive number"),  # ran zero ticks
-    (["demo", "--fast", "--seconds", "nan"], "--seconds must be a positive number"),
+    (["teleop", "--seconds", "nan"], "argument --seconds: expected a"),  # never ended
+    (["teleop", "--seconds", "-1"], "argument --seconds: expected a"),  # ran zero ticks
+    (["demo", "--fast", "--seconds", "nan"], "argument --seconds: expected a"),
     (["teleop", "--hands", "synthetic", "--hand-model", "right=nowhere.safetensors"], "file not found"),
     (["teleop", "--hand-model", "right=nowhere.safetensors"], "no hands are retargeted"),
     (["demo", "--rate", "nan"], "finite number"),

@@ -66,6 +66,14 @@ def nonnegative_int(text: str) -> int:
     return value
 
 
+def port(text: str) -> int:
+    """A TCP port number, 1 to 65535."""
+    value = _number(text, int)
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port from 1 to 65535, got {text!r}")
+    return value
+
+
 def open_fraction(text: str) -> float:
     """A fraction strictly between 0 and 1 (a validation share)."""
     value = _number(text, float)
@@ -159,6 +167,31 @@ def output_dir(text: str) -> str:
         return text
     except HumdexError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def check_torch_device(name: str) -> str:
+    """A torch device this machine has ("auto", "cpu", "cuda", "cuda:N", "mps"), checked before
+    any work: `cuda:7` on a one-GPU machine used to fail after the data was loaded."""
+    import torch
+
+    if name == "auto":
+        return name
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise HumdexError(f"unknown device {name!r}: expected auto, cpu, cuda or cuda:N") from None
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise HumdexError(f"device {name!r}: no CUDA GPU is available here (use cpu)")
+        if device.index is not None and device.index >= count:
+            raise HumdexError(f"device {name!r}: this machine has {count} CUDA GPU(s), "
+                              f"cuda:0 to cuda:{count - 1}")
+    elif device.type == "mps" and not torch.backends.mps.is_available():
+        raise HumdexError(f"device {name!r}: MPS is not available here (use cpu)")
+    elif device.type not in ("cpu", "cuda", "mps"):
+        raise HumdexError(f"unsupported device {name!r}: expected auto, cpu, cuda or cuda:N")
+    return name
 
 
 def existing_file(text: str) -> str:

@@ -84,15 +84,16 @@ class RedisBus(Bus):
     def from_url(cls, url: str = DEFAULT_REDIS_URL, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5) -> RedisBus:
         return cls(**parse_redis_url(url), robot=robot, timeout_s=timeout_s)
 
-    def ping(self) -> None:
-        """Check the server now; BusConnectionError (one line) when unreachable."""
+    def ping(self, option: str = "--redis") -> None:
+        """Check the server now; BusConnectionError (one line) when unreachable, naming the
+        command-line `option` that chooses the server."""
         try:
             self.client.ping()
         except self._redis.exceptions.AuthenticationError as exc:
             raise BusConnectionError(f"Redis at {self.address} refused the password: {exc}") from exc
         except self._redis.exceptions.RedisError as exc:
             raise BusConnectionError(
-                f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass --redis URL"
+                f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass {option} URL"
             ) from exc
 
     def _request(self, *packed: bytes) -> list:

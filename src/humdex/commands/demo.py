@@ -11,7 +11,9 @@ HELP = ("teleoperate the simulated robot with a built-in synthetic operator (no 
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=None,
+    from humdex.validate import bounded_float, output_file, port, positive_float
+
+    parser.add_argument("--seconds", type=positive_float, default=None,
                         help="run this long (default: until Ctrl-C)")
     parser.add_argument("--redis", metavar="URL", default=None,
                         help="use Redis at URL (redis://[:password@]host:port/db) instead of the "
@@ -26,13 +28,13 @@ def register(parser: argparse.ArgumentParser) -> None:
                         "the operator pinches) when a trained model is there, else the optimizer")
     parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE",
                         help="trained MLP per side, e.g. --hand-model right=right.safetensors")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz (default 100)")
+    parser.add_argument("--rate", type=bounded_float(1.0, 1000.0, "Hz"), default=100.0, help="loop rate, Hz (default 100)")
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view in a browser")
-    parser.add_argument("--viz-port", type=int, default=8765)
+    parser.add_argument("--viz-port", type=port, default=8765, help="port of the live view (default 8765)")
     parser.add_argument("--fast", action="store_true",
                         help="run the loop and the physics in simulated time, as fast as the CPU "
                         "allows (default length: one pass of the operator's program)")
-    parser.add_argument("--stats", metavar="FILE", default=None,
+    parser.add_argument("--stats", metavar="FILE", default=None, type=output_file(),
                         help="also write the JSON summary to FILE")
 
 

@@ -10,10 +10,13 @@ HELP = "run a trained ACT policy on the simulated robot or a Redis bus (30 Hz, a
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import output_file, positive_float
+
     parser.add_argument("--policy", required=True, help="checkpoint folder, e.g. runs/two_stage/best")
     parser.add_argument("--robot", default=None,
                         help="'sim' (MuJoCo G1 in this process, default) or redis://[:pw@]host:port/db")
-    parser.add_argument("--seconds", type=float, default=None, help="how long to run (default 60)")
+    parser.add_argument("--seconds", type=positive_float, default=None,
+                        help="how long to run (default 60)")
     parser.add_argument("--camera", default=None, help="ZMQ camera stream (default tcp://127.0.0.1:5555)")
     parser.add_argument("--execution", choices=("ensemble", "chunk"), default=None,
                         help="temporal ensembling (default) or chunk execution with re-planning")
@@ -23,7 +26,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="normalisation stats to use (default: the checkpoint's, normally robot)")
     parser.add_argument("--input", choices=("none", "keyboard"), default=None,
                         help="keyboard: space/s starts and holds, q stops (default: run at once)")
-    parser.add_argument("--sim-mode", choices=("auto", "policy", "kinematic"), default=None)
+    parser.add_argument("--sim-mode", choices=("auto", "policy", "kinematic"), default=None,
+                        help="--robot sim: TWIST2 policy physics or the kinematic stand-in "
+                        "(auto: policy when its file is present)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads for inference")
     parser.add_argument("--device", default=None, help="cpu (default) or cuda")
     parser.add_argument("--realtime-priority", type=int, default=None,
@@ -33,7 +38,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-nice", type=int, default=None,
                         help="--robot sim: niceness of the simulator child on a shared CPU")
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
-    parser.add_argument("--report", help="also write the JSON report to this file")
+    parser.add_argument("--report", type=output_file(),
+                        help="also write the JSON report to this file")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
                       embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
                       threads=args.threads, device=args.device,
                       realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
+    from humdex.validate import check_torch_device
+
+    check_torch_device(cfg.device)
     report = deploy(cfg)
     line = json.dumps(report)
     print(line)

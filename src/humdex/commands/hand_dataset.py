@@ -10,8 +10,10 @@ HELP = "generate human hands (random motion + canonical poses) and label them wi
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", type=int, default=20000, help="number of pairs (default 20000)")
-    parser.add_argument("--out", required=True, help="output .npz")
+    from humdex.validate import output_file, positive_int
+
+    parser.add_argument("--frames", type=positive_int, default=20000, help="number of pairs (default 20000)")
+    parser.add_argument("--out", required=True, type=output_file(".npz"), help="output .npz")
     parser.add_argument("--side", choices=["left", "right"], default="right")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -10,6 +10,8 @@ HELP = "drive a real Wuji hand (wujihandpy) from the bus: follow/hold/default, l
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import positive_float
+
     parser.add_argument("--side", choices=["left", "right"], help="which hand (default right)")
     parser.add_argument("--config", help="YAML file of HandServerConfig settings (flags override it)")
     parser.add_argument("--redis", help="Redis URL redis://[:password@]host:port/db (default redis://127.0.0.1:6379/0)")
@@ -18,7 +20,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cutoff", dest="cutoff_hz", type=float, help="low-pass cutoff on targets, Hz (default 5)")
     parser.add_argument("--driver", choices=["wujihandpy", "loopback-test"],
                         help="wujihandpy (a real hand, default) or loopback-test (no hardware: a test stand-in)")
-    parser.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    parser.add_argument("--seconds", type=positive_float, help="stop after this long (default: until Ctrl-C)")
 
 
 def run(args: argparse.Namespace) -> int:

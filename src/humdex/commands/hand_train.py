@@ -10,22 +10,26 @@ HELP = "train the learned hand retargeter (finger-wise MLP) on pairs from `humde
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", help=".npz from `humdex hand dataset`")
-    parser.add_argument("--out", required=True, help="output .safetensors (a .json copy of its config is written beside it)")
-    parser.add_argument("--epochs", type=int, default=300, help="maximum epochs (default 300)")
-    parser.add_argument("--lr", type=float, default=1e-3,
+    from humdex.validate import existing_file, nonnegative_float, nonnegative_int, open_fraction, output_file, positive_float, positive_int
+
+    parser.add_argument("dataset", type=existing_file, help=".npz from `humdex hand dataset`")
+    parser.add_argument("--out", required=True, type=output_file(".safetensors"), help="output .safetensors (a .json copy of its config is written beside it)")
+    parser.add_argument("--epochs", type=positive_int, default=300, help="maximum epochs (default 300)")
+    parser.add_argument("--lr", type=positive_float, default=1e-3,
                         help="AdamW learning rate (default 1e-3; the seed's 1e-4 underfits in 300 epochs of 20k pairs)")
-    parser.add_argument("--batch-size", type=int, default=2048)
-    parser.add_argument("--patience", type=int, default=30, help="early stopping: epochs without validation improvement")
-    parser.add_argument("--val-fraction", type=float, default=0.1)
-    parser.add_argument("--pinch-weight", type=float, default=1.0,
+    parser.add_argument("--batch-size", type=positive_int, default=2048,
+                        help="pairs per step, at least 2 (default 2048)")
+    parser.add_argument("--patience", type=positive_int, default=30, help="early stopping: epochs without validation improvement")
+    parser.add_argument("--val-fraction", type=open_fraction, default=0.1,
+                        help="share of pairs held out for early stopping, under 0.5 (default 0.1)")
+    parser.add_argument("--pinch-weight", type=positive_float, default=1.0,
                         help="weight of frames with a human thumb-finger gap under 3 cm in the MSE (1: plain MSE)")
-    parser.add_argument("--tip-weight", type=float, default=0.2,
+    parser.add_argument("--tip-weight", type=nonnegative_float, default=0.2,
                         help="add this weight times the MSE of fingertips and thumb-finger gaps (cm) through "
                         "differentiable kinematics (default 0.2, as the shipped models; 0: the seed's joint MSE "
                         "only, which averages the optimizer's two-branch labels and misses tips by ~1 mm more)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch CPU threads (0: torch's default)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

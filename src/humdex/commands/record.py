@@ -9,6 +9,8 @@ HELP = "record 30 Hz demonstration episodes from the bus and a camera (start/sto
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import bounded_float, output_dir, positive_float, positive_int
+
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--robot-data", dest="mode", action="store_const", const="robot",
                       help="robot episodes: ego camera, robot state, actions (default)")
@@ -17,18 +19,18 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="YAML file of RecorderConfig (flags override it)")
     parser.add_argument("--redis", help="redis://[:password@]host:port/db (default 127.0.0.1:6379)")
     parser.add_argument("--camera", help="tcp://HOST:PORT (ZMQ JPEG stream), realsense, or a path")
-    parser.add_argument("--out", help="recording folder (episodes are added after existing ones)")
+    parser.add_argument("--out", type=output_dir, help="recording folder (episodes are added after existing ones)")
     parser.add_argument("--task", help="task text stored with every episode")
-    parser.add_argument("--fps", type=float,
+    parser.add_argument("--fps", type=bounded_float(0.1, 1000.0, "frames per second"),
                         help="sampling rate (default 30); ticks lock to the camera's frames, "
                              "so set the camera's rate")
     parser.add_argument("--keys", choices=["keyboard", "evdev", "none"],
                         help="start/stop input: terminal keys, an evdev foot pedal, or none")
     parser.add_argument("--pedal-device", help="evdev device of the foot pedal")
-    parser.add_argument("--episode-seconds", type=float,
+    parser.add_argument("--episode-seconds", type=positive_float,
                         help="scripted: record back-to-back episodes of this length, no input")
-    parser.add_argument("--episodes", type=int, help="stop after this many saved episodes")
-    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--episodes", type=positive_int, help="stop after this many saved episodes")
+    parser.add_argument("--duration", type=positive_float, help="stop after this many seconds")
     parser.add_argument("--quiet", action="store_true", help="no status line")
 
 
@@ -76,4 +78,10 @@ def run(args: argparse.Namespace) -> int:
         bus.close()
     saved = len(summary.saved) if summary else len(recorder.finished)
     print(f"saved {saved} episodes in {config.out}")
+    waiting = getattr(recorder, "_waiting_reason", "")
+    if saved == 0 and waiting:  # e.g. no camera frame ever arrived: not a success
+        from humdex.errors import HumdexError
+
+        raise HumdexError(f"no episode recorded: still {waiting} when the recorder stopped "
+                          f"(camera {config.camera}, Redis {bus.address})")
     return 0

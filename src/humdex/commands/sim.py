@@ -11,6 +11,8 @@ HELP = "run the simulated G1 with two Wuji hands on the Redis/ZMQ contract, or r
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import existing_file, output_file, positive_float
+
     parser.add_argument("--config", help="YAML file of SimConfig settings (flags override it)")
     parser.add_argument("--redis", help="Redis URL redis://[:password@]host:port/db (default redis://127.0.0.1:6379/0)")
     parser.add_argument("--camera", help="stream the head camera, WIDTHxHEIGHT@FPS, e.g. 640x480@30")
@@ -19,12 +21,12 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-policy", dest="policy", action="store_false", default=None,
                         help="kinematic mode: joints and root set from the command (no TWIST2 policy)")
     parser.add_argument("--no-hands", dest="hands", action="store_false", default=None, help="the G1 without Wuji hands")
-    parser.add_argument("--seconds", type=float, help="stop after this much robot time (default: run until Ctrl-C)")
-    parser.add_argument("--replay", metavar="MOTION.npz",
+    parser.add_argument("--seconds", type=positive_float, help="stop after this much robot time (default: run until Ctrl-C)")
+    parser.add_argument("--replay", metavar="MOTION.npz", type=existing_file,
                         help="stream a TWIST2 reference motion through the bus (in-process unless --redis) and "
                              "print a JSON score line; runs as fast as possible unless --camera is given")
-    parser.add_argument("--report", metavar="OUT.json", help="with --replay: also write the JSON report here")
-    parser.add_argument("--export-xml", metavar="FILE", help="write the robot's MJCF for inspection and exit")
+    parser.add_argument("--report", metavar="OUT.json", type=output_file(), help="with --replay: also write the JSON report here")
+    parser.add_argument("--export-xml", metavar="FILE", type=output_file(), help="write the robot's MJCF for inspection and exit")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,6 +18,8 @@ keys (terminal): f follow, h hold, i idle, space/e e-stop (default pose at once)
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import operator_height, output_file, port, positive_float
+
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = _EPILOG
     parser.add_argument("--body", default="synthetic", help="body source URI")
@@ -30,9 +32,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="teleop config: rate_hz, ramp_s, safety..., keys...")
     parser.add_argument("--calibration", metavar="FILE", default=None,
                         help="T-pose calibration: reused when FILE exists, else captured and saved")
-    parser.add_argument("--height", type=float, default=None,
+    parser.add_argument("--height", type=operator_height, default=None,
                         help="operator height (m) for VMC bone lengths without a calibration")
-    parser.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    parser.add_argument("--seconds", type=positive_float, default=None, help="stop after this long")
     parser.add_argument("--follow", action="store_true",
                         help="follow at once (default when no keyboard is attached)")
     parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto")
@@ -47,8 +49,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="run the session under SCHED_FIFO priority N (Linux, root or "
                         "CAP_SYS_NICE): low jitter on a busy machine")
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
-    parser.add_argument("--viz-port", type=int, default=8765)
-    parser.add_argument("--stats", metavar="FILE", default=None, help="write the JSON summary")
+    parser.add_argument("--viz-port", type=port, default=8765, help="port of the live view (default 8765)")
+    parser.add_argument("--stats", metavar="FILE", default=None, type=output_file(), help="write the JSON summary")
 
 
 def run(args: argparse.Namespace) -> int:

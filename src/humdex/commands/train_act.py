@@ -14,7 +14,28 @@ _MODEL_FLAGS = {"chunk_size": int, "d_model": int, "n_heads": int, "dim_feedforw
                 "dropout": float}
 
 
+# Optimisation flags: (TrainConfig field, type, help); TrainConfig checks the values.
+_OPTIMISATION_FLAGS = (
+    ("batch_size", int, "samples per step (default 16)"),
+    ("lr", float, "AdamW learning rate of the transformer (default 2e-5)"),
+    ("lr_backbone", float, "learning rate of the ResNet backbone (default 1e-5)"),
+    ("pretrain_lr", float, "stage 1 learning rate (default: --lr)"),
+    ("pretrain_lr_backbone", float, "stage 1 backbone learning rate (default: --lr-backbone)"),
+    ("weight_decay", float, "AdamW weight decay (default 1e-4)"),
+    ("warmup_steps", int, "linear learning-rate warm-up from 0 (default 0)"),
+    ("grad_clip", float, "gradient norm clip (default 10)"),
+    ("seed", int, "random seed (default 0)"),
+    ("val_fraction", float, "share of episodes held out for validation, 0 to <1 (default 0.1)"),
+    ("val_every", int, "steps between validations and `last` checkpoints (default 200)"),
+    ("num_workers", int, "DataLoader worker processes (default 0)"),
+    ("state_noise_std", float, "human stage: Gaussian noise on the normalised state (default 0)"),
+    ("state_dropout", float, "human stage: probability of zeroing the state (default 0)"),
+)
+
+
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import output_dir
+
     parser.epilog = ("examples:\n"
                      "  humdex train act --dataset datasets/pick_bread --out runs/robot_only --steps 20000\n"
                      "  humdex train act --pretrain datasets/pick_bread_human --dataset datasets/pick_bread"
@@ -28,22 +49,21 @@ def register(parser: argparse.ArgumentParser) -> None:
     data.add_argument("--mix", nargs="+", metavar="DATASET", help="Mix baseline: train on all at once")
     data.add_argument("--frame-cache", action="store_true",
                       help="decode video into a memory-mapped file under OUT/cache (large datasets)")
-    parser.add_argument("--out", required=True, help="run folder (best/, last/, metrics.json, PNG)")
+    parser.add_argument("--out", required=True, type=output_dir,
+                        help="run folder (best/, last/, metrics.json, PNG)")
     parser.add_argument("--config", help="YAML file of training options (flags override it)")
-    parser.add_argument("--preset", choices=("tiny", "small", "paper"))
+    parser.add_argument("--preset", choices=("tiny", "small", "paper"),
+                        help="model size: tiny (tests, seconds on a CPU), small (a CPU), "
+                        "paper (the HumDex paper's ACT, a GPU; default)")
     length = parser.add_argument_group("length")
-    length.add_argument("--steps", type=int)
-    length.add_argument("--epochs", type=float)
-    length.add_argument("--pretrain-steps", type=int)
-    length.add_argument("--pretrain-epochs", type=float)
+    length.add_argument("--steps", type=int, help="optimiser steps of the (last) stage")
+    length.add_argument("--epochs", type=float,
+                        help="or its length in passes over the training frames")
+    length.add_argument("--pretrain-steps", type=int, help="steps of stage 1 (human data)")
+    length.add_argument("--pretrain-epochs", type=float, help="or its length in epochs")
     opt = parser.add_argument_group("optimisation")
-    for name, kind in (("batch_size", int), ("lr", float), ("lr_backbone", float),
-                       ("pretrain_lr", float), ("pretrain_lr_backbone", float),
-                       ("weight_decay", float), ("warmup_steps", int), ("grad_clip", float),
-                       ("seed", int),
-                       ("val_fraction", float), ("val_every", int), ("num_workers", int),
-                       ("state_noise_std", float), ("state_dropout", float)):
-        opt.add_argument("--" + name.replace("_", "-"), type=kind, dest=name)
+    for name, kind, text in _OPTIMISATION_FLAGS:
+        opt.add_argument("--" + name.replace("_", "-"), type=kind, dest=name, help=text)
     opt.add_argument("--lr-schedule", choices=("constant", "cosine"), dest="lr_schedule",
                      help="constant (default, as the seed) or cosine decay to 0 over each stage")
     opt.add_argument("--device", help="auto (default), cpu, cuda, cuda:1")

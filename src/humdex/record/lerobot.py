@@ -632,6 +632,8 @@ class LeRobotDataset:
 
         self.root = Path(root)
         info_path = self.root / INFO_PATH
+        if not self.root.is_dir():
+            raise DatasetError(f"dataset folder not found: {self.root}")
         if not info_path.is_file():
             raise DatasetError(f"{self.root}: not a LeRobot dataset (no {INFO_PATH})")
         self.info = json.loads(info_path.read_text())

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from humdex.bus import keys
 from humdex.bus.base import now_ms
@@ -48,7 +49,7 @@ from humdex.record.pacing import CameraPacedClock, Tick
 
 class RecorderConfig(StrictModel):
     mode: Literal["robot", "human"] = "robot"
-    fps: float = 30.0
+    fps: float = Field(30.0, gt=0, le=1000, allow_inf_nan=False)
     redis: str = "redis://127.0.0.1:6379/0"
     redis_password: str | None = None  #: overrides a password in the URL (keep it out of argv)
     robot: str = keys.ROBOT_KEY

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field
 
 from humdex.bus.base import Bus, CommandSample, now_ms
 from humdex.bus.camera_codec import DEFAULT_CAMERA_ENDPOINT
@@ -44,7 +45,7 @@ class SimConfig(StrictModel):
     fast: bool = False
     policy: bool = True  # False: kinematic mode even when the policy file is present
     hands: bool = True
-    seconds: float | None = None
+    seconds: float | None = Field(None, gt=0, allow_inf_nan=False)
 
 
 class CommandWatchdog:

@@ -46,6 +46,8 @@ class EpisodeView:
 def load_view(path: str | Path, episode: int) -> EpisodeView:
     """An episode of a LeRobot dataset (`meta/info.json`) or of a recording folder."""
     path = Path(path)
+    if not path.is_dir():
+        raise ViewError(f"dataset or recording folder not found: {path}")
     if (path / "meta" / "info.json").is_file():
         from humdex.record.lerobot import LeRobotDataset
 

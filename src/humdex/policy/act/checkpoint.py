@@ -90,8 +90,16 @@ def read_checkpoint_files(path: str | Path) -> tuple[ACTConfig, dict, dict[str, 
 def load_weights_into(policy: torch.nn.Module, path: str | Path) -> None:
     """Copy a checkpoint's network weights into `policy` (its stats are left as they are)."""
     policy = _unwrap(policy)
-    weights = load_file(str(Path(path) / WEIGHTS))
-    missing, unexpected = policy.model.load_state_dict(weights, strict=False)
+    try:  # safetensors raises its own error type on a garbage or truncated file
+        weights = load_file(str(Path(path) / WEIGHTS))
+    except Exception as exc:
+        raise AssetError(f"{Path(path) / WEIGHTS}: not a readable safetensors file "
+                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    try:
+        missing, unexpected = policy.model.load_state_dict(weights, strict=False)
+    except RuntimeError as exc:  # a tensor of the wrong shape
+        raise AssetError(f"{path}: weights do not fit this ACT config "
+                         f"({str(exc).splitlines()[-1].strip()})") from None
     if missing or unexpected:
         raise AssetError(f"{path}: weights do not fit this ACT config (missing {list(missing)[:3]},"
                          f" unexpected {list(unexpected)[:3]})")

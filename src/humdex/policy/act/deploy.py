@@ -63,15 +63,15 @@ class DeployConfig(StrictModel):
     policy: str
     robot: str = "sim"                     # "sim" or a Redis URL (redis://[:password@]host:port/db)
     robot_key: str = keys.ROBOT_KEY
-    seconds: float = 60.0
-    rate_hz: float = 30.0
+    seconds: float = Field(60.0, gt=0, allow_inf_nan=False)
+    rate_hz: float = Field(30.0, gt=0, le=1000, allow_inf_nan=False)
     execution: Literal["ensemble", "chunk"] = "ensemble"
-    ensemble_k: float = 0.01               # ACT's temporal-ensembling weight exp(-k i)
-    replan_every: int | None = None        # chunk mode: ticks per re-plan (default: chunk size)
+    ensemble_k: float = Field(0.01, ge=0, allow_inf_nan=False)  # ACT's ensembling weight exp(-k i)
+    replan_every: int | None = Field(None, ge=1)  # chunk mode: ticks per re-plan (default: chunk size)
     camera: str = DEFAULT_CAMERA           # ZMQ JPEG stream (TWIST2 format)
     embodiment: str | None = None          # stats to use; default: the checkpoint's deploy choice
     device: str = "cpu"
-    threads: int = 1                       # torch threads for inference (leave cores to the loop)
+    threads: int = Field(1, ge=1)          # torch threads for inference (leave cores to the loop)
     #: where inference runs: a child process (no GIL shared with the 30 Hz loop) or a thread
     inference: Literal["process", "thread"] = "process"
     #: OS niceness added to the inference thread: on a shared CPU the 30 Hz loop must win the
@@ -658,7 +658,7 @@ def deploy(config: DeployConfig) -> dict:
         from humdex.bus.redis_bus import RedisBus
 
         bus = RedisBus.from_url(config.robot, robot=config.robot_key)
-        bus.ping()
+        bus.ping(option="--robot")
     else:
         raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
     camera = CameraSubscriber(config.camera) if uses_images else None

@@ -32,6 +32,15 @@ class EmbodimentStats:
     source: str = ""
     frames: int = 0
 
+    def __post_init__(self) -> None:
+        # stats.json is a user file: one NaN there made deploy refuse every action it produced
+        for name in ("state_mean", "state_std", "action_mean", "action_std"):
+            values = np.asarray(getattr(self, name), dtype=np.float64)
+            if values.ndim != 1 or not np.isfinite(values).all():
+                raise HumdexError(f"normalisation stats: {name} must be a list of finite numbers")
+            if name.endswith("_std") and (values <= 0).any():
+                raise HumdexError(f"normalisation stats: {name} must be positive")
+
 
 def compute_stats(states: np.ndarray, actions: np.ndarray, std_floor: float = DEFAULT_STD_FLOOR,
                   source: str = "") -> EmbodimentStats:

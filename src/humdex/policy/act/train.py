@@ -21,22 +21,28 @@ import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import torch
-from pydantic import NonNegativeInt
+from pydantic import Field, NonNegativeInt, PositiveInt
 from torch.utils.data import DataLoader, RandomSampler
 from torch.utils.data.distributed import DistributedSampler
 
 from humdex.config import StrictModel
 from humdex.errors import ConfigError
+from humdex.validate import check_torch_device, check_writable_dir
 from humdex.policy.act.checkpoint import load_training_state, load_weights_into, save_checkpoint
 from humdex.policy.act.configuration_act import ACTConfig, act_config
 from humdex.policy.act.data import (ChunkDataset, DatasetError, Episode, dataset_embodiment,
                                     load_lerobot_dataset, split_by_episode)
 from humdex.policy.act.modeling_act import ACTPolicy
 from humdex.policy.act.normalization import DEFAULT_STD_FLOOR, EmbodimentStats, Normalizer, compute_stats
+
+
+#: Finite numbers > 0 and >= 0: a NaN learning rate or a zero batch fails before any work.
+_Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+_NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
 class TrainConfig(StrictModel):
@@ -48,32 +54,32 @@ class TrainConfig(StrictModel):
     out: str = "runs/act"
     preset: Literal["tiny", "small", "paper"] = "paper"
     model: dict = {}                      # any ACTConfig field, over the preset
-    steps: int | None = None
-    epochs: float | None = None
-    pretrain_steps: int | None = None
-    pretrain_epochs: float | None = None
-    batch_size: int = 16
-    lr: float = 2e-5
-    lr_backbone: float = 1e-5
-    pretrain_lr: float | None = None      # stage 1 learning rates (default: lr, lr_backbone)
-    pretrain_lr_backbone: float | None = None
-    weight_decay: float = 1e-4
+    steps: PositiveInt | None = None
+    epochs: _Positive | None = None
+    pretrain_steps: PositiveInt | None = None
+    pretrain_epochs: _Positive | None = None
+    batch_size: PositiveInt = 16
+    lr: _NonNegative = 2e-5
+    lr_backbone: _NonNegative = 1e-5
+    pretrain_lr: _NonNegative | None = None  # stage 1 learning rates (default: lr, lr_backbone)
+    pretrain_lr_backbone: _NonNegative | None = None
+    weight_decay: _NonNegative = 1e-4
     #: "constant" is the seed's ACT recipe. "cosine" decays every group's lr to 0 over the stage:
     #: with an L1 loss the gradient's size does not shrink near the optimum, so at a constant lr
     #: Adam keeps jumping around it and the training L1 stalls; the decay lets it settle.
     lr_schedule: Literal["constant", "cosine"] = "constant"
     warmup_steps: NonNegativeInt = 0      # linear warm-up from 0 (both schedules)
-    grad_clip: float = 10.0
+    grad_clip: _Positive = 10.0
     amp: bool = True                      # mixed precision, on GPU only
     seed: int = 0
-    val_fraction: float = 0.1
-    val_every: int = 200                  # steps between validations (and `last` checkpoints)
-    val_batches: int = 20                 # cap on validation batches
-    num_workers: int = 0
+    val_fraction: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.1
+    val_every: PositiveInt = 200          # steps between validations (and `last` checkpoints)
+    val_batches: PositiveInt = 20         # cap on validation batches
+    num_workers: NonNegativeInt = 0
     device: str = "auto"
-    std_floor: float = DEFAULT_STD_FLOOR
-    state_noise_std: float = 0.0          # human stage only: copycat countermeasures, off as the seed
-    state_dropout: float = 0.0
+    std_floor: _Positive = DEFAULT_STD_FLOOR
+    state_noise_std: _NonNegative = 0.0   # human stage only: copycat countermeasures, off as the seed
+    state_dropout: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
     backbone_weights: str | None = None   # torchvision-format ImageNet resnet18 file
     frame_cache: bool = False             # decode video into a memory-mapped file under OUT/cache
     resume: bool = False
@@ -128,6 +134,7 @@ def _runtime(device: str) -> Runtime:
         if cuda:
             torch.cuda.set_device(dev)
         return Runtime(dev, dist.get_rank(), world)
+    check_torch_device(device)
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     return Runtime(torch.device(device))
@@ -488,7 +495,7 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
     """Run every stage of `cfg` and return where the best policy is."""
     if cfg.steps is None and cfg.epochs is None:
         raise ConfigError("give --steps or --epochs")
-    out = Path(cfg.out)
+    out = check_writable_dir(cfg.out)
     rt = _runtime(cfg.device)
     stages, act = plan_stages(cfg, data, out)
     metrics: dict = {"config": cfg.model_dump(mode="json"), "act": act.model_dump(mode="json"),
