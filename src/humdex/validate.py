@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -134,8 +135,12 @@ def check_writable_dir(path: str | Path) -> Path:
     probe = path
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise HumdexError(f"cannot write into {path}: {probe} is not writable")
+    try:  # access() says yes to root everywhere; only creating something tells (/proc, ro mounts)
+        if not probe.is_dir():
+            raise NotADirectoryError
+        os.rmdir(tempfile.mkdtemp(prefix=".humdex-probe-", dir=probe))
+    except OSError:
+        raise HumdexError(f"cannot write into {path}: {probe} is not writable") from None
     return path
 
 

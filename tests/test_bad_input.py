@@ -1,0 +1,455 @@
+"""Bad input on every command, as a careless or unlucky user gives it: each case must end with
+exit 2, exactly one `humdex: error:` line saying what was expected, no traceback, and the case's
+folder byte-identical afterwards (no partial output, no input touched: the data-loss cases).
+
+The cases run in-process through `humdex.cli.main` (fast); a few run as real subprocesses at the
+end to prove the exit status and the absence of a traceback end to end.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_bvh import bvh_text, human_joints
+from test_episode import make_recording
+
+from humdex.cli import main
+
+SIZE = (64, 48)
+
+
+# ---------------------------------------------------------------------------- material
+
+def _walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0) -> str:
+    """The generated T-pose human of test_bvh; `value` replaces the first rotation channel of
+    frame 2; `depth` > 0 chains that many extra JOINT levels under the head."""
+    joints, ends = human_joints()
+    motion = np.zeros((frames, sum(len(j[3]) for j in joints)))
+    motion[:, :3] = joints[0][2]
+    text = bvh_text(joints, motion, end_sites=ends)
+    lines = text.splitlines()
+    if value is not None:
+        row = lines[-frames + 2].split()
+        row[3] = value
+        lines[-frames + 2] = " ".join(row)
+    text = "\n".join(lines) + "\n"
+    text = text.replace("Frame Time: 0.033333333333333333", f"Frame Time: {frame_time}")
+    if depth:
+        head = text.index("JOINT Head")
+        close = text.index("\n", text.index("CHANNELS", head)) + 1
+        chain = "".join(f"JOINT deep{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n" for i in range(depth))
+        chain += "}\n" * depth
+        text = text[:close] + chain + text[close:]
+        extra = np.zeros((frames, depth))
+        head_lines = text.split("\nMOTION\n")[1].splitlines()
+        rows = [" ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra)]
+        text = text.split("\nMOTION\n")[0] + "\nMOTION\n" + "\n".join(head_lines[:2] + rows) + "\n"
+    return text
+
+
+def _motion(path: Path, n=60, fps=30.0, **changes) -> None:
+    from humdex.robots import twist2 as tw
+
+    arrays = {"fps": np.array(fps), "root_pos": np.tile([0.0, 0.0, 0.78], (n, 1)),
+              "root_rot_xyzw": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+              "dof_pos": np.tile(tw.Q_DEFAULT, (n, 1))}
+    for key, edit in changes.items():
+        arrays[key] = edit(arrays[key].copy()) if callable(edit) else edit
+    np.savez(path, **arrays)
+
+
+def _truncate(path: Path, keep: float = 0.5) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+@pytest.fixture(scope="module")
+def material(tmp_path_factory):
+    """Files every case starts from: a recording and its export, a BVH, a motion, keypoints,
+    a hand dataset and an ACT checkpoint folder whose weights file is garbage."""
+    from humdex.policy.act.configuration_act import act_config
+    from humdex.record.lerobot import export_lerobot
+
+    root = tmp_path_factory.mktemp("material")
+    make_recording(root / "rec", episodes=1, frames=3, size=SIZE)
+    export_lerobot(root / "rec", root / "ds", progress=False, log=lambda m: None)
+    (root / "walk.bvh").write_text(_walk_bvh())
+    _motion(root / "motion.npz")
+    rng = np.random.default_rng(0)
+    tips = rng.normal(size=(8, 5, 3))
+    tips *= 0.15 / np.linalg.norm(tips, axis=-1, keepdims=True)
+    np.save(root / "tips.npy", tips)
+    np.savez(root / "hand.npz", fingertips=np.repeat(tips, 4, axis=0), qpos=np.zeros((32, 20)),
+             side=np.array("right"))
+    ckpt = root / "ckpt"
+    ckpt.mkdir()
+    (ckpt / "model.safetensors").write_bytes(b"\x00garbage, not safetensors" * 10)
+    (ckpt / "config.json").write_text(json.dumps({"act": act_config("tiny").model_dump(mode="json"),
+                                                  "meta": {}}))
+    ones, zeros = [1.0] * 71, [0.0] * 71
+    stats = {"state_mean": zeros, "state_std": ones, "action_mean": [0.0] * 75,
+             "action_std": [1.0] * 75, "source": "test", "frames": 3}
+    (ckpt / "stats.json").write_text(json.dumps({"deploy_embodiment": "robot",
+                                                 "embodiments": {"robot": stats}}))
+    return root
+
+
+def _w(name: str, content: str | bytes):
+    def setup(t: Path) -> None:
+        path = t / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        (path.write_bytes if isinstance(content, bytes) else path.write_text)(content)
+    return setup
+
+
+def _edit_json(name: str, edit):
+    def setup(t: Path) -> None:
+        data = json.loads((t / name).read_text())
+        edit(data)
+        (t / name).write_text(json.dumps(data))
+    return setup
+
+
+def _npz(name: str, **changes):
+    return lambda t: _motion(t / name, **changes)
+
+
+def _nan_stats(data):
+    data["embodiments"]["robot"]["action_std"][3] = float("nan")
+
+
+def _zero_std(data):
+    data["embodiments"]["robot"]["state_std"][0] = 0.0
+
+
+def _torn_data_json_without_journal(t: Path) -> None:
+    (t / "rec" / "episode_0000" / "data.json").write_text('{"in')
+
+
+def _mm(t: Path) -> None:
+    np.save(t / "mm.npy", np.load(t / "tips.npy") * 1000.0)
+
+
+def _truncated(name: str, keep: float = 0.5):
+    return lambda t: _truncate(t / name, keep)
+
+
+def _deep_bvh(t: Path) -> None:
+    (t / "deep.bvh").write_text(_walk_bvh(depth=3000))
+
+
+def _bvh(**kw):
+    return _w("bad.bvh", _walk_bvh(**kw))
+
+
+def _copy(src: str, dst: str):
+    return lambda t: shutil.copy(t / src, t / dst)
+
+
+def _empty_recording(t: Path) -> None:
+    (t / "empty" / "episode_0000").mkdir(parents=True)
+    (t / "empty" / "episode_0000" / "INCOMPLETE").write_text("no frames\n")
+
+
+# ---------------------------------------------------------------------------- the table
+# (id, argv with {t} for the case folder, text the error line must contain, setup or None)
+
+RB = ["retarget", "body"]
+RH = ["retarget", "hand"]
+TIPS = ["--format", "fingertips5", "--side", "right", "--method", "opt", "--quiet"]
+EXPORT = ["dataset", "export", "{t}/rec", "--no-progress"]
+TRAIN = ["train", "act", "--dataset", "{t}/ds", "--out", "{t}/run", "--preset", "tiny"]
+DEPLOY = ["deploy", "--policy", "{t}/ckpt"]
+HT = ["hand", "train", "{t}/hand.npz", "--out", "{t}/m.safetensors", "--quiet"]
+HS = ["hand-server", "--driver", "loopback-test", "--redis", "redis://127.0.0.1:1/0"]
+
+CASES = [
+    # --- data loss: the exporter and repair never delete what they did not write
+    ("export-out-is-input", [*EXPORT, "--out", "{t}/rec", "--overwrite"], "overlaps the input", None),
+    ("export-out-is-parent", [*EXPORT, "--out", "{t}", "--overwrite"], "overlaps the input", None),
+    ("export-out-inside-input", [*EXPORT, "--out", "{t}/rec/ds", "--overwrite"], "overlaps", None),
+    ("export-overwrite-foreign", [*EXPORT, "--out", "{t}/mine", "--overwrite"],
+     "not a previous humdex export", _w("mine/thesis.tex", "keep me")),
+    ("export-exists", [*EXPORT, "--out", "{t}/ds"], "pass --overwrite", None),
+    ("export-out-is-file", [*EXPORT, "--out", "{t}/walk.bvh"], "is a file", None),
+    ("export-missing-recording", ["dataset", "export", "{t}/nope", "--out", "{t}/x"], "not found", None),
+    ("export-no-complete", ["dataset", "export", "{t}/empty", "--out", "{t}/x", "--no-progress"],
+     "no complete episode", _empty_recording),
+    ("export-crf-0", [*EXPORT, "--out", "{t}/x", "--crf", "0"], "crf must be a positive", None),
+    ("export-gop-neg", [*EXPORT, "--out", "{t}/x", "--gop", "-1"], "gop must be a positive", None),
+    ("repair-torn-no-journal", ["dataset", "repair", "{t}/rec"], "cannot repair episode_0000",
+     _torn_data_json_without_journal),
+    ("repair-missing", ["dataset", "repair", "{t}/nope"], "not found", None),
+    ("repair-file", ["dataset", "repair", "{t}/walk.bvh"], "not found", None),
+    # --- retarget body: BVH content
+    ("bvh-missing", [*RB, "{t}/none.bvh", "--out", "{t}/o.npz"], "file not found", None),
+    ("bvh-folder", [*RB, "{t}/rec", "--out", "{t}/o.npz"], "is a folder", None),
+    ("bvh-empty", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "empty file", _w("bad.bvh", "")),
+    ("bvh-garbage", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected 'HIERARCHY'",
+     _w("bad.bvh", "\x00\x01 garbage")),
+    ("bvh-binary", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "bad.bvh", _w("bad.bvh", b"\xff\xfe\x00\x81")),
+    ("bvh-truncated", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "bad.bvh",
+     lambda t: (t / "bad.bvh").write_text(_walk_bvh()[:600])),
+    ("bvh-frame-time-1e-300", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time in seconds",
+     _bvh(frame_time="1e-300")),
+    ("bvh-frame-time-0", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="0")),
+    ("bvh-frame-time-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="nan")),
+    ("bvh-frame-time-neg", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="-0.03")),
+    ("bvh-frame-time-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="1e6")),
+    ("bvh-frame-time-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number",
+     _bvh(frame_time="fast")),
+    ("bvh-channel-1e308", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", _bvh(value="1e308")),
+    ("bvh-channel-1e7", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", _bvh(value="1e7")),
+    ("bvh-channel-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", _bvh(value="nan")),
+    ("bvh-channel-inf", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", _bvh(value="-inf")),
+    ("bvh-channel-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number", _bvh(value="x")),
+    ("bvh-offset-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "OFFSET values within",
+     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("OFFSET 0 95 0", "OFFSET 0 1e300 0", 1))),
+    ("bvh-3000-levels", [*RB, "{t}/deep.bvh", "--out", "{t}/o.npz"], "nested JOINT levels", _deep_bvh),
+    ("bvh-frames-too-many", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "truncated MOTION",
+     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("Frames: 5", "Frames: 9"))),
+    ("bvh-frames-negative", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "frames",
+     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("Frames: 5", "Frames: -1"))),
+    # --- retarget body: options
+    ("rb-out-txt", [*RB, "{t}/walk.bvh", "--out", "{t}/o.txt"], "ending in .npz", None),
+    ("rb-out-folder", [*RB, "{t}/walk.bvh", "--out", "{t}/rec.npz"], "is a folder",
+     lambda t: (t / "rec.npz").mkdir()),
+    ("rb-out-no-parent", [*RB, "{t}/walk.bvh", "--out", "{t}/no/such/o.npz"], "does not exist", None),
+    ("rb-out-proc", [*RB, "{t}/walk.bvh", "--out", "/proc/humdex/o.npz"], "does not exist", None),
+    ("rb-render-gif", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--render", "{t}/o.gif"], ".png or .mp4", None),
+    ("rb-render-proc", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--render", "/proc/o.png"],
+     "cannot write", None),
+    ("rb-height-cm", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--height", "175"], "in metres: 1.75?", None),
+    ("rb-height-nan", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--height", "nan"], "finite", None),
+    ("rb-height-neg", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--height", "-1"], "metres", None),
+    ("rb-rate-0", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--command-rate", "0"], "1 to 1000 Hz", None),
+    ("rb-frames-empty", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--frames", "3:3"], "selects no frame", None),
+    ("rb-frames-text", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--frames", "a:b"], "expected A:B", None),
+    ("rb-config-missing", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--config", "{t}/c.yaml"],
+     "not found", None),
+    ("rb-config-typo", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--config", "{t}/c.yaml"],
+     "segment_wieght", _w("c.yaml", "segment_wieght: 3\n")),
+    ("rb-profile-missing", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--profile", "{t}/p.yaml"],
+     "p.yaml", None),
+    # --- retarget hand
+    ("rh-missing", [*RH, "{t}/none.npy", *TIPS, "--out", "{t}/o.npz"], "not found", None),
+    ("rh-text", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "not a readable .npy", _w("k.npy", "hello")),
+    ("rh-truncated", [*RH, "{t}/tips.npy", *TIPS, "--out", "{t}/o.npz"], "not a readable .npy",
+     _truncated("tips.npy")),
+    ("rh-npz", [*RH, "{t}/hand.npz", *TIPS, "--out", "{t}/o.npz"], "got an .npz archive", None),
+    ("rh-pickle", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "never loaded",
+     lambda t: np.save(t / "k.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)),
+    ("rh-strings", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "numeric array",
+     lambda t: np.save(t / "k.npy", np.array(["a", "b"]))),
+    ("rh-shape", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "shape",
+     lambda t: np.save(t / "k.npy", np.zeros((4, 20, 3)))),
+    ("rh-all-nan", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "no frame has finite",
+     lambda t: np.save(t / "k.npy", np.full((3, 5, 3), np.nan))),
+    ("rh-millimetres", [*RH, "{t}/mm.npy", *TIPS, "--out", "{t}/o.npz"], "millimetres: divide by 1000", _mm),
+    ("rh-centimetres", [*RH, "{t}/cm.npy", *TIPS, "--out", "{t}/o.npz"], "centimetres: divide by 100",
+     lambda t: np.save(t / "cm.npy", np.load(t / "tips.npy") * 100.0)),
+    ("rh-tiny", [*RH, "{t}/s.npy", *TIPS, "--out", "{t}/o.npz"], "expected keypoints in metres",
+     lambda t: np.save(t / "s.npy", np.load(t / "tips.npy") * 1e-3)),
+    ("rh-out-txt", [*RH, "{t}/tips.npy", *TIPS, "--out", "{t}/x.txt"], "ending in .npz", None),
+    ("rh-out-folder", [*RH, "{t}/tips.npy", *TIPS, "--out", "{t}/d.npz"], "is a folder",
+     lambda t: (t / "d.npz").mkdir()),
+    ("rh-format", [*RH, "{t}/tips.npy", "--format", "leap", "--side", "right", "--out", "{t}/o.npz"],
+     "unknown hand keypoint format", None),
+    ("rh-side", [*RH, "{t}/tips.npy", "--format", "fingertips5", "--side", "up", "--out", "{t}/o.npz"],
+     "invalid choice", None),
+    ("rh-model-missing", [*RH, "{t}/tips.npy", "--format", "fingertips5", "--side", "right",
+                          "--method", "mlp", "--model", "{t}/none.safetensors", "--out", "{t}/o.npz"],
+     "none.safetensors", None),
+    # --- sim
+    ("sim-seconds-nan", ["sim", "--seconds", "nan"], "expected a finite number", None),
+    ("sim-seconds-neg", ["sim", "--seconds", "-1"], "expected a number > 0", None),
+    ("sim-seconds-0", ["sim", "--seconds", "0"], "expected a number > 0", None),
+    ("sim-seconds-inf", ["sim", "--seconds", "inf"], "finite", None),
+    ("sim-seconds-text", ["sim", "--seconds", "ten"], "expected a number", None),
+    ("sim-replay-missing", ["sim", "--replay", "{t}/none.npz", "--no-policy"], "file not found", None),
+    ("sim-replay-garbage", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "not a readable .npz",
+     _w("m.npz", b"PK\x03\x04 not a zip")),
+    ("sim-replay-text", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "not a readable .npz",
+     _w("m.npz", "hello")),
+    ("sim-replay-truncated", ["sim", "--replay", "{t}/motion.npz", "--no-policy"], "not a readable .npz",
+     _truncated("motion.npz")),
+    ("sim-replay-npy", ["sim", "--replay", "{t}/tips.npy", "--no-policy"], "single .npy array", None),
+    ("sim-replay-missing-key", ["sim", "--replay", "{t}/hand.npz", "--no-policy"], "root_pos", None),
+    ("sim-replay-fps-0", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "fps must be a positive",
+     _npz("m.npz", fps=np.array(0.0))),
+    ("sim-replay-fps-nan", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "fps must be a positive",
+     _npz("m.npz", fps=np.array(np.nan))),
+    ("sim-replay-one-frame", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "at least 2 frames",
+     lambda t: _motion(t / "m.npz", n=1)),
+    ("sim-replay-shapes", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "inconsistent shapes",
+     _npz("m.npz", dof_pos=np.zeros((60, 23)))),
+    ("sim-replay-1e20", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "outside the robot's bounds",
+     _npz("m.npz", root_pos=lambda a: (a.__setitem__((slice(30, None), 2), 1e20), a)[1])),
+    ("sim-replay-joint-1e3", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "joint 3 target",
+     _npz("m.npz", dof_pos=lambda a: (a.__setitem__((slice(None), 3), 1e3), a)[1])),
+    ("sim-replay-nan", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "NaN or inf",
+     _npz("m.npz", dof_pos=lambda a: (a.__setitem__((5, 0), np.nan), a)[1])),
+    ("sim-replay-zero-quat", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "unit length",
+     _npz("m.npz", root_rot_xyzw=np.zeros((60, 4)))),
+    ("sim-report-folder", ["sim", "--replay", "{t}/motion.npz", "--report", "{t}/rec"], "is a folder", None),
+    ("sim-report-proc", ["sim", "--replay", "{t}/motion.npz", "--report", "/proc/r.json"], "cannot write", None),
+    ("sim-report-no-replay", ["sim", "--report", "{t}/r.json"], "--report needs --replay", None),
+    ("sim-config-missing", ["sim", "--config", "{t}/none.yaml"], "not found", None),
+    ("sim-redis-url", ["sim", "--redis", "http://localhost"], "redis://", None),
+    # --- record
+    ("record-fps-0", ["record", "--fps", "0"], "0.1 to 1000 frames per second", None),
+    ("record-fps-neg", ["record", "--fps", "-30"], "frames per second", None),
+    ("record-fps-nan", ["record", "--fps", "nan"], "finite", None),
+    ("record-duration-neg", ["record", "--duration", "-1"], "expected a number > 0", None),
+    ("record-episodes-0", ["record", "--episodes", "0"], "integer >= 1", None),
+    ("record-episode-seconds-0", ["record", "--episode-seconds", "0"], "> 0", None),
+    ("record-out-file", ["record", "--out", "{t}/walk.bvh"], "is a file", None),
+    ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r"], "redis://", None),
+    ("record-config-fps", ["record", "--config", "{t}/r.yaml", "--out", "{t}/r"], "fps",
+     _w("r.yaml", "fps: 0\n")),
+    # --- dataset view
+    ("view-missing", ["dataset", "view", "{t}/nope", "--out", "{t}/v.png"], "folder not found", None),
+    ("view-frames-0", ["dataset", "view", "{t}/ds", "--frames", "0", "--out", "{t}/v.png"], "integer >= 1", None),
+    ("view-frames-neg", ["dataset", "view", "{t}/ds", "--frames", "-3", "--out", "{t}/v.png"], ">= 1", None),
+    ("view-episode-neg", ["dataset", "view", "{t}/ds", "--episode", "-1", "--out", "{t}/v.png"], ">= 0", None),
+    ("view-episode-99", ["dataset", "view", "{t}/ds", "--episode", "99", "--out", "{t}/v.png"],
+     "out of range", None),
+    ("view-out-gif", ["dataset", "view", "{t}/ds", "--out", "{t}/v.gif"], ".png or .mp4", None),
+    ("view-out-folder", ["dataset", "view", "{t}/ds", "--out", "{t}/d.png"], "is a folder",
+     lambda t: (t / "d.png").mkdir()),
+    ("view-max-seconds-0", ["dataset", "view", "{t}/ds", "--max-seconds", "0", "--out", "{t}/v.mp4"], "> 0", None),
+    # --- train act
+    ("train-lr-nan", [*TRAIN, "--steps", "2", "--lr", "nan"], "--lr: Input should be a finite number", None),
+    ("train-lr-neg", [*TRAIN, "--steps", "2", "--lr", "-1"], "--lr", None),
+    ("train-batch-0", [*TRAIN, "--steps", "2", "--batch-size", "0"], "--batch-size", None),
+    ("train-steps-0", [*TRAIN, "--steps", "0"], "--steps: Input should be greater than 0", None),
+    ("train-steps-neg", [*TRAIN, "--steps", "-5"], "--steps", None),
+    ("train-epochs-0", [*TRAIN, "--epochs", "0"], "--epochs", None),
+    ("train-no-length", TRAIN, "give --steps or --epochs", None),
+    ("train-val-1.5", [*TRAIN, "--steps", "2", "--val-fraction", "1.5"], "--val-fraction", None),
+    ("train-val-neg", [*TRAIN, "--steps", "2", "--val-fraction", "-0.1"], "--val-fraction", None),
+    ("train-warmup-neg", [*TRAIN, "--steps", "2", "--warmup-steps", "-1"], "--warmup-steps", None),
+    ("train-grad-clip-0", [*TRAIN, "--steps", "2", "--grad-clip", "0"], "--grad-clip", None),
+    ("train-device-cuda7", [*TRAIN, "--steps", "2", "--device", "cuda:7"], "cuda:7", None),
+    ("train-device-tpu", [*TRAIN, "--steps", "2", "--device", "tpu"], "device 'tpu'", None),
+    ("train-out-file", [*TRAIN[:5], "{t}/walk.bvh", "--steps", "2"], "is a file", None),
+    ("train-out-proc", [*TRAIN[:5], "/proc/run", "--steps", "2"], "not writable", None),
+    ("train-dataset-missing", ["train", "act", "--dataset", "{t}/nope", "--out", "{t}/run", "--steps", "2"],
+     "not found", None),
+    ("train-preset", [*TRAIN[:6], "--preset", "huge", "--steps", "2"], "invalid choice", None),
+    ("train-set", [*TRAIN, "--steps", "2", "--set", "oops"], "FIELD=VALUE", None),
+    # --- deploy
+    ("deploy-missing", ["deploy", "--policy", "{t}/nope"], "not an ACT checkpoint", None),
+    ("deploy-garbage-weights", DEPLOY, "not a readable safetensors file", None),
+    ("deploy-truncated-weights", DEPLOY, "not a readable safetensors file",
+     lambda t: (t / "ckpt" / "model.safetensors").write_bytes(b"\x80\x00\x00\x00\x00\x00\x00\x00{\"a")),
+    ("deploy-empty-weights", DEPLOY, "not a readable safetensors file", _w("ckpt/model.safetensors", b"")),
+    ("deploy-nan-stats", DEPLOY, "action_std must be a list of finite numbers",
+     _edit_json("ckpt/stats.json", _nan_stats)),
+    ("deploy-zero-std", DEPLOY, "state_std must be positive", _edit_json("ckpt/stats.json", _zero_std)),
+    ("deploy-config-garbage", DEPLOY, "unreadable checkpoint metadata", _w("ckpt/config.json", "{")),
+    ("deploy-seconds-0", [*DEPLOY, "--seconds", "0"], "> 0", None),
+    ("deploy-seconds-nan", [*DEPLOY, "--seconds", "nan"], "finite", None),
+    ("deploy-report-folder", [*DEPLOY, "--report", "{t}/rec"], "is a folder", None),
+    ("deploy-device", [*DEPLOY, "--device", "cuda:7"], "cuda:7", None),
+    ("deploy-threads-0", [*DEPLOY, "--threads", "0"], "--threads", None),
+    ("deploy-ensemble-neg", [*DEPLOY, "--ensemble-k", "-1"], "--ensemble-k", None),
+    ("deploy-replan-0", [*DEPLOY, "--replan-every", "0"], "--replan-every", None),
+    # --- hand dataset / train / eval / server
+    ("hd-frames-0", ["hand", "dataset", "--frames", "0", "--out", "{t}/h.npz"], ">= 1", None),
+    ("hd-out-txt", ["hand", "dataset", "--frames", "5", "--out", "{t}/h.txt"], "ending in .npz", None),
+    ("hd-out-no-parent", ["hand", "dataset", "--frames", "5", "--out", "{t}/no/h.npz"], "does not exist", None),
+    ("ht-missing", ["hand", "train", "{t}/none.npz", "--out", "{t}/m.safetensors"], "file not found", None),
+    ("ht-truncated", HT, "not a readable .npz", _truncated("hand.npz")),
+    ("ht-garbage", HT, "not a readable .npz", _w("hand.npz", b"PK\x03\x04garbage")),
+    ("ht-not-hand", ["hand", "train", "{t}/motion.npz", "--out", "{t}/m.safetensors"], "not a hand dataset", None),
+    ("ht-epochs-0", [*HT, "--epochs", "0"], ">= 1", None),
+    ("ht-lr-nan", [*HT, "--lr", "nan"], "finite", None),
+    ("ht-val-1.5", [*HT, "--val-fraction", "1.5"], "between 0 and 1", None),
+    ("ht-batch-1", [*HT, "--batch-size", "1"], "--batch-size >= 2", None),
+    ("ht-out-txt", ["hand", "train", "{t}/hand.npz", "--out", "{t}/m.txt"], "ending in .safetensors", None),
+    ("he-report-file", ["hand", "eval", "--report", "{t}/walk.bvh"], "is a file", None),
+    ("he-heldout-0", ["hand", "eval", "--report", "{t}/r", "--heldout-frames", "0"], ">= 1", None),
+    ("hs-seconds-neg", [*HS, "--seconds", "-1"], "> 0", None),
+    ("hs-rate-0", [*HS, "--rate", "0"], "rate", None),
+    ("hs-cutoff-nan", [*HS, "--cutoff", "nan"], "cutoff", None),
+    ("hs-side", [*HS, "--side", "up"], "invalid choice", None),
+    ("hs-unreachable", [*HS, "--seconds", "0.1"], "cannot reach Redis", None),
+    # --- demo / teleop
+    ("demo-seconds-nan", ["demo", "--fast", "--seconds", "nan", "--no-fetch"], "finite", None),
+    ("demo-rate-0", ["demo", "--rate", "0", "--no-fetch"], "1 to 1000 Hz", None),
+    ("demo-port-0", ["demo", "--viz", "--viz-port", "0", "--no-fetch"], "port from 1 to 65535", None),
+    ("demo-stats-folder", ["demo", "--seconds", "1", "--stats", "{t}/rec", "--no-fetch"], "is a folder", None),
+    ("demo-stats-proc", ["demo", "--seconds", "1", "--stats", "/proc/s.json", "--no-fetch"], "cannot write", None),
+    ("teleop-height-cm", ["teleop", "--height", "175", "--no-fetch"], "in metres: 1.75?", None),
+    ("teleop-port", ["teleop", "--viz-port", "70000", "--no-fetch"], "port", None),
+    ("teleop-stats-folder", ["teleop", "--stats", "{t}/rec", "--no-fetch"], "is a folder", None),
+    # --- the command line itself
+    ("unknown-command", ["fly"], "invalid choice", None),
+    ("unknown-option", ["sim", "--wings"], "unrecognized arguments", None),
+    ("asset-name", ["assets", "fetch", "gpt"], "invalid choice", None),
+    ("missing-required", ["retarget", "body", "{t}/walk.bvh"], "--out", None),
+]
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    return {str(p.relative_to(root)): (p.read_bytes() if p.is_file() else None)
+            for p in sorted(root.rglob("*"))}
+
+
+def _argv(argv, t: Path) -> list[str]:
+    return [a.replace("{t}", str(t)) for a in argv]
+
+
+def test_the_table_covers_every_command_with_at_least_100_cases():
+    from test_cli import _modules
+
+    assert len(CASES) >= 100 and len({c[0] for c in CASES}) == len(CASES)
+    covered = {tuple(a for a in argv[:2] if not a.startswith(("-", "{"))) for _, argv, _, _ in CASES}
+    for module in _modules():
+        path = tuple(module.COMMAND)
+        if path[0] == "assets":
+            continue  # network commands: their errors are tested in test_assets_twist2
+        assert any(c[: len(path)] == path for c in covered), f"no bad-input case for {path}"
+
+
+@pytest.mark.parametrize("argv, message, setup", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_changes_nothing(material, tmp_path, capsys, monkeypatch,
+                                                          argv, message, setup):
+    t = tmp_path / "case"
+    shutil.copytree(material, t)
+    if setup is not None:
+        setup(t)
+    monkeypatch.chdir(t)
+    before = _tree(t)
+    capsys.readouterr()
+    code = main(_argv(argv, t))
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("humdex: error:")]
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert message in lines[0], lines[0]
+    assert _tree(t) == before  # nothing written, nothing deleted, every input byte-identical
+
+
+@pytest.mark.parametrize("case", ["export-out-is-input", "bvh-frame-time-1e-300", "sim-seconds-nan",
+                                  "deploy-garbage-weights", "train-lr-nan", "rh-millimetres"])
+def test_end_to_end_exit_status_and_no_traceback(material, tmp_path, case):
+    _, argv, message, setup = next(c for c in CASES if c[0] == case)
+    t = tmp_path / "case"
+    shutil.copytree(material, t)
+    if setup is not None:
+        setup(t)
+    before = _tree(t)
+    out = subprocess.run([sys.executable, "-m", "humdex", *_argv(argv, t)], capture_output=True,
+                         text=True, timeout=120, cwd=t)
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr and out.stderr.count("humdex: error:") == 1
+    assert message in out.stderr
+    assert _tree(t) == before
