@@ -453,3 +453,14 @@ def test_end_to_end_exit_status_and_no_traceback(material, tmp_path, case):
     assert "Traceback" not in out.stderr and out.stderr.count("humdex: error:") == 1
     assert message in out.stderr
     assert _tree(t) == before
+
+
+def test_record_without_any_camera_frame_is_an_error_not_zero_episodes(redis_server, tmp_path, capsys):
+    from conftest import free_port
+
+    code = main(["record", "--redis", redis_server.url, "--camera", f"tcp://127.0.0.1:{free_port()}",
+                 "--out", str(tmp_path / "rec"), "--episode-seconds", "0.5", "--duration", "1.5",
+                 "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, err
+    assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the camera")

@@ -182,7 +182,8 @@ def check_metres(tips_in_wrist: np.ndarray, where: str) -> None:
     (or centimetres) would otherwise become joint angles that are silently wrong."""
     from humdex.errors import ParseError
 
-    reach = np.linalg.norm(np.asarray(tips_in_wrist, dtype=np.float64), axis=-1)
+    with np.errstate(all="ignore"):  # 1e200 squared overflows to inf: still refused below
+        reach = np.linalg.norm(np.asarray(tips_in_wrist, dtype=np.float64), axis=-1)
     reach = reach[np.isfinite(reach)]
     if reach.size == 0:
         return
