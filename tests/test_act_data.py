@@ -40,8 +40,11 @@ def test_reads_the_export_with_frames_at_training_resolution(tmp_path, source):
     cached = load_lerobot_dataset(root, image_size=(24, 32), cache_dir=tmp_path / "cache")
     assert np.array_equal(cached.episodes[1].frames, loaded.episodes[1].frames)
     assert load_lerobot_dataset(root, image_size=None).episodes[0].frames is None
-    with pytest.raises(HumdexError, match="not a LeRobot dataset"):
+    with pytest.raises(HumdexError, match="dataset folder not found"):  # not "not a LeRobot dataset"
         load_lerobot_dataset(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(HumdexError, match="not a LeRobot dataset"):
+        load_lerobot_dataset(tmp_path / "empty")
 
 
 def test_human_data_state_is_the_previous_action(tmp_path, source):

@@ -93,7 +93,7 @@ def test_lr_schedule_warms_up_decays_and_drives_the_optimizer(tmp_path):
     factor = lr_factor(6, 6, "cosine", 2)
     assert 0 < factor < 0.2
     assert [g["lr"] for g in groups] == pytest.approx([1e-3 * factor, 1e-4 * factor])
-    with pytest.raises(ConfigError, match="--warmup-steps"):
+    with pytest.raises(ConfigError, match="warmup_steps"):
         load_config(TrainConfig, None, warmup_steps=-1)
 
 

@@ -73,7 +73,7 @@ def test_train_refuses_nan_options_in_one_line(small, tmp_path, capsys, option):
     path = ds.save(small, tmp_path / "pairs.npz")
     code = main(["hand", "train", str(path), "--out", str(tmp_path / "m.safetensors"), option, "nan",
                  "--quiet"])
-    assert code == 2 and "finite numbers" in capsys.readouterr().err  # NaN slipped past < and >
+    assert code == 2 and "finite number" in capsys.readouterr().err  # NaN slipped past < and >
     assert not (tmp_path / "m.safetensors").exists()
 
 

@@ -61,7 +61,8 @@ def test_soak_random_commands_over_redis_are_applied_only_when_good(redis_server
     client = redis.Redis(port=redis_server.port)
     bus = RedisBus.from_url(redis_server.url)
     kinematic.reset()
-    loop = SimLoop(kinematic, bus)
+    clock = {"ms": 1_700_000_000_000}  # robot time: a loaded CI machine must not make a fresh
+    loop = SimLoop(kinematic, bus, clock_ms=lambda: clock["ms"])  # command look stale
     hand_low, hand_high = hand_bounds("right")
     rng = np.random.default_rng(17)
     expected_bad = {BODY_KEY: 0, HAND_KEY: 0}
@@ -72,7 +73,8 @@ def test_soak_random_commands_over_redis_are_applied_only_when_good(redis_server
     while time.monotonic() < deadline:
         body_text, body = _random_value(rng, BODY_LOW, BODY_HIGH)
         hand_text, hand = _random_value(rng, hand_low, hand_high)
-        now = int(time.time() * 1000)
+        clock["ms"] += 20
+        now = clock["ms"]
         client.mset({BODY_KEY: body_text, keys.T_ACTION: now, HAND_KEY: hand_text,
                      keys.t_hand_action("right"): now})
         loop.tick()

@@ -40,15 +40,12 @@ def load_config(model: type[M], path: str | Path | None = None, **overrides) -> 
         if not isinstance(loaded, dict):
             raise ConfigError(f"{path}: expected a mapping at the top level")
         data.update(loaded)
-    given = {k: v for k, v in overrides.items() if v is not None}
-    data.update(given)
+    data.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
-        if first["loc"] and first["loc"][0] in given:  # a flag: name it as the user typed it
-            raise ConfigError(f"--{where.replace('_', '-')}: {first['msg']}") from exc
         source = path or "options"
         raise ConfigError(f"{source}: {where}: {first['msg']}") from exc
 

@@ -10,7 +10,7 @@ HELP = "run a trained ACT policy on the simulated robot or a Redis bus (30 Hz, a
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from humdex.validate import output_file, positive_float
+    from humdex.validate import nonnegative_float, output_file, positive_float, positive_int
 
     parser.add_argument("--policy", required=True, help="checkpoint folder, e.g. runs/two_stage/best")
     parser.add_argument("--robot", default=None,
@@ -20,8 +20,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", default=None, help="ZMQ camera stream (default tcp://127.0.0.1:5555)")
     parser.add_argument("--execution", choices=("ensemble", "chunk"), default=None,
                         help="temporal ensembling (default) or chunk execution with re-planning")
-    parser.add_argument("--replan-every", type=int, default=None, help="chunk mode: ticks per plan")
-    parser.add_argument("--ensemble-k", type=float, default=None, help="ensembling weight exp(-k i)")
+    parser.add_argument("--replan-every", type=positive_int, default=None, help="chunk mode: ticks per plan")
+    parser.add_argument("--ensemble-k", type=nonnegative_float, default=None, help="ensembling weight exp(-k i)")
     parser.add_argument("--embodiment", default=None,
                         help="normalisation stats to use (default: the checkpoint's, normally robot)")
     parser.add_argument("--input", choices=("none", "keyboard"), default=None,
@@ -29,7 +29,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-mode", choices=("auto", "policy", "kinematic"), default=None,
                         help="--robot sim: TWIST2 policy physics or the kinematic stand-in "
                         "(auto: policy when its file is present)")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads for inference")
+    parser.add_argument("--threads", type=positive_int, default=None, help="torch threads for inference")
     parser.add_argument("--device", default=None, help="cpu (default) or cuda")
     parser.add_argument("--realtime-priority", type=int, default=None,
                         help="SCHED_FIFO priority (1-99) of the 30 Hz loop thread, and of the "

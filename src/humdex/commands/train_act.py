@@ -14,26 +14,29 @@ _MODEL_FLAGS = {"chunk_size": int, "d_model": int, "n_heads": int, "dim_feedforw
                 "dropout": float}
 
 
-# Optimisation flags: (TrainConfig field, type, help); TrainConfig checks the values.
+# Optimisation flags: (TrainConfig field, humdex.validate type, help); the config checks YAML too.
 _OPTIMISATION_FLAGS = (
-    ("batch_size", int, "samples per step (default 16)"),
-    ("lr", float, "AdamW learning rate of the transformer (default 2e-5)"),
-    ("lr_backbone", float, "learning rate of the ResNet backbone (default 1e-5)"),
-    ("pretrain_lr", float, "stage 1 learning rate (default: --lr)"),
-    ("pretrain_lr_backbone", float, "stage 1 backbone learning rate (default: --lr-backbone)"),
-    ("weight_decay", float, "AdamW weight decay (default 1e-4)"),
-    ("warmup_steps", int, "linear learning-rate warm-up from 0 (default 0)"),
-    ("grad_clip", float, "gradient norm clip (default 10)"),
-    ("seed", int, "random seed (default 0)"),
-    ("val_fraction", float, "share of episodes held out for validation, 0 to <1 (default 0.1)"),
-    ("val_every", int, "steps between validations and `last` checkpoints (default 200)"),
-    ("num_workers", int, "DataLoader worker processes (default 0)"),
-    ("state_noise_std", float, "human stage: Gaussian noise on the normalised state (default 0)"),
-    ("state_dropout", float, "human stage: probability of zeroing the state (default 0)"),
+    ("batch_size", "positive_int", "samples per step (default 16)"),
+    ("lr", "nonnegative_float", "AdamW learning rate of the transformer (default 2e-5)"),
+    ("lr_backbone", "nonnegative_float", "learning rate of the ResNet backbone (default 1e-5)"),
+    ("pretrain_lr", "nonnegative_float", "stage 1 learning rate (default: --lr)"),
+    ("pretrain_lr_backbone", "nonnegative_float",
+     "stage 1 backbone learning rate (default: --lr-backbone)"),
+    ("weight_decay", "nonnegative_float", "AdamW weight decay (default 1e-4)"),
+    ("warmup_steps", "nonnegative_int", "linear learning-rate warm-up from 0 (default 0)"),
+    ("grad_clip", "positive_float", "gradient norm clip (default 10)"),
+    ("seed", "nonnegative_int", "random seed (default 0)"),
+    ("val_fraction", "finite_float", "share of episodes held out for validation, 0 to <1 (default 0.1)"),
+    ("val_every", "positive_int", "steps between validations and `last` checkpoints (default 200)"),
+    ("num_workers", "nonnegative_int", "DataLoader worker processes (default 0)"),
+    ("state_noise_std", "nonnegative_float",
+     "human stage: Gaussian noise on the normalised state (default 0)"),
+    ("state_dropout", "finite_float", "human stage: probability of zeroing the state (default 0)"),
 )
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex import validate
     from humdex.validate import output_dir
 
     parser.epilog = ("examples:\n"
@@ -56,14 +59,15 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="model size: tiny (tests, seconds on a CPU), small (a CPU), "
                         "paper (the HumDex paper's ACT, a GPU; default)")
     length = parser.add_argument_group("length")
-    length.add_argument("--steps", type=int, help="optimiser steps of the (last) stage")
-    length.add_argument("--epochs", type=float,
+    length.add_argument("--steps", type=validate.positive_int, help="optimiser steps of the (last) stage")
+    length.add_argument("--epochs", type=validate.positive_float,
                         help="or its length in passes over the training frames")
-    length.add_argument("--pretrain-steps", type=int, help="steps of stage 1 (human data)")
-    length.add_argument("--pretrain-epochs", type=float, help="or its length in epochs")
+    length.add_argument("--pretrain-steps", type=validate.positive_int, help="steps of stage 1 (human data)")
+    length.add_argument("--pretrain-epochs", type=validate.positive_float, help="or its length in epochs")
     opt = parser.add_argument_group("optimisation")
     for name, kind, text in _OPTIMISATION_FLAGS:
-        opt.add_argument("--" + name.replace("_", "-"), type=kind, dest=name, help=text)
+        opt.add_argument("--" + name.replace("_", "-"), type=getattr(validate, kind), dest=name,
+                         help=text)
     opt.add_argument("--lr-schedule", choices=("constant", "cosine"), dest="lr_schedule",
                      help="constant (default, as the seed) or cosine decay to 0 over each stage")
     opt.add_argument("--device", help="auto (default), cpu, cuda, cuda:1")
