@@ -466,3 +466,33 @@ def test_record_without_any_camera_frame_is_an_error_not_zero_episodes(redis_ser
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, err
     assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the camera")
+
+
+def test_every_option_has_help_and_the_help_names_only_real_commands():
+    import argparse
+
+    from humdex.cli import build_parser
+
+    parser = build_parser()
+    missing = []
+
+    def walk(p, path):
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, [*path, name])
+            elif action.help is None:
+                missing.append(f"{' '.join(path)} {'/'.join(action.option_strings) or action.dest}")
+
+    walk(parser, [])
+    assert missing == []
+    assert "verify" not in parser.format_help()  # there is no `assets verify`
+
+
+def test_an_unreachable_redis_names_the_option_that_chooses_it():
+    from humdex.bus.redis_bus import BusConnectionError, RedisBus
+    from conftest import free_port
+
+    bus = RedisBus.from_url(f"redis://127.0.0.1:{free_port()}/0")
+    with pytest.raises(BusConnectionError, match="pass --robot URL"):  # deploy has no --redis
+        bus.ping(option="--robot")

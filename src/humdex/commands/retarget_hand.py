@@ -28,7 +28,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)")
     parser.add_argument("--format", required=True, metavar="{" + ",".join(FORMATS) + "}",
                         help="keypoint layout of the input")
-    parser.add_argument("--side", required=True, choices=["left", "right"])
+    parser.add_argument("--side", required=True, choices=["left", "right"], help="which hand the keypoints are")
     parser.add_argument("--method", choices=["opt", "mlp", "mlp_pinch"], default="mlp",
                         help="opt: optimizer; mlp: learned network; mlp_pinch: network + pinch "
                         "closure while the human pinches (default mlp)")

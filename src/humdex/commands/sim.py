@@ -101,7 +101,9 @@ def _serve(cfg) -> int:
         pass
     finally:
         summary = loop.stats.as_dict()
-        summary["malformed_values"] = sum(bus.malformed.values())
+        summary["malformed_values"] = sum(bus.malformed.values())  # bad JSON, NaN, out of bounds
+        if robot.controller is not None:
+            summary["policy_outputs_refused"] = robot.controller.rejected_outputs
         if camera is not None:
             summary.update(camera.stats())
             camera.close()

@@ -37,12 +37,15 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=positive_float, default=None, help="stop after this long")
     parser.add_argument("--follow", action="store_true",
                         help="follow at once (default when no keyboard is attached)")
-    parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto")
+    parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto",
+                        help="sim robot: TWIST2 policy physics or the kinematic stand-in (auto: "
+                        "policy when the policy is present or can be fetched and verified)")
     parser.add_argument("--no-fetch", action="store_true", help="never download the policy")
     parser.add_argument("--hand-method", choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
                         default="auto", help="auto: mlp_pinch (the MLP, plus the pinch closure while "
                         "the operator pinches) when a trained model is there, else the optimizer")
-    parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE")
+    parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE",
+                        help="trained MLP per side, e.g. --hand-model right=right.safetensors")
     parser.add_argument("--key-device", metavar="PATH", default=None,
                         help="evdev device for keys/pedals, e.g. /dev/input/by-id/...-event-kbd")
     parser.add_argument("--realtime-priority", type=int, default=None, metavar="N",

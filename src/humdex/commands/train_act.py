@@ -78,7 +78,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     opt.add_argument("--resume", action="store_true", help="continue from OUT's last checkpoints")
     model = parser.add_argument_group("model (over the preset)")
     for name, kind in _MODEL_FLAGS.items():
-        model.add_argument("--" + name.replace("_", "-"), type=kind, dest="model_" + name)
+        model.add_argument("--" + name.replace("_", "-"), type=kind, dest="model_" + name,
+                           help=f"ACTConfig.{name} (default: the preset's)")
     model.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                        help="any other ACTConfig field, e.g. --set use_vae=false")
 
