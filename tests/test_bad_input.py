@@ -392,6 +392,10 @@ CASES = [
     ("teleop-height-cm", ["teleop", "--height", "175", "--no-fetch"], "in metres: 1.75?", None),
     ("teleop-port", ["teleop", "--viz-port", "70000", "--no-fetch"], "port", None),
     ("teleop-stats-folder", ["teleop", "--stats", "{t}/rec", "--no-fetch"], "is a folder", None),
+    ("teleop-keypoints-mm", ["teleop", "--hands", "keypoints:{t}/mm.npy?format=fingertips5",
+                             "--seconds", "1", "--no-fetch"], "millimetres: divide by 1000", _mm),
+    ("teleop-bvh-frame-time", ["teleop", "--body", "bvh:{t}/bad.bvh", "--seconds", "1", "--no-fetch"],
+     "Frame Time", _bvh(frame_time="1e-300")),
     # --- the command line itself
     ("unknown-command", ["fly"], "invalid choice", None),
     ("unknown-option", ["sim", "--wings"], "unrecognized arguments", None),

@@ -128,6 +128,11 @@ class KeypointReplay(_Paced):
         if points.shape[-2] != n:  # caught here, once, not as a warning on every tick
             raise ParseError(f"{format} keypoints have {n} points per hand, the file has "
                              f"{points.shape[-2]} (shape {shape}); check ?format=")
+        from humdex.retarget.hand.keypoints import check_metres, fingertips_in_wrist
+
+        for k, s in enumerate(self.sides):  # millimetres from a glove SDK: refused, not retargeted
+            with np.errstate(invalid="ignore", divide="ignore"):
+                check_metres(fingertips_in_wrist(points[:, k], format, s), f"{path or 'keypoints'}")
         self.points = points
         self.format = format
         super().__init__(np.arange(len(points)) / rate_hz, loop)
