@@ -26,9 +26,10 @@ SIZE = (64, 48)
 
 # ---------------------------------------------------------------------------- material
 
-def _walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0) -> str:
-    """The generated T-pose human of test_bvh; `value` replaces the first rotation channel of
-    frame 2; `depth` > 0 chains that many extra JOINT levels under the head."""
+def _walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0, column=3, height=None) -> str:
+    """The generated T-pose human of test_bvh; `value` replaces channel `column` (3: the first
+    rotation) of frame 2, `height` the root's Y position from frame 2 on; `depth` > 0 chains that
+    many extra JOINT levels under the head."""
     joints, ends = human_joints()
     motion = np.zeros((frames, sum(len(j[3]) for j in joints)))
     motion[:, :3] = joints[0][2]
@@ -36,8 +37,12 @@ def _walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0) -> str:
     lines = text.splitlines()
     if value is not None:
         row = lines[-frames + 2].split()
-        row[3] = value
+        row[column] = value
         lines[-frames + 2] = " ".join(row)
+    for k in range(2, frames) if height is not None else ():
+        row = lines[-frames + k].split()
+        row[1] = height
+        lines[-frames + k] = " ".join(row)
     text = "\n".join(lines) + "\n"
     text = text.replace("Frame Time: 0.033333333333333333", f"Frame Time: {frame_time}")
     if depth:
@@ -211,6 +216,8 @@ CASES = [
     ("bvh-channel-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number", _bvh(value="x")),
     ("bvh-offset-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "OFFSET values within",
      lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("OFFSET 0 95 0", "OFFSET 0 1e300 0", 1))),
+    ("bvh-root-5km", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "the robot command leaves its bounds",
+     lambda t: (t / "bad.bvh").write_text(_walk_bvh(height="500000"))),
     ("bvh-3000-levels", [*RB, "{t}/deep.bvh", "--out", "{t}/o.npz"], "nested JOINT levels", _deep_bvh),
     ("bvh-frames-too-many", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "truncated MOTION",
      lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("Frames: 5", "Frames: 9"))),
