@@ -202,7 +202,10 @@ def check_torch_device(name: str) -> str:
 def existing_file(text: str) -> str:
     """argparse type of an input file that must exist."""
     path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text}: file not found")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; expected a file")
     if not path.is_file():
-        raise argparse.ArgumentTypeError(f"{text}: file not found" if not path.exists()
-                                         else f"{text} is a folder; expected a file")
+        raise argparse.ArgumentTypeError(f"{text} is not a regular file (a device or a pipe)")
     return text
