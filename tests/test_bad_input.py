@@ -307,6 +307,10 @@ CASES = [
     ("sim-report-folder", ["sim", "--replay", "{t}/motion.npz", "--report", "{t}/rec"], "is a folder", None),
     ("sim-report-proc", ["sim", "--replay", "{t}/motion.npz", "--report", "/proc/r.json"], "cannot write", None),
     ("sim-report-no-replay", ["sim", "--report", "{t}/r.json"], "--report needs --replay", None),
+    ("sim-camera-0x0", ["sim", "--camera", "0x0@30", "--redis", "redis://127.0.0.1:1/0"], "out of range", None),
+    ("sim-camera-fps-0", ["sim", "--camera", "640x480@0", "--redis", "redis://127.0.0.1:1/0"],
+     "out of range", None),
+    ("hd-seed-neg", ["hand", "dataset", "--frames", "3", "--seed", "-1", "--out", "{t}/h.npz"], ">= 0", None),
     ("sim-config-missing", ["sim", "--config", "{t}/none.yaml"], "not found", None),
     ("sim-redis-url", ["sim", "--redis", "http://localhost"], "redis://", None),
     # --- record

@@ -10,13 +10,13 @@ HELP = "generate human hands (random motion + canonical poses) and label them wi
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from humdex.validate import output_file, positive_int
+    from humdex.validate import nonnegative_int, output_file, positive_int
 
     parser.add_argument("--frames", type=positive_int, default=20000, help="number of pairs (default 20000)")
     parser.add_argument("--out", required=True, type=output_file(".npz"), help="output .npz")
     parser.add_argument("--side", choices=["left", "right"], default="right",
                         help="hand side (default right)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed of the poses (default 0)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the poses (default 0)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

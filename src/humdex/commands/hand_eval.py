@@ -10,13 +10,13 @@ HELP = "compare the learned hand retargeter with the optimizer: metrics, canonic
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from humdex.validate import output_dir, positive_int
+    from humdex.validate import nonnegative_int, output_dir, positive_int
 
     parser.add_argument("--model", help="trained .safetensors (default: the model shipped for --side)")
     parser.add_argument("--report", required=True, type=output_dir, help="output folder")
     parser.add_argument("--side", choices=["left", "right"], help="hand side (default: the model's)")
     parser.add_argument("--heldout-frames", type=positive_int, default=2000, help="generated held-out sequence frames")
-    parser.add_argument("--seed", type=int, default=1000, help="seed of the held-out sequences (not the training seed)")
+    parser.add_argument("--seed", type=nonnegative_int, default=1000, help="seed of the held-out sequences (not the training seed)")
     parser.add_argument("--shared", help="folder holding data/hands/mediapipe21_right_dexretargeting.npy "
                         "(default: ../shared next to the working directory, if present)")
     parser.add_argument("--no-render", action="store_true", help="skip the PNG pictures")

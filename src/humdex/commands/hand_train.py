@@ -28,7 +28,7 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="add this weight times the MSE of fingertips and thumb-finger gaps (cm) through "
                         "differentiable kinematics (default 0.2, as the shipped models; 0: the seed's joint MSE "
                         "only, which averages the optimizer's two-branch labels and misses tips by ~1 mm more)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
     parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch CPU threads (0: torch's default)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -45,6 +45,10 @@ def run(args: argparse.Namespace) -> int:
         from humdex.errors import ConfigError
 
         raise ConfigError("--report needs --replay")
+    if cfg.camera:  # a bad camera spec fails before Redis is contacted or a model is built
+        from humdex.robots.sim_camera import CameraSpec
+
+        CameraSpec.parse(cfg.camera)
     return _replay(args, cfg) if args.replay else _serve(cfg)
 
 
