@@ -274,7 +274,7 @@ def validate_episode(path: Path, expect_frames: int | None = None) -> Episode:
         if not isinstance(frame, dict):
             raise EpisodeError(f"{episode.name}: frame {i} is not an object")
         rgb = frame.get("rgb")
-        if rgb is not None and not _image_ok(episode.path / rgb):
+        if rgb is not None and not _image_ok(episode.image_path(i)):
             raise EpisodeError(f"{episode.name}: frame {i}: image {rgb} is missing or torn")
     return episode
 
@@ -337,8 +337,15 @@ class Episode:
 
     @property
     def fps(self) -> float:
-        fps = self.info.get("fps") or (self.info.get("image") or {}).get("fps")
-        return float(fps) if fps else 30.0
+        fps = self.info.get("fps")
+        if fps is None:
+            fps = (self.info.get("image") or {}).get("fps")
+        if fps is None:
+            return 30.0
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 1000:
+            raise EpisodeError(f"{self.name}: info.fps must be a number of frames per second, "
+                               f"got {fps!r}")
+        return float(fps)
 
     def vector(self, name: str, dim: int | None = None) -> np.ndarray:
         """(T, dim) float array of a vector field; a missing or short field names the frame."""
@@ -363,9 +370,12 @@ class Episode:
 
     def image_path(self, i: int) -> Path:
         rgb = self.frames[i].get("rgb")
-        if not rgb:
+        if not rgb or not isinstance(rgb, str):
             raise EpisodeError(f"{self.name}: frame {i} has no field 'rgb' (image path)")
-        return self.path / rgb
+        path = self.path / rgb
+        if not path.resolve().is_relative_to(self.path.resolve()):  # never read outside it
+            raise EpisodeError(f"{self.name}: frame {i}: image path {rgb!r} leaves the episode folder")
+        return path
 
     def image_bytes(self, i: int) -> bytes:
         path = self.image_path(i)
@@ -393,4 +403,10 @@ def load_episode(path: Path) -> Episode:
         raise EpisodeError(f"{path.name}: data.json is not valid JSON: {exc}") from exc
     if not isinstance(document, dict) or not isinstance(document.get("data"), list):
         raise EpisodeError(f"{path.name}: data.json has no 'data' list of frames")
+    bad = next((i for i, f in enumerate(document["data"]) if not isinstance(f, dict)), None)
+    if bad is not None:
+        raise EpisodeError(f"{path.name}: data.json frame {bad} is not an object")
+    for key in ("info", "text"):
+        if not isinstance(document.get(key) or {}, dict):
+            raise EpisodeError(f"{path.name}: data.json '{key}' is not an object")
     return Episode(path, document.get("info") or {}, document.get("text") or {}, document["data"])
