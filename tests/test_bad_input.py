@@ -8,7 +8,6 @@ end to prove the exit status and the absence of a traceback end to end.
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
@@ -16,150 +15,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_bvh import bvh_text, human_joints
-from test_episode import make_recording
+from bad_inputs import (bvh, build_material, deep_bvh, edit_json, empty_recording, millimetres,
+                        nan_stats, npz, torn_data_json_without_journal, truncated, walk_bvh,
+                        write, write_motion, zero_std)
 
 from humdex.cli import main
 
-SIZE = (64, 48)
-
-
-# ---------------------------------------------------------------------------- material
-
-def _walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0, column=3, height=None) -> str:
-    """The generated T-pose human of test_bvh; `value` replaces channel `column` (3: the first
-    rotation) of frame 2, `height` the root's Y position from frame 2 on; `depth` > 0 chains that
-    many extra JOINT levels under the head."""
-    joints, ends = human_joints()
-    motion = np.zeros((frames, sum(len(j[3]) for j in joints)))
-    motion[:, :3] = joints[0][2]
-    text = bvh_text(joints, motion, end_sites=ends)
-    lines = text.splitlines()
-    if value is not None:
-        row = lines[-frames + 2].split()
-        row[column] = value
-        lines[-frames + 2] = " ".join(row)
-    for k in range(2, frames) if height is not None else ():
-        row = lines[-frames + k].split()
-        row[1] = height
-        lines[-frames + k] = " ".join(row)
-    text = "\n".join(lines) + "\n"
-    text = text.replace("Frame Time: 0.033333333333333333", f"Frame Time: {frame_time}")
-    if depth:
-        head = text.index("JOINT Head")
-        close = text.index("\n", text.index("CHANNELS", head)) + 1
-        chain = "".join(f"JOINT deep{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n" for i in range(depth))
-        chain += "}\n" * depth
-        text = text[:close] + chain + text[close:]
-        extra = np.zeros((frames, depth))
-        head_lines = text.split("\nMOTION\n")[1].splitlines()
-        rows = [" ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra)]
-        text = text.split("\nMOTION\n")[0] + "\nMOTION\n" + "\n".join(head_lines[:2] + rows) + "\n"
-    return text
-
-
-def _motion(path: Path, n=60, fps=30.0, **changes) -> None:
-    from humdex.robots import twist2 as tw
-
-    arrays = {"fps": np.array(fps), "root_pos": np.tile([0.0, 0.0, 0.78], (n, 1)),
-              "root_rot_xyzw": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-              "dof_pos": np.tile(tw.Q_DEFAULT, (n, 1))}
-    for key, edit in changes.items():
-        arrays[key] = edit(arrays[key].copy()) if callable(edit) else edit
-    np.savez(path, **arrays)
-
-
-def _truncate(path: Path, keep: float = 0.5) -> None:
-    data = path.read_bytes()
-    path.write_bytes(data[: int(len(data) * keep)])
 
 
 @pytest.fixture(scope="module")
 def material(tmp_path_factory):
-    """Files every case starts from: a recording and its export, a BVH, a motion, keypoints,
-    a hand dataset and an ACT checkpoint folder whose weights file is garbage."""
-    from humdex.policy.act.configuration_act import act_config
-    from humdex.record.lerobot import export_lerobot
-
-    root = tmp_path_factory.mktemp("material")
-    make_recording(root / "rec", episodes=1, frames=3, size=SIZE)
-    export_lerobot(root / "rec", root / "ds", progress=False, log=lambda m: None)
-    (root / "walk.bvh").write_text(_walk_bvh())
-    _motion(root / "motion.npz")
-    rng = np.random.default_rng(0)
-    tips = rng.normal(size=(8, 5, 3))
-    tips *= 0.15 / np.linalg.norm(tips, axis=-1, keepdims=True)
-    np.save(root / "tips.npy", tips)
-    np.savez(root / "hand.npz", fingertips=np.repeat(tips, 4, axis=0), qpos=np.zeros((32, 20)),
-             side=np.array("right"))
-    ckpt = root / "ckpt"
-    ckpt.mkdir()
-    (ckpt / "model.safetensors").write_bytes(b"\x00garbage, not safetensors" * 10)
-    (ckpt / "config.json").write_text(json.dumps({"act": act_config("tiny").model_dump(mode="json"),
-                                                  "meta": {}}))
-    ones, zeros = [1.0] * 71, [0.0] * 71
-    stats = {"state_mean": zeros, "state_std": ones, "action_mean": [0.0] * 75,
-             "action_std": [1.0] * 75, "source": "test", "frames": 3}
-    (ckpt / "stats.json").write_text(json.dumps({"deploy_embodiment": "robot",
-                                                 "embodiments": {"robot": stats}}))
-    return root
-
-
-def _w(name: str, content: str | bytes):
-    def setup(t: Path) -> None:
-        path = t / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        (path.write_bytes if isinstance(content, bytes) else path.write_text)(content)
-    return setup
-
-
-def _edit_json(name: str, edit):
-    def setup(t: Path) -> None:
-        data = json.loads((t / name).read_text())
-        edit(data)
-        (t / name).write_text(json.dumps(data))
-    return setup
-
-
-def _npz(name: str, **changes):
-    return lambda t: _motion(t / name, **changes)
-
-
-def _nan_stats(data):
-    data["embodiments"]["robot"]["action_std"][3] = float("nan")
-
-
-def _zero_std(data):
-    data["embodiments"]["robot"]["state_std"][0] = 0.0
-
-
-def _torn_data_json_without_journal(t: Path) -> None:
-    (t / "rec" / "episode_0000" / "data.json").write_text('{"in')
-
-
-def _mm(t: Path) -> None:
-    np.save(t / "mm.npy", np.load(t / "tips.npy") * 1000.0)
-
-
-def _truncated(name: str, keep: float = 0.5):
-    return lambda t: _truncate(t / name, keep)
-
-
-def _deep_bvh(t: Path) -> None:
-    (t / "deep.bvh").write_text(_walk_bvh(depth=3000))
-
-
-def _bvh(**kw):
-    return _w("bad.bvh", _walk_bvh(**kw))
-
-
-def _copy(src: str, dst: str):
-    return lambda t: shutil.copy(t / src, t / dst)
-
-
-def _empty_recording(t: Path) -> None:
-    (t / "empty" / "episode_0000").mkdir(parents=True)
-    (t / "empty" / "episode_0000" / "INCOMPLETE").write_text("no frames\n")
+    """The files every case starts from (a fresh copy per case)."""
+    return build_material(tmp_path_factory.mktemp("material"))
 
 
 # ---------------------------------------------------------------------------- the table
@@ -180,61 +47,61 @@ CASES = [
     ("export-out-is-parent", [*EXPORT, "--out", "{t}", "--overwrite"], "overlaps the input", None),
     ("export-out-inside-input", [*EXPORT, "--out", "{t}/rec/ds", "--overwrite"], "overlaps", None),
     ("export-overwrite-foreign", [*EXPORT, "--out", "{t}/mine", "--overwrite"],
-     "not a previous humdex export", _w("mine/thesis.tex", "keep me")),
+     "not a previous humdex export", write("mine/thesis.tex", "keep me")),
     ("export-exists", [*EXPORT, "--out", "{t}/ds"], "pass --overwrite", None),
     ("export-out-is-file", [*EXPORT, "--out", "{t}/walk.bvh"], "is a file", None),
     ("export-missing-recording", ["dataset", "export", "{t}/nope", "--out", "{t}/x"], "not found", None),
     ("export-no-complete", ["dataset", "export", "{t}/empty", "--out", "{t}/x", "--no-progress"],
-     "no complete episode", _empty_recording),
+     "no complete episode", empty_recording),
     ("export-crf-0", [*EXPORT, "--out", "{t}/x", "--crf", "0"], "crf must be a positive", None),
     ("export-gop-neg", [*EXPORT, "--out", "{t}/x", "--gop", "-1"], "gop must be a positive", None),
     ("export-fps-text", [*EXPORT, "--out", "{t}/x"], "info.fps must be a number",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", "fast"))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", "fast"))),
     ("export-fps-0", [*EXPORT, "--out", "{t}/x"], "info.fps must be a number",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", 0))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", 0))),
     ("export-frame-not-object", [*EXPORT, "--out", "{t}/x"], "frame 1 is not an object",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["data"].__setitem__(1, 5))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["data"].__setitem__(1, 5))),
     ("export-image-outside", [*EXPORT, "--out", "{t}/x"], "leaves the episode folder",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["data"][0].__setitem__("rgb", "../../walk.bvh"))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["data"][0].__setitem__("rgb", "../../walk.bvh"))),
     ("export-nan-action", [*EXPORT, "--out", "{t}/x"], "NaN or infinite",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["data"][1].__setitem__("action_body", [1e999] * 35))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["data"][1].__setitem__("action_body", [1e999] * 35))),
     ("view-fps-text", ["dataset", "view", "{t}/rec", "--out", "{t}/v.png"], "info.fps",
-     _edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", "fast"))),
+     edit_json("rec/episode_0000/data.json", lambda d: d["info"].__setitem__("fps", "fast"))),
     ("repair-torn-no-journal", ["dataset", "repair", "{t}/rec"], "cannot repair episode_0000",
-     _torn_data_json_without_journal),
+     torn_data_json_without_journal),
     ("repair-missing", ["dataset", "repair", "{t}/nope"], "not found", None),
     ("repair-file", ["dataset", "repair", "{t}/walk.bvh"], "not found", None),
     # --- retarget body: BVH content
     ("bvh-missing", [*RB, "{t}/none.bvh", "--out", "{t}/o.npz"], "file not found", None),
     ("bvh-folder", [*RB, "{t}/rec", "--out", "{t}/o.npz"], "is a folder", None),
-    ("bvh-empty", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "empty file", _w("bad.bvh", "")),
+    ("bvh-empty", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "empty file", write("bad.bvh", "")),
     ("bvh-garbage", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected 'HIERARCHY'",
-     _w("bad.bvh", "\x00\x01 garbage")),
-    ("bvh-binary", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "bad.bvh", _w("bad.bvh", b"\xff\xfe\x00\x81")),
+     write("bad.bvh", "\x00\x01 garbage")),
+    ("bvh-binary", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "bad.bvh", write("bad.bvh", b"\xff\xfe\x00\x81")),
     ("bvh-truncated", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "bad.bvh",
-     lambda t: (t / "bad.bvh").write_text(_walk_bvh()[:600])),
+     lambda t: (t / "bad.bvh").write_text(walk_bvh()[:600])),
     ("bvh-frame-time-1e-300", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time in seconds",
-     _bvh(frame_time="1e-300")),
-    ("bvh-frame-time-0", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="0")),
-    ("bvh-frame-time-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="nan")),
-    ("bvh-frame-time-neg", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="-0.03")),
-    ("bvh-frame-time-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", _bvh(frame_time="1e6")),
+     bvh(frame_time="1e-300")),
+    ("bvh-frame-time-0", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", bvh(frame_time="0")),
+    ("bvh-frame-time-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", bvh(frame_time="nan")),
+    ("bvh-frame-time-neg", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", bvh(frame_time="-0.03")),
+    ("bvh-frame-time-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "Frame Time", bvh(frame_time="1e6")),
     ("bvh-frame-time-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number",
-     _bvh(frame_time="fast")),
-    ("bvh-channel-1e308", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", _bvh(value="1e308")),
-    ("bvh-channel-1e7", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", _bvh(value="1e7")),
-    ("bvh-channel-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", _bvh(value="nan")),
-    ("bvh-channel-inf", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", _bvh(value="-inf")),
-    ("bvh-channel-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number", _bvh(value="x")),
+     bvh(frame_time="fast")),
+    ("bvh-channel-1e308", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", bvh(value="1e308")),
+    ("bvh-channel-1e7", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "within ±1e+06", bvh(value="1e7")),
+    ("bvh-channel-nan", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", bvh(value="nan")),
+    ("bvh-channel-inf", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "finite", bvh(value="-inf")),
+    ("bvh-channel-text", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "expected a number", bvh(value="x")),
     ("bvh-offset-huge", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "OFFSET values within",
-     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("OFFSET 0 95 0", "OFFSET 0 1e300 0", 1))),
+     lambda t: (t / "bad.bvh").write_text(walk_bvh().replace("OFFSET 0 95 0", "OFFSET 0 1e300 0", 1))),
     ("bvh-root-5km", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "the robot command leaves its bounds",
-     lambda t: (t / "bad.bvh").write_text(_walk_bvh(height="500000"))),
-    ("bvh-3000-levels", [*RB, "{t}/deep.bvh", "--out", "{t}/o.npz"], "nested JOINT levels", _deep_bvh),
+     lambda t: (t / "bad.bvh").write_text(walk_bvh(height="500000"))),
+    ("bvh-3000-levels", [*RB, "{t}/deep.bvh", "--out", "{t}/o.npz"], "nested JOINT levels", deep_bvh),
     ("bvh-frames-too-many", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "truncated MOTION",
-     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("Frames: 5", "Frames: 9"))),
+     lambda t: (t / "bad.bvh").write_text(walk_bvh().replace("Frames: 5", "Frames: 9"))),
     ("bvh-frames-negative", [*RB, "{t}/bad.bvh", "--out", "{t}/o.npz"], "frames",
-     lambda t: (t / "bad.bvh").write_text(_walk_bvh().replace("Frames: 5", "Frames: -1"))),
+     lambda t: (t / "bad.bvh").write_text(walk_bvh().replace("Frames: 5", "Frames: -1"))),
     # --- retarget body: options
     ("rb-out-txt", [*RB, "{t}/walk.bvh", "--out", "{t}/o.txt"], "ending in .npz", None),
     ("rb-out-folder", [*RB, "{t}/walk.bvh", "--out", "{t}/rec.npz"], "is a folder",
@@ -253,14 +120,14 @@ CASES = [
     ("rb-config-missing", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--config", "{t}/c.yaml"],
      "not found", None),
     ("rb-config-typo", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--config", "{t}/c.yaml"],
-     "segment_wieght", _w("c.yaml", "segment_wieght: 3\n")),
+     "segment_wieght", write("c.yaml", "segment_wieght: 3\n")),
     ("rb-profile-missing", [*RB, "{t}/walk.bvh", "--out", "{t}/o.npz", "--profile", "{t}/p.yaml"],
      "p.yaml", None),
     # --- retarget hand
     ("rh-missing", [*RH, "{t}/none.npy", *TIPS, "--out", "{t}/o.npz"], "not found", None),
-    ("rh-text", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "not a readable .npy", _w("k.npy", "hello")),
+    ("rh-text", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "not a readable .npy", write("k.npy", "hello")),
     ("rh-truncated", [*RH, "{t}/tips.npy", *TIPS, "--out", "{t}/o.npz"], "not a readable .npy",
-     _truncated("tips.npy")),
+     truncated("tips.npy")),
     ("rh-npz", [*RH, "{t}/hand.npz", *TIPS, "--out", "{t}/o.npz"], "got an .npz archive", None),
     ("rh-pickle", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "never loaded",
      lambda t: np.save(t / "k.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)),
@@ -270,7 +137,7 @@ CASES = [
      lambda t: np.save(t / "k.npy", np.zeros((4, 20, 3)))),
     ("rh-all-nan", [*RH, "{t}/k.npy", *TIPS, "--out", "{t}/o.npz"], "no frame has finite",
      lambda t: np.save(t / "k.npy", np.full((3, 5, 3), np.nan))),
-    ("rh-millimetres", [*RH, "{t}/mm.npy", *TIPS, "--out", "{t}/o.npz"], "millimetres: divide by 1000", _mm),
+    ("rh-millimetres", [*RH, "{t}/mm.npy", *TIPS, "--out", "{t}/o.npz"], "millimetres: divide by 1000", millimetres),
     ("rh-centimetres", [*RH, "{t}/cm.npy", *TIPS, "--out", "{t}/o.npz"], "centimetres: divide by 100",
      lambda t: np.save(t / "cm.npy", np.load(t / "tips.npy") * 100.0)),
     ("rh-tiny", [*RH, "{t}/s.npy", *TIPS, "--out", "{t}/o.npz"], "expected keypoints in metres",
@@ -293,29 +160,29 @@ CASES = [
     ("sim-seconds-text", ["sim", "--seconds", "ten"], "expected a number", None),
     ("sim-replay-missing", ["sim", "--replay", "{t}/none.npz", "--no-policy"], "file not found", None),
     ("sim-replay-garbage", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "not a readable .npz",
-     _w("m.npz", b"PK\x03\x04 not a zip")),
+     write("m.npz", b"PK\x03\x04 not a zip")),
     ("sim-replay-text", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "not a readable .npz",
-     _w("m.npz", "hello")),
+     write("m.npz", "hello")),
     ("sim-replay-truncated", ["sim", "--replay", "{t}/motion.npz", "--no-policy"], "not a readable .npz",
-     _truncated("motion.npz")),
+     truncated("motion.npz")),
     ("sim-replay-npy", ["sim", "--replay", "{t}/tips.npy", "--no-policy"], "single .npy array", None),
     ("sim-replay-missing-key", ["sim", "--replay", "{t}/hand.npz", "--no-policy"], "root_pos", None),
     ("sim-replay-fps-0", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "fps must be a positive",
-     _npz("m.npz", fps=np.array(0.0))),
+     npz("m.npz", fps=np.array(0.0))),
     ("sim-replay-fps-nan", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "fps must be a positive",
-     _npz("m.npz", fps=np.array(np.nan))),
+     npz("m.npz", fps=np.array(np.nan))),
     ("sim-replay-one-frame", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "at least 2 frames",
-     lambda t: _motion(t / "m.npz", n=1)),
+     lambda t: write_motion(t / "m.npz", n=1)),
     ("sim-replay-shapes", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "inconsistent shapes",
-     _npz("m.npz", dof_pos=np.zeros((60, 23)))),
+     npz("m.npz", dof_pos=np.zeros((60, 23)))),
     ("sim-replay-1e20", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "outside the robot's bounds",
-     _npz("m.npz", root_pos=lambda a: (a.__setitem__((slice(30, None), 2), 1e20), a)[1])),
+     npz("m.npz", root_pos=lambda a: (a.__setitem__((slice(30, None), 2), 1e20), a)[1])),
     ("sim-replay-joint-1e3", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "joint 3 target",
-     _npz("m.npz", dof_pos=lambda a: (a.__setitem__((slice(None), 3), 1e3), a)[1])),
+     npz("m.npz", dof_pos=lambda a: (a.__setitem__((slice(None), 3), 1e3), a)[1])),
     ("sim-replay-nan", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "NaN or inf",
-     _npz("m.npz", dof_pos=lambda a: (a.__setitem__((5, 0), np.nan), a)[1])),
+     npz("m.npz", dof_pos=lambda a: (a.__setitem__((5, 0), np.nan), a)[1])),
     ("sim-replay-zero-quat", ["sim", "--replay", "{t}/m.npz", "--no-policy"], "unit length",
-     _npz("m.npz", root_rot_xyzw=np.zeros((60, 4)))),
+     npz("m.npz", root_rot_xyzw=np.zeros((60, 4)))),
     ("sim-report-folder", ["sim", "--replay", "{t}/motion.npz", "--report", "{t}/rec"], "is a folder", None),
     ("sim-report-proc", ["sim", "--replay", "{t}/motion.npz", "--report", "/proc/r.json"], "cannot write", None),
     ("sim-report-no-replay", ["sim", "--report", "{t}/r.json"], "--report needs --replay", None),
@@ -335,7 +202,7 @@ CASES = [
     ("record-out-file", ["record", "--out", "{t}/walk.bvh"], "is a file", None),
     ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r"], "redis://", None),
     ("record-config-fps", ["record", "--config", "{t}/r.yaml", "--out", "{t}/r"], "fps",
-     _w("r.yaml", "fps: 0\n")),
+     write("r.yaml", "fps: 0\n")),
     # --- dataset view
     ("view-missing", ["dataset", "view", "{t}/nope", "--out", "{t}/v.png"], "folder not found", None),
     ("view-frames-0", ["dataset", "view", "{t}/ds", "--frames", "0", "--out", "{t}/v.png"], "integer >= 1", None),
@@ -374,11 +241,11 @@ CASES = [
     ("deploy-garbage-weights", DEPLOY, "not a readable safetensors file", None),
     ("deploy-truncated-weights", DEPLOY, "not a readable safetensors file",
      lambda t: (t / "ckpt" / "model.safetensors").write_bytes(b"\x80\x00\x00\x00\x00\x00\x00\x00{\"a")),
-    ("deploy-empty-weights", DEPLOY, "not a readable safetensors file", _w("ckpt/model.safetensors", b"")),
+    ("deploy-empty-weights", DEPLOY, "not a readable safetensors file", write("ckpt/model.safetensors", b"")),
     ("deploy-nan-stats", DEPLOY, "action_std must be a list of finite numbers",
-     _edit_json("ckpt/stats.json", _nan_stats)),
-    ("deploy-zero-std", DEPLOY, "state_std must be positive", _edit_json("ckpt/stats.json", _zero_std)),
-    ("deploy-config-garbage", DEPLOY, "unreadable checkpoint metadata", _w("ckpt/config.json", "{")),
+     edit_json("ckpt/stats.json", nan_stats)),
+    ("deploy-zero-std", DEPLOY, "state_std must be positive", edit_json("ckpt/stats.json", zero_std)),
+    ("deploy-config-garbage", DEPLOY, "unreadable checkpoint metadata", write("ckpt/config.json", "{")),
     ("deploy-seconds-0", [*DEPLOY, "--seconds", "0"], "> 0", None),
     ("deploy-seconds-nan", [*DEPLOY, "--seconds", "nan"], "finite", None),
     ("deploy-report-folder", [*DEPLOY, "--report", "{t}/rec"], "is a folder", None),
@@ -391,8 +258,8 @@ CASES = [
     ("hd-out-txt", ["hand", "dataset", "--frames", "5", "--out", "{t}/h.txt"], "ending in .npz", None),
     ("hd-out-no-parent", ["hand", "dataset", "--frames", "5", "--out", "{t}/no/h.npz"], "does not exist", None),
     ("ht-missing", ["hand", "train", "{t}/none.npz", "--out", "{t}/m.safetensors"], "file not found", None),
-    ("ht-truncated", HT, "not a readable .npz", _truncated("hand.npz")),
-    ("ht-garbage", HT, "not a readable .npz", _w("hand.npz", b"PK\x03\x04garbage")),
+    ("ht-truncated", HT, "not a readable .npz", truncated("hand.npz")),
+    ("ht-garbage", HT, "not a readable .npz", write("hand.npz", b"PK\x03\x04garbage")),
     ("ht-not-hand", ["hand", "train", "{t}/motion.npz", "--out", "{t}/m.safetensors"], "not a hand dataset", None),
     ("ht-epochs-0", [*HT, "--epochs", "0"], ">= 1", None),
     ("ht-lr-nan", [*HT, "--lr", "nan"], "finite", None),
@@ -416,9 +283,9 @@ CASES = [
     ("teleop-port", ["teleop", "--viz-port", "70000", "--no-fetch"], "port", None),
     ("teleop-stats-folder", ["teleop", "--stats", "{t}/rec", "--no-fetch"], "is a folder", None),
     ("teleop-keypoints-mm", ["teleop", "--hands", "keypoints:{t}/mm.npy?format=fingertips5",
-                             "--seconds", "1", "--no-fetch"], "millimetres: divide by 1000", _mm),
+                             "--seconds", "1", "--no-fetch"], "millimetres: divide by 1000", millimetres),
     ("teleop-bvh-frame-time", ["teleop", "--body", "bvh:{t}/bad.bvh", "--seconds", "1", "--no-fetch"],
-     "Frame Time", _bvh(frame_time="1e-300")),
+     "Frame Time", bvh(frame_time="1e-300")),
     # --- the command line itself
     ("unknown-command", ["fly"], "invalid choice", None),
     ("unknown-option", ["sim", "--wings"], "unrecognized arguments", None),
