@@ -331,6 +331,7 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(material, tmp_path, ca
     assert code == 2, err
     assert len(lines) == 1 and "Traceback" not in err, err
     assert message in lines[0], lines[0]
+    assert "allow_pickle" not in err  # never advise unpickling a file
     assert _tree(t) == before  # nothing written, nothing deleted, every input byte-identical
 
 
@@ -390,3 +391,19 @@ def test_an_unreachable_redis_names_the_option_that_chooses_it():
     bus = RedisBus.from_url(f"redis://127.0.0.1:{free_port()}/0")
     with pytest.raises(BusConnectionError, match="pass --robot URL"):  # deploy has no --redis
         bus.ping(option="--robot")
+
+
+def test_retarget_body_never_writes_non_finite_or_out_of_bounds_output():
+    from humdex.commands.retarget_body import _check_output
+    from humdex.errors import ParseError
+    from humdex.robots import twist2 as tw
+
+    qpos = np.zeros((3, 36))
+    command = np.tile(tw.IDLE_COMMAND, (3, 1))
+    _check_output("walk.bvh", qpos, command)  # a sane clip passes
+    qpos[1, 7] = np.nan
+    with pytest.raises(ParseError, match="1 non-finite values"):
+        _check_output("walk.bvh", qpos, command)
+    command[2, 2] = 4.4e306  # the command root height a 1e308 channel gave
+    with pytest.raises(ParseError, match="frame 2: the robot command leaves its bounds"):
+        _check_output("walk.bvh", np.zeros((3, 36)), command)

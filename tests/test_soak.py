@@ -139,3 +139,17 @@ def test_direct_apply_refuses_what_the_bus_would(kinematic):
         with pytest.raises(Exception, match="refused"):
             kinematic.apply(RobotCommand(0.0, command))
     np.testing.assert_array_equal(kinematic.body_command, before)
+
+
+def test_non_finite_policy_outputs_are_counted_and_never_become_targets():
+    from humdex.robots import twist2 as tw
+
+    outputs = iter([np.full(tw.NUM_JOINTS, np.nan), np.full(tw.NUM_JOINTS, 1e30), np.zeros(tw.NUM_JOINTS)])
+    controller = tw.Twist2Controller(policy=lambda obs: next(outputs))
+    q, zeros3 = tw.Q_DEFAULT.copy(), np.zeros(3)
+    targets = [controller.act(tw.IDLE_COMMAND, zeros3, zeros3[:2], q, np.zeros(tw.NUM_JOINTS))
+               for _ in range(3)]
+    assert controller.rejected_outputs == 1
+    np.testing.assert_array_equal(targets[0], tw.Q_DEFAULT)  # NaN: the default pose instead
+    bound = tw.ACTION_CLIP * tw.ACTION_SCALE  # a finite 1e30 is clipped into the action range
+    assert np.all(np.abs(targets[1] - tw.Q_DEFAULT) <= bound + 1e-12)
