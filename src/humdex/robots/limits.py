@@ -50,8 +50,9 @@ BODY_HIGH = np.concatenate([_ROOT_HIGH, G1_LIMITS[:, 1] + JOINT_MARGIN_RAD])
 
 
 def _first_outside(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> int | None:
-    bad = ~np.isfinite(values) | (values < low) | (values > high)
-    return int(np.argmax(bad)) if bad.any() else None
+    """Index of the first value outside [low, high] (NaN compares false, so it is outside)."""
+    inside = (values >= low) & (values <= high)
+    return None if inside.all() else int(np.argmin(inside))
 
 
 def body_command_problem(command: np.ndarray) -> str | None:
