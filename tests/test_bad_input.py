@@ -190,6 +190,11 @@ CASES = [
     ("sim-camera-fps-0", ["sim", "--camera", "640x480@0", "--redis", "redis://127.0.0.1:1/0"],
      "out of range", None),
     ("hd-seed-neg", ["hand", "dataset", "--frames", "3", "--seed", "-1", "--out", "{t}/h.npz"], ">= 0", None),
+    ("sim-report-is-replay", ["sim", "--replay", "{t}/motion.npz", "--report", "{t}/motion.npz"],
+     "is also an input", None),
+    ("deploy-report-in-checkpoint", [*DEPLOY, "--report", "{t}/ckpt/stats.json"], "is also an input", None),
+    ("teleop-stats-is-calibration", ["teleop", "--calibration", "{t}/c.json", "--stats", "{t}/c.json",
+                                     "--no-fetch"], "is also an input", write("c.json", "{}")),
     ("sim-config-missing", ["sim", "--config", "{t}/none.yaml"], "not found", None),
     ("sim-redis-url", ["sim", "--redis", "http://localhost"], "redis://", None),
     # --- record

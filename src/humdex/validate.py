@@ -153,6 +153,18 @@ def refuse_overlap(out: str | Path, inputs: Iterable[str | Path], what: str = "o
             raise HumdexError(f"{what} {out} overlaps the input {item}: choose a folder outside it")
 
 
+def refuse_same_file(out: str | Path | None, inputs: Iterable[str | Path | None],
+                     option: str = "output") -> None:
+    """An output file that is one of the command's input files would overwrite it: refuse."""
+    if out is None:
+        return
+    target = Path(out).resolve()
+    for item in inputs:
+        if item is not None and Path(item).resolve() == target:
+            raise HumdexError(f"{option} {out} is also an input of this command; it would be "
+                              "overwritten: choose another file")
+
+
 def output_file(*suffixes: str) -> Callable[[str], str]:
     """argparse type of an output file (optionally with one of `suffixes`), checked at parse;
     gives back the text unchanged."""

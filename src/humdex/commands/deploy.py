@@ -54,9 +54,11 @@ def run(args: argparse.Namespace) -> int:
                       embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
                       threads=args.threads, device=args.device,
                       realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
-    from humdex.validate import check_torch_device
+    from humdex.validate import check_torch_device, refuse_same_file
 
     check_torch_device(cfg.device)
+    policy_files = list(Path(cfg.policy).iterdir()) if Path(cfg.policy).is_dir() else []
+    refuse_same_file(args.report, [args.config, *policy_files], "--report")
     report = deploy(cfg)
     line = json.dumps(report)
     print(line)

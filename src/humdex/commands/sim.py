@@ -45,6 +45,10 @@ def run(args: argparse.Namespace) -> int:
         from humdex.errors import ConfigError
 
         raise ConfigError("--report needs --replay")
+    from humdex.validate import refuse_same_file
+
+    refuse_same_file(args.report, [args.replay, args.config], "--report")
+    refuse_same_file(args.export_xml, [args.config], "--export-xml")
     if cfg.camera:  # a bad camera spec fails before Redis is contacted or a model is built
         from humdex.robots.sim_camera import CameraSpec
 

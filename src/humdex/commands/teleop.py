@@ -69,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
         loop: LoopConfig = LoopConfig()
         keys: KeyConfig = KeyConfig()
 
+    from humdex.validate import refuse_same_file
+
+    refuse_same_file(args.stats, [args.config, args.calibration], "--stats")
     cfg = load_config(TeleopFile, args.config)
     if args.realtime_priority is not None:
         loop_cfg = cfg.loop.model_dump()
