@@ -106,13 +106,9 @@ class KeypointReplay(_Paced):
         if format not in HAND_FORMATS:
             raise ParseError(f"unknown hand format {format!r}; one of {', '.join(HAND_FORMATS)}")
         if points is None:
-            path = Path(path)
-            if not path.is_file():
-                raise ParseError(f"hand keypoint file not found: {path}")
-            try:
-                points = np.load(path, allow_pickle=False)
-            except (OSError, ValueError):
-                raise ParseError(f"{path}: not a .npy array file (no NumPy header; pickled files are never loaded)") from None
+            from humdex.npfiles import read_npy
+
+            points = read_npy(path, "hand keypoints")
         if not isinstance(points, np.ndarray) or not np.issubdtype(points.dtype, np.number):
             raise ParseError(f"hand keypoints must be a numeric (T, N, 3) array, got {type(points).__name__}")
         if not (np.isfinite(rate_hz) and rate_hz > 0):
@@ -132,6 +128,11 @@ class KeypointReplay(_Paced):
         if points.shape[-2] != n:  # caught here, once, not as a warning on every tick
             raise ParseError(f"{format} keypoints have {n} points per hand, the file has "
                              f"{points.shape[-2]} (shape {shape}); check ?format=")
+        from humdex.retarget.hand.keypoints import check_metres, fingertips_in_wrist
+
+        for k, s in enumerate(self.sides):  # millimetres from a glove SDK: refused, not retargeted
+            with np.errstate(invalid="ignore", divide="ignore"):
+                check_metres(fingertips_in_wrist(points[:, k], format, s), f"{path or 'keypoints'}")
         self.points = points
         self.format = format
         super().__init__(np.arange(len(points)) / rate_hz, loop)
