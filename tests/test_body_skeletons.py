@@ -11,6 +11,7 @@ import pytest
 from humdex.frames import JOINT_INDEX, HumanFrame
 from humdex.mocap.bvh import load_bvh_motion
 from humdex.retarget.body import BodyRetargeter, joint_limit_violations
+from humdex.retarget.floor import FloorTracker
 from humdex.retarget.metrics import robot_limb_errors, sole_heights, summarize
 from test_bvh import bvh_text, human_joints
 
@@ -133,8 +134,8 @@ def test_an_absent_orientation_joint_never_reaches_the_qp_as_nan(tmp_path):
 def test_public_captures_of_other_exporters(name, profile):
     """Real captures from other exporters (tests/data/README.md): detected, calibrated on their
     own, and retargeted within the project's quality targets; the robot's lower foot is as high
-    off the floor as the human's, scaled (the Rokoko video capture's root drifts up to 0.4 m
-    over its own floor, so its robot floats with it: the source's height is kept, not hidden)."""
+    off the floor as the human's, scaled, above the floor the tracker follows (the Rokoko video
+    capture's root drifts up 13 cm over its own floor and stays there: its feet stay down)."""
     human = load_bvh_motion(DATA / f"{name}.bvh")
     assert human.source.endswith(f":{profile}")
     rt = BodyRetargeter()
@@ -148,5 +149,8 @@ def test_public_captures_of_other_exporters(name, profile):
     clearance = human.positions[:, ankles, 2] - c.floor_z
     if c.toes:
         clearance = np.minimum(clearance, human.positions[:, toes, 2] - c.floor_toe_z)
-    human_lower = c.scale["leg"] * clearance.min(axis=1)
-    assert np.median(np.abs(sole_heights(qpos).min(axis=1) - human_lower)) < 0.01
+    floor = FloorTracker(rt.config.floor_tracking).track(human.timestamps, clearance.min(axis=1))
+    human_lower = c.scale["leg"] * (clearance.min(axis=1) - floor)
+    robot_lower = sole_heights(qpos).min(axis=1)
+    assert np.median(np.abs(robot_lower - human_lower)) < 0.01
+    assert -0.02 <= np.median(robot_lower) <= 0.03

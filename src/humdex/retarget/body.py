@@ -15,7 +15,8 @@ position and velocity limits, solved by daqp), with the pelvis as the reference 
 - root height from ground contact: the human foot nearer the floor (its lower of ankle and toe,
   above the floor level estimated from the clip) sets the height of that robot foot's lowest
   contact sphere, scaled, and no robot foot goes below the floor: feet neither float nor sink,
-  and a jump stays a jump.
+  and a jump stays a jump; the floor follows a capture whose root drifts over it, from its
+  standing foot (humdex.retarget.floor, causal: the same offline and streamed).
 
 Where this bypasses mink, and why: mink's `solve_ik` walks one Python task object per link, each
 taking its Jacobian through `mj_jacBody`, then assembles and converts the QP in Python every step
@@ -47,6 +48,7 @@ from humdex.errors import HumdexError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
+from humdex.retarget.floor import FloorTracker
 from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix, sole_geoms
 
 #: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
@@ -255,6 +257,7 @@ class BodyRetargeter:
         self._mj = mujoco
         self._linear_operator()
         self._robot_geometry()
+        self.floor = FloorTracker(cfg.floor_tracking)
         self.calibration: cal.Calibration | None = None
         #: where the calibration pose came from when retarget_motion chose it ("rest pose", "frame N")
         self.calibration_source: str | None = None
@@ -319,6 +322,7 @@ class BodyRetargeter:
         self.q = Q_STAND.copy()
         self._last_time: float | None = None
         self._last_qpos: np.ndarray | None = None
+        self.floor.reset()
 
     # ----------------------------------------------------------------- calibration
     def calibrate(self, rest: HumanFrame, floor_z: float | None = None,
@@ -381,8 +385,13 @@ class BodyRetargeter:
         return np.linalg.norm(self._seg_c @ self.kin.points()[self._kp], axis=1)
 
     # ----------------------------------------------------------------- targets
-    def prepare(self, positions: np.ndarray, quaternions: np.ndarray, present: np.ndarray) -> FrameTargets:
-        """IK targets of T frames at once (vectorised): positions (T, J, 3), quaternions (T, J, 4)."""
+    def prepare(self, positions: np.ndarray, quaternions: np.ndarray, present: np.ndarray,
+                timestamps: np.ndarray | None = None) -> FrameTargets:
+        """IK targets of T frames at once (vectorised): positions (T, J, 3), quaternions (T, J, 4).
+
+        With `timestamps` (T,) the floor follows a drifting capture (humdex.retarget.floor),
+        continuing from the frames prepared before since the last reset; without, it stays at
+        its calibrated height."""
         c = self._require_calibration()
         positions = np.asarray(positions, dtype=float)
         quaternions = np.asarray(quaternions, dtype=float)
@@ -424,6 +433,13 @@ class BodyRetargeter:
         clearance = ankles - c.floor_z  # (T, 2): how far each human foot is off the floor
         if self._has_toes:
             clearance = np.minimum(clearance, pos[:, self._toe_rows, 2] - c.floor_toe_z)
+        if timestamps is not None and self.config.floor_tracking.enabled:
+            lower = clearance.min(axis=1)
+            if len(lower) == 1:  # streaming: one frame, no array round trip
+                offset = self.floor.update(float(timestamps[0]), float(lower[0]) if valid[0] else np.nan)
+            else:
+                offset = self.floor.track(np.asarray(timestamps, dtype=float), np.where(valid, lower, np.nan))[:, None]
+            clearance = clearance - offset
         return FrameTargets(
             root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2],
             root_pos=np.concatenate([s_leg * h_kp[:, 0, :2], np.full((len(h_kp), 1), PELVIS_STAND_Z)], axis=1),
@@ -588,7 +604,8 @@ class BodyRetargeter:
     # ----------------------------------------------------------------- public API
     def retarget(self, frame: HumanFrame) -> np.ndarray:
         """qpos (36,) for one streamed frame (root xyz, root quat wxyz, 29 joints)."""
-        targets = self.prepare(frame.positions[None], frame.quaternions[None], frame.present)
+        targets = self.prepare(frame.positions[None], frame.quaternions[None], frame.present,
+                               np.array([frame.timestamp], dtype=float))
         return self.solve_frame(targets, 0, float(frame.timestamp))
 
     def retarget_motion(self, motion: HumanMotion, progress: bool = False) -> np.ndarray:
@@ -598,7 +615,7 @@ class BodyRetargeter:
             self.calibrate(frame)
             self.calibration_source = where
         self.reset()
-        targets = self.prepare(motion.positions, motion.quaternions, motion.present)
+        targets = self.prepare(motion.positions, motion.quaternions, motion.present, motion.timestamps)
         out = np.empty((len(motion), 36))
         frames = range(len(motion))
         if progress:
@@ -698,7 +715,8 @@ class MinkBodyIK:
 
     def retarget_motion(self, motion: HumanMotion) -> np.ndarray:
         self.reset()
-        targets = self.rt.prepare(motion.positions, motion.quaternions, motion.present)
+        self.rt.floor.reset()
+        targets = self.rt.prepare(motion.positions, motion.quaternions, motion.present, motion.timestamps)
         return np.stack([self.solve_frame(targets, t, float(motion.timestamps[t])) for t in range(len(motion))])
 
 

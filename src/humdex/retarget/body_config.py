@@ -33,6 +33,18 @@ class CollisionAvoidance(StrictModel):
     margin: float = Field(0.02, ge=0)
 
 
+class FloorTracking(StrictModel):
+    """Follow the floor of a capture whose root drifts over it (see humdex.retarget.floor)."""
+
+    enabled: bool = True
+    #: seconds the lower foot must hold its height to count as standing on the floor
+    still_time: float = Field(0.15, gt=0)
+    #: metres (human) its height may vary over still_time and still count as standing
+    still_range: float = Field(0.015, gt=0)
+    #: seconds: how fast the floor moves to a standing foot's height
+    time_constant: float = Field(0.1, gt=0)
+
+
 class BodyRetargetConfig(StrictModel):
     """Whole-body IK of the G1 onto a canonical human (see humdex.retarget.body)."""
 
@@ -66,6 +78,8 @@ class BodyRetargetConfig(StrictModel):
     limb_scale: LimbScale = Field(default_factory=LimbScale)
     #: put the lower (human) foot on the ground each frame; False keeps the scaled pelvis height
     ground_contact: bool = True
+    #: ground contact follows the floor of a drifting capture from its standing foot
+    floor_tracking: FloorTracking = Field(default_factory=FloorTracking)
     collision: CollisionAvoidance = Field(default_factory=CollisionAvoidance)
 
 
@@ -103,4 +117,5 @@ class _PartialConfig(StrictModel):
     robot_height: float | None = None
     limb_scale: LimbScale | None = None
     ground_contact: bool | None = None
+    floor_tracking: FloorTracking | None = None
     collision: CollisionAvoidance | None = None

@@ -79,4 +79,8 @@ height: null
 robot_height: 1.32
 limb_scale: {arm: 1.0, leg: 1.0, torso: 1.0}
 ground_contact: true
+# a capture whose root drifts over its own floor: a lower foot holding its height for still_time
+# (within still_range, human metres) stands on the floor, which moves there with time_constant;
+# a jump never holds its height that long, so it stays a jump
+floor_tracking: {enabled: true, still_time: 0.15, still_range: 0.015, time_constant: 0.1}
 collision: {enabled: false, torso_radius: 0.11, margin: 0.02}
