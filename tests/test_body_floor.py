@@ -81,7 +81,7 @@ def test_a_jump_stays_a_jump_on_a_drifting_capture():
     lower = sole_heights(rt.retarget_motion(motion)).min(axis=1)
     scale = rt.calibration.scale["leg"]
     for takeoff in (1.0, 2.5):
-        apex = int(round((takeoff + 0.25) * RATE))
+        apex = round((takeoff + 0.25) * RATE)
         assert lower[apex] == pytest.approx(scale * G * 0.5**2 / 8, abs=0.02)
         standing = (times > takeoff + 0.5 + 0.3) & (times < takeoff + 1.4)
         assert np.abs(lower[standing]).max() < 0.015
