@@ -23,14 +23,21 @@
   DIR instead of the three shared ones; `--hands-ablation` adds, per motion, the robot without
   hands, with the sim wrist gains, and with the hands at 1% of their mass (what of the hands
   costs tracking: their weight, or their mounting and gains).
+- `--twist2-model CHECKOUT`: also track each motion on TWIST2's own sim2sim model
+  (`assets/g1/g1_sim2sim_29dof.xml` of a local TWIST2 checkout, as its sim2sim.sh runs it: no
+  hands, its PGS solver, armatures, mesh collisions and floor friction) under the same PD and
+  policy loop, beside humdex's robot without hands (`tracking_twist2_model`): whether a motion
+  tracks worse because of humdex's model or because of the policy.
 
 Usage: python bench/sim.py [--quick] [--only SECTION ...] [--no-pin] [--motions DIR] [--hands-ablation]
+                          [--twist2-model TWIST2_CHECKOUT]
   (needs redis-server and ../shared/assets or a fetched policy)
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -89,6 +96,22 @@ def scale_hand_mass(robot, scale: float) -> None:
                 m.body_mass[b] *= scale
                 m.body_inertia[b] *= scale
     mujoco.mj_setConst(m, robot.data)
+
+
+@contextlib.contextmanager
+def twist2_model(xml: Path):
+    """SimRobot built inside this block runs on TWIST2's sim2sim XML instead of humdex's model
+    (its G1 has no hands: use hands=False)."""
+    import mujoco
+
+    import humdex.robots.g1_model as g1_model
+
+    original = g1_model.load_g1_sim_model
+    g1_model.load_g1_sim_model = lambda hands=False, camera=False: mujoco.MjModel.from_xml_path(str(xml))
+    try:
+        yield
+    finally:
+        g1_model.load_g1_sim_model = original
 
 
 def motion_files(directory: Path | None) -> list[Path]:
@@ -269,11 +292,19 @@ def main() -> int:
                         help="track every .npz reference motion in this folder (default: the three shared ones)")
     parser.add_argument("--hands-ablation", action="store_true",
                         help="also track each motion without hands, with the sim wrist gains and with 1%% hand mass")
+    parser.add_argument("--twist2-model", type=Path, default=None, metavar="CHECKOUT",
+                        help="also track on TWIST2's own sim2sim model from this local TWIST2 checkout")
     parser.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
                         help="pin the bench and its redis-server to one core (default: the issue's "
                              "'one core of this machine'; on a loaded machine this can be slower)")
     args = parser.parse_args()
     sections = args.only or SECTIONS
+    twist2_xml = None
+    if args.twist2_model is not None:
+        twist2_xml = args.twist2_model / "assets" / "g1" / "g1_sim2sim_29dof.xml"
+        if not twist2_xml.is_file():
+            print(f"sim: error: {twist2_xml} not found: pass a TWIST2 checkout", file=sys.stderr)
+            return 2
     sys.path.insert(0, str(ROOT / "src"))
     # Pinned before redis-server starts, which inherits the core: a round trip to a server on the
     # other core has to wake that core (~200 us on this VM when it idles), on the same core not.
@@ -295,6 +326,12 @@ def main() -> int:
                                             for name, variant in HAND_VARIANTS.items()}
             else:
                 result["tracking_previous_config"] = bench_tracking(tracking_s, previous=True, motions=motions)
+            if twist2_xml is not None:
+                with twist2_model(twist2_xml):
+                    theirs = bench_tracking(tracking_s, motions=motions, hands=False)
+                result["tracking_twist2_model"] = {
+                    "twist2_sim2sim_xml": theirs,
+                    "humdex_no_hands": bench_tracking(tracking_s, motions=motions, hands=False)}
         if "headless" in sections:
             result.update(bench_headless(url, 3.0 if args.quick else 10.0))
         if "camera" in sections:
