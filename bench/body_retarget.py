@@ -153,7 +153,7 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
         from scipy.spatial.transform import Rotation
 
         from humdex.frames import JOINT_INDEX
-        from humdex.retarget.calibration import quat_to_matrix
+        from humdex.geometry import quat_to_matrix
         from humdex.retarget.metrics import sole_geoms
 
         c = rt.calibration

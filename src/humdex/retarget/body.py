@@ -46,6 +46,7 @@ import numpy as np
 
 from humdex.errors import HumdexError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
+from humdex.geometry import matrix_to_quat, quat_to_matrix, yaw_matrix
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
 from humdex.retarget.floor import FloorTracker
@@ -339,8 +340,8 @@ class BodyRetargeter:
         positions = np.asarray(rest.positions, dtype=float)
         h_kp = positions[[JOINT_INDEX[k] for k in KEYPOINTS]]
         yaw = float(cal.human_heading(positions))
-        head = cal.yaw_matrix(np.array(yaw))
-        root_quat = cal.matrix_to_quat(head)
+        head = yaw_matrix(np.array(yaw))
+        root_quat = matrix_to_quat(head)
         root_pos = np.array([0.0, 0.0, PELVIS_STAND_Z])
         seg = self._seg_c @ h_kp
         dirs = seg / np.linalg.norm(seg, axis=1, keepdims=True)
@@ -361,9 +362,9 @@ class BodyRetargeter:
         for body in cfg.flat_at_calibration:
             if body in robot_mats:
                 side = "left" if body.startswith("left") else "right"
-                robot_mats[body] = cal.yaw_matrix(np.array(cal.foot_yaw(rest, side, yaw))) @ self._zero_mats[body]
+                robot_mats[body] = yaw_matrix(np.array(cal.foot_yaw(rest, side, yaw))) @ self._zero_mats[body]
         offsets = cal.compute_offsets(human_quats, robot_mats)
-        pelvis_offset = cal.quat_to_matrix(rest.quaternions[JOINT_INDEX["pelvis"]]).T @ head
+        pelvis_offset = quat_to_matrix(rest.quaternions[JOINT_INDEX["pelvis"]]).T @ head
         human_lengths = cal.human_segment_lengths(h_kp)
         self.robot_segment_lengths = self._segment_lengths_at(q)
         scale = cal.limb_scales(self.robot_segment_lengths, human_lengths, cfg.limb_scale.model_dump(),
@@ -410,7 +411,7 @@ class BodyRetargeter:
         # a link whose joint the skeleton lacks (a torso with no chest) has a NaN quaternion and
         # weight 0; 0 * NaN is NaN, so give it the identity rather than poison the whole QP
         rot[:, self._rot_absent] = (1.0, 0.0, 0.0, 0.0)
-        mats = cal.quat_to_matrix(rot)
+        mats = quat_to_matrix(rot)
         r_pelvis = mats[:, 0] @ c.pelvis_offset
         if len(r_pelvis) == 1:  # streaming: MuJoCo's converter beats scipy's setup cost
             root_quat = np.empty((1, 4))
@@ -418,7 +419,7 @@ class BodyRetargeter:
             if root_quat[0, 0] < 0:  # same sign convention as matrix_to_quat (w >= 0)
                 root_quat *= -1.0
         else:
-            root_quat = cal.matrix_to_quat(r_pelvis)
+            root_quat = matrix_to_quat(r_pelvis)
         # world-frame directions: the root already turns with the human pelvis (calibrated), and
         # on a skeleton the hips are fixed in the pelvis, so its hip line turns alike (within
         # 1 deg on the shared captures). No re-heading by the hip line: the G1's thighs start at
@@ -695,7 +696,7 @@ class MinkBodyIK:
     def solve_frame(self, targets: FrameTargets, t: int, timestamp: float) -> np.ndarray:
         mink = self._mink
         root = np.array([targets.root_xy[t, 0], targets.root_xy[t, 1], targets.root_z[t]])
-        r_root = cal.quat_to_matrix(targets.root_quat[t])
+        r_root = quat_to_matrix(targets.root_quat[t])
         self.pelvis_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(targets.root_quat[t]), root))
         points = self._keypoint_targets(targets, t, root, r_root)
         for name, task in zip(self.point_names, self.point_tasks):
@@ -752,7 +753,7 @@ def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None =
             present[JOINT_INDEX[joint]] = True
     for joint, rot in (conventions or {}).items():
         j = JOINT_INDEX[joint]
-        quats[j] = cal.matrix_to_quat(cal.quat_to_matrix(quats[j]) @ rot)
+        quats[j] = matrix_to_quat(quat_to_matrix(quats[j]) @ rot)
     return HumanFrame(timestamp, positions, quats, present)
 
 

@@ -16,9 +16,7 @@ import numpy as np
 
 from humdex.errors import SkeletonError
 from humdex.frames import JOINT_INDEX, HumanFrame
-from humdex.geometry import matrix_to_quat as matrix_to_quat  # re-export: old import path
 from humdex.geometry import quat_to_matrix
-from humdex.geometry import yaw_matrix as yaw_matrix  # re-export: old import path
 from humdex.retarget.metrics import KEYPOINTS, heading_yaw, human_keypoints, segment_matrix
 
 
