@@ -40,7 +40,14 @@ import numpy as np
 
 from humdex.bus.camera import decode_jpeg
 from humdex.errors import HumdexError, ParseError
-from humdex.record.episode import Episode, EpisodeError, episode_state, list_episode_dirs, load_episode
+from humdex.layout import PolicyAction, PolicyState, policy_action, policy_state
+from humdex.record.episode import (
+    Episode,
+    EpisodeError,
+    episode_state,
+    list_episode_dirs,
+    load_episode,
+)
 from humdex.validate import check_writable_dir, refuse_overlap
 
 CODEBASE_VERSION = "v3.0"
@@ -73,40 +80,19 @@ def _decode_image(path: Path) -> np.ndarray:
         raise DatasetError(f"{path}: {exc}") from exc
 
 
-def _hand_names(side: str) -> list[str]:
-    return [f"{side}_hand_finger{f}_joint{j}" for f in range(1, 6) for j in range(1, 5)]
-
-
-def state_names() -> list[str]:
-    from humdex.assets.g1 import G1_JOINT_NAMES
-
-    return ["roll", "pitch", *G1_JOINT_NAMES, *_hand_names("left"), *_hand_names("right")]
-
-
-def action_names() -> list[str]:
-    from humdex.assets.g1 import G1_JOINT_NAMES
-
-    body = ["vx", "vy", "root_z", "roll", "pitch", "yaw_rate"]
-    return [*body, *(f"{j}_target" for j in G1_JOINT_NAMES),
-            *(f"{n}_target" for n in _hand_names("left")),
-            *(f"{n}_target" for n in _hand_names("right"))]
-
-
 # ------------------------------------------------------------------------------------ arrays
 
 
 def robot_state(episode: Episode) -> np.ndarray:
     """(T, 71) measured state: roll, pitch, joints from state_body; both hands' measured joints."""
-    body = episode.vector("state_body")
-    return np.concatenate([body[:, 3:5], body[:, 5:34], episode.vector("state_wuji_hand_left"),
-                           episode.vector("state_wuji_hand_right")], axis=1)
+    return policy_state(episode.vector("state_body"), episode.vector("state_wuji_hand_left"),
+                        episode.vector("state_wuji_hand_right"))
 
 
 def robot_action(episode: Episode) -> np.ndarray:
     """(T, 75) command: the 35-D body command, then the left and right hand targets."""
-    return np.concatenate([episode.vector("action_body"),
-                           episode.vector("action_wuji_qpos_target_left"),
-                           episode.vector("action_wuji_qpos_target_right")], axis=1)
+    return policy_action(episode.vector("action_body"), episode.vector("action_wuji_qpos_target_left"),
+                         episode.vector("action_wuji_qpos_target_right"))
 
 
 @dataclass
@@ -353,8 +339,8 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
     task_index = {t: i for i, t in enumerate(tasks)}
     out.mkdir(parents=True, exist_ok=True)
     data_schema = pa.schema([
-        (STATE_KEY, pa.list_(pa.float32(), 71)),
-        (ACTION_KEY, pa.list_(pa.float32(), 75)),
+        (STATE_KEY, pa.list_(pa.float32(), PolicyState.DIM)),
+        (ACTION_KEY, pa.list_(pa.float32(), PolicyAction.DIM)),
         ("timestamp", pa.float32()),
         ("frame_index", pa.int64()),
         ("episode_index", pa.int64()),
@@ -388,8 +374,8 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
             timestamps = (frame_index / fps).astype(np.float32)
             t_idx = task_index[p.task]
             table = pa.table({
-                STATE_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.state.reshape(-1)), 71),
-                ACTION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.action.reshape(-1)), 75),
+                STATE_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.state.reshape(-1)), PolicyState.DIM),
+                ACTION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.action.reshape(-1)), PolicyAction.DIM),
                 "timestamp": pa.array(timestamps),
                 "frame_index": pa.array(frame_index),
                 "episode_index": pa.array(np.full(n, ep_index, dtype=np.int64)),
@@ -503,8 +489,8 @@ def _features(fps: int, width: int, height: int, codec: str) -> dict:
     video_codec = {"libx264": "h264", "libsvtav1": "av1", "libaom-av1": "av1"}.get(codec, codec)
     scalar = {"shape": [1], "names": None}
     return {
-        STATE_KEY: {"dtype": "float32", "shape": [71], "names": state_names()},
-        ACTION_KEY: {"dtype": "float32", "shape": [75], "names": action_names()},
+        STATE_KEY: {"dtype": "float32", "shape": [PolicyState.DIM], "names": list(PolicyState.NAMES)},
+        ACTION_KEY: {"dtype": "float32", "shape": [PolicyAction.DIM], "names": list(PolicyAction.NAMES)},
         VIDEO_KEY: {
             "dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
             "info": {"video.height": height, "video.width": width, "video.codec": video_codec,
