@@ -21,6 +21,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
@@ -61,7 +62,8 @@ def bench_clip(path: Path, runs: int, baseline: bool, gmr: Path | None = None,
                gmr_frames: int | None = None) -> dict:
     from humdex.mocap.bvh import load_bvh_motion
     from humdex.retarget import calibration as cal
-    from humdex.retarget.body import BodyRetargeter, MinkBodyIK
+    from humdex.retarget.body import BodyRetargeter
+    from mink_baseline import MinkBodyIK
 
     motion = load_bvh_motion(path)
     rt = BodyRetargeter()

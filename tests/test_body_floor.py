@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from helpers import human_frame_from_robot
 from humdex.frames import HumanMotion
-from humdex.retarget.body import PELVIS_STAND_Z, Q_STAND, BodyRetargeter, human_frame_from_robot
+from humdex.retarget.body import PELVIS_STAND_Z, Q_STAND, BodyRetargeter
 from humdex.retarget.body_config import load_body_config
 from humdex.retarget.floor import FloorTracker
 from humdex.retarget.metrics import sole_heights

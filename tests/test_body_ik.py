@@ -6,13 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from helpers import human_frame_from_robot
 from humdex.frames import JOINT_INDEX, HumanMotion
-from humdex.retarget.body import (
-    Q_STAND,
-    BodyRetargeter,
-    human_frame_from_robot,
-    joint_limit_violations,
-)
+from humdex.retarget.body import Q_STAND, BodyRetargeter, joint_limit_violations
 from humdex.retarget.body_config import load_body_config
 from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints
 
@@ -161,7 +157,9 @@ def test_collision_avoidance_keeps_wrists_off_the_torso(retargeter):
 
 def test_plain_mink_reference_agrees(retargeter):
     """The fast path and plain mink (same targets) land on the same posture."""
-    from humdex.retarget.body import MinkBodyIK
+    from conftest import bench_module
+
+    mink_body_ik = bench_module("mink_baseline").MinkBodyIK
 
     frames = []
     for t in range(12):
@@ -170,7 +168,7 @@ def test_plain_mink_reference_agrees(retargeter):
     motion = HumanMotion(np.array([f.timestamp for f in frames]), np.stack([f.positions for f in frames]),
                          np.stack([f.quaternions for f in frames]), frames[0].present)
     fast = retargeter.retarget_motion(motion)
-    reference = MinkBodyIK(retargeter).retarget_motion(motion)
+    reference = mink_body_ik(retargeter).retarget_motion(motion)
     human = human_keypoints(motion.positions)
     assert limb_direction_errors(human, robot_keypoints(fast)).mean() < 1.0
     assert limb_direction_errors(human, robot_keypoints(reference)).mean() < 4.0

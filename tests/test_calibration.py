@@ -7,10 +7,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import shared_path
+from helpers import human_frame_from_robot
 from humdex.errors import SkeletonError
 from humdex.frames import JOINT_INDEX, HumanFrame
 from humdex.retarget import calibration as cal
-from humdex.retarget.body import Q_STAND, BodyRetargeter, human_frame_from_robot
+from humdex.retarget.body import Q_STAND, BodyRetargeter
 from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints
 
 JOINTS = ["pelvis", "chest", "left_shoulder", "left_elbow", "left_wrist", "right_shoulder",
