@@ -103,3 +103,11 @@ def test_wrap_angle():
     np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
     assert g.wrap_angle(-math.pi) == pytest.approx(math.pi)
     np.testing.assert_allclose([g.wrap_angle_scalar(x) for x in a.tolist()], w, atol=1e-12)
+
+
+def test_rotation_error_is_the_rotation_vector_from_current_to_target(rots):
+    target, current = rots[:250], rots[250:]
+    expected = (target * current.inv()).as_rotvec()
+    np.testing.assert_allclose(g.rotation_error(target.as_matrix(), current.as_matrix()), expected, atol=1e-9)
+    same = g.rotation_error(target.as_matrix(), target.as_matrix())
+    np.testing.assert_allclose(same, 0.0, atol=1e-12)

@@ -24,6 +24,7 @@ __all__ = [
     "quat_rotate_scalar",
     "quat_to_matrix",
     "roll_pitch_yaw",
+    "rotation_error",
     "roll_pitch_yaw_scalar",
     "rpy_matrix",
     "wrap_angle",
@@ -224,3 +225,14 @@ def rpy_matrix(rpy) -> np.ndarray:
         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
         [-sp, cp * sr, cp * cr],
     ])
+
+
+def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Rotation vectors (K, 3) of target @ current^T, world frame (angles in [0, pi))."""
+    r = np.einsum("kij,klj->kil", target, current)
+    v = 0.5 * np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
+    angle = np.arctan2(s, c)
+    scale = np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 1.0)
+    return v * scale[:, None]

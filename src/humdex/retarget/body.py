@@ -46,10 +46,11 @@ import numpy as np
 
 from humdex.errors import HumdexError
 from humdex.frames import JOINT_INDEX, HumanFrame, HumanMotion
-from humdex.geometry import matrix_to_quat, quat_to_matrix, yaw_matrix
+from humdex.geometry import matrix_to_quat, quat_to_matrix, rotation_error, yaw_matrix
 from humdex.retarget import calibration as cal
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
 from humdex.retarget.floor import FloorTracker
+from humdex.retarget.g1_kinematics import N_JOINTS, G1Kinematics
 from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix, sole_geoms
 
 #: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
@@ -58,7 +59,6 @@ Q_STAND = np.array(
     dtype=float,
 )
 PELVIS_STAND_Z = 0.793
-N_JOINTS = 29
 
 #: where an end effector's position target is anchored (a keypoint fixed relative to the pelvis
 #: or the torso), and which limb scale applies to the human vector from the anchor
@@ -101,77 +101,6 @@ _SKEW_BASIS = np.array([
 #: flat indices of R[2,1], R[0,2], R[1,0] and R[1,2], R[2,0], R[0,1]: vee(R - R^T) = R[A] - R[B]
 _VEE_A = np.array([7, 2, 3])
 _VEE_B = np.array([5, 6, 1])
-
-
-class G1Kinematics:
-    """MuJoCo forward kinematics of the G1 and the Jacobians of chosen points and links.
-
-    Jacobians are taken with respect to the 29 joints only: the root is placed, not solved.
-    """
-
-    def __init__(self, model, point_bodies: list[str], frame_bodies: list[str]):
-        import mujoco
-
-        self._mj = mujoco
-        self.model = model
-        self.data = mujoco.MjData(model)
-        self.point_ids = np.array([model.body(b).id for b in point_bodies], dtype=int)
-        self.frame_ids = np.array([model.body(b).id for b in frame_bodies], dtype=int)
-        self.joint_ids = np.arange(1, model.njnt)  # the 29 hinges after the free joint
-        self.point_mask = self._ancestor_mask(self.point_ids)
-        self.frame_mask = self._ancestor_mask(self.frame_ids)
-        self.lower = model.jnt_range[self.joint_ids, 0].copy()
-        self.upper = model.jnt_range[self.joint_ids, 1].copy()
-
-    def _ancestor_mask(self, body_ids: np.ndarray) -> np.ndarray:
-        """(K, 29) float: 1 where joint j moves body k."""
-        m = self.model
-        mask = np.zeros((len(body_ids), N_JOINTS))
-        joint_body = m.jnt_bodyid[self.joint_ids]
-        for k, b in enumerate(body_ids):
-            chain = set()
-            while b > 0:
-                chain.add(int(b))
-                b = m.body_parentid[b]
-            mask[k] = [1.0 if jb in chain else 0.0 for jb in joint_body]
-        return mask
-
-    def forward(self, root_pos: np.ndarray, root_quat: np.ndarray, q: np.ndarray) -> None:
-        d = self.data
-        d.qpos[0:3] = root_pos
-        d.qpos[3:7] = root_quat
-        d.qpos[7:] = q
-        self._mj.mj_kinematics(self.model, d)
-
-    def points(self) -> np.ndarray:
-        return self.data.xpos[self.point_ids]
-
-    def frames(self) -> np.ndarray:
-        return self.data.xmat[self.frame_ids].reshape(-1, 3, 3)
-
-    def point_jacobians(self, points: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-        """(K, 3, 29) linear Jacobians of the given world points (one per point body; `rows`:
-        which point bodies they are, when only some are given)."""
-        axis = self.data.xaxis[self.joint_ids]  # (29, 3)
-        r = points[:, None, :] - self.data.xanchor[self.joint_ids][None]  # (K, 29, 3)
-        ax, ay, az = axis[:, 0], axis[:, 1], axis[:, 2]
-        jac = np.empty((len(points), 3, N_JOINTS))
-        jac[:, 0] = ay * r[..., 2] - az * r[..., 1]
-        jac[:, 1] = az * r[..., 0] - ax * r[..., 2]
-        jac[:, 2] = ax * r[..., 1] - ay * r[..., 0]
-        jac *= (self.point_mask if rows is None else self.point_mask[rows])[:, None, :]
-        return jac
-
-
-def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
-    """Rotation vectors (K, 3) of target @ current^T, world frame (angles in [0, pi))."""
-    r = np.einsum("kij,klj->kil", target, current)
-    v = 0.5 * np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
-    s = np.linalg.norm(v, axis=1)
-    c = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
-    angle = np.arctan2(s, c)
-    scale = np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 1.0)
-    return v * scale[:, None]
 
 
 def _non_finite(targets: FrameTargets, t: int) -> str:
