@@ -31,6 +31,7 @@ _GROUP_HELP = {
     "assets": "robot models and policies: list, fetch, verify",
     "dataset": "recorded episodes and LeRobot datasets: export, view, repair",
     "train": "train policies",
+    "mocap": "motion-capture streams: replay a BVH file as a suit's live stream",
 }
 
 

@@ -178,7 +178,7 @@ def run_session(o: SessionOptions) -> dict:
         skeleton = Skeleton.from_height(o.height_m)
     synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
     body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
-    hand_source = open_hand_source(o.hands, synthetic=synthetic)
+    hand_source = open_hand_source(o.hands, synthetic=synthetic, body=body_source)
     body_stage = BodyStage()
     hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
         ({}, "hands: off (no hand source)")

@@ -4,6 +4,11 @@
 Options follow a `?`: `bvh:walk.bvh?loop=1`, `keypoints:glove.npy?rate=30&side=right&format=
 mediapipe21`, `manus://127.0.0.1:8000?left=SERIAL&right=SERIAL&connect=1`,
 `vdmocap:/path/to/libSDK.so`, `vdhand-csv:glove.csv`.
+
+Vendor suits streaming live: `xsens://127.0.0.1:9763` (MVN network streamer, UDP),
+`axis://HOST:7001` (Axis BVH text over TCP, Axis is the server), `axis+udp://127.0.0.1:7002`
+(binary over UDP), `rokoko://127.0.0.1:14043` (Studio JSON over UDP); `--hands body` takes the
+finger joints those streams carry.
 """
 
 from __future__ import annotations
@@ -13,8 +18,9 @@ from urllib.parse import parse_qs, urlparse
 from humdex.errors import ConfigError
 from humdex.mocap.base import MocapSource
 
-BODY_SCHEMES = ("synthetic", "vmc://HOST:PORT", "bvh:FILE")
-HAND_SCHEMES = ("synthetic", "manus://HOST:PORT", "openxr+redis://HOST:PORT", "keypoints:FILE",
+BODY_SCHEMES = ("synthetic", "vmc://HOST:PORT", "bvh:FILE", "xsens://HOST:PORT", "axis://HOST:PORT",
+                "axis+udp://HOST:PORT", "rokoko://HOST:PORT")
+HAND_SCHEMES = ("synthetic", "body", "manus://HOST:PORT", "openxr+redis://HOST:PORT", "keypoints:FILE",
                 "vdhand-csv:FILE", "vdmocap:SDK_LIBRARY", "none")
 
 
@@ -37,7 +43,9 @@ def _host_port(uri: str, default_port: int) -> tuple[str, int]:
 
 #: the `?name=value` options each scheme understands; any other name is a typo, refused
 SCHEME_OPTIONS = {"bvh": {"loop", "profile"}, "manus": {"left", "right", "connect"},
-                  "keypoints": {"rate", "side", "format", "loop"}, "vdhand-csv": {"side", "loop"}}
+                  "keypoints": {"rate", "side", "format", "loop"}, "vdhand-csv": {"side", "loop"},
+                  "xsens": {"character"}, "axis": {"skeleton"}, "axis+udp": {"skeleton"},
+                  "rokoko": {"actor"}}
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
 
@@ -80,17 +88,56 @@ def open_body_source(uri: str, skeleton=None, synthetic=None) -> MocapSource:
         from humdex.mocap.replay import BvhReplay
 
         return BvhReplay(path, loop=_flag(options, "loop"), profile=options.get("profile", "auto"))
+    if scheme in VENDOR_STREAMS:
+        return open_vendor_stream(uri)
     raise ConfigError(f"unknown body source {uri!r}; use one of {', '.join(BODY_SCHEMES)}")
 
 
-def open_hand_source(uri: str | None, synthetic=None) -> MocapSource | None:
-    """A hand source (not yet started) for a CLI URI; None for `none`."""
+VENDOR_STREAMS = ("xsens", "axis", "axis+udp", "rokoko")
+
+
+def open_vendor_stream(uri: str) -> MocapSource:
+    """The body source of a vendor-stream URI (xsens://, axis://, axis+udp://, rokoko://)."""
+    scheme, _, options = _split(uri)
+    _check_options(uri, scheme, options)
+    if scheme == "xsens":
+        from humdex.mocap.xsens import DEFAULT_PORT, XsensSource
+
+        host, port = _host_port(uri, DEFAULT_PORT)
+        return XsensSource(host, port, character=_int_option(options, "character", 0, 255))
+    if scheme == "rokoko":
+        from humdex.mocap.rokoko import DEFAULT_PORT, RokokoSource
+
+        host, port = _host_port(uri, DEFAULT_PORT)
+        return RokokoSource(host, port, actor=options.get("actor"))
+    from humdex.mocap.axis import TCP_PORT, UDP_PORT, AxisSource
+
+    udp = scheme == "axis+udp"
+    host, port = _host_port(uri, UDP_PORT if udp else TCP_PORT)
+    return AxisSource(host, port, udp=udp, skeleton=options.get("skeleton"))
+
+
+def _int_option(options: dict[str, str], name: str, low: int, high: int) -> int:
+    value = options.get(name, str(low))
+    if not value.isdigit() or not low <= int(value) <= high:
+        raise ConfigError(f"option {name}={value!r}: expected a whole number {low}..{high}")
+    return int(value)
+
+
+def open_hand_source(uri: str | None, synthetic=None, body=None) -> MocapSource | None:
+    """A hand source (not yet started) for a CLI URI; None for `none`. `body` is the body
+    source, whose finger joints `body` takes (a vendor stream that carries them)."""
     if uri in (None, "", "none"):
         return None
     scheme, path, options = _split(uri)
     _check_options(uri, scheme, options)
     if scheme == "synthetic":
         return synthetic.hands
+    if scheme == "body":
+        if body is None or not hasattr(body, "hands"):
+            raise ConfigError("--hands body takes the fingers of a vendor-stream body source "
+                              "(xsens://, axis://, axis+udp://, rokoko://); this --body has none")
+        return body.hands
     if scheme == "manus":
         from humdex.mocap.manus import DEFAULT_PORT, ManusSource
 
