@@ -407,6 +407,32 @@ def test_loopback_sockets_count_garbage_and_keep_delivering(pose):
         assert sum(s.health.errors.values()) == 20
 
 
+def test_axis_tcp_source_reconnects_when_the_server_restarts():
+    """Axis Neuron closing the connection (restart, broadcast toggled) is counted and the
+    source connects again, without the user restarting teleop."""
+    from humdex.mocap.axis import AxisSource
+
+    values = np.r_[0.0, 100.0, 0.0, np.zeros(177)]
+    frame = b"0 Avatar00 " + b" ".join(b"%g" % v for v in values) + b" ||"
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    src = AxisSource("127.0.0.1", server.getsockname()[1])
+    src.start()
+    try:
+        for k in range(2):
+            conn, _ = server.accept()
+            conn.sendall(frame)
+            deadline = time.monotonic() + 3
+            while src.health.received <= k and time.monotonic() < deadline:
+                time.sleep(0.01)
+            conn.close()
+    finally:
+        src.stop()
+        server.close()
+    assert src.health.received == 2 and src.disconnects >= 1 and src.health.malformed == 0
+
+
 def test_uris_open_the_sources_and_refuse_bad_options():
     from humdex.errors import ConfigError
     from humdex.mocap.axis import AxisSource

@@ -13,6 +13,7 @@ the source's `hands` child (the CLI's `--hands body`).
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import socket
 import time
@@ -24,6 +25,8 @@ from humdex.errors import HumdexError
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, REQUIRED_JOINTS, HandKeypoints, HumanFrame
 from humdex.mocap.base import MocapSource, SocketReceiverSource
 from humdex.mocap.skeletons import Profile
+
+log = logging.getLogger("humdex.mocap")
 
 MAX_DATAGRAM = 65535
 #: a TCP text stream that grows past this without a frame separator is garbage: dropped
@@ -131,6 +134,7 @@ class StreamSource(SocketReceiverSource):
         self.host, self.port, self.tcp = host, port, tcp
         self.datagrams = 0
         self.superseded = 0  #: TCP frames skipped for a newer one that arrived with them
+        self.disconnects = 0  #: TCP connections the server closed (the source reconnects)
         self.hands = HandChild(self)
         self._buffer = b""
 
@@ -147,14 +151,18 @@ class StreamSource(SocketReceiverSource):
     def address(self) -> tuple[str, int]:
         return self._sock.getsockname() if self._sock else (self.host, self.port)
 
+    def _connect(self) -> socket.socket:
+        sock = socket.create_connection((self.host, self.port), timeout=5.0)
+        sock.settimeout(0.2)  # so stop() is seen while the server is quiet
+        return sock
+
     def _start(self) -> None:
         if self.tcp:
             try:
-                sock = socket.create_connection((self.host, self.port), timeout=5.0)
+                sock = self._connect()
             except OSError as exc:
                 raise HumdexError(f"cannot connect to the {self.name} server at "
                                   f"{self.host}:{self.port}: {exc.strerror or exc}") from None
-            sock.settimeout(0.2)  # so stop() is seen while the server is quiet
         else:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -168,21 +176,39 @@ class StreamSource(SocketReceiverSource):
         self._launch(sock, f"{self.name}-receiver")
 
     def _run(self) -> None:
-        sock, halt = self._sock, self._halt
+        halt = self._halt
         while not halt.is_set():
+            sock = self._sock
             try:
                 data = sock.recv(MAX_DATAGRAM)
             except socket.timeout:
                 continue
             except OSError:
-                return
-            if self.tcp:
-                if not data:  # the server closed the connection
-                    self._count_malformed("connection closed by the server")
+                data = b""
+                if not self.tcp:
                     return
-                self.handle_stream_bytes(data)
-            else:
+            if not self.tcp:
                 self.handle_datagram(data)
+            elif data:
+                self.handle_stream_bytes(data)
+            elif not self._reconnect():
+                return
+
+    def _reconnect(self) -> bool:
+        """The vendor's server closed the connection (restarted, stopped broadcasting): count
+        it, then try again every half second until it is back (True) or the source stops."""
+        self.disconnects += 1
+        log.warning("%s: connection to %s:%d lost; reconnecting", self.name, self.host, self.port)
+        self._buffer = b""
+        with contextlib.suppress(OSError):
+            self._sock.close()
+        while not self._halt.wait(0.5):
+            try:
+                self._sock = self._connect()
+                return True
+            except OSError:
+                continue
+        return False
 
     def handle_stream_bytes(self, data: bytes) -> int:
         """Feed TCP bytes; returns the number of frames delivered (0 or 1). Of the frames that
@@ -227,10 +253,6 @@ class StreamSource(SocketReceiverSource):
         super()._stop()
 
 
-__all__ = ["StreamError", "Decoded", "StreamSource", "HandChild", "segments_to_frame",
-           "mediapipe_hand", "check_pose"]
-
-
 def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """What a vendor stream would carry for a canonical frame (the replay tool's encoders):
@@ -250,3 +272,7 @@ def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
         pb = pose(b)[0]
         out[name] = (pa + t * (pb - pa), qa)
     return out
+
+
+__all__ = ["StreamError", "Decoded", "StreamSource", "HandChild", "segments_to_frame",
+           "mediapipe_hand", "check_pose", "vendor_segments"]
