@@ -10,13 +10,12 @@ import time
 
 import numpy as np
 import pytest
+from conftest import free_port
 
 from humdex.mocap.axis import AXIS_NEURON_JOINTS, axis_neuron_skeleton, bvh_text
 from humdex.mocap.bvh import load_bvh_motion
 from humdex.mocap.stream_replay import StreamReplayer, receiver_uri
 from humdex.teleop.sources import open_body_source
-
-from conftest import free_port
 
 
 def axis_motion_file(tmp_path, frames=120):
@@ -85,7 +84,7 @@ def test_a_recorded_cmu_take_replays_through_xsens(shared):
 
 
 def _humdex(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "humdex", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "humdex", *args], capture_output=True, text=True, check=False,
                           timeout=timeout)
 
 

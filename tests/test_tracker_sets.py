@@ -9,9 +9,14 @@ from humdex.errors import ConfigError
 from humdex.frames import JOINT_INDEX, HumanMotion
 from humdex.mocap.body_model import Skeleton, quat_mul
 from humdex.mocap.synthetic import body_pose
-from humdex.mocap.tracker_sets import TRACKER_SEGMENT, TRACKER_SETS, TrackerSetModel, yaw_only
+from humdex.mocap.tracker_sets import (
+    TRACKER_SEGMENT,
+    TRACKER_SETS,
+    TrackerSetModel,
+    yaw_only,
+)
 
-CLEAN = dict(drift_deg_per_min=0.0, walk_deg_per_sqrt_s=0.0, noise_deg=0.0)
+CLEAN = {"drift_deg_per_min": 0.0, "walk_deg_per_sqrt_s": 0.0, "noise_deg": 0.0}
 
 
 @pytest.fixture(scope="module")

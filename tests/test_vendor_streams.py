@@ -339,7 +339,7 @@ def _sources(pose):
             (AxisSource("127.0.0.1", 0, udp=True), axis_binary(np.r_[0, 100, 0, np.zeros(177)]))]
 
 
-_FUZZ = dict(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+_FUZZ = {"max_examples": 150, "deadline": None, "suppress_health_check": [HealthCheck.function_scoped_fixture]}
 
 
 @settings(**_FUZZ)

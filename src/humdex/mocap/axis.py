@@ -33,7 +33,13 @@ import numpy as np
 from humdex.errors import ParseError
 from humdex.mocap.bvh import Bvh, read_bvh, resolve_units, resolve_up, to_world
 from humdex.mocap.skeletons import detect_profile
-from humdex.mocap.stream import FINGERS, Decoded, StreamError, StreamSource, mediapipe_hand
+from humdex.mocap.stream import (
+    FINGERS,
+    Decoded,
+    StreamError,
+    StreamSource,
+    mediapipe_hand,
+)
 
 TCP_PORT = 7001
 UDP_PORT = 7002
@@ -320,5 +326,14 @@ def encode_binary(values, frame_index: int = 0, displacement: bool = False,
     return head + values.tobytes()
 
 
-__all__ = ["AxisSource", "AxisDecoder", "AXIS_NEURON_JOINTS", "axis_neuron_skeleton", "bvh_text",
-           "encode_text", "encode_binary", "TCP_PORT", "UDP_PORT"]
+__all__ = [
+    "AXIS_NEURON_JOINTS",
+    "TCP_PORT",
+    "UDP_PORT",
+    "AxisDecoder",
+    "AxisSource",
+    "axis_neuron_skeleton",
+    "bvh_text",
+    "encode_binary",
+    "encode_text",
+]

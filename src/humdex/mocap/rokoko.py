@@ -23,8 +23,15 @@ import numpy as np
 
 from humdex.frames import HumanFrame
 from humdex.mocap.skeletons import Profile
-from humdex.mocap.stream import (FINGERS, Decoded, StreamError, StreamSource, check_pose,
-                                 mediapipe_hand, vendor_segments)
+from humdex.mocap.stream import (
+    FINGERS,
+    Decoded,
+    StreamError,
+    StreamSource,
+    check_pose,
+    mediapipe_hand,
+    vendor_segments,
+)
 from humdex.mocap.vmc import unity_to_ours_quat, unity_to_ours_vector
 
 DEFAULT_PORT = 14043
@@ -174,5 +181,11 @@ def encode_frame(frame: HumanFrame, sample: int) -> list[bytes]:
     return [encode_scene(vendor_segments(frame, _FROM_CANONICAL), frame.timestamp)]
 
 
-__all__ = ["RokokoSource", "RokokoDecoder", "ROKOKO_PROFILE", "encode_scene", "encode_frame",
-           "DEFAULT_PORT"]
+__all__ = [
+    "DEFAULT_PORT",
+    "ROKOKO_PROFILE",
+    "RokokoDecoder",
+    "RokokoSource",
+    "encode_frame",
+    "encode_scene",
+]

@@ -22,7 +22,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from humdex.errors import HumdexError
-from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, REQUIRED_JOINTS, HandKeypoints, HumanFrame
+from humdex.frames import (
+    CANONICAL_JOINTS,
+    JOINT_INDEX,
+    REQUIRED_JOINTS,
+    HandKeypoints,
+    HumanFrame,
+)
 from humdex.mocap.base import MocapSource, SocketReceiverSource
 from humdex.mocap.skeletons import Profile
 
@@ -112,7 +118,7 @@ class HandChild(MocapSource):
 
     kind = "hands"
 
-    def __init__(self, parent: "StreamSource") -> None:
+    def __init__(self, parent: StreamSource) -> None:
         super().__init__()
         self.parent = parent
         self.name = f"{parent.name}-hands"
@@ -181,7 +187,7 @@ class StreamSource(SocketReceiverSource):
             sock = self._sock
             try:
                 data = sock.recv(MAX_DATAGRAM)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 data = b""
@@ -274,5 +280,13 @@ def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
     return out
 
 
-__all__ = ["StreamError", "Decoded", "StreamSource", "HandChild", "segments_to_frame",
-           "mediapipe_hand", "check_pose", "vendor_segments"]
+__all__ = [
+    "Decoded",
+    "HandChild",
+    "StreamError",
+    "StreamSource",
+    "check_pose",
+    "mediapipe_hand",
+    "segments_to_frame",
+    "vendor_segments",
+]

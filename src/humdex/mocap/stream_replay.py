@@ -159,7 +159,7 @@ class StreamReplayer:
             while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 try:
                     conn, _ = server.accept()
-                except socket.timeout:
+                except TimeoutError:
                     continue
                 except OSError:
                     return
@@ -177,7 +177,7 @@ class StreamReplayer:
     def _play(self, send, deadline: float | None) -> bool:
         """Lead-in, then the motion; True when it ended by itself (file end, not a stop)."""
         period = self.frame_time / self.speed
-        lead_in = int(round(self.tpose_s / self.frame_time))
+        lead_in = round(self.tpose_s / self.frame_time)
         start = time.monotonic()
         k = 0
         n = self._count()
@@ -211,4 +211,4 @@ def receiver_uri(uri: str, path: str | Path) -> str:
     return base
 
 
-__all__ = ["StreamReplayer", "ReplayStats", "receiver_uri", "SCHEMES"]
+__all__ = ["SCHEMES", "ReplayStats", "StreamReplayer", "receiver_uri"]

@@ -139,7 +139,7 @@ class TrackerSetModel:
     last_drift_rates: dict | None = None
 
     @classmethod
-    def with_count(cls, k: int, **kwargs) -> "TrackerSetModel":
+    def with_count(cls, k: int, **kwargs) -> TrackerSetModel:
         if k not in TRACKER_SETS:
             raise ConfigError(f"no tracker set of {k} nodes; known: "
                               f"{', '.join(str(n) for n in sorted(TRACKER_SETS))}")
@@ -259,4 +259,4 @@ class TrackerSetModel:
                            source=f"{motion.source}+slimevr{len(self.trackers)}", rest=rest)
 
 
-__all__ = ["TrackerSetModel", "TRACKER_SETS", "TRACKER_SEGMENT", "slerp", "yaw_only"]
+__all__ = ["TRACKER_SEGMENT", "TRACKER_SETS", "TrackerSetModel", "slerp", "yaw_only"]

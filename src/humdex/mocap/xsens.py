@@ -31,8 +31,14 @@ import numpy as np
 
 from humdex.frames import HumanFrame
 from humdex.mocap.skeletons import Profile
-from humdex.mocap.stream import (Decoded, StreamError, StreamSource, check_pose, mediapipe_hand,
-                                 vendor_segments)
+from humdex.mocap.stream import (
+    Decoded,
+    StreamError,
+    StreamSource,
+    check_pose,
+    mediapipe_hand,
+    vendor_segments,
+)
 
 DEFAULT_PORT = 9763
 HEADER = struct.Struct(">6sIBBIBBBBHH")
@@ -231,5 +237,14 @@ def encode_frame(frame: HumanFrame, sample: int) -> list[bytes]:
                                    time_ms=int(frame.timestamp * 1000))]
 
 
-__all__ = ["XsensSource", "MvnDecoder", "MVN_PROFILE", "SEGMENTS", "FINGER_SEGMENTS",
-           "encode_quaternion_pose", "encode_header", "encode_frame", "DEFAULT_PORT"]
+__all__ = [
+    "DEFAULT_PORT",
+    "FINGER_SEGMENTS",
+    "MVN_PROFILE",
+    "SEGMENTS",
+    "MvnDecoder",
+    "XsensSource",
+    "encode_frame",
+    "encode_header",
+    "encode_quaternion_pose",
+]
