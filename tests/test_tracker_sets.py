@@ -30,6 +30,21 @@ def operator():
                        np.stack([f.quaternions for f in frames]), frames[0].present, rest=rest)
 
 
+@pytest.fixture(scope="module")
+def sparse(operator):
+    """The same program at 1 Hz: the IMU-fault statistics need many sessions, not many frames."""
+    every = slice(None, None, 20)
+    return HumanMotion(operator.timestamps[every], operator.positions[every],
+                       operator.quaternions[every], operator.present, rest=operator.rest)
+
+
+def _measure(model, motion):
+    """Tracker -> (T, 4) measured orientations over a motion, and the session's drift rates."""
+    f = model.online(motion.rest)
+    per_frame = [f.measure(motion.frame(i)) for i in range(len(motion))]
+    return {k: np.stack([m[k] for m in per_frame]) for k in per_frame[0]}, f.drift_rates
+
+
 def _angle(a, b):
     """Rotation angle between unit quaternions, row by row."""
     return 2 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=-1)), 0, 1))
@@ -71,7 +86,7 @@ def test_white_noise_has_the_configured_spread(operator):
     sigma = 2.0
     model = TrackerSetModel(tuple(TRACKER_SEGMENT), drift_deg_per_min=0, walk_deg_per_sqrt_s=0,
                             noise_deg=sigma, seed=3)
-    measured = model.measure(operator)
+    measured, _ = _measure(model, operator)
     true = operator.quaternions[:, JOINT_INDEX["left_elbow"]]
     theta = _angle(measured["left_lower_arm"], true)
     # a rotation vector with N(0, s) components has E[angle^2] = 3 s^2
@@ -81,33 +96,48 @@ def test_white_noise_has_the_configured_spread(operator):
     assert abs(np.corrcoef(theta, other)[0, 1]) < 0.1
 
 
-def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(operator):
+def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(sparse):
+    operator = sparse
     rates = []
     for seed in range(40):
         model = TrackerSetModel(tuple(TRACKER_SEGMENT), drift_deg_per_min=3.0,
                                 walk_deg_per_sqrt_s=0.0, noise_deg=0.0, seed=seed)
-        measured = model.measure(operator)
+        measured, drift = _measure(model, operator)
         true = operator.quaternions[:, JOINT_INDEX["chest"]]
         err = quat_mul(measured["chest"], _conj(true))  # world-frame error: a pure yaw
         np.testing.assert_allclose(err[:, 1:3], 0, atol=1e-9)
         yaw = 2 * np.arctan2(err[:, 3], err[:, 0])
         t = operator.timestamps - operator.timestamps[0]
-        np.testing.assert_allclose(yaw, model.last_drift_rates["chest"] * t, atol=1e-9)
-        rates += list(model.last_drift_rates.values())
+        np.testing.assert_allclose(yaw, drift["chest"] * t, atol=1e-9)
+        rates += list(drift.values())
     assert np.degrees(np.std(rates)) * 60 == pytest.approx(3.0, rel=0.1)  # deg/min
     walks = []
     for seed in range(200):
         model = TrackerSetModel(("hip",), drift_deg_per_min=0, walk_deg_per_sqrt_s=0.5,
                                 noise_deg=0, seed=seed)
-        err = quat_mul(model.measure(operator)["hip"][-1], _conj(operator.quaternions[-1, 0]))
+        err = quat_mul(_measure(model, operator)[0]["hip"][-1], _conj(operator.quaternions[-1, 0]))
         walks.append(2 * np.arctan2(err[3], err[0]))
     span = operator.timestamps[-1] - operator.timestamps[0]
     assert np.degrees(np.std(walks)) == pytest.approx(0.5 * np.sqrt(span), rel=0.15)
 
 
+def test_sets_share_their_random_numbers_and_the_online_filter_matches_apply(operator):
+    """Same seed: a tracker worn in two sets has the same faults (paired comparison across K);
+    the per-frame filter a closed-loop operator uses gives what `apply` gives."""
+    m14, _ = _measure(TrackerSetModel.with_count(14, seed=5), operator)
+    m7, _ = _measure(TrackerSetModel.with_count(7, seed=5), operator)
+    np.testing.assert_allclose(m14["left_lower_arm"], m7["left_lower_arm"])
+    model = TrackerSetModel.with_count(10, seed=2)
+    whole = model.apply(operator)
+    f = model.online(operator.rest)
+    for i in range(50):
+        frame = f(operator.frame(i))
+        np.testing.assert_allclose(frame.positions, whole.positions[i])
+
+
 def test_untracked_segments_follow_slimevrs_rules(operator):
     ten = TrackerSetModel.with_count(10, seed=1)
-    measured = ten.measure(operator)
+    measured, _ = _measure(ten, operator)
     out = ten.apply(operator)
     q = out.quaternions
     # no hand tracker: the hand takes its lower arm's measured rotation (drift included)

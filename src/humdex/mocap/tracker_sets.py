@@ -2,7 +2,8 @@
 model behind the HumDex paper's tracker-density study (14, 10 and 7 nodes against a full suit).
 
 `TrackerSetModel.apply(motion)` takes a full skeleton (a BVH take, the synthetic operator) and
-returns the HumanMotion SlimeVR would reconstruct:
+returns the HumanMotion SlimeVR would reconstruct; `online(rest)` does the same frame by frame,
+for an operator that reacts to what the robot does:
 
 1. each worn tracker measures its segment's global orientation, with its IMU's faults: a
    heading (yaw) drift at a constant rate drawn per tracker (N(0, `drift_deg_per_min`)) plus a
@@ -39,7 +40,7 @@ import numpy as np
 
 from humdex.errors import ConfigError
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame, HumanMotion
-from humdex.mocap.body_model import PARENTS, quat_mul, quat_rotate
+from humdex.mocap.body_model import PARENTS, _qmul, _qrot, quat_mul
 
 #: SlimeVR body trackers, and the canonical joint whose segment (the bone starting at that
 #: joint, as in a BVH) each one measures.
@@ -128,24 +129,25 @@ def _extended_pelvis(left: np.ndarray, right: np.ndarray, hip: np.ndarray) -> np
 
 @dataclass
 class TrackerSetModel:
-    """K trackers' view of a full skeleton (see the module docstring)."""
+    """K trackers' view of a full skeleton (see the module docstring): the configuration;
+    `online(rest)` gives the per-frame filter a closed-loop operator feeds, `apply(motion)` runs
+    it over a recorded motion."""
 
     trackers: tuple[str, ...]
     drift_deg_per_min: float = 1.0
     walk_deg_per_sqrt_s: float = 0.05
     noise_deg: float = 0.5
     seed: int = 0
-    #: tracker -> heading drift rate (rad/s) drawn by the last `measure`
-    last_drift_rates: dict | None = None
 
     @classmethod
-    def with_count(cls, k: int, **kwargs) -> TrackerSetModel:
+    def with_count(cls, k: int, **kwargs) -> "TrackerSetModel":
         if k not in TRACKER_SETS:
             raise ConfigError(f"no tracker set of {k} nodes; known: "
                               f"{', '.join(str(n) for n in sorted(TRACKER_SETS))}")
         return cls(TRACKER_SETS[k], **kwargs)
 
     def __post_init__(self) -> None:
+        self.trackers = tuple(self.trackers)
         unknown = set(self.trackers) - set(TRACKER_SEGMENT)
         if unknown:
             raise ConfigError(f"unknown trackers {', '.join(sorted(unknown))}; known: "
@@ -155,108 +157,147 @@ class TrackerSetModel:
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {value}")
 
-    # --- 1. what the trackers measure -------------------------------------------------------------
-    def measure(self, motion: HumanMotion) -> dict[str, np.ndarray]:
-        """Tracker name -> (T, 4) measured global orientations (true orientation, drifted and
-        noisy); also keeps the drawn drift rates in `last_drift_rates` (rad/s)."""
-        rng = np.random.default_rng(self.seed)
-        t = np.asarray(motion.timestamps, dtype=float) - float(motion.timestamps[0])
-        dt = np.diff(t, prepend=t[0])
-        out = {}
-        rates = {}
-        for name in ALL_TRACKERS:  # the same draws for a tracker whatever the set
-            rate = np.radians(rng.normal(0.0, self.drift_deg_per_min)) / 60.0
-            walk = np.cumsum(rng.normal(0.0, np.radians(self.walk_deg_per_sqrt_s), len(t))
-                             * np.sqrt(dt))
-            noise = _small_rotations(rng, len(t), np.radians(self.noise_deg))
-            if name not in self.trackers:
-                continue
-            true = _unit(motion.quaternions[:, JOINT_INDEX[TRACKER_SEGMENT[name]]])
-            out[name] = _unit(quat_mul(quat_mul(_about_z(rate * t + walk), true), noise))
-            rates[name] = rate
-        self.last_drift_rates = rates
-        return out
+    def online(self, rest: HumanFrame) -> "TrackerSetFilter":
+        return TrackerSetFilter(self, rest)
 
-    # --- 2. SlimeVR's inference -----------------------------------------------------------------
-    def infer(self, measured: dict[str, np.ndarray], frames: int) -> dict[str, np.ndarray]:
-        """Canonical joint -> (T, 4) global orientation SlimeVR assigns its segment."""
-        ident = np.tile([1.0, 0.0, 0.0, 0.0], (frames, 1))
-        m = measured
-
-        def first(*names, default=ident):
-            return next((m[n] for n in names if n in m), default)
-
-        q: dict[str, np.ndarray] = {}
-        thighs = m.get("left_upper_leg") is not None and m.get("right_upper_leg") is not None
-        legs = (0.5 * (m["left_upper_leg"] + m["right_upper_leg"])) if thighs else None
-        legs = _unit(legs) if legs is not None else None
-        q["chest"] = first("chest", "waist", "hip")
-        # waist
-        if "waist" in m:
-            q["spine"] = m["waist"]
-        elif "chest" in m and "hip" in m:
-            q["spine"] = slerp(m["chest"], m["hip"], WAIST_FROM_CHEST_HIP)
-        elif "chest" in m and thighs:
-            q["spine"] = slerp(m["chest"], legs, WAIST_FROM_CHEST_LEGS)
-        else:
-            q["spine"] = first("chest", "hip")
-        # hip
-        if "hip" in m:
-            q["pelvis"] = m["hip"]
-        else:
-            if "waist" in m and thighs:
-                hip = slerp(m["waist"], legs, HIP_FROM_WAIST_LEGS)
-            elif "chest" in m and thighs:
-                hip = slerp(m["chest"], legs, HIP_FROM_CHEST_LEGS)
-            else:
-                hip = first("waist", "chest")
-            if thighs:  # the extended pelvis model
-                hip = slerp(hip, _extended_pelvis(m["left_upper_leg"], m["right_upper_leg"], hip),
-                            HIP_LEGS)
-            q["pelvis"] = hip
-        q["head"] = m.get("head", q["chest"])
-        q["neck"] = q["head"] if "head" in m else q["chest"]
-        for side in ("left", "right"):
-            upper, lower = m.get(f"{side}_upper_arm"), m.get(f"{side}_lower_arm")
-            q[f"{side}_shoulder"] = upper if upper is not None else (lower if lower is not None else q["chest"])
-            q[f"{side}_elbow"] = lower if lower is not None else (upper if upper is not None else q["chest"])
-            q[f"{side}_wrist"] = m.get(f"{side}_hand", q[f"{side}_elbow"])
-            thigh = m.get(f"{side}_upper_leg", yaw_only(q["pelvis"]))
-            shin = m.get(f"{side}_lower_leg", yaw_only(thigh))
-            q[f"{side}_hip"], q[f"{side}_knee"] = thigh, shin
-            q[f"{side}_ankle"] = m.get(f"{side}_foot", shin)
-            q[f"{side}_toe"] = q[f"{side}_ankle"]
-        return q
-
-    # --- 3. positions ---------------------------------------------------------------------------
     def apply(self, motion: HumanMotion, rest: HumanFrame | None = None) -> HumanMotion:
         """The motion as SlimeVR with these trackers would output it. `rest` (default
         `motion.rest`) gives the bone vectors and the orientations they belong to."""
         rest = rest if rest is not None else motion.rest
         if rest is None:
             raise ConfigError("the tracker-set model needs the skeleton's rest pose")
-        frames = len(motion)
-        q = self.infer(self.measure(motion), frames)
+        f = self.online(rest)
+        frames = [f(motion.frame(i)) for i in range(len(motion))]
+        return HumanMotion(motion.timestamps.copy(), np.stack([x.positions for x in frames]),
+                           np.stack([x.quaternions for x in frames]), motion.present.copy(),
+                           source=f"{motion.source}+slimevr{len(self.trackers)}", rest=rest)
+
+
+class TrackerSetFilter:
+    """One session of the model: full-skeleton HumanFrames in, SlimeVR's reconstruction out,
+    the IMU faults evolving with the frames' timestamps. Every tracker draws its faults in a
+    fixed order whether it is worn or not, so runs with different sets and the same seed share
+    their random numbers (paired comparisons across K)."""
+
+    def __init__(self, model: TrackerSetModel, rest: HumanFrame) -> None:
+        self.model = model
+        self.rest = rest
+        self.rng = np.random.default_rng(model.seed)
+        #: tracker -> heading drift rate (rad/s), drawn once per session
+        self.drift_rates = dict(zip(ALL_TRACKERS, np.radians(
+            self.rng.normal(0.0, model.drift_deg_per_min, len(ALL_TRACKERS))) / 60.0))
+        self._walk = np.zeros(len(ALL_TRACKERS))
+        self._t0: float | None = None
+        self._last_t = 0.0
+        self._worn = [i for i, n in enumerate(ALL_TRACKERS) if n in model.trackers]
+        self._skeleton(rest)
+
+    def measure(self, frame: HumanFrame) -> dict[str, np.ndarray]:
+        """Tracker name -> measured global orientation (4,) for one frame (advances the faults)."""
+        m = self.model
+        if self._t0 is None:
+            self._t0 = self._last_t = frame.timestamp
+        t = frame.timestamp - self._t0
+        dt = max(frame.timestamp - self._last_t, 0.0)
+        self._last_t = frame.timestamp
+        n = len(ALL_TRACKERS)
+        self._walk += self.rng.normal(0.0, np.radians(m.walk_deg_per_sqrt_s), n) * np.sqrt(dt)
+        noise = _small_rotations(self.rng, n, np.radians(m.noise_deg))
+        rates = np.array([self.drift_rates[name] for name in ALL_TRACKERS])
+        drift = _about_z(rates * t + self._walk)
+        out = {}
+        for i in self._worn:
+            name = ALL_TRACKERS[i]
+            true = _unit(frame.quaternions[JOINT_INDEX[TRACKER_SEGMENT[name]]])
+            out[name] = _unit(quat_mul(quat_mul(drift[i], true), noise[i]))
+        return out
+
+    def __call__(self, frame: HumanFrame) -> HumanFrame:
+        """SlimeVR's reconstruction of one full-skeleton frame."""
+        q = infer(self.measure(frame))
+        present = frame.present
         n = len(CANONICAL_JOINTS)
-        positions = np.full((frames, n, 3), np.nan)
-        quats = np.full((frames, n, 4), np.nan)
-        present = motion.present.copy()
+        positions: list = [None] * n
+        quats: list = [None] * n
         for j, name in enumerate(CANONICAL_JOINTS):
             if not present[j]:
                 continue
-            quats[:, j] = q[name]
-            parent = PARENTS[name]
-            if parent is None:
-                positions[:, j] = motion.positions[:, j]
+            quats[j] = q[name].tolist()
+            p = self._parent[j]
+            if p < 0:
+                positions[j] = frame.positions[j].tolist()
                 continue
-            p = JOINT_INDEX[parent]
-            while not present[p]:  # a skipped optional joint: hang from the next one up
-                p = JOINT_INDEX[PARENTS[CANONICAL_JOINTS[p]]]
-            bone = rest.positions[j] - rest.positions[p]  # in the rest pose of the parent
-            moved = quat_mul(quats[:, p], _conj(rest.quaternions[p]))
-            positions[:, j] = positions[:, p] + quat_rotate(moved, np.broadcast_to(bone, (frames, 3)))
-        return HumanMotion(motion.timestamps.copy(), positions, quats, present,
-                           source=f"{motion.source}+slimevr{len(self.trackers)}", rest=rest)
+            # the bone rotates with its parent segment from where it was in the rest pose
+            o = _qrot(_qmul(quats[p], self._rest_inv[p]), self._bones[j])
+            positions[j] = [positions[p][0] + o[0], positions[p][1] + o[1], positions[p][2] + o[2]]
+        nan3, nan4 = [np.nan] * 3, [np.nan] * 4
+        return HumanFrame(frame.timestamp, np.array([p or nan3 for p in positions]),
+                          np.array([r or nan4 for r in quats]), present.copy())
+
+    def _skeleton(self, rest: HumanFrame) -> None:
+        """Per joint: the present ancestor it hangs from, its rest bone vector from there, and
+        the inverse rest orientation of every joint."""
+        present = rest.present
+        self._parent, self._bones = [], []
+        for j, name in enumerate(CANONICAL_JOINTS):
+            parent = PARENTS[name]
+            p = -1 if parent is None else JOINT_INDEX[parent]
+            while p >= 0 and not present[p]:  # a skipped optional joint: the next one up
+                parent = PARENTS[CANONICAL_JOINTS[p]]
+                p = -1 if parent is None else JOINT_INDEX[parent]
+            self._parent.append(p)
+            self._bones.append((rest.positions[j] - rest.positions[p]).tolist() if p >= 0 else None)
+        self._rest_inv = [_conj(_unit(r)).tolist() if ok else None
+                          for r, ok in zip(rest.quaternions, present)]
+
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def infer(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Canonical joint -> the global orientation SlimeVR gives its segment, from the worn
+    trackers' measured orientations (see the module docstring for the rules)."""
+
+    def first(*names, default=_IDENTITY):
+        return next((m[n] for n in names if n in m), default)
+
+    q: dict[str, np.ndarray] = {}
+    thighs = "left_upper_leg" in m and "right_upper_leg" in m
+    legs = _unit(0.5 * (m["left_upper_leg"] + m["right_upper_leg"])) if thighs else None
+    q["chest"] = first("chest", "waist", "hip")
+    if "waist" in m:
+        q["spine"] = m["waist"]
+    elif "chest" in m and "hip" in m:
+        q["spine"] = slerp(m["chest"], m["hip"], WAIST_FROM_CHEST_HIP)
+    elif "chest" in m and thighs:
+        q["spine"] = slerp(m["chest"], legs, WAIST_FROM_CHEST_LEGS)
+    else:
+        q["spine"] = first("chest", "hip")
+    if "hip" in m:
+        q["pelvis"] = m["hip"]
+    else:
+        if "waist" in m and thighs:
+            hip = slerp(m["waist"], legs, HIP_FROM_WAIST_LEGS)
+        elif "chest" in m and thighs:
+            hip = slerp(m["chest"], legs, HIP_FROM_CHEST_LEGS)
+        else:
+            hip = first("waist", "chest")
+        if thighs:  # the extended pelvis model
+            hip = slerp(hip, _extended_pelvis(m["left_upper_leg"], m["right_upper_leg"], hip),
+                        HIP_LEGS)
+        q["pelvis"] = hip
+    q["head"] = m.get("head", q["chest"])
+    q["neck"] = q["head"] if "head" in m else q["chest"]
+    for side in ("left", "right"):
+        q[f"{side}_shoulder"] = first(f"{side}_upper_arm", f"{side}_lower_arm", default=q["chest"])
+        q[f"{side}_elbow"] = first(f"{side}_lower_arm", f"{side}_upper_arm", default=q["chest"])
+        q[f"{side}_wrist"] = m.get(f"{side}_hand", q[f"{side}_elbow"])
+        thigh = m.get(f"{side}_upper_leg", yaw_only(q["pelvis"]))
+        shin = m.get(f"{side}_lower_leg", yaw_only(thigh))
+        q[f"{side}_hip"], q[f"{side}_knee"] = thigh, shin
+        q[f"{side}_ankle"] = m.get(f"{side}_foot", shin)
+        q[f"{side}_toe"] = q[f"{side}_ankle"]
+    return q
 
 
 __all__ = ["TRACKER_SEGMENT", "TRACKER_SETS", "TrackerSetModel", "slerp", "yaw_only"]
