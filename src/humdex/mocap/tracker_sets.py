@@ -140,7 +140,7 @@ class TrackerSetModel:
     seed: int = 0
 
     @classmethod
-    def with_count(cls, k: int, **kwargs) -> "TrackerSetModel":
+    def with_count(cls, k: int, **kwargs) -> TrackerSetModel:
         if k not in TRACKER_SETS:
             raise ConfigError(f"no tracker set of {k} nodes; known: "
                               f"{', '.join(str(n) for n in sorted(TRACKER_SETS))}")
@@ -157,7 +157,7 @@ class TrackerSetModel:
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {value}")
 
-    def online(self, rest: HumanFrame) -> "TrackerSetFilter":
+    def online(self, rest: HumanFrame) -> TrackerSetFilter:
         return TrackerSetFilter(self, rest)
 
     def apply(self, motion: HumanMotion, rest: HumanFrame | None = None) -> HumanMotion:
