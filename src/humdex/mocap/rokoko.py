@@ -39,13 +39,14 @@ LZ4_MAGIC = b"\x04\x22\x4d\x18"
 MAX_JSON_BYTES = 1 << 20
 
 _SIDES = (("left", "left"), ("right", "right"))
-ROKOKO_PROFILE = Profile(
+ROKOKO_PROFILE = Profile(  # v3 names first; the Unity-style leg names some plugins use after
     "rokoko",
     {"pelvis": ("hip",), "spine": ("spine",), "chest": ("chest",), "neck": ("neck",),
      "head": ("head",),
-     **{f"{s}_{j}": (f"{s}{seg}",) for s, _ in _SIDES
-        for j, seg in (("shoulder", "UpperArm"), ("elbow", "LowerArm"), ("wrist", "Hand"),
-                       ("hip", "UpLeg"), ("knee", "Leg"), ("ankle", "Foot"), ("toe", "Toe"))}},
+     **{f"{s}_{j}": tuple(f"{s}{seg}" for seg in segs) for s, _ in _SIDES
+        for j, segs in (("shoulder", ("UpperArm",)), ("elbow", ("LowerArm",)), ("wrist", ("Hand",)),
+                        ("hip", ("UpLeg", "UpperLeg")), ("knee", ("Leg", "LowerLeg")),
+                        ("ankle", ("Foot",)), ("toe", ("Toe",)))}},
     description="Rokoko Studio live JSON (hip, spine, chest, leftUpperArm, leftUpLeg, leftLeg)",
 )
 _FINGER_NAMES = {"thumb": "Thumb", "index": "Index", "middle": "Middle", "ring": "Ring",
