@@ -72,6 +72,36 @@ def test_replayed_file_arrives_as_the_files_frames(tmp_path, scheme):
         assert src.hands.latest().value["right"].points.shape == (21, 3)
 
 
+@pytest.mark.parametrize("scheme", ["rokoko", "xsens"])
+def test_replayed_glove_keypoints_arrive_at_the_wrists(tmp_path, scheme):
+    """`--hands FILE.npy`: mediapipe21 points ride on the streamed wrists; Rokoko carries all 21,
+    MVN has no fingertips (the receiver extrapolates them) and its metacarpals are not MCPs."""
+    path = axis_motion_file(tmp_path, frames=60)
+    rng = np.random.default_rng(0)
+    keypoints = rng.normal(0.0, 0.04, (60, 21, 3))
+    np.save(tmp_path / "right.npy", keypoints)
+    uri = f"{scheme}://127.0.0.1:{free_port()}"
+    replayer = StreamReplayer(path, uri, speed=2.0, tpose_s=0.0, hands=tmp_path / "right.npy")
+    src = open_body_source(receiver_uri(uri, path))
+    src.start()
+    try:
+        replayer.run(seconds=3)
+        time.sleep(0.1)
+    finally:
+        src.stop()
+    assert src.health.malformed == 0
+    frame, hands = src.latest().value, src.hands.latest().value
+    k = replayer.stats.frames - 1
+    for side, mirror in (("right", 1.0), ("left", -1.0)):  # the missing left hand mirrors the right
+        rel = keypoints[k] - keypoints[k][0]
+        expected = frame.position(f"{side}_wrist") + rel * np.array([1.0, mirror, 1.0])
+        got = hands[side].points
+        kept = list(range(21)) if scheme == "rokoko" else [0, 1, 2, 3, 5, 6, 7, 9, 10, 11]
+        np.testing.assert_allclose(got[kept], expected[kept], atol=1e-6)
+    with pytest.raises(Exception, match="Axis stream"):
+        StreamReplayer(path, "axis+udp://127.0.0.1:1", hands=tmp_path / "right.npy")
+
+
 def test_a_recorded_cmu_take_replays_through_xsens(shared):
     path = shared("data", "mocap", "cmu_01_01.bvh")
     motion = load_bvh_motion(path)

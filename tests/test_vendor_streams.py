@@ -142,6 +142,24 @@ def test_mvn_fingers_become_mediapipe_keypoints(pose):
     assert hands["right"].points[0][1] == pytest.approx(-0.5)
 
 
+def test_a_glove_fault_drops_the_hands_and_keeps_the_body(pose):
+    from humdex.mocap.rokoko import RokokoSource
+    from humdex.mocap.xsens import XsensSource
+
+    fingers = [(0.0, 0.5, 1.0)] * 40
+    fingers[7] = (math.nan, 0.0, 0.0)
+    src = XsensSource("127.0.0.1", 0)
+    assert src.handle_datagram(mvn_quaternion_datagram(pose, fingers=fingers))
+    assert src.hands.latest() is None and src.latest() is not None
+    assert src.health.errors == {"hands: non-finite number": 1}
+    hand = np.zeros((21, 3))
+    hand[5] = (math.inf, 0.0, 0.0)
+    rk = RokokoSource("127.0.0.1", 0)
+    assert rk.handle_datagram(rokoko_datagram(pose, hands={"left": hand}, extra={
+        "leftHand": {"position": {"x": 0, "y": 1, "z": 0}, "rotation": {"x": 0, "y": 0, "z": 0, "w": 1}}}))
+    assert rk.hands.latest() is None and rk.health.errors == {"hands: non-finite number": 1}
+
+
 def test_mvn_euler_and_position_types_and_split_samples(pose):
     from humdex.mocap.xsens import XsensSource
 

@@ -26,6 +26,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tpose", type=float, default=2.0, metavar="S",
                         help="seconds of the file's rest pose sent first, for T-pose calibration")
     parser.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    parser.add_argument("--hands", metavar="FILE.npy", default=None,
+                        help="mediapipe21 keypoints (T, 21, 3) or (T, 2, 21, 3) sent as glove data "
+                             "(xsens, rokoko)")
+    parser.add_argument("--hand-side", default="right", help="side of a one-hand --hands file")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, got {args.seconds}")
     replayer = StreamReplayer(args.file, args.uri, loop=args.loop, speed=args.speed,
-                              tpose_s=args.tpose)
+                              tpose_s=args.tpose, hands=args.hands, hand_side=args.hand_side)
     print(f"humdex mocap replay: sending {args.file} as {args.uri}; receive with "
           f"--body {receiver_uri(args.uri, args.file)}", file=sys.stderr, flush=True)
     try:

@@ -127,7 +127,10 @@ class RokokoDecoder:
         wanted = {n for names in ROKOKO_PROFILE.joints.values() for n in names}
         segments = {name: tuple(np.asarray(v, float) for v in _joint(body[name]))
                     for name in wanted if name in body}
-        return Decoded(segments, self._hands(body))
+        try:
+            return Decoded(segments, self._hands(body))
+        except StreamError as exc:  # a glove fault drops the hands, not the body
+            return Decoded(segments, hand_fault=str(exc))
 
     @staticmethod
     def _hands(body: dict) -> dict[str, np.ndarray]:
@@ -171,15 +174,31 @@ def encode_scene(joints: dict[str, tuple], timestamp: float = 0.0, actor: str = 
     """A JSON v3 datagram of one actor, joints given as name -> (position, wxyz) in humdex's
     frame (converted to Unity's)."""
     body = {name: _ours_to_unity(*pose) for name, pose in joints.items()}
+    gloves = any(name.endswith("Tip") for name in joints)
     doc = {"version": 3, "fps": fps,
            "scene": {"timestamp": timestamp, "actors": [
-               {"name": actor, "meta": {"hasBody": True, "hasGloves": False}, "body": body}]}}
+               {"name": actor, "meta": {"hasBody": True, "hasGloves": gloves}, "body": body}]}}
     return json.dumps(doc, separators=(",", ":")).encode()
 
 
-def encode_frame(frame: HumanFrame, sample: int) -> list[bytes]:
-    """Replay: one canonical frame as a Rokoko datagram."""
-    return [encode_scene(vendor_segments(frame, _FROM_CANONICAL), frame.timestamp)]
+def finger_joints(hands: dict[str, np.ndarray]) -> dict[str, tuple]:
+    """Rokoko's glove joints (positions; identity rotations) of mediapipe21 hands."""
+    out = {}
+    for side, points in hands.items():
+        for f, finger in enumerate(FINGERS):
+            for k, part in enumerate(_PHALANGES):
+                out[f"{side}{_FINGER_NAMES[finger]}{part}"] = (points[1 + 4 * f + k],
+                                                              (1.0, 0.0, 0.0, 0.0))
+    return out
+
+
+def encode_frame(frame: HumanFrame, sample: int,
+                 hands: dict[str, np.ndarray] | None = None) -> list[bytes]:
+    """Replay: one canonical frame (and optionally mediapipe21 hands) as a Rokoko datagram."""
+    joints = vendor_segments(frame, _FROM_CANONICAL)
+    if hands:
+        joints.update(finger_joints(hands))
+    return [encode_scene(joints, frame.timestamp)]
 
 
 __all__ = [

@@ -47,11 +47,14 @@ class StreamError(ValueError):
 class Decoded:
     """One decoded sample: segment name -> (position (3,), quaternion wxyz (4,)) in humdex's
     frame; `hands`: side -> (21, 3) mediapipe21 points when the stream carries fingers;
-    `complete` False for a part of a frame split over several datagrams."""
+    `complete` False for a part of a frame split over several datagrams. Bad finger data drops
+    the hands only: a glove fault must not cost the body its frame."""
 
     segments: dict[str, tuple[np.ndarray, np.ndarray]]
     hands: dict[str, np.ndarray] = field(default_factory=dict)
     complete: bool = True
+    #: why the finger data was dropped while the body was kept (counted as "hands: ...")
+    hand_fault: str | None = None
 
 
 def check_pose(position, quaternion, what: str = "segment") -> None:
@@ -246,6 +249,8 @@ class StreamSource(SocketReceiverSource):
             # a decoder bug or a case it did not foresee must not kill the receiver either
             self._count_malformed(f"undecodable ({type(exc).__name__})")
             return False
+        if decoded.hand_fault:
+            self._count_malformed(f"hands: {decoded.hand_fault}")
         delivered = self._deliver(frame, now)
         if delivered and decoded.hands:
             self.hands.feed(decoded.hands, now)

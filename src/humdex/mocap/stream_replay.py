@@ -10,7 +10,9 @@ setup can be checked without the suit, and the sources' tests have a real sender
 Senders send to HOST:PORT (127.0.0.1 unless told otherwise); the Axis TCP server binds there.
 Before the motion the replayer holds the file's rest (zero-rotation) pose for `tpose_s` seconds,
 so a receiver calibrating on a T-pose (`humdex teleop`) can calibrate, as an operator would.
-Frames are paced at the file's Frame Time divided by `speed`.
+Frames are paced at the file's Frame Time divided by `speed`. `hands` adds glove data to the
+`xsens://` and `rokoko://` streams: mediapipe21 keypoints from a .npy file, placed at the streamed
+wrists (translated only: hand retargeting reads the fingers in the hand's own frame).
 """
 
 from __future__ import annotations
@@ -64,7 +66,8 @@ class StreamReplayer:
     """Sends a BVH file to a receiver as one of the vendor streams (see the module docstring)."""
 
     def __init__(self, path: str | Path, uri: str, loop: bool = False, speed: float = 1.0,
-                 tpose_s: float = 2.0) -> None:
+                 tpose_s: float = 2.0, hands: str | Path | None = None,
+                 hand_side: str = "right") -> None:
         if not (np.isfinite(speed) and speed > 0):
             raise ConfigError(f"--speed must be a positive number, got {speed}")
         if not (np.isfinite(tpose_s) and tpose_s >= 0):
@@ -91,6 +94,30 @@ class StreamReplayer:
             self.rest_frame = motion.rest if motion.rest is not None else self.frames[0]
         if self._count() == 0:
             raise HumdexError(f"{path}: no frames to replay")
+        self.hands = None if hands is None else self._load_hands(hands, hand_side)
+
+    def _load_hands(self, path: str | Path, side: str) -> dict[str, np.ndarray]:
+        """mediapipe21 keypoints to send with the body, wrist-relative: (T, 2, 21, 3) left and
+        right, or (T, 21, 3) for `side` (the other hand then mirrors it)."""
+        if self.scheme.startswith("axis"):
+            raise ConfigError("--hands is for xsens:// and rokoko:// replays; an Axis stream "
+                              "carries the BVH file's own finger joints")
+        if side not in ("left", "right"):
+            raise ConfigError(f"--hand-side must be left or right, got {side!r}")
+        from humdex.mocap.replay import KeypointReplay
+
+        loaded = KeypointReplay(path, format="mediapipe21", side=side)  # checks the file
+        points = loaded.points - loaded.points[:, :, :1]  # (T, sides, 21, 3), wrist-relative
+        by_side = dict(zip(loaded.sides, np.moveaxis(points, 1, 0)))
+        other = "left" if side == "right" else "right"
+        if other not in by_side:
+            by_side[other] = by_side[side] * np.array([1.0, -1.0, 1.0])
+        return by_side
+
+    def _hands_at(self, frame: HumanFrame, k: int) -> dict[str, np.ndarray] | None:
+        if self.hands is None:
+            return None
+        return {s: frame.position(f"{s}_wrist") + pts[k % len(pts)] for s, pts in self.hands.items()}
 
     @staticmethod
     def _axis_rest(bvh) -> np.ndarray:
@@ -121,7 +148,7 @@ class StreamReplayer:
             from humdex.mocap.xsens import encode_frame
         else:
             from humdex.mocap.rokoko import encode_frame
-        return encode_frame(frame, seq)
+        return encode_frame(frame, seq, self._hands_at(frame, seq))
 
     # --- running ----------------------------------------------------------------------------------
     def stop(self) -> None:

@@ -103,6 +103,7 @@ class MvnDecoder:
         self.meta: dict[str, str] = {}
         self.ignored: dict[str, int] = {}
         self._pending: tuple[int, dict, dict] | None = None  # (sample, body, fingers)
+        self._finger_fault: str | None = None
 
     def decode(self, data: bytes) -> Decoded | None:
         if len(data) < HEADER.size:
@@ -140,6 +141,8 @@ class MvnDecoder:
             self._pending = (sample, body, fingers)
             return Decoded({}, complete=False)
         self._pending = None
+        if self._finger_fault:
+            return Decoded(body, hand_fault=self._finger_fault)
         return Decoded(body, _hands(fingers) if len(fingers) == 40 else {})
 
     def _items(self, data, kind, item, items, n_body, n_props, n_fingers):
@@ -147,8 +150,18 @@ class MvnDecoder:
         fingers: dict = {}
         if n_body == 0 and n_props == 0 and n_fingers == 0:  # pre-2019 sender: body only
             n_body = min(items, len(SEGMENTS))
+        self._finger_fault = None
         for k, values in enumerate(item.iter_unpack(data[HEADER.size:])):
             seg_id, numbers = values[0], values[1:]
+            if k >= n_body:  # props and fingers: a fault there drops the hands, not the body
+                if k >= n_body + n_props and k - n_body - n_props < len(FINGER_SEGMENTS):
+                    point = np.asarray(numbers[:3], float)
+                    if np.isfinite(point).all():
+                        fingers[FINGER_SEGMENTS[k - n_body - n_props]] = (
+                            _Y_UP @ point if kind == "01" else point)
+                    else:
+                        self._finger_fault = "non-finite number"
+                continue
             if kind == "02":
                 pos, quat = numbers[:3], numbers[3:]
                 check_pose(pos, quat)
@@ -160,12 +173,9 @@ class MvnDecoder:
             else:
                 pos, quat = numbers, (1.0, 0.0, 0.0, 0.0)
                 check_pose(pos, quat)
-            if k < n_body:
-                if not 1 <= seg_id <= len(SEGMENTS):
-                    raise StreamError("bad segment id")
-                body[SEGMENTS[seg_id - 1]] = (np.asarray(pos, float), np.asarray(quat, float))
-            elif k >= n_body + n_props and k - n_body - n_props < len(FINGER_SEGMENTS):
-                fingers[FINGER_SEGMENTS[k - n_body - n_props]] = np.asarray(pos, float)
+            if not 1 <= seg_id <= len(SEGMENTS):
+                raise StreamError("bad segment id")
+            body[SEGMENTS[seg_id - 1]] = (np.asarray(pos, float), np.asarray(quat, float))
         return body, fingers
 
     def _read_meta(self, payload: bytes) -> None:
@@ -231,10 +241,32 @@ def frame_to_segments(frame: HumanFrame) -> dict[str, tuple[np.ndarray, np.ndarr
     return vendor_segments(frame, _FROM_CANONICAL)
 
 
-def encode_frame(frame: HumanFrame, sample: int) -> list[bytes]:
-    """Replay: one canonical frame as MVN datagrams (type 02)."""
+def fingers_from_mediapipe(hands: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The 40 finger-segment origins of mediapipe21 hands (both sides): the carpus at the wrist,
+    a metacarpal's origin halfway from the wrist to its MCP (the thumb's at the CMC); MVN has
+    no fingertips, so those are left out."""
+    out = {}
+    for side, word in (("left", "Left"), ("right", "Right")):
+        p = np.asarray(hands[side], dtype=float)
+        out[f"{word}Carpus"] = p[0]
+        out[f"{word}FirstMetacarpal"], out[f"{word}FirstProximalPhalange"] = p[1], p[2]
+        out[f"{word}FirstDistalPhalange"] = p[3]
+        for k, n in enumerate(("Second", "Third", "Fourth", "Fifth")):
+            mcp = 5 + 4 * k
+            out[f"{word}{n}Metacarpal"] = 0.5 * (p[0] + p[mcp])
+            out[f"{word}{n}ProximalPhalange"] = p[mcp]
+            out[f"{word}{n}MiddlePhalange"] = p[mcp + 1]
+            out[f"{word}{n}DistalPhalange"] = p[mcp + 2]
+    return out
+
+
+def encode_frame(frame: HumanFrame, sample: int,
+                 hands: dict[str, np.ndarray] | None = None) -> list[bytes]:
+    """Replay: one canonical frame (and optionally mediapipe21 hands, both sides) as MVN
+    datagrams (type 02)."""
     return [encode_quaternion_pose(frame_to_segments(frame), sample,
-                                   time_ms=int(frame.timestamp * 1000))]
+                                   time_ms=int(frame.timestamp * 1000),
+                                   fingers=fingers_from_mediapipe(hands) if hands else None)]
 
 
 __all__ = [
