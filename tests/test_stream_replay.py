@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import free_port
 
-from humdex.mocap.axis import AXIS_NEURON_JOINTS, axis_neuron_skeleton, bvh_text
+from humdex.mocap.axis import AXIS_NEURON_JOINTS, builtin_skeleton, bvh_text
 from humdex.mocap.bvh import load_bvh_motion
 from humdex.mocap.stream_replay import StreamReplayer, receiver_uri
 from humdex.teleop.sources import open_body_source
@@ -21,7 +21,7 @@ from humdex.teleop.sources import open_body_source
 def axis_motion_file(tmp_path, frames=120):
     """An Axis Neuron-skeleton BVH (rest pose = T-pose) whose arms and knees move."""
     names = [j[0] for j in AXIS_NEURON_JOINTS]
-    skel = axis_neuron_skeleton(displacement=False)
+    skel = builtin_skeleton(displacement=False)
     t = np.arange(frames) / 60.0
     rows = np.zeros((frames, 180))
     rows[:, 1] = 95.0 + 2.0 * np.sin(t)

@@ -325,12 +325,31 @@ def test_axis_faults_are_counted_by_reason():
     assert udp.handle_datagram(good)
 
 
+def test_axis_studio_skeleton_by_name():
+    """Axis Studio's skeleton has the same value count as Axis Neuron's: the user names it."""
+    from humdex.mocap.axis import AXIS_STUDIO_JOINTS, AxisSource
+    from humdex.teleop.sources import open_body_source
+
+    src = open_body_source("axis+udp://127.0.0.1:0?skeleton=axis-studio")
+    assert isinstance(src, AxisSource) and src.profile.resolve(src.decoder.names)["chest"] == "Spine2"
+    values = np.zeros(180)
+    values[1] = 100.0
+    assert src.handle_datagram(axis_binary(values))
+    frame = src.latest().value
+    names = [j[0] for j in AXIS_STUDIO_JOINTS]
+    spine_top = sum(AXIS_STUDIO_JOINTS[names.index(n)][2][1] for n in ("Spine", "Spine1", "Spine2"))
+    assert frame.position("chest")[2] == pytest.approx(1.0 + spine_top / 100)
+    assert frame.position("neck")[2] == pytest.approx(1.0 + (spine_top + 19) / 100)
+    with pytest.raises(Exception, match="axis-neuron, axis-studio"):
+        AxisSource("127.0.0.1", 0, udp=True, skeleton="axis-pro")
+
+
 def test_axis_skeleton_file_replaces_the_builtin(tmp_path):
     """A BVH from the same software gives the layout (here the built-in one, written out in
     depth-first order, which is the broadcast order) and its units and up axis are detected."""
-    from humdex.mocap.axis import AxisSource, axis_neuron_skeleton, bvh_text
+    from humdex.mocap.axis import AxisSource, builtin_skeleton, bvh_text
 
-    skel = axis_neuron_skeleton(displacement=False)
+    skel = builtin_skeleton(displacement=False)
     path = tmp_path / "studio.bvh"
     path.write_text(bvh_text(skel, np.zeros((1, 180))))
     src = AxisSource("127.0.0.1", 0, udp=True, skeleton=path)
@@ -341,7 +360,7 @@ def test_axis_skeleton_file_replaces_the_builtin(tmp_path):
     builtin.handle_datagram(axis_binary(values))
     np.testing.assert_allclose(src.latest().value.positions, builtin.latest().value.positions,
                                atol=1e-9)
-    with pytest.raises(Exception, match="not found"):
+    with pytest.raises(Exception, match="not a file"):
         AxisSource("127.0.0.1", 0, udp=True, skeleton=tmp_path / "absent.bvh")
 
 

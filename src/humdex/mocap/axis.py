@@ -14,13 +14,15 @@ Layout, after Noitom's public Axis Neuron user manual and the NeuronDataReader S
 
 The stream carries no hierarchy: the receiver needs the skeleton. By default it is Axis Neuron's
 59-joint BVH skeleton (`AXIS_NEURON_JOINTS`: Hips, legs, Spine..Spine3, Neck, Head, arms, 19
-finger joints a hand) with approximate offsets (cm, Y-up), with or without displacement (six
-channels per joint, then the stream's positions replace the offsets) told apart by the value
-count; a "with reference" stream's extra first six values are dropped. For any other skeleton
-(Axis Studio's, a changed export) pass a BVH exported by the same software with the same
-settings: `?skeleton=FILE.bvh`. Canonical joints come from the skeleton profile detected from
-the joint names (humdex.mocap.skeletons); fingers become `mediapipe21` keypoints, the fingertips
-at the End Sites of the distal joints.
+finger joints a hand); `?skeleton=axis-studio` is Axis Studio's (Spine..Spine2, Neck, Neck1,
+Head). Both have approximate offsets (cm, Y-up), with or without displacement (six channels per
+joint, then the stream's positions replace the offsets) told apart by the value count; a "with
+reference" stream's extra first six values are dropped. For any other skeleton (a changed
+export, a different body size without displacement) pass a BVH exported by the same software
+with the same settings: `?skeleton=FILE.bvh`. Canonical joints come from the skeleton profile
+detected from the joint names (humdex.mocap.skeletons); fingers become `mediapipe21` keypoints,
+the fingertips at the End Sites of the distal joints. Axis Studio's "advanced" broadcast (port
+7007: gzip-compressed, a different framing) is not read.
 """
 
 from __future__ import annotations
@@ -52,9 +54,9 @@ _ROT = ("Yrotation", "Xrotation", "Zrotation")  # Axis Neuron's rotation order
 _POS = ("Xposition", "Yposition", "Zposition")
 
 
-def _side_table(s: str, x: float) -> list[tuple[str, str, tuple, tuple | None]]:
+def _side_table(s: str, x: float, chest: str) -> list[tuple[str, str, tuple, tuple | None]]:
     """(name, parent, offset cm, end-site offset or None) of one arm; x = +1 left, -1 right."""
-    rows = [(f"{s}Shoulder", "Spine3", (3 * x, 7, 0), None),
+    rows = [(f"{s}Shoulder", chest, (3 * x, 7 if chest == "Spine3" else 13, 0), None),
             (f"{s}Arm", f"{s}Shoulder", (14 * x, 0, 0), None),
             (f"{s}ForeArm", f"{s}Arm", (28 * x, 0, 0), None),
             (f"{s}Hand", f"{s}ForeArm", (25 * x, 0, 0), None),
@@ -69,30 +71,46 @@ def _side_table(s: str, x: float) -> list[tuple[str, str, tuple, tuple | None]]:
     return rows
 
 
-#: Axis Neuron's BVH skeleton in broadcast order: (name, parent, offset cm, end site)
-AXIS_NEURON_JOINTS: tuple = (
+_LEGS = (
     ("Hips", None, (0, 100, 0), None),
     ("RightUpLeg", "Hips", (-9, 0, 0), None), ("RightLeg", "RightUpLeg", (0, -43, 0), None),
     ("RightFoot", "RightLeg", (0, -41, 0), (0, -6, 12)),
     ("LeftUpLeg", "Hips", (9, 0, 0), None), ("LeftLeg", "LeftUpLeg", (0, -43, 0), None),
     ("LeftFoot", "LeftLeg", (0, -41, 0), (0, -6, 12)),
+)
+#: Axis Neuron's BVH skeleton in broadcast order: (name, parent, offset cm, end site)
+AXIS_NEURON_JOINTS: tuple = (
+    *_LEGS,
     ("Spine", "Hips", (0, 10, 0), None), ("Spine1", "Spine", (0, 10, 0), None),
     ("Spine2", "Spine1", (0, 10, 0), None), ("Spine3", "Spine2", (0, 8, 0), None),
     ("Neck", "Spine3", (0, 10, 0), None), ("Head", "Neck", (0, 9, 0), (0, 15, 0)),
-    *_side_table("Right", -1.0), *_side_table("Left", 1.0),
+    *_side_table("Right", -1.0, "Spine3"), *_side_table("Left", 1.0, "Spine3"),
 )
-assert len(AXIS_NEURON_JOINTS) == 59
+#: Axis Studio's: the same count, but three spine joints and Neck1 (the arms hang from Spine2),
+#: so the two cannot be told apart by their value count
+AXIS_STUDIO_JOINTS: tuple = (
+    *_LEGS,
+    ("Spine", "Hips", (0, 8, 0), None), ("Spine1", "Spine", (0, 18, 0), None),
+    ("Spine2", "Spine1", (0, 13, 0), None),
+    ("Neck", "Spine2", (0, 19, 0), None), ("Neck1", "Neck", (0, 4, 0), None),
+    ("Head", "Neck1", (0, 4, 0), (0, 15, 0)),
+    *_side_table("Right", -1.0, "Spine2"), *_side_table("Left", 1.0, "Spine2"),
+)
+assert len(AXIS_NEURON_JOINTS) == len(AXIS_STUDIO_JOINTS) == 59
+#: `?skeleton=` names of the built-in skeletons (approximate offsets, cm, Y-up)
+BUILTIN_SKELETONS = {"axis-neuron": AXIS_NEURON_JOINTS, "axis-studio": AXIS_STUDIO_JOINTS}
 
 
-def axis_neuron_skeleton(displacement: bool) -> Bvh:
-    """The built-in skeleton as a `Bvh` with no frames (channels with or without displacement)."""
-    names = [j[0] for j in AXIS_NEURON_JOINTS]
-    parents = np.array([-1 if j[1] is None else names.index(j[1]) for j in AXIS_NEURON_JOINTS])
-    offsets = np.array([j[2] for j in AXIS_NEURON_JOINTS], dtype=float)
+def builtin_skeleton(displacement: bool, name: str = "axis-neuron") -> Bvh:
+    """A built-in skeleton as a `Bvh` with no frames (channels with or without displacement)."""
+    table = BUILTIN_SKELETONS[name]
+    names = [j[0] for j in table]
+    parents = np.array([-1 if j[1] is None else names.index(j[1]) for j in table])
+    offsets = np.array([j[2] for j in table], dtype=float)
     channels = [(_POS + _ROT) if (displacement or i == 0) else _ROT for i in range(len(names))]
     starts = np.concatenate([[0], np.cumsum([len(c) for c in channels])[:-1]]).astype(int)
-    ends = [(i, np.array(j[3], dtype=float)) for i, j in enumerate(AXIS_NEURON_JOINTS) if j[3]]
-    return Bvh("axis-neuron", names, parents, offsets, channels, starts, 1 / 60,
+    ends = [(i, np.array(j[3], dtype=float)) for i, j in enumerate(table) if j[3]]
+    return Bvh(name, names, parents, offsets, channels, starts, 1 / 60,
                np.zeros((0, int(sum(len(c) for c in channels)))), ends)
 
 
@@ -188,18 +206,19 @@ class AxisDecoder:
     """Axis text frames / binary datagrams -> `Decoded`, over a skeleton (built-in or a file)."""
 
     def __init__(self, skeleton: str | Path | None = None) -> None:
-        if skeleton:
-            self.layouts = {None: read_bvh(skeleton)}
+        builtin = str(skeleton or "axis-neuron")
+        if builtin in BUILTIN_SKELETONS:
+            self.layouts = {d: builtin_skeleton(d, builtin) for d in (False, True)}
         else:
-            self.layouts = {d: axis_neuron_skeleton(d) for d in (False, True)}
+            self.layouts = {None: read_bvh(skeleton)}
         first = next(iter(self.layouts.values()))
         self.names = first.names
         self.profile = detect_profile(self.names)
         mapping = self.profile.resolve(self.names)
-        if skeleton:
-            self.scale, self.up = resolve_units("auto", first), resolve_up("auto", first, mapping)
-        else:
+        if builtin in BUILTIN_SKELETONS:
             self.scale, self.up = 0.01, "y"
+        else:
+            self.scale, self.up = resolve_units("auto", first), resolve_up("auto", first, mapping)
         self.counts = {k: int(sum(len(c) for c in b.channels)) for k, b in self.layouts.items()}
         self._plans = {id(b): _FramePlan(b) for b in self.layouts.values()}
         self._hand_rows = self._finger_rows()
@@ -292,15 +311,16 @@ class AxisDecoder:
 
 class AxisSource(StreamSource):
     """`axis://HOST:PORT` (text, TCP client of Axis) or `axis+udp://HOST:PORT` (binary, bound
-    here); `?skeleton=FILE.bvh` names the skeleton when it is not Axis Neuron's default."""
+    here); `?skeleton=axis-studio` or `?skeleton=FILE.bvh` when it is not Axis Neuron's."""
 
     name = "axis"
 
     def __init__(self, host: str = "127.0.0.1", port: int | None = None, udp: bool = False,
                  skeleton: str | Path | None = None) -> None:
         super().__init__(host, port or (UDP_PORT if udp else TCP_PORT), tcp=not udp)
-        if skeleton and not Path(skeleton).is_file():
-            raise ParseError(f"Axis skeleton file not found: {skeleton}")
+        if skeleton and str(skeleton) not in BUILTIN_SKELETONS and not Path(skeleton).is_file():
+            raise ParseError(f"Axis skeleton {skeleton}: not a file, nor one of "
+                             f"{', '.join(BUILTIN_SKELETONS)}")
         self.decoder = AxisDecoder(skeleton)
         self.profile = self.decoder.profile
 
@@ -332,7 +352,9 @@ __all__ = [
     "UDP_PORT",
     "AxisDecoder",
     "AxisSource",
-    "axis_neuron_skeleton",
+    "builtin_skeleton",
+    "AXIS_STUDIO_JOINTS",
+    "BUILTIN_SKELETONS",
     "bvh_text",
     "encode_binary",
     "encode_text",
