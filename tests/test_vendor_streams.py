@@ -291,6 +291,11 @@ def test_axis_binary_and_text_frames_over_the_builtin_skeleton():
     assert tcp.handle_stream_bytes(text[:100]) == 0  # a frame split over reads waits
     assert tcp.handle_stream_bytes(text[100:] + b"\r\n") == 1
     np.testing.assert_allclose(tcp.latest().value.positions, frame.positions, atol=1e-5)
+    # binary frames over TCP too, split anywhere between reads
+    both = axis_binary(values) + axis_binary(values)
+    assert tcp.handle_stream_bytes(both[:70]) == 0
+    assert tcp.handle_stream_bytes(both[70:]) == 1 and tcp.superseded == 1
+    np.testing.assert_allclose(tcp.latest().value.positions, frame.positions, atol=1e-6)
     # "with reference": six more values first, dropped
     assert udp.handle_datagram(axis_binary(np.concatenate([np.full(6, 5.0), values]), reference=True))
     np.testing.assert_allclose(udp.latest().value.positions, frame.positions, atol=1e-6)

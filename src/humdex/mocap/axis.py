@@ -7,7 +7,8 @@ Layout, after Noitom's public Axis Neuron user manual and the NeuronDataReader S
 (`BvhDataHeader`):
 
 - text: frames separated by `||`; each is the avatar index, the avatar name, then the channel
-  values (numbers separated by spaces), in BVH channel order;
+  values (numbers separated by spaces), in BVH channel order (over TCP, `axis://`, which also
+  reads binary frames when Axis sends those over TCP);
 - binary: a 64-byte little-endian header (uint16 token 0xDDFF, 4 version bytes, uint16 value
   count, uint8 with-displacement, uint8 with-reference, uint32 avatar index, 32-byte avatar
   name, uint32 frame index, 12 reserved bytes, uint16 token 0xEEFF), then the float32 values.
@@ -48,6 +49,7 @@ UDP_PORT = 7002
 HEADER = struct.Struct("<H4BHBBI32sI12sH")
 assert HEADER.size == 64
 TOKEN1, TOKEN2 = 0xDDFF, 0xEEFF
+_TOKEN1_BYTES = struct.pack("<H", TOKEN1)
 MAX_VALUES = 4096
 
 _ROT = ("Yrotation", "Xrotation", "Zrotation")  # Axis Neuron's rotation order
@@ -325,11 +327,30 @@ class AxisSource(StreamSource):
         self.profile = self.decoder.profile
 
     def decode(self, data: bytes) -> Decoded | None:
-        return self.decoder.decode_text(data) if self.tcp else self.decoder.decode_binary(data)
+        if self.tcp and not data.startswith(_TOKEN1_BYTES):
+            return self.decoder.decode_text(data)
+        return self.decoder.decode_binary(data)
 
     def split_stream(self, buffer: bytes) -> tuple[list[bytes], bytes]:
-        *frames, rest = buffer.split(b"||")
-        return frames, rest
+        """Text frames end at `||`; binary ones (Axis can send those over TCP too) are as long
+        as their header says."""
+        buffer = buffer.lstrip()  # the line ends a text frame may leave before the next one
+        if not buffer.startswith(_TOKEN1_BYTES):
+            *frames, rest = buffer.split(b"||")
+            return frames, rest
+        frames = []
+        while len(buffer) >= HEADER.size and buffer.startswith(_TOKEN1_BYTES):
+            count = struct.unpack_from("<H", buffer, 6)[0]
+            size = HEADER.size + 4 * count
+            if count > MAX_VALUES:  # garbage: hand the header on to be counted, skip past it
+                frames.append(buffer[:HEADER.size])
+                buffer = buffer[HEADER.size:]
+                continue
+            if len(buffer) < size:
+                break
+            frames.append(buffer[:size])
+            buffer = buffer[size:]
+        return frames, buffer
 
 
 # --- encoding (the replay tool and the tests) ------------------------------------------------
