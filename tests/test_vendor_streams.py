@@ -164,8 +164,9 @@ def test_mvn_euler_and_position_types_and_split_samples(pose):
     from humdex.mocap.xsens import XsensSource
 
     src = XsensSource("127.0.0.1", 0)
-    # type 01, Y-up: position (x, y, z) is ours (z, x, y); 90 deg about Y-up's y is a yaw
-    records = b"".join(struct.pack(">i6f", i + 1, 0.1, 1.0 + 0.01 * i, 0.2, 0.0, 90.0, 0.0)
+    # type 01, Y-up centimetres: position (x, y, z) is ours (z, x, y) / 100; 90 deg about Y-up's
+    # y is a yaw
+    records = b"".join(struct.pack(">i6f", i + 1, 10.0, 100.0 + i, 20.0, 0.0, 90.0, 0.0)
                        for i in range(23))
     assert src.handle_datagram(mvn_header(b"01", 5, 23, len(records)) + records)
     frame = src.latest().value

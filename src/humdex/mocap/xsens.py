@@ -9,10 +9,10 @@ zero before), 2 reserved bytes, uint16 payload size. Then the items:
 
 - type 02, pose as quaternions (the one to choose): int32 segment ID, position x y z (m),
   rotation q1..q4 (re, i, j, k), in MVN's Z-up right-handed frame, which is humdex's own;
-- type 01, pose as Euler angles: ID, x y z, rotation x y z in degrees, Y-up right-handed
-  (MotionBuilder's frame): positions turn as (x, y, z) -> (z, x, y) like a Y-up BVH; the angles
-  are taken as R = Rz Ry Rx (MotionBuilder's XYZ order), an assumption this code could not check
-  against MVN;
+- type 01, pose as Euler angles (for MotionBuilder): ID, x y z in centimetres, rotation x y z
+  in degrees, Y-up right-handed: positions turn as (x, y, z) -> (z, x, y) like a Y-up BVH; the
+  angles compose as R = Ry Rx Rz (z first, then x, then y), the order Xsens' own Unity
+  live plugin applies them in (Unity's `Quaternion.Euler`);
 - type 03, positions only: ID, x y z (Z-up); orientations are then unknown (identity);
 - types 12 (character meta data, "key:value" text lines) and 13 (scaling) are read for the
   character name and otherwise ignored, as are all other types (counted in `ignored`).
@@ -91,8 +91,8 @@ def _euler_yup_to_ours(position, degrees) -> tuple[np.ndarray, np.ndarray]:
     r_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     r_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     r_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    rot = _Y_UP @ (r_z @ r_y @ r_x) @ _Y_UP.T
-    return _Y_UP @ np.asarray(position, dtype=float), matrix_to_quaternion(rot)
+    rot = _Y_UP @ (r_y @ r_x @ r_z) @ _Y_UP.T
+    return _Y_UP @ (0.01 * np.asarray(position, dtype=float)), matrix_to_quaternion(rot)
 
 
 class MvnDecoder:
@@ -158,7 +158,7 @@ class MvnDecoder:
                     point = np.asarray(numbers[:3], float)
                     if np.isfinite(point).all():
                         fingers[FINGER_SEGMENTS[k - n_body - n_props]] = (
-                            _Y_UP @ point if kind == "01" else point)
+                            _Y_UP @ (0.01 * point) if kind == "01" else point)
                     else:
                         self._finger_fault = "non-finite number"
                 continue
