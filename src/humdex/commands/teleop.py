@@ -11,8 +11,9 @@ _EPILOG = """sources:
   --body  synthetic | vmc://HOST:PORT (SlimeVR, default port 39539) | bvh:FILE[?loop=1]
           | xsens://HOST:PORT[?character=N] (MVN, 9763) | rokoko://HOST:PORT[?actor=NAME] (14043)
           | axis://HOST:PORT (TCP text, 7001) | axis+udp://HOST:PORT (binary, 7002)
-            [?skeleton=FILE.bvh]
-  --hands synthetic | body (the fingers of an xsens/axis/rokoko --body) | manus://HOST:PORT[?left=SERIAL&right=SERIAL] | openxr+redis://HOST:PORT
+            [?skeleton=axis-studio|FILE.bvh]
+  --hands synthetic | body (the fingers an xsens/axis/rokoko --body streams)
+          | manus://HOST:PORT[?left=SERIAL&right=SERIAL] | openxr+redis://HOST:PORT
           | keypoints:FILE.npy[?rate=30&side=right&format=mediapipe21] | vdhand-csv:FILE
           | vdmocap:SDK_LIBRARY | none
 keys (terminal): f follow, h hold, i idle, space/e e-stop (default pose at once), q quit;
