@@ -118,6 +118,19 @@ def _humdex(*args, timeout=60):
                           timeout=timeout)
 
 
+def test_a_namespaced_skeleton_file_serves_axis_streams(shared):
+    """A Mixamo take ("mixamorig:" names) as the Axis skeleton: the profile's names are matched
+    as the file spells them."""
+    path = shared("data", "mocap", "freebvh_mixamo.bvh")
+    src, stats = _receive(f"axis+udp://127.0.0.1:{free_port()}", path, seconds=1.0, speed=1.0)
+    assert src.health.malformed == 0 and src.health.received > 0.8 * stats.datagrams
+    motion = load_bvh_motion(path)
+    frame = src.latest().value
+    both = frame.present & motion.present
+    np.testing.assert_allclose(frame.positions[both], motion.positions[stats.frames - 1][both],
+                               atol=1e-5)
+
+
 def test_replay_cli_sends_and_refuses_bad_arguments(tmp_path):
     path = axis_motion_file(tmp_path, frames=30)
     port = free_port()

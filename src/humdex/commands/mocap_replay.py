@@ -30,6 +30,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="mediapipe21 keypoints (T, 21, 3) or (T, 2, 21, 3) sent as glove data "
                              "(xsens, rokoko)")
     parser.add_argument("--hand-side", default="right", help="side of a one-hand --hands file")
+    parser.add_argument("--profile", default="auto", metavar="NAME|map.yaml",
+                        help="skeleton profile of FILE for xsens/rokoko (default: detected)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, got {args.seconds}")
     replayer = StreamReplayer(args.file, args.uri, loop=args.loop, speed=args.speed,
-                              tpose_s=args.tpose, hands=args.hands, hand_side=args.hand_side)
+                              tpose_s=args.tpose, hands=args.hands, hand_side=args.hand_side,
+                              profile=args.profile)
     print(f"humdex mocap replay: sending {args.file} as {args.uri}; receive with "
           f"--body {receiver_uri(args.uri, args.file)}", file=sys.stderr, flush=True)
     try:

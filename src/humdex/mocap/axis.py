@@ -35,7 +35,7 @@ import numpy as np
 
 from humdex.errors import ParseError
 from humdex.mocap.bvh import Bvh, read_bvh, resolve_units, resolve_up, to_world
-from humdex.mocap.skeletons import detect_profile
+from humdex.mocap.skeletons import Profile, detect_profile
 from humdex.mocap.stream import (
     FINGERS,
     Decoded,
@@ -215,8 +215,11 @@ class AxisDecoder:
             self.layouts = {None: read_bvh(skeleton)}
         first = next(iter(self.layouts.values()))
         self.names = first.names
-        self.profile = detect_profile(self.names)
-        mapping = self.profile.resolve(self.names)
+        detected = detect_profile(self.names)
+        mapping = detected.resolve(self.names)
+        # the profile's names as this skeleton spells them (a "prefix:" namespace, other case)
+        self.profile = Profile(detected.name, {c: (n,) for c, n in mapping.items()},
+                               description=detected.description)
         if builtin in BUILTIN_SKELETONS:
             self.scale, self.up = 0.01, "y"
         else:

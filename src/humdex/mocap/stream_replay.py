@@ -67,7 +67,7 @@ class StreamReplayer:
 
     def __init__(self, path: str | Path, uri: str, loop: bool = False, speed: float = 1.0,
                  tpose_s: float = 2.0, hands: str | Path | None = None,
-                 hand_side: str = "right") -> None:
+                 hand_side: str = "right", profile: str = "auto") -> None:
         if not (np.isfinite(speed) and speed > 0):
             raise ConfigError(f"--speed must be a positive number, got {speed}")
         if not (np.isfinite(tpose_s) and tpose_s >= 0):
@@ -88,7 +88,7 @@ class StreamReplayer:
         else:
             from humdex.mocap.bvh import load_bvh_motion
 
-            motion = load_bvh_motion(path)
+            motion = load_bvh_motion(path, profile=profile)
             self.frame_time = float(np.median(np.diff(motion.timestamps))) if len(motion) > 1 else 1 / 60
             self.frames = [motion.frame(i) for i in range(len(motion))]
             self.rest_frame = motion.rest if motion.rest is not None else self.frames[0]
