@@ -178,7 +178,8 @@ def test_the_replay_lead_in_calibrates_a_t_pose(tmp_path, scheme):
 @pytest.mark.parametrize("scheme", ["xsens", "axis"])
 def test_teleop_follows_a_replayed_suit_stream(tmp_path, scheme):
     """`humdex teleop --body xsens://...` (or axis://) against the replay tool: the loop follows
-    the streamed motion and the simulated G1 stays up; the summary counts the source. (The
+    the streamed motion and the simulated G1 stays up; the summary (what --stats writes) counts
+    the source, junk datagrams by reason. (The
     calibration is the file's rest pose, saved beforehand, so a slow start under load cannot
     miss the replay's T-pose lead-in; capturing it is the test above.)"""
     from humdex.teleop.calibration import TPoseCalibration
@@ -191,16 +192,36 @@ def test_teleop_follows_a_replayed_suit_stream(tmp_path, scheme):
     replayer = StreamReplayer(path, uri, loop=True, tpose_s=0.5)
     thread = threading.Thread(target=replayer.run, kwargs={"seconds": 40}, daemon=True)
     thread.start()
+    stop = threading.Event()
+
+    def garbage():  # UDP only: a second sender's junk, among the suit's datagrams
+        import socket
+
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        while not stop.wait(0.1):
+            tx.sendto(b"MXTP02" + b"\0" * 4, ("127.0.0.1", int(uri.rsplit(":", 1)[1])))
+        tx.close()
+
+    junk = threading.Thread(target=garbage, daemon=True)
+    if scheme == "xsens":
+        junk.start()
     time.sleep(0.2)
     try:
         summary = run_session(SessionOptions(
             body=receiver_uri(uri, path), hands="body", robot="sim", robot_mode="kinematic",
             seconds=4.0, follow=True, calibration=str(calibration)))
     finally:
+        stop.set()
         replayer.stop()
         thread.join(3)
+        if junk.is_alive():
+            junk.join(3)
     name = "xsens" if scheme == "xsens" else "axis"
-    assert summary["loop"]["sources"][name]["received"] > 50
-    assert summary["loop"]["sources"][name]["malformed"] == 0
+    counts = summary["loop"]["sources"][name]
+    assert counts["received"] > 50
+    if scheme == "xsens":  # junk that arrived while the session listened: counted by reason
+        assert counts["malformed"] > 0 and set(counts["errors"]) == {"truncated header"}
+    else:
+        assert counts["malformed"] == 0
     assert summary["transitions"][0]["to"] == "follow"
     assert summary["fell"] is False and summary["robot_steps"] > 50
