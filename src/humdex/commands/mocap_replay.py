@@ -17,33 +17,31 @@ then, in another shell: humdex teleop --body URI (printed at start).
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.validate import existing_file, nonnegative_float, positive_float
+
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = _EPILOG
-    parser.add_argument("file", help="BVH file to play")
+    parser.add_argument("file", type=existing_file, help="BVH file to play")
     parser.add_argument("--as", dest="uri", required=True, metavar="URI", help="stream to send")
     parser.add_argument("--loop", action="store_true", help="start over at the end of the file")
-    parser.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
-    parser.add_argument("--tpose", type=float, default=2.0, metavar="S",
+    parser.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1)")
+    parser.add_argument("--tpose", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds of the file's rest pose sent first, for T-pose calibration")
-    parser.add_argument("--seconds", type=float, default=None, help="stop after this long")
-    parser.add_argument("--hands", metavar="FILE.npy", default=None,
+    parser.add_argument("--seconds", type=positive_float, default=None, help="stop after this long")
+    parser.add_argument("--hands", metavar="FILE.npy", type=existing_file, default=None,
                         help="mediapipe21 keypoints (T, 21, 3) or (T, 2, 21, 3) sent as glove data "
                              "(xsens, rokoko)")
-    parser.add_argument("--hand-side", default="right", help="side of a one-hand --hands file")
+    parser.add_argument("--hand-side", choices=("left", "right"), default="right", help="side of a one-hand --hands file")
     parser.add_argument("--profile", default="auto", metavar="NAME|map.yaml",
                         help="skeleton profile of FILE for xsens/rokoko (default: detected)")
 
 
 def run(args: argparse.Namespace) -> int:
     import json
-    import math
     import sys
 
-    from humdex.errors import ConfigError
     from humdex.mocap.stream_replay import StreamReplayer, receiver_uri
 
-    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise ConfigError(f"--seconds must be a positive number, got {args.seconds}")
     replayer = StreamReplayer(args.file, args.uri, loop=args.loop, speed=args.speed,
                               tpose_s=args.tpose, hands=args.hands, hand_side=args.hand_side,
                               profile=args.profile)
