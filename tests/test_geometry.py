@@ -51,6 +51,7 @@ def test_quat_mul_and_rotate_compose_like_scipy(rots):
     np.testing.assert_allclose(g.quat_to_matrix(g.quat_mul(_wxyz(a), _wxyz(b))), (a * b).as_matrix(), atol=1e-12)
     v = np.random.default_rng(0).normal(size=(250, 3))
     np.testing.assert_allclose(g.quat_rotate(_wxyz(a), v), a.apply(v), atol=1e-12)
+    np.testing.assert_allclose(g.quat_to_matrix(g.quat_conjugate(_wxyz(a))), a.inv().as_matrix(), atol=1e-12)
     # one quaternion against many (broadcasting), and the scalar twins on plain floats
     np.testing.assert_allclose(g.quat_to_matrix(g.quat_mul(_wxyz(a[0]), _wxyz(b))), (a[0] * b).as_matrix(),
                                atol=1e-12)

@@ -7,7 +7,8 @@ import pytest
 
 from humdex.errors import ConfigError
 from humdex.frames import JOINT_INDEX, HumanMotion
-from humdex.mocap.body_model import Skeleton, quat_mul
+from humdex.geometry import quat_conjugate, quat_mul
+from humdex.mocap.body_model import Skeleton
 from humdex.mocap.synthetic import body_pose
 from humdex.mocap.tracker_sets import (
     TRACKER_SEGMENT,
@@ -48,10 +49,6 @@ def _measure(model, motion):
 def _angle(a, b):
     """Rotation angle between unit quaternions, row by row."""
     return 2 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=-1)), 0, 1))
-
-
-def _conj(q):
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
 def test_sets_and_bad_configurations():
@@ -104,7 +101,7 @@ def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(spar
                                 walk_deg_per_sqrt_s=0.0, noise_deg=0.0, seed=seed)
         measured, drift = _measure(model, operator)
         true = operator.quaternions[:, JOINT_INDEX["chest"]]
-        err = quat_mul(measured["chest"], _conj(true))  # world-frame error: a pure yaw
+        err = quat_mul(measured["chest"], quat_conjugate(true))  # world-frame error: a pure yaw
         np.testing.assert_allclose(err[:, 1:3], 0, atol=1e-9)
         yaw = 2 * np.arctan2(err[:, 3], err[:, 0])
         t = operator.timestamps - operator.timestamps[0]
@@ -115,7 +112,7 @@ def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(spar
     for seed in range(200):
         model = TrackerSetModel(("hip",), drift_deg_per_min=0, walk_deg_per_sqrt_s=0.5,
                                 noise_deg=0, seed=seed)
-        err = quat_mul(_measure(model, operator)[0]["hip"][-1], _conj(operator.quaternions[-1, 0]))
+        err = quat_mul(_measure(model, operator)[0]["hip"][-1], quat_conjugate(operator.quaternions[-1, 0]))
         walks.append(2 * np.arctan2(err[3], err[0]))
     span = operator.timestamps[-1] - operator.timestamps[0]
     assert np.degrees(np.std(walks)) == pytest.approx(0.5 * np.sqrt(span), rel=0.15)

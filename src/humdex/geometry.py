@@ -16,6 +16,7 @@ __all__ = [
     "IDENTITY_QUAT",
     "axis_rotation",
     "matrix_to_quat",
+    "quat_conjugate",
     "quat_from_axis_angle",
     "quat_mul",
     "quat_mul_scalar",
@@ -90,6 +91,7 @@ def _quat_candidates() -> np.ndarray:
 
 _QUAT_CANDIDATES = _quat_candidates()
 _CANDIDATE_OFFSET = np.eye(4).reshape(16)
+_CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -122,6 +124,11 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b, dtype=float)
     outer = a[..., :, None] * b[..., None, :]
     return outer.reshape((*outer.shape[:-2], 16)) @ _PRODUCT_FORMS
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    """Conjugates of quaternions (..., 4): the inverse rotation of a unit quaternion."""
+    return np.asarray(q, dtype=float) * _CONJUGATE
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -14,13 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from humdex import geometry
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame
 from humdex.geometry import quat_mul_scalar, quat_normalize_scalar, quat_rotate_scalar
-
-# Old names of the quaternion helpers, kept until every importer uses humdex.geometry.
-IDENTITY, _qmul, _qrot = geometry.IDENTITY_QUAT, quat_mul_scalar, quat_rotate_scalar
-quat_mul, quat_rotate, quat_from_axis_angle = geometry.quat_mul, geometry.quat_rotate, geometry.quat_from_axis_angle
 
 #: Parent of each canonical joint (None for the root).
 PARENTS: dict[str, str | None] = {

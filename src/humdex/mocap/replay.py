@@ -18,8 +18,8 @@ import numpy as np
 
 from humdex.errors import ParseError
 from humdex.frames import HAND_FORMATS, HandKeypoints, HumanFrame, HumanMotion
-from humdex.retarget.hand.keypoints import FORMAT_SIZES
 from humdex.mocap.base import MocapSource, PacedThread
+from humdex.retarget.hand.keypoints import FORMAT_SIZES
 
 
 class _Paced(MocapSource):

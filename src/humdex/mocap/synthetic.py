@@ -17,8 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HandKeypoints, HumanFrame
-from humdex.geometry import IDENTITY_QUAT as IDENTITY
-from humdex.geometry import quat_mul_scalar, quat_rotate_scalar
+from humdex.geometry import IDENTITY_QUAT, quat_mul_scalar, quat_rotate_scalar
 from humdex.mocap.base import MocapSource, PacedThread
 from humdex.mocap.body_model import DEFAULT_HEIGHT_M, Skeleton
 
@@ -121,7 +120,7 @@ def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
     """Local rotations, pelvis position and the HumanFrame at program time t, with the feet
     kept on the ground (one forward kinematics pass: placing the feet only translates it)."""
     p = params_at(t)
-    local = [list(IDENTITY) for _ in CANONICAL_JOINTS]
+    local = [list(IDENTITY_QUAT) for _ in CANONICAL_JOINTS]
     j = JOINT_INDEX
     local[j["pelvis"]] = _rot(_Z, p["yaw"])
     local[j["spine"]] = _rot(_Y, 0.6 * p["lean"])

@@ -40,7 +40,14 @@ import numpy as np
 
 from humdex.errors import ConfigError
 from humdex.frames import CANONICAL_JOINTS, JOINT_INDEX, HumanFrame, HumanMotion
-from humdex.mocap.body_model import PARENTS, _qmul, _qrot, quat_mul
+from humdex.geometry import (
+    IDENTITY_QUAT,
+    quat_conjugate,
+    quat_mul,
+    quat_mul_scalar,
+    quat_rotate_scalar,
+)
+from humdex.mocap.body_model import PARENTS
 
 #: SlimeVR body trackers, and the canonical joint whose segment (the bone starting at that
 #: joint, as in a BVH) each one measures.
@@ -76,10 +83,6 @@ HIP_LEGS = 0.25
 
 def _unit(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def _conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
@@ -119,7 +122,7 @@ def _small_rotations(rng: np.random.Generator, n: int, sigma_rad: float) -> np.n
 def _extended_pelvis(left: np.ndarray, right: np.ndarray, hip: np.ndarray) -> np.ndarray:
     """SlimeVR's extendedPelvisYawRoll: the hip turned to the thighs' mean yaw and roll (its
     pitch, about the body's lateral axis (y here), removed from the correction)."""
-    r = quat_mul(_conj(hip), left + right)
+    r = quat_mul(quat_conjugate(hip), left + right)
     c = np.zeros_like(r)
     c[..., 0], c[..., 2] = r[..., 0], -r[..., 2]
     out = quat_mul(quat_mul(hip, r), c)
@@ -228,7 +231,7 @@ class TrackerSetFilter:
                 positions[j] = frame.positions[j].tolist()
                 continue
             # the bone rotates with its parent segment from where it was in the rest pose
-            o = _qrot(_qmul(quats[p], self._rest_inv[p]), self._bones[j])
+            o = quat_rotate_scalar(quat_mul_scalar(quats[p], self._rest_inv[p]), self._bones[j])
             positions[j] = [positions[p][0] + o[0], positions[p][1] + o[1], positions[p][2] + o[2]]
         nan3, nan4 = [np.nan] * 3, [np.nan] * 4
         return HumanFrame(frame.timestamp, np.array([p or nan3 for p in positions]),
@@ -247,18 +250,17 @@ class TrackerSetFilter:
                 p = -1 if parent is None else JOINT_INDEX[parent]
             self._parent.append(p)
             self._bones.append((rest.positions[j] - rest.positions[p]).tolist() if p >= 0 else None)
-        self._rest_inv = [_conj(_unit(r)).tolist() if ok else None
+        self._rest_inv = [quat_conjugate(_unit(r)).tolist() if ok else None
                           for r, ok in zip(rest.quaternions, present)]
 
 
-_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def infer(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Canonical joint -> the global orientation SlimeVR gives its segment, from the worn
     trackers' measured orientations (see the module docstring for the rules)."""
 
-    def first(*names, default=_IDENTITY):
+    def first(*names, default=IDENTITY_QUAT):
         return next((m[n] for n in names if n in m), default)
 
     q: dict[str, np.ndarray] = {}

@@ -84,15 +84,11 @@ _Y_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # (x, y, 
 
 
 def _euler_yup_to_ours(position, degrees) -> tuple[np.ndarray, np.ndarray]:
-    from humdex.mocap.bvh import matrix_to_quaternion
+    from humdex.geometry import axis_rotation, matrix_to_quat
 
-    rx, ry, rz = np.radians(degrees)
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
-    r_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    r_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    r_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    r_x, r_y, r_z = (axis_rotation(axis, a) for axis, a in enumerate(np.radians(degrees)))
     rot = _Y_UP @ (r_y @ r_x @ r_z) @ _Y_UP.T
-    return _Y_UP @ (0.01 * np.asarray(position, dtype=float)), matrix_to_quaternion(rot)
+    return _Y_UP @ (0.01 * np.asarray(position, dtype=float)), matrix_to_quat(rot)
 
 
 class MvnDecoder:
