@@ -35,7 +35,7 @@ class MinkBodyIK:
                                            orientation_cost=0.0) for k in self.point_names]
         self.link_ids = list(range(len(retargeter.active_links)))
         self.link_tasks = [mink.FrameTask(body, "body", position_cost=0.0, orientation_cost=float(w))
-                           for body, w in zip(retargeter.active_links, retargeter._w_active)]
+                           for body, w in zip(retargeter.active_links, retargeter._w_active, strict=True)]
         self.pelvis_task = mink.FrameTask("pelvis", "body", position_cost=30.0, orientation_cost=30.0)
         self.posture_task = mink.PostureTask(model, cost=float(np.sqrt(max(cfg.posture_weight, 1e-6))))
         self.tasks = [self.pelvis_task, self.posture_task, *self.point_tasks, *self.link_tasks]
@@ -82,9 +82,9 @@ class MinkBodyIK:
         r_root = quat_to_matrix(targets.root_quat[t])
         self.pelvis_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(targets.root_quat[t]), root))
         points = self._keypoint_targets(targets, t, root, r_root)
-        for name, task in zip(self.point_names, self.point_tasks):
+        for name, task in zip(self.point_names, self.point_tasks, strict=True):
             task.set_target(mink.SE3.from_translation(points[name]))
-        for i, task in zip(self.link_ids, self.link_tasks):
+        for i, task in zip(self.link_ids, self.link_tasks, strict=True):
             task.set_target(mink.SE3.from_rotation(mink.SO3.from_matrix(targets.link_mats[t, i])))
         first = self._last_time is None
         dt = 0.02 if first else max(timestamp - self._last_time, 1e-4)

@@ -39,7 +39,7 @@ def _errors(truth: HumanMotion, out: HumanMotion) -> dict:
     rel_t = truth.positions - truth.positions[:, :1]
     rel_o = out.positions - out.positions[:, :1]
     e = np.linalg.norm(rel_o - rel_t, axis=-1)[:, truth.present]
-    names = [n for n, p in zip(JOINT_INDEX, truth.present) if p]
+    names = [n for n, p in zip(JOINT_INDEX, truth.present, strict=True) if p]
     wrists = [names.index(j) for j in ("left_wrist", "right_wrist")]
     ankles = [names.index(j) for j in ("left_ankle", "right_ankle")]
     qw = [JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]]

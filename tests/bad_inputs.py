@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+
 from test_bvh import bvh_text, human_joints
 from test_episode import make_recording
 
@@ -69,7 +70,7 @@ def walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0, column=3, hei
         text = text[:close] + chain + text[close:]
         extra = np.zeros((frames, depth))
         head_lines = text.split("\nMOTION\n")[1].splitlines()
-        rows = [" ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra)]
+        rows = [" ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra, strict=True)]
         text = text.split("\nMOTION\n")[0] + "\nMOTION\n" + "\n".join(head_lines[:2] + rows) + "\n"
     return text
 

@@ -6,8 +6,14 @@ import pytest
 import torch
 
 from humdex.errors import HumdexError
-from humdex.policy.act.data import (ChunkDataset, Episode, load_lerobot_dataset, split_by_episode,
-                                    synthetic_episodes, write_recording)
+from humdex.policy.act.data import (
+    ChunkDataset,
+    Episode,
+    load_lerobot_dataset,
+    split_by_episode,
+    synthetic_episodes,
+    write_recording,
+)
 from humdex.policy.act.normalization import Normalizer, compute_stats
 from humdex.record.human import state_from_action
 from humdex.record.lerobot import export_lerobot
@@ -31,7 +37,7 @@ def test_reads_the_export_with_frames_at_training_resolution(tmp_path, source):
     root = _export(tmp_path, source)
     loaded = load_lerobot_dataset(root, image_size=(24, 32))
     assert loaded.embodiment == "robot" and len(loaded.episodes) == 3
-    for got, want in zip(loaded.episodes, source):
+    for got, want in zip(loaded.episodes, source, strict=True):
         np.testing.assert_allclose(got.states, want.states, rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(got.actions, want.actions, rtol=1e-6, atol=1e-6)
         assert got.frames.dtype == np.uint8 and got.frames.shape == (12, 24, 32, 3)
@@ -51,7 +57,7 @@ def test_human_data_state_is_the_previous_action(tmp_path, source):
     root = _export(tmp_path, source, human=True)
     loaded = load_lerobot_dataset(root, image_size=None)
     assert loaded.embodiment == "human"
-    for got, want in zip(loaded.episodes, source):
+    for got, want in zip(loaded.episodes, source, strict=True):
         assert got.embodiment == "human" and len(got) == len(want) - 1  # first frame dropped
         np.testing.assert_allclose(got.actions, want.actions[1:], rtol=1e-6)
         np.testing.assert_allclose(got.states, state_from_action(want.actions[:-1]), rtol=1e-6)

@@ -15,12 +15,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_inputs import (bvh, build_material, deep_bvh, edit_json, empty_recording, millimetres,
-                        nan_stats, npz, torn_data_json_without_journal, truncated, walk_bvh,
-                        write, write_motion, zero_std)
 
+from bad_inputs import (
+    build_material,
+    bvh,
+    deep_bvh,
+    edit_json,
+    empty_recording,
+    millimetres,
+    nan_stats,
+    npz,
+    torn_data_json_without_journal,
+    truncated,
+    walk_bvh,
+    write,
+    write_motion,
+    zero_std,
+)
 from humdex.cli import main
-
 
 
 @pytest.fixture(scope="module")
@@ -407,8 +419,8 @@ def test_every_option_has_help_and_the_help_names_only_real_commands():
 
 
 def test_an_unreachable_redis_names_the_option_that_chooses_it():
-    from humdex.bus.redis_bus import BusConnectionError, RedisBus
     from conftest import free_port
+    from humdex.bus.redis_bus import BusConnectionError, RedisBus
 
     bus = RedisBus.from_url(f"redis://127.0.0.1:{free_port()}/0")
     with pytest.raises(BusConnectionError, match="pass --robot URL"):  # deploy has no --redis

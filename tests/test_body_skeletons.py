@@ -53,7 +53,7 @@ def test_relaxed_stance_maps_to_a_relaxed_robot(tmp_path):
     rt.calibrate(human.rest)  # the T-pose
     qpos = rt.retarget_motion(human)
     roll = np.degrees(qpos[-1, 7:][list(ROLL.values())])
-    assert np.all(np.abs(roll) < 3.0), dict(zip(ROLL, roll.round(2)))
+    assert np.all(np.abs(roll) < 3.0), dict(zip(ROLL, roll.round(2), strict=True))
     # and the pose is the human's: straight arms and legs, feet on the floor
     assert summarize(robot_limb_errors(human.positions, qpos))["mean_limb_direction_error_deg"] < 2.0
     assert np.abs(sole_heights(qpos[-1:])).min() < 2e-3

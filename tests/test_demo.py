@@ -59,11 +59,10 @@ def test_teleop_from_slimevr_packets_on_loopback(tmp_path):
     import time
 
     from conftest import free_port
-    from test_vmc import slimevr_bundle
-
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import body_locals
     from humdex.teleop.run import SessionOptions, run_session
+    from test_vmc import slimevr_bundle
 
     port = free_port()
     sk = Skeleton.from_height(1.75)

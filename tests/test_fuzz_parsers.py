@@ -14,10 +14,10 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from test_bvh import bvh_text, human_joints
-from test_vmc import slimevr_bundle
 
 from humdex.errors import HumdexError, ParseError
+from test_bvh import bvh_text, human_joints
+from test_vmc import slimevr_bundle
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 _TMP = Path(tempfile.mkdtemp(prefix="humdex-fuzz-"))
@@ -160,7 +160,7 @@ def test_npy_reader_refuses_anything_but_a_whole_numeric_array(raw):
 
 def _in_bounds(values, low, high) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
-               for v, lo, hi in zip(values, low, high))
+               for v, lo, hi in zip(values, low, high, strict=True))
 
 
 @st.composite

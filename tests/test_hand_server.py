@@ -29,7 +29,7 @@ def test_follow_is_low_pass_filtered_clipped_and_state_written_back(redis_server
     clock = {"ms": 5_000_000}
     server = _server(redis_server.url, clock)
     client = redis.Redis(port=redis_server.port)
-    lo, hi = wuji_joint_limits("right")
+    _lo, hi = wuji_joint_limits("right")
     target = hi + 0.2  # beyond the limits, inside the margin: clipped
     _write(client, target, clock["ms"])
     first = server.tick().copy()

@@ -9,12 +9,12 @@ import av
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_episode import make_recording, robot_frame
 
 from humdex.cli import main
 from humdex.record.episode import EpisodeWriter, episode_name
 from humdex.record.human import state_from_action
 from humdex.record.lerobot import DatasetError, LeRobotDataset, export_lerobot
+from test_episode import make_recording, robot_frame
 
 SIZE = (64, 48)
 

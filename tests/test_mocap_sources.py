@@ -36,7 +36,9 @@ def test_synthetic_program_covers_the_motions():
     assert tpose.position("pelvis")[2] - op.frame_at(21.0).position("pelvis")[2] > 0.2
     assert abs(op.frame_at(21.0).position("left_ankle")[2] - tpose.position("left_ankle")[2]) < 1e-6
     # turning changes the heading, stepping lifts one foot at a time
-    yaw = lambda f: np.arctan2(*(f.position("left_hip") - f.position("right_hip"))[[0, 1]])
+    def yaw(f):
+        return np.arctan2(*(f.position("left_hip") - f.position("right_hip"))[[0, 1]])
+
     assert yaw(op.frame_at(25.0)) < -0.5 and yaw(op.frame_at(27.0)) > 0.5
     lifts = [op.frame_at(t).position("left_ankle")[2] - op.frame_at(t).position("right_ankle")[2]
              for t in np.arange(30.0, 33.0, 0.05)]
@@ -47,7 +49,9 @@ def test_synthetic_program_covers_the_motions():
 
 
 def test_synthetic_hands_open_close_and_pinch():
-    d = lambda h, a, b: np.linalg.norm(h.points[a] - h.points[b])
+    def d(h, a, b):
+        return np.linalg.norm(h.points[a] - h.points[b])
+
     open_, closed = hands_pose(4.6), hands_pose(5.5)
     for side in ("left", "right"):
         assert open_[side].format == "mediapipe21" and open_[side].points.shape == (21, 3)
@@ -83,8 +87,8 @@ def _manus_record(serial: str, points: np.ndarray) -> str:
 
 def test_manus_pull_socket_receives_both_gloves():
     import zmq
-    from conftest import free_port
 
+    from conftest import free_port
     from humdex.mocap.manus import ManusSource
 
     port = free_port()
@@ -133,7 +137,7 @@ def _openxr_message(side: str, points: np.ndarray, stamp: float, active: bool = 
     from humdex.retarget.hand.keypoints import OPENXR26_JOINTS
 
     msg = {"is_active": active, "timestamp": stamp}
-    for name, p in zip(OPENXR26_JOINTS, points):
+    for name, p in zip(OPENXR26_JOINTS, points, strict=True):
         msg[f"{side.capitalize()}Hand{name}"] = [list(map(float, p)), [1.0, 0.0, 0.0, 0.0]]
     return json.dumps(msg)
 
@@ -176,7 +180,6 @@ def test_openxr_redis_keys_are_read_as_humdex_publishes_them(redis_server):
 
 def test_bvh_replay_is_paced_in_real_time():
     from conftest import shared_path
-
     from humdex.mocap.replay import BvhReplay
 
     replay = BvhReplay(shared_path("data", "mocap", "cmu_01_01.bvh"))
@@ -222,7 +225,6 @@ def test_bvh_replay_loops_and_ends():
 
 def test_keypoint_replay_from_npy(tmp_path):
     from conftest import shared_path
-
     from humdex.errors import ParseError
     from humdex.mocap.replay import KeypointReplay
 
@@ -248,7 +250,7 @@ def test_keypoint_replay_from_npy(tmp_path):
     with pytest.raises(ParseError, match="positive number of Hz"):
         KeypointReplay(path, rate_hz=float("nan"))
     bad.write_text("junk")
-    with pytest.raises(ParseError, match="not a readable .npy array") as info:
+    with pytest.raises(ParseError, match=r"not a readable \.npy array") as info:
         KeypointReplay(bad)
     assert "allow_pickle" not in str(info.value)
 

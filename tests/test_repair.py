@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 
-from test_episode import jpeg, make_recording, robot_frame
-
 from humdex.cli import main
 from humdex.record import episode as ep
 from humdex.record.episode import EpisodeWriter, episode_name, episode_state, load_episode
 from humdex.record.repair import repair_recording
+from test_episode import jpeg, make_recording, robot_frame
 
 
 def _interrupted(root, index, frames, torn_tail=True, torn_image=False):

@@ -105,10 +105,7 @@ def test_unknown_format_and_wrong_model_side_are_one_line_errors(tiny_model, tmp
 
 def test_shipped_default_model_is_used_without_model_and_tracks_the_real_hand(tmp_path, capsys):
     from conftest import shared_path
-
-    from humdex.retarget.hand.evaluation import REAL_RECORDING, default_model_path
-
-    from humdex.retarget.hand.evaluation import make_retargeter
+    from humdex.retarget.hand.evaluation import REAL_RECORDING, default_model_path, make_retargeter
 
     for side in ("left", "right"):
         assert default_model_path(side).stat().st_size < 1_000_000

@@ -10,8 +10,8 @@ import time
 
 import numpy as np
 import pytest
-from conftest import free_port
 
+from conftest import free_port
 from humdex.mocap.axis import AXIS_NEURON_JOINTS, builtin_skeleton, bvh_text
 from humdex.mocap.bvh import load_bvh_motion
 from humdex.mocap.stream_replay import StreamReplayer, receiver_uri

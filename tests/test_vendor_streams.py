@@ -434,7 +434,7 @@ def test_loopback_sockets_count_garbage_and_keep_delivering(pose):
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         for _ in range(20):
-            for s, g in zip(srcs, goods):
+            for s, g in zip(srcs, goods, strict=True):
                 tx.sendto(g[: len(g) // 2], s.address)
                 tx.sendto(g, s.address)
                 time.sleep(0.002)

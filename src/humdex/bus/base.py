@@ -10,6 +10,7 @@ counted and dropped like a NaN.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -140,10 +141,8 @@ class Bus(ABC):
         text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
         text = text.strip()
         if text.startswith('"'):  # also accept a JSON string
-            try:
+            with contextlib.suppress(ValueError):
                 text = json.loads(text)
-            except ValueError:
-                pass
         if text not in keys.HAND_MODES:
             self._warn(name, f"mode must be one of {'/'.join(keys.HAND_MODES)}")
             return None
@@ -209,7 +208,7 @@ class Bus(ABC):
                 sample.hand_mode[side] = mode
         if raw[0] is not None:  # a publisher is on the bus: is its key set TWIST2's?
             extra = len(keys.twist2_command_keys(self.robot)) - 1  # read last by _command_names
-            values = dict(zip(names[-extra:], raw[-extra:]))
+            values = dict(zip(names[-extra:], raw[-extra:], strict=True))
             for name, dim in keys.twist2_command_keys(self.robot).items():
                 if name == names[0]:
                     value, decoded = raw[0], body
@@ -258,7 +257,7 @@ class Bus(ABC):
         if body is None or stamp is None:
             return None
         hands = {}
-        for side, value, name in zip(sides, raw[2:], names[2:]):
+        for side, value, name in zip(sides, raw[2:], names[2:], strict=True):
             q = self._vector(name, value, keys.HAND_DOF)
             if q is not None:
                 hands[side] = q

@@ -23,8 +23,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from humdex.errors import HumdexError
     from humdex.commands.retarget_hand import check_out_folder
+    from humdex.errors import HumdexError
     from humdex.retarget.hand import dataset
 
     if args.frames < 1:
@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     data = dataset.build(args.frames, args.side, args.seed, progress=not args.quiet)
     path = dataset.save(data, args.out)
-    print(json.dumps({"out": str(path), "frames": int(len(data["qpos"])), "side": args.side,
+    print(json.dumps({"out": str(path), "frames": len(data["qpos"]), "side": args.side,
                       "seed": args.seed, "seconds": round(time.perf_counter() - start, 2),
                       "label_ms_per_frame": round(float(data["label_seconds_per_frame"]) * 1e3, 3)}))
     return 0

@@ -26,7 +26,12 @@ def register(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from humdex.bus.redis_bus import RedisBus
     from humdex.config import load_config
-    from humdex.robots.hand_server import HandServer, HandServerConfig, LoopbackTestDriver, WujihandpyDriver
+    from humdex.robots.hand_server import (
+        HandServer,
+        HandServerConfig,
+        LoopbackTestDriver,
+        WujihandpyDriver,
+    )
 
     cfg = load_config(HandServerConfig, args.config, side=args.side, redis=args.redis, serial=args.serial,
                       rate_hz=args.rate_hz, cutoff_hz=args.cutoff_hz, driver=args.driver)

@@ -10,7 +10,15 @@ HELP = "train the learned hand retargeter (finger-wise MLP) on pairs from `humde
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from humdex.validate import existing_file, nonnegative_float, nonnegative_int, open_fraction, output_file, positive_float, positive_int
+    from humdex.validate import (
+        existing_file,
+        nonnegative_float,
+        nonnegative_int,
+        open_fraction,
+        output_file,
+        positive_float,
+        positive_int,
+    )
 
     parser.add_argument("dataset", type=existing_file, help=".npz from `humdex hand dataset`")
     parser.add_argument("--out", required=True, type=output_file(".safetensors"), help="output .safetensors (a .json copy of its config is written beside it)")
@@ -34,12 +42,12 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
     from humdex.commands.retarget_hand import check_out_folder
     from humdex.errors import HumdexError
     from humdex.retarget.hand import dataset, mlp
     from humdex.retarget.hand.kinematics import WujiHandKinematics
-
-    import math
 
     finite = all(math.isfinite(v) for v in (args.val_fraction, args.lr, args.pinch_weight, args.tip_weight))
     if not finite or args.epochs < 1 or args.batch_size < 2 or not 0 < args.val_fraction < 0.5 or args.lr <= 0 or args.pinch_weight <= 0 or args.tip_weight < 0:
@@ -58,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
                        progress=not args.quiet)
     path = mlp.save(result.model, result.config, args.out)
     t = result.config.training
-    print(json.dumps({"out": str(path), "side": side, "pairs": int(len(data["qpos"])),
+    print(json.dumps({"out": str(path), "side": side, "pairs": len(data["qpos"]),
                       "epochs_run": t["epochs_run"], "best_epoch": t["best_epoch"],
                       "best_val_joint_rmse_rad": round(float(t["best_val_joint_rmse_rad"]), 5),
                       "train_seconds": round(result.seconds, 2)}))

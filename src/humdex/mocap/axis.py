@@ -166,14 +166,14 @@ class _FramePlan:
                         slots.append([])
                     slots[k].append((j, _ROTATION_AXES[name], col))
                     k += 1
-        self.slots = [tuple(np.array(v) for v in zip(*slot)) for slot in slots]
+        self.slots = [tuple(np.array(v) for v in zip(*slot, strict=True)) for slot in slots]
         self.n = len(self.parents)
 
     def transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         local_t = self.offsets.copy()
         for axis, pairs in enumerate(self.pos_cols):
             if pairs:
-                joints, cols = zip(*pairs)
+                joints, cols = zip(*pairs, strict=True)
                 local_t[list(joints), axis] = values[list(cols)]
         local_r = np.broadcast_to(np.eye(3), (self.n, 3, 3)).copy()
         for joints, axes, cols in self.slots:
@@ -304,7 +304,7 @@ class AxisDecoder:
         # the End Sites, placed as the skeleton's own kinematics place them, in one conversion
         local = np.array([pos[t] + rot[t] @ ends[t] for t in tips]).reshape(-1, 3)
         world_tips = dict(zip(tips, to_world(local, np.broadcast_to(np.eye(3), (len(tips), 3, 3)),
-                                             self.scale, self.up)[0]))
+                                             self.scale, self.up)[0], strict=True))
         out = {}
         for side, (wrist, chains) in self._hand_rows.items():
             pts = [[world_p[r] for r in chain] + ([world_tips[chain[-1]]]

@@ -325,7 +325,7 @@ class _Parser:
         self.end_sites.append((parent, offset))
 
     def _header_value(self, label: str, kind: type):
-        lineno, tokens, text = self.src.next(f"'{label}'")
+        lineno, _tokens, text = self.src.next(f"'{label}'")
         if not text.startswith(label):
             raise self.src.error(lineno, f"expected '{label}', got {text[:30]!r}")
         value = text[len(label):].strip()
@@ -359,7 +359,7 @@ class _Parser:
             motion = np.fromiter(map(float, itertools.chain.from_iterable(tokens)), dtype=float,
                                  count=num_frames * num_channels)
         except ValueError:
-            for (lineno, _), line_tokens in zip(rows, tokens):
+            for (lineno, _), line_tokens in zip(rows, tokens, strict=True):
                 for tok in line_tokens:
                     try:
                         float(tok)
@@ -526,6 +526,11 @@ def _canonical_pose(transforms: tuple[np.ndarray, np.ndarray], rows: np.ndarray,
 
 
 __all__ = [
-    "Bvh", "read_bvh", "load_bvh_motion", "to_world", "detect_up_axis",
-    "detect_scale", "UNIT_SCALES",
+    "UNIT_SCALES",
+    "Bvh",
+    "detect_scale",
+    "detect_up_axis",
+    "load_bvh_motion",
+    "read_bvh",
+    "to_world",
 ]

@@ -108,7 +108,7 @@ class StreamReplayer:
 
         loaded = KeypointReplay(path, format="mediapipe21", side=side)  # checks the file
         points = loaded.points - loaded.points[:, :, :1]  # (T, sides, 21, 3), wrist-relative
-        by_side = dict(zip(loaded.sides, np.moveaxis(points, 1, 0)))
+        by_side = dict(zip(loaded.sides, np.moveaxis(points, 1, 0), strict=True))
         other = "left" if side == "right" else "right"
         if other not in by_side:
             by_side[other] = by_side[side] * np.array([1.0, -1.0, 1.0])

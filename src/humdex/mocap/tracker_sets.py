@@ -188,7 +188,7 @@ class TrackerSetFilter:
         self.rng = np.random.default_rng(model.seed)
         #: tracker -> heading drift rate (rad/s), drawn once per session
         self.drift_rates = dict(zip(ALL_TRACKERS, np.radians(
-            self.rng.normal(0.0, model.drift_deg_per_min, len(ALL_TRACKERS))) / 60.0))
+            self.rng.normal(0.0, model.drift_deg_per_min, len(ALL_TRACKERS))) / 60.0, strict=True))
         self._walk = np.zeros(len(ALL_TRACKERS))
         self._t0: float | None = None
         self._last_t = 0.0
@@ -251,7 +251,7 @@ class TrackerSetFilter:
             self._parent.append(p)
             self._bones.append((rest.positions[j] - rest.positions[p]).tolist() if p >= 0 else None)
         self._rest_inv = [quat_conjugate(_unit(r)).tolist() if ok else None
-                          for r, ok in zip(rest.quaternions, present)]
+                          for r, ok in zip(rest.quaternions, present, strict=True)]
 
 
 

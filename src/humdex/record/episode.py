@@ -18,6 +18,7 @@ Folders written by HumDex's or TWIST2's own recorders (data.json only) load the 
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -167,10 +168,8 @@ class EpisodeWriter:
         `extra_info` (e.g. the recorder's timing stats) is merged into info."""
         if self._closed:
             return self.path / DATA_FILE
-        try:
+        with contextlib.suppress(OSError):
             os.fsync(self._journal)
-        except OSError:
-            pass
         os.close(self._journal)
         self._closed = True
         try:

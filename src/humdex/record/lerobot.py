@@ -144,7 +144,7 @@ def feature_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     stats = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0),
              "count": np.array([len(x)])}
     for q, value in zip(QUANTILES, np.quantile(x, QUANTILES, axis=0), strict=True):
-        stats[f"q{int(round(q * 100)):02d}"] = value
+        stats[f"q{round(q * 100):02d}"] = value
     return stats
 
 
@@ -287,9 +287,9 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     prepared = [p for p in prepared if len(p.frames) > 0]
     if not prepared:
         raise DatasetError(f"{recording}: every episode is too short to export")
-    fps = int(round(prepared[0].fps))
+    fps = round(prepared[0].fps)
     for p in prepared:
-        if int(round(p.fps)) != fps:
+        if round(p.fps) != fps:
             raise DatasetError(f"{p.name}: fps {p.fps} differs from {fps}")
     first = _decode_image(prepared[0].images[0])
     height, width = first.shape[:2]

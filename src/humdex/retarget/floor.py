@@ -63,4 +63,4 @@ class FloorTracker:
 
     def track(self, timestamps: np.ndarray, clearance: np.ndarray) -> np.ndarray:
         """Offsets (T,) after each of T frames, continuing from the current state."""
-        return np.array([self.update(float(t), float(c)) for t, c in zip(timestamps, clearance)])
+        return np.array([self.update(float(t), float(c)) for t, c in zip(timestamps, clearance, strict=True)])

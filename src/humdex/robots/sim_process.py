@@ -181,7 +181,7 @@ class SimLoop:
         ticks are chained (`_tick_chained`), one bus round trip each instead of two.
         """
         dt = self.robot.control_dt
-        total = None if seconds is None else int(round(seconds / dt))
+        total = None if seconds is None else round(seconds / dt)
         bar = None
         if progress and total is not None:
             from tqdm import tqdm

@@ -21,7 +21,12 @@ from safetensors.torch import load_file, save_file
 from humdex.errors import AssetError
 from humdex.policy.act.configuration_act import ACTConfig
 from humdex.policy.act.modeling_act import ACTPolicy
-from humdex.policy.act.normalization import EmbodimentStats, Normalizer, stats_from_json, stats_to_json
+from humdex.policy.act.normalization import (
+    EmbodimentStats,
+    Normalizer,
+    stats_from_json,
+    stats_to_json,
+)
 
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
@@ -90,9 +95,9 @@ def read_checkpoint_files(path: str | Path) -> tuple[ACTConfig, dict, dict[str, 
 def load_weights_into(policy: torch.nn.Module, path: str | Path) -> None:
     """Copy a checkpoint's network weights into `policy` (its stats are left as they are)."""
     policy = _unwrap(policy)
-    try:  # safetensors raises its own error type on a garbage or truncated file
+    try:
         weights = load_file(str(Path(path) / WEIGHTS))
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - safetensors' own error type on a garbage or truncated file
         raise AssetError(f"{Path(path) / WEIGHTS}: not a readable safetensors file "
                          f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
     try:

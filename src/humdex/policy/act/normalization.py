@@ -57,7 +57,7 @@ def compute_stats(states: np.ndarray, actions: np.ndarray, std_floor: float = DE
         action_mean=actions.mean(0).tolist(),
         action_std=np.maximum(actions.std(0), std_floor).tolist(),
         source=source,
-        frames=int(len(states)),
+        frames=len(states),
     )
 
 

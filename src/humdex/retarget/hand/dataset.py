@@ -60,7 +60,7 @@ def generate_human(frames: int, side: str, rng: np.random.Generator, progress: b
         raise HumdexError(f"need at least one frame, got {frames}")
     parts: list[tuple[np.ndarray, hh.HandShape, int]] = []
     mix = {k: float((mix or MIX).get(k, 0.0)) for k in KINDS}
-    budget = {k: int(round(v * frames)) for k, v in mix.items()}
+    budget = {k: round(v * frames) for k, v in mix.items()}
     budget["motion"] += frames - sum(budget.values())
     bar = tqdm(total=frames, desc="human hands", unit="frame", disable=not progress)
 
@@ -82,7 +82,7 @@ def generate_human(frames: int, side: str, rng: np.random.Generator, progress: b
     while left["canonical"] > 0:  # each pose solved once per hand, then small variations of it
         shape = hh.HandShape.random(rng)
         poses = np.stack([hh.canonical_pose(name, shape, rng) for name in names])
-        copies = poses[None] + rng.normal(0.0, 0.03, size=(CANONICAL_COPIES,) + poses.shape)
+        copies = poses[None] + rng.normal(0.0, 0.03, size=(CANONICAL_COPIES, *poses.shape))
         copies[0] = poses
         batch = hh.couple(hh.clip_to_ranges(copies.reshape(-1, 5, 4)))[: left["canonical"]]
         add(batch, shape, "canonical")

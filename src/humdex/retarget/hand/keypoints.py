@@ -147,7 +147,7 @@ def palm_points(points, format: str) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if format == "fingertips5":
         raise ParseError("fingertips5 carries no palm points: it is already in the wrist frame")
     if format == "vdhand20":
-        chains = arr.reshape(arr.shape[:-2] + (5, 4, 3))
+        chains = arr.reshape((*arr.shape[:-2], 5, 4, 3))
         return chains[..., 1:, 0, :].mean(axis=-2), chains[..., 1, 1, :], chains[..., 2, 1, :], chains[..., 4, 1, :]
     w, i, m, little = PALM_INDICES[format]
     return arr[..., w, :], arr[..., i, :], arr[..., m, :], arr[..., little, :]
@@ -157,7 +157,7 @@ def fingertips(points, format: str) -> np.ndarray:
     """The five fingertips (..., 5, 3) in the source coordinates (VDHand: extrapolated)."""
     arr = _as_points(points, format)
     if format == "vdhand20":
-        chains = arr.reshape(arr.shape[:-2] + (5, 4, 3))
+        chains = arr.reshape((*arr.shape[:-2], 5, 4, 3))
         last, before = chains[..., 3, :], chains[..., 2, :]
         return last + VDHAND_TIP_EXTENSION * (last - before)
     return arr[..., list(FINGERTIP_INDICES[format]), :]
