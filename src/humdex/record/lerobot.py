@@ -35,6 +35,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -195,7 +196,7 @@ class _VideoFile:
             options.update({"crf": str(crf), "preset": preset, "tune": "fastdecode",
                             "x264-params": f"keyint={gop}:min-keyint={gop}:scenecut=0"})
         try:
-            self.stream = self.container.add_stream(codec, rate=fps, options=options)
+            self.stream = cast("av.VideoStream", self.container.add_stream(codec, rate=fps, options=options))
         except Exception as exc:  # unknown codec in this PyAV build
             self.container.close()
             raise DatasetError(f"video codec {codec!r} is not available in PyAV here: {exc}") from exc
@@ -361,7 +362,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
         for ep_index, p in enumerate(prepared):
             n = len(p.frames)
             # data file (one row group per episode)
-            if data_writer is not None and data_path.stat().st_size / 2**20 > options.data_files_size_in_mb:
+            if data_writer is not None and data_path is not None and data_path.stat().st_size / 2**20 > options.data_files_size_in_mb:
                 data_writer.close()
                 data_writer = None
                 data_cursor.advance()
@@ -404,14 +405,14 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                 if k % options.image_stats_every == 0:
                     samples.append(rgb[::8, ::8])
                 bar.update(1)
-            samples = np.stack(samples)
-            all_samples.append(samples)
+            sample_array = np.stack(samples)
+            all_samples.append(sample_array)
             all_state.append(p.state)
             all_action.append(p.action)
 
             ep_stats = {
                 STATE_KEY: feature_stats(p.state), ACTION_KEY: feature_stats(p.action),
-                VIDEO_KEY: image_stats(samples), "timestamp": feature_stats(timestamps),
+                VIDEO_KEY: image_stats(sample_array), "timestamp": feature_stats(timestamps),
                 "frame_index": feature_stats(frame_index),
                 "episode_index": feature_stats(np.full(n, ep_index)),
                 "index": feature_stats(np.arange(global_index, global_index + n)),
@@ -434,8 +435,8 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                 "embodiment": embodiment,
                 "source_episode": p.name,
             }
-            for feature, stats in ep_stats.items():
-                for stat, value in stats.items():
+            for feature, feature_stat in ep_stats.items():
+                for stat, value in feature_stat.items():
                     row[f"stats/{feature}/{stat}"] = np.asarray(value).tolist()
             rows.append(row)
             global_index += n
@@ -455,7 +456,7 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
     state_all, action_all = np.concatenate(all_state), np.concatenate(all_action)
     n_all = len(state_all)
     ep_lengths = [r["length"] for r in rows]
-    stats = {
+    stats: dict[str, dict[str, np.ndarray]] = {
         STATE_KEY: feature_stats(state_all), ACTION_KEY: feature_stats(action_all),
         VIDEO_KEY: image_stats(np.concatenate(all_samples)),
         "timestamp": feature_stats(np.concatenate([np.arange(m) / fps for m in ep_lengths])),
@@ -542,17 +543,21 @@ class _VideoReader:
             raise DatasetError(f"video file missing: {path}")
         self.path = path
         self.container = av.open(str(path))
-        self.stream = self.container.streams.video[0]
+        self.stream: av.VideoStream = self.container.streams.video[0]
         self.stream.thread_type = "AUTO"
         self.pid = os.getpid()
 
     def decode(self, start_s: float, stop_s: float, fps: float) -> list[np.ndarray]:
         """Frames with start_s <= t < stop_s (timestamps to within half a frame)."""
         tb = self.stream.time_base
+        if tb is None:
+            raise DatasetError(f"{self.path}: the video stream has no time base")
         half = 0.5 / fps
         self.container.seek(max(0, int((start_s - half) / tb)), stream=self.stream, backward=True)
         frames = []
         for frame in self.container.decode(self.stream):
+            if frame.pts is None:
+                continue  # a frame without a timestamp cannot be placed in the range
             t = float(frame.pts * tb)
             if t < start_s - half:
                 continue
