@@ -53,7 +53,7 @@ def nonnegative_float(text: str) -> float:
 
 def positive_int(text: str) -> int:
     """An integer >= 1 (a count of frames, steps, a batch size)."""
-    value = _number(text, int)
+    value = int(_number(text, int))
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
@@ -61,7 +61,7 @@ def positive_int(text: str) -> int:
 
 def nonnegative_int(text: str) -> int:
     """An integer >= 0 (an index, a thread count where 0 means the default)."""
-    value = _number(text, int)
+    value = int(_number(text, int))
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
     return value
@@ -69,7 +69,7 @@ def nonnegative_int(text: str) -> int:
 
 def port(text: str) -> int:
     """A TCP port number, 1 to 65535."""
-    value = _number(text, int)
+    value = int(_number(text, int))
     if not 1 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"expected a port from 1 to 65535, got {text!r}")
     return value

@@ -273,8 +273,8 @@ def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
 
     def pose(joint: str) -> tuple[np.ndarray, np.ndarray]:
         i = JOINT_INDEX[joint]
-        while not frame.present[i] and PARENTS[CANONICAL_JOINTS[i]] is not None:
-            i = JOINT_INDEX[PARENTS[CANONICAL_JOINTS[i]]]
+        while not frame.present[i] and (parent := PARENTS[CANONICAL_JOINTS[i]]) is not None:
+            i = JOINT_INDEX[parent]
         return np.asarray(frame.positions[i], dtype=float), np.asarray(frame.quaternions[i], dtype=float)
 
     out = {}

@@ -56,7 +56,9 @@ class FloorTracker:
         # still: the window holds two samples or more and spans still_time (within a frame: after
         # a gap longer than still_time nothing is known of the foot in between), and the foot
         # held its height
-        span_ok = len(times) >= 2 and timestamp - times[0] >= cfg.still_time - (timestamp - last)
+        if last is None or len(times) < 2:
+            return self.offset
+        span_ok = timestamp - times[0] >= cfg.still_time - (timestamp - last)
         if span_ok and max(heights) - min(heights) <= cfg.still_range:  # standing: the floor is here
             self.offset += (clearance - self.offset) * (1.0 - math.exp(-(timestamp - last) / cfg.time_constant))
         return self.offset

@@ -72,6 +72,11 @@ def stats_from_json(data: dict) -> dict[str, EmbodimentStats]:
 class Normalizer(nn.Module):
     """Stacked stats of several embodiments as buffers (E, D); samples pick theirs by index."""
 
+    state_mean: torch.Tensor
+    state_std: torch.Tensor
+    action_mean: torch.Tensor
+    action_std: torch.Tensor
+
     def __init__(self, stats: dict[str, EmbodimentStats]):
         super().__init__()
         if not stats:
