@@ -12,6 +12,7 @@ import logging
 import sys
 import threading
 import time
+from typing import TextIO
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -197,10 +198,10 @@ def bus_publisher(bus):
 class StatusPrinter:
     """Prints the loop's one-line status to a terminal once per `every_s`."""
 
-    def __init__(self, loop: TeleopLoop, every_s: float = 1.0, stream=sys.stderr) -> None:
+    def __init__(self, loop: TeleopLoop, every_s: float = 1.0, stream: TextIO | None = None) -> None:
         self.loop = loop
         self.every_s = every_s
-        self.stream = stream
+        self.stream = sys.stderr if stream is None else stream  # the stderr of now, not of import
         self._next = 0.0
         self.enabled = bool(getattr(stream, "isatty", lambda: False)())
 
