@@ -124,7 +124,13 @@ def _mirror_quat(q) -> list[float]:
 def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
     """Local rotations, pelvis position and the HumanFrame at program time t, with the feet
     kept on the ground (one forward kinematics pass: placing the feet only translates it)."""
-    p = params_at(t)
+    return pose_from_params(params_at(t), t, skeleton)
+
+
+def pose_from_params(p: dict[str, float], t: float, skeleton: Skeleton
+                     ) -> tuple[list, list[float], HumanFrame]:
+    """`_pose` for explicit pose parameters (PARAMS; `t` phases the stepping and stamps the
+    frame): what scripted operators (humdex.tasks.operator) start their own poses from."""
     local = [list(IDENTITY) for _ in CANONICAL_JOINTS]
     j = JOINT_INDEX
     local[j["pelvis"]] = _rot(_Z, p["yaw"])

@@ -252,6 +252,25 @@ def load_g1_sim_model(hands: bool = True, camera: bool = True):
             return mujoco.MjModel.from_xml_path(str(path))
         except ValueError:
             pass  # a stale or damaged cache entry is rebuilt below
+    return _build_and_cache(hands, camera)[0]
+
+
+def load_g1_sim_spec(hands: bool = True, camera: bool = True):
+    """The robot's `mujoco.MjSpec` parsed from the cached XML (built once), for scenes that add
+    objects around the robot (humdex.tasks) without rebuilding the robot."""
+    import mujoco
+
+    path = model_cache_path(hands, camera)
+    xml = _XML_MEMO.get(path.name)
+    if xml is None and path.is_file():
+        xml = path.read_text()
+    if xml is None:
+        xml = _build_and_cache(hands, camera)[1]
+    return mujoco.MjSpec.from_string(xml)
+
+
+def _build_and_cache(hands: bool, camera: bool):
+    path = model_cache_path(hands, camera)
     spec = build_g1_spec(hands, camera)
     model = spec.compile()
     xml = spec.to_xml()
@@ -263,7 +282,7 @@ def load_g1_sim_model(hands: bool = True, camera: bool = True):
         tmp.replace(path)
     except OSError:
         pass  # caching is an optimisation; the asset folder may be read-only (tests, CI)
-    return model
+    return model, xml
 
 
 def export_xml(path: str | Path, hands: bool = True, camera: bool = True) -> Path:

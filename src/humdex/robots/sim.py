@@ -46,12 +46,14 @@ POLICY_TIMES_KEPT = 180_000
 
 class SimRobot(Robot):
     """The simulated robot. `mode`: "policy", "kinematic" or "auto" (policy when the file is present);
-    `pd`: "native" (MuJoCo evaluates TWIST2's PD law, the default) or "python" (the same law in NumPy)."""
+    `pd`: "native" (MuJoCo evaluates TWIST2's PD law, the default) or "python" (the same law in NumPy);
+    `model`: a compiled MjModel of the robot in a larger scene (its hands must match `hands`)."""
 
     control_dt = 1.0 / tw.POLICY_HZ
 
     def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native"):
+                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native",
+                 model=None):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
@@ -72,7 +74,8 @@ class SimRobot(Robot):
         # With hands mounted the wrists use the real robot's gains (see twist2.pd_gains).
         self.wrist_gains = ("real" if self.has_hands else "sim") if wrist_gains == "auto" else wrist_gains
         self.gains = tw.pd_gains(self.wrist_gains)
-        self.model = load_g1_sim_model(hands=self.has_hands, camera=camera)
+        # `model`: a compiled scene holding this robot and more (humdex.tasks adds task objects)
+        self.model = model if model is not None else load_g1_sim_model(hands=self.has_hands, camera=camera)
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
         self.substeps = int(round(self.control_dt / self.model.opt.timestep))
