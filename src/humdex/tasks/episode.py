@@ -42,26 +42,29 @@ def task_model(task: Task, camera: bool = True):
 
 
 class TaskScene:
-    """A task's scene and the simulated robot standing in it (physics mode only)."""
+    """A task's scene and the simulated robot standing in it (physics mode only; `still`: a scene
+    for pictures only, where the kinematic robot will do since nothing is stepped)."""
 
-    def __init__(self, task: Task, mode: str = "auto", camera: bool = True) -> None:
+    def __init__(self, task: Task, mode: str = "auto", camera: bool = True, still: bool = False) -> None:
         from humdex.robots.g1_model import HAND_PREFIX
         from humdex.robots.sim import SimRobot
         from humdex.assets.wuji import WUJI_PALM_BODY
         from humdex.tasks.scene import hand_geoms
 
-        if mode == "kinematic":
-            raise ConfigError(KINEMATIC_REFUSAL)
         from humdex.assets.twist2 import twist2_policy_available
 
-        if mode == "auto" and not twist2_policy_available():
+        if still:
+            mode = "kinematic"
+        elif mode == "kinematic" or (mode == "auto" and not twist2_policy_available()):
             raise ConfigError(KINEMATIC_REFUSAL)
         self.task = task
-        self.robot = SimRobot(mode="policy", hands=True, camera=camera, model=task_model(task, camera))
+        self.robot = SimRobot(mode="kinematic" if still else "policy", hands=True, camera=camera,
+                              model=task_model(task, camera))
         self.model, self.data = self.robot.model, self.robot.data
         self.hand_geoms = hand_geoms(self.model)
         self.all_hand_geoms = np.concatenate(list(self.hand_geoms.values()))
         self.palm = {s: self.model.body(HAND_PREFIX[s] + WUJI_PALM_BODY[s]).id for s in ("left", "right")}
+        self._shoulder = {s: self.model.body(f"{s}_shoulder_pitch_link").id for s in ("left", "right")}
         self.params: dict = {}
         self.variant: str | None = None
         self.seed: int | None = None
@@ -81,6 +84,9 @@ class TaskScene:
         """The robot hand's grasp point (world) and palm rotation (world) now."""
         rot = self.data.xmat[self.palm[side]].reshape(3, 3)
         return self.data.xpos[self.palm[side]] + rot @ GRASP_POINT[side], rot.copy()
+
+    def shoulder(self, side: str) -> np.ndarray:
+        return self.data.xpos[self._shoulder[side]].copy()
 
     def pelvis(self) -> np.ndarray:
         return self.robot.pelvis_position
@@ -122,8 +128,7 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     task = scene.task
     params = scene.reset(variant, seed)
     rng = np.random.default_rng([seed, 1])  # the operator's own randomness, fixed by the seed
-    operator = ScriptedOperator(task.phases(scene), scene.grasp_pose, rng)
-    operator.robot_pelvis = scene.pelvis
+    operator = ScriptedOperator(task.phases(scene), scene, rng)
     bus = InProcessBus()
     runner = SimRobotRunner(scene.robot, bus, realtime=False)
     body_stage = BodyStage()

@@ -31,8 +31,9 @@ SIDES = ("left", "right")
 #: Robot grasp point in the Wuji palm frame (+x out of the palm, +y thumb side on the right hand,
 #: +z toward the fingers): where the centre of a held object sits, in front of the palm.
 GRASP_POINT = {"right": np.array([0.045, -0.020, 0.075]), "left": np.array([0.045, 0.020, 0.075])}
-#: Robot/human arm length ratio the operator assumes (its feedback absorbs the error).
-ARM_SCALE = 0.7
+#: Robot/human arm length ratio the operator assumes, shoulder to grasp point (its feedback
+#: absorbs the error).
+ARM_SCALE = 0.75
 POSITION_GAIN = 1.5  #: 1/s, integral feedback on the robot grasp point error
 ROTATION_GAIN = 1.5  #: 1/s, on the robot palm orientation error
 MAX_CORRECTION_M = 0.15  #: bound of the position correction (human space)
@@ -40,6 +41,8 @@ MAX_CORRECTION_RAD = 0.8  #: bound of the orientation correction
 #: The robot follows with about this delay: the operator compares what it sees with where it
 #: asked the hand to be this long ago (a person does not push harder on a lag).
 LAG_S = 0.3
+STANCE_GAIN = 1.5  #: 1/s: the operator walks back toward its spot when the robot drifts from it
+MAX_WALK_MPS = 0.3
 TREMOR_M = 0.0015  #: amplitude of the physiological tremor (8-11 Hz), metres
 
 
@@ -96,13 +99,17 @@ def _mat(q) -> np.ndarray:
 class ScriptedOperator:
     """Plays a task script; `step(t)` returns the operator's HumanFrame and hand keypoints at t.
 
-    `robot_pose(side)` is the loop's eyes: the robot's grasp point and palm rotation now (world).
+    `eyes` is what the operator watches: `eyes.grasp_pose(side)` the robot's grasp point and palm
+    rotation now (world), `eyes.shoulder(side)` the robot's shoulder position (world).
     """
 
-    def __init__(self, phases: list[Phase], robot_pose: Callable[[str], tuple[np.ndarray, np.ndarray]],
-                 rng: np.random.Generator, height_m: float = 1.75, settle_s: float = 2.0) -> None:
+    def __init__(self, phases: list[Phase], eyes, rng: np.random.Generator, height_m: float = 1.75,
+                 settle_s: float = 2.0) -> None:
         self.skeleton = Skeleton.from_height(height_m)
-        self.robot_pose = robot_pose
+        self.robot_pose = eyes.grasp_pose
+        self.robot_shoulder = eyes.shoulder
+        self.robot_pelvis = eyes.pelvis
+        self._home: np.ndarray | None = None  #: where the robot stood at lock-on (x, y)
         self.rng = rng
         jitter = rng.uniform(0.85, 1.15, size=len(phases))
         self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk) for p, j in zip(phases, jitter)]
@@ -154,7 +161,7 @@ class ScriptedOperator:
         _, root, frame = self._base_pose(0.0)
         shoulder = frame.position(f"{side}_shoulder") + np.r_[self.pelvis_xy, 0.0]
         sign = 1.0 if side == "left" else -1.0
-        return shoulder + np.array([0.10, 0.05 * sign, -0.50])
+        return shoulder + np.array([0.02, 0.06 * sign, -0.50])
 
     def _arm(self, side: str, shoulder: np.ndarray, parent: np.ndarray, wrist: np.ndarray,
              wrist_rot: np.ndarray | None) -> tuple[list, list, list]:
@@ -211,10 +218,11 @@ class ScriptedOperator:
                 shoulder = frame.position(f"{s}_shoulder") + np.r_[self.pelvis_xy, 0.0]
                 human_rot = self._forearm_rot(s, shoulder, frame)
             self._rot_offset[s] = human_rot.T @ rot  # robot palm = human wrist @ offset
-            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(pos)
+            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(s, pos)
             self.goal[s] = HandGoal(pos.copy(), rot.copy(), 0.0)
             self.wrist_rot[s] = human_rot
         self.neutral_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), 0.0) for s, g in self.goal.items()}
+        self._home = self.robot_pelvis()[:2].copy()
         self._locked = True
 
     def _forearm_rot(self, side: str, shoulder: np.ndarray, frame: HumanFrame) -> np.ndarray:
@@ -222,14 +230,13 @@ class ScriptedOperator:
         ls, le, _ = self._arm(side, shoulder, chest, self.wrist[side], None)
         return chest @ _mat(ls) @ _mat(le)
 
-    def _human_from_robot(self, p: np.ndarray) -> np.ndarray:
-        """Feed-forward guess of the human wrist for a robot grasp point (pelvis-relative, scaled)."""
-        human_pelvis = np.r_[self.pelvis_xy, self.skeleton.offsets[0, 2]]
-        robot_pelvis = self.robot_pelvis()
-        return human_pelvis + (p - robot_pelvis) / ARM_SCALE
+    def _human_shoulder(self, side: str) -> np.ndarray:
+        _, _, frame = self._base_pose(0.0)
+        return frame.position(f"{side}_shoulder") + np.r_[self.pelvis_xy, 0.0]
 
-    def robot_pelvis(self) -> np.ndarray:  # overridden by the episode (the robot's pelvis position)
-        return np.array([0.0, 0.0, 0.79])
+    def _human_from_robot(self, side: str, p: np.ndarray) -> np.ndarray:
+        """Feed-forward guess of the human wrist for a robot grasp point (shoulder-relative, scaled)."""
+        return self._human_shoulder(side) + (p - self.robot_shoulder(side)) / ARM_SCALE
 
     def _advance_phase(self, t: float) -> None:
         while not self.done and (self._phase_index < 0 or
@@ -255,6 +262,13 @@ class ScriptedOperator:
                     self.torso[key] = self._start_torso[key] + s * (target - self._start_torso[key])
                 if phase.walk is not None:
                     self.pelvis_xy = self.pelvis_xy + dt * np.asarray(phase.walk)
+                    self._home = self._home + dt * np.asarray(phase.walk)
+                else:  # keep the robot on its spot, as a person stepping after a drifting robot
+                    drift = (self._home - self.robot_pelvis()[:2]) * STANCE_GAIN
+                    speed = np.linalg.norm(drift)
+                    if speed > MAX_WALK_MPS:
+                        drift *= MAX_WALK_MPS / speed
+                    self.pelvis_xy = self.pelvis_xy + dt * drift
                 targets = phase.goals(self) if phase.goals else {}
                 for side, target in targets.items():
                     start = self.start_goal[side]
@@ -287,6 +301,6 @@ class ScriptedOperator:
             n = np.linalg.norm(rv)
             self._rot_corr[s] = Rotation.from_rotvec(rv if n <= MAX_CORRECTION_RAD else rv * (
                 MAX_CORRECTION_RAD / n)).as_matrix()
-            self.wrist[s] = self._human_from_robot(goal.pos) + self._pos_offset[s] + self._pos_corr[s]
+            self.wrist[s] = self._human_from_robot(s, goal.pos) + self._pos_offset[s] + self._pos_corr[s]
             self.wrist_rot[s] = self._rot_corr[s] @ goal.rot @ self._rot_offset[s].T
             self.grasp[s] = float(np.clip(goal.grasp, 0.0, 1.0))

@@ -200,6 +200,9 @@ class PickBread(Task):
         basket = lambda: np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]  # noqa: E731
         start_item = item.position(scene.data)
 
+        def raised(op):  # lift the hand above the table before reaching over it
+            return {"right": HandGoal(np.array([TABLE_NEAR_X - 0.08, start_item[1] - 0.08, TABLE_Z + 0.10]), rot, 0.0)}
+
         def at(offset, grasp, follow=False):
             def goals(op):
                 base = item.position(scene.data) if follow else start_item
@@ -218,16 +221,18 @@ class PickBread(Task):
 
         carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.05
         return [
-            Phase("approach", 1.8, at((0.0, -0.08, 0.04), 0.0)),
+            Phase("raise", 2.2, raised),
+            Phase("approach", 1.8, at((0.0, -0.08, 0.03), 0.0)),
             Phase("pre_grasp", 1.2, at((0.0, -0.005, 0.0), 0.0)),
-            Phase("pause", 0.5, at((0.0, -0.005, 0.0), 0.0)),
+            Phase("pause", 1.0, at((0.0, -0.005, 0.0), 0.0)),
             Phase("grasp", 0.9, at((0.0, -0.005, 0.0), 1.0)),
             Phase("lift", 1.1, carry(TABLE_Z + carry_h, 1.0)),
             Phase("transport", 1.8, over_basket(carry_h, 1.0)),
             Phase("lower", 0.8, over_basket(rest_h + 0.04, 1.0)),
             Phase("release", 0.8, over_basket(rest_h + 0.04, 0.0)),
             Phase("retreat", 1.0, over_basket(carry_h + 0.04, 0.0)),
-            Phase("return", 1.6, lambda op: {"right": HandGoal(op.neutral_goal["right"].pos, op.neutral_goal[
+            Phase("withdraw", 1.2, raised),
+            Phase("return", 1.4, lambda op: {"right": HandGoal(op.neutral_goal["right"].pos, op.neutral_goal[
                 "right"].rot, 0.0)}),
             Phase("wait", 4.0),
         ]
