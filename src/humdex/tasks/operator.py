@@ -31,18 +31,23 @@ SIDES = ("left", "right")
 #: Robot grasp point in the Wuji palm frame (+x out of the palm, +y thumb side on the right hand,
 #: +z toward the fingers): where the centre of a held object sits, in front of the palm.
 GRASP_POINT = {"right": np.array([0.045, -0.020, 0.075]), "left": np.array([0.045, 0.020, 0.075])}
-#: Robot/human arm length ratio the operator assumes, shoulder to grasp point (its feedback
-#: absorbs the error).
-ARM_SCALE = 0.75
-POSITION_GAIN = 1.5  #: 1/s, integral feedback on the robot grasp point error
+#: The robot wrist in the palm frame: the point the operator maps onto its own wrist (the palm
+#: root sits 41.5 mm past the wrist-yaw link along the forearm, +z of the palm frame).
+WRIST_IN_PALM = np.array([0.0, 0.0, -0.05])
+#: Robot/human arm length ratio the operator assumes, shoulder to wrist (its feedback absorbs
+#: the error).
+ARM_SCALE = 0.6
+POSITION_GAIN = 2.5  #: 1/s, integral feedback on the robot grasp point error
 ROTATION_GAIN = 1.5  #: 1/s, on the robot palm orientation error
-MAX_CORRECTION_M = 0.15  #: bound of the position correction (human space)
+MAX_CORRECTION_M = 0.35  #: bound of the position correction (human space)
 MAX_CORRECTION_RAD = 0.8  #: bound of the orientation correction
 #: The robot follows with about this delay: the operator compares what it sees with where it
 #: asked the hand to be this long ago (a person does not push harder on a lag).
 LAG_S = 0.3
 STANCE_GAIN = 1.5  #: 1/s: the operator walks back toward its spot when the robot drifts from it
 MAX_WALK_MPS = 0.3
+STANCE_DEADBAND_M = 0.02  #: drift the operator tolerates before stepping
+MAX_STANCE_OFFSET_M = 0.3  #: the operator never wanders further than this from its own spot
 TREMOR_M = 0.0015  #: amplitude of the physiological tremor (8-11 Hz), metres
 
 
@@ -72,6 +77,10 @@ class Phase:
     goals: Callable[["ScriptedOperator"], dict[str, HandGoal]] | None = None
     torso: dict[str, float] = field(default_factory=dict)
     walk: tuple[float, float] | None = None  #: operator walking velocity (x, y) m/s in this phase
+    #: watch until aligned: after `duration`, keep going (up to `max_wait` s more) until every
+    #: robot grasp point named by `goals` is within `tolerance` metres of its goal
+    tolerance: float | None = None
+    max_wait: float = 2.0
 
 
 def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,7 +121,8 @@ class ScriptedOperator:
         self._home: np.ndarray | None = None  #: where the robot stood at lock-on (x, y)
         self.rng = rng
         jitter = rng.uniform(0.85, 1.15, size=len(phases))
-        self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk) for p, j in zip(phases, jitter)]
+        self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait)
+                       for p, j in zip(phases, jitter)]
         self.settle_s = settle_s
         off = self.skeleton.offsets
         self._upper = {s: float(np.linalg.norm(off[JOINT_INDEX[f"{s}_elbow"]])) for s in SIDES}
@@ -165,7 +175,8 @@ class ScriptedOperator:
 
     def _arm(self, side: str, shoulder: np.ndarray, parent: np.ndarray, wrist: np.ndarray,
              wrist_rot: np.ndarray | None) -> tuple[list, list, list]:
-        """Local (shoulder, elbow, wrist) rotations reaching `wrist` with the elbow down and out."""
+        """Local (shoulder, elbow, wrist) rotations reaching `wrist`: the elbow down and out, or,
+        given the hand's orientation, swivelled so the forearm points where the hand does."""
         l1, l2 = self._upper[side], self._fore[side]
         d_vec = wrist - shoulder
         d = float(np.linalg.norm(d_vec))
@@ -173,6 +184,11 @@ class ScriptedOperator:
         u = d_vec / max(d, 1e-9)
         sign = 1.0 if side == "left" else -1.0
         hint = np.array([0.0, 0.5 * sign, -1.0])
+        if wrist_rot is not None:
+            # swivel the elbow so the forearm lines up with the hand, as a person's does (the
+            # wrist then stays near its neutral bend)
+            along = wrist_rot @ self._fore_dir[side]
+            hint = (wrist - l2 * along - shoulder) + 0.2 * hint
         v = hint - np.dot(hint, u) * u
         v /= max(np.linalg.norm(v), 1e-9)
         a = (l1 * l1 - l2 * l2 + d_clamped * d_clamped) / (2 * d_clamped)
@@ -218,7 +234,7 @@ class ScriptedOperator:
                 shoulder = frame.position(f"{s}_shoulder") + np.r_[self.pelvis_xy, 0.0]
                 human_rot = self._forearm_rot(s, shoulder, frame)
             self._rot_offset[s] = human_rot.T @ rot  # robot palm = human wrist @ offset
-            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(s, pos)
+            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(s, self._wrist_point(s, pos, rot))
             self.goal[s] = HandGoal(pos.copy(), rot.copy(), 0.0)
             self.wrist_rot[s] = human_rot
         self.neutral_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), 0.0) for s, g in self.goal.items()}
@@ -230,6 +246,11 @@ class ScriptedOperator:
         ls, le, _ = self._arm(side, shoulder, chest, self.wrist[side], None)
         return chest @ _mat(ls) @ _mat(le)
 
+    @staticmethod
+    def _wrist_point(side: str, grasp_pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """The robot wrist for a grasp point and palm rotation."""
+        return grasp_pos + rot @ (WRIST_IN_PALM - GRASP_POINT[side])
+
     def _human_shoulder(self, side: str) -> np.ndarray:
         _, _, frame = self._base_pose(0.0)
         return frame.position(f"{side}_shoulder") + np.r_[self.pelvis_xy, 0.0]
@@ -238,11 +259,22 @@ class ScriptedOperator:
         """Feed-forward guess of the human wrist for a robot grasp point (shoulder-relative, scaled)."""
         return self._human_shoulder(side) + (p - self.robot_shoulder(side)) / ARM_SCALE
 
+    def _phase_over(self, t: float) -> bool:
+        if self._phase_index < 0:
+            return True
+        phase = self.phases[self._phase_index]
+        elapsed = t - self._phase_start
+        if elapsed < phase.duration:
+            return False
+        if phase.tolerance is None or elapsed >= phase.duration + phase.max_wait:
+            return True
+        sides = phase.goals(self) if phase.goals else {}
+        return all(np.linalg.norm(self.robot_pose(s)[0] - g.pos) <= phase.tolerance for s, g in sides.items())
+
     def _advance_phase(self, t: float) -> None:
-        while not self.done and (self._phase_index < 0 or
-                                 t - self._phase_start >= self.phases[self._phase_index].duration):
+        while not self.done and self._phase_over(t):
             if self._phase_index >= 0:
-                self._phase_start += self.phases[self._phase_index].duration
+                self._phase_start = t
             self._phase_index += 1
             self.start_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()}
             self._start_torso = dict(self.torso)
@@ -264,11 +296,7 @@ class ScriptedOperator:
                     self.pelvis_xy = self.pelvis_xy + dt * np.asarray(phase.walk)
                     self._home = self._home + dt * np.asarray(phase.walk)
                 else:  # keep the robot on its spot, as a person stepping after a drifting robot
-                    drift = (self._home - self.robot_pelvis()[:2]) * STANCE_GAIN
-                    speed = np.linalg.norm(drift)
-                    if speed > MAX_WALK_MPS:
-                        drift *= MAX_WALK_MPS / speed
-                    self.pelvis_xy = self.pelvis_xy + dt * drift
+                    self._keep_stance(dt)
                 targets = phase.goals(self) if phase.goals else {}
                 for side, target in targets.items():
                     start = self.start_goal[side]
@@ -285,6 +313,20 @@ class ScriptedOperator:
             self._history.pop(0)
         return self._history[0][1]
 
+    def _keep_stance(self, dt: float) -> None:
+        """Step toward the spot when the robot drifted from it (deadband, bounded speed and reach)."""
+        err = self._home - self.robot_pelvis()[:2]
+        n = float(np.linalg.norm(err))
+        if n <= STANCE_DEADBAND_M:
+            return
+        vel = err * (STANCE_GAIN * (n - STANCE_DEADBAND_M) / n)
+        speed = float(np.linalg.norm(vel))
+        if speed > MAX_WALK_MPS:
+            vel *= MAX_WALK_MPS / speed
+        xy = self.pelvis_xy + dt * vel
+        off = float(np.linalg.norm(xy))
+        self.pelvis_xy = xy if off <= MAX_STANCE_OFFSET_M else xy * (MAX_STANCE_OFFSET_M / off)
+
     def _steer(self, t: float, dt: float) -> None:
         """Close the loop: integrate the robot's grasp point and palm errors (against the goal of
         LAG_S ago) into the human wrist."""
@@ -292,7 +334,8 @@ class ScriptedOperator:
         for s in SIDES:
             goal = self.goal[s]
             pos, rot = self.robot_pose(s)
-            corr = self._pos_corr[s] + POSITION_GAIN * dt * (lagged[s].pos - pos) / ARM_SCALE
+            want = self._wrist_point(s, lagged[s].pos, lagged[s].rot)
+            corr = self._pos_corr[s] + POSITION_GAIN * dt * (want - self._wrist_point(s, pos, rot)) / ARM_SCALE
             n = np.linalg.norm(corr)
             self._pos_corr[s] = corr if n <= MAX_CORRECTION_M else corr * (MAX_CORRECTION_M / n)
             err = Rotation.from_matrix(lagged[s].rot @ rot.T).as_rotvec()
@@ -301,6 +344,7 @@ class ScriptedOperator:
             n = np.linalg.norm(rv)
             self._rot_corr[s] = Rotation.from_rotvec(rv if n <= MAX_CORRECTION_RAD else rv * (
                 MAX_CORRECTION_RAD / n)).as_matrix()
-            self.wrist[s] = self._human_from_robot(s, goal.pos) + self._pos_offset[s] + self._pos_corr[s]
+            self.wrist[s] = (self._human_from_robot(s, self._wrist_point(s, goal.pos, goal.rot))
+                             + self._pos_offset[s] + self._pos_corr[s])
             self.wrist_rot[s] = self._rot_corr[s] @ goal.rot @ self._rot_offset[s].T
             self.grasp[s] = float(np.clip(goal.grasp, 0.0, 1.0))

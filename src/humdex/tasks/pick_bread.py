@@ -2,7 +2,8 @@
 
 Scene (metres, world frame: the robot stands at the origin facing +x):
 - a table, top surface TABLE_Z high, its near edge TABLE_NEAR_X in front of the robot;
-- a bread roll: an ellipsoid 9 x 6 x 5 cm, 50 g, soft contacts (humdex.tasks.scene);
+- a bread roll 9 x 6 x 5 cm, 50 g (a domed ellipsoid on a flat-bottomed core), soft contacts
+  (humdex.tasks.scene);
 - a basket: an open box 20 x 15 x 8 cm outside (5 mm walls), fixed on the table to the robot's
   left of the bread; its inner volume is what the predicate checks;
 - for the `object` variants an apple (sphere), a banana (capsule) or a leaf-like flat item
@@ -35,23 +36,23 @@ from humdex.tasks.scene import (
     set_material,
 )
 
-TABLE_Z = 0.76
-TABLE_NEAR_X = 0.23
+TABLE_Z = 0.80
+TABLE_NEAR_X = 0.18
 TABLE_HALF = (0.20, 0.42, 0.02)  #: table top half sizes (x depth, y width, thickness)
 TABLE_CENTRE = (TABLE_NEAR_X + TABLE_HALF[0], 0.0)
 BASKET_OUTER = (0.10, 0.075, 0.04)  #: half sizes of the basket's outer box
 BASKET_WALL = 0.005
-BASKET_POS = (0.35, 0.07)  #: basket centre (x, y) on the table
-SEEN_POS = (0.32, -0.17)  #: the bread's `seen` position (x, y)
+BASKET_POS = (0.30, 0.07)  #: basket centre (x, y) on the table
+SEEN_POS = (0.27, -0.17)  #: the bread's `seen` position (x, y)
 SEEN_JITTER = 0.01
 #: The `position` box (the human-data range): 22.5 x 18 cm around this centre.
-POSITION_BOX_CENTRE = (0.35, -0.17)
+POSITION_BOX_CENTRE = (0.30, -0.17)
 POSITION_BOX_HALF = (0.1125, 0.09)
 SEEN_RADIUS = 0.03  #: `unseen_position` keeps at least this far from the seen position
 ITEMS = ("bread", "apple", "banana", "leaf")
 CLOTHS = ("plain", "pink", "blue", "green")
 DISTRACTORS = ("cup", "block", "ball")
-DISTRACTOR_SPOTS = ((0.55, -0.33), (0.56, 0.30), (0.27, 0.33))
+DISTRACTOR_SPOTS = ((0.50, -0.33), (0.50, 0.30), (0.24, 0.33))
 LIFT_M = 0.03
 REST_SPEED = 0.05  #: m/s: an item slower than this rests
 
@@ -59,7 +60,10 @@ REST_SPEED = 0.05  #: m/s: an item slower than this rests
 def _item_geoms() -> dict[str, tuple[list[dict], float, float]]:
     """Item name -> (geoms, mass kg, resting centre height above the table)."""
     return {
-        "bread": ([{"type": "ellipsoid", "size": [0.045, 0.03, 0.025], "rgba": [0.78, 0.52, 0.25, 1]}], 0.05, 0.025),
+        # a roll with a flat bottom: a low box core under a domed (ellipsoid) crust
+        "bread": ([{"type": "box", "size": [0.04, 0.026, 0.012], "pos": [0, 0, -0.013],
+                    "rgba": [0.70, 0.45, 0.20, 1]},
+                   {"type": "ellipsoid", "size": [0.045, 0.03, 0.025], "rgba": [0.78, 0.52, 0.25, 1]}], 0.05, 0.025),
         "apple": ([{"type": "sphere", "size": [0.035, 0, 0], "rgba": [0.8, 0.1, 0.1, 1]}], 0.08, 0.035),
         "banana": ([{"type": "capsule", "size": [0.018, 0.05, 0], "quat": [0.7071, 0, 0.7071, 0],
                      "rgba": [0.95, 0.85, 0.2, 1]}], 0.07, 0.018),
@@ -219,12 +223,12 @@ class PickBread(Task):
                 return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), rot, grasp)}
             return goals
 
-        carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.05
+        carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.10  # the fingers under the item clear the rim
         return [
             Phase("raise", 2.2, raised),
             Phase("approach", 1.8, at((0.0, -0.08, 0.03), 0.0)),
             Phase("pre_grasp", 1.2, at((0.0, -0.005, 0.0), 0.0)),
-            Phase("pause", 1.0, at((0.0, -0.005, 0.0), 0.0)),
+            Phase("align", 0.6, at((0.0, -0.005, 0.0), 0.0), tolerance=0.012, max_wait=2.5),
             Phase("grasp", 0.9, at((0.0, -0.005, 0.0), 1.0)),
             Phase("lift", 1.1, carry(TABLE_Z + carry_h, 1.0)),
             Phase("transport", 1.8, over_basket(carry_h, 1.0)),

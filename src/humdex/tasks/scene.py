@@ -4,7 +4,9 @@ a third-person camera, tables, boxes, free objects and run-time material switchi
 The robot comes from the cached G1 + Wuji model (humdex.robots.g1_model) parsed back into an
 `MjSpec`, so a task scene adds its objects without rebuilding the robot. Contacts follow what
 keeps dexterous grasps stable in MuJoCo: elliptic friction cones with `impratio` > 1, condim 4
-(torsional friction) on every object geom, and slightly soft object contacts (`solref` 0.01 s).
+(torsional friction) on the fingers, condim 6 (torsional and rolling friction: a round item
+does not rock or roll forever) on every object geom, and slightly soft object contacts
+(`solref` 0.01 s).
 Every material a variant may need is compiled in; variants switch `model.geom_matid` at run
 time (no recompiling), and objects a variant does not use are parked out of sight on the
 floor, far from the robot.
@@ -22,10 +24,10 @@ THIRD_PERSON_CAMERA = "third_person"
 #: camera's view (each object its own slot along -y).
 PARK_POSITION = (3.0, -6.0, 0.2)
 #: Contact parameters of object geoms (see the module docstring).
-OBJECT_CONDIM = 4
+OBJECT_CONDIM = 6  #: sliding, torsional and rolling friction (a rolling item comes to rest)
 OBJECT_SOLREF = (0.01, 1.0)
 OBJECT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
-OBJECT_FRICTION = (1.0, 0.01, 0.0005)
+OBJECT_FRICTION = (1.0, 0.01, 0.002)
 IMPRATIO = 10.0
 
 
@@ -43,7 +45,7 @@ def task_spec(camera: bool = True):
     # Fingers get torsional friction too (condim of a contact is the larger of the pair's).
     for geom in spec.geoms:
         if geom.name and "finger" in geom.name and geom.name.endswith("_collision"):
-            geom.condim = OBJECT_CONDIM
+            geom.condim = 4
     spec.worldbody.add_camera(name=THIRD_PERSON_CAMERA, pos=[1.55, -1.05, 1.45],
                               xyaxes=[0.56, 0.83, 0.0, -0.36, 0.24, 0.9], fovy=50.0)
     return spec

@@ -1,0 +1,51 @@
+"""`humdex collect`: the task's scripted operator through the whole teleop stack, attempt after
+attempt, with the paper's collection figures (attempts, successes, rate, time, failure reasons)."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("collect",)
+HELP = "run a task's scripted operator through the teleop stack for N seeded attempts and report the collection figures"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, help="task name (see `humdex task list`)")
+    parser.add_argument("--variant", default="seen", help="task variant (default seen)")
+    parser.add_argument("--episodes", type=int, default=10, help="attempts (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first attempt; attempt k uses seed + k")
+    parser.add_argument("--out", help="folder for attempts.jsonl and figures.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+    from pathlib import Path
+
+    from humdex.errors import ConfigError
+    from humdex.tasks import get_task
+    from humdex.tasks.collect import collect
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be at least 1, got {args.episodes}")
+    task = get_task(args.task)
+    task.check_variant(args.variant)
+    out = Path(args.out) if args.out else None
+    lines = []
+
+    def report(result) -> None:
+        line = json.dumps(result.as_dict())
+        lines.append(line)
+        o = result.outcome
+        print(f"humdex collect: seed {result.seed}: {'success' if o.success else o.failure} "
+              f"at {o.time_s:.1f} s {o.subgoals}", file=sys.stderr, flush=True)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "attempts.jsonl").write_text("\n".join(lines) + "\n")
+
+    _, figures = collect(task, args.variant, range(args.seed, args.seed + args.episodes), on_result=report)
+    figures = {"task": task.name, "variant": args.variant, **figures}
+    if out is not None:
+        (out / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")
+    print(json.dumps(figures))
+    return 0
