@@ -48,7 +48,8 @@ STANCE_GAIN = 1.5  #: 1/s: the operator walks back toward its spot when the robo
 MAX_WALK_MPS = 0.3
 STANCE_DEADBAND_M = 0.02  #: drift the operator tolerates before stepping
 MAX_STANCE_OFFSET_M = 0.3  #: the operator never wanders further than this from its own spot
-TREMOR_M = 0.0015  #: amplitude of the physiological tremor (8-11 Hz), metres
+TREMOR_M = 0.0015
+MAX_RETRIES = 2  #: amplitude of the physiological tremor (8-11 Hz), metres
 
 
 def min_jerk(s: float) -> float:
@@ -81,6 +82,9 @@ class Phase:
     #: robot grasp point named by `goals` is within `tolerance` metres of its goal
     tolerance: float | None = None
     max_wait: float = 2.0
+    #: look and retry: when this phase ends and `redo[0](op)` is true, go back to the phase
+    #: named `redo[1]` (at most MAX_RETRIES times per episode), as a person re-grasps
+    redo: tuple[Callable[["ScriptedOperator"], bool], str] | None = None
 
 
 def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -121,8 +125,9 @@ class ScriptedOperator:
         self._home: np.ndarray | None = None  #: where the robot stood at lock-on (x, y)
         self.rng = rng
         jitter = rng.uniform(0.85, 1.15, size=len(phases))
-        self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait)
+        self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait, p.redo)
                        for p, j in zip(phases, jitter)]
+        self.retries = 0
         self.settle_s = settle_s
         off = self.skeleton.offsets
         self._upper = {s: float(np.linalg.norm(off[JOINT_INDEX[f"{s}_elbow"]])) for s in SIDES}
@@ -275,6 +280,10 @@ class ScriptedOperator:
         while not self.done and self._phase_over(t):
             if self._phase_index >= 0:
                 self._phase_start = t
+            redo = self.phases[self._phase_index].redo if self._phase_index >= 0 else None
+            if redo is not None and self.retries < MAX_RETRIES and redo[0](self):
+                self.retries += 1
+                self._phase_index = [p.name for p in self.phases].index(redo[1]) - 1
             self._phase_index += 1
             self.start_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()}
             self._start_torso = dict(self.torso)

@@ -42,7 +42,7 @@ TABLE_HALF = (0.20, 0.42, 0.02)  #: table top half sizes (x depth, y width, thic
 TABLE_CENTRE = (TABLE_NEAR_X + TABLE_HALF[0], 0.0)
 BASKET_OUTER = (0.10, 0.075, 0.04)  #: half sizes of the basket's outer box
 BASKET_WALL = 0.005
-BASKET_POS = (0.30, 0.07)  #: basket centre (x, y) on the table
+BASKET_POS = (0.30, 0.03)  #: basket centre (x, y) on the table
 SEEN_POS = (0.27, -0.17)  #: the bread's `seen` position (x, y)
 SEEN_JITTER = 0.01
 #: The `position` box (the human-data range): 22.5 x 18 cm around this centre.
@@ -218,19 +218,34 @@ class PickBread(Task):
                 return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), rot, grasp)}
             return goals
 
+        def hold(grasp):  # stay where the phase began, closing or opening the hand
+            def goals(op):
+                return {"right": HandGoal(op.start_goal["right"].pos, rot, grasp)}
+            return goals
+
         def carry(dz, grasp):
             def goals(op):
                 return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), rot, grasp)}
             return goals
 
         carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.10  # the fingers under the item clear the rim
+        grasp_at = (0.0, 0.0, 0.0)
+
+        def missed(op):  # the item did not come up with the hand: open, back off, grasp again
+            return bool(item.position(scene.data)[2] < TABLE_Z + rest_h + 0.02)
+
+        def regrasp(op):
+            pos = item.position(scene.data) + np.array([0.0, -0.07, 0.03])
+            return {"right": HandGoal(pos, rot, 0.0)}
+
         return [
             Phase("raise", 2.2, raised),
             Phase("approach", 1.8, at((0.0, -0.08, 0.03), 0.0)),
-            Phase("pre_grasp", 1.2, at((0.0, -0.005, 0.0), 0.0)),
-            Phase("align", 0.6, at((0.0, -0.005, 0.0), 0.0), tolerance=0.012, max_wait=2.5),
-            Phase("grasp", 0.9, at((0.0, -0.005, 0.0), 1.0)),
-            Phase("lift", 1.1, carry(TABLE_Z + carry_h, 1.0)),
+            Phase("pre_grasp", 1.2, at(grasp_at, 0.0, follow=True)),
+            Phase("align", 0.6, at(grasp_at, 0.0, follow=True), tolerance=0.012, max_wait=2.5),
+            Phase("grasp", 1.3, hold(1.0)),
+            Phase("lift_check", 0.8, carry(TABLE_Z + rest_h + 0.06, 1.0), redo=(missed, "open")),
+            Phase("lift", 0.8, carry(TABLE_Z + carry_h, 1.0)),
             Phase("transport", 1.8, over_basket(carry_h, 1.0)),
             Phase("lower", 0.8, over_basket(rest_h + 0.04, 1.0)),
             Phase("release", 0.8, over_basket(rest_h + 0.04, 0.0)),
@@ -239,4 +254,7 @@ class PickBread(Task):
             Phase("return", 1.4, lambda op: {"right": HandGoal(op.neutral_goal["right"].pos, op.neutral_goal[
                 "right"].rot, 0.0)}),
             Phase("wait", 4.0),
+            # a missed grasp comes here: open, back off to the item's side, and grasp again
+            Phase("open", 0.6, hold(0.0)),
+            Phase("back_off", 1.0, regrasp, redo=(lambda op: True, "pre_grasp")),
         ]
