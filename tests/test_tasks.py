@@ -142,3 +142,31 @@ def test_scripted_episode_runs_the_whole_stack_and_ends_with_an_outcome(shared):
     # the operator reached for the bread: the right hand rose from its resting height
     pos, _ = scene.grasp_pose("right")
     assert pos[2] > 0.7
+
+
+def test_sim_serves_a_task_scene_with_its_head_camera(redis_server, shared, capsys):
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    import json
+
+    from humdex.bus.redis_bus import RedisBus
+
+    assert main(["sim", "--task", "pick_bread", "--variant", "background", "--seed", "3", "--redis",
+                 redis_server.url, "--seconds", "0.5", "--fast", "--camera", "160x120@10"]) == 0
+    captured = capsys.readouterr()
+    assert "task pick_bread, variant background, seed 3" in captured.err
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert summary["camera_frames"] >= 1
+    state = RedisBus.from_url(redis_server.url).read_state()
+    assert state is not None and np.isfinite(state.body).all()
+
+
+def test_sim_task_bad_inputs_are_one_line_errors(capsys):
+    assert main(["sim", "--task", "fly", "--seconds", "1"]) == 2
+    assert "unknown task 'fly'" in capsys.readouterr().err
+    assert main(["sim", "--task", "pick_bread", "--variant", "moon", "--seconds", "1"]) == 2
+    assert "no variant 'moon'" in capsys.readouterr().err
+    assert main(["sim", "--task", "pick_bread", "--no-policy", "--seconds", "1"]) == 2
+    assert "physics (policy) mode" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(["sim", "--task", "pick_bread", "--seed", "x"])
+    assert stop.value.code == 2

@@ -25,6 +25,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                              "print a JSON score line; runs as fast as possible unless --camera is given")
     parser.add_argument("--report", metavar="OUT.json", help="with --replay: also write the JSON report here")
     parser.add_argument("--export-xml", metavar="FILE", help="write the robot's MJCF for inspection and exit")
+    parser.add_argument("--task", help="stand the robot in a task's scene (see `humdex task list`); physics mode only")
+    parser.add_argument("--variant", default="seen", help="with --task: the scene variant (default seen)")
+    parser.add_argument("--seed", type=int, default=0, help="with --task: the scene seed (default 0)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,24 +46,48 @@ def run(args: argparse.Namespace) -> int:
         from humdex.errors import ConfigError
 
         raise ConfigError("--report needs --replay")
-    return _replay(args, cfg) if args.replay else _serve(cfg)
+    scene = _task_scene(args, cfg)
+    return _replay(args, cfg) if args.replay else _serve(cfg, scene)
 
 
-def _robot(cfg, camera: bool):
+def _task_scene(args, cfg):
+    """The task scene named by --task (variant and seed checked), or None."""
+    if not args.task:
+        return None
+    from humdex.errors import ConfigError
+    from humdex.tasks import get_task
+    from humdex.tasks.episode import TaskScene
+
+    if args.replay:
+        raise ConfigError("--task and --replay do not go together")
+    if not cfg.hands:
+        raise ConfigError("tasks need the Wuji hands: drop --no-hands")
+    task = get_task(args.task)
+    task.check_variant(args.variant)
+    scene = TaskScene(task, mode="auto" if cfg.policy else "kinematic", camera=bool(cfg.camera))
+    params = scene.reset(args.variant, args.seed)
+    print(f"humdex sim: task {task.name}, variant {args.variant}, seed {args.seed}: {json.dumps(params)}",
+          file=sys.stderr)
+    return scene
+
+
+def _robot(cfg, camera: bool, scene=None):
     from humdex.robots.sim import SimRobot
 
-    robot = SimRobot(mode="auto" if cfg.policy else "kinematic", hands=cfg.hands, camera=camera)
+    robot = scene.robot if scene is not None else SimRobot(mode="auto" if cfg.policy else "kinematic",
+                                                            hands=cfg.hands, camera=camera)
     print(f"humdex sim: {robot.describe_mode()}", file=sys.stderr)
     return robot
 
 
-def _camera(cfg, robot):
+def _camera(cfg, robot, scene=None):
     if not cfg.camera:
         return None
     from humdex.robots.sim_camera import CameraSpec, CameraStream
 
     spec = CameraSpec.parse(cfg.camera)
-    stream = CameraStream(robot.model.nq, robot.has_hands, spec, cfg.camera_endpoint, cfg.jpeg_quality)
+    stream = CameraStream(robot.model.nq, robot.has_hands, spec, cfg.camera_endpoint, cfg.jpeg_quality,
+                          scene=scene.camera_scene() if scene is not None else None)
     print(f"humdex sim: head camera {spec.width}x{spec.height}@{spec.fps:g} on {cfg.camera_endpoint}", file=sys.stderr)
     return stream
 
@@ -83,13 +110,13 @@ def _stop_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _serve(cfg) -> int:
+def _serve(cfg, scene=None) -> int:
     from humdex.robots.sim_process import SimLoop
 
     _stop_on_sigterm()
     bus = _bus(cfg.redis, cfg.robot_key)
-    robot = _robot(cfg, camera=bool(cfg.camera))
-    camera = _camera(cfg, robot)
+    robot = _robot(cfg, camera=bool(cfg.camera), scene=scene)
+    camera = _camera(cfg, robot, scene)
     loop = SimLoop(robot, bus, camera)
     print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
           file=sys.stderr)

@@ -74,14 +74,23 @@ class HeadCameraRenderer:
         self.renderer.close()
 
 
-def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, endpoint: str, quality: int):
-    """Child process: render at `spec.fps` on a deadline schedule, publish, count frames."""
+def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, endpoint: str, quality: int,
+                    scene=None):
+    """Child process: render at `spec.fps` on a deadline schedule, publish, count frames.
+    `scene`: (MJCF text, {model field: values}) of a larger scene than the bare robot (a task's)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
+        import mujoco
+
         from humdex.bus.camera import CameraPublisher, encode_jpeg
         from humdex.robots.g1_model import load_g1_sim_model
 
-        model = load_g1_sim_model(hands=hands, camera=True)
+        if scene is None:
+            model = load_g1_sim_model(hands=hands, camera=True)
+        else:
+            model = mujoco.MjModel.from_xml_string(scene[0])
+            for name, values in scene[1].items():  # run-time edits (materials, placements)
+                getattr(model, name)[:] = values
         renderer = HeadCameraRenderer(model, spec.width, spec.height)
         publisher = CameraPublisher(endpoint, quality)
     except Exception as exc:  # reported to the parent as one line
@@ -117,10 +126,12 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
 
 
 class CameraStream:
-    """Owns the camera process; `update(qpos)` after each tick, `close()` at the end."""
+    """Owns the camera process; `update(qpos)` after each tick, `close()` at the end. `scene`:
+    (MJCF text, {model field: values}) when the robot stands in a larger scene (a task's)."""
 
     def __init__(self, nq: int, hands: bool, spec: CameraSpec = CameraSpec(),
-                 endpoint: str = DEFAULT_CAMERA_ENDPOINT, quality: int = 80, start_timeout_s: float = 60.0):
+                 endpoint: str = DEFAULT_CAMERA_ENDPOINT, quality: int = 80, start_timeout_s: float = 60.0,
+                 scene: tuple[str, dict] | None = None):
         ctx = mp.get_context("spawn")
         self.spec = spec
         self.endpoint = endpoint
@@ -131,7 +142,7 @@ class CameraStream:
         self._started = time.monotonic()
         self._process = ctx.Process(
             target=_camera_process, name="humdex-camera", daemon=True,
-            args=(self._qpos, self._stats, self._errors, self._stop, hands, spec, endpoint, quality),
+            args=(self._qpos, self._stats, self._errors, self._stop, hands, spec, endpoint, quality, scene),
         )
         self._process.start()
         try:

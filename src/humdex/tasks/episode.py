@@ -26,10 +26,8 @@ KINEMATIC_REFUSAL = ("tasks need the physics (policy) mode: the kinematic robot 
                      "run `humdex assets fetch twist2` (or drop --no-policy)")
 
 
-def task_model(task: Task, camera: bool = True):
-    """The compiled scene of `task` (the robot + its objects), built once per process."""
-    import mujoco
-
+def task_model_xml(task: Task, camera: bool = True) -> str:
+    """The MJCF of `task`'s scene (the robot + its objects), built once per process."""
     from humdex.tasks.scene import task_spec
 
     key = (task.name, camera)
@@ -38,7 +36,14 @@ def task_model(task: Task, camera: bool = True):
         task.build(spec)
         spec.compile()
         _XML_MEMO[key] = spec.to_xml()
-    return mujoco.MjModel.from_xml_string(_XML_MEMO[key])
+    return _XML_MEMO[key]
+
+
+def task_model(task: Task, camera: bool = True):
+    """The compiled scene of `task` (the robot + its objects)."""
+    import mujoco
+
+    return mujoco.MjModel.from_xml_string(task_model_xml(task, camera))
 
 
 class TaskScene:
@@ -79,6 +84,12 @@ class TaskScene:
         mujoco.mj_forward(self.model, self.data)
         self.variant, self.seed = variant, seed
         return self.params
+
+    def camera_scene(self) -> tuple[str, dict]:
+        """What a camera process needs to draw this scene: its MJCF and the run-time edits of
+        the current variant (materials, fixed-body placements)."""
+        return task_model_xml(self.task, True), {"geom_matid": self.model.geom_matid.copy(),
+                                                 "body_pos": self.model.body_pos.copy()}
 
     def grasp_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
         """The robot hand's grasp point (world) and palm rotation (world) now."""
