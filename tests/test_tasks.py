@@ -170,3 +170,25 @@ def test_sim_task_bad_inputs_are_one_line_errors(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["sim", "--task", "pick_bread", "--seed", "x"])
     assert stop.value.code == 2
+
+
+def test_collect_figures_count_attempts_successes_and_reasons(shared, tmp_path, capsys):
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    import json
+
+    from humdex.tasks.base import Outcome
+    from humdex.tasks.collect import collection_figures
+    from humdex.tasks.episode import EpisodeResult
+
+    def result(ok, failure, t):
+        subgoals = {"grasped": True, "lifted": ok, "placed": ok}
+        return EpisodeResult("pick_bread", "seen", 0, Outcome(ok, failure, subgoals, t), {})
+
+    fig = collection_figures([result(True, None, 10.0), result(False, "dropped", 12.0),
+                              result(True, None, 14.0), result(False, "timeout", 24.0)], wall_s=30.0)
+    assert fig["attempts"] == 4 and fig["successes"] == 2 and fig["success_rate"] == 0.5
+    assert fig["total_time_s"] == 60.0 and fig["time_per_success_s"] == 30.0
+    assert fig["failures"] == {"dropped": 1, "timeout": 1}
+    assert fig["subgoal_rates"] == {"grasped": 1.0, "lifted": 0.5, "placed": 0.5}
+    assert main(["collect", "--task", "pick_bread", "--episodes", "0"]) == 2
+    assert main(["collect", "--task", "pick_bread", "--variant", "moon"]) == 2
