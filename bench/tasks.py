@@ -3,7 +3,8 @@
 - per task (and for PickBread per variant): the scripted operator's collection success rate
   through the whole stack (operator -> body IK and hand retargeting -> teleop loop and safety ->
   bus -> TWIST2 and hand PD -> physics) over `--attempts` seeded attempts, with failure reasons
-  and sub-goal rates;
+  and sub-goal rates; the seeds start at SEED0, away from the small seeds the operator's script
+  was developed on;
 - simulation speed with the task scene, hands and physics: the robot stepping from the idle
   command headless (real-time factor), and the same rendering the head camera at 30 Hz
   (320x240, offscreen); also the whole scripted stack's real-time factor from the collection.
@@ -24,6 +25,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 if "HUMDEX_ASSET_DIR" not in os.environ and (SHARED / "assets").is_dir():
     os.environ["HUMDEX_ASSET_DIR"] = str(SHARED / "assets")
+
+
+SEED0 = 1000
 
 
 def sim_speed(task, seconds: float, camera_hz: float | None) -> float:
@@ -51,6 +55,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--attempts", type=int, default=30)
     ap.add_argument("--quick", action="store_true", help="3 attempts, seen variant only")
+    ap.add_argument("--variant-attempts", type=int, help="attempts of the other PickBread variants (default --attempts)")
     args = ap.parse_args()
     from humdex.tasks import get_task, task_names
     from humdex.tasks.collect import collect
@@ -62,7 +67,8 @@ def main() -> None:
         variants = ["seen"] if (args.quick or name != "pick_bread") else ["seen", "position", "object", "background"]
         row = {}
         for variant in variants:
-            results, fig = collect(task, variant, range(attempts))
+            n = attempts if variant == "seen" or args.variant_attempts is None else args.variant_attempts
+            results, fig = collect(task, variant, range(SEED0, SEED0 + n))
             sim_s = sum(r.outcome.time_s for r in results)
             fig["stack_real_time_factor"] = round(sim_s / fig["wall_s"], 2)
             row[variant] = fig

@@ -54,6 +54,7 @@ CLOTHS = ("plain", "pink", "blue", "green")
 DISTRACTORS = ("cup", "block", "ball")
 DISTRACTOR_SPOTS = ((0.50, -0.33), (0.50, 0.30), (0.24, 0.33))
 LIFT_M = 0.03
+ACROSS_YAW = 0.45  #: rad: the right hand turns in this much over the basket
 REST_SPEED = 0.05  #: m/s: an item slower than this rests
 
 
@@ -213,9 +214,13 @@ class PickBread(Task):
                 return {"right": HandGoal(base + np.asarray(offset), rot, grasp)}
             return goals
 
+        # reaching across the body a person turns the hand in (fingers forward-left)
+        c, s_ = np.cos(ACROSS_YAW), np.sin(ACROSS_YAW)
+        rot_across = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+
         def over_basket(dz, grasp):
             def goals(op):
-                return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), rot, grasp)}
+                return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), rot_across, grasp)}
             return goals
 
         def hold(grasp):  # stay where the phase began, closing or opening the hand
