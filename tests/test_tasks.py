@@ -174,7 +174,6 @@ def test_sim_task_bad_inputs_are_one_line_errors(capsys):
 
 def test_collect_figures_count_attempts_successes_and_reasons(shared, tmp_path, capsys):
     shared("assets", "twist2", "twist2_1017_20k.onnx")
-    import json
 
     from humdex.tasks.base import Outcome
     from humdex.tasks.collect import collection_figures

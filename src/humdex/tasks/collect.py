@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from humdex.tasks.episode import EpisodeResult, TaskScene, run_scripted_episode
 

@@ -11,8 +11,8 @@ result does not depend on the machine's load.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -51,12 +51,11 @@ class TaskScene:
     for pictures only, where the kinematic robot will do since nothing is stepped)."""
 
     def __init__(self, task: Task, mode: str = "auto", camera: bool = True, still: bool = False) -> None:
+        from humdex.assets.twist2 import twist2_policy_available
+        from humdex.assets.wuji import WUJI_PALM_BODY
         from humdex.robots.g1_model import HAND_PREFIX
         from humdex.robots.sim import SimRobot
-        from humdex.assets.wuji import WUJI_PALM_BODY
         from humdex.tasks.scene import hand_geoms
-
-        from humdex.assets.twist2 import twist2_policy_available
 
         if still:
             mode = "kinematic"

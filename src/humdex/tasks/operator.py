@@ -17,8 +17,8 @@ loop, safety and bus (humdex.tasks.episode).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -75,7 +75,7 @@ class Phase:
 
     name: str
     duration: float
-    goals: Callable[["ScriptedOperator"], dict[str, HandGoal]] | None = None
+    goals: Callable[[ScriptedOperator], dict[str, HandGoal]] | None = None
     torso: dict[str, float] = field(default_factory=dict)
     walk: tuple[float, float] | None = None  #: operator walking velocity (x, y) m/s in this phase
     #: watch until aligned: after `duration`, keep going (up to `max_wait` s more) until every
@@ -84,7 +84,7 @@ class Phase:
     max_wait: float = 2.0
     #: look and retry: when this phase ends and `redo[0](op)` is true, go back to the phase
     #: named `redo[1]` (at most MAX_RETRIES times per episode), as a person re-grasps
-    redo: tuple[Callable[["ScriptedOperator"], bool], str] | None = None
+    redo: tuple[Callable[[ScriptedOperator], bool], str] | None = None
 
 
 def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -173,7 +173,7 @@ class ScriptedOperator:
         return local, root, frame
 
     def _neutral_wrist(self, side: str) -> np.ndarray:
-        _, root, frame = self._base_pose(0.0)
+        frame = self._base_pose(0.0)[2]
         shoulder = frame.position(f"{side}_shoulder") + np.r_[self.pelvis_xy, 0.0]
         sign = 1.0 if side == "left" else -1.0
         return shoulder + np.array([0.02, 0.06 * sign, -0.50])

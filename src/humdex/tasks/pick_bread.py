@@ -202,7 +202,7 @@ class PickBread(Task):
         rest_h = _item_geoms()[self._item][2]
         # right palm in the mounted handshake posture: fingers +x, palm normal +y, thumb up
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        basket = lambda: np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]  # noqa: E731
+        basket = lambda: np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]
         start_item = item.position(scene.data)
 
         def raised(op):  # lift the hand above the table before reaching over it

@@ -123,7 +123,7 @@ class FreeBody:
     geoms: np.ndarray
 
     @classmethod
-    def find(cls, model, name: str) -> "FreeBody":
+    def find(cls, model, name: str) -> FreeBody:
         body = model.body(name).id
         joint = model.body_jntadr[body]
         geoms = np.flatnonzero(model.geom_bodyid == body)
