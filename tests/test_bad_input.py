@@ -153,6 +153,19 @@ CASES = [
                           "--method", "mlp", "--model", "{t}/none.safetensors", "--out", "{t}/o.npz"],
      "none.safetensors", None),
     # --- sim
+    # --- simulated tasks: task list, collect, sim --task
+    ("task-list-unknown", ["task", "list", "--task", "nope"], "unknown task", None),
+    ("task-list-seed-text", ["task", "list", "--seed", "three"], "integer", None),
+    ("task-list-seed-neg", ["task", "list", "--seed", "-1"], "expected an integer >= 0", None),
+    ("task-list-render-file", ["task", "list", "--render", "{t}/walk.bvh"], "is a file", None),
+    ("collect-unknown-task", ["collect", "--task", "nope"], "unknown task", None),
+    ("collect-unknown-variant", ["collect", "--task", "pick_bread", "--variant", "moon"], "has no variant", None),
+    ("collect-episodes-0", ["collect", "--task", "pick_bread", "--episodes", "0"], "expected an integer >= 1", None),
+    ("collect-seed-text", ["collect", "--task", "pick_bread", "--seed", "1.5"], "integer", None),
+    ("collect-out-file", ["collect", "--task", "pick_bread", "--out", "{t}/walk.bvh"], "is a file", None),
+    ("sim-task-unknown", ["sim", "--task", "nope"], "unknown task", None),
+    ("sim-task-seed-neg", ["sim", "--task", "pick_bread", "--seed", "-3"], "expected an integer >= 0", None),
+    ("sim-task-replay", ["sim", "--task", "pick_bread", "--replay", "{t}/walk.bvh"], "do not go together", None),
     # --- mocap replay: a BVH file played as a suit's stream
     ("mocap-replay-missing", ["mocap", "replay", "{t}/nope.bvh", "--as", "xsens://127.0.0.1:9763"],
      "not found", None),
