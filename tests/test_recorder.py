@@ -186,15 +186,16 @@ def test_keys_then_sigkill_leaves_saved_episodes_and_a_repairable_one(tmp_path, 
 
         _wait(lambda: out.exists() or child.poll() is not None, 30)  # the recorder is up
         assert child.poll() is None, child.stderr.read().decode()
-        press(b"s")
+        press(b"r")
         _wait(lambda: _journal_lines(out / "episode_0000") >= 10)
-        press(b"s")  # stop: episode 0 complete
+        press(b"r")  # stop: episode 0 complete
         _wait(lambda: episode_state(out / "episode_0000") == "complete")
-        press(b"s")
+        press(b"r")
         _wait(lambda: _journal_lines(out / "episode_0001") >= 3)
         press(b"d")  # discard
         _wait(lambda: not (out / "episode_0001").exists())
-        press(b" ")
+        press(b" ")  # teleop's e-stop key: never a recording key, only a hint
+        press(b"r")
         _wait(lambda: len(list_episode_dirs(out)) == 2)
         started = list_episode_dirs(out)[-1]
         _wait(lambda: _journal_lines(started) >= 12)
@@ -204,6 +205,7 @@ def test_keys_then_sigkill_leaves_saved_episodes_and_a_repairable_one(tmp_path, 
         if child.poll() is None:
             child.kill()
     assert child.returncode == -signal.SIGKILL
+    assert "teleop's e-stop, not a recording key" in child.stderr.read().decode()
     assert len(load_episode(out / "episode_0000")) >= 10
     assert episode_state(started) == "interrupted"
     results = {r.episode: r for r in repair_recording(out)}
@@ -241,7 +243,8 @@ def test_bad_camera_and_unreachable_redis_are_one_line_errors(tmp_path, redis_se
         open_camera("realsense")
     for args in (["--camera", "nowhere"], ["--redis", f"redis://127.0.0.1:{free_port()}/0"]):
         res = subprocess.run([sys.executable, "-m", "humdex", "record", "--redis", redis_server.url,
-                              "--out", str(tmp_path), *args], capture_output=True, text=True,
+                              "--out", str(tmp_path), "--keys", "none", *args],
+                             capture_output=True, text=True,
                              timeout=60, stdin=subprocess.DEVNULL)
         assert res.returncode == 2, res.stderr
         assert res.stderr.startswith("humdex: error: ") and "Traceback" not in res.stderr

@@ -151,6 +151,17 @@ class RedisBus(Bus):
             self._lost(exc)
             return [None] * len(names)
 
+    def pop_list(self, name: str, most: int = 64) -> list[str]:
+        """Take up to `most` entries off the head of the Redis list `name`, in order (scripts'
+        requests, e.g. the recorder's control queue); [] when empty or unreachable."""
+        try:
+            reply = self._request(resp_command("LPOP", name, str(most)))[0]
+        except self._redis.exceptions.RedisError as exc:
+            self._lost(exc)
+            return []
+        return [v.decode(errors="replace") if isinstance(v, bytes) else str(v)
+                for v in (reply or [])]
+
     def set_raw(self, name: str, value: str) -> None:
         """Write an arbitrary string under `name` (tests inject malformed values with it)."""
         self.client.set(name, value)

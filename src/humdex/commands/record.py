@@ -1,4 +1,9 @@
-"""`humdex record`: record teleoperation (robot data) or operator-only sessions (human data)."""
+"""`humdex record`: record teleoperation (robot data) or operator-only sessions (human data).
+
+Episodes start and stop by key (r, d discards; space and e stay teleop's e-stop), foot pedal,
+fixed length (`--episode-seconds`), from scripts by signal (SIGUSR1 starts/stops, SIGUSR2
+discards) or by pushing start/stop/discard/quit onto the Redis list `humdex_record_control_<robot>`.
+"""
 
 from __future__ import annotations
 
@@ -16,19 +21,28 @@ def register(parser: argparse.ArgumentParser) -> None:
                       help="operator-only episodes: operator camera and retargeted targets")
     parser.add_argument("--config", help="YAML file of RecorderConfig (flags override it)")
     parser.add_argument("--redis", help="redis://[:password@]host:port/db (default 127.0.0.1:6379)")
-    parser.add_argument("--camera", help="tcp://HOST:PORT (ZMQ JPEG stream), realsense, or a path")
+    parser.add_argument("--camera", help="tcp://HOST:PORT (ZMQ JPEG stream), realsense[:SERIAL], "
+                        "or a path (default: robot data tcp://127.0.0.1:5555, the robot's head "
+                        "camera; human data realsense, the operator's camera)")
     parser.add_argument("--out", help="recording folder (episodes are added after existing ones)")
     parser.add_argument("--task", help="task text stored with every episode")
     parser.add_argument("--fps", type=float,
                         help="sampling rate (default 30); ticks lock to the camera's frames, "
                              "so set the camera's rate")
     parser.add_argument("--keys", choices=["keyboard", "evdev", "none"],
-                        help="start/stop input: terminal keys, an evdev foot pedal, or none")
+                        help="start/stop input: terminal keys (r start/stop, d discard, q quit), "
+                             "an evdev foot pedal, or none (scripts: --episode-seconds, "
+                             "signals or the Redis control key)")
     parser.add_argument("--pedal-device", help="evdev device of the foot pedal")
     parser.add_argument("--episode-seconds", type=float,
                         help="scripted: record back-to-back episodes of this length, no input")
     parser.add_argument("--episodes", type=int, help="stop after this many saved episodes")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--max-age-ms", type=float,
+                        help="a recorded value older than this is stale (default 500): counted "
+                             "per episode, and no episode starts while an input is stale")
+    parser.add_argument("--camera-timeout", type=float,
+                        help="seconds without a camera frame before giving up (default 10)")
     parser.add_argument("--quiet", action="store_true", help="no status line")
 
 
@@ -37,12 +51,14 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.bus.redis_bus import RedisBus, parse_redis_url
     from humdex.config import load_config
+    from humdex.errors import HumdexError
     from humdex.record.cameras import open_camera
-    from humdex.record.input import open_input
-    from humdex.record.recorder import Recorder, RecorderConfig
+    from humdex.record.input import open_input, stdin_can_carry_keys
+    from humdex.record.recorder import Recorder, RecorderConfig, control_key
 
     config = load_config(RecorderConfig, args.config, mode=args.mode, redis=args.redis,
-                         camera=args.camera, out=args.out, task=args.task, fps=args.fps)
+                         camera=args.camera, out=args.out, task=args.task, fps=args.fps,
+                         max_age_ms=args.max_age_ms, camera_timeout_s=args.camera_timeout)
     if args.keys or args.pedal_device:
         update = {"kind": args.keys or "evdev"}
         if args.pedal_device:
@@ -51,12 +67,16 @@ def run(args: argparse.Namespace) -> int:
     if args.episode_seconds:
         config = config.model_copy(update={"input": config.input.model_copy(update={"kind": "none"})})
 
+    if config.input.kind == "keyboard" and not stdin_can_carry_keys():
+        raise HumdexError("no terminal for the record keys (stdin is not a terminal or a pipe); "
+                          "run with --keys none and --episode-seconds N, or start/stop episodes "
+                          f"by SIGUSR1 or `RPUSH {control_key(config.robot)} start`")
     url = parse_redis_url(config.redis)
     if config.redis_password:
         url["password"] = config.redis_password
     bus = RedisBus(**url, robot=config.robot)
     bus.ping()
-    camera = open_camera(config.camera, config.fps)
+    camera = open_camera(config.camera_source(), config.fps)
     inputs = open_input(config.input)
 
     def terminate(signum, frame):  # SIGTERM closes the running episode like Ctrl-C
@@ -64,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, terminate)
     recorder = Recorder(config, bus, camera, inputs)
+    signal.signal(signal.SIGUSR1, lambda signum, frame: recorder.request("toggle"))
+    signal.signal(signal.SIGUSR2, lambda signum, frame: recorder.request("discard"))
     try:
         summary = recorder.run(episodes=args.episodes, episode_seconds=args.episode_seconds,
                                duration_s=args.duration, show_status=not args.quiet)

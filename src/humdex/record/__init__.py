@@ -2,6 +2,8 @@
 
 - `episode`: the on-disk episode (HumDex/TWIST2 layout), its crash-safe writer and its loader.
 - `recorder`: the 30 Hz sampler of bus + camera (`Recorder`, `RecorderConfig`).
+- `sampler`: what it reads from the bus per slot; `freshness`: each value's age against the
+  limit (stale values are counted, and no episode starts while an input is stale).
 - `pacing`: when it ticks: a slot grid phase-locked to the camera's frame arrivals.
 - `cameras`: RealSense and file/video sources, `open_camera` (the ZMQ stream and the frame
   type are `humdex.bus.camera`'s).

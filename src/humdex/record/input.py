@@ -17,8 +17,28 @@ from pydantic import Field
 
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
+from humdex.teleop.keys import (
+    ESTOP_TERMINAL,
+    RECORD_EVDEV,
+    RECORD_TERMINAL,
+    check_recording_keys,
+)
 
 ACTIONS = ("toggle", "discard", "quit")
+
+
+def stdin_can_carry_keys(stream=None) -> bool:
+    """Whether stdin can deliver key presses: a terminal, or a pipe/file a script writes keys
+    to; not /dev/null or a closed stdin (a service, `cmd &`, nohup), where nothing ever comes."""
+    import stat
+
+    stream = stream or sys.stdin
+    try:
+        fd = stream.fileno()
+        mode = os.fstat(fd).st_mode
+    except (AttributeError, OSError, ValueError):
+        return False
+    return os.isatty(fd) or stat.S_ISFIFO(mode) or stat.S_ISREG(mode) or stat.S_ISSOCK(mode)
 
 
 class InputError(HumdexError):
@@ -27,13 +47,16 @@ class InputError(HumdexError):
 
 class InputConfig(StrictModel):
     kind: Literal["keyboard", "evdev", "none"] = "keyboard"
-    #: terminal characters per action (" " is the space bar)
+    #: terminal characters per action; never an e-stop key of teleop (space, e)
     keys: dict[str, list[str]] = Field(default_factory=lambda: {
-        "toggle": [" ", "s"], "discard": ["d"], "quit": ["q"]})
+        a: list(k) for a, k in RECORD_TERMINAL.items()})
     device: str = ""  #: evdev device, e.g. /dev/input/by-id/usb-...-event-kbd
     #: evdev key names per action (a three-pedal unit often sends KEY_A / KEY_B / KEY_C)
     codes: dict[str, list[str]] = Field(default_factory=lambda: {
-        "toggle": ["KEY_B"], "discard": ["KEY_A"], "quit": ["KEY_C"]})
+        a: list(k) for a, k in RECORD_EVDEV.items()})
+
+    def model_post_init(self, context) -> None:
+        check_recording_keys(self.keys, self.codes)
 
 
 class NoInput:
@@ -72,6 +95,8 @@ class KeyboardInput:
             for ch in data.decode(errors="ignore"):
                 if ch in self._map:
                     actions.append(self._map[ch])
+                elif ch in ESTOP_TERMINAL:
+                    actions.append("estop_key")  # the recorder says which key records
         return actions
 
     def close(self) -> None:

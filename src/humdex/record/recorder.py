@@ -8,16 +8,21 @@ states (2 x 20), body action (35), hand actions (2 x 20), the operator's hand tr
 value's own stamp next to the record time. Human mode records the operator camera and the
 retargeted body (35) and hand (2 x 20) targets the teleop loop publishes; no robot.
 
+Every value's age is checked against `max_age_ms` (`freshness`): a stale one is named in the
+frame's `stale` list and counted per episode, and an episode does not start while one is. The
+camera that is read is named in the episode's info; one that sends nothing for `camera_warn_s`
+is reported, after `camera_timeout_s` the recorder closes the episode and stops.
+
 Threads: the sampling thread only reads (one Redis MGET, the camera's next frame) and queues;
 the writer thread does all disk work, including JPEG encoding of raw camera images, so a slow
 disk shows up as queue depth, not as jitter. Start/stop/discard arrive as actions ("toggle",
-"discard", "quit") from an input source or from `Recorder.request` (the hook for other code,
-e.g. the teleop loop), and are applied on the sampling thread between ticks.
+"discard", "quit") from an input source, from `Recorder.request` (the hook for other code and
+signal handlers) or from scripts through the Redis list `control_key(robot)`, and are applied
+on the sampling thread between ticks.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import queue
 import sys
@@ -32,9 +37,10 @@ import numpy as np
 
 from humdex.bus import keys
 from humdex.bus.base import now_ms
+from humdex.bus.camera import CameraSource
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
-from humdex.bus.camera import CameraSource
+from humdex.record.cameras import CameraError
 from humdex.record.episode import (
     FORMAT_VERSION,
     EpisodeError,
@@ -42,8 +48,10 @@ from humdex.record.episode import (
     episode_name,
     next_episode_index,
 )
+from humdex.record.freshness import describe_stale, stale_names, value_ages_ms
 from humdex.record.input import InputConfig
 from humdex.record.pacing import CameraPacedClock, Tick
+from humdex.record.sampler import BusSampler
 
 
 class RecorderConfig(StrictModel):
@@ -52,7 +60,9 @@ class RecorderConfig(StrictModel):
     redis: str = "redis://127.0.0.1:6379/0"
     redis_password: str | None = None  #: overrides a password in the URL (keep it out of argv)
     robot: str = keys.ROBOT_KEY
-    camera: str = "tcp://127.0.0.1:5555"
+    #: camera spec (tcp://HOST:PORT, realsense[:SERIAL], a path); unset: the mode's own default
+    #: (robot: the robot's head stream, human: the operator's RealSense), never shared
+    camera: str | None = None
     out: str = "data/recording"
     task: str = ""
     jpeg_quality: int = 90  #: only for cameras that deliver raw images (RealSense, video files)
@@ -64,82 +74,30 @@ class RecorderConfig(StrictModel):
     #: no new frame this many periods after the slot: tick anyway (a camera stall); under 1
     #: so a stall tick cannot race the next frame, generous for a late-but-coming one
     slot_late_periods: float = 0.75
+    #: a recorded value (state, action, hands, camera frame) older than this is stale
+    max_age_ms: float = 500.0
+    camera_warn_s: float = 3.0  #: no new camera frame this long: say so
+    camera_timeout_s: float = 10.0  #: no new camera frame this long: close the episode, stop
+
     input: InputConfig = InputConfig()
 
-
-@dataclass
-class _Spec:
-    field: str
-    key: str
-    kind: str  # vector | stamp | json
-    dim: int = 0
+    def camera_source(self) -> str:
+        """The camera spec this recorder uses (the mode's default when none is given)."""
+        return self.camera or DEFAULT_CAMERAS[self.mode]
 
 
-def _specs(mode: str, robot: str) -> list[_Spec]:
-    specs = [_Spec("action_body", keys.action_body(robot), "vector", keys.BODY_ACTION_DIM),
-             _Spec("t_action", keys.T_ACTION, "stamp")]
-    for side in keys.SIDES:
-        specs += [_Spec(f"action_wuji_qpos_target_{side}", keys.hand_action(side, robot), "vector",
-                        keys.HAND_DOF),
-                  _Spec(f"t_action_wuji_hand_{side}", keys.t_hand_action(side, robot), "stamp"),
-                  _Spec(f"hand_tracking_{side}", keys.hand_tracking(side, robot), "json")]
-    if mode == "robot":
-        specs += [_Spec("state_body", keys.state_body(robot), "vector", keys.BODY_STATE_DIM),
-                  _Spec("t_state", keys.T_STATE, "stamp")]
-        for side in keys.SIDES:
-            specs += [_Spec(f"state_wuji_hand_{side}", keys.hand_state(side, robot), "vector",
-                            keys.HAND_DOF),
-                      _Spec(f"t_state_wuji_hand_{side}", keys.t_hand_state(side, robot), "stamp")]
-    return specs
+#: robot episodes see through the robot's head camera stream (TWIST2's ZMQ port); human episodes
+#: through the operator's own camera, so one can never silently record the other's
+DEFAULT_CAMERAS = {"robot": "tcp://127.0.0.1:5555", "human": "realsense"}
+CAMERA_ROLES = {"robot": "robot head camera", "human": "operator camera"}
 
 
-class BusSampler:
-    """Reads every key a mode records in one round trip and validates each value.
+def control_key(robot: str = keys.ROBOT_KEY) -> str:
+    """The Redis list scripts push requests onto to start/stop episodes (`RPUSH KEY start`)."""
+    return f"humdex_record_control_{robot}"
 
-    Works on the project's `humdex.bus.Bus` through its raw multi-key read (`get_many`); the
-    recorder's keys go beyond the command/state contract (hand tracking, hand-state stamps), so
-    this adapter does the decoding itself. A value
-    that is not what the contract says is recorded as None and counted in `malformed`.
-    """
 
-    def __init__(self, bus, mode: str, robot: str = keys.ROBOT_KEY):
-        self.bus = bus
-        self.specs = _specs(mode, robot)
-        self.names = [s.key for s in self.specs]
-        self.malformed: dict[str, int] = {}
-
-    def _bad(self, name: str) -> None:
-        self.malformed[name] = self.malformed.get(name, 0) + 1
-
-    def sample(self) -> dict:
-        values = {}
-        for spec, raw in zip(self.specs, self.bus.get_many(self.names), strict=True):
-            values[spec.field] = None if raw is None else self._decode(spec, raw)
-            if spec.kind == "json":
-                tracking = values[spec.field]
-                stamp = tracking.get("timestamp") if isinstance(tracking, dict) else None
-                values["t_" + spec.field] = stamp
-        return values
-
-    def _decode(self, spec: _Spec, raw):
-        try:
-            value = json.loads(raw)
-        except (ValueError, TypeError, UnicodeDecodeError):
-            self._bad(spec.field)
-            return None
-        if spec.kind == "stamp":
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                self._bad(spec.field)
-                return None
-            return int(value)
-        if spec.kind == "vector":
-            ok = (isinstance(value, list) and len(value) == spec.dim and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in value))
-            if not ok:
-                self._bad(spec.field)
-                return None
-        return value
+CONTROL_ACTIONS = ("start", "stop", "toggle", "discard", "quit")
 
 
 class _JitterHistogram:
@@ -227,6 +185,8 @@ class EpisodeStats:
     duplicate_images: int = 0  #: a camera tick recorded an image already recorded (never expected)
     skipped_images: int = 0  #: frames the camera delivered that were never recorded
     camera_stall_ticks: int = 0  #: ticks with no new frame in time (the last image repeated)
+    stale_frames: int = 0  #: frames holding at least one value older than the age limit
+    stale_slots: dict[str, int] = field(default_factory=dict)  #: per value: frames it was stale
     jitter: _JitterHistogram = field(default_factory=_JitterHistogram)
     first_image: tuple[int, float] | None = None  #: (seq, arrival) for the camera's real rate
     last_image: tuple[int, float] | None = None
@@ -243,6 +203,8 @@ class EpisodeStats:
                              "duplicate_images": self.duplicate_images,
                              "skipped_images": self.skipped_images,
                              "camera_stall_ticks": self.camera_stall_ticks,
+                             "stale_frames": self.stale_frames,
+                             "stale_slots": dict(self.stale_slots),
                              "jitter_p50_ms": self.jitter.quantile(0.5),
                              "jitter_p99_ms": self.jitter.quantile(0.99),
                              "jitter_max_ms": round(self.jitter.max, 3),
@@ -288,6 +250,14 @@ class Recorder:
         self.discarded = 0
         self.finished: list[dict] = []
         self._waiting_reason = ""
+        self._told = ""  # the last refusal printed, so each is said once
+        self.camera_spec = config.camera_source()
+        self._last_new_frame = time.monotonic()
+        self._camera_warned = False
+        self._control_name = control_key(config.robot)
+        left = self._take_control()  # requests left from before are not for this recorder
+        if left:
+            self._cue(f"ignored {len(left)} old requests on {self._control_name}")
 
     # ---------------------------------------------------------------- hooks
     def request(self, action: str) -> None:
@@ -305,23 +275,29 @@ class Recorder:
     def _try_start(self) -> None:
         frame = self.camera.latest()
         if frame is None:
-            self._waiting_reason = "waiting for the camera"
-            self._pending_start = True
+            self._wait(f"waiting for the {CAMERA_ROLES[self.config.mode]} ({self.camera_spec})")
             return
         values = self.sampler.sample()
         need = ["action_body"] + (["state_body"] if self.config.mode == "robot" else [])
         missing = [n for n in need if values.get(n) is None]
         if missing:
-            self._waiting_reason = f"waiting for {', '.join(missing)} on the bus"
-            self._pending_start = True
+            self._wait(f"waiting for {', '.join(missing)} on the bus")
+            return
+        ages = value_ages_ms(values, now_ms(), frame.t_mono)
+        stale = stale_names(ages, self.config.max_age_ms)
+        if stale:
+            self._wait("not starting: " + describe_stale(ages, stale, self.config.max_age_ms),
+                       say_once=",".join(stale))
             return
         self._pending_start = False
-        self._waiting_reason = ""
+        self._waiting_reason, self._told = "", ""
         index = max(next_episode_index(self.out), self._next_index_floor())
         name = episode_name(index)
         info = {"version": FORMAT_VERSION, "fps": self.config.fps, "task": self.config.task,
                 "mode": self.config.mode, "robot": self.config.robot,
                 "image": {"width": frame.width, "height": frame.height, "fps": self.config.fps},
+                "camera": {"source": self.camera_spec, "role": CAMERA_ROLES[self.config.mode]},
+                "max_age_ms": self.config.max_age_ms,
                 "date": time.strftime("%Y-%m-%d %H:%M:%S"), "recorder": "humdex"}
         text = {"goal": self.config.task, "desc": self.config.task, "steps": ""}
         self._put(("open", self.out / name, info, text))
@@ -329,6 +305,14 @@ class Recorder:
         self._episode_t0 = time.monotonic()
         self._last_seq = None
         self._cue(f"\a● recording {name}" + (f" ({self.config.task})" if self.config.task else ""))
+
+    def _wait(self, reason: str, say_once: str | None = None) -> None:
+        """Keep the start pending; a refusal (`say_once` names its cause) is printed once."""
+        self._waiting_reason = reason
+        self._pending_start = True
+        if say_once is not None and say_once != self._told:
+            self._cue(reason)
+            self._told = say_once
 
     def _next_index_floor(self) -> int:
         # episodes queued but not yet on disk must not be reused
@@ -341,6 +325,11 @@ class Recorder:
         self._put(("close", stats.as_info()))
         self.finished.append({"name": stats.name, "frames": stats.frames, **stats.as_info()["recorder"]})
         self._cue(f"■ saved {stats.name}: {stats.frames} frames, {stats.frames / self.config.fps:.1f} s")
+        if stats.stale_frames:
+            which = ", ".join(f"{k} {v}" for k, v in sorted(stats.stale_slots.items()))
+            self._cue(f"warning: {stats.stale_frames} of {stats.frames} frames of {stats.name} "
+                      f"hold values older than {self.config.max_age_ms:g} ms ({which}); see "
+                      "each frame's `stale`")
         camera_fps = stats.camera_fps()
         if camera_fps and stats.frames > self.config.fps and \
                 abs(camera_fps / self.config.fps - 1) > 0.1:
@@ -365,6 +354,9 @@ class Recorder:
                 self._try_start()
         elif action == "discard" and self.recording:
             self._discard()
+        elif action == "estop_key":
+            self._cue("that key is teleop's e-stop, not a recording key: r starts/stops, "
+                      "d discards")
 
     def _put(self, item: tuple) -> None:
         while True:
@@ -381,8 +373,14 @@ class Recorder:
 
     # ---------------------------------------------------------------- sampling
     def tick(self, tick: Tick) -> None:
-        """One sampling step: apply requests, then record `tick.frame` if an episode is running."""
+        """One sampling step: apply requests, then record `tick.frame` if an episode is running;
+        the script-control key is read after sampling, for the next tick."""
         self._check_writer()
+        self._watch_camera(tick)
+        self._record(tick)
+        self._poll_control()
+
+    def _record(self, tick: Tick) -> None:
         if self.inputs is not None:
             self._requests.extend(self.inputs.poll())
         while self._requests:
@@ -414,8 +412,51 @@ class Recorder:
                  "t_record_mono_ms": round(mono_ms, 3), "t_slot_mono_ms": round(tick.slot * 1000, 3),
                  "camera_seq": camera.seq,
                  "camera_stalled": tick.stalled, **values}
+        ages = value_ages_ms(values, t_record_ms, camera.t_mono, mono_ms / 1000)
+        frame["stale"] = stale_names(ages, self.config.max_age_ms)
+        if frame["stale"]:
+            stats.stale_frames += 1
+            for name in frame["stale"]:
+                stats.stale_slots[name] = stats.stale_slots.get(name, 0) + 1
         self._put(("frame", frame, camera))
         stats.frames += 1
+
+    def _watch_camera(self, tick: Tick) -> None:
+        """Warn when the camera sends nothing for `camera_warn_s`; after `camera_timeout_s`
+        close the episode (it is kept) and stop with a line naming the source."""
+        now = time.monotonic()
+        if tick.frame is not None and not tick.stalled:
+            if self._camera_warned:
+                self._cue(f"the {CAMERA_ROLES[self.config.mode]} is delivering again")
+            self._last_new_frame, self._camera_warned = now, False
+            return
+        silent = now - self._last_new_frame
+        where = f"the {CAMERA_ROLES[self.config.mode]} {self.camera_spec}"
+        if silent >= self.config.camera_timeout_s:
+            hint = ("is the robot's (or humdex sim's) camera streaming there?"
+                    if self.config.mode == "robot" else "is it connected?")
+            raise CameraError(f"no frame from {where} for {silent:.0f} s; {hint} (--camera)")
+        if silent >= self.config.camera_warn_s and not self._camera_warned:
+            self._camera_warned = True
+            self._cue(f"warning: no frame from {where} for {silent:.0f} s (giving up after "
+                      f"{self.config.camera_timeout_s:g} s)")
+
+    # ---------------------------------------------------------------- script control
+    def _take_control(self) -> list[str]:
+        pop = getattr(self.sampler.bus, "pop_list", None)  # a Redis list; other buses have none
+        return pop(self._control_name) if pop is not None else []
+
+    def _poll_control(self) -> None:
+        """Scripts start/stop episodes by pushing action words (start, stop, toggle, discard,
+        quit) onto the Redis list `control_key(robot)` (`RPUSH key start`); each is one request,
+        taken in order."""
+        for value in self._take_control():
+            action = value.strip()
+            if action in CONTROL_ACTIONS:
+                self._requests.append(action)
+            else:
+                self._cue(f"ignored {action!r} on {self._control_name}: "
+                          f"expected one of {', '.join(CONTROL_ACTIONS)}")
 
     def status_line(self) -> str:
         saved = len(self.finished)
@@ -424,9 +465,9 @@ class Recorder:
             secs = time.monotonic() - self._episode_t0
             return (f"● REC {s.name}  {int(secs // 60):02d}:{secs % 60:04.1f}  frames {s.frames}  "
                     f"dropped {s.dropped_ticks}  dup {s.duplicate_images}  "
-                    f"camera stalls {s.camera_stall_ticks}  saved {saved}")
+                    f"camera stalls {s.camera_stall_ticks}  stale {s.stale_frames}  saved {saved}")
         wait = f"  ({self._waiting_reason})" if self._waiting_reason else ""
-        return f"  idle  saved {saved} episodes{wait}  [space] start/stop  [d] discard  [q] quit"
+        return f"  idle  saved {saved} episodes{wait}  [r] start/stop  [d] discard  [q] quit"
 
     def run(self, episodes: int | None = None, episode_seconds: float | None = None,
             duration_s: float | None = None, show_status: bool = True) -> RecorderSummary:

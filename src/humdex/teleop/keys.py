@@ -1,6 +1,10 @@
 """Operator keys: a terminal keyboard and evdev input devices (USB foot pedals present
 themselves as keyboards), mapped to the loop's actions follow / hold / idle / estop / quit.
 
+One key scheme across commands (`SCHEME`): the same operator runs `teleop` and `record` side by
+side, so the e-stop keys (space, e; a pedal's KEY_SPACE / KEY_ESC) are never recording keys (r
+starts/stops, d discards) and a configuration that binds one to the other is refused.
+
 Nothing is hard-coded: the bindings and the device path are configuration (`KeyConfig`). The
 evdev reader parses the kernel's `struct input_event` itself (no python-evdev needed): on 64-bit
 Linux 24 bytes, `struct timeval` (two longs), u16 type, u16 code, s32 value; a key press is
@@ -37,14 +41,48 @@ KEY_CODES: dict[str, int] = {
 }
 
 
+#: every command's terminal keys: teleop's actions and the recorder's ("record" / "discard")
+SCHEME: dict[str, str] = {"f": "follow", "h": "hold", "i": "idle", " ": "estop", "e": "estop",
+                          "r": "record", "d": "discard", "q": "quit"}
+TELEOP_TERMINAL = {k: v for k, v in SCHEME.items() if v in ACTIONS}
+RECORD_TERMINAL = {"toggle": ["r"], "discard": ["d"], "quit": ["q"]}
+TELEOP_EVDEV = {"KEY_F": "follow", "KEY_H": "hold", "KEY_I": "idle", "KEY_SPACE": "estop",
+                "KEY_ESC": "estop"}
+RECORD_EVDEV = {"toggle": ["KEY_B"], "discard": ["KEY_A"], "quit": ["KEY_C"]}
+ESTOP_TERMINAL = frozenset(k for k, v in SCHEME.items() if v == "estop")
+ESTOP_EVDEV = frozenset(k for k, v in TELEOP_EVDEV.items() if v == "estop")
+RECORDING_ACTIONS = ("toggle", "start", "stop", "discard")
+
+
+def check_recording_keys(terminal: dict[str, list[str]], evdev: dict[str, list[str]]) -> None:
+    """Refuse recording bindings that use an e-stop key of the scheme."""
+    for chars, estop, what in ((terminal, ESTOP_TERMINAL, "key"), (evdev, ESTOP_EVDEV, "code")):
+        clash = sorted({k for action, ks in chars.items() if action in RECORDING_ACTIONS
+                        for k in ks if k in estop or (what == "key" and k.lower() in estop)})
+        if clash:
+            raise ConfigError(f"recording {what}s {clash} are teleop e-stop keys; bind recording "
+                              "to other keys (default r starts/stops, d discards)")
+
+
+def check_estop_keys(terminal: dict[str, str], evdev: dict[str, str]) -> None:
+    """Refuse e-stop bindings on the scheme's recording keys."""
+    record = {k for a, ks in RECORD_TERMINAL.items() if a != "quit" for k in ks}
+    record_codes = {k for a, ks in RECORD_EVDEV.items() if a != "quit" for k in ks}
+    clash = sorted(k for k, v in terminal.items() if v == "estop" and k.lower() in record) + \
+        sorted(str(k) for k, v in evdev.items() if v == "estop" and k in record_codes)
+    if clash:
+        raise ConfigError(f"e-stop keys {clash} are recording keys; keep e-stop on space / e")
+
+
 class KeyConfig(StrictModel):
     """Which key does what. Terminal bindings are characters; evdev ones key names or codes."""
 
-    terminal: dict[str, str] = {"f": "follow", "h": "hold", "i": "idle", " ": "estop",
-                                "e": "estop", "q": "quit"}
+    terminal: dict[str, str] = TELEOP_TERMINAL
     device: str | None = None  #: e.g. /dev/input/by-id/usb-...-event-kbd
-    evdev: dict[str, str] = {"KEY_F": "follow", "KEY_H": "hold", "KEY_I": "idle",
-                             "KEY_SPACE": "estop", "KEY_ESC": "estop"}
+    evdev: dict[str, str] = TELEOP_EVDEV
+
+    def model_post_init(self, context) -> None:
+        check_estop_keys(self.terminal, self.evdev)
 
 
 def _check_actions(bindings: dict[str, str]) -> None:

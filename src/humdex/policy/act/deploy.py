@@ -10,8 +10,8 @@ asynchronous: a forward pass slower than a period only delays when new chunks ar
 30 Hz output. Chunks are combined by ACT's temporal ensembling (weights exp(-k i), i = 0 the
 oldest prediction) or executed open loop with re-planning every `replan_every` ticks.
 
-Start/hold/stop by the recorder's keys (`toggle` = start/hold, `quit` = stop) when an input is
-given; holding republishes the last safe command. A stale robot state (older than
+Start/hold/stop by the recorder's keys (r = start/hold, q = stop; the scheme's e-stop keys,
+space and e, hold) when an input is given; holding republishes the last safe command. A stale robot state (older than
 `state_timeout_s`) also holds. Works against `--robot sim` (the MuJoCo G1 in this process) or
 any Redis bus (`redis://...`), e.g. a real robot's, unchanged.
 """
@@ -457,6 +457,9 @@ class DeployLoop:
             if action == "toggle":
                 self.running = not self.running
                 print("policy running" if self.running else "holding", file=sys.stderr)
+            elif action == "estop_key" and self.running:
+                self.running = False
+                print("e-stop key: holding (r resumes)", file=sys.stderr)
         return True
 
     def _prepare(self, action: np.ndarray | None, dt: float) -> None:
