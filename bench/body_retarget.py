@@ -1,5 +1,7 @@
 """Whole-body retargeting benchmark: IK speed (frames/s, per-frame latency) and quality
-(limb-direction error), against plain mink with the same targets measured in the same run.
+(limb-direction error), against plain mink with the same targets measured in the same run, and
+the base command's smoothness (per-frame steps and jerk of vx, vy, yaw rate) before and after
+the rate filter.
 
     python bench/body_retarget.py [--runs 5] [--clips a.bvh b.bvh] [--gmr PATH]
 
@@ -42,6 +44,17 @@ def quality(motion, qpos, keypoints) -> dict:
         "nan_values": int(np.isnan(qpos).sum()),
         "min_root_height_m": round(float(qpos[:, 2].min()), 4),
     }
+
+
+def command_jerk(qpos: np.ndarray, timestamps: np.ndarray) -> dict:
+    """The base rates' steps and jerk with the raw backward differences the command used before
+    the rate filter (`before`), and as built now (`after`)."""
+    from humdex.retarget.command import build_commands, command_smoothness
+
+    t = np.asarray(timestamps, dtype=float) - float(timestamps[0])
+    _, raw = build_commands(qpos, t, tau_s=0.0, bounded=False)
+    _, filtered = build_commands(qpos, t)
+    return {"before": command_smoothness(raw, t), "after": command_smoothness(filtered, t)}
 
 
 def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
@@ -97,6 +110,7 @@ def bench_clip(path: Path, runs: int, baseline: bool) -> dict:
         "stream_latency_ms_p99": round(float(np.percentile(stream[1:], 99)) * 1e3, 4),
         "deterministic": deterministic,
         **quality(motion, qpos, rt.config.keypoints),
+        "command": command_jerk(qpos, motion.timestamps),
     }
     if baseline:
         mk = MinkBodyIK(rt)

@@ -112,6 +112,29 @@ def test_clamp_to_joint_limits_and_velocity():
     assert np.allclose(snap.body, np.clip(IDLE_BODY, guard.lower, guard.upper))
 
 
+def test_the_guard_says_which_limit_clamped_and_an_idle_hand_is_not_clamped():
+    from humdex.teleop.retargeting import hand_limits
+
+    lo, hi = g1_joint_limits()
+    limits = hand_limits()
+    assert limits is not None and limits[0][0] > 0  # the Wuji thumb's first joint stops above 0
+    guard = CommandGuard(SafetyConfig(), lo, hi, *limits)
+    loop = TeleopLoop(body_source=SyntheticOperator(), hand_source=None,
+                      body_retarget=_reach_retarget, hand_retarget={}, publish=lambda c: None,
+                      joint_limits=(lo, hi), hand_limits=limits, config=LoopConfig())
+    idle = loop.sm.idle
+    for _ in range(50):  # a session with no hand source sends the idle hands every tick
+        guard.apply(idle, 0.01)
+    assert guard.clamped_ticks == 0, guard.clamped_by
+    fast = idle.copy()
+    fast.body[5] = 3.5  # yaw rate beyond 2 rad/s
+    fast.body[6] += 1.0  # a joint step beyond 4 rad/s * 10 ms
+    guard.apply(fast, 0.01)
+    assert guard.clamped_ticks == 1 and guard.clamped_by == {"yaw_rate": 1, "joint_rate": 1}
+    summary = loop.summary()
+    assert summary["clamped_by"] == {} and summary["clamped_ticks"] == 0
+
+
 def test_estop_key_goes_to_default_immediately():
     op = SyntheticOperator()
     src = ManualSource()

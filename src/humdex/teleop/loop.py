@@ -45,7 +45,7 @@ from humdex.teleop.safety import (
     SafetyConfig,
     all_finite,
 )
-from humdex.teleop.state_machine import Command, StateMachine
+from humdex.teleop.state_machine import Command, StateMachine, idle_command
 from humdex.teleop.stats import LoopStats
 
 log = logging.getLogger("humdex.teleop")
@@ -225,7 +225,9 @@ class TeleopLoop:
         self.on_tick = on_tick
         self.clock = clock
         self.faults = FaultLog()
-        self.sm = StateMachine(ramp_s=c.ramp_s, sides=("left", "right"))
+        idle = idle_command(("left", "right"), hand_limits)
+        self.sm = StateMachine(ramp_s=c.ramp_s, sides=("left", "right"), default=idle.copy(),
+                               idle=idle)
         self.watchdog = FreshnessWatchdog(c.safety.hold_after_s, c.safety.idle_after_s)
         hl, hu = hand_limits if hand_limits is not None else (None, None)
         self.guard = CommandGuard(c.safety, joint_limits[0], joint_limits[1], hl, hu)
@@ -462,6 +464,7 @@ class TeleopLoop:
         out["bus"] = {"failed_ticks": self.bus.failed_ticks,
                       "outages_s": [round(o, 3) for o in self.bus.outages]}
         out["clamped_ticks"] = self.guard.clamped_ticks
+        out["clamped_by"] = dict(sorted(self.guard.clamped_by.items()))
         out["phase_locked"] = bool(self.phase and self.phase.locked)
         out["realtime_priority"] = self.config.realtime_priority if getattr(
             self, "realtime", False) else None

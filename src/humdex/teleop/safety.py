@@ -90,8 +90,18 @@ def all_finite(*arrays) -> bool:
     return all(bool(np.isfinite(np.asarray(a, dtype=float)).all()) for a in arrays)
 
 
+#: body command index ranges by the limit that bounds them (TWIST2 layout)
+BODY_LIMITS = {"root_velocity": slice(0, 2), "root_height": slice(2, 3), "root_tilt": slice(3, 5),
+               "yaw_rate": slice(5, 6), "joint_range": slice(6, 35)}
+
+
 class CommandGuard:
-    """Clamps a Command to limits and a per-tick velocity bound; refuses non-finite commands."""
+    """Clamps a Command to limits and a per-tick velocity bound; refuses non-finite commands.
+
+    `clamped_ticks` counts ticks where anything moved; `clamped_by` counts them per limit
+    (root_velocity, root_height, root_tilt, yaw_rate, joint_range, joint_rate, hand_range,
+    hand_rate), so a summary says which limit is doing the work.
+    """
 
     def __init__(self, config: SafetyConfig, joint_lower: np.ndarray, joint_upper: np.ndarray,
                  hand_lower: np.ndarray | None = None, hand_upper: np.ndarray | None = None
@@ -114,27 +124,44 @@ class CommandGuard:
         self.hand_rate = c.hand_velocity_limit
         self.last: Command | None = None
         self.clamped_ticks = 0
+        self.clamped_by: dict[str, int] = {}
+        #: a value within this of its limit is not counted as clamped (float noise on a target
+        #: that sits at its limit, e.g. a joint the IK pinned there)
+        self.tolerance = 1e-9
 
     def apply(self, cmd: Command, dt: float, bypass_rate: bool = False) -> Command | None:
         """The command to send (clamped), or None if `cmd` is not finite (caller keeps the last)."""
         if not all_finite(cmd.body, *cmd.hands.values()):
             return None
+        hit: set[str] = set()
         body = np.clip(cmd.body, self.lower, self.upper)
+        moved = np.abs(body - cmd.body) > self.tolerance
+        hit.update(name for name, idx in BODY_LIMITS.items() if moved[idx].any())
         hands = {}
         for side, q in cmd.hands.items():
             if self.hand_lower is not None:
-                q = np.clip(q, self.hand_lower, self.hand_upper)
+                clipped = np.clip(q, self.hand_lower, self.hand_upper)
+                if (np.abs(clipped - q) > self.tolerance).any():
+                    hit.add("hand_range")
+                q = clipped
             hands[side] = q
         if self.last is not None and not bypass_rate and dt > 0:
             step = self.body_rate * dt
-            body = np.clip(body, self.last.body - step, self.last.body + step)
+            limited = np.clip(body, self.last.body - step, self.last.body + step)
+            if (np.abs(limited - body) > self.tolerance).any():
+                hit.add("joint_rate")
+            body = limited
             for side, q in hands.items():
                 prev = self.last.hands.get(side)
                 if prev is not None:
-                    hands[side] = np.clip(q, prev - self.hand_rate * dt, prev + self.hand_rate * dt)
-        if not np.array_equal(body, cmd.body) or any(
-                not np.array_equal(hands[s], cmd.hands[s]) for s in hands):
+                    limited = np.clip(q, prev - self.hand_rate * dt, prev + self.hand_rate * dt)
+                    if (np.abs(limited - q) > self.tolerance).any():
+                        hit.add("hand_rate")
+                    hands[side] = limited
+        if hit:
             self.clamped_ticks += 1
+            for name in hit:
+                self.clamped_by[name] = self.clamped_by.get(name, 0) + 1
         out = Command(body, hands)
         self.last = out.copy()
         return out

@@ -50,8 +50,12 @@ class Command:
         return np.concatenate([self.body] + [self.hands[k] for k in sorted(self.hands)])
 
 
-def idle_command(sides: tuple[str, ...] = ("left", "right")) -> Command:
-    return Command(IDLE_BODY.copy(), {s: OPEN_HAND.copy() for s in sides})
+def idle_command(sides: tuple[str, ...] = ("left", "right"),
+                 hand_limits: tuple[np.ndarray, np.ndarray] | None = None) -> Command:
+    """The idle command; with `hand_limits`, the open hand moved inside them (the Wuji thumb's
+    first joint stops above zero, so an all-zero hand would be clamped on every tick)."""
+    hand = OPEN_HAND if hand_limits is None else np.clip(OPEN_HAND, *hand_limits)
+    return Command(IDLE_BODY.copy(), {s: hand.copy() for s in sides})
 
 
 @dataclass
