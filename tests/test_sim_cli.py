@@ -30,6 +30,17 @@ def test_replay_reports_one_json_line(tmp_path, capsys):
                            "policy_ms_p50", "policy_ms_p99"}
 
 
+def test_replay_accepts_the_project_s_own_retarget_output(tmp_path, capsys):
+    bvh = shared_path("data", "mocap", "bandai1_bow_active_001.bvh")
+    motion = tmp_path / "bow.npz"
+    assert main(["retarget", "body", str(bvh), "--out", str(motion)]) == 0
+    capsys.readouterr()
+    assert main(["sim", "--replay", str(motion), "--seconds", "1"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["motion"] == "bow.npz" and report["seconds"] > 0.9
+    assert report["fell"] is False and report["mean_joint_error_rad"] < 0.2
+
+
 def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
     assert main(["sim", "--replay", str(tmp_path / "missing.npz")]) == 2
     bad = tmp_path / "bad.npz"

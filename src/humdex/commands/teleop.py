@@ -17,6 +17,26 @@ keys (terminal): f follow, h hold, i idle, space/e e-stop (default pose at once)
 """
 
 
+def config_model():
+    """The --config file model (loop and keys), shared with `humdex replay`; built on first use
+    so that listing commands stays cheap."""
+    global _CONFIG_MODEL
+    if _CONFIG_MODEL is None:
+        from humdex.config import StrictModel
+        from humdex.teleop.keys import KeyConfig
+        from humdex.teleop.loop import LoopConfig
+
+        class TeleopFile(StrictModel):
+            loop: LoopConfig = LoopConfig()
+            keys: KeyConfig = KeyConfig()
+
+        _CONFIG_MODEL = TeleopFile
+    return _CONFIG_MODEL
+
+
+_CONFIG_MODEL = None
+
+
 def register(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = _EPILOG
@@ -55,16 +75,11 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from humdex.commands.demo import parse_models
-    from humdex.config import StrictModel, load_config
-    from humdex.teleop.keys import KeyConfig
+    from humdex.config import load_config
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, run_session
 
-    class TeleopFile(StrictModel):
-        loop: LoopConfig = LoopConfig()
-        keys: KeyConfig = KeyConfig()
-
-    cfg = load_config(TeleopFile, args.config)
+    cfg = load_config(config_model(), args.config)
     if args.realtime_priority is not None:
         loop_cfg = cfg.loop.model_dump()
         loop_cfg["realtime_priority"] = args.realtime_priority

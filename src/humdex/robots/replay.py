@@ -3,8 +3,9 @@
 This is TWIST2's own sim2sim check (its motion server feeding its low-level server), used here to
 verify the simulated robot: does it fall, how well does it track the reference joints and height.
 
-Reference format (TWIST2's motions, `.npz`): `fps`, `root_pos` (T,3), `root_rot_xyzw` (T,4, not
-always unit length: normalised here), `dof_pos` (T,29, MuJoCo G1 order).
+Reference formats (`.npz`): TWIST2's motions, `fps`, `root_pos` (T,3), `root_rot_xyzw` (T,4, not
+always unit length: normalised here), `dof_pos` (T,29, MuJoCo G1 order); and this project's own
+`humdex retarget body` output, `qpos` (T,36: root xyz, root wxyz, 29 joints) on `timestamps` (T,).
 
 The 35-D commands come from `humdex.retarget.command.build_commands`, the same conversion the
 teleoperation path uses for IK output (planar velocity in the heading frame, height, roll,
@@ -30,17 +31,45 @@ class ReferenceMotion:
     root_pos: np.ndarray  # (T, 3)
     root_quat: np.ndarray  # (T, 4) wxyz, unit
     dof_pos: np.ndarray  # (T, 29)
+    timestamps: np.ndarray | None = None  #: (T,) seconds when not on the fps grid
+
+    def times(self) -> np.ndarray:
+        """Seconds of each frame from the first."""
+        if self.timestamps is not None:
+            return self.timestamps - self.timestamps[0]
+        return np.arange(len(self.root_pos)) / self.fps
 
     @property
     def duration_s(self) -> float:
-        return (len(self.root_pos) - 1) / self.fps
+        return float(self.times()[-1])
+
+
+def _from_retarget_output(path: Path, data) -> ReferenceMotion:
+    """A `humdex retarget body` output: qpos (T, 36) on timestamps (T,)."""
+    qpos = np.asarray(data["qpos"], dtype=np.float64)
+    times = np.asarray(data["timestamps"], dtype=np.float64)
+    n = len(qpos)
+    if qpos.shape != (n, 7 + tw.NUM_JOINTS) or times.shape != (n,) or n < 2:
+        raise ParseError(f"{path}: retarget output with qpos {qpos.shape} and timestamps "
+                         f"{times.shape}; expected (T, 36) and (T,), T >= 2")
+    if not (np.isfinite(qpos).all() and np.isfinite(times).all()):
+        raise ParseError(f"{path}: motion contains NaN or inf")
+    if not np.all(np.diff(times) > 0):
+        raise ParseError(f"{path}: timestamps are not strictly increasing")
+    fps = float(1.0 / np.median(np.diff(times)))
+    quat_xyzw = qpos[:, [4, 5, 6, 3]]
+    return ReferenceMotion(fps, qpos[:, :3], quat_xyzw, qpos[:, 7:], times)
 
 
 def load_reference_motion(path: str | Path) -> ReferenceMotion:
-    """Read a TWIST2 `.npz` motion; ParseError (one line) when it is not one."""
+    """Read a TWIST2 `.npz` motion or a `humdex retarget body` output; ParseError (one line)
+    when it is neither."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
+            if "qpos" in data and "timestamps" in data:
+                motion = _from_retarget_output(path, data)  # root_quat still xyzw here
+                return _normalised(path, motion, motion.root_quat)
             fps = float(data["fps"])
             root_pos = np.asarray(data["root_pos"], dtype=np.float64)
             quat_xyzw = np.asarray(data["root_rot_xyzw"], dtype=np.float64)
@@ -48,7 +77,8 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
     except FileNotFoundError as exc:
         raise ParseError(f"reference motion not found: {path}") from exc
     except (KeyError, ValueError, OSError) as exc:
-        raise ParseError(f"{path}: not a TWIST2 motion (needs fps, root_pos, root_rot_xyzw, dof_pos): {exc}") from exc
+        raise ParseError(f"{path}: not a TWIST2 motion (fps, root_pos, root_rot_xyzw, dof_pos) "
+                         f"nor `humdex retarget body` output (qpos, timestamps): {exc}") from exc
     n = len(root_pos)
     if (root_pos.shape != (n, 3) or quat_xyzw.shape != (n, 4) or dof_pos.shape != (n, tw.NUM_JOINTS)
             or n < 2 or not np.isfinite(fps) or fps <= 0):
@@ -56,12 +86,18 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
                          f"{quat_xyzw.shape}, dof_pos {dof_pos.shape}, fps {fps}")
     if not (np.isfinite(root_pos).all() and np.isfinite(quat_xyzw).all() and np.isfinite(dof_pos).all()):
         raise ParseError(f"{path}: motion contains NaN or inf")
+    return _normalised(path, ReferenceMotion(fps, root_pos, quat_xyzw, dof_pos), quat_xyzw)
+
+
+def _normalised(path: Path, motion: ReferenceMotion, quat_xyzw: np.ndarray) -> ReferenceMotion:
+    """`motion` with its xyzw root quaternions as unit wxyz, w >= 0."""
     norms = np.linalg.norm(quat_xyzw, axis=1, keepdims=True)
     if np.any(norms < 0.5):
         raise ParseError(f"{path}: root quaternions far from unit length (min |q| {norms.min():.3f})")
     quat = (quat_xyzw / norms)[:, [3, 0, 1, 2]]
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
-    return ReferenceMotion(fps, root_pos, quat, dof_pos)
+    motion.root_quat = quat
+    return motion
 
 
 def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,
@@ -71,7 +107,7 @@ def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,
     from humdex.retarget.command import build_commands
 
     qpos = np.concatenate([motion.root_pos, motion.root_quat, motion.dof_pos], axis=1)
-    timestamps = np.arange(len(qpos)) / motion.fps
+    timestamps = motion.times()
     _, commands = build_commands(qpos, timestamps, resample_hz=1.0 / dt)
     if seconds is not None:
         commands = commands[: int(round(seconds / dt)) + 1]

@@ -40,6 +40,8 @@ class SessionOptions:
     viz_port: int = 8765
     stats_path: str | None = None
     label: str = "teleop"
+    #: play this episode folder or motion .npz instead of the body/hand sources (humdex replay)
+    playback: str | None = None
 
 
 def _say(label: str, message: str) -> None:
@@ -131,6 +133,24 @@ def check_options(o: SessionOptions) -> None:
         raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
 
 
+START_STATE_MAX_AGE_S = 0.5  #: a robot state older than this is not where the robot is
+
+
+def start_from_robot(loop, bus, say) -> str:
+    """Begin the loop's output at the robot's measured pose when the bus has a fresh state (a
+    real robot, or the sim), so the first command blends from where it stands; else from idle."""
+    import time
+
+    from humdex.teleop.state_machine import command_from_state
+
+    state = bus.read_state()
+    if state is None or abs(time.time() - state.timestamp) > START_STATE_MAX_AGE_S:
+        return "idle (no fresh robot state)"
+    loop.sm.start_from(command_from_state(state.body, state.hands), loop.clock())
+    say("starting from the robot's measured pose")
+    return "robot state"
+
+
 def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import SyntheticOperator
@@ -176,12 +196,22 @@ def run_session(o: SessionOptions) -> dict:
         skeleton = TPoseCalibration.load(o.calibration).skeleton()
     elif o.height_m:
         skeleton = Skeleton.from_height(o.height_m)
-    synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
-    body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
-    hand_source = open_hand_source(o.hands, synthetic=synthetic)
-    body_stage = BodyStage()
-    hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
-        ({}, "hands: off (no hand source)")
+    if o.playback:
+        from humdex.teleop.playback import open_playback
+
+        body_source, hand_source, body_stage, hands, playback = open_playback(o.playback)
+        say(f"playing {playback.what}")
+        if playback.stale_frames:
+            say(f"warning: {playback.stale_frames} of its actions were recorded stale")
+        hands_desc = f"hands: {'recorded targets' if hands else 'off (none recorded)'}"
+        summary["playback"] = {"source": str(o.playback), "seconds": round(playback.seconds, 3)}
+    else:
+        synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
+        body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
+        hand_source = open_hand_source(o.hands, synthetic=synthetic)
+        body_stage = BodyStage()
+        hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
+            ({}, "hands: off (no hand source)")
     say(hands_desc)
     summary["hands"] = hands_desc.removeprefix("hands: ")  # the value, not the log line
     keys = open_keys(o.keys)
@@ -202,8 +232,10 @@ def run_session(o: SessionOptions) -> dict:
             if src is not None and src not in started:
                 src.start()
                 started.append(src)
-        _calibrate(o, body_source, body_stage, say)
+        if not o.playback:
+            _calibrate(o, body_source, body_stage, say)
         loop = build_loop(body_source, hand_source, body_stage, hands, bus, config, keys=keys)
+        summary["started_from"] = start_from_robot(loop, bus, say)
         if o.viz:
             from humdex.viz.live import LiveView
 

@@ -58,6 +58,15 @@ def idle_command(sides: tuple[str, ...] = ("left", "right"),
     return Command(IDLE_BODY.copy(), {s: hand.copy() for s in sides})
 
 
+def command_from_state(state_body: np.ndarray, hands: dict[str, np.ndarray]) -> Command:
+    """The command that holds the robot where it stands: its measured roll, pitch and joints
+    (34-D state: angular velocity 3, roll, pitch, 29 joints), zero rates, the idle height."""
+    body = IDLE_BODY.copy()
+    body[3:5] = state_body[3:5]
+    body[6:] = state_body[5:34]
+    return Command(body, {k: np.asarray(v, dtype=float).copy() for k, v in hands.items()})
+
+
 @dataclass
 class Transition:
     time: float
@@ -109,6 +118,15 @@ class StateMachine:
         else:
             self._ramp_start = None
         return True
+
+    def start_from(self, pose: Command, now: float, ramp_s: float | None = None) -> None:
+        """Begin at `pose` (the robot's measured pose) and ramp from it into the current mode's
+        target, so the first command sent is where the robot is, not a jump to idle."""
+        hands = {k: pose.hands.get(k, v).copy() for k, v in self._output.hands.items()}
+        self._output = Command(pose.body.copy(), hands)
+        self._ramp_start = self._output.copy()
+        self._ramp_t0 = now
+        self._ramp_len = self.ramp_s if ramp_s is None else ramp_s
 
     def _target(self, live: Command | None) -> Command:
         if self.mode == "follow" and live is not None:
