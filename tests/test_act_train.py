@@ -53,6 +53,22 @@ def test_tiny_overfit_run_learns_and_writes_outputs(tmp_path):
     assert np.abs(chunk - target).mean() < np.abs(ep.actions.mean(0) - target).mean()
 
 
+def test_validation_runs_through_a_short_stage_and_best_is_the_real_best(tmp_path, capsys):
+    episodes = synthetic_episodes(3, 24, image_size=(24, 24), seed=5)
+    result = train(_cfg(tmp_path, "cadence", steps=30, val_every=None, lr=3e-3,
+                        val_fraction=0.34), TrainingData(robot=episodes))
+    stage = _metrics(result.out)["stages"][0]
+    assert stage["val_every"] == 3  # 10 validations, not one at the last step
+    assert [v["step"] for v in stage["val"]] == list(range(3, 31, 3))
+    losses = [v["l1_inference"] for v in stage["val"]]
+    best = stage["val"][int(np.argmin(losses))]["step"]
+    assert stage["best_step"] == best and stage["best_val"] == min(losses)
+    assert load_checkpoint(result.best).meta["step"] == best
+    said = capsys.readouterr().out
+    assert "backbone: random weights" in said and "--backbone-weights FILE" in said
+    assert "backbone random too" in stage["init_from"]
+
+
 def test_checkpoint_round_trip_and_resume(tmp_path):
     episodes = synthetic_episodes(3, 16, image_size=(24, 24))
     first = train(_cfg(tmp_path, "run", steps=6, val_every=3), TrainingData(robot=episodes))

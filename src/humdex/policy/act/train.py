@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import NonNegativeInt
+from pydantic import NonNegativeInt, PositiveInt
 from torch.utils.data import DataLoader, RandomSampler
 from torch.utils.data.distributed import DistributedSampler
 
@@ -67,7 +67,9 @@ class TrainConfig(StrictModel):
     amp: bool = True                      # mixed precision, on GPU only
     seed: int = 0
     val_fraction: float = 0.1
-    val_every: int = 200                  # steps between validations (and `last` checkpoints)
+    #: steps between validations (and `last` checkpoints); None: `auto_val_every`, at least
+    #: VALIDATIONS_PER_STAGE per stage, so `best` is a real choice even in a short run
+    val_every: PositiveInt | None = None
     val_batches: int = 20                 # cap on validation batches
     num_workers: int = 0
     device: str = "auto"
@@ -78,6 +80,20 @@ class TrainConfig(StrictModel):
     frame_cache: bool = False             # decode video into a memory-mapped file under OUT/cache
     resume: bool = False
     init_from: str | None = None          # start from a checkpoint's weights (any single stage)
+
+
+VALIDATIONS_PER_STAGE = 10
+MAX_VAL_EVERY = 200
+
+
+def auto_val_every(total_steps: int) -> int:
+    """Validation cadence of a stage: every 200 steps, or often enough for 10 validations."""
+    return max(1, min(MAX_VAL_EVERY, total_steps // VALIDATIONS_PER_STAGE))
+
+
+RANDOM_BACKBONE = ("backbone: random weights (no pretrained weights are downloaded); pass "
+                   "--backbone-weights FILE, torchvision's resnet18 ImageNet state dict "
+                   "(.safetensors or .pth), to start from ImageNet features")
 
 
 @dataclass
@@ -297,11 +313,17 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         init_note = f"random, backbone from {report.summary()}"
         if rt.main:
             print(f"backbone: {report.summary()}")
+    elif act.use_images:
+        init_note = "random, backbone random too (no --backbone-weights)"
+        if rt.main:
+            print(f"{stage.name}: {RANDOM_BACKBONE}")
     policy.to(rt.device).train()
     optimizer = _optimizer(policy, cfg, stage)
     base_lrs = [g["lr"] for g in optimizer.param_groups]  # before a resume overwrites them
     total_steps = _stage_steps(stage, len(train_ds), cfg, rt)
-    entry = {"name": stage.name, "steps": total_steps, "train_loss": [], "train_l1": [],
+    val_every = cfg.val_every or auto_val_every(total_steps)
+    entry = {"name": stage.name, "steps": total_steps, "val_every": val_every,
+             "train_loss": [], "train_l1": [],
              "val": [], "best_val": None, "best_step": None, "init_from": init_note,
              "stats": {e: {"source": s.source, "frames": s.frames} for e, s in stats.items()},
              "train_episodes": [ep.index for ep in train_eps],
@@ -371,11 +393,11 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         entry["train_l1"].append(_mean_across_ranks(float(parts["l1"].detach()), rt))
         bar.update(1)
         bar.set_postfix(loss=f"{loss_value:.4f}")
-        if rt.main and (step % cfg.val_every == 0 or step == total_steps):
+        if rt.main and (step % val_every == 0 or step == total_steps):
             validate(step)
             save("last", step)
             _write_metrics(Path(cfg.out), metrics, entry)
-        if step % cfg.val_every == 0:
+        if step % val_every == 0:
             _barrier(rt)
     bar.close()
     entry["seconds"] = entry.get("seconds", 0.0) + time.perf_counter() - t0
@@ -413,6 +435,9 @@ def plot_loss_curves(metrics: dict, path: Path) -> None:
         if s["val"]:
             ax.plot([v["step"] for v in s["val"]], [v["l1_inference"] for v in s["val"]], "o-",
                     label="val L1 (z=0)")
+        if s.get("best_val") is not None:
+            ax.plot([s["best_step"]], [s["best_val"]], "*", markersize=14, color="black",
+                    label=f"best/ (step {s['best_step']})")
         ax.set_yscale("log")
         ax.set_xlabel("step")
         ax.set_title(s["name"])
