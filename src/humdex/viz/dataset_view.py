@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from humdex.errors import HumdexError
+from humdex.record.groups import ACTION_GROUPS, STATE_GROUPS
 
-#: Groups of dimensions drawn in one colour each: (label, slice) in the 71-D state / 75-D action.
-STATE_GROUPS = (("roll/pitch", slice(0, 2)), ("body joints", slice(2, 31)),
-                ("left hand", slice(31, 51)), ("right hand", slice(51, 71)))
-ACTION_GROUPS = (("base command", slice(0, 6)), ("body joints", slice(6, 35)),
-                 ("left hand", slice(35, 55)), ("right hand", slice(55, 75)))
-COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:orange")
+#: one colour per group of dimensions (`record.groups`: legends name the joints)
+COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:blue", "tab:cyan", "tab:olive",
+           "tab:green", "tab:orange", "tab:pink", "tab:gray")
+#: the same group (left arm, ...) has the same colour in the state and the action panel
+COLOUR_OF = dict(zip(dict.fromkeys(g.label for g in (*ACTION_GROUPS, *STATE_GROUPS)),
+                     COLOURS + ("black",)))
 
 
 class ViewError(HumdexError):
@@ -82,13 +83,19 @@ def load_view(path: str | Path, episode: int) -> EpisodeView:
     return EpisodeView(f"{folder.name}: {raw.task}", raw.fps, state, robot_action(raw), frames)
 
 
-def _plot_curves(ax, t: np.ndarray, values: np.ndarray, groups, title: str) -> None:
-    for (label, sl), colour in zip(groups, COLOURS, strict=True):
-        lines = ax.plot(t, values[:, sl], color=colour, linewidth=0.6, alpha=0.8)
-        lines[0].set_label(label)
+def _plot_curves(ax, t: np.ndarray, values: np.ndarray, groups, title: str,
+                 joint_names: bool = True) -> None:
+    """One colour per group; the legend names each group's joints (or only the group)."""
+    for group in groups:
+        lines = ax.plot(t, values[:, group.span], color=COLOUR_OF[group.label], linewidth=0.6,
+                        alpha=0.8)
+        lines[0].set_label(group.legend() if joint_names else group.label)
     ax.set_title(title, fontsize=9)
     ax.set_xlim(t[0], t[-1] if len(t) > 1 else t[0] + 1)
-    ax.legend(fontsize=7, loc="upper right", ncol=4)
+    if joint_names:
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.005, 1.0), frameon=False)
+    else:
+        ax.legend(fontsize=6, loc="upper right", ncol=3)
     ax.tick_params(labelsize=7)
     ax.grid(alpha=0.3)
 
@@ -106,7 +113,7 @@ def _curve_figure(view: EpisodeView, width_in: float, height_in: float):
     fig, axes = plt.subplots(len(panels), 1, figsize=(width_in, height_in), dpi=100,
                              sharex=True, squeeze=False)
     for ax, (values, groups, title) in zip(axes[:, 0], panels, strict=True):
-        _plot_curves(ax, t, values, groups, title)
+        _plot_curves(ax, t, values, groups, title, joint_names=False)
     axes[-1, 0].set_xlabel("time (s)", fontsize=8)
     fig.tight_layout()
     return fig, axes[:, 0]
@@ -127,7 +134,7 @@ def render_png(view: EpisodeView, out: Path, n_frames: int = 12, columns: int = 
     panels = [(view.action, ACTION_GROUPS, "action (75)")]
     if view.state is not None:
         panels.insert(0, (view.state, STATE_GROUPS, "observation.state (71)"))
-    fig = plt.figure(figsize=(columns * 2.2, rows * 1.8 + 2.6 * len(panels)))
+    fig = plt.figure(figsize=(columns * 2.2 + 4.5, rows * 1.8 + 2.6 * len(panels)))
     grid = fig.add_gridspec(rows + len(panels), columns,
                             height_ratios=[1.8] * rows + [2.6] * len(panels))
     for k, (i, img) in enumerate(zip(indices, images, strict=True)):
