@@ -251,3 +251,6 @@ def test_short_run_against_the_simulated_robot(tmp_path):
     assert report["stale_state_ticks"] < 15  # the robot kept publishing fresh state
     assert report["inference_ms_p50"] is not None and report["period_jitter_ms_p99"] is not None
     assert report["send_period_jitter_ms_p99"] is not None
+    # the outcome, from the robot's own reports: standing, tracking what it was sent
+    assert report["fell"] is False and report["robot_states_seen"] > 20
+    assert report["joint_tracking_error_rad"]["mean"] is not None

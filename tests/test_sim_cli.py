@@ -106,3 +106,4 @@ def test_sim_process_speaks_the_contract(redis_server, tmp_path):
     assert "sim mode: kinematic" in err and "humdex assets fetch twist2" in err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["malformed_values"] >= 1 and summary["command_status_ticks"]["idle"] > 0
+    assert summary["fell"] is False and summary["fall_checked"] == "every tick"

@@ -84,6 +84,7 @@ def _stop_on_sigterm() -> None:
 
 
 def _serve(cfg) -> int:
+    from humdex.robots.outcome import SimFallWatch
     from humdex.robots.sim_process import SimLoop
 
     _stop_on_sigterm()
@@ -93,12 +94,15 @@ def _serve(cfg) -> int:
     loop = SimLoop(robot, bus, camera)
     print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
           file=sys.stderr)
+    watch = SimFallWatch(robot)  # every tick; --fast keeps its chained ticks and checks the end
     try:
-        loop.run(seconds=cfg.seconds, fast=cfg.fast)
+        loop.run(seconds=cfg.seconds, fast=cfg.fast, before_tick=None if cfg.fast else watch)
     except KeyboardInterrupt:
         pass
     finally:
+        watch(0)
         summary = loop.stats.as_dict()
+        summary.update(watch.summary(), fall_checked="at the end" if cfg.fast else "every tick")
         summary["malformed_values"] = sum(bus.malformed.values())
         if camera is not None:
             summary.update(camera.stats())

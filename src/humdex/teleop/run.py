@@ -173,7 +173,7 @@ def run_session(o: SessionOptions) -> dict:
     say = lambda m: _say(o.label, m)  # noqa: E731
     _log_to_stderr()
     summary: dict = {}
-    runner = None
+    runner = outcome = None
     if o.robot == "sim":
         mode, why = choose_robot_mode(o.robot_mode, o.fetch)
         say(f"robot: simulated G1, {mode} mode ({why})")
@@ -183,9 +183,12 @@ def run_session(o: SessionOptions) -> dict:
         runner = SimRobotRunner(SimRobot(mode=mode, hands="auto", camera=False), bus)
         summary.update(robot="sim", robot_mode=mode, robot_mode_reason=why)
     elif o.robot.startswith("redis://"):
+        from humdex.robots.outcome import BusOutcome
+
         bus = make_bus(o.robot)
         say(f"robot: whatever listens on Redis {o.robot}")
         summary.update(robot="redis", robot_mode="external")
+        outcome = BusOutcome(make_bus(o.robot))  # its own connection, off the loop's thread
     else:
         raise ConfigError(f"--robot must be sim or redis://HOST:PORT, got {o.robot!r}")
     summary["bus"] = "redis" if (o.redis_url or o.robot != "sim") else "in-process"
@@ -228,6 +231,9 @@ def run_session(o: SessionOptions) -> dict:
         if runner is not None:
             runner.start()
             started.append(runner)
+        if outcome is not None:
+            outcome.start()
+            started.append(outcome)
         for src in (body_source, hand_source):
             if src is not None and src not in started:
                 src.start()
@@ -268,6 +274,9 @@ def run_session(o: SessionOptions) -> dict:
     if runner is not None:
         summary.update(runner.tracker.summary())
         summary["robot_error"] = runner.error
+    if outcome is not None:
+        summary.update(outcome.summary())
+        outcome.bus.close()
     ls = loop.summary()
     summary.update(loop_rate_hz=ls["rate_hz"], latency_ms=ls["latency_ms"],
                    jitter_ms=ls["jitter_ms"], missed_ticks=ls["missed_ticks"],

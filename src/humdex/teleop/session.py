@@ -19,12 +19,10 @@ import numpy as np
 from humdex.errors import HumdexError
 from humdex.frames import RobotCommand
 from humdex.mocap.base import MocapSource, PacedThread
+from humdex.robots.outcome import FALL_HEIGHT_M, FALL_TILT_RAD
 from humdex.teleop.loop import LoopConfig, TeleopLoop, TickResult
 
 log = logging.getLogger("humdex.teleop")
-
-FALL_HEIGHT_M = 0.4  #: pelvis below this (or tilted past FALL_TILT_RAD) counts as a fall
-FALL_TILT_RAD = 1.0
 
 
 REACH_TIMEOUT_S = 3.0  #: how long the demo waits to learn whether the policy's host answers

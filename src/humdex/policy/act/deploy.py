@@ -666,6 +666,11 @@ def deploy(config: DeployConfig) -> dict:
         raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
     camera = CameraSubscriber(config.camera) if uses_images else None
     user_input = open_input(InputConfig(kind=config.input)) if config.input != "none" else None
+    from humdex.robots.outcome import BusOutcome
+
+    # fell / tracking from the robot's own reports, on a second connection in its own thread
+    outcome = BusOutcome(sim.connect(config.robot_key) if sim is not None else
+                         type(bus).from_url(config.robot, robot=config.robot_key))
     loop = None
     try:
         loop = DeployLoop(checkpoint, bus, camera, config, user_input)
@@ -675,8 +680,11 @@ def deploy(config: DeployConfig) -> dict:
             if sim is not None:
                 sim.check()
             raise
+        outcome.start()
         report = loop.run()
     finally:
+        outcome.stop()
+        outcome.bus.close()
         if loop is not None:
             loop.close()
         if camera is not None:
@@ -686,6 +694,7 @@ def deploy(config: DeployConfig) -> dict:
         if sim is not None:
             sim.close()
         bus.close()
+    report.update(outcome.summary())
     report.update({"robot": sim.describe() if sim is not None else config.robot,
                    "execution": config.execution, "embodiment": loop.embodiment,
                    "policy": config.policy})
