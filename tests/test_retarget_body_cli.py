@@ -38,6 +38,12 @@ def test_cmu_clip_to_npz_with_render(tmp_path, capsys):
 
     with Image.open(png) as image:
         assert image.size[0] == 4 * image.size[1]
+        pixels = np.asarray(image.convert("RGB"))
+    # each panel is labelled: a white box with dark text in its top-left corner
+    side = pixels.shape[0]
+    for k in range(4):
+        corner = pixels[4:22, k * side + 4: k * side + 90]
+        assert (corner == 255).all(axis=-1).mean() > 0.3 and (corner < 80).all(axis=-1).any()
         pixels = np.asarray(image.convert("RGB"), dtype=float)
     assert pixels.std() > 5  # something was drawn
 
@@ -105,6 +111,27 @@ def test_render_mp4(tmp_path, capsys):
     with av.open(str(mp4)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
     assert len(frames) >= 5 and frames[0].std() > 5
+
+
+def test_render_mp4_covers_the_whole_motion_or_the_seconds_asked(tmp_path, capsys):
+    import av
+
+    bvh = shared_path("data", "mocap", "bandai1_bow_active_001.bvh")
+    counts = {}
+    for extra in ([], ["--render-seconds", "0.5"]):
+        mp4 = tmp_path / f"bow{len(extra)}.mp4"
+        code, _, err = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), "--frames",
+                               "0:80", "--render", str(mp4), *extra)
+        assert code == 0
+        with av.open(str(mp4)) as container:
+            counts[len(extra)] = sum(1 for _ in container.decode(video=0))
+        assert "rendering" in err
+    data = np.load(tmp_path / "o.npz")
+    assert counts[0] == int(np.floor(data["timestamps"][-1] * 30 + 1e-6)) + 1  # all of it
+    assert counts[2] == 16  # 0.5 s at 30 fps
+    code, _, err = run_cli(capsys, str(bvh), "--out", str(tmp_path / "o.npz"), "--render",
+                           str(tmp_path / "x.mp4"), "--render-seconds", "-1")
+    assert code == 2 and "--render-seconds" in err
 
 
 def test_commands_resampled_on_request(tmp_path, capsys):

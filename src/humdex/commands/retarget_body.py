@@ -29,7 +29,10 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="also store the commands resampled to HZ (50 = the TWIST2 policy rate) "
                         "as command_resampled / command_timestamps")
     parser.add_argument("--render", default=None, metavar="OUT.png|OUT.mp4",
-                        help="also draw the human beside the robot (PNG: 4 frames; MP4: the motion)")
+                        help="also draw the human beside the robot (PNG: 4 labelled frames; MP4: "
+                        "the whole motion, or --render-seconds of it)")
+    parser.add_argument("--render-seconds", type=float, default=None, metavar="S",
+                        help="with --render OUT.mp4: only the first S seconds")
 
 
 def parse_frames(text: str | None, total: int) -> slice:
@@ -63,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from humdex.assets import G1_JOINT_NAMES
+    import sys
+
     from humdex.errors import ConfigError, ParseError
     from humdex.frames import HumanMotion
     from humdex.mocap.bvh import load_bvh_motion
@@ -82,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: folder {out.parent} does not exist")
     if args.render and Path(args.render).suffix.lower() not in (".png", ".mp4"):
         raise ConfigError(f"--render {args.render}: expected a .png or .mp4 file name")
+    if args.render_seconds is not None and not 0 < args.render_seconds < float("inf"):
+        raise ConfigError(f"--render-seconds must be a positive number, got {args.render_seconds}")
     if args.render and not Path(args.render).parent.is_dir():
         raise ConfigError(f"--render {args.render}: folder {Path(args.render).parent} does not exist")
     if args.command_rate is not None and not 1.0 <= args.command_rate <= 1000.0:
@@ -137,8 +144,14 @@ def run(args: argparse.Namespace) -> int:
     if args.render:
         from humdex.viz.render import render_side_by_side
 
+        seconds = args.render_seconds
+        span = float(timestamps[-1]) if seconds is None else min(seconds, float(timestamps[-1]))
+        if Path(args.render).suffix.lower() == ".mp4":
+            print(f"rendering {span:.1f} s of {float(timestamps[-1]):.1f} s to {args.render}",
+                  file=sys.stderr)
         render_side_by_side(args.render, qpos, clip.positions, clip.present, timestamps,
-                            scale=retargeter.calibration.scale["leg"])
+                            scale=retargeter.calibration.scale["leg"], seconds=seconds,
+                            progress=sys.stderr.isatty() or span > 5)
         summary["render"] = str(args.render)
     print(json.dumps(summary))
     return 0

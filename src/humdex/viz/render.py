@@ -105,10 +105,24 @@ class SideBySideRenderer:
         self.renderer.close()
 
 
+def label_panel(image: np.ndarray, text: str) -> np.ndarray:
+    """`image` with `text` in a white box at its top-left corner (frame number and time)."""
+    from PIL import Image, ImageDraw
+
+    panel = Image.fromarray(image)
+    draw = ImageDraw.Draw(panel)
+    left, top, right, bottom = draw.textbbox((8, 6), text)
+    draw.rectangle((left - 4, top - 3, right + 4, bottom + 3), fill=(255, 255, 255))
+    draw.text((8, 6), text, fill=(0, 0, 0))
+    return np.asarray(panel)
+
+
 def render_side_by_side(path: str | Path, qpos: np.ndarray, human_positions: np.ndarray,
                         present: np.ndarray, timestamps: np.ndarray, scale: float = 1.0,
-                        frames: int = 4, fps: float = 30.0) -> Path:
-    """Write a PNG (a row of `frames` panels) or an MP4 (the motion at `fps`, at most 10 s).
+                        frames: int = 4, fps: float = 30.0, seconds: float | None = None,
+                        progress: bool = False) -> Path:
+    """Write a PNG (a row of `frames` panels, each labelled with its frame and time) or an MP4
+    (the whole motion at `fps`, or its first `seconds`), with a progress bar when asked.
 
     qpos (T, 36), human_positions (T, J, 3) world, timestamps (T,) seconds.
     """
@@ -122,19 +136,25 @@ def render_side_by_side(path: str | Path, qpos: np.ndarray, human_positions: np.
             from PIL import Image
 
             idx = pick_frames(len(qpos), frames)
-            panels = [renderer.render(qpos[i], human_positions[i], present, scale) for i in idx]
+            panels = [label_panel(renderer.render(qpos[i], human_positions[i], present, scale),
+                                  f"frame {i}  {timestamps[i] - timestamps[0]:.2f} s")
+                      for i in idx]
             Image.fromarray(np.concatenate(panels, axis=1)).save(path)
         else:
-            _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps)
+            _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps,
+                       seconds, progress)
     finally:
         renderer.close()
     return path
 
 
-def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps) -> None:
+def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps,
+               seconds: float | None = None, progress: bool = False) -> None:
     import av
+    from tqdm import tqdm
 
-    times = np.arange(timestamps[0], min(timestamps[-1], timestamps[0] + 10.0) + 1e-9, 1.0 / fps)
+    end = timestamps[-1] if seconds is None else min(timestamps[-1], timestamps[0] + seconds)
+    times = np.arange(timestamps[0], end + 1e-9, 1.0 / fps)
     idx = np.clip(np.searchsorted(timestamps, times), 0, len(qpos) - 1)
     with av.open(str(path), "w") as container:
         codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
@@ -142,9 +162,12 @@ def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale
         first = renderer.render(qpos[idx[0]], human_positions[idx[0]], present, scale)
         stream.height, stream.width = first.shape[:2]
         stream.pix_fmt = "yuv420p"
+        bar = tqdm(total=len(idx), desc="render", unit="frame", disable=not progress)
         for n, i in enumerate(idx):
             image = first if n == 0 else renderer.render(qpos[i], human_positions[i], present, scale)
+            bar.update(1)
             for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
                 container.mux(packet)
+        bar.close()
         for packet in stream.encode():
             container.mux(packet)
