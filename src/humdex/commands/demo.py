@@ -34,6 +34,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         "allows (default length: one pass of the operator's program)")
     parser.add_argument("--stats", metavar="FILE", default=None,
                         help="also write the JSON summary to FILE")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def parse_models(items: list[str]) -> dict[str, str]:
@@ -49,9 +51,8 @@ def parse_models(items: list[str]) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
     from humdex.config import load_config
+    from humdex.summary import emit, session_lines
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, check_options, run_session
 
@@ -70,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
                            hand_method=args.hand_method, rate_hz=args.rate, progress=True)
         if args.stats:
             write_json(args.stats, summary)
-        print(json.dumps(summary))
+        emit(summary, session_lines(summary), args.json)
         return 0
 
     options = SessionOptions(
@@ -82,5 +83,5 @@ def run(args: argparse.Namespace) -> int:
         stats_path=args.stats, label="demo",
     )
     summary = run_session(options)
-    print(json.dumps(summary))
+    emit(summary, session_lines(summary), args.json)
     return 0

@@ -34,6 +34,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="--robot sim: niceness of the simulator child on a shared CPU")
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
     parser.add_argument("--report", help="also write the JSON report to this file")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.config import load_config
     from humdex.policy.act.deploy import DeployConfig, deploy
+    from humdex.summary import deploy_lines, emit
 
     cfg = load_config(DeployConfig, args.config, policy=args.policy, robot=args.robot,
                       seconds=args.seconds, camera=args.camera, execution=args.execution,
@@ -50,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
                       realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
     report = deploy(cfg)
     line = json.dumps(report)
-    print(line)
+    emit(report, deploy_lines(report), args.json)
     if args.report:
         Path(args.report).write_text(line + "\n")
     return 0

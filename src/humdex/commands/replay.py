@@ -30,13 +30,14 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key-device", metavar="PATH", default=None,
                         help="evdev device for keys/pedals")
     parser.add_argument("--stats", metavar="FILE", default=None, help="write the JSON summary")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
     from humdex.commands.teleop import config_model
     from humdex.config import load_config
+    from humdex.summary import emit, session_lines
     from humdex.teleop.playback import load_playback
     from humdex.teleop.run import SessionOptions, run_session
 
@@ -50,5 +51,6 @@ def run(args: argparse.Namespace) -> int:
                              fetch=not args.no_fetch, follow=args.follow, loop=cfg.loop,
                              keys=keys, stats_path=args.stats, label="replay",
                              playback=args.source)
-    print(json.dumps(run_session(options)))
+    summary = run_session(options)
+    emit(summary, session_lines(summary), args.json)
     return 0

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from humdex.summary import emit, sim_lines
+
 COMMAND = ("sim",)
 HELP = "run the simulated G1 with two Wuji hands on the Redis/ZMQ contract, or replay a reference motion"
 
@@ -25,6 +27,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                              "print a JSON score line; runs as fast as possible unless --camera is given")
     parser.add_argument("--report", metavar="OUT.json", help="with --replay: also write the JSON report here")
     parser.add_argument("--export-xml", metavar="FILE", help="write the robot's MJCF for inspection and exit")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         from humdex.errors import ConfigError
 
         raise ConfigError("--report needs --replay")
-    return _replay(args, cfg) if args.replay else _serve(cfg)
+    return _replay(args, cfg) if args.replay else _serve(cfg, args.json)
 
 
 def _robot(cfg, camera: bool):
@@ -83,7 +87,7 @@ def _stop_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _serve(cfg) -> int:
+def _serve(cfg, force_json: bool = False) -> int:
     from humdex.robots.outcome import SimFallWatch
     from humdex.robots.sim_process import SimLoop
 
@@ -108,7 +112,7 @@ def _serve(cfg) -> int:
             summary.update(camera.stats())
             camera.close()
         bus.close()
-        print(json.dumps(summary))
+        emit(summary, sim_lines(summary), force_json)
     return 0
 
 
@@ -136,5 +140,5 @@ def _replay(args, cfg) -> int:
             from humdex.errors import HumdexError
 
             raise HumdexError(f"cannot write the report {args.report}: {exc}") from exc
-    print(line)
+    emit(report.as_dict(), sim_lines(report.as_dict()), args.json)
     return 0

@@ -69,13 +69,14 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
     parser.add_argument("--viz-port", type=int, default=8765)
     parser.add_argument("--stats", metavar="FILE", default=None, help="write the JSON summary")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
     from humdex.commands.demo import parse_models
     from humdex.config import load_config
+    from humdex.summary import emit, session_lines
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, run_session
 
@@ -92,5 +93,6 @@ def run(args: argparse.Namespace) -> int:
         calibration=args.calibration, height_m=args.height, follow=args.follow, loop=cfg.loop,
         keys=keys, viz=args.viz, viz_port=args.viz_port, stats_path=args.stats, label="teleop",
     )
-    print(json.dumps(run_session(options)))
+    summary = run_session(options)
+    emit(summary, session_lines(summary), args.json)
     return 0
