@@ -208,7 +208,10 @@ def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     feeder = threading.Thread(target=stream, daemon=True)
     feeder.start()
     bus = InProcessBus()
-    loop = DeployLoop(ckpt, bus, camera, DeployConfig(policy="-", seconds=0.7, camera_timeout_s=0.2))
+    video = tmp_path / "rollout.mp4"
+    loop = DeployLoop(ckpt, bus, camera, DeployConfig(policy="-", seconds=0.7, camera_timeout_s=0.2,
+                                                      video=str(video)))
+    filmed = None
     try:
         with FakeRobot(bus):
             loop.wait_until_ready()
@@ -219,10 +222,18 @@ def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     finally:
         done.set()
         feeder.join(1)
-        loop.close()
+        filmed = loop.close()
         camera.close()
         publisher.close()
     assert frozen["stale_camera_ticks"] - live["stale_camera_ticks"] >= 10
+    # the rollout video holds the head camera's frames of the live run, each once
+    import av
+
+    assert filmed["path"] == str(video) and filmed["error"] is None and filmed["dropped"] == 0
+    with av.open(str(video)) as container:
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(frames) == filmed["frames"] and 10 <= len(frames) <= 30
+    assert frames[0].shape == (48, 64, 3) and frames[0].std() > 20
     assert frozen["held_ticks"] - live["held_ticks"] >= 10
 
 

@@ -56,6 +56,9 @@ def deploy_lines(r: dict) -> list[str]:
                  f"jitter p99 {r.get('period_jitter_ms_p99')} ms")
     lines.append(f"held {r.get('held_ticks')}, stale state {r.get('stale_state_ticks')}, "
                  f"clamped {r.get('clamped_ticks')}, missed deadlines {r.get('missed_deadlines')}")
+    if video := r.get("video"):
+        lines.append(f"rollout video {video['path']}: {video['frames']} frames"
+                     + (f" ({video['error']})" if video.get("error") else ""))
     return lines
 
 

@@ -34,6 +34,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="--robot sim: niceness of the simulator child on a shared CPU")
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
     parser.add_argument("--report", help="also write the JSON report to this file")
+    parser.add_argument("--video", metavar="OUT.mp4",
+                        help="rollout video: the head camera frames during the run")
     parser.add_argument("--json", action="store_true",
                         help="print the JSON summary even on a terminal (else a short summary)")
 
@@ -50,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
                       replan_every=args.replan_every, ensemble_k=args.ensemble_k,
                       embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
                       threads=args.threads, device=args.device,
-                      realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
+                      realtime_priority=args.realtime_priority, sim_nice=args.sim_nice,
+                      video=args.video)
     report = deploy(cfg)
     line = json.dumps(report)
     emit(report, deploy_lines(report), args.json)

@@ -83,6 +83,7 @@ class DeployConfig(StrictModel):
     input: Literal["none", "keyboard"] = "none"   # "none": run at once
     sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
     sim_camera: str = "160x120@30"         # head camera of --robot sim when the policy uses images
+    video: str | None = None               # rollout video: the head camera frames, to this .mp4
     #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
     #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
     sim_nice: int = 0
@@ -428,8 +429,23 @@ class DeployLoop:
         self.stats = DeployStats()
         self.outgoing = None
         self.running = user_input is None
+        self.video = None
+        self._video_seq = None
+        if config.video and camera is not None:
+            from humdex.policy.act.rollout_video import RolloutVideo
+
+            self.video = RolloutVideo(config.video, config.rate_hz)
+
+    def _film(self) -> None:
+        """Queue the newest head-camera frame for the rollout video (each frame once)."""
+        frame = self.camera.latest()
+        if frame is not None and frame.jpeg is not None and frame.seq != self._video_seq:
+            self._video_seq = frame.seq
+            self.video.add(frame.jpeg)
 
     def _observe(self, tick: int) -> Observation | None:
+        if self.video is not None:
+            self._film()
         state = self.bus.read_state()
         if state is None or time.time() - state.timestamp > self.cfg.state_timeout_s:
             self.stats.stale_state_ticks += 1
@@ -558,8 +574,11 @@ class DeployLoop:
         report["realtime_priority"] = self.cfg.realtime_priority if self.realtime else 0
         return report
 
-    def close(self) -> None:
+    def close(self) -> dict | None:
+        """Stop inference; finish the rollout video (what it holds) when there is one."""
         self.inference.close()
+        video, self.video = self.video, None
+        return video.close() if video is not None else None
 
 
 # --------------------------------------------------------------------------- the simulated robot
@@ -648,13 +667,18 @@ def deploy(config: DeployConfig) -> dict:
     from humdex.record.input import InputConfig, open_input
 
     torch.set_num_threads(config.threads)
+    if config.video:
+        from humdex.policy.act.rollout_video import check_video_path
+
+        check_video_path(config.video)
     checkpoint = load_checkpoint(config.policy, config.device)
     uses_images = checkpoint.policy.config.use_images
     sim = None
     if config.robot == "sim":
         if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
             config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
-        sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
+        filmed = uses_images or config.video is not None
+        sim = SimRobotProcess(config.sim_mode, config.sim_camera if filmed else None,
                               config.camera, config.sim_nice, config.realtime_priority)
         bus = sim.connect(config.robot_key)
     elif config.robot.startswith(("redis://", "rediss://")):
@@ -664,14 +688,14 @@ def deploy(config: DeployConfig) -> dict:
         bus.ping()
     else:
         raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
-    camera = CameraSubscriber(config.camera) if uses_images else None
+    camera = CameraSubscriber(config.camera) if uses_images or config.video else None
     user_input = open_input(InputConfig(kind=config.input)) if config.input != "none" else None
     from humdex.robots.outcome import BusOutcome
 
     # fell / tracking from the robot's own reports, on a second connection in its own thread
     outcome = BusOutcome(sim.connect(config.robot_key) if sim is not None else
                          type(bus).from_url(config.robot, robot=config.robot_key))
-    loop = None
+    loop = video = None
     try:
         loop = DeployLoop(checkpoint, bus, camera, config, user_input)
         try:
@@ -686,7 +710,7 @@ def deploy(config: DeployConfig) -> dict:
         outcome.stop()
         outcome.bus.close()
         if loop is not None:
-            loop.close()
+            video = loop.close()
         if camera is not None:
             camera.close()
         if user_input is not None:
@@ -695,6 +719,8 @@ def deploy(config: DeployConfig) -> dict:
             sim.close()
         bus.close()
     report.update(outcome.summary())
+    if video is not None:
+        report["video"] = video
     report.update({"robot": sim.describe() if sim is not None else config.robot,
                    "execution": config.execution, "embodiment": loop.embodiment,
                    "policy": config.policy})
