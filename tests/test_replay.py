@@ -30,7 +30,7 @@ def _episode(path, seconds: float = 3.0, target: float = 1.0) -> np.ndarray:
     body = IDLE_BODY.copy()
     body[JOINT] = target
     writer = EpisodeWriter(path, {"fps": FPS, "task": "reach", "mode": "robot"})
-    for i in range(int(seconds * FPS)):
+    for _ in range(int(seconds * FPS)):
         writer.add_frame({"action_body": body.tolist(), "t_action": 0, "stale": []})
     writer.close()
     return body

@@ -171,7 +171,7 @@ def build_commands(qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float 
     rates = RootRateFilter(tau_s, bounded)
     cmd[:, [0, 1, 5]] = [rates.update(t, x, y, yaw) for t, x, y, yaw in
                          zip(timestamps.tolist(), qpos[:, 0].tolist(), qpos[:, 1].tolist(),
-                             euler[:, 2].tolist())]
+                             euler[:, 2].tolist(), strict=True)]
     cmd[:, 2] = qpos[:, 2]
     cmd[:, 3] = euler[:, 0]
     cmd[:, 4] = euler[:, 1]

@@ -20,7 +20,7 @@ COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:blue", "tab:cyan", "tab:ol
            "tab:green", "tab:orange", "tab:pink", "tab:gray")
 #: the same group (left arm, ...) has the same colour in the state and the action panel
 COLOUR_OF = dict(zip(dict.fromkeys(g.label for g in (*ACTION_GROUPS, *STATE_GROUPS)),
-                     COLOURS + ("black",)))
+                     COLOURS + ("black",), strict=True))
 
 
 class ViewError(HumdexError):
