@@ -29,7 +29,7 @@ _GROUP_HELP = {
     "retarget": "retarget human motion onto the robot (body, hands)",
     "hand": "hand retargeting models: dataset, training, evaluation",
     "assets": "robot models and policies: list, fetch, verify",
-    "dataset": "recorded episodes and LeRobot datasets: export, view, repair",
+    "dataset": "recorded episodes and LeRobot datasets: export, view, stats, repair",
     "train": "train policies",
 }
 
