@@ -133,6 +133,21 @@ def check_options(o: SessionOptions) -> None:
         raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
 
 
+def _open_view(o: SessionOptions, loop, runner, say):
+    """The 3D view: viser's (robot meshes, camera, timelines) when installed, else the plain
+    stick-figure page."""
+    try:
+        import viser  # noqa: F401
+
+        from humdex.viz.viewer import LiveViewer as View
+    except ImportError:
+        from humdex.viz.live import LiveView as View
+
+        say("viser is not installed (pip install viser): the plain stick-figure view")
+    return View(port=o.viz_port, loop=loop, robot_qpos=runner.snapshot if runner else None,
+                robot_model=runner.robot.model if runner else None).start()
+
+
 START_STATE_MAX_AGE_S = 0.5  #: a robot state older than this is not where the robot is
 
 
@@ -243,12 +258,7 @@ def run_session(o: SessionOptions) -> dict:
         loop = build_loop(body_source, hand_source, body_stage, hands, bus, config, keys=keys)
         summary["started_from"] = start_from_robot(loop, bus, say)
         if o.viz:
-            from humdex.viz.live import LiveView
-
-            view = LiveView(port=o.viz_port, loop=loop,
-                            robot_qpos=runner.snapshot if runner else None,
-                            robot_model=runner.robot.model if runner else None)
-            view.start()
+            view = _open_view(o, loop, runner, say)
             say(f"live view: {view.url}")
         loop.on_tick = chain(StatusPrinter(loop), view.update if view else None)
         keys.start()
