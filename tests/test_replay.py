@@ -131,6 +131,7 @@ def test_bus_outcome_sees_a_fall_and_the_tracking_error(redis_server):
 
     bus = RedisBus.from_url(redis_server.url)
     outcome = BusOutcome(RedisBus.from_url(redis_server.url))
+    assert outcome.summary()["fell"] is None  # no robot state seen: unknown, not "stood"
     command = IDLE_BODY.copy()
     bus.publish_command(RobotCommand(time.time(), command))
     state = np.concatenate([[0, 0, 0], [0.0, 0.0], command[6:] + 0.1])  # 0.1 rad behind

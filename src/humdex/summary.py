@@ -23,6 +23,8 @@ def emit(summary: dict, lines: list[str], force_json: bool = False, stream=None)
 def _fell(s: dict) -> str | None:
     if "fell" not in s:
         return None
+    if s["fell"] is None:
+        return "fall unknown: no fresh robot state on the bus"
     if s["fell"]:
         return f"robot FELL at {s.get('fell_at_s')} s"
     tracking = (s.get("joint_tracking_error_rad") or {}).get("mean")

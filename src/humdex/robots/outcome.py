@@ -91,7 +91,8 @@ class BusOutcome:
 
     def summary(self) -> dict:
         e = np.asarray(self.errors)
-        return {"fell": self.fell_at is not None,
+        # no state seen: nobody can say whether it fell (None), not "it stood"
+        return {"fell": (self.fell_at is not None) if self.states else None,
                 "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
                 "fall_rule": f"tilt past {FALL_TILT_RAD} rad (robot state over the bus)",
                 "robot_states_seen": self.states,
