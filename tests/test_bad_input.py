@@ -153,6 +153,18 @@ CASES = [
                           "--method", "mlp", "--model", "{t}/none.safetensors", "--out", "{t}/o.npz"],
      "none.safetensors", None),
     # --- sim
+    # --- dataset stats and replay
+    ("stats-missing", ["dataset", "stats", "{t}/nope"], "no such folder", None),
+    ("stats-json-folder", ["dataset", "stats", "{t}/rec", "--json", "{t}/rec"], "expected a file name ending in .json", None),
+    ("stats-json-proc", ["dataset", "stats", "{t}/rec", "--json", "/proc/stats.json"], "cannot write", None),
+    ("replay-missing", ["replay", "{t}/nope.npz"], "not found", None),
+    ("replay-not-a-motion", ["replay", "{t}/walk.bvh", "--seconds", "1"], "walk.bvh", None),
+    ("replay-seconds-0", ["replay", "{t}/motion.npz", "--seconds", "0"], "expected a number > 0", None),
+    ("replay-seconds-nan", ["replay", "{t}/motion.npz", "--seconds", "nan"], "finite", None),
+    ("replay-stats-folder", ["replay", "{t}/motion.npz", "--stats", "{t}/rec"], "is a folder", None),
+    ("replay-stats-is-source", ["replay", "{t}/motion.npz", "--stats", "{t}/motion.npz"], "--stats", None),
+    ("replay-config-missing", ["replay", "{t}/motion.npz", "--config", "{t}/nope.yaml"], "not found", None),
+    ("replay-robot-mode", ["replay", "{t}/motion.npz", "--robot-mode", "fly"], "invalid choice", None),
     # --- simulated tasks: task list, collect, sim --task
     ("task-list-unknown", ["task", "list", "--task", "nope"], "unknown task", None),
     ("task-list-seed-text", ["task", "list", "--seed", "three"], "integer", None),

@@ -30,7 +30,7 @@ _GROUP_HELP = {
     "retarget": "retarget human motion onto the robot (body, hands)",
     "hand": "hand retargeting models: dataset, training, evaluation",
     "assets": "robot models and policies: list them, fetch them (checksums verified)",
-    "dataset": "recorded episodes and LeRobot datasets: export, view, repair",
+    "dataset": "recorded episodes and LeRobot datasets: export, view, stats, repair",
     "train": "train policies",
     "mocap": "motion-capture streams: replay a BVH file as a suit's live stream",
 }

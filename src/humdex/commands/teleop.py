@@ -21,6 +21,26 @@ keys (terminal): f follow, h hold, i idle, space/e e-stop (default pose at once)
 """
 
 
+def config_model():
+    """The --config file model (loop and keys), shared with `humdex replay`; built on first use
+    so that listing commands stays cheap."""
+    global _CONFIG_MODEL
+    if _CONFIG_MODEL is None:
+        from humdex.config import StrictModel
+        from humdex.teleop.keys import KeyConfig
+        from humdex.teleop.loop import LoopConfig
+
+        class TeleopFile(StrictModel):
+            loop: LoopConfig = LoopConfig()
+            keys: KeyConfig = KeyConfig()
+
+        _CONFIG_MODEL = TeleopFile
+    return _CONFIG_MODEL
+
+
+_CONFIG_MODEL = None
+
+
 def register(parser: argparse.ArgumentParser) -> None:
     from humdex.validate import operator_height, output_file, port, positive_float
 
@@ -58,25 +78,20 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
     parser.add_argument("--viz-port", type=port, default=8765, help="port of the live view (default 8765)")
     parser.add_argument("--stats", metavar="FILE", default=None, type=output_file(), help="write the JSON summary")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
     from humdex.commands.demo import parse_models
-    from humdex.config import StrictModel, load_config
-    from humdex.teleop.keys import KeyConfig
+    from humdex.config import load_config
+    from humdex.summary import emit, session_lines
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.run import SessionOptions, run_session
-
-    class TeleopFile(StrictModel):
-        loop: LoopConfig = LoopConfig()
-        keys: KeyConfig = KeyConfig()
-
     from humdex.validate import refuse_same_file
 
     refuse_same_file(args.stats, [args.config, args.calibration], "--stats")
-    cfg = load_config(TeleopFile, args.config)
+    cfg = load_config(config_model(), args.config)
     if args.realtime_priority is not None:
         loop_cfg = cfg.loop.model_dump()
         loop_cfg["realtime_priority"] = args.realtime_priority
@@ -89,5 +104,6 @@ def run(args: argparse.Namespace) -> int:
         calibration=args.calibration, height_m=args.height, follow=args.follow, loop=cfg.loop,
         keys=keys, viz=args.viz, viz_port=args.viz_port, stats_path=args.stats, label="teleop",
     )
-    print(json.dumps(run_session(options)))
+    summary = run_session(options)
+    emit(summary, session_lines(summary), args.json)
     return 0
