@@ -40,6 +40,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="YAML file of deploy options (flags override it)")
     parser.add_argument("--report", type=output_file(),
                         help="also write the JSON report to this file")
+    parser.add_argument("--video", metavar="OUT.mp4", type=output_file(".mp4"),
+                        help="rollout video: the head camera frames during the run")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,21 +51,24 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.config import load_config
     from humdex.policy.act.deploy import DeployConfig, deploy
+    from humdex.summary import deploy_lines, emit
 
     cfg = load_config(DeployConfig, args.config, policy=args.policy, robot=args.robot,
                       seconds=args.seconds, camera=args.camera, execution=args.execution,
                       replan_every=args.replan_every, ensemble_k=args.ensemble_k,
                       embodiment=args.embodiment, input=args.input, sim_mode=args.sim_mode,
                       threads=args.threads, device=args.device,
-                      realtime_priority=args.realtime_priority, sim_nice=args.sim_nice)
+                      realtime_priority=args.realtime_priority, sim_nice=args.sim_nice,
+                      video=args.video)
     from humdex.validate import check_torch_device, refuse_same_file
 
     check_torch_device(cfg.device)
     policy_files = list(Path(cfg.policy).iterdir()) if Path(cfg.policy).is_dir() else []
     refuse_same_file(args.report, [args.config, *policy_files], "--report")
+    refuse_same_file(args.video, [args.config, *policy_files], "--video")
     report = deploy(cfg)
     line = json.dumps(report)
-    print(line)
+    emit(report, deploy_lines(report), args.json)
     if args.report:
         Path(args.report).write_text(line + "\n")
     return 0

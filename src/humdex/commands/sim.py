@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from humdex.summary import emit, sim_lines
+
 COMMAND = ("sim",)
 HELP = "run the simulated G1 with two Wuji hands on the Redis/ZMQ contract, or replay a reference motion"
 
@@ -30,6 +32,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", help="stand the robot in a task's scene (see `humdex task list`); physics mode only")
     parser.add_argument("--variant", default="seen", help="with --task: the scene variant (default seen)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="with --task: the scene seed (default 0)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the JSON summary even on a terminal (else a short summary)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
         CameraSpec.parse(cfg.camera)
     scene = _task_scene(args, cfg)
-    return _replay(args, cfg) if args.replay else _serve(cfg, scene)
+    return _replay(args, cfg) if args.replay else _serve(cfg, scene, args.json)
 
 
 def _task_scene(args, cfg):
@@ -120,7 +124,8 @@ def _stop_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _serve(cfg, scene=None) -> int:
+def _serve(cfg, scene=None, force_json: bool = False) -> int:
+    from humdex.robots.outcome import SimFallWatch
     from humdex.robots.sim_process import SimLoop
 
     _stop_on_sigterm()
@@ -130,12 +135,15 @@ def _serve(cfg, scene=None) -> int:
     loop = SimLoop(robot, bus, camera)
     print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
           file=sys.stderr)
+    watch = SimFallWatch(robot)  # every tick; --fast keeps its chained ticks and checks the end
     try:
-        loop.run(seconds=cfg.seconds, fast=cfg.fast)
+        loop.run(seconds=cfg.seconds, fast=cfg.fast, before_tick=None if cfg.fast else watch)
     except KeyboardInterrupt:
         pass
     finally:
+        watch(0)
         summary = loop.stats.as_dict()
+        summary.update(watch.summary(), fall_checked="at the end" if cfg.fast else "every tick")
         summary["malformed_values"] = sum(bus.malformed.values())  # bad JSON, NaN, out of bounds
         if robot.controller is not None:
             summary["policy_outputs_refused"] = robot.controller.rejected_outputs
@@ -143,7 +151,7 @@ def _serve(cfg, scene=None) -> int:
             summary.update(camera.stats())
             camera.close()
         bus.close()
-        print(json.dumps(summary))
+        emit(summary, sim_lines(summary), force_json)
     return 0
 
 
@@ -171,5 +179,5 @@ def _replay(args, cfg) -> int:
             from humdex.errors import HumdexError
 
             raise HumdexError(f"cannot write the report {args.report}: {exc}") from exc
-    print(line)
+    emit(report.as_dict(), sim_lines(report.as_dict()), args.json)
     return 0

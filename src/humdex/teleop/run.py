@@ -40,6 +40,8 @@ class SessionOptions:
     viz_port: int = 8765
     stats_path: str | None = None
     label: str = "teleop"
+    #: play this episode folder or motion .npz instead of the body/hand sources (humdex replay)
+    playback: str | None = None
 
 
 def _say(label: str, message: str) -> None:
@@ -131,6 +133,39 @@ def check_options(o: SessionOptions) -> None:
         raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
 
 
+def _open_view(o: SessionOptions, loop, runner, say):
+    """The 3D view: viser's (robot meshes, camera, timelines) when installed, else the plain
+    stick-figure page."""
+    try:
+        import viser  # noqa: F401
+
+        from humdex.viz.viewer import LiveViewer as View
+    except ImportError:
+        from humdex.viz.live import LiveView as View
+
+        say("viser is not installed (pip install viser): the plain stick-figure view")
+    return View(port=o.viz_port, loop=loop, robot_qpos=runner.snapshot if runner else None,
+                robot_model=runner.robot.model if runner else None).start()
+
+
+START_STATE_MAX_AGE_S = 0.5  #: a robot state older than this is not where the robot is
+
+
+def start_from_robot(loop, bus, say) -> str:
+    """Begin the loop's output at the robot's measured pose when the bus has a fresh state (a
+    real robot, or the sim), so the first command blends from where it stands; else from idle."""
+    import time
+
+    from humdex.teleop.state_machine import command_from_state
+
+    state = bus.read_state()
+    if state is None or abs(time.time() - state.timestamp) > START_STATE_MAX_AGE_S:
+        return "idle (no fresh robot state)"
+    loop.sm.start_from(command_from_state(state.body, state.hands), loop.clock())
+    say("starting from the robot's measured pose")
+    return "robot state"
+
+
 def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import SyntheticOperator
@@ -153,7 +188,7 @@ def run_session(o: SessionOptions) -> dict:
     say = lambda m: _say(o.label, m)  # noqa: E731
     _log_to_stderr()
     summary: dict = {}
-    runner = None
+    runner = outcome = None
     if o.robot == "sim":
         mode, why = choose_robot_mode(o.robot_mode, o.fetch)
         say(f"robot: simulated G1, {mode} mode ({why})")
@@ -163,9 +198,12 @@ def run_session(o: SessionOptions) -> dict:
         runner = SimRobotRunner(SimRobot(mode=mode, hands="auto", camera=False), bus)
         summary.update(robot="sim", robot_mode=mode, robot_mode_reason=why)
     elif o.robot.startswith("redis://"):
+        from humdex.robots.outcome import BusOutcome
+
         bus = make_bus(o.robot)
         say(f"robot: whatever listens on Redis {o.robot}")
         summary.update(robot="redis", robot_mode="external")
+        outcome = BusOutcome(make_bus(o.robot))  # its own connection, off the loop's thread
     else:
         raise ConfigError(f"--robot must be sim or redis://HOST:PORT, got {o.robot!r}")
     summary["bus"] = "redis" if (o.redis_url or o.robot != "sim") else "in-process"
@@ -176,12 +214,22 @@ def run_session(o: SessionOptions) -> dict:
         skeleton = TPoseCalibration.load(o.calibration).skeleton()
     elif o.height_m:
         skeleton = Skeleton.from_height(o.height_m)
-    synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
-    body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
-    hand_source = open_hand_source(o.hands, synthetic=synthetic, body=body_source)
-    body_stage = BodyStage()
-    hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
-        ({}, "hands: off (no hand source)")
+    if o.playback:
+        from humdex.teleop.playback import open_playback
+
+        body_source, hand_source, body_stage, hands, playback = open_playback(o.playback)
+        say(f"playing {playback.what}")
+        if playback.stale_frames:
+            say(f"warning: {playback.stale_frames} of its actions were recorded stale")
+        hands_desc = f"hands: {'recorded targets' if hands else 'off (none recorded)'}"
+        summary["playback"] = {"source": str(o.playback), "seconds": round(playback.seconds, 3)}
+    else:
+        synthetic = SyntheticOperator(rate_hz=100.0) if "synthetic" in (o.body, o.hands) else None
+        body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
+        hand_source = open_hand_source(o.hands, synthetic=synthetic, body=body_source)
+        body_stage = BodyStage()
+        hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
+            ({}, "hands: off (no hand source)")
     say(hands_desc)
     summary["hands"] = hands_desc.removeprefix("hands: ")  # the value, not the log line
     keys = open_keys(o.keys)
@@ -198,19 +246,19 @@ def run_session(o: SessionOptions) -> dict:
         if runner is not None:
             runner.start()
             started.append(runner)
+        if outcome is not None:
+            outcome.start()
+            started.append(outcome)
         for src in (body_source, hand_source):
             if src is not None and src not in started:
                 src.start()
                 started.append(src)
-        _calibrate(o, body_source, body_stage, say)
+        if not o.playback:
+            _calibrate(o, body_source, body_stage, say)
         loop = build_loop(body_source, hand_source, body_stage, hands, bus, config, keys=keys)
+        summary["started_from"] = start_from_robot(loop, bus, say)
         if o.viz:
-            from humdex.viz.live import LiveView
-
-            view = LiveView(port=o.viz_port, loop=loop,
-                            robot_qpos=runner.snapshot if runner else None,
-                            robot_model=runner.robot.model if runner else None)
-            view.start()
+            view = _open_view(o, loop, runner, say)
             say(f"live view: {view.url}")
         loop.on_tick = chain(StatusPrinter(loop), view.update if view else None)
         keys.start()
@@ -236,6 +284,9 @@ def run_session(o: SessionOptions) -> dict:
     if runner is not None:
         summary.update(runner.tracker.summary())
         summary["robot_error"] = runner.error
+    if outcome is not None:
+        summary.update(outcome.summary())
+        outcome.bus.close()
     ls = loop.summary()
     summary.update(loop_rate_hz=ls["rate_hz"], latency_ms=ls["latency_ms"],
                    jitter_ms=ls["jitter_ms"], missed_ticks=ls["missed_ticks"],

@@ -10,8 +10,8 @@ asynchronous: a forward pass slower than a period only delays when new chunks ar
 30 Hz output. Chunks are combined by ACT's temporal ensembling (weights exp(-k i), i = 0 the
 oldest prediction) or executed open loop with re-planning every `replan_every` ticks.
 
-Start/hold/stop by the recorder's keys (`toggle` = start/hold, `quit` = stop) when an input is
-given; holding republishes the last safe command. A stale robot state (older than
+Start/hold/stop by the recorder's keys (r = start/hold, q = stop; the scheme's e-stop keys,
+space and e, hold) when an input is given; holding republishes the last safe command. A stale robot state (older than
 `state_timeout_s`) also holds. Works against `--robot sim` (the MuJoCo G1 in this process) or
 any Redis bus (`redis://...`), e.g. a real robot's, unchanged.
 """
@@ -83,6 +83,7 @@ class DeployConfig(StrictModel):
     input: Literal["none", "keyboard"] = "none"   # "none": run at once
     sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
     sim_camera: str = "160x120@30"         # head camera of --robot sim when the policy uses images
+    video: str | None = None               # rollout video: the head camera frames, to this .mp4
     #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
     #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
     sim_nice: int = 0
@@ -428,8 +429,23 @@ class DeployLoop:
         self.stats = DeployStats()
         self.outgoing = None
         self.running = user_input is None
+        self.video = None
+        self._video_seq = None
+        if config.video and camera is not None:
+            from humdex.policy.act.rollout_video import RolloutVideo
+
+            self.video = RolloutVideo(config.video, config.rate_hz)
+
+    def _film(self) -> None:
+        """Queue the newest head-camera frame for the rollout video (each frame once)."""
+        frame = self.camera.latest()
+        if frame is not None and frame.jpeg is not None and frame.seq != self._video_seq:
+            self._video_seq = frame.seq
+            self.video.add(frame.jpeg)
 
     def _observe(self, tick: int) -> Observation | None:
+        if self.video is not None:
+            self._film()
         state = self.bus.read_state()
         if state is None or time.time() - state.timestamp > self.cfg.state_timeout_s:
             self.stats.stale_state_ticks += 1
@@ -457,6 +473,9 @@ class DeployLoop:
             if action == "toggle":
                 self.running = not self.running
                 print("policy running" if self.running else "holding", file=sys.stderr)
+            elif action == "estop_key" and self.running:
+                self.running = False
+                print("e-stop key: holding (r resumes)", file=sys.stderr)
         return True
 
     def _prepare(self, action: np.ndarray | None, dt: float) -> None:
@@ -555,8 +574,11 @@ class DeployLoop:
         report["realtime_priority"] = self.cfg.realtime_priority if self.realtime else 0
         return report
 
-    def close(self) -> None:
+    def close(self) -> dict | None:
+        """Stop inference; finish the rollout video (what it holds) when there is one."""
         self.inference.close()
+        video, self.video = self.video, None
+        return video.close() if video is not None else None
 
 
 # --------------------------------------------------------------------------- the simulated robot
@@ -645,13 +667,18 @@ def deploy(config: DeployConfig) -> dict:
     from humdex.record.input import InputConfig, open_input
 
     torch.set_num_threads(config.threads)
+    if config.video:
+        from humdex.policy.act.rollout_video import check_video_path
+
+        check_video_path(config.video)
     checkpoint = load_checkpoint(config.policy, config.device)
     uses_images = checkpoint.policy.config.use_images
     sim = None
     if config.robot == "sim":
         if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
             config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
-        sim = SimRobotProcess(config.sim_mode, config.sim_camera if uses_images else None,
+        filmed = uses_images or config.video is not None
+        sim = SimRobotProcess(config.sim_mode, config.sim_camera if filmed else None,
                               config.camera, config.sim_nice, config.realtime_priority)
         bus = sim.connect(config.robot_key)
     elif config.robot.startswith(("redis://", "rediss://")):
@@ -661,9 +688,14 @@ def deploy(config: DeployConfig) -> dict:
         bus.ping(option="--robot")
     else:
         raise DeployError(f"--robot must be 'sim' or a redis:// URL, got {config.robot!r}")
-    camera = CameraSubscriber(config.camera) if uses_images else None
+    camera = CameraSubscriber(config.camera) if uses_images or config.video else None
     user_input = open_input(InputConfig(kind=config.input)) if config.input != "none" else None
-    loop = None
+    from humdex.robots.outcome import BusOutcome
+
+    # fell / tracking from the robot's own reports, on a second connection in its own thread
+    outcome = BusOutcome(sim.connect(config.robot_key) if sim is not None else
+                         type(bus).from_url(config.robot, robot=config.robot_key))
+    loop = video = None
     try:
         loop = DeployLoop(checkpoint, bus, camera, config, user_input)
         try:
@@ -672,10 +704,13 @@ def deploy(config: DeployConfig) -> dict:
             if sim is not None:
                 sim.check()
             raise
+        outcome.start()
         report = loop.run()
     finally:
+        outcome.stop()
+        outcome.bus.close()
         if loop is not None:
-            loop.close()
+            video = loop.close()
         if camera is not None:
             camera.close()
         if user_input is not None:
@@ -683,6 +718,9 @@ def deploy(config: DeployConfig) -> dict:
         if sim is not None:
             sim.close()
         bus.close()
+    report.update(outcome.summary())
+    if video is not None:
+        report["video"] = video
     report.update({"robot": sim.describe() if sim is not None else config.robot,
                    "execution": config.execution, "embodiment": loop.embodiment,
                    "policy": config.policy})
