@@ -94,10 +94,10 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
     from humdex.bus.inprocess import InProcessBus
     from humdex.mocap.synthetic import SyntheticOperator
     from humdex.realtime import realtime_scheduling
+    from humdex.runtime.command import IDLE_BODY
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.retargeting import BodyStage
     from humdex.teleop.session import build_loop
-    from humdex.teleop.state_machine import IDLE_BODY
 
     op = SyntheticOperator(rate_hz=100.0)
     if with_retargeting:
@@ -226,9 +226,9 @@ def drill_redis(seconds: float = 6.0) -> dict:
         return {"skipped": "redis-server not installed"}
     from humdex.bus.redis_bus import RedisBus
     from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.runtime.command import IDLE_BODY
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.session import build_loop
-    from humdex.teleop.state_machine import IDLE_BODY
 
     port = free_port()
     workdir = tempfile.mkdtemp()

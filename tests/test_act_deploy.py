@@ -16,8 +16,14 @@ from humdex.bus.redis_bus import RedisBus
 from humdex.frames import RobotState
 from humdex.policy.act.checkpoint import load_checkpoint, save_checkpoint
 from humdex.policy.act.configuration_act import act_config
-from humdex.policy.act.deploy import (ChunkPlayer, DeployConfig, DeployError, DeployLoop,
-                                      TemporalEnsembler, deploy)
+from humdex.policy.act.deploy import (
+    ChunkPlayer,
+    DeployConfig,
+    DeployError,
+    DeployLoop,
+    TemporalEnsembler,
+    deploy,
+)
 from humdex.policy.act.modeling_act import ACTPolicy
 from humdex.policy.act.normalization import Normalizer, compute_stats
 
@@ -105,7 +111,7 @@ def test_slow_inference_never_stalls_the_30hz_output(tmp_path):
 
 
 def test_the_deadline_only_sends_what_the_previous_tick_prepared(tmp_path, monkeypatch):
-    from humdex.teleop.loop import DeadlineScheduler
+    from humdex.runtime.scheduling import DeadlineScheduler
 
     calls = []
 
@@ -185,7 +191,6 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
 
 def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     from conftest import free_port
-
     from humdex.bus.camera import CameraPublisher, CameraSubscriber
 
     cfg = act_config("tiny", image_height=32, image_width=32)

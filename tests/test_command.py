@@ -5,12 +5,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import shared_path
 from scipy.spatial.transform import Rotation
 
+from conftest import shared_path
 from humdex.retarget.command import (
-    RATE_TAU_S, TRAINED_RATES, CommandBuilder, CommandError, CommandStream, _root_euler_one,
-    build_commands, command_smoothness, integrate_commands, resample, root_euler, wrap_angle,
+    RATE_TAU_S,
+    TRAINED_RATES,
+    CommandBuilder,
+    CommandError,
+    CommandStream,
+    _root_euler_one,
+    build_commands,
+    command_smoothness,
+    integrate_commands,
+    resample,
+    root_euler,
+    wrap_angle,
 )
 
 CLIPS = ["0807_yanjie_walk_001", "0807_yanjie_walk_006", "accad_A3___Swing_t2"]

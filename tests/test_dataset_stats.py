@@ -6,13 +6,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from test_episode import jpeg, robot_frame
 
 from humdex.cli import main
 from humdex.record.episode import FORMAT_VERSION, EpisodeWriter, episode_name
 from humdex.record.groups import ACTION_GROUPS, STATE_GROUPS
 from humdex.record.lerobot import action_names, export_lerobot, state_names
 from humdex.record.stats import dataset_stats
+from test_episode import jpeg, robot_frame
 
 ELBOW = 6 + 18  # left elbow target in the 35-D body action
 AMPLITUDE, OMEGA = 0.5, 2.0  # rad, rad/s

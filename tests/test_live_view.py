@@ -15,8 +15,8 @@ import pytest
 
 from humdex.assets import g1_joint_limits
 from humdex.mocap.synthetic import SyntheticOperator
+from humdex.runtime.command import IDLE_BODY
 from humdex.teleop.loop import LoopConfig, TeleopLoop
-from humdex.teleop.state_machine import IDLE_BODY
 from humdex.viz.live import LiveView, websocket_accept
 
 STAND = np.concatenate([[0, 0, 0.79, 1, 0, 0, 0], IDLE_BODY[6:]])

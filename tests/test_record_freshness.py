@@ -13,7 +13,6 @@ import threading
 import time
 
 import pytest
-from test_recorder import _journal_lines, _jpeg, _PushedCamera, _wait, publishers  # noqa: F401
 
 from humdex.bus.redis_bus import RedisBus
 from humdex.errors import ConfigError
@@ -23,6 +22,7 @@ from humdex.record.input import InputConfig, KeyboardInput
 from humdex.record.pacing import Tick
 from humdex.record.recorder import Recorder, RecorderConfig, control_key
 from humdex.teleop.keys import ESTOP_TERMINAL, KeyConfig
+from test_recorder import _journal_lines, _jpeg, _PushedCamera, _wait, publishers  # noqa: F401
 
 
 def _now_ms() -> int:

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zmq
-from conftest import free_port
 from PIL import Image
 
+from conftest import free_port
 from humdex.bus.camera_codec import encode_camera_message
 from humdex.bus.redis_bus import RedisBus
 from humdex.frames import RobotCommand, RobotState

@@ -19,8 +19,8 @@ from humdex.bus.redis_bus import RedisBus
 from humdex.errors import ParseError
 from humdex.frames import RobotState
 from humdex.record.episode import EpisodeWriter
+from humdex.runtime.command import IDLE_BODY
 from humdex.teleop.playback import load_playback
-from humdex.teleop.state_machine import IDLE_BODY
 
 JOINT = 6 + 18  # the left elbow's entry in the 35-D command
 FPS = 30.0

@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import shared_path
 
+from conftest import shared_path
 from humdex.assets import G1_JOINT_NAMES
 from humdex.cli import main
 

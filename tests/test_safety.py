@@ -8,12 +8,12 @@ import numpy as np
 
 from humdex.assets import g1_joint_limits
 from humdex.frames import RobotCommand
-from humdex.teleop.session import ManualSource
 from humdex.mocap.synthetic import SyntheticOperator
+from humdex.runtime.command import IDLE_BODY, Command
+from humdex.runtime.guard import BusGuard, CommandGuard, FaultLog, FreshnessWatchdog, SafetyConfig
 from humdex.teleop.loop import LoopConfig, TeleopLoop
-from humdex.teleop.safety import BusGuard, CommandGuard, FaultLog, FreshnessWatchdog, SafetyConfig
+from humdex.teleop.session import ManualSource
 from test_demo import assert_loop_accounting
-from humdex.teleop.state_machine import IDLE_BODY, Command
 
 
 def _reach_retarget(frame):
@@ -113,7 +113,7 @@ def test_clamp_to_joint_limits_and_velocity():
 
 
 def test_the_guard_says_which_limit_clamped_and_an_idle_hand_is_not_clamped():
-    from humdex.teleop.retargeting import hand_limits
+    from humdex.runtime.guard import hand_limits
 
     lo, hi = g1_joint_limits()
     limits = hand_limits()

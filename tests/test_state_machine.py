@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from humdex.teleop.state_machine import (
+from humdex.runtime.command import (
     IDLE_BODY,
     Q_DEFAULT,
     Command,

@@ -9,8 +9,8 @@ import pytest
 from humdex.assets import g1_joint_limits
 from humdex.mocap.base import MocapSource
 from humdex.mocap.synthetic import SyntheticOperator
+from humdex.runtime.command import IDLE_BODY
 from humdex.teleop.loop import DeadlineScheduler, LoopConfig, TeleopLoop
-from humdex.teleop.state_machine import IDLE_BODY
 from test_demo import assert_loop_accounting
 
 

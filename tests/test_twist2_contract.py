@@ -59,9 +59,9 @@ def test_the_read_set_is_twist2s(empty_bus, redis_server):
 def test_teleop_loop_tick(empty_bus, redis_server):
     from humdex.assets import g1_joint_limits
     from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.runtime.command import IDLE_BODY
     from humdex.teleop.loop import LoopConfig, TeleopLoop
     from humdex.teleop.session import bus_publisher
-    from humdex.teleop.state_machine import IDLE_BODY
 
     op = SyntheticOperator(rate_hz=100)
     loop = TeleopLoop(body_source=op, hand_source=None, body_retarget=lambda f: IDLE_BODY,

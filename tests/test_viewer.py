@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from humdex.teleop.state_machine import IDLE_BODY
+from humdex.runtime.command import IDLE_BODY
 
 viser = pytest.importorskip("viser", reason="the 3D view needs viser (pip install viser)")
 

@@ -42,12 +42,11 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from humdex.commands.teleop import config_model
-    from humdex.errors import HumdexError
     from humdex.config import load_config
+    from humdex.errors import HumdexError
     from humdex.summary import emit, session_lines
     from humdex.teleop.playback import load_playback
     from humdex.teleop.run import SessionOptions, run_session
-
     from humdex.validate import refuse_same_file
 
     if not Path(args.source).exists():

@@ -11,7 +11,13 @@ LONG_CLIP_FRAMES = 1000
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from humdex.validate import bounded_float, existing_file, operator_height, output_file, positive_float
+    from humdex.validate import (
+        bounded_float,
+        existing_file,
+        operator_height,
+        output_file,
+        positive_float,
+    )
 
     parser.add_argument("input", metavar="INPUT.bvh", type=existing_file,
                         help="motion capture file (BVH)")
@@ -83,14 +89,13 @@ def run(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     import json
+    import sys
     import time
     from pathlib import Path
 
     import numpy as np
 
     from humdex.assets import G1_JOINT_NAMES
-    import sys
-
     from humdex.errors import ConfigError, ParseError
     from humdex.frames import HumanMotion
     from humdex.mocap.bvh import load_bvh_motion

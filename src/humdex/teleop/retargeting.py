@@ -127,14 +127,3 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
         why = " (no trained MLP found)" if method == "auto" else ""
         return stages, f"hands: optimizer (left, right){why}"
     raise HumdexError(f"unknown hand method {method!r}: use auto, mlp, mlp_pinch, optimizer or none")
-
-
-def hand_limits() -> tuple[np.ndarray, np.ndarray] | None:
-    """Wuji joint limits (same for both sides), or None when the hand model is unavailable."""
-    try:
-        from humdex.retarget.hand.kinematics import WujiHandKinematics
-
-        return WujiHandKinematics("right").joint_limits
-    except (ImportError, HumdexError, OSError) as exc:
-        log.warning("hand joint limits unavailable (%s); hand targets clamped by the robot", exc)
-        return None

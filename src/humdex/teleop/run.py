@@ -156,7 +156,7 @@ def start_from_robot(loop, bus, say) -> str:
     real robot, or the sim), so the first command blends from where it stands; else from idle."""
     import time
 
-    from humdex.teleop.state_machine import command_from_state
+    from humdex.runtime.command import command_from_state
 
     state = bus.read_state()
     if state is None or abs(time.time() - state.timestamp) > START_STATE_MAX_AGE_S:
@@ -169,9 +169,9 @@ def start_from_robot(loop, bus, say) -> str:
 def run_session(o: SessionOptions) -> dict:
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import SyntheticOperator
+    from humdex.realtime import realtime_scheduling
     from humdex.teleop.calibration import TPoseCalibration
     from humdex.teleop.keys import open_keys
-    from humdex.realtime import realtime_scheduling
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
     from humdex.teleop.session import (
         SimRobotRunner,

@@ -12,8 +12,8 @@ import logging
 import sys
 import threading
 import time
-from typing import TextIO
 from dataclasses import dataclass, field
+from typing import TextIO
 
 import numpy as np
 
@@ -227,7 +227,7 @@ def chain(*callbacks):
 def build_loop(body_source: MocapSource | None, hand_source: MocapSource | None, body_stage,
                hand_stages: dict, bus, config: LoopConfig, keys=None, on_tick=None) -> TeleopLoop:
     from humdex.assets import g1_joint_limits
-    from humdex.teleop.retargeting import hand_limits
+    from humdex.runtime.guard import hand_limits
 
     return TeleopLoop(body_source=body_source, hand_source=hand_source, body_retarget=body_stage,
                       hand_retarget=hand_stages, publish=bus_publisher(bus),

@@ -393,8 +393,7 @@ class DeployLoop:
 
     def __init__(self, checkpoint, bus, camera, config: DeployConfig, user_input=None):
         from humdex.assets.g1 import g1_joint_limits
-        from humdex.teleop.retargeting import hand_limits
-        from humdex.teleop.safety import CommandGuard, SafetyConfig
+        from humdex.runtime.guard import CommandGuard, SafetyConfig, hand_limits
 
         self.cfg = config
         self.bus = bus
@@ -481,7 +480,7 @@ class DeployLoop:
     def _prepare(self, action: np.ndarray | None, dt: float) -> None:
         """The next tick's command: `action` through the safety guard; None (or a refused
         action) keeps the last safe command, which then is sent again."""
-        from humdex.teleop.state_machine import Command
+        from humdex.runtime.command import Command
 
         if action is None:
             return
@@ -519,7 +518,7 @@ class DeployLoop:
                           f"(is the robot running on {self.cfg.robot}?)")
 
     def run(self, seconds: float | None = None, stop: threading.Event | None = None) -> dict:
-        from humdex.teleop.loop import DeadlineScheduler
+        from humdex.runtime.scheduling import DeadlineScheduler
 
         seconds = self.cfg.seconds if seconds is None else seconds
         period = 1.0 / self.cfg.rate_hz
@@ -662,8 +661,8 @@ def deploy(config: DeployConfig) -> dict:
     """Run a deployment as `humdex deploy` does and return its report."""
     import torch
 
-    from humdex.policy.act.checkpoint import load_checkpoint
     from humdex.bus.camera import CameraSubscriber
+    from humdex.policy.act.checkpoint import load_checkpoint
     from humdex.record.input import InputConfig, open_input
 
     torch.set_num_threads(config.threads)

@@ -31,14 +31,24 @@ from torch.utils.data.distributed import DistributedSampler
 
 from humdex.config import StrictModel
 from humdex.errors import ConfigError
-from humdex.validate import check_torch_device, check_writable_dir
 from humdex.policy.act.checkpoint import load_training_state, load_weights_into, save_checkpoint
 from humdex.policy.act.configuration_act import ACTConfig, act_config
-from humdex.policy.act.data import (ChunkDataset, DatasetError, Episode, dataset_embodiment,
-                                    load_lerobot_dataset, split_by_episode)
+from humdex.policy.act.data import (
+    ChunkDataset,
+    DatasetError,
+    Episode,
+    dataset_embodiment,
+    load_lerobot_dataset,
+    split_by_episode,
+)
 from humdex.policy.act.modeling_act import ACTPolicy
-from humdex.policy.act.normalization import DEFAULT_STD_FLOOR, EmbodimentStats, Normalizer, compute_stats
-
+from humdex.policy.act.normalization import (
+    DEFAULT_STD_FLOOR,
+    EmbodimentStats,
+    Normalizer,
+    compute_stats,
+)
+from humdex.validate import check_torch_device, check_writable_dir
 
 #: Finite numbers > 0 and >= 0: a NaN learning rate or a zero batch fails before any work.
 _Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
