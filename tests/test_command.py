@@ -8,19 +8,18 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import shared_path
+from humdex.geometry import roll_pitch_yaw as root_euler
+from humdex.geometry import wrap_angle
 from humdex.retarget.command import (
     RATE_TAU_S,
     TRAINED_RATES,
     CommandBuilder,
     CommandError,
     CommandStream,
-    _root_euler_one,
     build_commands,
     command_smoothness,
     integrate_commands,
     resample,
-    root_euler,
-    wrap_angle,
 )
 
 CLIPS = ["0807_yanjie_walk_001", "0807_yanjie_walk_006", "accad_A3___Swing_t2"]
@@ -103,13 +102,6 @@ def test_stream_is_exactly_invertible_and_rejects_nan():
         stream.update(t[-1] + 0.02, bad)
     with pytest.raises(CommandError):
         build_commands(qpos, t[::-1])
-
-
-def test_the_stream_s_scalar_euler_is_the_vectorised_one():
-    quats = Rotation.random(500, random_state=7).as_quat()[:, [3, 0, 1, 2]] * 1.7  # not unit length
-    quats[:3] = [[1, 0, 0, 0], [0.5, 0.5, 0.5, 0.5], [np.sqrt(0.5), 0, np.sqrt(0.5), 0]]  # pitch +90 deg
-    scalar = np.array([_root_euler_one(*q) for q in quats])
-    np.testing.assert_allclose(scalar, root_euler(quats), atol=1e-12)
 
 
 def test_builder_offers_both_forms():

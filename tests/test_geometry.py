@@ -80,8 +80,9 @@ def test_rpy_matrix_is_urdf_fixed_axis_xyz():
 
 def test_roll_pitch_yaw_is_intrinsic_zyx(rots):
     q = _wxyz(rots) * 1.7  # not unit length
-    ref = rots.as_euler("ZYX")[:, ::-1]
-    np.testing.assert_allclose(g.roll_pitch_yaw(q), ref, atol=1e-9)
+    np.testing.assert_allclose(g.roll_pitch_yaw(q), rots.as_euler("ZYX")[:, ::-1], atol=1e-9)
+    # the scalar form equals the vectorised one, at gimbal lock (pitch +90 deg) too
+    q[:3] = [[1, 0, 0, 0], [0.5, 0.5, 0.5, 0.5], [math.sqrt(0.5), 0, math.sqrt(0.5), 0]]
     scalar = np.array([g.roll_pitch_yaw_scalar(*row) for row in q.tolist()])
     np.testing.assert_allclose(scalar, g.roll_pitch_yaw(q), atol=1e-12)
 

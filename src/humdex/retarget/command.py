@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from humdex.errors import HumdexError
+from humdex.geometry import roll_pitch_yaw, roll_pitch_yaw_scalar, wrap_angle, wrap_angle_scalar
 
 COMMAND_SIZE = 35
 POLICY_RATE_HZ = 50.0
@@ -41,33 +42,6 @@ _RATE_HIGH = np.array([TRAINED_RATES[k][1] for k in ("vx", "vy", "yaw_rate")])
 
 class CommandError(HumdexError):
     """A qpos stream that cannot become commands (shape, timestamps)."""
-
-
-def root_euler(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(..., 4) wxyz -> (..., 3) roll, pitch, yaw (ZYX convention), vectorised."""
-    q = np.asarray(quat_wxyz, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def _root_euler_one(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """root_euler of one quaternion in plain floats: the live command stream's per-tick path
-    (the vectorised form costs ~20 NumPy calls on one quaternion). Tests keep the two equal."""
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return -(np.mod(-np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi)
 
 
 def _check(qpos: np.ndarray, timestamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -130,7 +104,7 @@ class RootRateFilter:
         """The rates at sample `t`; a first or non-increasing sample leaves them unchanged."""
         if self._t is not None and t > self._t:
             dt = t - self._t
-            turn = -(((-(yaw - self._yaw) + math.pi) % (2 * math.pi)) - math.pi)  # wrap_angle
+            turn = wrap_angle_scalar(yaw - self._yaw)
             self._unwrapped += turn
             raw = ((x - self._xy[0]) / dt, (y - self._xy[1]) / dt, turn / dt, self._unwrapped)
             a = 1.0 if self.tau_s == 0 else -math.expm1(-dt / self.tau_s)
@@ -167,7 +141,7 @@ def build_commands(qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float 
     cmd = np.zeros((n, COMMAND_SIZE))
     if n == 0:
         return timestamps, cmd
-    euler = root_euler(qpos[:, 3:7])
+    euler = roll_pitch_yaw(qpos[:, 3:7])
     rates = RootRateFilter(tau_s, bounded)
     cmd[:, [0, 1, 5]] = [rates.update(t, x, y, yaw) for t, x, y, yaw in
                          zip(timestamps.tolist(), qpos[:, 0].tolist(), qpos[:, 1].tolist(),
@@ -198,7 +172,7 @@ class CommandStream:
         qpos = np.asarray(qpos, dtype=float)
         if qpos.shape != (36,) or not np.isfinite(qpos).all() or not np.isfinite(t):
             raise CommandError("qpos must be 36 finite values and t finite")
-        roll, pitch, yaw = _root_euler_one(*qpos[3:7].tolist())
+        roll, pitch, yaw = roll_pitch_yaw_scalar(*qpos[3:7].tolist())
         vx, vy, rate = self._rates.update(float(t), float(qpos[0]), float(qpos[1]), yaw)
         cmd = np.empty(COMMAND_SIZE)
         cmd[0], cmd[1] = vx, vy

@@ -33,14 +33,8 @@ from pydantic import Field
 from humdex.bus import keys
 from humdex.config import StrictModel
 from humdex.errors import HumdexError
+from humdex.layout import BodyState, PolicyAction, PolicyState
 from humdex.realtime import enter_fifo, is_fifo, leave_fifo, set_fifo
-
-#: Layout of the policy's vectors (see the LeRobot export): state 71 = roll, pitch, 29 joints of
-#: the 34-D body state (after its 3 angular velocities), then 20 + 20 hand joints.
-BODY_STATE_SLICE = slice(3, 34)
-BODY_ACTION = slice(0, 35)
-HAND_ACTION = {"left": slice(35, 55), "right": slice(55, 75)}
-
 
 DEFAULT_CAMERA = "tcp://127.0.0.1:5555"
 
@@ -338,7 +332,7 @@ class ProcessPolicy:
 
 def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
     """The policy's 71-D state from a RobotState (None when a hand state is missing)."""
-    parts = [np.asarray(state.body)[BODY_STATE_SLICE]]
+    parts = [np.asarray(state.body)[BodyState.POLICY]]
     for side in sides:
         if side not in state.hands:
             return None
@@ -401,7 +395,7 @@ class DeployLoop:
         self.input = user_input
         policy = checkpoint.policy
         self.act = policy.config
-        if self.act.action_dim != 75 or self.act.state_dim != 71:
+        if (self.act.state_dim, self.act.action_dim) != (PolicyState.DIM, PolicyAction.DIM):
             raise DeployError(f"this policy maps {self.act.state_dim}-D states to "
                               f"{self.act.action_dim}-D actions; the robot needs 71 -> 75")
         if self.act.use_images and camera is None:
@@ -484,8 +478,8 @@ class DeployLoop:
 
         if action is None:
             return
-        cmd = Command(action[BODY_ACTION].copy(),
-                      {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
+        cmd = Command(action[PolicyAction.BODY].copy(),
+                      {s: action[sl].copy() for s, sl in PolicyAction.HANDS.items()})
         safe = self.guard.apply(cmd, dt)
         if safe is None:
             self.stats.rejected_nonfinite += 1
@@ -567,6 +561,7 @@ class DeployLoop:
                 self._prepare(action, period)
             self.stats.missed_deadlines = scheduler.missed
         finally:
+            gc.unfreeze()
             sys.setswitchinterval(old_switch)
             leave_fifo(self._previous_policy)
         report = self.stats.report(self.cfg.rate_hz, self.guard)
