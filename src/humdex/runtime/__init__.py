@@ -5,7 +5,8 @@
   idle/follow/hold/default `StateMachine`.
 - `guard`: `SafetyConfig`, `CommandGuard` (limits, velocity bound, no non-finite command),
   `BusGuard`, `FreshnessWatchdog`, `FaultLog` and the Wuji `hand_limits`.
-- `sim`: the simulated robot behind the bus (`SimLoop`, `CommandWatchdog`).
+- `sim`: the simulated robot behind the bus (`SimLoop` and its `CommandWatchdog` in a process of
+  its own, `SimRobotRunner` in a thread).
 
 Code that produces or sends robot commands depends on this package, never on `humdex.teleop`.
 Names are resolved lazily so that `import humdex.runtime` stays cheap.
@@ -32,6 +33,8 @@ _EXPORTS: dict[str, str] = {
     "hand_limits": "guard",
     "SimLoop": "sim",
     "CommandWatchdog": "sim",
+    "SimRobotRunner": "sim",
+    "RobotTracker": "sim",
 }
 
 __getattr__ = lazy_getattr(__name__, _EXPORTS)

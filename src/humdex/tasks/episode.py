@@ -119,7 +119,7 @@ class EpisodeResult:
 
 
 def _fell(robot) -> bool:
-    from humdex.teleop.session import FALL_HEIGHT_M, FALL_TILT_RAD
+    from humdex.robots.outcome import FALL_HEIGHT_M, FALL_TILT_RAD
 
     rpy = robot.roll_pitch_yaw
     return float(robot.pelvis_position[2]) < FALL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FALL_TILT_RAD
@@ -131,9 +131,10 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     """One episode of the task's scripted operator through the full teleop stack (see the module
     docstring); `on_step(scene, t)` runs after every robot control step (recording, video)."""
     from humdex.bus.inprocess import InProcessBus
+    from humdex.runtime.sim import SimRobotRunner
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
-    from humdex.teleop.session import ManualSource, SimRobotRunner, build_loop
+    from humdex.teleop.session import ManualSource, build_loop
 
     task = scene.task
     params = scene.reset(variant, seed)
