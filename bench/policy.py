@@ -6,7 +6,7 @@ comparison), proof of learning on a dataset written through the project's export
     python bench/policy.py --quick    # fewer steps, for a smoke run
     python bench/policy.py --sim-data # learn on episodes recorded from the simulated robot
 
-Learning data: synthetic episodes (`humdex.policy.act.data.synthetic_episodes`: a goal shown in
+Learning data: synthetic episodes (tests/helpers.py's `synthetic_episodes`: a goal shown in
 the image, a periodic motion, state = previous action) written as a recording in the episode
 format, exported with `humdex.record.lerobot.export_lerobot` and read back with the training
 loader, i.e. the same path as recorded robot data. With --sim-data the episodes are really
@@ -41,6 +41,17 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+
+def _test_helpers():
+    """tests/helpers.py: the synthetic ACT task the tests learn too (not part of the package)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "tests" / "helpers.py"
+    spec = importlib.util.spec_from_file_location("humdex_test_helpers", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _batch(cfg, b, gen):
@@ -97,7 +108,8 @@ LEARN_MODEL = dict(dropout=0.0)
 def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int] | None,
              seeds: int) -> dict:
     """Train on synthetic episodes exported as a dataset; loss fall and held-out replay error."""
-    from humdex.policy.act.data import synthetic_episodes, write_recording
+    helpers = _test_helpers()
+    synthetic_episodes, write_recording = helpers.synthetic_episodes, helpers.write_recording
     from humdex.record.lerobot import export_lerobot
 
     source = synthetic_episodes(episodes, length, image_size=(96, 128), seed=7)

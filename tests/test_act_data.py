@@ -5,14 +5,13 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import synthetic_episodes, write_recording
 from humdex.errors import HumdexError
 from humdex.policy.act.data import (
     ChunkDataset,
     Episode,
     load_lerobot_dataset,
     split_by_episode,
-    synthetic_episodes,
-    write_recording,
 )
 from humdex.policy.act.normalization import Normalizer, compute_stats
 from humdex.record.human import state_from_action

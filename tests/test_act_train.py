@@ -10,11 +10,11 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from helpers import synthetic_episodes
 from humdex.config import load_config
 from humdex.errors import ConfigError
 from humdex.policy.act.checkpoint import load_checkpoint, load_training_state
 from humdex.policy.act.configuration_act import act_config
-from humdex.policy.act.data import synthetic_episodes
 from humdex.policy.act.modeling_act import ACTPolicy
 from humdex.policy.act.normalization import Normalizer, compute_stats
 from humdex.policy.act.train import TrainConfig, TrainingData, lr_factor, train
