@@ -212,7 +212,7 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
                             motion.present, motion.source)
         return {"frames": n, "frames_per_second": round(fps, 1),
                 **quality(clip, qpos, rt.config.keypoints)}
-    except Exception as exc:  # a foreign checkout: report, never crash the benchmark
+    except Exception as exc:  # noqa: BLE001 - a foreign checkout: report, never crash the benchmark
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 

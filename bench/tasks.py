@@ -38,7 +38,7 @@ def sim_speed(task, seconds: float, camera_hz: float | None) -> float:
     scene = TaskScene(task, camera=camera_hz is not None)
     scene.reset(next(iter(task.variants)), 0)
     cams = SceneCameras(scene.model) if camera_hz else None
-    every = int(round(1.0 / (camera_hz * scene.robot.control_dt))) if camera_hz else 0
+    every = round(1.0 / (camera_hz * scene.robot.control_dt)) if camera_hz else 0
     steps = int(seconds / scene.robot.control_dt)
     t0 = time.perf_counter()
     for k in range(steps):

@@ -1,6 +1,7 @@
 """ACT training: a tiny overfit run, checkpoint round trip and resume, two-stage initialisation,
 the Mix baseline's per-embodiment stats, and the CLI's one-line errors."""
 
+import itertools
 import json
 import subprocess
 import sys
@@ -99,7 +100,7 @@ def test_lr_schedule_warms_up_decays_and_drives_the_optimizer(tmp_path):
     assert lr_factor(5, 100, "constant", 10) == 0.5
     cosine = [lr_factor(s, 100, "cosine", 10) for s in range(1, 101)]
     assert cosine[:10] == [s / 10 for s in range(1, 11)]
-    assert all(a > b for a, b in zip(cosine[9:], cosine[10:]))  # strictly decaying after warm-up
+    assert all(a > b for a, b in itertools.pairwise(cosine[9:]))  # strictly decaying after warm-up
     assert 0 < cosine[-1] < 1e-3  # the last step still moves
     # the run's optimizer follows it (the saved state holds the last step's lr), per group
     cfg = _cfg(tmp_path, "cos", steps=6, val_every=6, lr=1e-3, lr_backbone=1e-4,

@@ -57,7 +57,7 @@ def test_real_timestamps_not_an_assumed_rate():
     qpos, t = load_clip(CLIPS[0])
     keep = np.sort(np.random.default_rng(0).choice(len(t), len(t) // 2, replace=False))
     _, full = build_commands(qpos, t)
-    times, sparse = build_commands(qpos[keep], t[keep])
+    _times, sparse = build_commands(qpos[keep], t[keep])
     # dropped frames change the spacing, not the velocity scale
     assert np.median(np.abs(sparse[:, 0] - full[keep, 0])) < 0.05 * np.abs(full[:, 0]).max()
 
@@ -72,7 +72,7 @@ def test_yaw_rate_through_plus_minus_pi_has_no_spike():
     assert np.allclose(cmd[settled, 5], 2.5, atol=1e-6)
     assert np.all(np.diff(cmd[:, 5]) >= -1e-12)  # a smooth rise, no spike at any crossing
     stream = CommandStream()
-    rates = [stream.update(ti, q)[5] for ti, q in zip(t, qpos)]
+    rates = [stream.update(ti, q)[5] for ti, q in zip(t, qpos, strict=True)]
     assert np.allclose(rates, cmd[:, 5], atol=1e-12)
 
 
@@ -91,7 +91,7 @@ def test_stream_is_exactly_invertible_and_rejects_nan():
     qpos, t = load_clip(CLIPS[1])
     t = t + np.random.default_rng(1).uniform(0, 0.004, len(t))  # jittered ticks
     stream = CommandStream(tau_s=0.0, bounded=False)  # raw differences: exactly invertible
-    cmd = np.array([stream.update(ti, q) for ti, q in zip(t, qpos)])
+    cmd = np.array([stream.update(ti, q) for ti, q in zip(t, qpos, strict=True)])
     yaw = root_euler(qpos[:, 3:7])[:, 2]
     xy, yaw_back = integrate_commands(cmd, t, qpos[0, :2], yaw[0], scheme="backward")
     assert np.abs(xy - qpos[:, :2]).max() < 1e-9
@@ -108,7 +108,7 @@ def test_builder_offers_both_forms():
     qpos, t = load_clip(CLIPS[2])
     builder = CommandBuilder()
     _, batch = builder.build(qpos, t)
-    live = np.array([builder.update(ti, q) for ti, q in zip(t, qpos)])
+    live = np.array([builder.update(ti, q) for ti, q in zip(t, qpos, strict=True)])
     np.testing.assert_allclose(live, batch, atol=1e-12)  # one filter offline and live
 
 

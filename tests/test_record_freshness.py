@@ -131,7 +131,7 @@ def test_a_camera_that_never_delivers_is_named_not_waited_for(tmp_path, redis_se
     recorder, said = _make(tmp_path, redis_server.url, _PushedCamera(), mode="human",
                            camera="tcp://127.0.0.1:5999", camera_warn_s=0.2,
                            camera_timeout_s=0.6)
-    with pytest.raises(CameraError, match="operator camera tcp://127.0.0.1:5999"):
+    with pytest.raises(CameraError, match=r"operator camera tcp://127\.0\.0\.1:5999"):
         recorder.run(episodes=1, episode_seconds=1)
     assert "warning: no frame from the operator camera" in said.getvalue()
 
@@ -190,7 +190,7 @@ def test_scripts_start_and_stop_episodes_by_redis_key_and_signal(tmp_path, redis
 def test_one_key_scheme_the_estop_key_is_never_a_recording_key():
     record_keys = {k for ks in InputConfig().keys.values() for k in ks}
     teleop = KeyConfig().terminal
-    assert ESTOP_TERMINAL <= {k for k, a in teleop.items() if a == "estop"}
+    assert {k for k, a in teleop.items() if a == "estop"} >= ESTOP_TERMINAL
     assert not record_keys & ESTOP_TERMINAL
     assert not {k for k, a in teleop.items() if a == "estop"} & record_keys
     with pytest.raises(ConfigError, match="teleop e-stop keys"):

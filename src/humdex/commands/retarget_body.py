@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         "input": str(source),
         "skeleton": motion.source.rsplit(":", 1)[-1],
         "calibration": where,
-        "frames": int(len(qpos)),
+        "frames": len(qpos),
         "frames_per_second": round(len(qpos) / max(elapsed, 1e-9), 1),
         "joint_limit_violations": joint_limit_violations(qpos),
         "nan_values": int(np.isnan(qpos).sum() + np.isnan(command).sum()),

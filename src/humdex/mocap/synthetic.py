@@ -98,7 +98,7 @@ def params_at(t: float) -> dict[str, float]:
     s = 0.0 if t1 <= t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
     w = 0.5 - 0.5 * np.cos(np.pi * s)
     v = _VALUES[i] + w * (_VALUES[i + 1] - _VALUES[i])
-    return dict(zip(PARAMS, v.tolist()))
+    return dict(zip(PARAMS, v.tolist(), strict=True))
 
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
@@ -193,7 +193,7 @@ def _finger(name: str, flex: tuple[float, float, float]) -> np.ndarray:
     x, y = _MCP[name]
     points = [[x, y, 0.0]]
     angle, z = 0.0, 0.0
-    for length, bend in zip(_PHALANX[name], flex):
+    for length, bend in zip(_PHALANX[name], flex, strict=True):
         angle += bend
         x += length * math.cos(angle)
         z -= length * math.sin(angle)
@@ -222,7 +222,7 @@ def hand_points(grasp: float, pinch: float, pinch_middle: float, side: str) -> n
         flex = (grasp * 1.2, grasp * 1.5, grasp * 1.0)
         for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
             if name == who:
-                flex = tuple((1 - weight) * f + weight * g for f, g in zip(flex, _PINCH_FLEX))
+                flex = tuple((1 - weight) * f + weight * g for f, g in zip(flex, _PINCH_FLEX, strict=True))
         fingers[name] = _finger(name, flex)
     thumb = (1 - grasp) * _THUMB_OPEN + grasp * _THUMB_CLOSED
     for weight, who in ((pinch, "index"), (pinch_middle, "middle")):

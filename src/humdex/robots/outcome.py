@@ -59,7 +59,7 @@ class BusOutcome:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="bus-outcome", daemon=True)
 
-    def start(self) -> "BusOutcome":
+    def start(self) -> BusOutcome:
         self._t0 = time.monotonic()
         self._thread.start()
         return self

@@ -131,7 +131,7 @@ def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,
     timestamps = motion.times()
     _, commands = build_commands(qpos, timestamps, resample_hz=1.0 / dt)
     if seconds is not None:
-        commands = commands[: int(round(seconds / dt)) + 1]
+        commands = commands[: round(seconds / dt) + 1]
     return commands, commands[:, 2].copy(), commands[:, 6:].copy()
 
 

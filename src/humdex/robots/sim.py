@@ -79,7 +79,7 @@ class SimRobot(Robot):
         self.model = model if model is not None else load_g1_sim_model(hands=self.has_hands, camera=camera)
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
-        self.substeps = int(round(self.control_dt / self.model.opt.timestep))
+        self.substeps = round(self.control_dt / self.model.opt.timestep)
         self._index_model()
         # Kinematic mode keeps plain torque motors at zero: a native PD there would pull joints to 0.
         self.pd = pd if mode == "policy" else "python"

@@ -93,7 +93,7 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
                 getattr(model, name)[:] = values
         renderer = HeadCameraRenderer(model, spec.width, spec.height)
         publisher = CameraPublisher(endpoint, quality)
-    except Exception as exc:  # reported to the parent as one line
+    except Exception as exc:  # noqa: BLE001 - whatever the renderer raises goes to the parent as one line
         errors.put(f"camera process failed to start: {exc}")
         return
     errors.put("ready")

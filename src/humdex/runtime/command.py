@@ -43,7 +43,7 @@ class Command:
     body: np.ndarray
     hands: dict[str, np.ndarray] = field(default_factory=dict)
 
-    def copy(self) -> "Command":
+    def copy(self) -> Command:
         return Command(self.body.copy(), {k: v.copy() for k, v in self.hands.items()})
 
     def flat(self) -> np.ndarray:

@@ -126,7 +126,7 @@ class ScriptedOperator:
         self.rng = rng
         jitter = rng.uniform(0.85, 1.15, size=len(phases))
         self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait, p.redo)
-                       for p, j in zip(phases, jitter)]
+                       for p, j in zip(phases, jitter, strict=True)]
         self.retries = 0
         self.settle_s = settle_s
         off = self.skeleton.offsets

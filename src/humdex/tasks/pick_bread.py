@@ -22,6 +22,7 @@ around it, lifts, carries it over the basket, lowers it, opens and withdraws.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -96,7 +97,7 @@ class PickBread(Task):
     name = "pick_bread"
     title = "PickBread"
     success_text = "the item rests inside the basket's inner volume, touching no hand, for 1 s"
-    variants = {
+    variants: ClassVar[dict[str, str]] = {
         "seen": "the bread at a fixed spot (1 cm jitter), plain table",
         "position": "the bread anywhere in a 22.5 x 18 cm box (the human-data range)",
         "unseen_position": "positions in that box at least 3 cm from the seen spot",
@@ -135,7 +136,7 @@ class PickBread(Task):
         for name, geom in zip(DISTRACTORS, (
                 {"type": "cylinder", "size": [0.035, 0.05, 0], "rgba": [0.9, 0.9, 0.95, 1]},
                 {"type": "box", "size": [0.03, 0.03, 0.03], "rgba": [0.2, 0.3, 0.7, 1]},
-                {"type": "sphere", "size": [0.03, 0, 0], "rgba": [0.9, 0.5, 0.1, 1]})):
+                {"type": "sphere", "size": [0.03, 0, 0], "rgba": [0.9, 0.5, 0.1, 1]}), strict=True):
             add_free_object(spec, name, [geom], 0.1)
 
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
@@ -163,7 +164,7 @@ class PickBread(Task):
             FreeBody.find(model, name).park(data, slot)
         FreeBody.find(model, item).set_pose(data, (*xy, TABLE_Z + rest[item][2] + 0.001), yaw)
         if cloth != "plain":
-            for name, spot in zip(DISTRACTORS, DISTRACTOR_SPOTS):
+            for name, spot in zip(DISTRACTORS, DISTRACTOR_SPOTS, strict=True):
                 FreeBody.find(model, name).set_pose(data, (*spot, TABLE_Z + 0.051), float(rng.uniform(0, 3)))
         self._item = item
         return {"item": item, "cloth": cloth, "item_xy": [round(float(v), 4) for v in xy],
@@ -202,7 +203,9 @@ class PickBread(Task):
         rest_h = _item_geoms()[self._item][2]
         # right palm in the mounted handshake posture: fingers +x, palm normal +y, thumb up
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        basket = lambda: np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]
+        def basket():
+            return np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]
+
         start_item = item.position(scene.data)
 
         def raised(op):  # lift the hand above the table before reaching over it

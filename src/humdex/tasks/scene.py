@@ -88,7 +88,7 @@ def add_free_object(spec, name: str, geoms: list[dict], mass: float):
     body = spec.worldbody.add_body(name=name, pos=list(PARK_POSITION))
     body.add_freejoint(name=f"{name}_free")
     volumes = [_volume(g["type"], g["size"]) for g in geoms]
-    for i, (g, vol) in enumerate(zip(geoms, volumes)):
+    for i, (g, vol) in enumerate(zip(geoms, volumes, strict=True)):
         g = dict(g)
         gtype = getattr(mujoco.mjtGeom, f"mjGEOM_{g.pop('type').upper()}")
         body.add_geom(name=g.pop("name", f"{name}_geom{i}"), type=gtype, group=0, condim=OBJECT_CONDIM,
@@ -135,7 +135,7 @@ class FreeBody:
         data.qvel[self.vadr:self.vadr + 6] = 0.0
 
     def park(self, data, slot: int = 0) -> None:
-        self.set_pose(data, np.asarray(PARK_POSITION) + (0.0, -0.5 * slot, 0.0))
+        self.set_pose(data, (*np.asarray(PARK_POSITION), 0.0, -0.5 * slot, 0.0))
 
     def position(self, data) -> np.ndarray:
         return data.xpos[self.body].copy()

@@ -13,6 +13,7 @@ type EV_KEY (1) with value 1 (2 is auto-repeat, ignored).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import struct
@@ -161,16 +162,14 @@ class EvdevKeys(_Reader):
                 self.actions.append(self.codes[code])
         self._pending = data[whole:]
 
-    def start(self) -> "EvdevKeys":
+    def start(self) -> EvdevKeys:
         self._spawn(self.fd, self.feed, "evdev-keys")
         return self
 
     def stop(self) -> None:
         super().stop()
-        try:
+        with contextlib.suppress(OSError):
             os.close(self.fd)
-        except OSError:
-            pass
 
 
 class TerminalKeys(_Reader):
@@ -189,7 +188,7 @@ class TerminalKeys(_Reader):
             if action:
                 self.actions.append(action)
 
-    def start(self) -> "TerminalKeys":
+    def start(self) -> TerminalKeys:
         fd = self.stream.fileno()
         if os.isatty(fd):
             import termios
@@ -218,7 +217,7 @@ class KeySet:
     def poll(self) -> list[str]:
         return [a for r in self.readers for a in r.poll()]
 
-    def start(self) -> "KeySet":
+    def start(self) -> KeySet:
         for r in self.readers:
             r.start()
         return self

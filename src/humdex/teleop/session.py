@@ -186,9 +186,9 @@ def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "aut
     body_src, hand_src = ManualSource("body"), ManualSource("hands", "manual-hands")
     loop = build_loop(body_src, hand_src, body_stage, hands, bus,
                       LoopConfig(rate_hz=rate_hz, auto_follow=True, ramp_s=1.0))
-    loop.clock = lambda: t  # noqa: B023 - the simulated clock below
+    loop.clock = lambda: t  # the simulated clock below
     dt = 1.0 / rate_hz
-    steps_per_robot = max(int(round(robot.control_dt / dt)), 1)
+    steps_per_robot = max(round(robot.control_dt / dt), 1)
     t = 0.0
     next_frame = 0.0
     ticks = int(duration_s * rate_hz)

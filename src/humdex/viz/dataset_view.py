@@ -20,7 +20,7 @@ COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:blue", "tab:cyan", "tab:ol
            "tab:green", "tab:orange", "tab:pink", "tab:gray")
 #: the same group (left arm, ...) has the same colour in the state and the action panel
 COLOUR_OF = dict(zip(dict.fromkeys(g.label for g in (*ACTION_GROUPS, *STATE_GROUPS)),
-                     COLOURS + ("black",), strict=True))
+                     (*COLOURS, "black"), strict=True))
 
 
 class ViewError(HumdexError):
@@ -163,7 +163,7 @@ def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height
     if n < 1:
         raise ViewError("episode has no frames to render")
     sample = view.frames([0])[0]
-    img_w = int(round(sample.shape[1] * height / sample.shape[0])) // 2 * 2
+    img_w = round(sample.shape[1] * height / sample.shape[0]) // 2 * 2
     plot_w = 640
     fig, axes = _curve_figure(view, plot_w / 100, height / 100)
     fig.canvas.draw()
@@ -180,7 +180,7 @@ def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height
     from PIL import Image
 
     with av.open(str(out), "w") as container:
-        stream = container.add_stream("libx264", rate=int(round(view.fps)),
+        stream = container.add_stream("libx264", rate=round(view.fps),
                                       options={"crf": "23", "preset": "veryfast"})
         stream.width, stream.height, stream.pix_fmt = img_w + plot_w, height, "yuv420p"
         for start in range(0, n, 30):
@@ -191,7 +191,7 @@ def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height
                 canvas[:, :img_w] = np.asarray(Image.fromarray(img).resize((img_w, height)))
                 canvas[:, img_w:] = background
                 for x0, scale, top, bottom in x_of_t:
-                    x = int(round(x0 + scale * i / view.fps))
+                    x = round(x0 + scale * i / view.fps)
                     if 0 <= x < plot_w:
                         canvas[max(top, 0):min(bottom, height), img_w + x] = (0, 0, 0)
                 frame = av.VideoFrame.from_ndarray(canvas, format="rgb24")

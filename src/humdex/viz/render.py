@@ -158,7 +158,7 @@ def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale
     idx = np.clip(np.searchsorted(timestamps, times), 0, len(qpos) - 1)
     with av.open(str(path), "w") as container:
         codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
-        stream = container.add_stream(codec, rate=int(round(fps)))
+        stream = container.add_stream(codec, rate=round(fps))
         first = renderer.render(qpos[idx[0]], human_positions[idx[0]], present, scale)
         stream.height, stream.width = first.shape[:2]
         stream.pix_fmt = "yuv420p"

@@ -86,7 +86,7 @@ class LiveViewer:
     def update(self, result) -> None:
         self._last = result
 
-    def start(self) -> "LiveViewer":
+    def start(self) -> LiveViewer:
         try:
             import viser
         except ImportError as exc:
@@ -113,11 +113,8 @@ class LiveViewer:
         self.image = gui.add_image(np.zeros((120, 160, 3), np.uint8), label="head camera")
         zeros = np.zeros(2)
         self.plot = gui.add_uplot(
-            data=(zeros,) + tuple(zeros for _ in TIMELINES),
-            series=({"label": "t (s)"},) + tuple({"label": label, "stroke": colour, "width": 2}
-                                                  for (label, _), colour in
-                                                  zip(TIMELINES, ("red", "blue", "green",
-                                                                  "orange"), strict=True)),
+            data=(zeros, *tuple(zeros for _ in TIMELINES)),
+            series=({"label": "t (s)"}, *tuple({"label": label, "stroke": colour, "width": 2} for (label, _), colour in zip(TIMELINES, ("red", "blue", "green", "orange"), strict=True))),
             title="command", aspect=1.6)
         if self.hz > 0:
             self._thread = threading.Thread(target=self._run, name="viewer", daemon=True)
@@ -162,7 +159,7 @@ class LiveViewer:
         if r is not None:
             self._history.append((r.time, *(float(r.command.body[i]) for _, i in TIMELINES)))
             columns = np.array(self._history).T
-            self.plot.data = (columns[0] - columns[0][-1],) + tuple(columns[1:])
+            self.plot.data = (columns[0] - columns[0][-1], *tuple(columns[1:]))
             line = f"**{r.mode}**"
             if self.loop is not None:
                 faults = sum(v for k, v in self.loop.faults.counts.items() if k != "transition")

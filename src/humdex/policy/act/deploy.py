@@ -18,6 +18,7 @@ any Redis bus (`redis://...`), e.g. a real robot's, unchanged.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import sys
@@ -209,10 +210,9 @@ class AsyncPolicy:
     def _run(self) -> None:
         self.torch.set_num_threads(self.threads)
         if self.nice > 0 and hasattr(os, "setpriority"):
-            try:  # Linux: a thread is a task with its own niceness
+            # Linux: a thread is a task with its own niceness (best effort: needs the privilege)
+            with contextlib.suppress(OSError):
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
-            except OSError:
-                pass
         while True:
             with self._cv:
                 while self._pending is None and not self._stop:
@@ -264,10 +264,8 @@ def _inference_process(conn, policy_dir: str, embodiment: str, device: str, thre
     except (EOFError, KeyboardInterrupt):
         return
     except Exception as exc:  # noqa: BLE001 - sent to the loop, which stops with one line
-        try:
+        with contextlib.suppress(OSError, EOFError):
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        except (OSError, EOFError):
-            pass
 
 
 class ProcessPolicy:
@@ -317,10 +315,8 @@ class ProcessPolicy:
         return out
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(OSError, EOFError, BrokenPipeError):
             self._conn.send(None)
-        except (OSError, EOFError, BrokenPipeError):
-            pass
         self._proc.join(5)
         if self._proc.is_alive():
             self._proc.terminate()
@@ -516,7 +512,7 @@ class DeployLoop:
 
         seconds = self.cfg.seconds if seconds is None else seconds
         period = 1.0 / self.cfg.rate_hz
-        n_ticks = int(round(seconds * self.cfg.rate_hz))
+        n_ticks = round(seconds * self.cfg.rate_hz)
         scheduler = DeadlineScheduler(self.cfg.rate_hz)
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # the inference thread must not hold the GIL for 5 ms
@@ -530,12 +526,12 @@ class DeployLoop:
         try:
             for _ in range(n_ticks):
                 deadline, late = scheduler.wait_next()
-                tick = int(round((deadline - scheduler.t0) / period))
+                tick = round((deadline - scheduler.t0) / period)
                 self.stats.ticks += 1
                 self.stats.start_jitter_ms.append(late * 1000)
                 # the deadline's only work: send what the previous tick prepared
                 self._publish()
-                if stop is not None and stop.is_set() or not self._poll_input():
+                if (stop is not None and stop.is_set()) or not self._poll_input():
                     break
                 if self.inference.error:
                     raise DeployError(f"inference failed: {self.inference.error}")
@@ -606,7 +602,7 @@ class SimRobotProcess:
             cmd += ["--camera", camera_spec, "--camera-endpoint", camera_endpoint]
         if mode == "kinematic":
             cmd.append("--no-policy")
-        self._log = open(f"{self._dir.name}/sim.log", "w+b")
+        self._log = open(f"{self._dir.name}/sim.log", "w+b")  # noqa: SIM115 - the child's log, closed in close()
         self.sim = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                     preexec_fn=(lambda: os.nice(nice)) if nice > 0 else None)
 

@@ -52,7 +52,7 @@ class RolloutVideo:
                 if stream is None:
                     container = av.open(str(self.path), "w")
                     codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
-                    stream = container.add_stream(codec, rate=int(round(self.fps)))
+                    stream = container.add_stream(codec, rate=round(self.fps))
                     stream.height, stream.width = rgb.shape[0] // 2 * 2, rgb.shape[1] // 2 * 2
                     stream.pix_fmt = "yuv420p"
                 rgb = rgb[: stream.height, : stream.width]

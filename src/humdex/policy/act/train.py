@@ -63,7 +63,7 @@ class TrainConfig(StrictModel):
     mix: list[str] | None = None          # Mix baseline: train on all at once
     out: str = "runs/act"
     preset: Literal["tiny", "small", "paper"] = "paper"
-    model: dict = {}                      # any ACTConfig field, over the preset
+    model: dict = Field(default_factory=dict)  # any ACTConfig field, over the preset
     steps: PositiveInt | None = None
     epochs: _Positive | None = None
     pretrain_steps: PositiveInt | None = None
@@ -293,7 +293,7 @@ def _stage_steps(stage: Stage, n_items: int, cfg: TrainConfig, rt: Runtime) -> i
         return int(stage.steps)
     epochs = stage.epochs if stage.epochs is not None else 1.0
     per_epoch = math.ceil(n_items / (cfg.batch_size * rt.world))
-    return max(1, int(round(epochs * per_epoch)))
+    return max(1, round(epochs * per_epoch))
 
 
 def _seed_everything(seed: int) -> None:
@@ -392,7 +392,7 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
     for step in range(start + 1, total_steps + 1):
         batch = _to(next(batches), rt.device)
         factor = lr_factor(step, total_steps, cfg.lr_schedule, cfg.warmup_steps)
-        for group, base in zip(optimizer.param_groups, base_lrs):
+        for group, base in zip(optimizer.param_groups, base_lrs, strict=True):
             group["lr"] = base * factor
         with torch.autocast(rt.device.type, dtype=amp_dtype, enabled=use_amp):
             loss, parts = model(batch)
@@ -445,7 +445,7 @@ def plot_loss_curves(metrics: dict, path: Path) -> None:
 
     stages = metrics["stages"]
     fig, axes = plt.subplots(1, len(stages), figsize=(6 * len(stages), 4), squeeze=False)
-    for ax, s in zip(axes[0], stages):
+    for ax, s in zip(axes[0], stages, strict=True):
         steps = np.arange(1, len(s["train_loss"]) + 1)
         ax.plot(steps, s["train_loss"], alpha=0.3, label="train loss")
         ax.plot(steps, s["train_l1"], alpha=0.6, label="train L1")
@@ -549,5 +549,12 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
     return TrainResult(out=out, best=out / "best", stages=metrics["stages"])
 
 
-__all__ = ["TrainConfig", "TrainingData", "TrainResult", "train", "evaluate", "lr_factor",
-           "plot_loss_curves"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "TrainingData",
+    "evaluate",
+    "lr_factor",
+    "plot_loss_curves",
+    "train",
+]
