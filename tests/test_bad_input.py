@@ -247,7 +247,7 @@ CASES = [
     ("record-episodes-0", ["record", "--episodes", "0"], "integer >= 1", None),
     ("record-episode-seconds-0", ["record", "--episode-seconds", "0"], "> 0", None),
     ("record-out-file", ["record", "--out", "{t}/walk.bvh"], "is a file", None),
-    ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r"], "redis://", None),
+    ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r", "--keys", "none"], "redis://", None),
     ("record-config-fps", ["record", "--config", "{t}/r.yaml", "--out", "{t}/r"], "fps",
      write("r.yaml", "fps: 0\n")),
     # --- dataset view
@@ -407,7 +407,7 @@ def test_record_without_any_camera_frame_is_an_error_not_zero_episodes(redis_ser
                  "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, err
-    assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the camera")
+    assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the robot head camera")
 
 
 def test_every_option_has_help_and_the_help_names_only_real_commands():

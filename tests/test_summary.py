@@ -6,6 +6,7 @@ import io
 import json
 import os
 import pty
+import select
 
 from humdex.summary import deploy_lines, emit, session_lines
 
@@ -13,6 +14,14 @@ SESSION = {"robot": "redis", "robot_mode": "external", "hands": "off", "fell": T
            "fell_at_s": 3.2, "loop_rate_hz": 100.0, "latency_ms": {"p99": 4.1},
            "missed_ticks": 0, "faults": {"estop": 1},
            "loop": {"clamped_ticks": 7, "published": 900, "clamped_by": {"yaw_rate": 7}}}
+
+
+def _read_all(fd: int) -> str:
+    """Everything written to the pty so far (one read may return only part of it)."""
+    chunks = []
+    while select.select([fd], [], [], 0.5)[0]:
+        chunks.append(os.read(fd, 65536))
+    return b"".join(chunks).decode()
 
 
 def test_a_terminal_gets_lines_a_pipe_gets_the_json():
@@ -23,10 +32,10 @@ def test_a_terminal_gets_lines_a_pipe_gets_the_json():
     with os.fdopen(follower, "w") as tty:
         emit(SESSION, session_lines(SESSION), stream=tty)
         tty.flush()
-        said = os.read(leader, 4096).decode()
+        said = _read_all(leader)
         emit(SESSION, session_lines(SESSION), force_json=True, stream=tty)
         tty.flush()
-        forced = os.read(leader, 8192).decode()
+        forced = _read_all(leader)
     os.close(leader)
     assert "robot FELL at 3.2 s" in said and "clamped 7 of 900 commands (yaw_rate 7)" in said
     assert "faults: estop 1" in said and "{" not in said

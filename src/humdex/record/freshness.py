@@ -18,8 +18,7 @@ import time
 from humdex.bus import keys
 
 #: recorded value -> the stamp field that dates it
-STAMPED: dict[str, str] = {"action_body": "t_action", "action_neck": "t_action",
-                           "state_body": "t_state"}
+STAMPED: dict[str, str] = {"action_body": "t_action", "state_body": "t_state"}
 for _side in keys.SIDES:
     STAMPED[f"action_wuji_qpos_target_{_side}"] = f"t_action_wuji_hand_{_side}"
     STAMPED[f"state_wuji_hand_{_side}"] = f"t_state_wuji_hand_{_side}"
