@@ -12,8 +12,9 @@ def task_names() -> tuple[str, ...]:
 
 def _registry() -> dict:
     from humdex.tasks.pick_bread import PickBread
+    from humdex.tasks.scan_pack import ScanPack
 
-    return {cls.name: cls for cls in (PickBread,)}
+    return {cls.name: cls for cls in (PickBread, ScanPack)}
 
 
 def get_task(name: str):

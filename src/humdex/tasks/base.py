@@ -77,6 +77,12 @@ class Task:
         """The scripted operator's phases (humdex.tasks.operator.Phase) for this scene."""
         raise NotImplementedError
 
+    def operator(self, scene, rng: np.random.Generator):
+        """The scripted operator playing `phases(scene)` (tasks whose operator needs more override)."""
+        from humdex.tasks.operator import ScriptedOperator
+
+        return ScriptedOperator(self.phases(scene), scene, rng)
+
     def check_variant(self, variant: str) -> str:
         if variant not in self.variants:
             raise ConfigError(f"task {self.name} has no variant {variant!r}; use one of "

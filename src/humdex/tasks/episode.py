@@ -18,7 +18,7 @@ import numpy as np
 
 from humdex.errors import ConfigError
 from humdex.tasks.base import EpisodeMonitor, Outcome, Task
-from humdex.tasks.operator import GRASP_POINT, ScriptedOperator
+from humdex.tasks.operator import GRASP_POINT
 
 _XML_MEMO: dict[tuple[str, bool], str] = {}
 
@@ -128,7 +128,7 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     task = scene.task
     params = scene.reset(variant, seed)
     rng = np.random.default_rng([seed, 1])  # the operator's own randomness, fixed by the seed
-    operator = ScriptedOperator(task.phases(scene), scene, rng)
+    operator = task.operator(scene, rng)
     bus = InProcessBus()
     runner = SimRobotRunner(scene.robot, bus, realtime=False)
     body_stage = BodyStage()
