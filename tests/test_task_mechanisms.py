@@ -61,7 +61,7 @@ def test_scan_event_needs_the_ray_on_the_barcode_and_the_trigger_past_threshold(
     model, data, sc = _scanner_scene()
     barcode = [model.geom("toy_barcode").id]
     hit, dist = sc.ray_hit(model, data)
-    assert hit == barcode[0] and dist == pytest.approx(0.3 - 0.086, abs=0.005)
+    assert hit == barcode[0] and dist == pytest.approx(0.3 - mech.NOSE_X, abs=0.005)
     assert mech.scan_event(0.3, hit, barcode)
     assert not mech.scan_event(0.1, hit, barcode)  # trigger not pulled far enough
     # pointing elsewhere: the toy 20 cm to the side

@@ -26,6 +26,14 @@ from dataclasses import dataclass
 import numpy as np
 
 GRIP_TILT = 0.30  #: rad the grip leans back from vertical
+GRIP_RADIUS = 0.017  #: the grip is a capsule (a rounded handle the fingers wrap)
+GRIP_HALF_LENGTH = 0.045
+HEAD_HALF_Z = 0.026
+NOSE_X = 0.066  #: the nose (ray origin) in the scanner frame
+#: the grip's centre (scanner frame): hanging from the back of the head, leaning back
+GRIP_CENTRE = (-0.015 - GRIP_HALF_LENGTH * np.sin(GRIP_TILT), 0.0, -HEAD_HALF_Z - GRIP_HALF_LENGTH * np.cos(GRIP_TILT))
+#: height of the scanner's origin over a surface its grip stands on
+SCANNER_REST_Z = -GRIP_CENTRE[2] + GRIP_HALF_LENGTH * np.cos(GRIP_TILT) + GRIP_RADIUS
 TRIGGER_RANGE = 0.45  #: rad
 TRIGGER_THRESHOLD = 0.20  #: rad: past this the trigger fires
 TRIGGER_STIFFNESS = 0.08  #: N m / rad (the return spring: 0.016 N m, ~0.9 N at the finger, to fire)
@@ -59,17 +67,15 @@ def add_scanner(spec, name: str = "scanner", free: bool = True, pos=None):
     if free:
         body.add_freejoint(name=f"{name}_free")
     dark = [0.15, 0.15, 0.17, 1]
-    body.add_geom(name=f"{name}_head", type=box, size=[0.065, 0.025, 0.028], pos=[0.02, 0, 0], rgba=dark,
+    body.add_geom(name=f"{name}_head", type=box, size=[0.05, 0.024, HEAD_HALF_Z], pos=[0.015, 0, 0], rgba=dark,
                   mass=SCANNER_MASS * 0.5, **contact)
-    s, c = np.sin(GRIP_TILT), np.cos(GRIP_TILT)
-    grip_centre = [-0.02 - 0.055 * s, 0, -0.028 - 0.055 * c]
-    body.add_geom(name=f"{name}_grip", type=box, size=[0.018, 0.02, 0.055], pos=grip_centre,
+    body.add_geom(name=f"{name}_grip", type=capsule, size=[GRIP_RADIUS, GRIP_HALF_LENGTH, 0], pos=list(GRIP_CENTRE),
                   quat=[np.cos(-GRIP_TILT / 2), 0, np.sin(-GRIP_TILT / 2), 0], rgba=[0.95, 0.75, 0.1, 1],
                   mass=SCANNER_MASS * 0.45, **contact)
     body.add_geom(name=f"{name}_light", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.008, 0, 0],
-                  pos=[0.085, 0, 0.012], rgba=[0.3, 0.05, 0.05, 1], contype=0, conaffinity=0, mass=0.001)
-    body.add_site(name=f"{name}_nose", pos=[0.086, 0, 0], size=[0.004, 0, 0])
-    trigger = body.add_body(name=f"{name}_trigger", pos=[0.012, 0, -0.030])
+                  pos=[NOSE_X - 0.001, 0, 0.012], rgba=[0.3, 0.05, 0.05, 1], contype=0, conaffinity=0, mass=0.001)
+    body.add_site(name=f"{name}_nose", pos=[NOSE_X, 0, 0], size=[0.004, 0, 0])
+    trigger = body.add_body(name=f"{name}_trigger", pos=[0.008, 0, -HEAD_HALF_Z - 0.006])
     trigger.add_joint(name=f"{name}_trigger_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
                       range=[0.0, TRIGGER_RANGE], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                       stiffness=TRIGGER_STIFFNESS, springref=0.0, damping=TRIGGER_DAMPING, armature=1e-5,

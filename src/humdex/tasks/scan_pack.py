@@ -15,7 +15,7 @@ bag), bag_lifted. Failures: fell (the robot), dropped (the scanner, the toy or t
 table top), timeout.
 
 The operator: the right hand takes the scanner by its grip in the handshake posture, index
-finger on the trigger, brings the nose 6 cm in front of the barcode, pulls and releases the
+finger on the trigger, brings the nose 4 cm in front of the barcode, pulls and releases the
 trigger, and keeps the scanner there; the left hand grasps the toy from its left side, puts it
 into the bag's near half, lets go, then takes the handle palm down and lifts the bag.
 """
@@ -28,6 +28,9 @@ import numpy as np
 
 from humdex.tasks.base import Task, Verdict
 from humdex.tasks.mechanisms import (
+    HEAD_HALF_Z,
+    NOSE_X,
+    SCANNER_REST_Z,
     TOY_HALF,
     Scanner,
     add_scanner,
@@ -39,15 +42,17 @@ from humdex.tasks.pick_bread import TABLE_CENTRE, TABLE_HALF, TABLE_NEAR_X, TABL
 from humdex.tasks.scene import FreeBody, add_free_object, add_material, add_static_box, contacts_between
 
 SCANNER_XY = (0.33, -0.22)
-#: scanner origin above the table in its cradle (the grip's lowest corner touches the table)
-SCANNER_REST_Z = 0.139
-TOY_XY = (0.38, -0.02)
+TOY_XY = (0.44, -0.02)
+SCAN_GAP_M = 0.04  #: the nose this far in front of the barcode when scanning
 BAG_XY = (0.36, 0.24)
 BAG_INNER = (0.09, 0.07, 0.05)  #: half sizes of the bag's inner volume
 BAG_WALL = 0.004
 BAG_MASS = 0.10
 HANDLE_Z = 2 * BAG_INNER[2] + 0.08  #: the handle bar's height above the bag's floor
 SEEN_JITTER = 0.01
+#: where the right grasp point goes relative to the grip's centre (world: the palm 1 cm into the
+#: grip from its right side, 1 cm behind it, the index finger level with the trigger)
+GRIP_GRASP_OFFSET = np.array([-0.01, 0.01, 0.005])
 POSITION_HALF = (0.04, 0.05)  #: the toy anywhere in this box around TOY_XY (`position`)
 BAG_LIFT_M = 0.02
 CLOTHS = ("plain", "pink", "blue", "green")
@@ -130,8 +135,8 @@ class ScanPack(Task):
         add_cloths(spec)
         add_table(spec)
         cradle = spec.worldbody.add_body(name="scanner_cradle", pos=[*SCANNER_XY, TABLE_Z])
-        top = SCANNER_REST_Z - 0.028  # under the head's floor
-        add_static_box(cradle, "scanner_pedestal", (0.062, 0.0, top / 2), (0.02, 0.035, top / 2),
+        top = SCANNER_REST_Z - HEAD_HALF_Z  # under the head's floor, below the nose
+        add_static_box(cradle, "scanner_pedestal", (NOSE_X - 0.009, 0.0, top / 2), (0.008, 0.035, top / 2),
                        rgba=(0.35, 0.35, 0.4, 1))
         add_scanner(spec)
         add_toy(spec)
@@ -198,14 +203,14 @@ class ScanPack(Task):
         toy = FreeBody.find(model, "toy")
         bag = FreeBody.find(model, "bag")
         grip = model.geom("scanner_grip").id
-        grip_start = data.geom_xpos[grip].copy() + (0.0, 0.0, 0.012)  # the index at the trigger's height
+        # the grasp point inside the grip: the palm against it, the index at the trigger's height
+        grip_start = data.geom_xpos[grip].copy() + GRIP_GRASP_OFFSET
         toy_start = toy.position(data)
         bag_start = bag.position(data)
         # where the scanner's nose should be: 6 cm in front of the barcode, level with it
         barcode = data.geom_xpos[model.geom("toy_barcode").id].copy()
         grip_in_scanner = scanner.rotation(data).T @ (grip_start - scanner.position(data))
-        nose_x = 0.086
-        scan_grip = barcode + np.array([-0.06 - nose_x, 0.0, 0.0]) + grip_in_scanner
+        scan_grip = barcode + np.array([-SCAN_GAP_M - NOSE_X, 0.0, 0.0]) + grip_in_scanner
         R, L = RIGHT_HANDSHAKE, LEFT_HANDSHAKE
 
         def right(pos, grasp):
@@ -220,9 +225,9 @@ class ScanPack(Task):
         return [
             Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grip_start[1] - 0.08, TABLE_Z + 0.12), 0.0)),
             Phase("approach_scanner", 1.8, right(grip_start + (0.0, -0.07, 0.0), 0.0)),
-            Phase("pre_grasp_scanner", 1.2, right(grip_start + (0.0, -0.004, 0.0), 0.0), tolerance=0.02),
-            Phase("grasp_scanner", 1.0, right(grip_start + (0.0, -0.004, 0.0), 1.0)),
-            Phase("lift_scanner", 1.2, right(grip_start + (0.0, -0.004, 0.06), 1.0)),
+            Phase("pre_grasp_scanner", 1.2, right(grip_start, 0.0), tolerance=0.015),
+            Phase("grasp_scanner", 1.0, right(grip_start, 1.0)),
+            Phase("lift_scanner", 1.2, right(grip_start + (0.0, 0.0, 0.06), 1.0)),
             Phase("aim", 2.0, right(scan_grip, 1.0), tolerance=0.015),
             Phase("pull", 0.8, right(scan_grip, 1.0)),
             Phase("hold_pull", 0.6, right(scan_grip, 1.0)),
