@@ -169,5 +169,5 @@ def test_towel_drops_over_a_bar_and_the_predicate_sees_it():
     for _ in range(int(1.5 / model.opt.timestep)):
         mujoco.mj_step(model, data)
     v = mech.towel_vertices(model, data)
-    assert v.shape == (81, 3) and np.isfinite(v).all()
+    assert v.shape == (mech.TOWEL_COUNT[0] * mech.TOWEL_COUNT[1], 3) and np.isfinite(v).all()
     assert mech.towel_on_bar(v, (0, 0, 0.8), (0, 1, 0), 0.16)

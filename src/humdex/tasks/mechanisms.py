@@ -15,8 +15,8 @@ lip) that goes over the rod, two shoulders, and the horizontal bar below. The ro
 horizontal capsule along +y on two posts. The hanger hangs on the rod when its hook touches the
 rod, no hand touches it, and it is at rest.
 
-Towel: a flexcomp grid (TOWEL_COUNT vertices of TOWEL_SPACING, inextensible edges, no bending
-stiffness, a thin cloth) built from its XML and attached to the task's spec.
+Towel: a flexcomp grid (TOWEL_COUNT vertices of TOWEL_SPACING, a stretch-only membrane without
+bending stiffness: a thin cloth) built from its XML and attached to the task's spec.
 """
 
 from __future__ import annotations
@@ -48,9 +48,13 @@ HANGER_DROP = 0.09  #: how far the bar hangs below the hook's base
 HOOK_REACH = 0.035  #: the hook's top piece along +x
 HOOK_HEIGHT = 0.05
 ROD_RADIUS = 0.01
-TOWEL_COUNT = (9, 9)
-TOWEL_SPACING = 0.04
+TOWEL_COUNT = (7, 7)
+TOWEL_SPACING = 0.05
 TOWEL_MASS = 0.08
+#: membrane (stretch-only) elasticity of the towel, Pa with a 2 mm thickness: edges stretch ~1 %
+#: on average (5 % at most) when it hangs over a bar, like the inextensible-edge version (edge
+#: equality constraints), at about half its cost per step (passive forces, no constraint rows)
+TOWEL_YOUNG = 2.0e4
 
 
 # ---- scanner -----------------------------------------------------------------------------
@@ -216,11 +220,12 @@ def hanger_bar(model, data, name: str = "hanger") -> tuple[np.ndarray, np.ndarra
 
 # ---- towel ---------------------------------------------------------------------------------
 def towel_xml() -> str:
-    """The towel's flexcomp (inextensible edges, a cloth without bending stiffness), named `flex`."""
+    """The towel's flexcomp, named `flex` (see TOWEL_YOUNG)."""
     nx, ny = TOWEL_COUNT
     return (f'<mujoco><worldbody><flexcomp name="flex" type="grid" count="{nx} {ny} 1" '
             f'spacing="{TOWEL_SPACING} {TOWEL_SPACING} {TOWEL_SPACING}" radius="0.005" dim="2" '
-            f'mass="{TOWEL_MASS}" rgba="0.9 0.35 0.35 1"><edge equality="true" damping="0.002"/>'
+            f'mass="{TOWEL_MASS}" rgba="0.9 0.35 0.35 1"><edge damping="0.002"/>'
+            f'<elasticity young="{TOWEL_YOUNG}" poisson="0.2" thickness="0.002" damping="0.001" elastic2d="stretch"/>'
             f'<contact condim="3" solref="0.01 1" selfcollide="none" friction="1.0 0.005 0.0001"/>'
             f'</flexcomp></worldbody></mujoco>')
 
