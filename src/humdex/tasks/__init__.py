@@ -13,9 +13,10 @@ def task_names() -> tuple[str, ...]:
 def _registry() -> dict:
     from humdex.tasks.hang_towel import HangTowel
     from humdex.tasks.pick_bread import PickBread
+    from humdex.tasks.retarget_trials import TRIALS
     from humdex.tasks.scan_pack import ScanPack
 
-    return {cls.name: cls for cls in (PickBread, ScanPack, HangTowel)}
+    return {cls.name: cls for cls in (PickBread, ScanPack, HangTowel, *TRIALS)}
 
 
 def get_task(name: str):

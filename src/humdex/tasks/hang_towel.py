@@ -50,13 +50,39 @@ from humdex.tasks.scene import FreeBody, contacts_between, set_material
 ROD_XY = (0.42, -0.22)  #: the rod's centre (x, y); it runs along y
 ROD_HEIGHT = 0.32  #: above the table top
 ROD_HALF_LENGTH = 0.13
-TOWEL_XY = (0.33, 0.20)  #: the towel's centre as built: its near edge 7 cm past the table edge
+#: the towel's centre as built: its near 7 cm past the table's edge (folded down over it in setup)
+TOWEL_XY = (TABLE_NEAR_X + 0.08, 0.20)
 SEEN_JITTER = 0.01
 
 
 def hanger_rest_pose(rod_xy, rod_z: float) -> np.ndarray:
     """The hanger origin when its hook's top piece rests on the rod."""
     return np.array([rod_xy[0] - HOOK_REACH / 2, rod_xy[1], rod_z + ROD_RADIUS + 0.004 - HOOK_HEIGHT + 0.002])
+
+
+def add_rod_and_hanger(spec) -> None:
+    """The rod stand on the table and the hanger (placed on the rod by `hanger_rest_pose`)."""
+    stand = spec.worldbody.add_body(name="rod_stand", pos=[0, 0, 0])
+    add_rod(stand, "rod", (*ROD_XY, TABLE_Z + ROD_HEIGHT), ROD_HALF_LENGTH, TABLE_Z)
+    add_hanger(spec)
+
+
+def hanger_grasp_phases(scene) -> tuple[list[Phase], np.ndarray]:
+    """The right hand's phases from rest to holding the hanger lifted off the rod (by the hook's
+    stem, in the handshake posture), and the grasp point where it took it."""
+    stem = scene.data.geom_xpos[scene.model.geom("hanger_hook_stem").id].copy()
+    grasp_at = stem + np.array([0.0, 0.01, -0.005])
+
+    def right(pos, grasp):
+        return lambda op: {"right": HandGoal(np.asarray(pos, float), RIGHT_HANDSHAKE, grasp)}
+
+    return [
+        Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.04, grasp_at[1] - 0.08, TABLE_Z + ROD_HEIGHT - 0.05), 0.0)),
+        Phase("approach_hanger", 1.8, right(grasp_at + (0.0, -0.07, 0.0), 0.0)),
+        Phase("pre_grasp_hanger", 1.2, right(grasp_at, 0.0), tolerance=0.015),
+        Phase("grasp_hanger", 1.0, right(grasp_at, 1.0)),
+        Phase("unhook", 1.2, right(grasp_at + (0.0, 0.0, 0.05), 1.0)),
+    ], grasp_at
 
 
 def flex_contacts(data, flex_id: int, geoms: np.ndarray) -> int:
@@ -79,7 +105,7 @@ class HangTowelState:
     hanger_on_rod_now: bool
     towel_hand_contacts: int
     towel_over_bar: bool
-    lowest_towel: float  #: the towel's highest vertex height (on the floor when low)
+    towel_top: float  #: the height of the towel's highest vertex (the towel is on the floor when it is low)
     hanger_z: float
     fell: bool
 
@@ -99,9 +125,7 @@ class HangTowel(Task):
     def build(self, spec) -> None:
         add_cloths(spec)
         add_table(spec)
-        stand = spec.worldbody.add_body(name="rod_stand", pos=[0, 0, 0])
-        add_rod(stand, "rod", (*ROD_XY, TABLE_Z + ROD_HEIGHT), ROD_HALF_LENGTH, TABLE_Z)
-        add_hanger(spec)
+        add_rod_and_hanger(spec)
         add_towel(spec, (*TOWEL_XY, TABLE_Z + 0.006))
 
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
@@ -110,8 +134,7 @@ class HangTowel(Task):
         cloth = ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
         set_material(model, ["table_top"], f"cloth_{cloth}")
         shift = rng.uniform(-1, 1, 2) * ((0.03, 0.04) if variant == "position" else SEEN_JITTER)
-        rod_xy = np.array(ROD_XY)
-        FreeBody.find(model, "hanger").set_pose(data, hanger_rest_pose(rod_xy, TABLE_Z + ROD_HEIGHT))
+        FreeBody.find(model, "hanger").set_pose(data, hanger_rest_pose(ROD_XY, TABLE_Z + ROD_HEIGHT))
         # the towel: its grid as built, shifted, the near part draped over the table's edge
         self._towel = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, "towel_flex")
         self._place_towel(model, data, shift)
@@ -161,7 +184,7 @@ class HangTowel(Task):
         failure = None
         if s.fell:
             failure = "fell"
-        elif s.hanger_z < TABLE_Z - 0.05 or s.lowest_towel < TABLE_Z - 0.15:
+        elif s.hanger_z < TABLE_Z - 0.05 or s.towel_top < TABLE_Z - 0.15:
             failure = "dropped"
         return Verdict(goal, {"hanger_taken": taken, "towel_grasped": s.towel_hand_contacts >= 2,
                               "towel_on_bar": s.towel_over_bar, "hanger_returned": returned}, failure)
@@ -169,10 +192,9 @@ class HangTowel(Task):
     # ---- operator ------------------------------------------------------------------------
     def phases(self, scene) -> list[Phase]:
         model, data = scene.model, scene.data
-        stem = data.geom_xpos[model.geom("hanger_hook_stem").id].copy()
         rod_z = TABLE_Z + ROD_HEIGHT
         R, L = RIGHT_HANDSHAKE, LEFT_HANDSHAKE
-        grasp_at = stem + np.array([0.0, 0.01, -0.005])
+        take, grasp_at = hanger_grasp_phases(scene)
         hold = np.array([0.30, -0.10, rod_z - 0.02])  # hanger held in front, bar level
         verts = towel_vertices(model, data)
         edge = verts[np.argmin(verts[:, 2])]  # the lowest point of the hanging edge
@@ -187,11 +209,7 @@ class HangTowel(Task):
 
         back_on = grasp_at + np.array([0.0, 0.0, 0.005])
         return [
-            Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.04, grasp_at[1] - 0.08, rod_z - 0.05), 0.0)),
-            Phase("approach_hanger", 1.8, right(grasp_at + (0.0, -0.07, 0.0), 0.0)),
-            Phase("pre_grasp_hanger", 1.2, right(grasp_at, 0.0), tolerance=0.015),
-            Phase("grasp_hanger", 1.0, right(grasp_at, 1.0)),
-            Phase("unhook", 1.2, right(grasp_at + (0.0, 0.0, 0.05), 1.0)),
+            *take,
             Phase("hold_hanger", 2.0, right(hold, 1.0), tolerance=0.02),
             Phase("raise_left", 1.8, left((TABLE_NEAR_X - 0.08, pinch_at[1] + 0.06, TABLE_Z), 0.0)),
             Phase("approach_towel", 1.6, left(pinch_at + (-0.05, 0.04, 0.0), 0.0)),

@@ -80,6 +80,40 @@ def add_cloths(spec) -> None:
     add_material(spec, "cloth_green", (0.30, 0.62, 0.35), "gradient", (0.55, 0.80, 0.50))
 
 
+def add_scanner_in_cradle(spec) -> None:
+    """The scanner standing in its cradle (a post under the nose) on the table."""
+    cradle = spec.worldbody.add_body(name="scanner_cradle", pos=[*SCANNER_XY, TABLE_Z])
+    top = SCANNER_REST_Z - HEAD_HALF_Z  # under the head's floor, below the nose
+    add_static_box(cradle, "scanner_pedestal", (NOSE_X - 0.009, 0.0, top / 2), (0.008, 0.035, top / 2),
+                   rgba=(0.35, 0.35, 0.4, 1))
+    add_scanner(spec)
+
+
+def place_scanner(model, data, xy) -> None:
+    """Cradle and scanner at `xy` on the table, the trigger released."""
+    model.body_pos[model.body("scanner_cradle").id, :2] = xy
+    FreeBody.find(model, "scanner").set_pose(data, (*xy, TABLE_Z + SCANNER_REST_Z + 0.001))
+    data.qpos[Scanner.find(model).trigger_qadr] = 0.0
+
+
+def scanner_grasp_phases(scene, lift_m: float = 0.06) -> tuple[list[Phase], np.ndarray]:
+    """The right hand's phases from rest to holding the scanner `lift_m` above its cradle, and the
+    grasp point it ends at."""
+    grip = scene.data.geom_xpos[scene.model.geom("scanner_grip").id].copy() + GRIP_GRASP_OFFSET
+
+    def right(pos, grasp):
+        return lambda op: {"right": HandGoal(np.asarray(pos, float), RIGHT_HANDSHAKE, grasp)}
+
+    lifted = grip + (0.0, 0.0, lift_m)
+    return [
+        Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grip[1] - 0.08, TABLE_Z + 0.12), 0.0)),
+        Phase("approach_scanner", 1.8, right(grip + (0.0, -0.07, 0.0), 0.0)),
+        Phase("pre_grasp_scanner", 1.2, right(grip, 0.0), tolerance=0.015),
+        Phase("grasp_scanner", 1.0, right(grip, 1.0)),
+        Phase("lift_scanner", 1.2, right(lifted, 1.0)),
+    ], lifted
+
+
 def _bag_geoms() -> list[dict]:
     hx, hy, hz = BAG_INNER
     w = BAG_WALL
@@ -134,11 +168,7 @@ class ScanPack(Task):
     def build(self, spec) -> None:
         add_cloths(spec)
         add_table(spec)
-        cradle = spec.worldbody.add_body(name="scanner_cradle", pos=[*SCANNER_XY, TABLE_Z])
-        top = SCANNER_REST_Z - HEAD_HALF_Z  # under the head's floor, below the nose
-        add_static_box(cradle, "scanner_pedestal", (NOSE_X - 0.009, 0.0, top / 2), (0.008, 0.035, top / 2),
-                       rgba=(0.35, 0.35, 0.4, 1))
-        add_scanner(spec)
+        add_scanner_in_cradle(spec)
         add_toy(spec)
         add_free_object(spec, "bag", _bag_geoms(), BAG_MASS)
 
@@ -151,9 +181,7 @@ class ScanPack(Task):
         toy_xy = np.array(TOY_XY) + (rng.uniform(-1, 1, 2) * POSITION_HALF if variant == "position" else jitter())
         scanner_xy = np.array(SCANNER_XY) + jitter()
         bag_xy = np.array(BAG_XY) + jitter()
-        model.body_pos[model.body("scanner_cradle").id, :2] = scanner_xy
-        FreeBody.find(model, "scanner").set_pose(data, (*scanner_xy, TABLE_Z + SCANNER_REST_Z + 0.001))
-        data.qpos[Scanner.find(model).trigger_qadr] = 0.0
+        place_scanner(model, data, scanner_xy)
         FreeBody.find(model, "toy").set_pose(data, (*toy_xy, TABLE_Z + TOY_HALF[2] + 0.001))
         FreeBody.find(model, "bag").set_pose(data, (*bag_xy, TABLE_Z + 0.001))
         self._handles = None
@@ -202,9 +230,8 @@ class ScanPack(Task):
         scanner = FreeBody.find(model, "scanner")
         toy = FreeBody.find(model, "toy")
         bag = FreeBody.find(model, "bag")
-        grip = model.geom("scanner_grip").id
-        # the grasp point inside the grip: the palm against it, the index at the trigger's height
-        grip_start = data.geom_xpos[grip].copy() + GRIP_GRASP_OFFSET
+        grasp_phases, lifted = scanner_grasp_phases(scene)
+        grip_start = lifted - (0.0, 0.0, 0.06)
         toy_start = toy.position(data)
         bag_start = bag.position(data)
         # where the scanner's nose should be: 6 cm in front of the barcode, level with it
@@ -223,11 +250,7 @@ class ScanPack(Task):
         bag_drop = bag_start + np.array([-0.045, 0.0, 2 * BAG_INNER[2] + TOY_HALF[2] + 0.03])
         handle = bag_start + np.array([0.0, 0.0, HANDLE_Z + BAG_WALL])
         return [
-            Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grip_start[1] - 0.08, TABLE_Z + 0.12), 0.0)),
-            Phase("approach_scanner", 1.8, right(grip_start + (0.0, -0.07, 0.0), 0.0)),
-            Phase("pre_grasp_scanner", 1.2, right(grip_start, 0.0), tolerance=0.015),
-            Phase("grasp_scanner", 1.0, right(grip_start, 1.0)),
-            Phase("lift_scanner", 1.2, right(grip_start + (0.0, 0.0, 0.06), 1.0)),
+            *grasp_phases,
             Phase("aim", 2.0, right(scan_grip, 1.0), tolerance=0.015),
             Phase("pull", 0.8, right(scan_grip, 1.0)),
             Phase("hold_pull", 0.6, right(scan_grip, 1.0)),
