@@ -11,9 +11,9 @@ below it on both sides) and the hanger hangs on the rod touching no hand, held f
 Sub-goals: hanger_taken (held off the rod), towel_grasped, towel_on_bar, hanger_returned.
 Failures: fell, dropped (the hanger or the towel on the floor), timeout.
 
-The cloth's cost: 49 vertices, a stretch-only membrane and flex-geom
-contacts; `bench/hang_towel.py` measures the simulated seconds per wall second with and without
-the towel.
+The cloth's cost: 25 vertices, a stretch-only membrane and flex-geom
+contacts, each towel-table contact a convex (GJK) test; `bench/scan_towel.py` measures the simulated
+seconds per wall second with and without the towel.
 
 The operator: the right hand takes the hanger by its hook's stem, lifts it off the rod and holds
 it in front of the robot, bar level; the left hand pinches the towel's hanging edge, lifts it,

@@ -48,8 +48,8 @@ HANGER_DROP = 0.09  #: how far the bar hangs below the hook's base
 HOOK_REACH = 0.035  #: the hook's top piece along +x
 HOOK_HEIGHT = 0.05
 ROD_RADIUS = 0.01
-TOWEL_COUNT = (7, 7)
-TOWEL_SPACING = 0.05
+TOWEL_COUNT = (5, 5)
+TOWEL_SPACING = 0.075
 TOWEL_MASS = 0.08
 #: membrane (stretch-only) elasticity of the towel, Pa with a 2 mm thickness: edges stretch ~1 %
 #: on average (5 % at most) when it hangs over a bar, like the inextensible-edge version (edge

@@ -245,7 +245,7 @@ class DollGrasping(_Trial):
     held_above_m = DOLL_LIFT_M
     object_name = "doll"
     occluder_radius = 0.08
-    rest_height = DOLL_BODY[2]
+    rest_height = DOLL_BODY[2] + 0.007  #: the seat's bottom is 7 mm below the body's
 
     def build(self, spec) -> None:
         add_cloths(spec)
@@ -254,6 +254,9 @@ class DollGrasping(_Trial):
             {"type": "ellipsoid", "size": list(DOLL_BODY), "rgba": [0.85, 0.6, 0.75, 1]},
             {"type": "sphere", "size": [DOLL_HEAD, 0, 0], "pos": [0, 0, DOLL_BODY[2] + DOLL_HEAD * 0.8],
              "rgba": [0.9, 0.7, 0.8, 1]},
+            # the seat it sits on (a flat bottom, so it stands on the table)
+            {"type": "cylinder", "size": [0.045, 0.012, 0], "pos": [0, 0, -DOLL_BODY[2] + 0.005],
+             "rgba": [0.85, 0.6, 0.75, 1]},
         ], DOLL_MASS)
         for geom in doll.geoms:  # plush: a softer, deeper contact than the other objects'
             geom.solref = [0.02, 1.0]
@@ -261,7 +264,7 @@ class DollGrasping(_Trial):
 
     def setup(self, model, data, variant, rng) -> dict:
         xy = np.array(DOLL_XY) + rng.uniform(-1, 1, 2) * SEEN_JITTER
-        FreeBody.find(model, "doll").set_pose(data, (*xy, TABLE_Z + DOLL_BODY[2] + 0.001))
+        FreeBody.find(model, "doll").set_pose(data, (*xy, TABLE_Z + self.rest_height + 0.001))
         self._reset_counters()
         return {"doll_xy": [round(float(v), 4) for v in xy]}
 
