@@ -237,3 +237,15 @@ def test_trial_smoke_through_the_stack_with_vision_input(name, shared):
     assert not result.faults
     frames = [ch.counts["frames"] for ch in task.hand_input.channels]
     assert len(frames) == 2 and min(frames) >= 150  # both hands, 50 Hz for ~4 s
+
+
+def test_trigger_finger_moves_alone():
+    from humdex.mocap.synthetic import hand_points
+    from humdex.tasks.finger_operator import finger_points
+
+    for side in ("left", "right"):
+        assert np.allclose(finger_points(0.7, None, side), hand_points(0.7, 0.0, 0.0, side))
+        grip, pull = finger_points(1.0, 0.3, side), finger_points(1.0, 1.0, side)
+        moved = np.flatnonzero(np.abs(grip - pull).max(axis=1) > 1e-9)
+        assert set(moved) == {6, 7, 8}  # the index PIP, DIP and tip only (its MCP stays)
+        assert np.linalg.norm(pull[8] - pull[0]) < np.linalg.norm(grip[8] - grip[0])  # curled in
