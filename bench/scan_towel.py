@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tasks import sim_speed  # noqa: E402  (also sets the asset folder and MUJOCO_GL)
+from tasks import sim_speed
 
 
 def main() -> None:

@@ -9,7 +9,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from humdex.tasks import mechanisms as mech  # noqa: E402
+from humdex.tasks import mechanisms as mech
 
 
 def _scanner_scene(toy_at=(0.3, 0.0, 0.0), wall: bool = False):
@@ -79,7 +79,7 @@ def test_scan_event_needs_the_ray_on_the_barcode_and_the_trigger_past_threshold(
 
 
 def test_scan_light():
-    model, data, sc = _scanner_scene()
+    model, _, sc = _scanner_scene()
     sc.update_light(model, True)
     on = model.geom_rgba[sc.light].copy()
     sc.update_light(model, False)
@@ -134,7 +134,7 @@ def _grid(nx=9, ny=9, spacing=0.04) -> np.ndarray:
     return np.stack([x.ravel(), y.ravel(), np.zeros(nx * ny)], axis=1)
 
 
-BAR = dict(bar_centre=(0.0, 0.0, 1.0), bar_axis=(0.0, 1.0, 0.0), bar_half_length=0.16)
+BAR = {"bar_centre": (0.0, 0.0, 1.0), "bar_axis": (0.0, 1.0, 0.0), "bar_half_length": 0.16}
 
 
 def test_towel_on_bar_predicate_on_hand_built_cloth_states():

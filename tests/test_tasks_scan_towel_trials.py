@@ -9,13 +9,13 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from humdex.tasks import get_task, task_names  # noqa: E402
-from humdex.tasks.hang_towel import HangTowelState  # noqa: E402
-from humdex.tasks.mechanisms import TRIGGER_THRESHOLD, HangerState, Scanner  # noqa: E402
-from humdex.tasks.pick_bread import TABLE_Z  # noqa: E402
-from humdex.tasks.retarget_trials import DROP_GAP_S, REGISTER_HOLD_S, HeldState  # noqa: E402
-from humdex.tasks.scan_pack import BAG_INNER, ScanPackState, inside_bag  # noqa: E402
-from humdex.tasks.scene import FreeBody  # noqa: E402
+from humdex.tasks import get_task, task_names
+from humdex.tasks.hang_towel import HangTowelState
+from humdex.tasks.mechanisms import TRIGGER_THRESHOLD, HangerState, Scanner
+from humdex.tasks.pick_bread import TABLE_Z
+from humdex.tasks.retarget_trials import DROP_GAP_S, REGISTER_HOLD_S, HeldState
+from humdex.tasks.scan_pack import BAG_INNER, ScanPackState, inside_bag
+from humdex.tasks.scene import FreeBody
 
 
 def test_tasks_are_registered():
@@ -25,8 +25,8 @@ def test_tasks_are_registered():
 
 
 def _sp(**kw) -> ScanPackState:
-    base = dict(scanning=False, scanner_hand_contacts=3, toy_hand_contacts=0, toy_in_bag=True,
-                bag_floor_above_table=0.05, lowest=TABLE_Z + 0.01, fell=False)
+    base = {"scanning": False, "scanner_hand_contacts": 3, "toy_hand_contacts": 0, "toy_in_bag": True,
+                "bag_floor_above_table": 0.05, "lowest": TABLE_Z + 0.01, "fell": False}
     base.update(kw)
     return ScanPackState(**base)
 
@@ -51,8 +51,8 @@ def test_scan_pack_predicate_on_hand_built_states():
 
 def _ht(**kw) -> HangTowelState:
     hanger = HangerState(hook_rod_contacts=2, hand_contacts=0, speed=0.0, bar_below_rod=True)
-    base = dict(hanger=hanger, hanger_hand_contacts=0, hanger_on_rod_now=True, towel_hand_contacts=0,
-                towel_over_bar=True, towel_top=TABLE_Z + 0.2, hanger_z=TABLE_Z + 0.3, fell=False)
+    base = {"hanger": hanger, "hanger_hand_contacts": 0, "hanger_on_rod_now": True, "towel_hand_contacts": 0,
+                "towel_over_bar": True, "towel_top": TABLE_Z + 0.2, "hanger_z": TABLE_Z + 0.3, "fell": False}
     base.update(kw)
     return HangTowelState(**base)
 
@@ -187,8 +187,8 @@ def test_b2_table_puts_the_papers_row_beside():
     md = table(grid).splitlines()
     assert md[0] == ("| sub-task | source | Glove+mlp_pinch | Glove+mlp | Glove+optimizer | Vision+mlp_pinch | "
                      "Vision+mlp | Vision+optimizer |")
-    sim = [r for r in md if "simulation" in r][0]
-    paper = [r for r in md if "paper" in r][0]
+    sim = next(r for r in md if "simulation" in r)
+    paper = next(r for r in md if "paper" in r)
     cells = [c.strip() for c in sim.split("|")[3:-1]]
     assert cells == ["1 / 2", "0 / 2", "", "", "", "2 / 2"]  # cells not run stay empty
     pcells = [c.strip() for c in paper.split("|")[3:-1]]

@@ -71,7 +71,7 @@ class GloveModel:
     bias_m: float = 0.004
     name: str = "glove"
 
-    def channel(self, side: str, rng: np.random.Generator) -> "GloveChannel":
+    def channel(self, side: str, rng: np.random.Generator) -> GloveChannel:
         return GloveChannel(self, rng)
 
 
@@ -150,7 +150,7 @@ class VisionModel:
     loss_mean_s: float = 0.3
     name: str = "vision"
 
-    def channel(self, side: str, rng: np.random.Generator) -> "VisionChannel":
+    def channel(self, side: str, rng: np.random.Generator) -> VisionChannel:
         return VisionChannel(self, side, rng)
 
 

@@ -11,7 +11,7 @@ counts beside the simulated ones (the paper has no bare-MLP column).
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from humdex.tasks.episode import EpisodeResult, TaskScene, run_scripted_episode
 

@@ -56,7 +56,7 @@ class FingerOperator(ScriptedOperator):
         self._index_start: dict[str, float | None] = dict(self.index)
         self._index_phase = -2
         self.eyes = eyes
-        self.occluders = occluders or (lambda: {})
+        self.occluders = occluders or (dict)
         input_rng = np.random.default_rng(rng.integers(1 << 62))
         self.channels = {s: hand_input.channel(s, input_rng) for s in SIDES} if hand_input is not None else None
 

@@ -44,7 +44,12 @@ from humdex.tasks.mechanisms import (
 )
 from humdex.tasks.operator import HandGoal, Phase
 from humdex.tasks.pick_bread import TABLE_NEAR_X, TABLE_Z
-from humdex.tasks.scan_pack import LEFT_HANDSHAKE, RIGHT_HANDSHAKE, add_cloths, add_table
+from humdex.tasks.scan_pack import (
+    LEFT_HANDSHAKE,
+    RIGHT_HANDSHAKE,
+    add_cloths,
+    add_table,
+)
 from humdex.tasks.scene import FreeBody, contacts_between, set_material
 
 ROD_XY = (0.42, -0.22)  #: the rod's centre (x, y); it runs along y

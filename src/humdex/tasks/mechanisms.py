@@ -62,11 +62,17 @@ def add_scanner(spec, name: str = "scanner", free: bool = True, pos=None):
     """A scanner body (see the module docstring), free or fixed at `pos`; returns the body."""
     import mujoco
 
-    from humdex.tasks.scene import OBJECT_CONDIM, OBJECT_FRICTION, OBJECT_SOLIMP, OBJECT_SOLREF, PARK_POSITION
+    from humdex.tasks.scene import (
+        OBJECT_CONDIM,
+        OBJECT_FRICTION,
+        OBJECT_SOLIMP,
+        OBJECT_SOLREF,
+        PARK_POSITION,
+    )
 
     box, capsule = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CAPSULE
-    contact = dict(condim=OBJECT_CONDIM, friction=list(OBJECT_FRICTION), solref=list(OBJECT_SOLREF),
-                   solimp=list(OBJECT_SOLIMP))
+    contact = {"condim": OBJECT_CONDIM, "friction": list(OBJECT_FRICTION), "solref": list(OBJECT_SOLREF),
+                   "solimp": list(OBJECT_SOLIMP)}
     body = spec.worldbody.add_body(name=name, pos=list(PARK_POSITION if pos is None else pos))
     if free:
         body.add_freejoint(name=f"{name}_free")
@@ -103,7 +109,7 @@ class Scanner:
     geoms: np.ndarray
 
     @classmethod
-    def find(cls, model, name: str = "scanner") -> "Scanner":
+    def find(cls, model, name: str = "scanner") -> Scanner:
         body = model.body(name).id
         trig = model.body(f"{name}_trigger").id
         geoms = np.flatnonzero(np.isin(model.geom_bodyid, [body, trig]))
@@ -131,7 +137,7 @@ class Scanner:
 
 def scan_event(trigger_angle: float, hit_geom: int, barcode_geoms) -> bool:
     """A scan: the trigger past its threshold while the nose ray hits a barcode geom."""
-    return trigger_angle > TRIGGER_THRESHOLD and hit_geom in set(int(g) for g in barcode_geoms)
+    return trigger_angle > TRIGGER_THRESHOLD and hit_geom in {int(g) for g in barcode_geoms}
 
 
 def add_toy(spec, name: str = "toy"):
@@ -163,10 +169,16 @@ def _capsule(body, name: str, a, b, radius: float, rgba, **kw):
 
 def add_hanger(spec, name: str = "hanger"):
     """A free hanger (see the module docstring): geoms `{name}_hook*`, `{name}_shoulder*`, `{name}_bar`."""
-    from humdex.tasks.scene import OBJECT_CONDIM, OBJECT_FRICTION, OBJECT_SOLIMP, OBJECT_SOLREF, PARK_POSITION
+    from humdex.tasks.scene import (
+        OBJECT_CONDIM,
+        OBJECT_FRICTION,
+        OBJECT_SOLIMP,
+        OBJECT_SOLREF,
+        PARK_POSITION,
+    )
 
-    kw = dict(condim=OBJECT_CONDIM, friction=list(OBJECT_FRICTION), solref=list(OBJECT_SOLREF),
-              solimp=list(OBJECT_SOLIMP), mass=0.02)
+    kw = {"condim": OBJECT_CONDIM, "friction": list(OBJECT_FRICTION), "solref": list(OBJECT_SOLREF),
+              "solimp": list(OBJECT_SOLIMP), "mass": 0.02}
     body = spec.worldbody.add_body(name=name, pos=list(PARK_POSITION))
     body.add_freejoint(name=f"{name}_free")
     metal, wood = (0.7, 0.7, 0.75, 1), (0.6, 0.42, 0.25, 1)

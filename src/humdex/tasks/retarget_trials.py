@@ -27,7 +27,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from humdex.tasks.base import Task, Verdict
-from humdex.tasks.hang_towel import ROD_HEIGHT, ROD_XY, add_rod_and_hanger, hanger_grasp_phases, hanger_rest_pose
+from humdex.tasks.hang_towel import (
+    ROD_HEIGHT,
+    ROD_XY,
+    add_rod_and_hanger,
+    hanger_grasp_phases,
+    hanger_rest_pose,
+)
 from humdex.tasks.mechanisms import SCANNER_REST_Z, TRIGGER_THRESHOLD, Scanner
 from humdex.tasks.operator import HandGoal, Phase
 from humdex.tasks.pick_bread import TABLE_NEAR_X, TABLE_Z
@@ -170,7 +176,7 @@ class ScannerTriggering(_Trial):
 
     def phases(self, scene) -> list[Phase]:
         grasp, lifted = scanner_grasp_phases(scene)
-        hold = lambda op: {"right": HandGoal(lifted, RIGHT_HANDSHAKE, 1.0)}  # noqa: E731
+        hold = lambda op: {"right": HandGoal(lifted, RIGHT_HANDSHAKE, 1.0)}
         pulls = []
         for k in range(ACTUATIONS):
             pulls += [Phase(f"pull{k + 1}", 0.5, hold), Phase(f"hold{k + 1}", PULL_HOLD_S, hold),

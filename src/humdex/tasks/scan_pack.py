@@ -39,7 +39,13 @@ from humdex.tasks.mechanisms import (
 )
 from humdex.tasks.operator import HandGoal, Phase
 from humdex.tasks.pick_bread import TABLE_CENTRE, TABLE_HALF, TABLE_NEAR_X, TABLE_Z
-from humdex.tasks.scene import FreeBody, add_free_object, add_material, add_static_box, contacts_between
+from humdex.tasks.scene import (
+    FreeBody,
+    add_free_object,
+    add_material,
+    add_static_box,
+    contacts_between,
+)
 
 SCANNER_XY = (0.33, -0.22)
 TOY_XY = (0.44, -0.02)
@@ -177,7 +183,7 @@ class ScanPack(Task):
 
         cloth = ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
         set_material(model, ["table_top"], f"cloth_{cloth}")
-        jitter = lambda: rng.uniform(-1, 1, 2) * SEEN_JITTER  # noqa: E731
+        jitter = lambda: rng.uniform(-1, 1, 2) * SEEN_JITTER
         toy_xy = np.array(TOY_XY) + (rng.uniform(-1, 1, 2) * POSITION_HALF if variant == "position" else jitter())
         scanner_xy = np.array(SCANNER_XY) + jitter()
         bag_xy = np.array(BAG_XY) + jitter()
