@@ -178,6 +178,11 @@ CASES = [
     ("sim-task-unknown", ["sim", "--task", "nope"], "unknown task", None),
     ("sim-task-seed-neg", ["sim", "--task", "pick_bread", "--seed", "-3"], "expected an integer >= 0", None),
     ("sim-task-replay", ["sim", "--task", "pick_bread", "--replay", "{t}/walk.bvh"], "do not go together", None),
+    ("experiment-hand-trials-0", ["experiment", "hand-retargeting", "--trials", "0"], "expected an integer >= 1", None),
+    ("experiment-hand-seed-text", ["experiment", "hand-retargeting", "--seed", "x"], "integer", None),
+    ("experiment-hand-subtask", ["experiment", "hand-retargeting", "--subtasks", "juggling"], "juggling", None),
+    ("experiment-hand-input", ["experiment", "hand-retargeting", "--inputs", "telepathy"], "telepathy", None),
+    ("experiment-hand-out-file", ["experiment", "hand-retargeting", "--out", "{t}/walk.bvh"], "is a file", None),
     # --- mocap replay: a BVH file played as a suit's stream
     ("mocap-replay-missing", ["mocap", "replay", "{t}/nope.bvh", "--as", "xsens://127.0.0.1:9763"],
      "not found", None),
