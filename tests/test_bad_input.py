@@ -190,6 +190,11 @@ CASES = [
     ("sim-task-unknown", ["sim", "--task", "nope"], "unknown task", None),
     ("sim-task-seed-neg", ["sim", "--task", "pick_bread", "--seed", "-3"], "expected an integer >= 0", None),
     ("sim-task-replay", ["sim", "--task", "pick_bread", "--replay", "{t}/walk.bvh"], "do not go together", None),
+    ("experiment-hand-trials-0", ["experiment", "hand-retargeting", "--trials", "0"], "expected an integer >= 1", None),
+    ("experiment-hand-seed-text", ["experiment", "hand-retargeting", "--seed", "x"], "integer", None),
+    ("experiment-hand-subtask", ["experiment", "hand-retargeting", "--subtasks", "juggling"], "juggling", None),
+    ("experiment-hand-input", ["experiment", "hand-retargeting", "--inputs", "telepathy"], "telepathy", None),
+    ("experiment-hand-out-file", ["experiment", "hand-retargeting", "--out", "{t}/walk.bvh"], "is a file", None),
     # --- mocap replay: a BVH file played as a suit's stream
     ("mocap-replay-missing", ["mocap", "replay", "{t}/nope.bvh", "--as", "xsens://127.0.0.1:9763"],
      "not found", None),
@@ -259,7 +264,7 @@ CASES = [
     ("record-episodes-0", ["record", "--episodes", "0"], "integer >= 1", None),
     ("record-episode-seconds-0", ["record", "--episode-seconds", "0"], "> 0", None),
     ("record-out-file", ["record", "--out", "{t}/walk.bvh"], "is a file", None),
-    ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r"], "redis://", None),
+    ("record-redis-url", ["record", "--redis", "tcp://x", "--out", "{t}/r", "--keys", "none"], "redis://", None),
     ("record-config-fps", ["record", "--config", "{t}/r.yaml", "--out", "{t}/r"], "fps",
      write("r.yaml", "fps: 0\n")),
     # --- dataset view
@@ -419,7 +424,7 @@ def test_record_without_any_camera_frame_is_an_error_not_zero_episodes(redis_ser
                  "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, err
-    assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the camera")
+    assert err[-1].startswith("humdex: error: no episode recorded: still waiting for the robot head camera")
 
 
 def test_every_option_has_help_and_the_help_names_only_real_commands():
