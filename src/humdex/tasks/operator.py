@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from humdex.frames import JOINT_INDEX, HandKeypoints, HumanFrame
+from humdex.geometry import matrix_to_quat, quat_to_matrix
 from humdex.mocap.body_model import Skeleton
 from humdex.mocap.synthetic import _TPOSE, hand_points, pose_from_params
 
@@ -98,15 +99,6 @@ def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return Rotation.from_rotvec(np.pi * axis / np.linalg.norm(axis)).as_matrix()
     vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
-
-def _wxyz(m: np.ndarray) -> list[float]:
-    x, y, z, w = Rotation.from_matrix(m).as_quat()
-    return [w, x, y, z]
-
-
-def _mat(q) -> np.ndarray:
-    return Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
 
 
 class ScriptedOperator:
@@ -203,13 +195,13 @@ class ScriptedOperator:
         g_sh = _rot_between(parent @ self._rest_dir[side], (elbow - shoulder) / l1) @ parent
         g_el = _rot_between(g_sh @ self._fore_dir[side], (hand - elbow) / l2) @ g_sh
         g_wr = g_el if wrist_rot is None else wrist_rot
-        return (_wxyz(parent.T @ g_sh), _wxyz(g_sh.T @ g_el), _wxyz(g_el.T @ g_wr))
+        return (matrix_to_quat(parent.T @ g_sh).tolist(), matrix_to_quat(g_sh.T @ g_el).tolist(), matrix_to_quat(g_el.T @ g_wr).tolist())
 
     def frame(self, t: float) -> HumanFrame:
         local, root, frame = self._base_pose(t)
         j = JOINT_INDEX
         for side in SIDES:
-            chest = _mat(frame.quaternions[j["chest"]])
+            chest = quat_to_matrix(frame.quaternions[j["chest"]])
             shoulder = frame.positions[j[f"{side}_shoulder"]] + np.r_[self.pelvis_xy, 0.0]
             ls, le, lw = self._arm(side, shoulder, chest, self.wrist[side] + self._tremor(side, t),
                                    self.wrist_rot[side])
@@ -247,9 +239,9 @@ class ScriptedOperator:
         self._locked = True
 
     def _forearm_rot(self, side: str, shoulder: np.ndarray, frame: HumanFrame) -> np.ndarray:
-        chest = _mat(frame.quaternions[JOINT_INDEX["chest"]])
+        chest = quat_to_matrix(frame.quaternions[JOINT_INDEX["chest"]])
         ls, le, _ = self._arm(side, shoulder, chest, self.wrist[side], None)
-        return chest @ _mat(ls) @ _mat(le)
+        return chest @ quat_to_matrix(ls) @ quat_to_matrix(le)
 
     @staticmethod
     def _wrist_point(side: str, grasp_pos: np.ndarray, rot: np.ndarray) -> np.ndarray:

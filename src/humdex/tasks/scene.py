@@ -135,7 +135,7 @@ class FreeBody:
         data.qvel[self.vadr:self.vadr + 6] = 0.0
 
     def park(self, data, slot: int = 0) -> None:
-        self.set_pose(data, (*np.asarray(PARK_POSITION), 0.0, -0.5 * slot, 0.0))
+        self.set_pose(data, np.asarray(PARK_POSITION) + (0.0, -0.5 * slot, 0.0))
 
     def position(self, data) -> np.ndarray:
         return data.xpos[self.body].copy()
