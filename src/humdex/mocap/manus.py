@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -51,7 +52,7 @@ class ManusSource(SocketReceiverSource):
     name = "manus"
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 serials: dict[str, str] | None = None, connect: bool = False) -> None:
+                 serials: Mapping[str, str] | None = None, connect: bool = False) -> None:
         """`serials` maps glove serial -> "left"/"right"; `connect` connects the PULL socket to a
         bridge that binds, instead of binding it here (the default)."""
         super().__init__()

@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -210,7 +211,7 @@ def _add_camera_lod(spec) -> None:
 def _cache_key(hands: bool, camera: bool) -> str:
     import humdex.geometry as geometry
 
-    digest = hashlib.sha256(inspect.getsource(inspect.getmodule(build_g1_spec)).encode())
+    digest = hashlib.sha256(inspect.getsource(sys.modules[build_g1_spec.__module__]).encode())
     digest.update(inspect.getsource(geometry).encode())
     if hands:
         import humdex.assets.wuji as wuji

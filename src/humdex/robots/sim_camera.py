@@ -156,7 +156,7 @@ class CameraStream:
 
     def update(self, qpos: np.ndarray) -> None:
         with self._qpos.get_lock():
-            np.frombuffer(self._qpos.get_obj(), dtype=np.float64)[:] = qpos
+            np.ctypeslib.as_array(self._qpos.get_obj())[:] = qpos
 
     def stats(self) -> dict:
         """Frames sent, achieved rate and mean render / encode time since start."""

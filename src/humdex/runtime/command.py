@@ -133,7 +133,7 @@ class StateMachine:
             return live
         if self.mode == "follow":  # nothing retargeted yet: stay where we are
             return self._output
-        if self.mode == "hold":
+        if self.mode == "hold" and self._hold is not None:  # set on entering hold
             return self._hold
         if self.mode == "default":
             return self.default

@@ -219,7 +219,8 @@ class BusGuard:
 
     def _maybe_report(self, now: float) -> None:
         if now >= self._next_report:
-            self.faults.record("bus_down", f"bus unavailable for {now - self.down_since:.2f} s "
+            down = now - (self.down_since if self.down_since is not None else now)
+            self.faults.record("bus_down", f"bus unavailable for {down:.2f} s "
                                f"({self.last_error})", now)
             self._next_report = now + self.report_every_s
 

@@ -23,7 +23,7 @@ class DeadlineScheduler:
         self.spin_s = spin_s
         self.clock = clock
         self.sleep = sleep
-        self.t0: float | None = None
+        self.t0 = 0.0  #: the grid's origin, set by start()
         self.k = 0
         self.missed = 0
         #: (clock time it was noticed, deadlines skipped, seconds late) of each late wake-up,
