@@ -96,7 +96,7 @@ def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[fl
 #: L1 loss the gradient does not shrink near the optimum, so at a constant lr Adam keeps hopping
 #: around it) and no dropout (it adds noise to the very training loss being measured). Synthetic
 #: data, 1000 steps: L1 fall 4.1x (constant lr, dropout 0.1) -> 13.2x (cosine, no dropout).
-#: Batch 64 (the seed's 16 stays the command's default): on the recorded data the L1 is near the
+#: Batch 64 (the HumDex paper's 16 stays the command's default): on the recorded data the L1 is near the
 #: floor a single state frame allows (the next 10 actions are ambiguous from one frame: a larger
 #: MLP on the same state stops at L1 0.083, at 0.047 when also given the velocity), and the
 #: smaller gradient noise is what reaches it (3000 steps: L1 0.076 at batch 64, ~0.09 at 16).

@@ -296,7 +296,7 @@ def main() -> int:
     parser.add_argument("--twist2-model", type=Path, default=None, metavar="CHECKOUT",
                         help="also track on TWIST2's own sim2sim model from this local TWIST2 checkout")
     parser.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
-                        help="pin the bench and its redis-server to one core (default: the issue's "
+                        help="pin the bench and its redis-server to one core (default: the project's "
                              "'one core of this machine'; on a loaded machine this can be slower)")
     args = parser.parse_args()
     sections = args.only or SECTIONS

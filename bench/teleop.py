@@ -1,8 +1,8 @@
 """Benchmark of live teleoperation; prints ONE JSON line.
 
-Sections (durations are options; the defaults are the issue's targets):
+Sections (durations are options; the defaults are the project's targets):
 - loop: the 100 Hz loop with body IK and both hands for --loop-seconds (default 60), once with
-  the bare MLP hands (`loop`, the issue's target) and once with teleop's default `mlp_pinch`
+  the bare MLP hands (`loop`, the project's target) and once with teleop's default `mlp_pinch`
   (`loop_mlp_pinch`: the pinch closure on pinching hands): tick-start jitter and missed ticks of
   the grid ticks, and the latency from a body frame's *receive* time (stamped by the source when
   it delivers the frame) to the end of the publish that carried its retargeted command. The

@@ -1,4 +1,4 @@
-"""The types that flow through humdex (see DESIGN.md, "Data flows one way").
+"""The types that flow through humdex (data flows one way: sources -> retargeting -> commands -> robot).
 
 Conventions, everywhere in the project:
 - world frame Z-up, right-handed, metres;

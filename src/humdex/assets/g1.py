@@ -10,7 +10,7 @@ import numpy as np
 
 from humdex.errors import AssetError
 
-#: Joint order of the 29 actuated joints: MuJoCo G1 order, as TWIST2 (DESIGN.md).
+#: Joint order of the 29 actuated joints: MuJoCo G1 order, as TWIST2's.
 G1_JOINT_NAMES: tuple[str, ...] = (
     "left_hip_pitch_joint",
     "left_hip_roll_joint",

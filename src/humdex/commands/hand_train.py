@@ -24,7 +24,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=output_file(".safetensors"), help="output .safetensors (a .json copy of its config is written beside it)")
     parser.add_argument("--epochs", type=positive_int, default=300, help="maximum epochs (default 300)")
     parser.add_argument("--lr", type=positive_float, default=1e-3,
-                        help="AdamW learning rate (default 1e-3; the seed's 1e-4 underfits in 300 epochs of 20k pairs)")
+                        help="AdamW learning rate (default 1e-3; the HumDex paper's 1e-4 underfits in 300 epochs of 20k pairs)")
     parser.add_argument("--batch-size", type=positive_int, default=2048,
                         help="pairs per step, at least 2 (default 2048)")
     parser.add_argument("--patience", type=positive_int, default=30, help="early stopping: epochs without validation improvement")
@@ -34,7 +34,7 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="weight of frames with a human thumb-finger gap under 3 cm in the MSE (1: plain MSE)")
     parser.add_argument("--tip-weight", type=nonnegative_float, default=0.2,
                         help="add this weight times the MSE of fingertips and thumb-finger gaps (cm) through "
-                        "differentiable kinematics (default 0.2, as the shipped models; 0: the seed's joint MSE "
+                        "differentiable kinematics (default 0.2, as the shipped models; 0: the HumDex paper's joint MSE "
                         "only, which averages the optimizer's two-branch labels and misses tips by ~1 mm more)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
     parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch CPU threads (0: torch's default)")

@@ -69,7 +69,7 @@ def register(parser: argparse.ArgumentParser) -> None:
         opt.add_argument("--" + name.replace("_", "-"), type=getattr(validate, kind), dest=name,
                          help=text)
     opt.add_argument("--lr-schedule", choices=("constant", "cosine"), dest="lr_schedule",
-                     help="constant (default, as the seed) or cosine decay to 0 over each stage")
+                     help="constant (default, as in the HumDex paper) or cosine decay to 0 over each stage")
     opt.add_argument("--device", help="auto (default), cpu, cuda, cuda:1")
     opt.add_argument("--no-amp", action="store_true", help="disable mixed precision on GPU")
     opt.add_argument("--backbone-weights", help="torchvision resnet18 ImageNet weights "

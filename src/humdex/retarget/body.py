@@ -53,7 +53,7 @@ from humdex.retarget.floor import FloorTracker
 from humdex.retarget.g1_kinematics import N_JOINTS, G1Kinematics
 from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment_matrix, sole_geoms
 
-#: TWIST2's q_default (DESIGN.md): the standing pose the IK starts from and regularises towards.
+#: TWIST2's q_default (its default_dof_pos): the standing pose the IK starts from and regularises towards.
 Q_STAND = np.array(
     [-0.2, 0, 0, 0.4, -0.2, 0] * 2 + [0, 0, 0] + [0, 0.4, 0, 1.2, 0, 0, 0] + [0, -0.4, 0, 1.2, 0, 0, 0],
     dtype=float,

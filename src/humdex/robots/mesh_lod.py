@@ -1,6 +1,6 @@
 """Low-triangle copies of the robot's visual meshes for the simulated head camera.
 
-CPU rendering of the G1 is bound by its ~390k mesh triangles (DESIGN.md), not by pixels. The
+CPU rendering of the G1 is bound by its ~390k mesh triangles, not by pixels. The
 camera therefore renders decimated copies: vertex clustering on a grid (every vertex snaps to
 the mean of its cell, collapsed triangles are dropped), which keeps silhouettes to within one
 cell and needs nothing beyond NumPy. They are built from the wheel's STL files at first use and

@@ -1,6 +1,6 @@
 """TWIST2's low-level whole-body tracking controller: observation, policy (ONNX, CPU) and PD law.
 
-Every number here is a measured fact of the released policy (DESIGN.md): the observation is
+Every number here is a measured fact of the released policy: the observation is
 1432-D = [35-D command + 92-D proprio] + 10 previous such 127-D frames (oldest first, zeros at
 start) + the 35-D command again; the action is 29 joint offsets, clipped to ±10 and scaled by 0.5
 around Q_DEFAULT; the policy runs at 50 Hz and PD torques at 1 kHz. The same controller serves

@@ -2,7 +2,7 @@
 
 MuJoCo renders on a CPU through OSMesa or EGL (set MUJOCO_GL before mujoco is first imported;
 the `humdex retarget body` command defaults it to egl). Shadows and reflections are off: the G1's
-meshes make them cost about 3x (see DESIGN.md, "Rendering on a CPU").
+meshes make them cost about 3x.
 """
 
 from __future__ import annotations

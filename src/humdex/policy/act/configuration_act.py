@@ -60,7 +60,7 @@ class ACTConfig(StrictModel):
         return self
 
 
-#: Presets: tiny for tests, small for this CPU (the issue's target), paper as the seed's method.
+#: Presets: tiny for tests, small for a CPU, paper as the HumDex paper's method.
 PRESETS: dict[str, dict] = {
     "tiny": dict(d_model=64, n_heads=4, dim_feedforward=256, n_encoder_layers=1,
                  n_decoder_layers=1, n_vae_encoder_layers=1, image_height=96, image_width=128,

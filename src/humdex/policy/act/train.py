@@ -1,4 +1,4 @@
-"""ACT training: single stage, the seed's two stages (human pretraining, robot fine-tuning), or
+"""ACT training: single stage, the HumDex paper's two stages (human pretraining, robot fine-tuning), or
 the Mix baseline; on CPU, one GPU, or several through torchrun (DistributedDataParallel).
 
 Normalisation between stages (the explicit choice): every stage computes its stats on its own
@@ -74,7 +74,7 @@ class TrainConfig(StrictModel):
     pretrain_lr: _NonNegative | None = None  # stage 1 learning rates (default: lr, lr_backbone)
     pretrain_lr_backbone: _NonNegative | None = None
     weight_decay: _NonNegative = 1e-4
-    #: "constant" is the seed's ACT recipe. "cosine" decays every group's lr to 0 over the stage:
+    #: "constant" is the HumDex paper's ACT recipe. "cosine" decays every group's lr to 0 over the stage:
     #: with an L1 loss the gradient's size does not shrink near the optimum, so at a constant lr
     #: Adam keeps jumping around it and the training L1 stalls; the decay lets it settle.
     lr_schedule: Literal["constant", "cosine"] = "constant"
@@ -90,7 +90,7 @@ class TrainConfig(StrictModel):
     num_workers: NonNegativeInt = 0
     device: str = "auto"
     std_floor: _Positive = DEFAULT_STD_FLOOR
-    state_noise_std: _NonNegative = 0.0   # human stage only: copycat countermeasures, off as the seed
+    state_noise_std: _NonNegative = 0.0   # human stage only: copycat countermeasures, off as in the HumDex paper
     state_dropout: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
     backbone_weights: str | None = None   # torchvision-format ImageNet resnet18 file
     frame_cache: bool = False             # decode video into a memory-mapped file under OUT/cache

@@ -216,7 +216,7 @@ def fingertips_from_keypoints(hand: HandKeypoints) -> np.ndarray:
 def openxr26_from_message(message: Mapping, side: str) -> np.ndarray:
     """The 26 joint positions (26, 3) of a HumDex `hand_tracking_<side>` message.
 
-    The message maps "<Side>Hand<Joint>" to [[x, y, z], [qw, qx, qy, qz]] (DESIGN.md).
+    The message maps "<Side>Hand<Joint>" to [[x, y, z], [qw, qx, qy, qz]] (HumDex's OpenXR hand-tracking message).
     """
     prefix = f"{_check_side(side).capitalize()}Hand"
     if not isinstance(message, Mapping):

@@ -1,6 +1,6 @@
 """The learned hand retargeter: a finger-wise MLP from wrist-frame fingertips to 20 Wuji joints.
 
-The network is the seed's: for each finger, Input(3) -> FC(128) -> LeakyReLU -> BN -> FC(128) ->
+The network is the HumDex paper's: for each finger, Input(3) -> FC(128) -> LeakyReLU -> BN -> FC(128) ->
 LeakyReLU -> BN -> FC(4) -> Tanh; the five outputs are concatenated to 20 and mapped from [-1, 1]
 onto the joint limits, so a command can never leave them. Inputs are standardised per finger with
 the training set's mean and standard deviation (stored with the weights).
@@ -157,7 +157,7 @@ def train(
     MSE on joint angles, AdamW (betas 0.9/0.999), early stopping when the validation loss has not
     improved for `patience` epochs; the best validation weights are kept. `pinch_weight` > 1
     weighs the squared errors of frames where a human thumb-finger gap is under 3 cm that much
-    more (1 = the seed's plain MSE): a pinch needs both tips right to the millimetre.
+    more (1 = the HumDex paper's plain MSE): a pinch needs both tips right to the millimetre.
     `tip_weight` > 0 adds tip_weight * MSE of the predicted vs the labelled fingertips and thumb-
     finger gaps (in cm, through differentiable kinematics): where the optimizer's labels jump
     between two joint solutions of nearly the same tip, a joint-only MSE learns their average,
