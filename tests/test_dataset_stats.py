@@ -8,9 +8,10 @@ import json
 import numpy as np
 
 from humdex.cli import main
+from humdex.layout import PolicyAction, PolicyState
 from humdex.record.episode import FORMAT_VERSION, EpisodeWriter, episode_name
 from humdex.record.groups import ACTION_GROUPS, STATE_GROUPS
-from humdex.record.lerobot import action_names, export_lerobot, state_names
+from humdex.record.lerobot import export_lerobot
 from humdex.record.stats import dataset_stats
 from test_episode import jpeg, robot_frame
 
@@ -63,7 +64,7 @@ def test_stats_of_a_recording_and_its_export(tmp_path, capsys):
 
 
 def test_groups_cover_every_dimension_once_and_name_its_joints():
-    for groups, names in ((STATE_GROUPS, state_names()), (ACTION_GROUPS, action_names())):
+    for groups, names in ((STATE_GROUPS, list(PolicyState.NAMES)), (ACTION_GROUPS, list(PolicyAction.NAMES))):
         covered = np.concatenate([np.arange(len(names))[g.span] for g in groups])
         assert sorted(covered.tolist()) == list(range(len(names)))
         for g in groups:

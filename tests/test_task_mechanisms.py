@@ -4,10 +4,9 @@ hand-built cloth states and on a simulated drape."""
 
 from __future__ import annotations
 
+import mujoco  # a dependency of humdex: no skip
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from humdex.tasks import mechanisms as mech
 

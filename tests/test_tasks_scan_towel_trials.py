@@ -4,10 +4,9 @@ each trial through the whole stack with a hand input model."""
 
 from __future__ import annotations
 
+import mujoco  # a dependency of humdex: no skip
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from humdex.tasks import get_task, task_names
 from humdex.tasks.hang_towel import HangTowelState

@@ -51,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
 
     finite = all(math.isfinite(v) for v in (args.val_fraction, args.lr, args.pinch_weight, args.tip_weight))
     if not finite or args.epochs < 1 or args.batch_size < 2 or not 0 < args.val_fraction < 0.5 or args.lr <= 0 or args.pinch_weight <= 0 or args.tip_weight < 0:
-        raise HumdexError("need --epochs >= 1, --batch-size >= 2, 0 < --val-fraction < 0.5 and --lr > 0, --pinch-weight > 0, --tip-weight >= 0 (finite numbers)")
+        raise HumdexError("need --epochs >= 1, --batch-size >= 2, 0 < --val-fraction < 0.5 and --lr > 0, "
+                          "--pinch-weight > 0, --tip-weight >= 0 (finite numbers)")
     check_out_folder(args.out)
     if args.threads > 0:
         import torch

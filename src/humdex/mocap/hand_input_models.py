@@ -19,7 +19,8 @@ hand-tracking recording (a monocular 30 fps video, keypoints in the wrist frame)
 `measure_jitter` (the residual of a local quadratic fit, corrected for the fit's own share of the
 noise; the residual's lag-1 autocorrelation is ~0, so white at the frame rate): 2.7 mm per axis at
 the fingertips (`jitter_m`), growing along each finger from its base, 0.6 mm on the palm points
-(`palm_jitter_m`: the wrist frame is fitted to them); and tracking loss: while the fingers are occluded from the headset (by the back of
+(`palm_jitter_m`: the wrist frame is fitted to them); and tracking loss: while the fingers are
+occluded from the headset (by the back of
 the hand or a held object, `occluded_tips`), the tracker repeats its last pose (frozen frames) for
 up to `freeze_s`, then loses the hand (no frame: the robot hand holds its last command) until the
 fingers are visible again; plus spontaneous losses (`loss_rate_hz`, mean `loss_mean_s`) anywhere.

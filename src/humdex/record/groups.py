@@ -1,5 +1,5 @@
 """Named groups of the exported 71-D state and 75-D action (the LeRobot layout, see
-`lerobot.state_names` / `action_names`), each with the short names of its joints: what the
+`humdex.layout.PolicyState.NAMES` / `PolicyAction.NAMES`), each with the short names of its joints: what the
 dataset viewer's legends and `humdex dataset stats` report per group."""
 
 from __future__ import annotations
@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from humdex.assets.g1 import G1_JOINT_NAMES
+from humdex.layout import BodyCommand, PolicyAction, PolicyState
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,10 @@ def _hands(offset: int) -> list[Group]:
 
 
 STATE_GROUPS: tuple[Group, ...] = (
-    Group("base", slice(0, 2), ("roll", "pitch")), *_body_groups(2), *_hands(31))
+    Group("base", PolicyState.ROLL_PITCH, ("roll", "pitch")),
+    *_body_groups(PolicyState.JOINTS.start), *_hands(PolicyState.HANDS["left"].start))
 ACTION_GROUPS: tuple[Group, ...] = (
-    Group("base velocity", slice(0, 2), ("vx", "vy")),
-    Group("base pose", slice(2, 5), ("root z", "roll", "pitch")),
-    Group("yaw rate", slice(5, 6), ("yaw rate",)),
-    *_body_groups(6), *_hands(35))
+    Group("base velocity", BodyCommand.VELOCITY_XY, ("vx", "vy")),
+    Group("base pose", slice(BodyCommand.ROOT_Z, BodyCommand.ROLL_PITCH.stop), ("root z", "roll", "pitch")),
+    Group("yaw rate", slice(BodyCommand.YAW_RATE, BodyCommand.YAW_RATE + 1), ("yaw rate",)),
+    *_body_groups(BodyCommand.JOINTS.start), *_hands(PolicyAction.HANDS["left"].start))

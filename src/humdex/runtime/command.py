@@ -1,5 +1,6 @@
-"""The command a robot is sent each tick and the mode state machine: idle / follow / hold / default, with a smooth cosine ramp from the
-command being sent to the new mode's target on every transition.
+"""The command a robot is sent each tick and the mode state machine: idle / follow / hold /
+default, with a smooth cosine ramp from the command being sent to the new mode's target on every
+transition.
 
 - idle: the safe idle command (`[0, 0, 0.8, 0, 0, 0, q_default]`, hands open);
 - follow: the operator's retargeted command, live;

@@ -1,4 +1,5 @@
-"""Safety rules between a command producer (teleop, a policy, a task) and the robot, one class per rule, each logging what it does with a time.
+"""Safety rules between a command producer (teleop, a policy, a task) and the robot, one class
+per rule, each logging what it does with a time.
 
 - `FreshnessWatchdog`: no new body frame for 100 ms -> hold; for 500 ms -> ramp to idle.
 - `FrameFilter`: a frame with a NaN/inf anywhere is dropped (never retargeted).

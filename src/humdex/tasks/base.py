@@ -11,7 +11,7 @@ as a timeout.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class Task:
     title: str = "Task"
     success_text: str = ""
     #: variant name -> what it changes
-    variants: dict[str, str] = {}
+    variants: ClassVar[dict[str, str]] = {}
     subgoal_names: tuple[str, ...] = ()
     time_limit_s: float = 30.0
     hold_s: float = 1.0  #: the goal must hold this long

@@ -152,7 +152,7 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     loop.clock = lambda: clock[0]
     monitor = EpisodeMonitor(task)
     dt = 1.0 / loop_hz
-    robot_every = max(int(round(scene.robot.control_dt / dt)), 1)
+    robot_every = max(round(scene.robot.control_dt / dt), 1)
     next_frame = 0.0
     outcome = None
     k = 0

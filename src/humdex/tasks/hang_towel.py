@@ -24,6 +24,7 @@ right hand puts the hanger back on the rod and withdraws.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -119,7 +120,7 @@ class HangTowel(Task):
     name = "hang_towel"
     title = "HangTowel"
     success_text = "the towel drapes over the hanger's bar and the hanger hangs on the rod touching no hand (1 s)"
-    variants = {
+    variants: ClassVar[dict[str, str]] = {
         "seen": "the fixed layout (1 cm jitter), plain table",
         "position": "the towel anywhere within 6 x 8 cm of its spot",
         "background": "a pink, blue or green tablecloth",

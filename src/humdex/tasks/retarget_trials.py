@@ -22,6 +22,7 @@ never from the operator's script:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -78,7 +79,7 @@ class _Trial(Task):
     """What the three trials share: the input model, the operator, drop detection."""
 
     hand_input = None
-    variants = {"seen": "the fixed layout (1 cm jitter)"}
+    variants: ClassVar[dict[str, str]] = {"seen": "the fixed layout (1 cm jitter)"}
     hold_s = 0.0
     #: the object is held once it is this high above its rest (metres)
     held_above_m = 0.02
@@ -137,7 +138,7 @@ class ScannerTriggering(_Trial):
     object_name = "scanner"
     occluder_radius = 0.05
     rest_height = SCANNER_REST_Z
-    index_plan = {"grasp_scanner": {"right": 0.35},
+    index_plan: ClassVar[dict[str, dict[str, float]]] = {"grasp_scanner": {"right": 0.35},
                   **{f"pull{k + 1}": {"right": 1.0} for k in range(ACTUATIONS)},
                   **{f"release{k + 1}": {"right": 0.35} for k in range(ACTUATIONS)}}
 
@@ -176,7 +177,9 @@ class ScannerTriggering(_Trial):
 
     def phases(self, scene) -> list[Phase]:
         grasp, lifted = scanner_grasp_phases(scene)
-        hold = lambda op: {"right": HandGoal(lifted, RIGHT_HANDSHAKE, 1.0)}
+        def hold(op):
+            return {"right": HandGoal(lifted, RIGHT_HANDSHAKE, 1.0)}
+
         pulls = []
         for k in range(ACTUATIONS):
             pulls += [Phase(f"pull{k + 1}", 0.5, hold), Phase(f"hold{k + 1}", PULL_HOLD_S, hold),

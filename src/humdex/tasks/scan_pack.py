@@ -23,6 +23,7 @@ into the bag's near half, lets go, then takes the handle palm down and lifts the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -163,7 +164,7 @@ class ScanPack(Task):
     title = "Scan&Pack"
     success_text = ("a scan event happened, the toy is inside the bag and the bag is off the table "
                     "(held for 1 s)")
-    variants = {
+    variants: ClassVar[dict[str, str]] = {
         "seen": "the fixed layout (1 cm jitter), plain table",
         "position": "the toy anywhere in an 8 x 10 cm box around its spot",
         "background": "a pink, blue or green tablecloth",
@@ -183,7 +184,9 @@ class ScanPack(Task):
 
         cloth = ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
         set_material(model, ["table_top"], f"cloth_{cloth}")
-        jitter = lambda: rng.uniform(-1, 1, 2) * SEEN_JITTER
+        def jitter():
+            return rng.uniform(-1, 1, 2) * SEEN_JITTER
+
         toy_xy = np.array(TOY_XY) + (rng.uniform(-1, 1, 2) * POSITION_HALF if variant == "position" else jitter())
         scanner_xy = np.array(SCANNER_XY) + jitter()
         bag_xy = np.array(BAG_XY) + jitter()
@@ -229,7 +232,8 @@ class ScanPack(Task):
         return FingerOperator(self.phases(scene), scene, rng, index_plan=self.index_plan)
 
     #: the trigger finger: resting on the trigger while grasping, pulled to scan, then let go
-    index_plan = {"grasp_scanner": {"right": 0.35}, "pull": {"right": 1.0}, "let_go": {"right": 0.35}}
+    index_plan: ClassVar[dict[str, dict[str, float]]] = {
+        "grasp_scanner": {"right": 0.35}, "pull": {"right": 1.0}, "let_go": {"right": 0.35}}
 
     def phases(self, scene) -> list[Phase]:
         model, data = scene.model, scene.data

@@ -16,7 +16,8 @@ weight):
 
 Solver: Levenberg-Marquardt with joint limits as hard bounds (a joint at its limit whose
 gradient points outward is held for the step); a step that raises the cost is taken back and
-retried with more damping, so the cost never rises. Without pinch terms the fingers are independent: five 4x4 systems instead of one
+retried with more damping, so the cost never rises. Without pinch terms the fingers are
+independent: five 4x4 systems instead of one
 20x20. Two starts are solved side by side (the nearest pose of a fixed table, and the nearest of
 another branch: a finger reaches most points with the MCP flexed and the PIP straight or the
 other way round), the better one kept per finger; in a pinch the first start's thumb and finger
