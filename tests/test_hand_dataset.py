@@ -80,7 +80,7 @@ def test_train_refuses_nan_options_in_one_line(small, tmp_path, capsys, option):
 def test_output_in_a_missing_folder_is_refused_before_any_work(small, tmp_path, capsys):
     pairs = ds.save(small, tmp_path / "pairs.npz")
     glove = tmp_path / "glove.npy"
-    np.save(glove, [*np.zeros((2, 5, 3)), [0.0, 0.0, 0.1]])
+    np.save(glove, np.zeros((2, 5, 3)) + [[0.0, 0.0, 0.1]])
     nowhere = str(tmp_path / "no" / "such" / "out")
     for argv in (["hand", "dataset", "--frames", "5", "--out", nowhere + ".npz"],
                  ["hand", "train", str(pairs), "--out", nowhere + ".safetensors"],
