@@ -123,7 +123,7 @@ def test_task_list_and_bad_names(capsys):
     assert "pick_bread" in out and "unseen_background" in out
     assert main(["task", "list", "--task", "fly"]) == 2
     assert capsys.readouterr().err.strip() == ("humdex: error: unknown task 'fly'; use one of "
-                                               "pick_bread")
+                                               "pick_bread, place_basket, open_door")
 
 
 def test_scripted_episode_runs_the_whole_stack_and_ends_with_an_outcome(shared):

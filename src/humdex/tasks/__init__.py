@@ -11,9 +11,11 @@ def task_names() -> tuple[str, ...]:
 
 
 def _registry() -> dict:
+    from humdex.tasks.open_door import OpenDoor
     from humdex.tasks.pick_bread import PickBread
+    from humdex.tasks.place_basket import PlaceBasketOnShelf
 
-    return {cls.name: cls for cls in (PickBread,)}
+    return {cls.name: cls for cls in (PickBread, PlaceBasketOnShelf, OpenDoor)}
 
 
 def get_task(name: str):
