@@ -147,3 +147,29 @@ def test_task_list_shows_the_new_tasks(capsys):
     out = capsys.readouterr().out
     assert "open_door (OpenDoor)" in out and "place_basket (PlaceBasketOnShelf)" in out
     assert "more than 45 degrees" in out and "tilted less than 15 degrees" in out
+
+
+def test_open_door_scripted_episode_smoke(shared):
+    """CI smoke: the door scene under the policy with the scripted operator's first reach."""
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.tasks.episode import TaskScene, run_scripted_episode
+    from humdex.tasks.open_door import grip_point
+
+    task = get_task("open_door")
+    task.time_limit_s = 4.0
+    scene = TaskScene(task, camera=False)
+    result = run_scripted_episode(scene, "seen", 0)
+    assert result.outcome.failure == "timeout" and result.faults == {}
+    assert float(scene.robot.pelvis_position[2]) > 0.6  # standing
+    pos, _ = scene.grasp_pose("right")
+    # the right hand rose from its resting height toward the lever, the door still shut
+    assert pos[2] > 0.8 and np.linalg.norm(pos - grip_point(scene.model, scene.data)) < 0.25
+    assert scene.data.qpos[scene.model.joint("door_hinge").qposadr[0]] < CLEAR_RAD
+
+
+def test_place_basket_says_it_has_no_scripted_operator_yet():
+    from humdex.tasks.episode import TaskScene
+
+    scene = TaskScene(get_task("place_basket"), still=True, camera=False)
+    with pytest.raises(ConfigError, match="no scripted operator yet"):
+        scene.task.phases(scene)

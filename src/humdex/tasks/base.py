@@ -52,6 +52,8 @@ class Task:
     subgoal_names: tuple[str, ...] = ()
     time_limit_s: float = 30.0
     hold_s: float = 1.0  #: the goal must hold this long
+    #: the scripted operator's class (None: humdex.tasks.operator.ScriptedOperator)
+    operator_class: type | None = None
 
     # ---- scene -------------------------------------------------------------------------
     def build(self, spec) -> None:

@@ -138,7 +138,7 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     task = scene.task
     params = scene.reset(variant, seed)
     rng = np.random.default_rng([seed, 1])  # the operator's own randomness, fixed by the seed
-    operator = ScriptedOperator(task.phases(scene), scene, rng)
+    operator = (task.operator_class or ScriptedOperator)(task.phases(scene), scene, rng)
     bus = InProcessBus()
     runner = SimRobotRunner(scene.robot, bus, realtime=False)
     body_stage = BodyStage()

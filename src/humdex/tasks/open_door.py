@@ -15,6 +15,10 @@ Scene (metres, world frame: the robot stands at the origin facing +x):
 Success: the door open more than 45 degrees. Sub-goals: grasped (hand contacts on the handle),
 unlatched (the handle past the threshold, or the door already clear of the plate), opened.
 Failures: fell (the robot), timeout.
+
+The operator script uses the right hand palm down over the lever, fingers forward: it wraps the
+lever, presses it down, leans the door ajar, then walks forward with its legs stepping
+(`SteppingOperator`) holding the lever as it swings with the door.
 """
 
 from __future__ import annotations
@@ -23,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from humdex.mocap.synthetic import _TPOSE, pose_from_params
 from humdex.tasks.base import Task, Verdict
+from humdex.tasks.operator import ScriptedOperator
 from humdex.tasks.scene import THIRD_PERSON_CAMERA, add_static_box, contacts_between
 
 DOOR_X = 0.42  #: near face of the closed door in front of the robot (`seen`)
@@ -35,10 +41,10 @@ HINGE_FRICTION = 0.3  #: N m, dry friction of the hinge
 OPEN_LIMIT = 1.75  #: rad, the door's stop
 HANDLE_Z = 0.95  #: lever axis height
 HANDLE_HUB_Y = 0.07  #: lever axis from the latch edge, toward the hinge
-LEVER = (0.05, 0.12)  #: lever stand-off from the panel and length (metres)
+LEVER = (0.075, 0.12)  #: lever stand-off from the panel (room for curled fingers) and length (metres)
 GRIP_ALONG = 0.08  #: where a hand grips the lever, from its axis
 HANDLE_RANGE = 0.8  #: rad, the lever's travel
-HANDLE_STIFFNESS = 1.5  #: N m / rad, the return spring
+HANDLE_STIFFNESS = 0.8  #: N m / rad, the return spring
 HANDLE_PRELOAD = 0.3  #: rad: the spring's rest angle lies this far beyond the upper stop
 BOLT_THROW = 0.025  #: how far the bolt sticks out of the panel's edge
 BOLT_PER_RAD = 0.05  #: bolt retraction per radian of handle turn
@@ -53,6 +59,14 @@ POSITION_HALF = (0.06, 0.08)
 SEEN_JITTER = 0.01
 SEEN_RADIUS = 0.03  #: `unseen_position` keeps at least this far from the seen pose
 JAMB_W = 0.06
+# the scripted operator
+PRESS_RAD = 0.65  #: how far it turns the lever (past UNLATCH_RAD)
+PRESS_EXTRA_M = 0.04  #: it aims this much below the lever to keep pressing
+PUSH_M = 0.06  #: it aims this far past the lever along the door's normal while pushing
+GRIP = 0.8  #: hand closure on the lever
+PRONATION_RAD = np.pi / 2  #: forearm turn from the handshake posture: palm down
+WALK_MPS = 0.25  #: the operator's walking speed while pushing
+BEHIND_M = -0.025  #: the grasp point this far before the lever (the fingertips clear the panel)
 THIRD_PERSON_POS = (-1.1, -1.3, 1.7)  #: behind the robot, to its right
 
 
@@ -81,6 +95,21 @@ def grip_point(model, data) -> np.ndarray:
     return data.xpos[lever] + rot @ np.array([-LEVER[0], GRIP_ALONG, 0.0])
 
 
+class SteppingOperator(ScriptedOperator):
+    """The scripted operator, whose legs step (in turn, knee up) while a phase walks: the robot's
+    low-level policy tracks a stepping gait, not feet sliding over the floor."""
+
+    def _base_pose(self, t: float):
+        walking = (not self.done and self._phase_index >= 0
+                   and np.any(self.phases[self._phase_index].walk or (0.0, 0.0)))
+        p = dict(_TPOSE, squat=self.torso["squat"], yaw=self.torso["yaw"], lean=self.torso["lean"],
+                 step=1.0 if walking else 0.0)
+        local, root, frame = pose_from_params(p, t, self.skeleton)
+        root = np.asarray(root, dtype=float)
+        root[:2] += self.pelvis_xy
+        return local, root, frame
+
+
 class OpenDoor(Task):
     name = "open_door"
     title = "OpenDoor"
@@ -94,6 +123,7 @@ class OpenDoor(Task):
     subgoal_names = ("grasped", "unlatched", "opened")
     time_limit_s = 25.0
     hold_s = 0.0  #: the paper's criterion is the angle reached
+    operator_class = SteppingOperator
 
     # ---- scene -------------------------------------------------------------------------
     def build(self, spec) -> None:
@@ -192,7 +222,43 @@ class OpenDoor(Task):
 
     # ---- operator ------------------------------------------------------------------------
     def phases(self, scene) -> list:
-        from humdex.errors import ConfigError
+        """Right hand palm down over the lever, fingers forward; wrap, press the lever down, push
+        the door ajar holding it down, then walk forward keeping the hand on the lever (which now
+        swings with the door) until the door is wide open."""
+        from humdex.tasks.operator import HandGoal, Phase
 
-        raise ConfigError(f"task {self.name} has no scripted operator yet (its scene, variants and "
-                          "success predicate are in place)")
+        model, data = scene.model, scene.data
+        door = model.body("door").id
+        # the mounted handshake posture (fingers +x, palm toward +y, thumb up), turned palm-down
+        # by PRONATION_RAD about the forearm
+        c, s_ = np.cos(PRONATION_RAD), np.sin(PRONATION_RAD)
+        handshake = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        palm_down = np.array([[1.0, 0.0, 0.0], [0.0, c, s_], [0.0, -s_, c]]) @ handshake
+        start = grip_point(model, data)
+
+        def door_yaw() -> np.ndarray:
+            return data.xmat[door].reshape(3, 3)
+
+        def at(offset, grasp, follow=True):
+            def goals(op):
+                base = (grip_point(model, data) if follow else start) + door_yaw() @ np.array([BEHIND_M, 0, 0])
+                return {"right": HandGoal(base + door_yaw() @ np.asarray(offset), door_yaw() @ palm_down, grasp)}
+            return goals
+
+        drop = GRIP_ALONG * np.sin(PRESS_RAD)
+        pressed = (0.0, -GRIP_ALONG * (1 - np.cos(PRESS_RAD)), -drop - PRESS_EXTRA_M)
+
+        def pushing(op):  # hold the lever down and lean into the door along its normal
+            pos = grip_point(model, data) + door_yaw() @ np.array([PUSH_M, 0.0, -PRESS_EXTRA_M])
+            return {"right": HandGoal(pos, door_yaw() @ palm_down, GRIP)}
+
+        return [
+            Phase("raise", 2.0, at((-0.10, 0.0, 0.10), 0.0, follow=False)),
+            Phase("approach", 1.6, at((0.0, 0.0, 0.05), 0.0)),
+            Phase("pre_grasp", 1.0, at((0.0, 0.0, 0.012), 0.0), tolerance=0.015, max_wait=2.0),
+            Phase("grasp", 1.0, at((0.0, 0.0, 0.005), GRIP)),
+            Phase("press", 1.2, at(pressed, GRIP, follow=False)),
+            Phase("push_ajar", 1.5, pushing),
+            Phase("walk", 5.0, pushing, walk=(WALK_MPS, 0.0)),
+            Phase("hold", 3.0, pushing, walk=(0.0, 0.0)),  # stands where it walked to
+        ]
