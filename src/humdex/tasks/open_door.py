@@ -253,7 +253,7 @@ class OpenDoor(Task):
             return {"right": HandGoal(pos, door_yaw() @ palm_down, GRIP)}
 
         return [
-            Phase("raise", 2.0, at((-0.10, 0.0, 0.10), 0.0, follow=False)),
+            Phase("raise", 2.5, at((0.0, 0.0, 0.10), 0.0, follow=False)),
             Phase("approach", 1.6, at((0.0, 0.0, 0.05), 0.0)),
             Phase("pre_grasp", 1.0, at((0.0, 0.0, 0.012), 0.0), tolerance=0.015, max_wait=2.0),
             Phase("grasp", 1.0, at((0.0, 0.0, 0.005), GRIP)),
