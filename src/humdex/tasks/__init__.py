@@ -12,11 +12,14 @@ def task_names() -> tuple[str, ...]:
 
 def _registry() -> dict:
     from humdex.tasks.hang_towel import HangTowel
+    from humdex.tasks.open_door import OpenDoor
     from humdex.tasks.pick_bread import PickBread
+    from humdex.tasks.place_basket import PlaceBasketOnShelf
     from humdex.tasks.retarget_trials import TRIALS
     from humdex.tasks.scan_pack import ScanPack
 
-    return {cls.name: cls for cls in (PickBread, ScanPack, HangTowel, *TRIALS)}
+    return {cls.name: cls for cls in (PickBread, PlaceBasketOnShelf, OpenDoor, ScanPack, HangTowel,
+                                      *TRIALS)}
 
 
 def get_task(name: str):
