@@ -122,8 +122,9 @@ def test_task_list_and_bad_names(capsys):
     out = capsys.readouterr().out
     assert "pick_bread" in out and "unseen_background" in out
     assert main(["task", "list", "--task", "fly"]) == 2
-    assert capsys.readouterr().err.strip().startswith("humdex: error: unknown task 'fly'; use one of "
-                                                      "pick_bread")
+    assert capsys.readouterr().err.strip() == ("humdex: error: unknown task 'fly'; use one of "
+                                               "pick_bread, place_basket, open_door, scan_pack, hang_towel, "
+                                               "scanner_triggering, hanger_stabilization, doll_grasping")
 
 
 def test_scripted_episode_runs_the_whole_stack_and_ends_with_an_outcome(shared):
