@@ -41,7 +41,9 @@ def _drive(task, model, data, seconds, push_n=0.0, handle_nm=0.0):
         mujoco.mj_applyFT(model, data, np.array([push_n, 0.0, 0.0]), np.zeros(3), point, door, data.qfrc_applied)
         data.qfrc_applied[handle_dof] += handle_nm
         mujoco.mj_step(model, data)
-    q = lambda name: float(data.qpos[model.joint(name).qposadr[0]])
+    def q(name):
+        return float(data.qpos[model.joint(name).qposadr[0]])
+
     return q("door_hinge"), q("door_handle_hinge")
 
 
@@ -135,7 +137,7 @@ def test_seeds_fix_the_scene_and_position_variants_move_it(name, key):
     task_bodies = scene.model.body("stool" if name == "place_basket" else "door_frame").id
     geoms = np.flatnonzero(scene.model.geom_bodyid >= task_bodies)
     con = scene.data.contact[:scene.data.ncon]
-    assert not any(c.geom1 in geoms and c.geom2 not in geoms or c.geom2 in geoms and c.geom1 not in geoms
+    assert not any((c.geom1 in geoms and c.geom2 not in geoms) or (c.geom2 in geoms and c.geom1 not in geoms)
                    for c in con if scene.model.geom(c.geom1).name != "floor"
                    and scene.model.geom(c.geom2).name != "floor")  # nothing starts inside the robot
     with pytest.raises(ConfigError, match="no variant"):

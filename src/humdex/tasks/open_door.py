@@ -24,6 +24,7 @@ lever, presses it down, leans the door ajar, then walks forward with its legs st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -104,8 +105,8 @@ class SteppingOperator(ScriptedOperator):
                    and np.any(self.phases[self._phase_index].walk or (0.0, 0.0)))
         p = dict(_TPOSE, squat=self.torso["squat"], yaw=self.torso["yaw"], lean=self.torso["lean"],
                  step=1.0 if walking else 0.0)
-        local, root, frame = pose_from_params(p, t, self.skeleton)
-        root = np.asarray(root, dtype=float)
+        local, pelvis, frame = pose_from_params(p, t, self.skeleton)
+        root = np.asarray(pelvis, dtype=float)
         root[:2] += self.pelvis_xy
         return local, root, frame
 
@@ -114,7 +115,7 @@ class OpenDoor(Task):
     name = "open_door"
     title = "OpenDoor"
     success_text = "the door is open more than 45 degrees (the handle pressed down to unlatch it)"
-    variants = {
+    variants: ClassVar[dict[str, str]] = {
         "seen": "the door at a fixed spot in front of the robot (1 cm jitter)",
         "position": f"the door shifted up to {POSITION_HALF[0] * 100:g} cm in depth and "
                     f"{POSITION_HALF[1] * 100:g} cm sideways",
@@ -214,7 +215,9 @@ class OpenDoor(Task):
             handle = np.flatnonzero(model.geom_bodyid == model.body("door_handle").id)
             self._geoms = (model, np.concatenate(list(hand_geoms(model).values())), handle)
         _, hands, handle = self._geoms
-        q = lambda name: float(data.qpos[model.joint(name).qposadr[0]])
+        def q(name):
+            return float(data.qpos[model.joint(name).qposadr[0]])
+
         return DoorState(q("door_hinge"), q("door_handle_hinge"), contacts_between(data, hands, handle), fell)
 
     def judge(self, s: DoorState, reached: dict[str, bool]) -> Verdict:

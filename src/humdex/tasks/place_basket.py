@@ -17,6 +17,7 @@ timeout.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -90,7 +91,7 @@ class PlaceBasketOnShelf(Task):
     title = "PlaceBasketOnShelf"
     success_text = ("the basket rests on the shelf's top board, tilted less than 15 degrees, touching no hand, "
                     "for 1 s")
-    variants = {
+    variants: ClassVar[dict[str, str]] = {
         "seen": "the basket at a fixed spot on the stool (1 cm jitter), the shelf at its spot",
         "position": f"the basket anywhere in a {2 * POSITION_HALF[0] * 100:g} x {2 * POSITION_HALF[1] * 100:g} cm "
                     f"box on the stool, the shelf shifted up to {SHELF_SHIFT * 100:g} cm",
