@@ -157,8 +157,9 @@ def test_without_a_terminal_the_keyboard_mode_says_so(tmp_path, redis_server):
     assert "--keys none" in res.stderr and control_key() in res.stderr
 
 
-def test_scripts_start_and_stop_episodes_by_redis_key_and_signal(tmp_path, redis_server,
-                                                                 publishers):  # noqa: F811
+def test_scripts_start_and_stop_episodes_by_redis_key_and_signal(
+    tmp_path, redis_server, publishers  # noqa: F811 - the fixture imported from test_recorder
+):
     out = tmp_path / "rec"
     control = RedisBus.from_url(redis_server.url)
     control.client.rpush(control_key(), "start")  # left from before: not a request
