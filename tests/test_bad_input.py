@@ -163,6 +163,8 @@ CASES = [
     ("collect-episodes-0", ["collect", "--task", "pick_bread", "--episodes", "0"], "expected an integer >= 1", None),
     ("collect-seed-text", ["collect", "--task", "pick_bread", "--seed", "1.5"], "integer", None),
     ("collect-out-file", ["collect", "--task", "pick_bread", "--out", "{t}/walk.bvh"], "is a file", None),
+    ("collect-camera-size", ["collect", "--task", "pick_bread", "--out", "{t}/rec2", "--camera", "big"],
+     "camera must look like", None),
     ("sim-task-unknown", ["sim", "--task", "nope"], "unknown task", None),
     ("sim-task-seed-neg", ["sim", "--task", "pick_bread", "--seed", "-3"], "expected an integer >= 0", None),
     ("sim-task-replay", ["sim", "--task", "pick_bread", "--replay", "{t}/walk.bvh"], "do not go together", None),

@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 
 COMMAND = ("collect",)
-HELP = "run a task's scripted operator through the teleop stack for N seeded attempts and report the collection figures"
+HELP = ("run a task's scripted operator through the teleop stack for N seeded attempts, record the "
+        "successful ones (30 Hz robot-data episodes) and report the collection figures")
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -16,7 +17,12 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variant", default="seen", help="task variant (default seen)")
     parser.add_argument("--episodes", type=positive_int, default=10, help="attempts (default 10)")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the first attempt; attempt k uses seed + k")
-    parser.add_argument("--out", type=output_dir, help="folder for attempts.jsonl and figures.json")
+    parser.add_argument("--out", type=output_dir, help="folder for the recorded episodes (episode_NNNN), attempts.jsonl "
+                        "and figures.json; without it nothing is recorded")
+    parser.add_argument("--camera", default="160x120", help="head-camera image size of the recorded episodes, "
+                        "WIDTHxHEIGHT (default 160x120; recorded at 30 Hz of simulated time)")
+    parser.add_argument("--keep-failures", action="store_true",
+                        help="keep failed attempts' episodes too (their info says success: false)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,11 +30,13 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
+    from humdex.robots.sim_camera import CameraSpec
     from humdex.tasks import get_task
     from humdex.tasks.collect import collect
 
     task = get_task(args.task)
     task.check_variant(args.variant)
+    camera = CameraSpec.parse(args.camera)
     out = Path(args.out) if args.out else None
     lines = []
 
@@ -42,7 +50,9 @@ def run(args: argparse.Namespace) -> int:
             out.mkdir(parents=True, exist_ok=True)
             (out / "attempts.jsonl").write_text("\n".join(lines) + "\n")
 
-    _, figures = collect(task, args.variant, range(args.seed, args.seed + args.episodes), on_result=report)
+    _, figures = collect(task, args.variant, range(args.seed, args.seed + args.episodes), on_result=report,
+                         record_out=out, image_size=(camera.width, camera.height),
+                         keep_failures=args.keep_failures)
     figures = {"task": task.name, "variant": args.variant, **figures}
     if out is not None:
         (out / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")

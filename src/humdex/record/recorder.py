@@ -340,10 +340,10 @@ class Recorder:
         names = [p.name for p in self._writer.saved] + [e["name"] for e in self.finished]
         return max((int(n.split("_")[1]) + 1 for n in names), default=0)
 
-    def _stop(self) -> None:
+    def _stop(self, extra_info: dict | None = None) -> None:
         stats = self.current
         self.current = None
-        self._put(("close", stats.as_info()))
+        self._put(("close", {**stats.as_info(), **(extra_info or {})}))
         self.finished.append({"name": stats.name, "frames": stats.frames, **stats.as_info()["recorder"]})
         self._cue(f"■ saved {stats.name}: {stats.frames} frames, {stats.frames / self.config.fps:.1f} s")
         camera_fps = stats.camera_fps()
@@ -359,6 +359,12 @@ class Recorder:
         self._put(("discard",))
         self.discarded += 1
         self._cue(f"✖ discarded {name}")
+
+    def end_episode(self, keep: bool, extra_info: dict | None = None) -> None:
+        """Close (keep) or discard the running episode now, from the sampling thread; a kept
+        episode gets `extra_info` merged into its info (e.g. a task's outcome)."""
+        if self.recording:
+            self._stop(extra_info) if keep else self._discard()
 
     def _apply(self, action: str) -> None:
         if action == "quit":

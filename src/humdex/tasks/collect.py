@@ -3,7 +3,9 @@
 `collect(task, variant, seeds)` runs one scripted episode per seed through the whole teleop
 stack (humdex.tasks.episode) and sums up what the HumDex paper reports for collection: attempts,
 successes, collection success rate, total time, time per successful episode, and why the
-failures failed. Times are simulated (operator) time; wall time is reported beside it.
+failures failed. Times are simulated (operator) time; wall time is reported beside it. With
+`record_out`, each attempt is recorded (humdex.tasks.recording) and kept only if it succeeded
+(`keep_failures` keeps the failed ones too, flagged in their info).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 from humdex.tasks.episode import EpisodeResult, TaskScene, run_scripted_episode
 
@@ -34,15 +37,36 @@ def collection_figures(results: list[EpisodeResult], wall_s: float) -> dict:
 
 
 def collect(task, variant: str, seeds: Iterable[int], hand_method: str = "auto",
-            on_result: Callable[[EpisodeResult], None] | None = None) -> tuple[list[EpisodeResult], dict]:
-    """Run one scripted attempt per seed; returns the results and their collection figures."""
+            on_result: Callable[[EpisodeResult], None] | None = None,
+            record_out: str | Path | None = None, image_size: tuple[int, int] = (160, 120),
+            keep_failures: bool = False) -> tuple[list[EpisodeResult], dict]:
+    """Run one scripted attempt per seed; returns the results and their collection figures
+    (with `record_out`: also the kept and discarded episode counts)."""
+    from humdex.bus.inprocess import InProcessBus
+    from humdex.tasks.recording import EpisodeRecording
+
     task.check_variant(variant)
-    scene = TaskScene(task, camera=False)
+    scene = TaskScene(task, camera=record_out is not None)
     results = []
+    kept = discarded = 0
     t0 = time.perf_counter()
     for seed in seeds:
-        result = run_scripted_episode(scene, variant, int(seed), hand_method=hand_method)
+        bus, recording, on_step = None, None, None
+        if record_out is not None:
+            bus = InProcessBus()
+            recording = EpisodeRecording(scene, bus, record_out, f"{task.title}: {task.success_text}",
+                                         *image_size)
+            on_step = recording.on_step
+        result = run_scripted_episode(scene, variant, int(seed), hand_method=hand_method,
+                                      on_step=on_step, bus=bus)
+        if recording is not None:
+            name = recording.finish(result, keep=result.outcome.success or keep_failures)
+            result.episode = name
+            kept, discarded = kept + (name is not None), discarded + (name is None)
         results.append(result)
         if on_result is not None:
             on_result(result)
-    return results, collection_figures(results, time.perf_counter() - t0)
+    figures = collection_figures(results, time.perf_counter() - t0)
+    if record_out is not None:
+        figures.update({"episodes_kept": kept, "episodes_discarded": discarded})
+    return results, figures

@@ -112,10 +112,12 @@ class EpisodeResult:
     outcome: Outcome
     params: dict
     faults: dict = field(default_factory=dict)
+    episode: str | None = None  #: the recorded episode's folder, when it was recorded and kept
 
     def as_dict(self) -> dict:
-        return {"task": self.task, "variant": self.variant, "seed": self.seed, **self.outcome.as_dict(),
-                "scene": self.params, "faults": self.faults}
+        out = {"task": self.task, "variant": self.variant, "seed": self.seed, **self.outcome.as_dict(),
+               "scene": self.params, "faults": self.faults}
+        return out if self.episode is None else {**out, "episode": self.episode}
 
 
 def _fell(robot) -> bool:
@@ -127,9 +129,10 @@ def _fell(robot) -> bool:
 
 def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method: str = "auto",
                          on_step: Callable[[TaskScene, float], None] | None = None,
-                         loop_hz: float = 100.0, source_hz: float = 50.0) -> EpisodeResult:
+                         loop_hz: float = 100.0, source_hz: float = 50.0, bus=None) -> EpisodeResult:
     """One episode of the task's scripted operator through the full teleop stack (see the module
-    docstring); `on_step(scene, t)` runs after every robot control step (recording, video)."""
+    docstring); `on_step(scene, t)` runs after every robot control step (recording, video);
+    `bus`: the in-process bus to use (a recorder samples it), a fresh one by default."""
     from humdex.bus.inprocess import InProcessBus
     from humdex.teleop.loop import LoopConfig
     from humdex.teleop.retargeting import BodyStage, build_hand_stages
@@ -139,7 +142,7 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     params = scene.reset(variant, seed)
     rng = np.random.default_rng([seed, 1])  # the operator's own randomness, fixed by the seed
     operator = ScriptedOperator(task.phases(scene), scene, rng)
-    bus = InProcessBus()
+    bus = InProcessBus() if bus is None else bus
     runner = SimRobotRunner(scene.robot, bus, realtime=False)
     body_stage = BodyStage()
     body_stage.calibrate(operator.rest_frame())
