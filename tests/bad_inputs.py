@@ -140,3 +140,18 @@ def bvh(**kw):
 def empty_recording(t: Path) -> None:
     (t / "empty" / "episode_0000").mkdir(parents=True)
     (t / "empty" / "episode_0000" / "INCOMPLETE").write_text("no frames\n")
+
+
+def act_checkpoint(name: str, state_dim: int, action_dim: int):
+    """A real (tiny, untrained) ACT checkpoint folder with other vector sizes than the robot's."""
+    def setup(t: Path) -> None:
+        from humdex.policy.act.checkpoint import save_checkpoint
+        from humdex.policy.act.configuration_act import act_config
+        from humdex.policy.act.modeling_act import ACTPolicy
+        from humdex.policy.act.normalization import Normalizer, compute_stats
+
+        rng = np.random.default_rng(0)
+        cfg = act_config("tiny", use_images=False, state_dim=state_dim, action_dim=action_dim)
+        stats = compute_stats(rng.normal(size=(16, state_dim)), rng.normal(size=(16, action_dim)))
+        save_checkpoint(t / name, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot")
+    return setup

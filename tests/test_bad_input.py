@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_inputs import (bvh, build_material, deep_bvh, edit_json, empty_recording, millimetres,
+from bad_inputs import (act_checkpoint, bvh, build_material, deep_bvh, edit_json, empty_recording, millimetres,
                         nan_stats, npz, torn_data_json_without_journal, truncated, walk_bvh,
                         write, write_motion, zero_std)
 
@@ -165,6 +165,21 @@ CASES = [
     ("collect-out-file", ["collect", "--task", "pick_bread", "--out", "{t}/walk.bvh"], "is a file", None),
     ("collect-camera-size", ["collect", "--task", "pick_bread", "--out", "{t}/rec2", "--camera", "big"],
      "camera must look like", None),
+    ("eval-unknown-task", ["eval", "--policy", "idle", "--task", "nope", "--out", "{t}/ev"], "unknown task", None),
+    ("eval-unknown-variant", ["eval", "--policy", "idle", "--task", "pick_bread", "--variant", "moon",
+                              "--out", "{t}/ev"], "has no variant", None),
+    ("eval-seed-text", ["eval", "--policy", "idle", "--task", "pick_bread", "--seed", "two", "--out", "{t}/ev"],
+     "integer", None),
+    ("eval-trials-0", ["eval", "--policy", "idle", "--task", "pick_bread", "--trials", "0", "--out", "{t}/ev"],
+     "expected an integer >= 1", None),
+    ("eval-policy-missing", ["eval", "--policy", "{t}/none", "--task", "pick_bread", "--out", "{t}/ev"],
+     "not a checkpoint folder", None),
+    ("eval-replay-not-episode", ["eval", "--policy", "replay:{t}/ckpt", "--task", "pick_bread", "--out", "{t}/ev"],
+     "not a recorded episode folder", None),
+    ("eval-policy-other-sizes", ["eval", "--policy", "{t}/small", "--task", "pick_bread", "--out", "{t}/ev"],
+     "12-D states to 7-D actions; the robot needs 71 -> 75", act_checkpoint("small", 12, 7)),
+    ("eval-garbage-weights", ["eval", "--policy", "{t}/ckpt", "--task", "pick_bread", "--out", "{t}/ev"],
+     "not a readable safetensors file", None),
     ("sim-task-unknown", ["sim", "--task", "nope"], "unknown task", None),
     ("sim-task-seed-neg", ["sim", "--task", "pick_bread", "--seed", "-3"], "expected an integer >= 0", None),
     ("sim-task-replay", ["sim", "--task", "pick_bread", "--replay", "{t}/walk.bvh"], "do not go together", None),

@@ -2,6 +2,8 @@
 the recorded format and its LeRobot export, and the evaluation path's sanity checks."""
 
 
+import json
+
 import numpy as np
 import pytest
 
@@ -37,3 +39,49 @@ def test_scripted_attempts_are_recorded_kept_or_discarded_and_export_to_lerobot(
     assert img.shape == (120, 160, 3) and img.std() > 5  # the scene, not a blank frame
     summary = export_lerobot(out, tmp_path / "lerobot")
     assert summary.episodes == 1 and summary.frames == len(ep) and not summary.skipped
+
+
+def small_checkpoint(path, state_dim=71, action_dim=75):
+    """A tiny untrained ACT checkpoint (state-only) whose actions wave around the idle pose."""
+    from humdex.policy.act.checkpoint import save_checkpoint
+    from humdex.policy.act.configuration_act import act_config
+    from humdex.policy.act.modeling_act import ACTPolicy
+    from humdex.policy.act.normalization import Normalizer, compute_stats
+    from humdex.tasks.evaluate import IdlePolicy
+
+    rng = np.random.default_rng(0)
+    cfg = act_config("tiny", use_images=False, state_dim=state_dim, action_dim=action_dim)
+    actions = rng.normal(size=(64, action_dim)) * 0.05
+    if action_dim == 75:
+        actions += IdlePolicy().action
+    stats = compute_stats(rng.normal(size=(64, state_dim)) * 0.1, actions)
+    return save_checkpoint(path, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot")
+
+
+def test_eval_idle_scores_zero_and_results_do_not_depend_on_the_worker_count(shared, tmp_path, capsys):
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.cli import main
+    from humdex.tasks.evaluate import EvalSettings, evaluate
+
+    out = tmp_path / "idle"
+    assert main(["eval", "--policy", "idle", "--task", "pick_bread", "--trials", "2", "--seed", "4",
+                 "--time-limit", "1.5", "--video-trials", "1", "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["trials"] == 2 and summary["successes"] == 0 and summary["success_rate"] == 0.0
+    assert summary["success_rate_ci95"][0] == 0.0 and 0.5 < summary["success_rate_ci95"][1] < 0.9
+    assert summary["failures"] == {"timeout": 2} and summary["subgoal_rates"]["grasped"] == 0.0
+    trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert [t["seed"] for t in trials] == [4, 5] and trials[0]["video"] == "trial_seed4.mp4"
+    assert trials[0]["policy_ticks"] == pytest.approx(45, abs=1)  # 30 Hz of simulated time
+    import av
+
+    with av.open(str(out / "trial_seed4.mp4")) as video:
+        stream = video.streams.video[0]
+        assert (stream.width, stream.height) == (320, 120)  # head camera | third-person camera
+        assert sum(1 for _ in video.decode(stream)) == trials[0]["policy_ticks"]
+    # a policy that moves the robot: the same trials on one and on two workers end identically
+    settings = EvalSettings("pick_bread", "seen", str(small_checkpoint(tmp_path / "ckpt")), time_limit_s=1.0)
+    one = evaluate(settings, [0, 1], workers=1)[1]  # the second trial reuses the first's scene
+    two = evaluate(settings, [0, 1], workers=2)[1]
+    assert [t["final_state_sha1"] for t in one] == [t["final_state_sha1"] for t in two]
+    assert one == two and len({t["final_state_sha1"] for t in one}) == 2

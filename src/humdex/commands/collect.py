@@ -27,8 +27,12 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import json
+    import os
     import sys
     from pathlib import Path
+
+    if args.out:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # the head camera renders; before mujoco loads
 
     from humdex.robots.sim_camera import CameraSpec
     from humdex.tasks import get_task

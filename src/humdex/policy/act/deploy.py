@@ -345,6 +345,40 @@ def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
     return np.concatenate(parts).astype(np.float32)
 
 
+def check_policy_shape(act_config) -> None:
+    """The robot's policy vectors are 71-D states and 75-D actions; anything else is refused."""
+    if act_config.action_dim != 75 or act_config.state_dim != 71:
+        raise DeployError(f"this policy maps {act_config.state_dim}-D states to "
+                          f"{act_config.action_dim}-D actions; the robot needs 71 -> 75")
+
+
+def command_guard():
+    """The teleop safety guard (joint and hand limits, rate limits, finite values) a policy's
+    actions pass through, as the operator's commands do."""
+    from humdex.assets.g1 import g1_joint_limits
+    from humdex.teleop.retargeting import hand_limits
+    from humdex.teleop.safety import CommandGuard, SafetyConfig
+
+    lo, hi = g1_joint_limits()
+    hl = hand_limits()
+    return CommandGuard(SafetyConfig(), lo, hi, *(hl if hl is not None else (None, None)))
+
+
+def make_combiner(config: DeployConfig, chunk_size: int):
+    """Temporal ensembling or open-loop chunks, as `config.execution` says."""
+    if config.execution == "ensemble":
+        return TemporalEnsembler(config.ensemble_k)
+    return ChunkPlayer(config.replan_every or chunk_size)
+
+
+def safe_command(guard, action: np.ndarray, dt: float):
+    """A 75-D action as a teleop Command through `guard` (None: not finite, keep the last)."""
+    from humdex.teleop.state_machine import Command
+
+    cmd = Command(action[BODY_ACTION].copy(), {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
+    return guard.apply(cmd, dt)
+
+
 @dataclass
 class DeployStats:
     ticks: int = 0
@@ -391,19 +425,13 @@ class DeployLoop:
     """The fixed-rate loop. `bus`: a humdex Bus; `camera`: a CameraSource (latest()) or None."""
 
     def __init__(self, checkpoint, bus, camera, config: DeployConfig, user_input=None):
-        from humdex.assets.g1 import g1_joint_limits
-        from humdex.teleop.retargeting import hand_limits
-        from humdex.teleop.safety import CommandGuard, SafetyConfig
-
         self.cfg = config
         self.bus = bus
         self.camera = camera
         self.input = user_input
         policy = checkpoint.policy
         self.act = policy.config
-        if self.act.action_dim != 75 or self.act.state_dim != 71:
-            raise DeployError(f"this policy maps {self.act.state_dim}-D states to "
-                              f"{self.act.action_dim}-D actions; the robot needs 71 -> 75")
+        check_policy_shape(self.act)
         if self.act.use_images and camera is None:
             raise DeployError("this policy needs the camera stream (--camera)")
         emb = config.embodiment or checkpoint.deploy_embodiment
@@ -418,13 +446,8 @@ class DeployLoop:
         else:
             self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
                                          config.threads, config.background_nice)
-        lo, hi = g1_joint_limits()
-        hl = hand_limits()
-        self.guard = CommandGuard(SafetyConfig(), lo, hi, *(hl if hl is not None else (None, None)))
-        if config.execution == "ensemble":
-            self.combiner = TemporalEnsembler(config.ensemble_k)
-        else:
-            self.combiner = ChunkPlayer(config.replan_every or self.act.chunk_size)
+        self.guard = command_guard()
+        self.combiner = make_combiner(config, self.act.chunk_size)
         self.stats = DeployStats()
         self.outgoing = None
         self.running = user_input is None
@@ -462,13 +485,9 @@ class DeployLoop:
     def _prepare(self, action: np.ndarray | None, dt: float) -> None:
         """The next tick's command: `action` through the safety guard; None (or a refused
         action) keeps the last safe command, which then is sent again."""
-        from humdex.teleop.state_machine import Command
-
         if action is None:
             return
-        cmd = Command(action[BODY_ACTION].copy(),
-                      {s: action[sl].copy() for s, sl in HAND_ACTION.items()})
-        safe = self.guard.apply(cmd, dt)
+        safe = safe_command(self.guard, action, dt)
         if safe is None:
             self.stats.rejected_nonfinite += 1
         else:
