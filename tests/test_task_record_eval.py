@@ -10,28 +10,37 @@ import pytest
 from humdex.tasks import get_task
 
 
-def test_scripted_attempts_are_recorded_kept_or_discarded_and_export_to_lerobot(shared, tmp_path):
-    shared("assets", "twist2", "twist2_1017_20k.onnx")
-    from humdex.record.episode import list_episode_dirs, load_episode
-    from humdex.record.lerobot import export_lerobot
+@pytest.fixture(scope="module")
+def short_recording(tmp_path_factory):
+    """One failed scripted attempt (seed 3, 3 s: the reach), kept, and one discarded (seed 0)."""
     from humdex.tasks.collect import collect
 
     task = get_task("pick_bread")
-    task.time_limit_s = 2.0  # CI smoke: two short attempts, both time out
-    out = tmp_path / "rec"
-    results, fig = collect(task, "seen", [0], record_out=out)
+    out = tmp_path_factory.mktemp("rec")
+    task.time_limit_s = 1.0
+    discarded = collect(task, "seen", [0], record_out=out)
+    task.time_limit_s = 3.0
+    kept = collect(task, "seen", [3], record_out=out, keep_failures=True)
+    return out, discarded, kept
+
+
+def test_scripted_attempts_are_recorded_kept_or_discarded_and_export_to_lerobot(shared, short_recording,
+                                                                                 tmp_path):
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.record.episode import list_episode_dirs, load_episode
+    from humdex.record.lerobot import export_lerobot
+
+    out, (results, fig), (kept, kept_fig) = short_recording
     assert fig["episodes_discarded"] == 1 and fig["episodes_kept"] == 0 and results[0].episode is None
-    assert list_episode_dirs(out) == []  # a failed attempt leaves nothing behind
-    results, fig = collect(task, "seen", [3], record_out=out, keep_failures=True)
-    assert fig["episodes_kept"] == 1 and results[0].episode == "episode_0000"
+    assert kept_fig["episodes_kept"] == 1 and kept[0].episode == "episode_0000"
     (path,) = list_episode_dirs(out)
     ep = load_episode(path)
     info = ep.info
     assert info["success"] is False and info["task_name"] == "pick_bread"
     assert info["variant"] == "seen" and info["seed"] == 3 and info["outcome"]["failure"] == "timeout"
     assert info["image"] == {"width": 160, "height": 120, "fps": 30.0}
-    # 30 Hz of simulated time over the 2 s attempt (recording starts once the bus has state)
-    assert len(ep) == pytest.approx(60, abs=3)
+    # 30 Hz of simulated time over the 3 s attempt (recording starts once the bus has state)
+    assert len(ep) == pytest.approx(90, abs=3)
     body = ep.vector("state_body")
     assert body.shape == (len(ep), 34) and np.isfinite(body).all()
     assert np.ptp(ep.vector("action_body"), axis=0).max() > 0.01  # the operator moved the arm
@@ -85,3 +94,34 @@ def test_eval_idle_scores_zero_and_results_do_not_depend_on_the_worker_count(sha
     two = evaluate(settings, [0, 1], workers=2)[1]
     assert [t["final_state_sha1"] for t in one] == [t["final_state_sha1"] for t in two]
     assert one == two and len({t["final_state_sha1"] for t in one}) == 2
+
+
+def test_eval_replaying_a_recorded_attempt_retraces_it(shared, short_recording):
+    """The evaluation path's timing and layout: the recorded actions, replayed open loop on the
+    episode's seed through the guard, drive the robot along the recorded states."""
+    shared("assets", "twist2", "twist2_1017_20k.onnx")
+    from humdex.record.episode import load_episode
+    from humdex.record.lerobot import robot_state
+    from humdex.tasks.episode import TaskScene
+    from humdex.tasks.evaluate import EvalSettings, ReplayPolicy, run_trial
+
+    path = short_recording[0] / "episode_0000"
+    policy = ReplayPolicy(path)
+    states, predict = [], policy.predict
+
+    def logging_predict(tick, t, state, jpeg):
+        states.append((t, state))
+        return predict(tick, t, state, jpeg)
+
+    policy.predict = logging_predict
+    task = get_task("pick_bread")
+    task.time_limit_s = 3.0
+    run_trial(TaskScene(task, camera=False), policy, EvalSettings("pick_bread", "seen", "replay"),
+              policy.info["seed"])
+    recorded = robot_state(load_episode(path))
+    index = {round(t, 3): i for i, t in enumerate(policy.times)}
+    errors = np.array([np.abs(s - recorded[index[round(t, 3)]]) for t, s in states if round(t, 3) in index])
+    assert len(errors) > 80  # the eval ticks fall on the recorded frames' simulated times
+    lagged = np.abs(recorded[3:] - recorded[:-3])  # the recording against itself 0.1 s later
+    assert errors.max() < 0.12 and errors.max() < 0.5 * lagged.max()  # body and hand joints (rad)
+    assert errors.mean() < 0.3 * lagged.mean()
