@@ -159,7 +159,7 @@ def run_trial(scene, policy, settings: EvalSettings, seed: int, video: bool = Fa
     cams = SceneCameras(scene.model, *settings.image_size) if (video or policy.use_images) else None
     writer = None
     period = 1.0 / RATE_HZ
-    tick, outgoing, outcome, clamps = 0, None, None, 0
+    tick, outgoing, outcome, clamps, last_t = 0, None, None, 0, None
     try:
         while outcome is None:
             runner.step_once()
@@ -174,8 +174,9 @@ def run_trial(scene, policy, settings: EvalSettings, seed: int, video: bool = Fa
                 if settings.execution == "ensemble" or combiner.wants_plan(tick):
                     combiner.add(tick, policy.predict(tick, t, vec, jpeg))
                 action = combiner.action(tick + 1)
-                if action is not None:
-                    safe = safe_command(guard, action, period)
+                if action is not None:  # rate-limited over the real spacing of the 30 Hz ticks
+                    safe = safe_command(guard, action, t - last_t if last_t is not None else period)
+                    last_t = t
                     outgoing = safe if safe is not None else outgoing
                 if video:
                     writer = writer or _video(settings, seed, cams)
