@@ -15,8 +15,9 @@ grasped (hand contacts on the item), lifted (3 cm above its resting height while
 outside the basket after being lifted), timeout.
 
 The operator script uses the right hand in its mounted handshake posture (palm toward the
-midline, thumb up, fingers forward): it comes in from the item's right side, wraps the fingers
-around it, lifts, carries it over the basket, lowers it, opens and withdraws.
+midline, thumb up, fingers forward): it comes in from the item's right side, presses the palm on
+it and wraps the fingers round its far side, lifts, rolls the palm up a little and carries it
+over the basket, lowers it, opens and withdraws.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ DISTRACTOR_SPOTS = ((0.50, -0.33), (0.50, 0.30), (0.24, 0.33))
 LIFT_M = 0.03
 ACROSS_YAW = 0.45  #: rad: the right hand turns in this much over the basket
 REST_SPEED = 0.05  #: m/s: an item slower than this rests
+CARRY_ROLL = 0.35  #: rad: the right palm turns up by this much while carrying
+PALM_PRESS_M = 0.012  #: how far past the item's centre the grasp point goes (the palm presses on it)
 
 
 def _item_geoms() -> dict[str, tuple[list[dict], float, float]]:
@@ -218,9 +221,15 @@ class PickBread(Task):
         c, s_ = np.cos(ACROSS_YAW), np.sin(ACROSS_YAW)
         rot_across = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
 
-        def over_basket(dz, grasp):
+        # carrying, a person rolls the palm up a little (about the fingers' direction) so the
+        # item rests on the curled fingers instead of hanging from their grip; lowering into the
+        # basket it rolls back, so the opening hand lets the item go
+        c, s_ = np.cos(CARRY_ROLL), np.sin(CARRY_ROLL)
+        palm_up = np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
+
+        def over_basket(dz, grasp, hand=rot_across):
             def goals(op):
-                return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), rot_across, grasp)}
+                return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), hand, grasp)}
             return goals
 
         def hold(grasp):  # stay where the phase began, closing or opening the hand
@@ -228,13 +237,16 @@ class PickBread(Task):
                 return {"right": HandGoal(op.start_goal["right"].pos, rot, grasp)}
             return goals
 
-        def carry(dz, grasp):
+        def carry(dz, grasp, hand=rot):
             def goals(op):
-                return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), rot, grasp)}
+                return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), hand, grasp)}
             return goals
 
         carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.10  # the fingers under the item clear the rim
-        grasp_at = (0.0, 0.0, 0.0)
+        # the palm presses on the item's side: its grasp point goes PALM_PRESS_M past the item's
+        # centre toward the midline, so the closing fingers wrap round the item's far side
+        # (with the palm off the item they hooked its far end and dragged it toward the robot)
+        grasp_at = PALM_PRESS_M * rot[:, 0]
 
         def missed(op):  # the item did not come up with the hand: open, back off, grasp again
             return bool(item.position(scene.data)[2] < TABLE_Z + rest_h + 0.02)
@@ -250,8 +262,8 @@ class PickBread(Task):
             Phase("align", 0.6, at(grasp_at, 0.0, follow=True), tolerance=0.012, max_wait=2.5),
             Phase("grasp", 1.3, hold(1.0)),
             Phase("lift_check", 0.8, carry(TABLE_Z + rest_h + 0.06, 1.0), redo=(missed, "open")),
-            Phase("lift", 0.8, carry(TABLE_Z + carry_h, 1.0)),
-            Phase("transport", 1.8, over_basket(carry_h, 1.0)),
+            Phase("lift", 0.8, carry(TABLE_Z + carry_h, 1.0, palm_up @ rot)),
+            Phase("transport", 1.8, over_basket(carry_h, 1.0, palm_up @ rot_across)),
             Phase("lower", 0.8, over_basket(rest_h + 0.04, 1.0)),
             Phase("release", 0.8, over_basket(rest_h + 0.04, 0.0)),
             Phase("retreat", 1.0, over_basket(carry_h + 0.04, 0.0)),
