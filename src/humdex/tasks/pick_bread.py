@@ -242,7 +242,9 @@ class PickBread(Task):
                 return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), hand, grasp)}
             return goals
 
-        carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.10  # the fingers under the item clear the rim
+        # the fingers under the item clear the rim; no higher, or the human wrist rises past the
+        # shoulder crossing toward the midline, where the robot arm can flip
+        carry_h = 2 * BASKET_OUTER[2] + rest_h + 0.07
         # the palm presses on the item's side: its grasp point goes PALM_PRESS_M past the item's
         # centre toward the midline, so the closing fingers wrap round the item's far side
         # (with the palm off the item they hooked its far end and dragged it toward the robot)
