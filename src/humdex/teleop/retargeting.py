@@ -17,6 +17,7 @@ import numpy as np
 
 from humdex.errors import AssetError, HumdexError
 from humdex.frames import HandKeypoints, HumanFrame
+from humdex.runtime.guard import hand_limits as hand_limits  # old import path
 
 log = logging.getLogger("humdex.teleop")
 
