@@ -152,7 +152,9 @@ def test_sim_serves_a_task_scene_with_its_head_camera(redis_server, shared, caps
     from humdex.bus.redis_bus import RedisBus
 
     assert main(["sim", "--task", "pick_bread", "--variant", "background", "--seed", "3", "--redis",
-                 redis_server.url, "--seconds", "0.5", "--fast", "--camera", "160x120@10"]) == 0
+                 redis_server.url, "--seconds", "1.5", "--camera", "160x120@10"]) == 0
+    # paced to the wall clock (not --fast): the camera renders on the wall clock too, so a loaded
+    # machine cannot finish the robot's seconds before the camera's first frame
     captured = capsys.readouterr()
     assert "task pick_bread, variant background, seed 3" in captured.err
     summary = json.loads(captured.out.strip().splitlines()[-1])
