@@ -9,7 +9,9 @@
   command headless (real-time factor), and the same rendering the head camera at 30 Hz
   (320x240, offscreen); also the whole scripted stack's real-time factor from the collection.
 
-Usage: python bench/tasks.py [--attempts N] [--quick]   (needs ../shared/assets or a fetched policy)
+Usage: python bench/tasks.py [--attempts N] [--quick] [--tasks a,b]   (needs the TWIST2 policy:
+../shared/assets or `humdex assets fetch twist2`). A task without a scripted operator yet is
+reported as such, not run.
 """
 
 from __future__ import annotations
@@ -56,19 +58,29 @@ def main() -> None:
     ap.add_argument("--attempts", type=int, default=30)
     ap.add_argument("--quick", action="store_true", help="3 attempts, seen variant only")
     ap.add_argument("--variant-attempts", type=int, help="attempts of the other PickBread variants (default --attempts)")
+    ap.add_argument("--tasks", default="pick_bread,place_basket,open_door",
+                    help="comma-separated task names (default: the three tasks of part I)")
     args = ap.parse_args()
-    from humdex.tasks import get_task, task_names
+    import os
+
+    from humdex.errors import HumdexError
+    from humdex.tasks import get_task
     from humdex.tasks.collect import collect
 
     attempts = 3 if args.quick else args.attempts
-    out: dict = {"bench": "tasks", "attempts": attempts, "note": "2-core shared machine: timings are noisy"}
-    for name in task_names():
+    out: dict = {"bench": "tasks", "attempts": attempts, "cores": os.cpu_count(),
+                 "load_average_1min": round(os.getloadavg()[0], 2)}
+    for name in args.tasks.split(","):
         task = get_task(name)
         variants = ["seen"] if (args.quick or name != "pick_bread") else ["seen", "position", "object", "background"]
         row = {}
         for variant in variants:
             n = attempts if variant == "seen" or args.variant_attempts is None else args.variant_attempts
-            results, fig = collect(task, variant, range(SEED0, SEED0 + n))
+            try:
+                results, fig = collect(task, variant, range(SEED0, SEED0 + n))
+            except HumdexError as exc:  # a task whose scripted operator is not written yet
+                row[variant] = {"not_run": str(exc)}
+                break
             sim_s = sum(r.outcome.time_s for r in results)
             fig["stack_real_time_factor"] = round(sim_s / fig["wall_s"], 2)
             row[variant] = fig
