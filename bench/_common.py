@@ -33,14 +33,29 @@ def pin_one_core() -> int | None:
         return None
 
 
-def start_redis(workdir: str | os.PathLike, port: int | None = None) -> tuple[subprocess.Popen, str]:
+def start_redis(
+    workdir: str | os.PathLike, port: int | None = None
+) -> tuple[subprocess.Popen, str]:
     """A private redis-server on loopback (no persistence) and its URL; `port` reuses a port,
     so a fault drill can restart the server where its clients expect it."""
     port = port or free_port()
-    proc = subprocess.Popen([shutil.which("redis-server") or "redis-server", "--port", str(port),
-                             "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
-                             "--dir", str(workdir)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            shutil.which("redis-server") or "redis-server",
+            "--port",
+            str(port),
+            "--bind",
+            "127.0.0.1",
+            "--save",
+            "",
+            "--appendonly",
+            "no",
+            "--dir",
+            str(workdir),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     # A `nice`d bench must not hand its niceness to the server: on a loaded machine a niced
     # redis-server wakes late for every request, which is the scheduler's latency, not the bus's.
     # Best effort (lowering niceness needs the privilege).
@@ -89,9 +104,12 @@ class MachineStallProbe:
 
     def __enter__(self) -> MachineStallProbe:
         for core in sorted(os.sched_getaffinity(0)):
-            proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(core), str(self.threshold_s),
-                                     str(self.wait_s)],
-                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+            proc = subprocess.Popen(
+                [sys.executable, "-c", _PROBE, str(core), str(self.threshold_s), str(self.wait_s)],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
             self._procs.append((core, proc))
         for _, proc in self._procs:
             proc.stdout.readline()  # "ready"
@@ -102,7 +120,9 @@ class MachineStallProbe:
             proc.stdin.close()
             line = proc.stdout.readline()
             proc.wait(10)
-            self.stalls += [(end, length, core) for end, length in (json.loads(line) if line else [])]
+            self.stalls += [
+                (end, length, core) for end, length in (json.loads(line) if line else [])
+            ]
         self.stalls.sort()
 
     def outside(self, starts, ends):
@@ -113,8 +133,9 @@ class MachineStallProbe:
             keep &= ~((ends >= s_end - length) & (starts <= s_end))
         return keep
 
-    def attribute(self, events, period: float, since: float, until: float,
-                  received=None, latency=None) -> dict:
+    def attribute(
+        self, events, period: float, since: float, until: float, received=None, latency=None
+    ) -> dict:
         """Missed-tick `events` (noticed at, deadlines skipped, seconds late) of a loop that ran
         from `since` to `until`: how many fall inside a machine stall (the loop was blocked from
         a period before its late deadline until it noticed), and the stalls of that window.
@@ -123,13 +144,17 @@ class MachineStallProbe:
         noticed, skipped, late = np.asarray(events, dtype=float).reshape(-1, 3).T
         outside = int(skipped[self.outside(noticed - late - period, noticed)].sum())
         window = [length for end, length, _ in self.stalls if since <= end <= until]
-        out = {"missed_ticks_outside_machine_stalls": outside,
-               "machine_stalls": len(window),
-               "longest_machine_stall_ms": round(max(window) * 1e3, 1) if window else 0.0}
+        out = {
+            "missed_ticks_outside_machine_stalls": outside,
+            "machine_stalls": len(window),
+            "longest_machine_stall_ms": round(max(window) * 1e3, 1) if window else 0.0,
+        }
         if received is not None and len(received):
             received, latency = np.asarray(received), np.asarray(latency)
             keep = self.outside(received, received + latency)
             out["latency_ms_outside_machine_stalls"] = {
-                f"p{q}": round(float(np.percentile(latency[keep], q)) * 1e3, 4) for q in (50, 90, 99)}
+                f"p{q}": round(float(np.percentile(latency[keep], q)) * 1e3, 4)
+                for q in (50, 90, 99)
+            }
             out["frames_in_machine_stalls"] = int((~keep).sum())
         return out

@@ -28,14 +28,28 @@ from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 REPO_DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "bvh"
-DEFAULT_CLIPS = [SHARED / f"{n}.bvh" for n in ("cmu_01_01", "bandai1_bow_active_001", "freebvh_mixamo", "mocapbank")]
+DEFAULT_CLIPS = [
+    SHARED / f"{n}.bvh"
+    for n in ("cmu_01_01", "bandai1_bow_active_001", "freebvh_mixamo", "mocapbank")
+]
 DEFAULT_CLIPS += sorted(REPO_DATA.glob("*.bvh"))
-TARGETS = {"frames_per_second": 3500.0, "p99_latency_ms": 0.5, "mean_deg": 3.0, "p95_deg": 7.5,
-           "min_root_height_m": 0.4, "lower_foot_median_m": [-0.02, 0.03], "speedup_vs_gmr": 10.0}
+TARGETS = {
+    "frames_per_second": 3500.0,
+    "p99_latency_ms": 0.5,
+    "mean_deg": 3.0,
+    "p95_deg": 7.5,
+    "min_root_height_m": 0.4,
+    "lower_foot_median_m": [-0.02, 0.03],
+    "speedup_vs_gmr": 10.0,
+}
 #: the metric's old definition: upper arms and thighs from the shoulder- and hip-PITCH links,
 #: 4 and 5 cm inboard of the roll joints the limbs swing out about (reported so the change shows)
-PITCH_LINK_KEYPOINTS = {"left_shoulder": "left_shoulder_pitch_link", "right_shoulder": "right_shoulder_pitch_link",
-                        "left_hip": "left_hip_pitch_link", "right_hip": "right_hip_pitch_link"}
+PITCH_LINK_KEYPOINTS = {
+    "left_shoulder": "left_shoulder_pitch_link",
+    "right_shoulder": "right_shoulder_pitch_link",
+    "left_hip": "left_hip_pitch_link",
+    "right_hip": "right_hip_pitch_link",
+}
 
 
 def quality(motion, qpos, keypoints) -> dict:
@@ -45,13 +59,17 @@ def quality(motion, qpos, keypoints) -> dict:
     from humdex.retarget.metrics import robot_limb_errors, sole_heights, summarize
 
     s = summarize(robot_limb_errors(motion.positions, qpos, keypoints))
-    old = summarize(robot_limb_errors(motion.positions, qpos, {**keypoints, **PITCH_LINK_KEYPOINTS}))
+    old = summarize(
+        robot_limb_errors(motion.positions, qpos, {**keypoints, **PITCH_LINK_KEYPOINTS})
+    )
     lower = sole_heights(qpos).min(axis=1)
     return {
         "mean_limb_direction_error_deg": round(s["mean_limb_direction_error_deg"], 3),
         "p95_limb_direction_error_deg": round(s["p95_limb_direction_error_deg"], 3),
-        "pitch_link_metric": {"mean_deg": round(old["mean_limb_direction_error_deg"], 3),
-                              "p95_deg": round(old["p95_limb_direction_error_deg"], 3)},
+        "pitch_link_metric": {
+            "mean_deg": round(old["mean_limb_direction_error_deg"], 3),
+            "p95_deg": round(old["p95_limb_direction_error_deg"], 3),
+        },
         "joint_limit_violations": joint_limit_violations(qpos),
         "nan_values": int(np.isnan(qpos).sum()),
         "min_root_height_m": round(float(qpos[:, 2].min()), 4),
@@ -71,8 +89,9 @@ def command_jerk(qpos: np.ndarray, timestamps: np.ndarray) -> dict:
     return {"before": command_smoothness(raw, t), "after": command_smoothness(filtered, t)}
 
 
-def bench_clip(path: Path, runs: int, baseline: bool, gmr: Path | None = None,
-               gmr_frames: int | None = None) -> dict:
+def bench_clip(
+    path: Path, runs: int, baseline: bool, gmr: Path | None = None, gmr_frames: int | None = None
+) -> dict:
     from humdex.mocap.bvh import load_bvh_motion
     from humdex.retarget import calibration as cal
     from humdex.retarget.body import BodyRetargeter
@@ -133,22 +152,36 @@ def bench_clip(path: Path, runs: int, baseline: bool, gmr: Path | None = None,
         start = time.perf_counter()
         q_mink = mk.retarget_motion(motion)
         mink_fps = len(motion) / (time.perf_counter() - start)
-        result["plain_mink"] = {"frames_per_second": round(mink_fps, 1), **quality(motion, q_mink, rt.config.keypoints)}
+        result["plain_mink"] = {
+            "frames_per_second": round(mink_fps, 1),
+            **quality(motion, q_mink, rt.config.keypoints),
+        }
         result["speedup_vs_plain_mink"] = round(result["frames_per_second"] / mink_fps, 2)
     if gmr is not None:
         result["gmr"] = bench_gmr(gmr, motion, rt, frame, gmr_frames)
         if "frames_per_second" in result["gmr"]:
-            result["speedup_vs_gmr"] = round(result["frames_per_second"] / result["gmr"]["frames_per_second"], 1)
+            result["speedup_vs_gmr"] = round(
+                result["frames_per_second"] / result["gmr"]["frames_per_second"], 1
+            )
     return result
 
 
 #: GMR's BVH body names -> (canonical joint, humdex link whose calibrated offset GMR's target uses)
 _GMR_BODIES = {
-    "Hips": ("pelvis", None), "Spine2": ("chest", "torso_link"),
-    **{f"{S}{gmr}": (f"{s}_{joint}", f"{s}_{link}") for S, s in (("Left", "left"), ("Right", "right"))
-       for gmr, joint, link in (("UpLeg", "hip", "hip_yaw_link"), ("Leg", "knee", "knee_link"),
-                                ("FootMod", "ankle", "ankle_roll_link"), ("Arm", "shoulder", "shoulder_yaw_link"),
-                                ("ForeArm", "elbow", "elbow_link"), ("Hand", "wrist", "wrist_yaw_link"))},
+    "Hips": ("pelvis", None),
+    "Spine2": ("chest", "torso_link"),
+    **{
+        f"{S}{gmr}": (f"{s}_{joint}", f"{s}_{link}")
+        for S, s in (("Left", "left"), ("Right", "right"))
+        for gmr, joint, link in (
+            ("UpLeg", "hip", "hip_yaw_link"),
+            ("Leg", "knee", "knee_link"),
+            ("FootMod", "ankle", "ankle_roll_link"),
+            ("Arm", "shoulder", "shoulder_yaw_link"),
+            ("ForeArm", "elbow", "elbow_link"),
+            ("Hand", "wrist", "wrist_yaw_link"),
+        )
+    },
 }
 
 
@@ -187,8 +220,13 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
         # offset between the human's hip-level root and the G1's pelvis, 13 cm above its hips.
         # Calibrated here instead: the human's standing pelvis-to-ankle height maps to the G1's,
         # the arms keep GMR's arm/leg factor ratio (0.75 / 0.9)
-        pelvis, ankles = JOINT_INDEX["pelvis"], [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]]
-        human_leg = calibration_frame.positions[pelvis, 2] - calibration_frame.positions[ankles, 2].mean()
+        pelvis, ankles = (
+            JOINT_INDEX["pelvis"],
+            [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]],
+        )
+        human_leg = (
+            calibration_frame.positions[pelvis, 2] - calibration_frame.positions[ankles, 2].mean()
+        )
         scale = (0.793 - sole - ankle_link) / human_leg
         for body in gmr.human_scale_table:
             arm = any(part in body for part in ("Arm", "Hand"))
@@ -208,10 +246,18 @@ def bench_gmr(gmr_path: Path, motion, rt, calibration_frame, frames: int | None)
         start = time.perf_counter()
         qpos = np.stack([np.asarray(gmr.retarget(f), dtype=float) for f in inputs])
         fps = n / (time.perf_counter() - start)
-        clip = type(motion)(motion.timestamps[:n], motion.positions[:n], motion.quaternions[:n],
-                            motion.present, motion.source)
-        return {"frames": n, "frames_per_second": round(fps, 1),
-                **quality(clip, qpos, rt.config.keypoints)}
+        clip = type(motion)(
+            motion.timestamps[:n],
+            motion.positions[:n],
+            motion.quaternions[:n],
+            motion.present,
+            motion.source,
+        )
+        return {
+            "frames": n,
+            "frames_per_second": round(fps, 1),
+            **quality(clip, qpos, rt.config.keypoints),
+        }
     except Exception as exc:  # noqa: BLE001 - a foreign checkout: report, never crash the benchmark
         return {"error": f"{type(exc).__name__}: {exc}"}
 
@@ -220,11 +266,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", nargs="*", type=Path, default=DEFAULT_CLIPS)
     parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--pin", action="store_true",
-                        help="pin to one CPU (on a shared, loaded machine this can only be slower)")
+    parser.add_argument(
+        "--pin",
+        action="store_true",
+        help="pin to one CPU (on a shared, loaded machine this can only be slower)",
+    )
     parser.add_argument("--no-baseline", action="store_true", help="skip the plain-mink baseline")
-    parser.add_argument("--gmr", type=Path, default=None, help="local GMR checkout to run side by side")
-    parser.add_argument("--gmr-frames", type=int, default=None, help="GMR on the first N frames of each clip only")
+    parser.add_argument(
+        "--gmr", type=Path, default=None, help="local GMR checkout to run side by side"
+    )
+    parser.add_argument(
+        "--gmr-frames", type=int, default=None, help="GMR on the first N frames of each clip only"
+    )
     args = parser.parse_args()
     core = pin_one_core() if args.pin else None
     missing = [str(c) for c in args.clips if not c.is_file()]
@@ -233,28 +286,38 @@ def main() -> int:
         return 2
     clips = {}
     for clip in args.clips:
-        clips[clip.stem] = bench_clip(clip, args.runs, not args.no_baseline, args.gmr, args.gmr_frames)
+        clips[clip.stem] = bench_clip(
+            clip, args.runs, not args.no_baseline, args.gmr, args.gmr_frames
+        )
     met = all(
-        c["frames_per_second"] >= TARGETS["frames_per_second"] and c["latency_ms_p99"] <= TARGETS["p99_latency_ms"]
+        c["frames_per_second"] >= TARGETS["frames_per_second"]
+        and c["latency_ms_p99"] <= TARGETS["p99_latency_ms"]
         and c["mean_limb_direction_error_deg"] <= TARGETS["mean_deg"]
         and c["p95_limb_direction_error_deg"] <= TARGETS["p95_deg"]
-        and c["joint_limit_violations"] == 0 and c["nan_values"] == 0
+        and c["joint_limit_violations"] == 0
+        and c["nan_values"] == 0
         and c["min_root_height_m"] >= TARGETS["min_root_height_m"]
-        and TARGETS["lower_foot_median_m"][0] <= c["lower_foot_median_m"] <= TARGETS["lower_foot_median_m"][1]
+        and TARGETS["lower_foot_median_m"][0]
+        <= c["lower_foot_median_m"]
+        <= TARGETS["lower_foot_median_m"][1]
         and c.get("speedup_vs_gmr", TARGETS["speedup_vs_gmr"]) >= TARGETS["speedup_vs_gmr"]
         for c in clips.values()
     )
-    print(json.dumps({
-        "benchmark": "body_retarget",
-        "cores": os.cpu_count(),
-        "threads": 1,
-        "pinned_core": core,
-        "load_average_1min": round(os.getloadavg()[0], 2),
-        "runs": args.runs,
-        "clips": clips,
-        "targets": TARGETS,
-        "all_targets_met": met,
-    }))
+    print(
+        json.dumps(
+            {
+                "benchmark": "body_retarget",
+                "cores": os.cpu_count(),
+                "threads": 1,
+                "pinned_core": core,
+                "load_average_1min": round(os.getloadavg()[0], 2),
+                "runs": args.runs,
+                "clips": clips,
+                "targets": TARGETS,
+                "all_targets_met": met,
+            }
+        )
+    )
     return 0
 
 

@@ -49,8 +49,9 @@ def _scipy_solver(opt):
 
     def solve(human):
         start = np.clip(opt.initial_guess, opt.lower, opt.upper)
-        return least_squares(lambda q: opt.residuals(q, human), start,
-                             bounds=(opt.lower, opt.upper), method="trf").x
+        return least_squares(
+            lambda q: opt.residuals(q, human), start, bounds=(opt.lower, opt.upper), method="trf"
+        ).x
 
     return solve
 
@@ -79,7 +80,9 @@ def _model_pinches(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.nda
     for i in range(n):
         shape = human_hand.HandShape.random(rng)
         angles = human_hand.canonical_pose(names[i % 4], shape, rng)
-        frames.append(fingertips_in_wrist(human_hand.keypoints(angles, shape), "mediapipe21", "right"))
+        frames.append(
+            fingertips_in_wrist(human_hand.keypoints(angles, shape), "mediapipe21", "right")
+        )
         pairs.append(i % 4 + 1)
     return np.array(frames), np.array(pairs)
 
@@ -91,7 +94,11 @@ def _pinch_result(opt, frames: np.ndarray, pairs: np.ndarray) -> tuple[float, fl
     robot_tips = opt.kinematics.fingertips(opt.solve_many(frames))
     robot = np.linalg.norm(robot_tips[index, pairs] - robot_tips[:, 0], axis=-1)
     keep = human < 0.015
-    return round(float((robot[keep] < 0.01).mean()), 3), round(float(np.median(robot[keep]) * 1e3), 2), int(keep.sum())
+    return (
+        round(float((robot[keep] < 0.01).mean()), 3),
+        round(float(np.median(robot[keep]) * 1e3), 2),
+        int(keep.sum()),
+    )
 
 
 def main() -> int:
@@ -101,7 +108,11 @@ def main() -> int:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
     if not RECORDING.is_file():
-        print(json.dumps({"error": f"recording not found: {RECORDING.name} under ../shared/data/hands"}))
+        print(
+            json.dumps(
+                {"error": f"recording not found: {RECORDING.name} under ../shared/data/hands"}
+            )
+        )
         return 2
     import mujoco
 
@@ -142,9 +153,13 @@ def main() -> int:
         return data.site_xpos
 
     mj_jac_us, _, _ = _median_us(mujoco_fk_jacobian, poses[:2000])
-    result.update(kinematics_fk_jacobian_us=round(fkj_us, 1), mujoco_fk_jacobian_us=round(mj_jac_us, 1),
-                  kinematics_batched_ns_per_pose=round(batch_ns), mujoco_kinematics_us=round(mj_us, 1),
-                  batched_speedup_vs_mujoco=round(mj_us * 1e3 / batch_ns, 2))
+    result.update(
+        kinematics_fk_jacobian_us=round(fkj_us, 1),
+        mujoco_fk_jacobian_us=round(mj_jac_us, 1),
+        kinematics_batched_ns_per_pose=round(batch_ns),
+        mujoco_kinematics_us=round(mj_us, 1),
+        batched_speedup_vs_mujoco=round(mj_us * 1e3 / batch_ns, 2),
+    )
 
     # -- optimizer on the real recording -----------------------------------------------------
     tips = fingertips_in_wrist(np.load(RECORDING), "mediapipe21", "right")
@@ -161,51 +176,76 @@ def main() -> int:
     goal = tips * opt.scale[:, None]
     error = np.linalg.norm(opt.kinematics.fingertips(solved) - goal, axis=-1) * 1e3
     run_error = np.linalg.norm(opt.kinematics.fingertips(called) - goal, axis=-1) * 1e3
-    violations = int(((solved < opt.lower) | (solved > opt.upper)).sum()
-                     + ((called < opt.lower) | (called > opt.upper)).sum())
+    violations = int(
+        ((solved < opt.lower) | (solved > opt.upper)).sum()
+        + ((called < opt.lower) | (called > opt.upper)).sum()
+    )
     subset = tips[:: max(1, len(tips) // (20 if args.quick else 60))]
     scipy_us, _, reference = _median_us(_scipy_solver(opt), subset)
     reference = np.array(reference)
-    ref_error = np.linalg.norm(opt.kinematics.fingertips(reference) - subset * opt.scale[:, None], axis=-1) * 1e3
-    ours = np.linalg.norm(opt.kinematics.fingertips(np.array([opt.solve(t) for t in subset]))
-                          - subset * opt.scale[:, None], axis=-1) * 1e3
+    ref_error = (
+        np.linalg.norm(opt.kinematics.fingertips(reference) - subset * opt.scale[:, None], axis=-1)
+        * 1e3
+    )
+    ours = (
+        np.linalg.norm(
+            opt.kinematics.fingertips(np.array([opt.solve(t) for t in subset]))
+            - subset * opt.scale[:, None],
+            axis=-1,
+        )
+        * 1e3
+    )
     result.update(
-        frames=len(tips), optimizer_median_us=round(solve_us), optimizer_p95_us=round(solve_p95),
-        optimizer_cpu_median_us=round(cpu_us), optimizer_cpu_p95_us=round(cpu_p95),
+        frames=len(tips),
+        optimizer_median_us=round(solve_us),
+        optimizer_p95_us=round(solve_p95),
+        optimizer_cpu_median_us=round(cpu_us),
+        optimizer_cpu_p95_us=round(cpu_p95),
         optimizer_call_median_us=round(call_us),
-        scipy_least_squares_median_us=round(scipy_us), speedup_vs_scipy=round(scipy_us / solve_us, 1),
+        scipy_least_squares_median_us=round(scipy_us),
+        speedup_vs_scipy=round(scipy_us / solve_us, 1),
         mean_fingertip_error_mm=round(float(error.mean()), 2),
         p95_fingertip_error_mm=round(float(np.percentile(error, 95)), 2),
         run_time_mean_fingertip_error_mm=round(float(run_error.mean()), 2),
         scipy_mean_fingertip_error_mm=round(float(ref_error.mean()), 2),
         ours_on_scipy_subset_mean_error_mm=round(float(ours.mean()), 2),
         joint_limit_violations=violations,
-        jerk_rad_s3_solve=round(float(np.abs(np.diff(solved, 3, axis=0)).mean() * 30 ** 3), 1),
-        jerk_rad_s3_call=round(float(np.abs(np.diff(called, 3, axis=0)).mean() * 30 ** 3), 1),
+        jerk_rad_s3_solve=round(float(np.abs(np.diff(solved, 3, axis=0)).mean() * 30**3), 1),
+        jerk_rad_s3_call=round(float(np.abs(np.diff(called, 3, axis=0)).mean() * 30**3), 1),
     )
 
     # -- known poses ---------------------------------------------------------------------------
     exact = HandOptimizer("right", HandOptimizerConfig(finger_scale=[1.0] * 5, pinch_weight=0.0))
     known = rng.uniform(kin.lower, kin.upper, size=(100 if args.quick else 500, 20))
     for f, ratio in enumerate(exact.config.coupling_ratio):
-        known[:, 4 * f + 3] = np.clip(ratio * known[:, 4 * f + 2], kin.lower[4 * f + 3], kin.upper[4 * f + 3])
+        known[:, 4 * f + 3] = np.clip(
+            ratio * known[:, 4 * f + 2], kin.lower[4 * f + 3], kin.upper[4 * f + 3]
+        )
     targets = kin.fingertips(known)
     recovered = kin.fingertips(exact.solve_many(targets))
-    result["known_pose_max_error_mm"] = round(float(np.linalg.norm(recovered - targets, axis=-1).max() * 1e3), 3)
+    result["known_pose_max_error_mm"] = round(
+        float(np.linalg.norm(recovered - targets, axis=-1).max() * 1e3), 3
+    )
 
     # -- pinch ---------------------------------------------------------------------------------
     human_gap = np.linalg.norm(tips[:, 1:] - tips[:, :1], axis=-1)
     robot_tips = opt.kinematics.fingertips(solved)
     robot_gap = np.linalg.norm(robot_tips[:, 1:] - robot_tips[:, :1], axis=-1)
     own = human_gap < 0.015
-    model_rate, model_gap, model_n = _pinch_result(opt, *_model_pinches(40 if args.quick else 200, rng))
+    model_rate, model_gap, model_n = _pinch_result(
+        opt, *_model_pinches(40 if args.quick else 200, rng)
+    )
     harsh_rate, harsh_gap, harsh_n = _pinch_result(opt, *_pinch_frames(tips, rng))
     result.update(
         pinch_recording_pairs=int(own.sum()),
-        pinch_recording_success=round(float((robot_gap[own] < 0.01).mean()), 3) if own.any() else None,
-        pinch_human_model_frames=model_n, pinch_human_model_success=model_rate,
+        pinch_recording_success=round(float((robot_gap[own] < 0.01).mean()), 3)
+        if own.any()
+        else None,
+        pinch_human_model_frames=model_n,
+        pinch_human_model_success=model_rate,
         pinch_human_model_median_robot_gap_mm=model_gap,
-        pinch_thumb_moved_frames=harsh_n, pinch_thumb_moved_success=harsh_rate,
+        pinch_thumb_moved_frames=harsh_n,
+        pinch_thumb_moved_success=harsh_rate,
         pinch_thumb_moved_median_robot_gap_mm=harsh_gap,
         load_average_1min_end=round(os.getloadavg()[0], 2),
     )

@@ -29,11 +29,18 @@ import numpy as np  # noqa: E402
 from _common import pin_one_core  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
-TARGETS = {"mlp_us_per_frame": 10.0, "optimizer_ms_per_frame": 0.5, "mlp_error_margin_mm": 2.0,
-           "pinch_success_rate": 0.95, "train_seconds_20k": 600.0}
+TARGETS = {
+    "mlp_us_per_frame": 10.0,
+    "optimizer_ms_per_frame": 0.5,
+    "mlp_error_margin_mm": 2.0,
+    "pinch_success_rate": 0.95,
+    "train_seconds_20k": 600.0,
+}
 
 
-def time_single(fn, inputs: np.ndarray, repeats: int = 15, number: int = 400, reduce=np.median) -> float:
+def time_single(
+    fn, inputs: np.ndarray, repeats: int = 15, number: int = 400, reduce=np.median
+) -> float:
     """Median (or `reduce`) over `repeats` of the mean time (us) of `number` single-frame calls."""
     runs = []
     for r in range(repeats):
@@ -73,8 +80,16 @@ def retrain_seconds(frames: int, side: str) -> float:
     data = dataset.build(frames, side, seed=0)
     lower, upper = WujiHandKinematics(side).joint_limits
     with tempfile.TemporaryDirectory():
-        result = mlp.train(data["fingertips"], data["qpos"], side, lower, upper, lr=1e-3, patience=30,
-                           progress=False)
+        result = mlp.train(
+            data["fingertips"],
+            data["qpos"],
+            side,
+            lower,
+            upper,
+            lr=1e-3,
+            patience=30,
+            progress=False,
+        )
     return result.seconds
 
 
@@ -83,7 +98,9 @@ def main() -> None:
     parser.add_argument("--model", help="MLP .safetensors (default: the shipped model)")
     parser.add_argument("--side", choices=["left", "right"], default="right")
     parser.add_argument("--heldout-frames", type=int, default=1500)
-    parser.add_argument("--train-frames", type=int, default=0, help="re-time dataset+training on this many pairs")
+    parser.add_argument(
+        "--train-frames", type=int, default=0, help="re-time dataset+training on this many pairs"
+    )
     args = parser.parse_args()
     core = pin_one_core()
 
@@ -99,7 +116,12 @@ def main() -> None:
     heldout, seq = ev.heldout_sequences(args.heldout_frames, args.side, seed=1000)
     sample = (real if real is not None else heldout)[:200]
 
-    out: dict = {"bench": "hand_retarget", "side": args.side, "model": model_path.name, "pinned_core": core}
+    out: dict = {
+        "bench": "hand_retarget",
+        "side": args.side,
+        "model": model_path.name,
+        "pinned_core": core,
+    }
     out["mlp_us_per_frame"] = time_single(net.infer, sample)
     out["mlp_checked_us_per_frame"] = time_single(net, sample)
     out["mlp_us_per_frame_best"] = time_single(net.infer, sample, reduce=min)  # least disturbed run
@@ -125,7 +147,8 @@ def main() -> None:
                 closing = np.array([pinch.pinching(x) for x in tips]) & result.valid
                 out[f"{name}_mlp_pinch_closure_frames"] = int(closing.sum())
                 out[f"{name}_mlp_pinch_us_per_closure_frame"] = (
-                    float(np.median(result.latency_us[closing])) if closing.any() else None)
+                    float(np.median(result.latency_us[closing])) if closing.any() else None
+                )
             out[f"{name}_{method}_mean_error_mm"] = m["mean_fingertip_error_mm"]
             out[f"{name}_{method}_p95_error_mm"] = m["p95_fingertip_error_mm"]
             out[f"{name}_{method}_mean_jerk"] = m["mean_jerk"]
@@ -133,10 +156,16 @@ def main() -> None:
             out[f"{name}_{method}_pinch_frames"] = m["pinch_frames"]
             out[f"{name}_{method}_limit_violations"] = m["joint_limit_violations"]
     if real is not None:
-        out["real_mlp_minus_opt_error_mm"] = out["real_mlp_mean_error_mm"] - out["real_opt_mean_error_mm"]
+        out["real_mlp_minus_opt_error_mm"] = (
+            out["real_mlp_mean_error_mm"] - out["real_opt_mean_error_mm"]
+        )
         out["real_jerk_ratio_mlp_over_opt"] = out["real_mlp_mean_jerk"] / out["real_opt_mean_jerk"]
-    out["heldout_jerk_ratio_mlp_over_opt"] = out["heldout_mlp_mean_jerk"] / out["heldout_opt_mean_jerk"]
-    out["heldout_jerk_ratio_mlp_pinch_over_opt"] = out["heldout_mlp_pinch_mean_jerk"] / out["heldout_opt_mean_jerk"]
+    out["heldout_jerk_ratio_mlp_over_opt"] = (
+        out["heldout_mlp_mean_jerk"] / out["heldout_opt_mean_jerk"]
+    )
+    out["heldout_jerk_ratio_mlp_pinch_over_opt"] = (
+        out["heldout_mlp_pinch_mean_jerk"] / out["heldout_opt_mean_jerk"]
+    )
 
     training = load_tensors(model_path)[1].training
     if args.train_frames:

@@ -30,10 +30,12 @@ def _time(src, datagrams, text: bool = False) -> dict:
         times.append((time.process_time_ns() - start) / 1e3)
         assert ok, src.health.errors
     t = np.array(times)
-    return {"decode_us_p50": round(float(np.median(t)), 1),
-            "decode_us_p99": round(float(np.percentile(t, 99)), 1),
-            "bytes": int(np.median([len(d) for d in datagrams])),
-            "core_share_at_120hz": round(float(np.median(t)) * 120 / 1e6, 4)}
+    return {
+        "decode_us_p50": round(float(np.median(t)), 1),
+        "decode_us_p99": round(float(np.percentile(t, 99)), 1),
+        "bytes": int(np.median([len(d) for d in datagrams])),
+        "core_share_at_120hz": round(float(np.median(t)) * 120 / 1e6, 4),
+    }
 
 
 def main() -> None:
@@ -46,19 +48,29 @@ def main() -> None:
     values = np.zeros((n, 6 * len(axis.AXIS_NEURON_JOINTS)))
     values[:, 1] = 100.0
     for j, row in enumerate(axis.AXIS_NEURON_JOINTS[1:], start=1):
-        values[:, 6 * j:6 * j + 3] = row[2]
-    rot = np.r_[[c for j in range(len(axis.AXIS_NEURON_JOINTS)) for c in range(6 * j + 3, 6 * j + 6)]]
+        values[:, 6 * j : 6 * j + 3] = row[2]
+    rot = np.r_[
+        [c for j in range(len(axis.AXIS_NEURON_JOINTS)) for c in range(6 * j + 3, 6 * j + 6)]
+    ]
     values[:, rot] = rng.normal(0, 15, (n, len(rot)))
     out = {
-        "bench": "mocap_streams", "frames": n,
-        "xsens": _time(xsens.XsensSource("127.0.0.1", 0),
-                       [xsens.encode_frame(f, k)[0] for k, f in enumerate(frames)]),
-        "rokoko": _time(rokoko.RokokoSource("127.0.0.1", 0),
-                        [rokoko.encode_frame(f, k)[0] for k, f in enumerate(frames)]),
-        "axis_binary_udp": _time(axis.AxisSource("127.0.0.1", 0, udp=True),
-                                 [axis.encode_binary(v, k, displacement=True) for k, v in enumerate(values)]),
-        "axis_text_tcp": _time(axis.AxisSource("127.0.0.1", 0),
-                               [axis.encode_text(v) for v in values], text=True),
+        "bench": "mocap_streams",
+        "frames": n,
+        "xsens": _time(
+            xsens.XsensSource("127.0.0.1", 0),
+            [xsens.encode_frame(f, k)[0] for k, f in enumerate(frames)],
+        ),
+        "rokoko": _time(
+            rokoko.RokokoSource("127.0.0.1", 0),
+            [rokoko.encode_frame(f, k)[0] for k, f in enumerate(frames)],
+        ),
+        "axis_binary_udp": _time(
+            axis.AxisSource("127.0.0.1", 0, udp=True),
+            [axis.encode_binary(v, k, displacement=True) for k, v in enumerate(values)],
+        ),
+        "axis_text_tcp": _time(
+            axis.AxisSource("127.0.0.1", 0), [axis.encode_text(v) for v in values], text=True
+        ),
         "note": "CPU time per datagram on this machine; noisy when other processes load it",
     }
     print(json.dumps(out))

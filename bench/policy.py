@@ -59,8 +59,9 @@ def _batch(cfg, b, gen):
         "state": torch.randn(b, cfg.state_dim, generator=gen),
         "action": torch.randn(b, cfg.chunk_size, cfg.action_dim, generator=gen),
         "action_is_pad": torch.zeros(b, cfg.chunk_size, dtype=torch.bool),
-        "image": torch.randint(0, 256, (b, 3, cfg.image_height, cfg.image_width),
-                               dtype=torch.uint8, generator=gen),
+        "image": torch.randint(
+            0, 256, (b, 3, cfg.image_height, cfg.image_width), dtype=torch.uint8, generator=gen
+        ),
         "embodiment": torch.zeros(b, dtype=torch.long),
     }
 
@@ -73,7 +74,9 @@ def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[fl
 
     cfg = act_config(preset, **overrides)
     rng = np.random.default_rng(0)
-    stats = compute_stats(rng.normal(size=(32, cfg.state_dim)), rng.normal(size=(32, cfg.action_dim)))
+    stats = compute_stats(
+        rng.normal(size=(32, cfg.state_dim)), rng.normal(size=(32, cfg.action_dim))
+    )
     policy = ACTPolicy(cfg, Normalizer({"robot": stats})).train()
     opt = torch.optim.AdamW(policy.parameters(), lr=1e-5, weight_decay=1e-4)
     gen = torch.Generator().manual_seed(0)
@@ -100,13 +103,21 @@ def step_times(preset: str, steps: int, batch: int = 16, **overrides) -> list[fl
 #: floor a single state frame allows (the next 10 actions are ambiguous from one frame: a larger
 #: MLP on the same state stops at L1 0.083, at 0.047 when also given the velocity), and the
 #: smaller gradient noise is what reaches it (3000 steps: L1 0.076 at batch 64, ~0.09 at 16).
-LEARN_RECIPE = dict(preset="tiny", batch_size=64, lr=1e-3, lr_backbone=1e-4,
-                    lr_schedule="cosine", warmup_steps=100, val_fraction=0.15)
+LEARN_RECIPE = dict(
+    preset="tiny",
+    batch_size=64,
+    lr=1e-3,
+    lr_backbone=1e-4,
+    lr_schedule="cosine",
+    warmup_steps=100,
+    val_fraction=0.15,
+)
 LEARN_MODEL = dict(dropout=0.0)
 
 
-def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[int, int] | None,
-             seeds: int) -> dict:
+def learning(
+    work: Path, steps: int, episodes: int, length: int, image: tuple[int, int] | None, seeds: int
+) -> dict:
     """Train on synthetic episodes exported as a dataset; loss fall and held-out replay error."""
     helpers = _test_helpers()
     synthetic_episodes, write_recording = helpers.synthetic_episodes, helpers.write_recording
@@ -115,9 +126,12 @@ def learning(work: Path, steps: int, episodes: int, length: int, image: tuple[in
     source = synthetic_episodes(episodes, length, image_size=(96, 128), seed=7)
     write_recording(source, work / "recording")
     export_lerobot(work / "recording", work / "dataset", progress=False, log=lambda m: None)
-    out = {"learn_data": "synthetic episodes written through the project's episode writer + "
-                         "LeRobot exporter (no simulated-robot recording)",
-           "learn_episodes": episodes, "learn_frames_per_episode": length}
+    out = {
+        "learn_data": "synthetic episodes written through the project's episode writer + "
+        "LeRobot exporter (no simulated-robot recording)",
+        "learn_episodes": episodes,
+        "learn_frames_per_episode": length,
+    }
     out.update(learn_over_seeds(work / "dataset", work / "run", steps, image, seeds))
     return out
 
@@ -130,15 +144,17 @@ def data_roughness(dataset: Path) -> float:
     from humdex.policy.act.normalization import compute_stats
 
     eps = load_lerobot_dataset(dataset, image_size=None).episodes
-    stats = compute_stats(np.concatenate([e.states for e in eps]),
-                          np.concatenate([e.actions for e in eps]))
+    stats = compute_stats(
+        np.concatenate([e.states for e in eps]), np.concatenate([e.actions for e in eps])
+    )
     std = np.asarray(stats.action_std)
     rough = [np.abs(e.actions[1:-1] - (e.actions[:-2] + e.actions[2:]) / 2) / std for e in eps]
     return float(np.concatenate(rough).mean())
 
 
-def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int] | None,
-                     seed: int = 0) -> dict:
+def train_and_replay(
+    dataset: Path, run: Path, steps: int, image: tuple[int, int] | None, seed: int = 0
+) -> dict:
     """Train the tiny preset (LEARN_RECIPE) on `dataset`; training-loss fall (total and L1 alone)
     and the held-out episodes' replay L1 against the training-set mean action (same run's
     baseline). `image` None trains the state-only ACT (no camera)."""
@@ -147,10 +163,20 @@ def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int
     from humdex.policy.act.train import TrainConfig, train
 
     model = dict(LEARN_MODEL)
-    model.update({"use_images": False} if image is None else
-                 {"image_height": image[0], "image_width": image[1]})
-    cfg = TrainConfig(dataset=str(dataset), out=str(run), model=model, steps=steps,
-                      val_every=max(steps // 4, 1), seed=seed, **LEARN_RECIPE)
+    model.update(
+        {"use_images": False}
+        if image is None
+        else {"image_height": image[0], "image_width": image[1]}
+    )
+    cfg = TrainConfig(
+        dataset=str(dataset),
+        out=str(run),
+        model=model,
+        steps=steps,
+        val_every=max(steps // 4, 1),
+        seed=seed,
+        **LEARN_RECIPE,
+    )
     t0 = time.perf_counter()
     result = train(cfg)
     train_s = time.perf_counter() - t0
@@ -177,41 +203,57 @@ def train_and_replay(dataset: Path, run: Path, steps: int, image: tuple[int, int
     policy_err = float(np.concatenate(errors).mean())
     base_err = float(np.concatenate(baseline).mean())
     return {
-        "seed": seed, "train_s": round(train_s, 1),
+        "seed": seed,
+        "train_s": round(train_s, 1),
         "train_loss_first": round(statistics.median(total[:k]), 4),
         "train_loss_last": round(statistics.median(total[-k:]), 4),
         "train_loss_fall_x": round(statistics.median(total[:k]) / statistics.median(total[-k:]), 2),
-        "train_loss_fall_from_initial_x": round(statistics.median(total[:10])
-                                                / statistics.median(total[-k:]), 2),
+        "train_loss_fall_from_initial_x": round(
+            statistics.median(total[:10]) / statistics.median(total[-k:]), 2
+        ),
         "train_l1_first": round(statistics.median(l1[:k]), 4),
         "train_l1_initial": round(statistics.median(l1[:10]), 4),
         "train_l1_last": round(statistics.median(l1[-k:]), 4),
         "train_l1_fall_x": round(statistics.median(l1[:k]) / statistics.median(l1[-k:]), 2),
-        "train_l1_fall_from_initial_x": round(statistics.median(l1[:10])
-                                              / statistics.median(l1[-k:]), 2),
+        "train_l1_fall_from_initial_x": round(
+            statistics.median(l1[:10]) / statistics.median(l1[-k:]), 2
+        ),
         "heldout_episodes": len(held),
-        "heldout_l1_policy": round(policy_err, 5), "heldout_l1_mean_baseline": round(base_err, 5),
+        "heldout_l1_policy": round(policy_err, 5),
+        "heldout_l1_mean_baseline": round(base_err, 5),
         "heldout_baseline_over_policy_x": round(base_err / policy_err, 2),
     }
 
 
-def learn_over_seeds(dataset: Path, run: Path, steps: int, image: tuple[int, int] | None,
-                     seeds: int) -> dict:
+def learn_over_seeds(
+    dataset: Path, run: Path, steps: int, image: tuple[int, int] | None, seeds: int
+) -> dict:
     """train_and_replay once per seed (each seed: its own train/held-out split and
     initialisation); seed 0's numbers at the top level, every seed's and the spread below."""
     runs = [train_and_replay(dataset, run / f"seed{s}", steps, image, s) for s in range(seeds)]
-    out = {"learn_preset": "tiny, " + ("state only (no camera)" if image is None
-                                       else f"camera at {image[0]}x{image[1]}"),
-           "learn_recipe": dict(LEARN_RECIPE, **LEARN_MODEL), "learn_steps": steps,
-           "learn_train_s": runs[0]["train_s"]}
+    out = {
+        "learn_preset": "tiny, "
+        + ("state only (no camera)" if image is None else f"camera at {image[0]}x{image[1]}"),
+        "learn_recipe": dict(LEARN_RECIPE, **LEARN_MODEL),
+        "learn_steps": steps,
+        "learn_train_s": runs[0]["train_s"],
+    }
     out.update({k: v for k, v in runs[0].items() if k not in ("seed", "train_s")})
     out["learn_data_roughness_l1"] = round(data_roughness(dataset), 4)
     if seeds > 1:
-        for key in ("train_l1_fall_x", "train_l1_fall_from_initial_x", "train_loss_fall_x",
-                    "heldout_baseline_over_policy_x"):
+        for key in (
+            "train_l1_fall_x",
+            "train_l1_fall_from_initial_x",
+            "train_loss_fall_x",
+            "heldout_baseline_over_policy_x",
+        ):
             values = [r[key] for r in runs]
-            out[f"{key}_over_seeds"] = {"median": round(statistics.median(values), 2),
-                                        "min": min(values), "max": max(values), "all": values}
+            out[f"{key}_over_seeds"] = {
+                "median": round(statistics.median(values), 2),
+                "min": min(values),
+                "max": max(values),
+                "all": values,
+            }
         out["learn_seeds"] = seeds
     return out
 
@@ -219,8 +261,12 @@ def learn_over_seeds(dataset: Path, run: Path, steps: int, image: tuple[int, int
 def _humdex(*args: str, log: Path) -> subprocess.Popen:
     """One `humdex` CLI child, its output to `log` (read back when it fails)."""
     with open(log, "wb") as fh:
-        return subprocess.Popen([sys.executable, "-m", "humdex", *args], stdout=fh,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        return subprocess.Popen(
+            [sys.executable, "-m", "humdex", *args],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
 
 
 def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
@@ -258,47 +304,102 @@ def record_sim_dataset(work: Path, episodes: int, episode_s: float) -> tuple[Pat
     logs = {name: work / f"{name}.log" for name in ("sim", "teleop", "record")}
     children: list[subprocess.Popen] = []
     try:
-        sim = _humdex("sim", "--redis", url, "--camera", "160x120@30", "--camera-endpoint", camera,
-                      "--no-policy", log=logs["sim"])
+        sim = _humdex(
+            "sim",
+            "--redis",
+            url,
+            "--camera",
+            "160x120@30",
+            "--camera-endpoint",
+            camera,
+            "--no-policy",
+            log=logs["sim"],
+        )
         children.append(sim)
         _wait_for(sim, logs["sim"], "serving on", 120)
-        teleop = _humdex("teleop", "--body", "synthetic", "--hands", "synthetic", "--robot", url,
-                         "--follow", log=logs["teleop"])
+        teleop = _humdex(
+            "teleop",
+            "--body",
+            "synthetic",
+            "--hands",
+            "synthetic",
+            "--robot",
+            url,
+            "--follow",
+            log=logs["teleop"],
+        )
         children.append(teleop)
         _wait_for(teleop, logs["teleop"], "following", 120)
         t0 = time.perf_counter()
-        rec = _humdex("record", "--robot-data", "--redis", url, "--camera", camera,
-                      "--out", str(work / "sim_recording"), "--keys", "none", "--quiet",
-                      "--episode-seconds", str(episode_s), "--episodes", str(episodes),
-                      log=logs["record"])
+        rec = _humdex(
+            "record",
+            "--robot-data",
+            "--redis",
+            url,
+            "--camera",
+            camera,
+            "--out",
+            str(work / "sim_recording"),
+            "--keys",
+            "none",
+            "--quiet",
+            "--episode-seconds",
+            str(episode_s),
+            "--episodes",
+            str(episodes),
+            log=logs["record"],
+        )
         children.append(rec)
         rc = rec.wait(episodes * episode_s + 120)
         record_s = time.perf_counter() - t0
         if rc != 0:
-            raise RuntimeError(f"humdex record failed (rc {rc}): "
-                               + logs["record"].read_text(errors="replace")[-300:])
+            raise RuntimeError(
+                f"humdex record failed (rc {rc}): "
+                + logs["record"].read_text(errors="replace")[-300:]
+            )
     finally:
         for proc in reversed(children):
             _stop(proc)
         _stop(redis)
-    export = subprocess.run([sys.executable, "-m", "humdex", "dataset", "export",
-                             str(work / "sim_recording"), "--out", str(work / "sim_dataset"),
-                             "--no-progress"], check=False, capture_output=True, text=True,
-                             timeout=300)
+    export = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "dataset",
+            "export",
+            str(work / "sim_recording"),
+            "--out",
+            str(work / "sim_dataset"),
+            "--no-progress",
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if export.returncode != 0:
         raise RuntimeError(f"humdex dataset export failed: {export.stderr.strip()[-300:]}")
     return work / "sim_dataset", {
         "learn_data": "recorded from the simulated G1 in kinematic mode (--no-policy: joints and "
-                      "root set from the command, low CPU) driven by the synthetic operator "
-                      "(body + hands) over a private redis-server, camera 160x120@30, "
-                      "exported with `humdex dataset export`",
-        "learn_sim_mode": "kinematic", "learn_episodes_requested": episodes, "learn_episode_s": episode_s,
+        "root set from the command, low CPU) driven by the synthetic operator "
+        "(body + hands) over a private redis-server, camera 160x120@30, "
+        "exported with `humdex dataset export`",
+        "learn_sim_mode": "kinematic",
+        "learn_episodes_requested": episodes,
+        "learn_episode_s": episode_s,
         "learn_record_wall_s": round(record_s, 1),
     }
 
 
-def sim_learning(work: Path, steps: int, episodes: int, episode_s: float,
-                 image: tuple[int, int] | None, seeds: int) -> dict:
+def sim_learning(
+    work: Path,
+    steps: int,
+    episodes: int,
+    episode_s: float,
+    image: tuple[int, int] | None,
+    seeds: int,
+) -> dict:
     """The learning target on data recorded from the simulated robot (see record_sim_dataset)."""
     from humdex.policy.act.data import load_lerobot_dataset
 
@@ -323,21 +424,35 @@ def deployment(work: Path, seconds: float, sim_nice: int = 0, realtime: int = 0)
     cfg = act_config("small")
     rng = np.random.default_rng(0)
     idle = np.concatenate([tw.IDLE_COMMAND, np.zeros(40)])
-    stats = compute_stats(rng.normal(size=(64, 71)) * 0.05,
-                          idle + rng.normal(size=(64, 75)) * 0.02)
-    path = save_checkpoint(work / f"small_policy_rt{realtime}",
-                           ACTPolicy(cfg, Normalizer({"robot": stats})))
-    report = deploy(DeployConfig(policy=str(path), robot="sim", seconds=seconds, threads=1,
-                                 start_timeout_s=120, sim_nice=sim_nice,
-                                 realtime_priority=realtime))
+    stats = compute_stats(rng.normal(size=(64, 71)) * 0.05, idle + rng.normal(size=(64, 75)) * 0.02)
+    path = save_checkpoint(
+        work / f"small_policy_rt{realtime}", ACTPolicy(cfg, Normalizer({"robot": stats}))
+    )
+    report = deploy(
+        DeployConfig(
+            policy=str(path),
+            robot="sim",
+            seconds=seconds,
+            threads=1,
+            start_timeout_s=120,
+            sim_nice=sim_nice,
+            realtime_priority=realtime,
+        )
+    )
     out = {f"deploy_{k}": v for k, v in report.items() if k not in ("policy", "embodiment")}
     out["deploy_sim_nice"] = sim_nice
     return out
 
 
 #: What the normal-priority baseline run reports (the same deployment without SCHED_FIFO).
-BASELINE_KEYS = ("period_jitter_ms_p50", "period_jitter_ms_p99", "send_period_jitter_ms_p99",
-                 "start_jitter_ms_p99", "missed_deadlines", "inference_ms_p50")
+BASELINE_KEYS = (
+    "period_jitter_ms_p50",
+    "period_jitter_ms_p99",
+    "send_period_jitter_ms_p99",
+    "start_jitter_ms_p99",
+    "missed_deadlines",
+    "inference_ms_p50",
+)
 
 
 def deployments(work: Path, seconds: float, realtime: int) -> dict:
@@ -376,29 +491,53 @@ def main() -> int:
     parser.add_argument("--skip-full", action="store_true", help="skip the 480x640 config")
     parser.add_argument("--learn-steps", type=int, default=None)
     parser.add_argument("--deploy-seconds", type=float, default=None)
-    parser.add_argument("--sim-data", action="store_true",
-                        help="learn on episodes recorded from the simulated robot (sim + synthetic "
-                             "teleop + recorder + export) instead of synthetic episodes")
-    parser.add_argument("--sim-episodes", type=int, default=20,
-                        help="20 x 4 s covers the synthetic operator's 31.5 s program 2.5 times, "
-                             "so a held-out episode's motion also occurs in training")
+    parser.add_argument(
+        "--sim-data",
+        action="store_true",
+        help="learn on episodes recorded from the simulated robot (sim + synthetic "
+        "teleop + recorder + export) instead of synthetic episodes",
+    )
+    parser.add_argument(
+        "--sim-episodes",
+        type=int,
+        default=20,
+        help="20 x 4 s covers the synthetic operator's 31.5 s program 2.5 times, "
+        "so a held-out episode's motion also occurs in training",
+    )
     parser.add_argument("--sim-episode-seconds", type=float, default=4.0)
-    parser.add_argument("--seeds", type=int, default=None,
-                        help="learning runs, each its own split and initialisation "
-                             "(default 3 with --sim-data, 1 on the synthetic episodes)")
-    parser.add_argument("--learn-camera", action="store_true",
-                        help="--sim-data: train with the head camera at 32x32 too (~14x slower "
-                             "per step here; it changed neither train nor val L1 measurably)")
-    parser.add_argument("--realtime-priority", type=int, default=50,
-                        help="SCHED_FIFO priority of the deployment (0: normal scheduling only)")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="learning runs, each its own split and initialisation "
+        "(default 3 with --sim-data, 1 on the synthetic episodes)",
+    )
+    parser.add_argument(
+        "--learn-camera",
+        action="store_true",
+        help="--sim-data: train with the head camera at 32x32 too (~14x slower "
+        "per step here; it changed neither train nor val L1 measurably)",
+    )
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=50,
+        help="SCHED_FIFO priority of the deployment (0: normal scheduling only)",
+    )
     args = parser.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(1)  # the learning runs and the step times: one core, as the others share
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    out: dict = {"bench": "policy", "device": "cpu", "torch_threads": 1,
-                 "load_average_at_start": round(load, 2) if load is not None else None,
-                 "gpu": "none available here (CPU only)" if not torch.cuda.is_available()
-                 else torch.cuda.get_device_name(0), "cpu_count": os.cpu_count()}
+    out: dict = {
+        "bench": "policy",
+        "device": "cpu",
+        "torch_threads": 1,
+        "load_average_at_start": round(load, 2) if load is not None else None,
+        "gpu": "none available here (CPU only)"
+        if not torch.cuda.is_available()
+        else torch.cuda.get_device_name(0),
+        "cpu_count": os.cpu_count(),
+    }
     small = step_times("small", 3 if args.quick else 6)[1:]
     out["small_step_s_median"] = round(statistics.median(small), 3)
     out["small_train_steps_per_s"] = round(1 / statistics.median(small), 3)
@@ -413,14 +552,34 @@ def main() -> int:
             # 2400 recorded frames: at batch 16 the tiny preset's L1 still fell up to ~4000 steps
             # (0.143 at 1000, 0.107 at 2000, 0.090 at 4000); at batch 64, 3000 steps reach 0.076
             steps = args.learn_steps or (100 if args.quick else 3000)
-            out.update(sim_learning(work, steps, args.sim_episodes, args.sim_episode_seconds,
-                                    image=(32, 32) if args.learn_camera else None, seeds=seeds))
+            out.update(
+                sim_learning(
+                    work,
+                    steps,
+                    args.sim_episodes,
+                    args.sim_episode_seconds,
+                    image=(32, 32) if args.learn_camera else None,
+                    seeds=seeds,
+                )
+            )
         else:  # the synthetic task shows its goal only in the image: keep the camera
             steps = args.learn_steps or (60 if args.quick else 300)
-            out.update(learning(work, steps, episodes=8 if args.quick else 14, length=60,
-                                image=(32, 32), seeds=seeds))
-        out.update(deployments(work, args.deploy_seconds or (5 if args.quick else 20),
-                               args.realtime_priority))
+            out.update(
+                learning(
+                    work,
+                    steps,
+                    episodes=8 if args.quick else 14,
+                    length=60,
+                    image=(32, 32),
+                    seeds=seeds,
+                )
+            )
+        out.update(
+            deployments(
+                work, args.deploy_seconds or (5 if args.quick else 20), args.realtime_priority
+            )
+        )
+
     def judged(key: str) -> float:  # the median over seeds where there are several
         return out.get(f"{key}_over_seeds", {}).get("median", out[key])
 

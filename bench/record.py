@@ -109,9 +109,26 @@ def proc_rss_mb(pid: int) -> float:
 
 
 def record_cmd(redis_url, endpoint, out, seconds, episodes) -> list[str]:
-    return [sys.executable, "-m", "humdex", "record", "--robot-data", "--redis", redis_url,
-            "--camera", endpoint, "--out", str(out), "--task", "bench", "--quiet",
-            "--episode-seconds", str(seconds), "--episodes", str(episodes)]
+    return [
+        sys.executable,
+        "-m",
+        "humdex",
+        "record",
+        "--robot-data",
+        "--redis",
+        redis_url,
+        "--camera",
+        endpoint,
+        "--out",
+        str(out),
+        "--task",
+        "bench",
+        "--quiet",
+        "--episode-seconds",
+        str(seconds),
+        "--episodes",
+        str(episodes),
+    ]
 
 
 def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) -> dict:
@@ -119,16 +136,21 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
 
     out = work / "rec"
     seconds = minutes * 60
-    child = subprocess.Popen(record_cmd(redis_url, endpoint, out, seconds, 1),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    child = subprocess.Popen(
+        record_cmd(redis_url, endpoint, out, seconds, 1),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:  # the recorder never outlives the bench (a stuck start, an interrupt)
         journal = out / "episode_0000" / "frames.jsonl"
         waited = time.monotonic()
         while not journal.exists() and child.poll() is None:
             if time.monotonic() - waited > 120:
                 child.kill()
-                raise SystemExit("the recorder did not start an episode within 120 s "
-                                 f"(no camera or bus data?): {child.stderr.read().decode()[-300:]}")
+                raise SystemExit(
+                    "the recorder did not start an episode within 120 s "
+                    f"(no camera or bus data?): {child.stderr.read().decode()[-300:]}"
+                )
             time.sleep(0.01)
         cpu0, t0 = proc_cpu_s(child.pid), time.monotonic()
         rss = []
@@ -162,7 +184,8 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
     shutil.rmtree(out)
     return {
         "record_minutes": minutes,
-        "frames": len(ep), "frames_expected": round(seconds * 30),
+        "frames": len(ep),
+        "frames_expected": round(seconds * 30),
         "dropped_ticks": info["dropped_ticks"],
         "duplicated_images": int(((np.diff(seqs) == 0) & ~stalled[1:]).sum()),
         "skipped_images": int((np.diff(seqs) > 1).sum()),
@@ -171,12 +194,14 @@ def bench_recorder(work: Path, redis_url: str, endpoint: str, minutes: float) ->
         "tick_latency_p99_ms": info["jitter_p99_ms"],
         "tick_latency_is": info["jitter_is"],
         "record_interval_dev_p99_ms": round(float(np.percentile(interval_dev, 99)), 3),
-        "slot_interval_dev_max_ms": round(float(np.abs(
-            np.diff(ep.stamps("t_slot_mono_ms")) - period).max()), 3),
+        "slot_interval_dev_max_ms": round(
+            float(np.abs(np.diff(ep.stamps("t_slot_mono_ms")) - period).max()), 3
+        ),
         "camera_arrival_interval_dev_p99_ms": round(float(np.percentile(arrival_dev, 99)), 3),
         "camera_arrival_gaps_over_1_75_periods": int((np.diff(arrivals) > 1.75 * period).sum()),
-        "record_minus_arrival_p99_ms": round(float(np.percentile(
-            ep.stamps("t_record_mono_ms")[~stalled] - arrivals, 99)), 3),
+        "record_minus_arrival_p99_ms": round(
+            float(np.percentile(ep.stamps("t_record_mono_ms")[~stalled] - arrivals, 99)), 3
+        ),
         "recorder_cpu_pct_one_core": round(100 * (cpu1 - cpu0) / (t1 - t0), 1) if t1 else None,
         "rss_mb_first_half_median": round(float(np.median(half)), 1) if half else None,
         "rss_mb_second_half_median": round(float(np.median(second)), 1) if second else None,
@@ -192,15 +217,29 @@ def synth_recording(root: Path, episodes: int, seconds: float) -> int:
     n = int(seconds * 30)
     rng = np.random.default_rng(1)
     for e in range(episodes):
-        w = EpisodeWriter(root / episode_name(e), {"fps": 30, "task": "bench", "mode": "robot",
-                                                   "image": {"width": W, "height": H, "fps": 30}},
-                          fsync_every=10**9)
+        w = EpisodeWriter(
+            root / episode_name(e),
+            {
+                "fps": 30,
+                "task": "bench",
+                "mode": "robot",
+                "image": {"width": W, "height": H, "fps": 30},
+            },
+            fsync_every=10**9,
+        )
         for i in range(n):
             v = rng.normal(size=150).round(4).tolist()
-            w.add_frame({"state_body": v[:34], "action_body": v[34:69],
-                         "state_wuji_hand_left": v[69:89], "state_wuji_hand_right": v[89:109],
-                         "action_wuji_qpos_target_left": v[109:129],
-                         "action_wuji_qpos_target_right": v[129:149]}, pool[(i + e) % len(pool)])
+            w.add_frame(
+                {
+                    "state_body": v[:34],
+                    "action_body": v[34:69],
+                    "state_wuji_hand_left": v[69:89],
+                    "state_wuji_hand_right": v[89:109],
+                    "action_wuji_qpos_target_left": v[109:129],
+                    "action_wuji_qpos_target_right": v[129:149],
+                },
+                pool[(i + e) % len(pool)],
+            )
         w.close()
     return episodes * n
 
@@ -245,7 +284,9 @@ def bench_export(work: Path, episodes: int, seconds: float) -> dict:
     shutil.rmtree(rec)
     shutil.rmtree(ds_dir)
     return {
-        "export_episodes": episodes, "export_seconds": seconds, "export_frames": frames,
+        "export_episodes": episodes,
+        "export_seconds": seconds,
+        "export_frames": frames,
         "export_fps": round(export_fps, 1),
         "baseline_jpeg_decode_fps": round(jpeg_fps, 1),
         "export_vs_jpeg_decode": round(export_fps / jpeg_fps, 3),
@@ -265,8 +306,11 @@ def bench_kills(work: Path, redis_url: str, endpoint: str, runs: int) -> dict:
     rng = random.Random(0)
     complete_ok = repaired = marked = failures = 0
     for _ in range(runs):
-        child = subprocess.Popen(record_cmd(redis_url, endpoint, out, 0.7, 1000),
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        child = subprocess.Popen(
+            record_cmd(redis_url, endpoint, out, 0.7, 1000),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         while not out.exists() and child.poll() is None:
             time.sleep(0.01)
         time.sleep(rng.uniform(0.3, 2.5))
@@ -288,10 +332,13 @@ def bench_kills(work: Path, redis_url: str, endpoint: str, runs: int) -> dict:
                 except Exception:  # noqa: BLE001 - count, the JSON line reports it
                     failures += 1
     shutil.rmtree(out, ignore_errors=True)
-    return {"kill_runs": runs, "kill_complete_episodes_loaded": complete_ok,
-            "kill_interrupted_repaired": repaired, "kill_interrupted_marked": marked,
-            "kill_load_failures": failures}
-
+    return {
+        "kill_runs": runs,
+        "kill_complete_episodes_loaded": complete_ok,
+        "kill_interrupted_repaired": repaired,
+        "kill_interrupted_marked": marked,
+        "kill_load_failures": failures,
+    }
 
 
 # Runs inside the LeRobot interpreter: loads the export with LeRobot's own dataset class.
@@ -334,24 +381,40 @@ def bench_lerobot(work: Path, python: str, backend: str) -> dict:
             info["data_files_size_in_mb"] = info["video_files_size_in_mb"] = 1
             info_path.write_text(json.dumps(info))
         npz = work / f"compat_{name}.npz"
-        res = subprocess.run([python, str(script), str(ds_dir), str(npz), backend],
-                             capture_output=True, text=True, timeout=600)
+        res = subprocess.run(
+            [python, str(script), str(ds_dir), str(npz), backend],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         if res.returncode != 0:
             out[f"lerobot_{name}_loads"] = False
             out[f"lerobot_{name}_error"] = res.stderr.strip().splitlines()[-1:] or ["(no output)"]
             continue
         got, ours = np.load(npz), LeRobotDataset(ds_dir)
         items = [ours[i] for i in range(len(ours))]
-        diff = {key: float(np.abs(got[arr].astype(float) - np.stack([it[key] for it in items])).max())
-                for arr, key in (("state", "observation.state"), ("action", "action"),
-                                 ("image", "observation.images.ego"))}
-        same_index = all((got["episode"][i], got["frame"][i]) == (it["episode_index"], it["frame_index"])
-                         for i, it in enumerate(items))
-        out.update({f"lerobot_{name}_loads": True,
-                    f"lerobot_{name}_episodes": int(got["episodes"]),
-                    f"lerobot_{name}_same_indices": same_index,
-                    f"lerobot_{name}_warned_unknown_fields": "Unknown fields in DatasetInfo" in res.stderr,
-                    **{f"lerobot_{name}_max_diff_{k.split('.')[-1]}": v for k, v in diff.items()}})
+        diff = {
+            key: float(np.abs(got[arr].astype(float) - np.stack([it[key] for it in items])).max())
+            for arr, key in (
+                ("state", "observation.state"),
+                ("action", "action"),
+                ("image", "observation.images.ego"),
+            )
+        }
+        same_index = all(
+            (got["episode"][i], got["frame"][i]) == (it["episode_index"], it["frame_index"])
+            for i, it in enumerate(items)
+        )
+        out.update(
+            {
+                f"lerobot_{name}_loads": True,
+                f"lerobot_{name}_episodes": int(got["episodes"]),
+                f"lerobot_{name}_same_indices": same_index,
+                f"lerobot_{name}_warned_unknown_fields": "Unknown fields in DatasetInfo"
+                in res.stderr,
+                **{f"lerobot_{name}_max_diff_{k.split('.')[-1]}": v for k, v in diff.items()},
+            }
+        )
     return out
 
 
@@ -362,13 +425,21 @@ def main() -> None:
     parser.add_argument("--export-seconds", type=float, default=30.0)
     parser.add_argument("--kills", type=int, default=20)
     parser.add_argument("--sim", action="store_true", help="publish with `humdex sim`")
-    parser.add_argument("--publisher-priority", type=int, default=20, metavar="N",
-                        help="SCHED_FIFO priority of the synthetic publisher, the stand-in for a "
-                             "camera's hardware clock (0: normal scheduling; needs root or "
-                             "CAP_SYS_NICE, reported as publisher_sched_fifo)")
-    parser.add_argument("--lerobot-python", metavar="PYTHON",
-                        help="also load exports with LeRobot itself: the interpreter of a separate "
-                             "environment with `lerobot[dataset]` (Python >= 3.12)")
+    parser.add_argument(
+        "--publisher-priority",
+        type=int,
+        default=20,
+        metavar="N",
+        help="SCHED_FIFO priority of the synthetic publisher, the stand-in for a "
+        "camera's hardware clock (0: normal scheduling; needs root or "
+        "CAP_SYS_NICE, reported as publisher_sched_fifo)",
+    )
+    parser.add_argument(
+        "--lerobot-python",
+        metavar="PYTHON",
+        help="also load exports with LeRobot itself: the interpreter of a separate "
+        "environment with `lerobot[dataset]` (Python >= 3.12)",
+    )
     parser.add_argument("--lerobot-backend", default="pyav", choices=["pyav", "torchcodec"])
     parser.add_argument("--role", default="bench", help=argparse.SUPPRESS)
     parser.add_argument("--redis", help=argparse.SUPPRESS)
@@ -382,16 +453,37 @@ def main() -> None:
     redis, redis_url = start_redis(work)
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     if args.sim:
-        pub_cmd = [sys.executable, "-m", "humdex", "sim", "--redis", redis_url, "--camera",
-                   f"{W}x{H}@30", "--camera-endpoint", endpoint]
+        pub_cmd = [
+            sys.executable,
+            "-m",
+            "humdex",
+            "sim",
+            "--redis",
+            redis_url,
+            "--camera",
+            f"{W}x{H}@30",
+            "--camera-endpoint",
+            endpoint,
+        ]
     else:
-        pub_cmd = [sys.executable, __file__, "--role", "publisher", "--redis", redis_url,
-                   "--endpoint", endpoint]
+        pub_cmd = [
+            sys.executable,
+            __file__,
+            "--role",
+            "publisher",
+            "--redis",
+            redis_url,
+            "--endpoint",
+            endpoint,
+        ]
     pub = subprocess.Popen(pub_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     operator = None
     if args.sim:  # the sim publishes state and camera; the operator's commands come from here
-        operator = subprocess.Popen([sys.executable, __file__, "--role", "publisher", "--redis",
-                                     redis_url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        operator = subprocess.Popen(
+            [sys.executable, __file__, "--role", "publisher", "--redis", redis_url],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
     result = {"bench": "record", "publisher": "humdex sim" if args.sim else "synthetic"}
     if not args.sim:  # a hardware camera keeps its clock; the stand-in process should too
         from humdex.realtime import set_fifo

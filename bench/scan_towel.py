@@ -30,8 +30,11 @@ def main() -> None:
     from humdex.tasks.collect import collect
 
     attempts = 2 if args.quick else args.attempts
-    out: dict = {"bench": "scan_towel", "attempts": attempts,
-                 "note": "2-core machine shared with other work: timings are noisy"}
+    out: dict = {
+        "bench": "scan_towel",
+        "attempts": attempts,
+        "note": "2-core machine shared with other work: timings are noisy",
+    }
     with_towel = sim_speed(get_task("hang_towel"), 5.0, None)
     without = sim_speed(get_task("hanger_stabilization"), 5.0, None)
     out["hang_towel_headless_x"] = with_towel
@@ -40,7 +43,9 @@ def main() -> None:
     if not args.speed_only:
         for name in ("scan_pack", "hang_towel"):
             results, fig = collect(get_task(name), "seen", range(attempts))
-            fig["stack_real_time_factor"] = round(sum(r.outcome.time_s for r in results) / fig["wall_s"], 2)
+            fig["stack_real_time_factor"] = round(
+                sum(r.outcome.time_s for r in results) / fig["wall_s"], 2
+            )
             out[name] = fig
             print(f"{name}: {fig['successes']}/{fig['attempts']}", file=sys.stderr, flush=True)
     print(json.dumps(out))

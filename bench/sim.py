@@ -70,12 +70,21 @@ def previous_config(robot):
     return robot
 
 
-def make_robot(previous: bool = False, hands: bool = True, wrist_gains: str = "auto",
-               hand_mass_scale: float = 1.0):
+def make_robot(
+    previous: bool = False,
+    hands: bool = True,
+    wrist_gains: str = "auto",
+    hand_mass_scale: float = 1.0,
+):
     from humdex.robots.sim import SimRobot
 
-    robot = SimRobot(mode="policy", hands=hands, camera=False, pd="python" if previous else "native",
-                     wrist_gains=wrist_gains)
+    robot = SimRobot(
+        mode="policy",
+        hands=hands,
+        camera=False,
+        pd="python" if previous else "native",
+        wrist_gains=wrist_gains,
+    )
     if hand_mass_scale != 1.0:
         scale_hand_mass(robot, hand_mass_scale)
     return previous_config(robot) if previous else robot
@@ -108,7 +117,9 @@ def twist2_model(xml: Path):
     import humdex.robots.g1_model as g1_model
 
     original = g1_model.load_g1_sim_model
-    g1_model.load_g1_sim_model = lambda hands=False, camera=False: mujoco.MjModel.from_xml_path(str(xml))
+    g1_model.load_g1_sim_model = lambda hands=False, camera=False: mujoco.MjModel.from_xml_path(
+        str(xml)
+    )
     try:
         yield
     finally:
@@ -122,16 +133,21 @@ def motion_files(directory: Path | None) -> list[Path]:
     return sorted(Path(directory).glob("*.npz"))
 
 
-def bench_tracking(seconds: float, previous: bool = False, motions: list[Path] | None = None, **robot) -> dict:
+def bench_tracking(
+    seconds: float, previous: bool = False, motions: list[Path] | None = None, **robot
+) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.robots.replay import replay
 
     out = {}
     for path in motions or motion_files(None):
         report = replay(make_robot(previous, **robot), InProcessBus(), path, seconds=seconds)
-        out[path.stem] = {"fell": report.fell, "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
-                          "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
-                          "seconds": report.seconds}
+        out[path.stem] = {
+            "fell": report.fell,
+            "mean_joint_error_rad": round(report.mean_joint_error_rad, 4),
+            "mean_root_z_error_m": round(report.mean_root_z_error_m, 4),
+            "seconds": report.seconds,
+        }
     return out
 
 
@@ -176,7 +192,9 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
         "redis": loop_chunk(SimLoop(redis_robot, RedisBus.from_url(url))),
         "inprocess": loop_chunk(SimLoop(make_robot(), InProcessBus())),
         "redis_unchained": loop_chunk(SimLoop(make_robot(), RedisBus.from_url(url)), chained=False),
-        "redis_previous": loop_chunk(SimLoop(make_robot(previous=True), RedisBus.from_url(url)), chained=False),
+        "redis_previous": loop_chunk(
+            SimLoop(make_robot(previous=True), RedisBus.from_url(url)), chained=False
+        ),
     }
     wall = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
@@ -194,21 +212,25 @@ def bench_headless(url: str, seconds: float, chunk_s: float = 0.5) -> dict:
     rtf = {name: chunk_s / float(np.median(v)) for name, v in wall.items()}
     cpu_rtf = {name: chunk_s / float(np.median(v)) for name, v in cpu.items()}
     policy = np.array(redis_robot.policy_ms)
-    return {"headless_fast_rtf": round(rtf["redis"], 2), "headless_fast_cpu_rtf": round(cpu_rtf["redis"], 2),
-            "bare_policy_loop_rtf": round(rtf["bare"], 2), "bare_policy_loop_cpu_rtf": round(cpu_rtf["bare"], 2),
-            "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
-            "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
-            "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
-            "unchained_ticks_headless_fast_rtf": round(rtf["redis_unchained"], 2),
-            "unchained_ticks_headless_fast_cpu_rtf": round(cpu_rtf["redis_unchained"], 2),
-            "chained_ticks_speedup": round(rtf["redis"] / rtf["redis_unchained"], 3),
-            "chained_ticks_cpu_speedup": round(cpu_rtf["redis"] / cpu_rtf["redis_unchained"], 3),
-            "previous_config_headless_fast_rtf": round(rtf["redis_previous"], 2),
-            "previous_config_headless_fast_cpu_rtf": round(cpu_rtf["redis_previous"], 2),
-            "speedup_vs_previous_config": round(rtf["redis"] / rtf["redis_previous"], 3),
-            "cpu_speedup_vs_previous_config": round(cpu_rtf["redis"] / cpu_rtf["redis_previous"], 3),
-            "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
-            "policy_ms_p99": round(float(np.percentile(policy, 99)), 3)}
+    return {
+        "headless_fast_rtf": round(rtf["redis"], 2),
+        "headless_fast_cpu_rtf": round(cpu_rtf["redis"], 2),
+        "bare_policy_loop_rtf": round(rtf["bare"], 2),
+        "bare_policy_loop_cpu_rtf": round(cpu_rtf["bare"], 2),
+        "headless_vs_bare_ratio": round(rtf["redis"] / rtf["bare"], 3),
+        "headless_fast_inprocess_bus_rtf": round(rtf["inprocess"], 2),
+        "headless_fast_inprocess_bus_cpu_rtf": round(cpu_rtf["inprocess"], 2),
+        "unchained_ticks_headless_fast_rtf": round(rtf["redis_unchained"], 2),
+        "unchained_ticks_headless_fast_cpu_rtf": round(cpu_rtf["redis_unchained"], 2),
+        "chained_ticks_speedup": round(rtf["redis"] / rtf["redis_unchained"], 3),
+        "chained_ticks_cpu_speedup": round(cpu_rtf["redis"] / cpu_rtf["redis_unchained"], 3),
+        "previous_config_headless_fast_rtf": round(rtf["redis_previous"], 2),
+        "previous_config_headless_fast_cpu_rtf": round(cpu_rtf["redis_previous"], 2),
+        "speedup_vs_previous_config": round(rtf["redis"] / rtf["redis_previous"], 3),
+        "cpu_speedup_vs_previous_config": round(cpu_rtf["redis"] / cpu_rtf["redis_previous"], 3),
+        "policy_ms_p50": round(float(np.percentile(policy, 50)), 3),
+        "policy_ms_p99": round(float(np.percentile(policy, 99)), 3),
+    }
 
 
 def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -> dict:
@@ -238,9 +260,12 @@ def bench_camera(url: str, resolutions: list[tuple[int, int]], seconds: float) -
         stream.close()
         sub.close()
         rate = (len(received) - 1) / (received[-1] - received[0]) if len(received) > 1 else 0.0
-        out[f"{w}x{h}"] = {"received_hz": round(rate, 1), "render_ms": round(cam["camera_render_ms"], 1),
-                           "encode_ms": round(cam["camera_encode_ms"], 1),
-                           "physics_rtf_while_streaming": round(stats.sim_s / stats.wall_s, 3)}
+        out[f"{w}x{h}"] = {
+            "received_hz": round(rate, 1),
+            "render_ms": round(cam["camera_render_ms"], 1),
+            "encode_ms": round(cam["camera_encode_ms"], 1),
+            "physics_rtf_while_streaming": round(stats.sim_s / stats.wall_s, 3),
+        }
         loop.stats = type(loop.stats)()
     keeps = [r for r, v in out.items() if v["received_hz"] >= 28.5]
     return {"camera": out, "camera_keeps_30hz": keeps}
@@ -277,27 +302,51 @@ def bench_roundtrip(url: str, ticks: int) -> dict:
         applied += int(state is not None and robot.body_command[6 + 18] == cmd[6 + 18])
     total, step = np.array(total[10:]), np.array(step_ms[10:])
     bus = total - step
-    return {"redis_roundtrip_ms_p50": round(float(np.percentile(bus, 50)), 3),
-            "redis_roundtrip_ms_p99": round(float(np.percentile(bus, 99)), 3),
-            "tick_with_physics_roundtrip_ms_p50": round(float(np.percentile(total, 50)), 3),
-            "tick_with_physics_roundtrip_ms_p99": round(float(np.percentile(total, 99)), 3),
-            "redis_roundtrip_applied_fraction": applied / ticks}
+    return {
+        "redis_roundtrip_ms_p50": round(float(np.percentile(bus, 50)), 3),
+        "redis_roundtrip_ms_p99": round(float(np.percentile(bus, 99)), 3),
+        "tick_with_physics_roundtrip_ms_p50": round(float(np.percentile(total, 50)), 3),
+        "tick_with_physics_roundtrip_ms_p99": round(float(np.percentile(total, 99)), 3),
+        "redis_roundtrip_applied_fraction": applied / ticks,
+    }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of the bench)")
-    parser.add_argument("--only", choices=SECTIONS, action="append",
-                        help="run only this section (repeatable); default: all")
-    parser.add_argument("--motions", type=Path, default=None,
-                        help="track every .npz reference motion in this folder (default: the three shared ones)")
-    parser.add_argument("--hands-ablation", action="store_true",
-                        help="also track each motion without hands, with the sim wrist gains and with 1%% hand mass")
-    parser.add_argument("--twist2-model", type=Path, default=None, metavar="CHECKOUT",
-                        help="also track on TWIST2's own sim2sim model from this local TWIST2 checkout")
-    parser.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
-                        help="pin the bench and its redis-server to one core (default: the project's "
-                             "'one core of this machine'; on a loaded machine this can be slower)")
+    parser.add_argument(
+        "--quick", action="store_true", help="shorter runs (a smoke test of the bench)"
+    )
+    parser.add_argument(
+        "--only",
+        choices=SECTIONS,
+        action="append",
+        help="run only this section (repeatable); default: all",
+    )
+    parser.add_argument(
+        "--motions",
+        type=Path,
+        default=None,
+        help="track every .npz reference motion in this folder (default: the three shared ones)",
+    )
+    parser.add_argument(
+        "--hands-ablation",
+        action="store_true",
+        help="also track each motion without hands, with the sim wrist gains and with 1%% hand mass",
+    )
+    parser.add_argument(
+        "--twist2-model",
+        type=Path,
+        default=None,
+        metavar="CHECKOUT",
+        help="also track on TWIST2's own sim2sim model from this local TWIST2 checkout",
+    )
+    parser.add_argument(
+        "--pin",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="pin the bench and its redis-server to one core (default: the project's "
+        "'one core of this machine'; on a loaded machine this can be slower)",
+    )
     args = parser.parse_args()
     sections = args.only or SECTIONS
     twist2_xml = None
@@ -313,26 +362,35 @@ def main() -> int:
     workdir = tempfile.mkdtemp(prefix="humdex-bench-")
     redis_proc, url = start_redis(workdir)
     try:
-        result = {"bench": "sim", "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering",
-                  "bench_nice": os.getpriority(os.PRIO_PROCESS, 0),
-                  "redis_server_nice": os.getpriority(os.PRIO_PROCESS, redis_proc.pid),
-                  "load_average_1min_start": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count(),
-                  "pinned_core": pinned_core}
+        result = {
+            "bench": "sim",
+            "machine_note": "CPU only, MuJoCo EGL/llvmpipe rendering",
+            "bench_nice": os.getpriority(os.PRIO_PROCESS, 0),
+            "redis_server_nice": os.getpriority(os.PRIO_PROCESS, redis_proc.pid),
+            "load_average_1min_start": round(os.getloadavg()[0], 2),
+            "cpu_count": os.cpu_count(),
+            "pinned_core": pinned_core,
+        }
         tracking_s = 5.0 if args.quick else 20.0
         if "tracking" in sections:
             motions = motion_files(args.motions)
             result["tracking"] = bench_tracking(tracking_s, motions=motions)
             if args.hands_ablation:
-                result["tracking_hands"] = {name: bench_tracking(tracking_s, motions=motions, **variant)
-                                            for name, variant in HAND_VARIANTS.items()}
+                result["tracking_hands"] = {
+                    name: bench_tracking(tracking_s, motions=motions, **variant)
+                    for name, variant in HAND_VARIANTS.items()
+                }
             else:
-                result["tracking_previous_config"] = bench_tracking(tracking_s, previous=True, motions=motions)
+                result["tracking_previous_config"] = bench_tracking(
+                    tracking_s, previous=True, motions=motions
+                )
             if twist2_xml is not None:
                 with twist2_model(twist2_xml):
                     theirs = bench_tracking(tracking_s, motions=motions, hands=False)
                 result["tracking_twist2_model"] = {
                     "twist2_sim2sim_xml": theirs,
-                    "humdex_no_hands": bench_tracking(tracking_s, motions=motions, hands=False)}
+                    "humdex_no_hands": bench_tracking(tracking_s, motions=motions, hands=False),
+                }
         if "headless" in sections:
             result.update(bench_headless(url, 3.0 if args.quick else 10.0))
         if "camera" in sections:

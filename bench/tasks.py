@@ -57,9 +57,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--attempts", type=int, default=30)
     ap.add_argument("--quick", action="store_true", help="3 attempts, seen variant only")
-    ap.add_argument("--variant-attempts", type=int, help="attempts of the other PickBread variants (default --attempts)")
-    ap.add_argument("--tasks", default="pick_bread,place_basket,open_door",
-                    help="comma-separated task names (default: the three tasks of part I)")
+    ap.add_argument(
+        "--variant-attempts",
+        type=int,
+        help="attempts of the other PickBread variants (default --attempts)",
+    )
+    ap.add_argument(
+        "--tasks",
+        default="pick_bread,place_basket,open_door",
+        help="comma-separated task names (default: the three tasks of part I)",
+    )
     args = ap.parse_args()
     import os
 
@@ -68,14 +75,26 @@ def main() -> None:
     from humdex.tasks.collect import collect
 
     attempts = 3 if args.quick else args.attempts
-    out: dict = {"bench": "tasks", "attempts": attempts, "cores": os.cpu_count(),
-                 "load_average_1min": round(os.getloadavg()[0], 2)}
+    out: dict = {
+        "bench": "tasks",
+        "attempts": attempts,
+        "cores": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
+    }
     for name in args.tasks.split(","):
         task = get_task(name)
-        variants = ["seen"] if (args.quick or name != "pick_bread") else ["seen", "position", "object", "background"]
+        variants = (
+            ["seen"]
+            if (args.quick or name != "pick_bread")
+            else ["seen", "position", "object", "background"]
+        )
         row = {}
         for variant in variants:
-            n = attempts if variant == "seen" or args.variant_attempts is None else args.variant_attempts
+            n = (
+                attempts
+                if variant == "seen" or args.variant_attempts is None
+                else args.variant_attempts
+            )
             try:
                 results, fig = collect(task, variant, range(SEED0, SEED0 + n))
             except HumdexError as exc:  # a task whose scripted operator is not written yet
@@ -84,7 +103,11 @@ def main() -> None:
             sim_s = sum(r.outcome.time_s for r in results)
             fig["stack_real_time_factor"] = round(sim_s / fig["wall_s"], 2)
             row[variant] = fig
-            print(f"{name}/{variant}: {fig['successes']}/{fig['attempts']}", file=sys.stderr, flush=True)
+            print(
+                f"{name}/{variant}: {fig['successes']}/{fig['attempts']}",
+                file=sys.stderr,
+                flush=True,
+            )
         row["sim_speed_headless_x"] = sim_speed(task, 5.0, None)
         row["sim_speed_head_camera_30hz_x"] = sim_speed(task, 5.0, 30.0)
         out[name] = row

@@ -89,8 +89,13 @@ def _hand_stages(method: str = "mlp"):
     return stages, f"{method} (untrained weights: same cost, timing only)"
 
 
-def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None = None,
-               hand_method: str = "mlp", event_driven: bool = True) -> dict:
+def bench_loop(
+    seconds: float,
+    with_retargeting: bool,
+    rt_priority: int | None = None,
+    hand_method: str = "mlp",
+    event_driven: bool = True,
+) -> dict:
     from humdex.bus.inprocess import InProcessBus
     from humdex.mocap.synthetic import SyntheticOperator
     from humdex.realtime import realtime_scheduling
@@ -106,9 +111,19 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
         hands, hands_desc = _hand_stages(hand_method)
     else:
         body, hands, hands_desc = (lambda f: IDLE_BODY), {}, "none"
-    loop = build_loop(op, op.hands, body, hands, InProcessBus(),
-                      LoopConfig(rate_hz=100.0, auto_follow=True, realtime_priority=rt_priority,
-                                 event_driven=event_driven))
+    loop = build_loop(
+        op,
+        op.hands,
+        body,
+        hands,
+        InProcessBus(),
+        LoopConfig(
+            rate_hz=100.0,
+            auto_follow=True,
+            realtime_priority=rt_priority,
+            event_driven=event_driven,
+        ),
+    )
     with realtime_scheduling(rt_priority):  # before the source starts: its thread inherits it
         op.start()
         try:
@@ -116,15 +131,31 @@ def bench_loop(seconds: float, with_retargeting: bool, rt_priority: int | None =
         finally:
             op.stop()
     # for MachineStallProbe.attribute once the probe has stopped (removed before printing)
-    span = (list(loop.stats.missed_events), loop.scheduler.period, loop.stats.started, loop.stats.ended,
-            np.asarray(loop.stats.latency_body_received), np.asarray(loop.stats.latency_body))
-    return {"hands": hands_desc, "event_driven": event_driven, "ticks": s["ticks"],
-            "event_ticks": s["event_ticks"], "rate_hz": s["rate_hz"],
-            "missed_ticks": s["missed_ticks"], "missed_tick_events": s["missed_tick_events"],
-            "_span": span, "jitter_ms": s["jitter_ms"],
-            "latency_ms": s["latency_ms"], "hand_latency_ms": s["hand_latency_ms"],
-            "tick_ms": s["tick_ms"], "phase_ms": s["phase_ms"],
-            "phase_locked": s["phase_locked"], "realtime_priority": s["realtime_priority"]}
+    span = (
+        list(loop.stats.missed_events),
+        loop.scheduler.period,
+        loop.stats.started,
+        loop.stats.ended,
+        np.asarray(loop.stats.latency_body_received),
+        np.asarray(loop.stats.latency_body),
+    )
+    return {
+        "hands": hands_desc,
+        "event_driven": event_driven,
+        "ticks": s["ticks"],
+        "event_ticks": s["event_ticks"],
+        "rate_hz": s["rate_hz"],
+        "missed_ticks": s["missed_ticks"],
+        "missed_tick_events": s["missed_tick_events"],
+        "_span": span,
+        "jitter_ms": s["jitter_ms"],
+        "latency_ms": s["latency_ms"],
+        "hand_latency_ms": s["hand_latency_ms"],
+        "tick_ms": s["tick_ms"],
+        "phase_ms": s["phase_ms"],
+        "phase_locked": s["phase_locked"],
+        "realtime_priority": s["realtime_priority"],
+    }
 
 
 _RECEIVER = """
@@ -161,8 +192,11 @@ def bench_vmc(seconds: float, rate: float) -> dict:
 
     def run(send: bool) -> dict:
         port = free_port(socket.SOCK_DGRAM)
-        proc = subprocess.Popen([sys.executable, "-c", _RECEIVER, str(port), "0.5", str(seconds)],
-                                stdout=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _RECEIVER, str(port), "0.5", str(seconds)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         assert proc.stdout.readline().strip() == "ready"
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         start = time.monotonic()
@@ -180,10 +214,13 @@ def bench_vmc(seconds: float, rate: float) -> dict:
         return out
 
     idle, busy = run(False), run(True)
-    return {"bundles_per_s": round(busy["datagrams"] / seconds, 1), "cpu_pct": round(
-        busy["cpu_pct"], 2), "idle_cpu_pct": round(idle["cpu_pct"], 2),
+    return {
+        "bundles_per_s": round(busy["datagrams"] / seconds, 1),
+        "cpu_pct": round(busy["cpu_pct"], 2),
+        "idle_cpu_pct": round(idle["cpu_pct"], 2),
         "cpu_pct_over_idle": round(busy["cpu_pct"] - idle["cpu_pct"], 2),
-        "malformed": busy["malformed"]}
+        "malformed": busy["malformed"],
+    }
 
 
 def drill_garbage(n: int = 10_000) -> dict:
@@ -215,9 +252,14 @@ def drill_garbage(n: int = 10_000) -> dict:
     tx.close()
     alive = src._thread.is_alive()
     src.stop()
-    return {"sent": n + 1, "seen": src.datagrams, "malformed": src.health.malformed,
-            "frames": src.health.received, "receiver_alive": alive,
-            "good_frame_after": src.latest() is not None}
+    return {
+        "sent": n + 1,
+        "seen": src.datagrams,
+        "malformed": src.health.malformed,
+        "frames": src.health.received,
+        "receiver_alive": alive,
+        "good_frame_after": src.latest() is not None,
+    }
 
 
 def drill_redis(seconds: float = 6.0) -> dict:
@@ -267,10 +309,13 @@ def drill_redis(seconds: float = 6.0) -> dict:
         op.stop()
         injector.join(10)
         holder["server"].kill()
-    return {"rate_hz": s["rate_hz"], "missed_ticks": s["missed_ticks"],
-            "bus_down_reports": s["faults"].get("bus_down", 0),
-            "outage_s": round(events["restart"] - events["kill"], 3),
-            "recovery_s": round(events.get("back", float("inf")) - events["restart"], 3)}
+    return {
+        "rate_hz": s["rate_hz"],
+        "missed_ticks": s["missed_ticks"],
+        "bus_down_reports": s["faults"].get("bus_down", 0),
+        "outage_s": round(events["restart"] - events["kill"], 3),
+        "recovery_s": round(events.get("back", float("inf")) - events["restart"], 3),
+    }
 
 
 def drill_silence() -> dict:
@@ -285,9 +330,15 @@ def drill_silence() -> dict:
     body = BodyStage()
     body.calibrate(op.frame_at(1.0))
     src = ManualSource()
-    loop = TeleopLoop(body_source=src, hand_source=None, body_retarget=body, hand_retarget={},
-                      publish=lambda c: None, joint_limits=g1_joint_limits(),
-                      config=LoopConfig(auto_follow=True))
+    loop = TeleopLoop(
+        body_source=src,
+        hand_source=None,
+        body_retarget=body,
+        hand_retarget={},
+        publish=lambda c: None,
+        joint_limits=g1_joint_limits(),
+        config=LoopConfig(auto_follow=True),
+    )
     silent = (6.0, 8.0)
     modes, steps = [], []
     prev = None
@@ -310,11 +361,13 @@ def drill_silence() -> dict:
     back_at = first("follow", silent[1])
     resume = [s for t, s in steps if back_at <= t < back_at + 1.0]
     limit = loop.config.safety.body_velocity_limit * 0.01
-    return {"hold_after_s": round(hold_at - silent[0] + 0.01, 3),
-            "idle_after_s": round(idle_at - silent[0] + 0.01, 3),
-            "follow_again_after_s": round(back_at - silent[1], 3),
-            "max_joint_step_on_resume_rad": round(max(resume), 4),
-            "velocity_limit_per_tick_rad": limit}
+    return {
+        "hold_after_s": round(hold_at - silent[0] + 0.01, 3),
+        "idle_after_s": round(idle_at - silent[0] + 0.01, 3),
+        "follow_again_after_s": round(back_at - silent[1], 3),
+        "max_joint_step_on_resume_rad": round(max(resume), 4),
+        "velocity_limit_per_tick_rad": limit,
+    }
 
 
 def bench_e2e(seconds: float) -> dict:
@@ -360,8 +413,13 @@ def main() -> None:
     p.add_argument("--vmc-seconds", type=float, default=10.0)
     p.add_argument("--vmc-rate", type=float, default=200.0)
     p.add_argument("--e2e-seconds", type=float, default=20.0)
-    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
-                   help="run the loop thread under SCHED_FIFO priority N (both loop runs)")
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the loop thread under SCHED_FIFO priority N (both loop runs)",
+    )
     p.add_argument("--quick", action="store_true", help="short runs (smoke test)")
     a = p.parse_args()
     if a.quick:
@@ -375,39 +433,62 @@ def main() -> None:
         base = bench_loop(a.baseline_seconds, False, a.realtime_priority)
         full = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp")
         pinch = bench_loop(a.loop_seconds, True, a.realtime_priority, "mlp_pinch")
-        polling = bench_loop(a.baseline_seconds, True, a.realtime_priority, "mlp", event_driven=False)
+        polling = bench_loop(
+            a.baseline_seconds, True, a.realtime_priority, "mlp", event_driven=False
+        )
     for lp in (base, full, pinch, polling):
         lp.update(probe.attribute(*lp.pop("_span")))
     result["loop"] = full
     result["loop_mlp_pinch"] = pinch
-    keep = ("rate_hz", "missed_ticks", "missed_ticks_outside_machine_stalls", "machine_stalls",
-            "jitter_ms", "latency_ms", "latency_ms_outside_machine_stalls", "tick_ms")
+    keep = (
+        "rate_hz",
+        "missed_ticks",
+        "missed_ticks_outside_machine_stalls",
+        "machine_stalls",
+        "jitter_ms",
+        "latency_ms",
+        "latency_ms_outside_machine_stalls",
+        "tick_ms",
+    )
     result["loop_baseline_bare"] = {k: base[k] for k in keep}
     result["loop_polling_mlp"] = {k: polling[k] for k in ("hands", "event_driven", *keep)}
     for lp in (full, pinch):
         lp["jitter_p99_ratio_vs_bare"] = round(
-            lp["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2)
+            lp["jitter_ms"]["p99"] / max(base["jitter_ms"]["p99"], 1e-6), 2
+        )
         lp["latency_p50_ratio_vs_polling"] = round(
-            lp["latency_ms"]["p50"] / max(polling["latency_ms"]["p50"], 1e-6), 2)
+            lp["latency_ms"]["p50"] / max(polling["latency_ms"]["p50"], 1e-6), 2
+        )
     result["vmc"] = _section(bench_vmc, a.vmc_seconds, a.vmc_rate)
-    result["drills"] = {"garbage_datagrams": _section(drill_garbage),
-                        "redis_restart": _section(drill_redis),
-                        "source_silenced_2s": _section(drill_silence)}
+    result["drills"] = {
+        "garbage_datagrams": _section(drill_garbage),
+        "redis_restart": _section(drill_redis),
+        "source_silenced_2s": _section(drill_silence),
+    }
     result["e2e_fast"] = _section(bench_e2e, a.e2e_seconds)
     lp, d = result["loop"], result["drills"]
     result["load_average_1min_end"] = round(os.getloadavg()[0], 2)
     e2e = [v for v in result["e2e_fast"].values() if isinstance(v, dict) and "fell" in v]
     try:
         result["targets"] = _targets(lp, d, result["vmc"], e2e)
-        result["targets_mlp_pinch_loop"] = {k: v for k, v in _targets(
-            result["loop_mlp_pinch"], d, result["vmc"], e2e).items() if k in _LOOP_TARGETS}
+        result["targets_mlp_pinch_loop"] = {
+            k: v
+            for k, v in _targets(result["loop_mlp_pinch"], d, result["vmc"], e2e).items()
+            if k in _LOOP_TARGETS
+        }
     except (KeyError, TypeError) as exc:
         result["targets"] = {"error": f"a section failed: {exc}"}
     print(json.dumps(result))
 
 
-_LOOP_TARGETS = ("jitter_p99_le_1ms", "no_missed_ticks", "no_missed_ticks_outside_machine_stalls",
-                 "latency_p50_le_1.5ms", "latency_p99_le_3ms", "latency_p99_le_3ms_outside_machine_stalls")
+_LOOP_TARGETS = (
+    "jitter_p99_le_1ms",
+    "no_missed_ticks",
+    "no_missed_ticks_outside_machine_stalls",
+    "latency_p50_le_1.5ms",
+    "latency_p99_le_3ms",
+    "latency_p99_le_3ms_outside_machine_stalls",
+)
 
 
 def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
@@ -417,8 +498,10 @@ def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
         "no_missed_ticks_outside_machine_stalls": lp["missed_ticks_outside_machine_stalls"] == 0,
         "latency_p50_le_1.5ms": lp["latency_ms"]["p50"] <= 1.5,
         "latency_p99_le_3ms": lp["latency_ms"]["p99"] <= 3.0,
-        "latency_p99_le_3ms_outside_machine_stalls":
-            lp.get("latency_ms_outside_machine_stalls", {}).get("p99", float("inf")) <= 3.0,
+        "latency_p99_le_3ms_outside_machine_stalls": lp.get(
+            "latency_ms_outside_machine_stalls", {}
+        ).get("p99", float("inf"))
+        <= 3.0,
         "vmc_cpu_lt_5pct": vmc["cpu_pct"] < 5.0,
         "garbage_all_counted": d["garbage_datagrams"]["seen"] == d["garbage_datagrams"]["sent"]
         and d["garbage_datagrams"]["receiver_alive"],
@@ -428,8 +511,8 @@ def _targets(lp: dict, d: dict, vmc: dict, e2e: list) -> dict:
         and d["source_silenced_2s"]["max_joint_step_on_resume_rad"]
         <= d["source_silenced_2s"]["velocity_limit_per_tick_rad"] + 1e-9,
         "e2e_no_fall": all(not v["fell"] for v in e2e),
-        "e2e_joint_error_le_0.1": bool(e2e) and all(
-            (v["joint_tracking_error_rad"]["mean"] or 0) <= 0.1 for v in e2e),
+        "e2e_joint_error_le_0.1": bool(e2e)
+        and all((v["joint_tracking_error_rad"]["mean"] or 0) <= 0.1 for v in e2e),
     }
 
 

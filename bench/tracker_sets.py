@@ -30,9 +30,14 @@ def _operator(seconds: float) -> HumanMotion:
     times = np.arange(0.0, seconds, 0.02)
     frames = [body_pose(t, sk) for t in times]
     rest = sk.fk(np.tile([1.0, 0.0, 0.0, 0.0], (19, 1)), frames[0].positions[0])
-    return HumanMotion(times, np.stack([f.positions for f in frames]),
-                       np.stack([f.quaternions for f in frames]), frames[0].present,
-                       source="synthetic", rest=rest)
+    return HumanMotion(
+        times,
+        np.stack([f.positions for f in frames]),
+        np.stack([f.quaternions for f in frames]),
+        frames[0].present,
+        source="synthetic",
+        rest=rest,
+    )
 
 
 def _errors(truth: HumanMotion, out: HumanMotion) -> dict:
@@ -44,10 +49,13 @@ def _errors(truth: HumanMotion, out: HumanMotion) -> dict:
     ankles = [names.index(j) for j in ("left_ankle", "right_ankle")]
     qw = [JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]]
     dot = np.abs(np.sum(out.quaternions[:, qw] * truth.quaternions[:, qw], -1)).clip(0, 1)
-    return {"joint_cm_mean": 100 * float(e.mean()), "joint_cm_p95": 100 * float(np.percentile(e, 95)),
-            "wrist_cm_mean": 100 * float(e[:, wrists].mean()),
-            "ankle_cm_mean": 100 * float(e[:, ankles].mean()),
-            "wrist_deg_mean": float(np.degrees(2 * np.arccos(dot)).mean())}
+    return {
+        "joint_cm_mean": 100 * float(e.mean()),
+        "joint_cm_p95": 100 * float(np.percentile(e, 95)),
+        "wrist_cm_mean": 100 * float(e[:, wrists].mean()),
+        "ankle_cm_mean": 100 * float(e[:, ankles].mean()),
+        "wrist_deg_mean": float(np.degrees(2 * np.arccos(dot)).mean()),
+    }
 
 
 def main() -> None:
@@ -64,13 +72,24 @@ def main() -> None:
         motion = _operator(20.0 if args.quick else 60.0)
     seeds = 1 if args.quick else args.seeds
     sets = {"full": tuple(TRACKER_SEGMENT), **{str(k): v for k, v in TRACKER_SETS.items()}}
-    out = {"bench": "tracker_sets", "motion": motion.source, "frames": len(motion),
-           "seconds": round(float(motion.timestamps[-1] - motion.timestamps[0]), 2), "seeds": seeds,
-           "defaults": {"drift_deg_per_min": 1.0, "walk_deg_per_sqrt_s": 0.05, "noise_deg": 0.5}}
+    out = {
+        "bench": "tracker_sets",
+        "motion": motion.source,
+        "frames": len(motion),
+        "seconds": round(float(motion.timestamps[-1] - motion.timestamps[0]), 2),
+        "seeds": seeds,
+        "defaults": {"drift_deg_per_min": 1.0, "walk_deg_per_sqrt_s": 0.05, "noise_deg": 0.5},
+    }
     for name, trackers in sets.items():
-        runs = [_errors(motion, TrackerSetModel(trackers, seed=s).apply(motion)) for s in range(seeds)]
-        clean = _errors(motion, TrackerSetModel(trackers, drift_deg_per_min=0, walk_deg_per_sqrt_s=0,
-                                                noise_deg=0).apply(motion))
+        runs = [
+            _errors(motion, TrackerSetModel(trackers, seed=s).apply(motion)) for s in range(seeds)
+        ]
+        clean = _errors(
+            motion,
+            TrackerSetModel(
+                trackers, drift_deg_per_min=0, walk_deg_per_sqrt_s=0, noise_deg=0
+            ).apply(motion),
+        )
         out[name] = {k: round(float(np.mean([r[k] for r in runs])), 2) for k in runs[0]}
         out[name]["no_imu_faults"] = {k: round(v, 2) for k, v in clean.items()}
     print(json.dumps(out))

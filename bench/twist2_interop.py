@@ -45,7 +45,16 @@ SERVER = Path("deploy_real") / "server_low_level_g1_sim.py"
 XML = Path("assets") / "g1" / "g1_sim2sim_29dof.xml"
 POLICY = Path("assets") / "ckpts" / "twist2_1017_20k.onnx"
 CONVERTER = Path("act") / "convert_to_hdf5.py"
-TWIST2_MODULES = ("redis", "mujoco", "mujoco.viewer", "torch", "rich", "tqdm", "onnxruntime", "numpy")
+TWIST2_MODULES = (
+    "redis",
+    "mujoco",
+    "mujoco.viewer",
+    "torch",
+    "rich",
+    "tqdm",
+    "onnxruntime",
+    "numpy",
+)
 HUMDEX_MODULES = ("h5py", "numpy", "PIL", "tqdm")
 FALL_TILT_RAD = 1.0
 
@@ -55,16 +64,23 @@ class Missing(Exception):
 
 
 def missing_modules(python: str, modules: tuple[str, ...]) -> list[str]:
-    code = ("import importlib, sys\nbad = []\nfor m in sys.argv[1:]:\n    try: importlib.import_module(m)\n"
-            "    except Exception: bad.append(m)\nprint(' '.join(bad))")
-    out = subprocess.run([python, "-c", code, *modules], capture_output=True, text=True, timeout=120,
-                         check=False)
+    code = (
+        "import importlib, sys\nbad = []\nfor m in sys.argv[1:]:\n    try: importlib.import_module(m)\n"
+        "    except Exception: bad.append(m)\nprint(' '.join(bad))"
+    )
+    out = subprocess.run(
+        [python, "-c", code, *modules], capture_output=True, text=True, timeout=120, check=False
+    )
     return out.stdout.split() if out.returncode == 0 else list(modules)
 
 
 def check_inputs(args) -> None:
-    need = {"a checkout of amazon-far/TWIST2 (--twist2)": [args.twist2 / f for f in (SERVER, XML, POLICY)],
-            "the clip (--bvh)": [args.bvh]}
+    need = {
+        "a checkout of amazon-far/TWIST2 (--twist2)": [
+            args.twist2 / f for f in (SERVER, XML, POLICY)
+        ],
+        "the clip (--bvh)": [args.bvh],
+    }
     if args.humdex is not None:
         need["a checkout of the official HumDex repository (--humdex)"] = [args.humdex / CONVERTER]
     for what, files in need.items():
@@ -76,10 +92,14 @@ def check_inputs(args) -> None:
     if not shutil.which("redis-server"):
         raise Missing("redis-server (apt-get install redis-server)")
     if not os.environ.get("DISPLAY") and not shutil.which("Xvfb"):
-        raise Missing("a display for TWIST2's passive viewer: set DISPLAY or install Xvfb (apt-get install xvfb)")
+        raise Missing(
+            "a display for TWIST2's passive viewer: set DISPLAY or install Xvfb (apt-get install xvfb)"
+        )
     bad = missing_modules(args.python, TWIST2_MODULES + (HUMDEX_MODULES if args.humdex else ()))
     if bad:
-        raise Missing(f"Python modules {', '.join(bad)} in {args.python} (pip install {' '.join(bad)})")
+        raise Missing(
+            f"Python modules {', '.join(bad)} in {args.python} (pip install {' '.join(bad)})"
+        )
 
 
 def port_taken(port: int) -> bool:
@@ -133,8 +153,22 @@ def wait_for(predicate, timeout_s: float, what: str, procs: Processes, watch: st
 
 
 def start_redis(procs: Processes) -> None:
-    procs.start("redis", ["redis-server", "--port", str(TWIST2_PORT), "--bind", "127.0.0.1", "--save", "",
-                          "--appendonly", "no", "--dir", str(procs.workdir)])
+    procs.start(
+        "redis",
+        [
+            "redis-server",
+            "--port",
+            str(TWIST2_PORT),
+            "--bind",
+            "127.0.0.1",
+            "--save",
+            "",
+            "--appendonly",
+            "no",
+            "--dir",
+            str(procs.workdir),
+        ],
+    )
     wait_for(lambda: port_taken(TWIST2_PORT), 10, "redis-server", procs, "redis")
 
 
@@ -143,8 +177,12 @@ def start_display(procs: Processes, env: dict) -> None:
     a free display number and writes it once it accepts clients."""
     if os.environ.get("DISPLAY"):
         return
-    proc = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "480x360x24", "-nolisten", "tcp"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", "1", "-screen", "0", "480x360x24", "-nolisten", "tcp"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     procs.procs["xvfb"] = proc
     number = proc.stdout.readline().strip()
     if not number.isdigit():
@@ -153,8 +191,20 @@ def start_display(procs: Processes, env: dict) -> None:
 
 
 def teleop_argv(bvh: Path, seconds: float, hands: str = "none") -> list[str]:
-    return [sys.executable, "-m", "humdex", "teleop", "--body", f"bvh:{bvh}?loop=1", "--hands", hands,
-            "--robot", f"redis://127.0.0.1:{TWIST2_PORT}/0", "--seconds", f"{seconds:g}"]
+    return [
+        sys.executable,
+        "-m",
+        "humdex",
+        "teleop",
+        "--body",
+        f"bvh:{bvh}?loop=1",
+        "--hands",
+        hands,
+        "--robot",
+        f"redis://127.0.0.1:{TWIST2_PORT}/0",
+        "--seconds",
+        f"{seconds:g}",
+    ]
 
 
 def robot_half(args, procs: Processes, client, env: dict) -> dict:
@@ -166,32 +216,100 @@ def robot_half(args, procs: Processes, client, env: dict) -> dict:
     # humdex first: TWIST2's server reads the command keys on its first tick
     procs.start("teleop", teleop_argv(args.bvh, args.seconds + 120), env=env)
     read_set = list(keys.twist2_read_set())
-    wait_for(lambda: all(v is not None for v in client.mget(read_set)), 90,
-             "humdex teleop to publish TWIST2's read set", procs, "teleop")
-    twist2_env = dict(env, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
-                      LP_NUM_THREADS="1")
-    procs.start("twist2", [args.python, SERVER.name, "--xml", str(Path("..") / XML),
-                           "--policy", str((args.twist2 / POLICY).resolve()), "--device", "cpu",
-                           "--measure_fps", "1", "--policy_frequency", str(args.policy_hz),
-                           "--limit_fps", "1"], cwd=args.twist2 / "deploy_real", env=twist2_env)
-    wait_for(lambda: _state(client, keys.state_body()) is not None, 120, "TWIST2's first state",
-             procs, "twist2")
-    result = {"server": str(SERVER), "policy_hz_asked": args.policy_hz,
-              "teleop": watch_server(args, procs, client, "teleop")}
+    wait_for(
+        lambda: all(v is not None for v in client.mget(read_set)),
+        90,
+        "humdex teleop to publish TWIST2's read set",
+        procs,
+        "teleop",
+    )
+    twist2_env = dict(
+        env, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", LP_NUM_THREADS="1"
+    )
+    procs.start(
+        "twist2",
+        [
+            args.python,
+            SERVER.name,
+            "--xml",
+            str(Path("..") / XML),
+            "--policy",
+            str((args.twist2 / POLICY).resolve()),
+            "--device",
+            "cpu",
+            "--measure_fps",
+            "1",
+            "--policy_frequency",
+            str(args.policy_hz),
+            "--limit_fps",
+            "1",
+        ],
+        cwd=args.twist2 / "deploy_real",
+        env=twist2_env,
+    )
+    wait_for(
+        lambda: _state(client, keys.state_body()) is not None,
+        120,
+        "TWIST2's first state",
+        procs,
+        "twist2",
+    )
+    result = {
+        "server": str(SERVER),
+        "policy_hz_asked": args.policy_hz,
+        "teleop": watch_server(args, procs, client, "teleop"),
+    }
     procs.stop("teleop", signal.SIGINT)
     if args.deploy is not None and result["teleop"]["alive"]:
         url = f"redis://127.0.0.1:{TWIST2_PORT}/0"
         for side in keys.SIDES:
-            procs.start(f"hand_{side}", [sys.executable, "-m", "humdex", "hand-server", "--side", side,
-                                         "--driver", "loopback-test", "--redis", url], env=env)
+            procs.start(
+                f"hand_{side}",
+                [
+                    sys.executable,
+                    "-m",
+                    "humdex",
+                    "hand-server",
+                    "--side",
+                    side,
+                    "--driver",
+                    "loopback-test",
+                    "--redis",
+                    url,
+                ],
+                env=env,
+            )
         before = client.get(keys.T_ACTION)
-        procs.start("deploy", [sys.executable, "-m", "humdex", "deploy", "--policy", str(args.deploy),
-                               "--robot", url, "--seconds", f"{args.seconds + 120:g}", "--threads", "1"],
-                    env=env)
-        wait_for(lambda: client.get(keys.T_ACTION) != before, 120, "humdex deploy to publish", procs, "deploy")
+        procs.start(
+            "deploy",
+            [
+                sys.executable,
+                "-m",
+                "humdex",
+                "deploy",
+                "--policy",
+                str(args.deploy),
+                "--robot",
+                url,
+                "--seconds",
+                f"{args.seconds + 120:g}",
+                "--threads",
+                "1",
+            ],
+            env=env,
+        )
+        wait_for(
+            lambda: client.get(keys.T_ACTION) != before,
+            120,
+            "humdex deploy to publish",
+            procs,
+            "deploy",
+        )
         result["deploy"] = watch_server(args, procs, client, "deploy")
         procs.stop("deploy", signal.SIGINT)
-    result["server_log_tail"] = procs.log("twist2")[-300:] if not result["teleop"]["alive"] else None
+    result["server_log_tail"] = (
+        procs.log("twist2")[-300:] if not result["teleop"]["alive"] else None
+    )
     procs.stop("twist2", signal.SIGINT)
     procs.stop("xvfb")
     return result
@@ -220,26 +338,37 @@ def watch_server(args, procs: Processes, client, publisher: str) -> dict:
     state_age_s = None if last_stamp is None else round(time.time() - int(last_stamp) / 1000, 3)
     alive = procs.procs["twist2"].poll() is None
     log = procs.log("twist2")[log_start:]
-    printed = [float(x) for x in re.findall(r"Policy Execution FPS \(last 100 steps\): ([0-9.]+) Hz", log)]
-    crash = next((line for line in log.splitlines() if "Error" in line or "Traceback" in line), None)
-    return {"seconds": round(elapsed, 1),
-            "alive": alive and crash is None and state_age_s is not None and state_age_s < 1.0,
-            "crash": crash, "policy_hz_by_redis_gets": round(rate, 1),
-            # its sim steps 1 kHz of robot time per wall second at best; below that the policy
-            # still runs at policy_hz of robot time, the machine is just slower than real time
-            "server_real_time_factor": round(rate / args.policy_hz, 2),
-            "policy_hz_printed_median": sorted(printed)[len(printed) // 2] if printed else None,
-            "state_age_at_end_s": state_age_s,
-            f"humdex_{publisher}_alive": procs.procs[publisher].poll() is None,
-            "t_action_max_age_s": round(action_age_max, 3),
-            "max_abs_roll_rad": round(roll, 3), "max_abs_pitch_rad": round(pitch, 3),
-            "fell": fell_at is not None, "fell_at_s": fell_at}
+    printed = [
+        float(x) for x in re.findall(r"Policy Execution FPS \(last 100 steps\): ([0-9.]+) Hz", log)
+    ]
+    crash = next(
+        (line for line in log.splitlines() if "Error" in line or "Traceback" in line), None
+    )
+    return {
+        "seconds": round(elapsed, 1),
+        "alive": alive and crash is None and state_age_s is not None and state_age_s < 1.0,
+        "crash": crash,
+        "policy_hz_by_redis_gets": round(rate, 1),
+        # its sim steps 1 kHz of robot time per wall second at best; below that the policy
+        # still runs at policy_hz of robot time, the machine is just slower than real time
+        "server_real_time_factor": round(rate / args.policy_hz, 2),
+        "policy_hz_printed_median": sorted(printed)[len(printed) // 2] if printed else None,
+        "state_age_at_end_s": state_age_s,
+        f"humdex_{publisher}_alive": procs.procs[publisher].poll() is None,
+        "t_action_max_age_s": round(action_age_max, 3),
+        "max_abs_roll_rad": round(roll, 3),
+        "max_abs_pitch_rad": round(pitch, 3),
+        "fell": fell_at is not None,
+        "fell_at_s": fell_at,
+    }
 
 
 def _state(client, key: str) -> list | None:
     raw = client.get(key)
     value = None if raw is None else json.loads(raw)
-    return value if isinstance(value, list) and len(value) == 34 else None  # its first write is 127 zeros
+    return (
+        value if isinstance(value, list) and len(value) == 34 else None
+    )  # its first write is 127 zeros
 
 
 def _get_calls(client) -> int:
@@ -251,17 +380,62 @@ def data_half(args, procs: Processes, client, env: dict) -> dict:
     url = f"redis://127.0.0.1:{TWIST2_PORT}/0"
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     out = procs.workdir / "recording"
-    procs.start("sim", [sys.executable, "-m", "humdex", "sim", "--redis", url, "--no-policy",
-                        "--camera", "160x120@30", "--camera-endpoint", endpoint], env=env)
+    procs.start(
+        "sim",
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "sim",
+            "--redis",
+            url,
+            "--no-policy",
+            "--camera",
+            "160x120@30",
+            "--camera-endpoint",
+            endpoint,
+        ],
+        env=env,
+    )
     procs.start("teleop", teleop_argv(args.bvh, 120, hands="synthetic"), env=env)
     from humdex.bus import keys
 
-    wait_for(lambda: client.get(keys.state_body()) is not None and client.get(keys.action_body()) is not None,
-             90, "humdex sim and teleop on the bus", procs, "sim")
-    record = subprocess.run([sys.executable, "-m", "humdex", "record", "--robot-data", "--redis", url,
-                             "--camera", endpoint, "--out", str(out), "--task", "twist2 interop",
-                             "--episode-seconds", "2", "--episodes", str(args.episodes), "--quiet"],
-                            capture_output=True, text=True, timeout=180, env=env, check=False)
+    wait_for(
+        lambda: (
+            client.get(keys.state_body()) is not None and client.get(keys.action_body()) is not None
+        ),
+        90,
+        "humdex sim and teleop on the bus",
+        procs,
+        "sim",
+    )
+    record = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--robot-data",
+            "--redis",
+            url,
+            "--camera",
+            endpoint,
+            "--out",
+            str(out),
+            "--task",
+            "twist2 interop",
+            "--episode-seconds",
+            "2",
+            "--episodes",
+            str(args.episodes),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        env=env,
+        check=False,
+    )
     procs.stop("teleop", signal.SIGINT)
     procs.stop("sim", signal.SIGINT)
     episodes = sorted(p.name for p in out.glob("episode_*")) if out.is_dir() else []
@@ -269,13 +443,31 @@ def data_half(args, procs: Processes, client, env: dict) -> dict:
     if record.returncode != 0 or not episodes:
         result["record_error"] = (record.stderr or record.stdout)[-600:]
         return result
-    convert = subprocess.run([args.python, CONVERTER.name, "--dataset_dir", str(out),
-                              "--output", str(procs.workdir / "dataset.hdf5"), "--verify"],
-                             cwd=args.humdex / "act", capture_output=True, text=True, timeout=300,
-                             env=dict(env, OMP_NUM_THREADS="1"), check=False)
+    convert = subprocess.run(
+        [
+            args.python,
+            CONVERTER.name,
+            "--dataset_dir",
+            str(out),
+            "--output",
+            str(procs.workdir / "dataset.hdf5"),
+            "--verify",
+        ],
+        cwd=args.humdex / "act",
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(env, OMP_NUM_THREADS="1"),
+        check=False,
+    )
     text = convert.stdout + convert.stderr
-    result.update({"converter": str(CONVERTER), "converter_exit": convert.returncode,
-                   "verified": convert.returncode == 0 and "All verification checks passed" in text})
+    result.update(
+        {
+            "converter": str(CONVERTER),
+            "converter_exit": convert.returncode,
+            "verified": convert.returncode == 0 and "All verification checks passed" in text,
+        }
+    )
     if not result["verified"]:
         result["converter_error"] = text.strip().splitlines()[-1] if text.strip() else ""
     return result
@@ -285,30 +477,50 @@ def passed(result: dict, args) -> bool:
     """Every stream kept the server alive and upright, its publisher alive; the data verified."""
     robot = result.get("robot", {})
     streams = [robot.get("teleop")] + ([robot.get("deploy")] if args.deploy else [])
-    good = all(w and w["alive"] and not w["fell"] and all(v for k, v in w.items() if k.startswith("humdex_"))
-               for w in streams)
+    good = all(
+        w
+        and w["alive"]
+        and not w["fell"]
+        and all(v for k, v in w.items() if k.startswith("humdex_"))
+        for w in streams
+    )
     return good and (args.humdex is None or bool(result.get("data", {}).get("verified")))
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--twist2", type=Path, required=True, help="a local checkout of amazon-far/TWIST2")
+    p.add_argument(
+        "--twist2", type=Path, required=True, help="a local checkout of amazon-far/TWIST2"
+    )
     p.add_argument("--humdex", type=Path, help="a local checkout of the official HumDex repository")
-    p.add_argument("--bvh", type=Path, default=SHARED / "data" / "mocap" / "cmu_01_01.bvh",
-                   help="the clip humdex teleop streams (looped)")
+    p.add_argument(
+        "--bvh",
+        type=Path,
+        default=SHARED / "data" / "mocap" / "cmu_01_01.bvh",
+        help="the clip humdex teleop streams (looped)",
+    )
     p.add_argument("--seconds", type=float, default=20.0, help="how long TWIST2's server runs")
     p.add_argument("--policy-hz", type=int, default=50, help="TWIST2's --policy_frequency")
-    p.add_argument("--deploy", type=Path, help="an ACT checkpoint folder: also drive TWIST2's server "
-                   "with humdex deploy (Wuji hand states from loopback hand servers)")
+    p.add_argument(
+        "--deploy",
+        type=Path,
+        help="an ACT checkpoint folder: also drive TWIST2's server "
+        "with humdex deploy (Wuji hand states from loopback hand servers)",
+    )
     p.add_argument("--episodes", type=int, default=2, help="episodes recorded for the data half")
-    p.add_argument("--python", default=sys.executable,
-                   help="the interpreter that runs TWIST2's and HumDex's programs (their dependencies)")
+    p.add_argument(
+        "--python",
+        default=sys.executable,
+        help="the interpreter that runs TWIST2's and HumDex's programs (their dependencies)",
+    )
     args = p.parse_args()
     result: dict = {"bench": "twist2_interop"}
     try:
         check_inputs(args)
         if port_taken(TWIST2_PORT):
-            raise Missing(f"a free 127.0.0.1:{TWIST2_PORT} (TWIST2 hard-codes it; something listens there)")
+            raise Missing(
+                f"a free 127.0.0.1:{TWIST2_PORT} (TWIST2 hard-codes it; something listens there)"
+            )
     except Missing as exc:
         print(f"twist2_interop: missing: {exc}", file=sys.stderr)
         print(json.dumps({**result, "missing": str(exc)}))
@@ -317,7 +529,10 @@ def main() -> int:
 
     workdir = Path(tempfile.mkdtemp(prefix="twist2_interop_"))
     procs = Processes(workdir)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT / "src"), os.environ.get("PYTHONPATH")])))
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT / "src"), os.environ.get("PYTHONPATH")])),
+    )
     try:
         start_redis(procs)
         client = redis.Redis(port=TWIST2_PORT)

@@ -28,18 +28,30 @@ def build_material(root: Path) -> Path:
     tips = rng.normal(size=(8, 5, 3))
     tips *= 0.15 / np.linalg.norm(tips, axis=-1, keepdims=True)
     np.save(root / "tips.npy", tips)
-    np.savez(root / "hand.npz", fingertips=np.repeat(tips, 4, axis=0), qpos=np.zeros((32, 20)),
-             side=np.array("right"))
+    np.savez(
+        root / "hand.npz",
+        fingertips=np.repeat(tips, 4, axis=0),
+        qpos=np.zeros((32, 20)),
+        side=np.array("right"),
+    )
     ckpt = root / "ckpt"
     ckpt.mkdir()
     (ckpt / "model.safetensors").write_bytes(b"\x00garbage, not safetensors" * 10)
-    (ckpt / "config.json").write_text(json.dumps({"act": act_config("tiny").model_dump(mode="json"),
-                                                  "meta": {}}))
+    (ckpt / "config.json").write_text(
+        json.dumps({"act": act_config("tiny").model_dump(mode="json"), "meta": {}})
+    )
     ones, zeros = [1.0] * 71, [0.0] * 71
-    stats = {"state_mean": zeros, "state_std": ones, "action_mean": [0.0] * 75,
-             "action_std": [1.0] * 75, "source": "test", "frames": 3}
-    (ckpt / "stats.json").write_text(json.dumps({"deploy_embodiment": "robot",
-                                                 "embodiments": {"robot": stats}}))
+    stats = {
+        "state_mean": zeros,
+        "state_std": ones,
+        "action_mean": [0.0] * 75,
+        "action_std": [1.0] * 75,
+        "source": "test",
+        "frames": 3,
+    }
+    (ckpt / "stats.json").write_text(
+        json.dumps({"deploy_embodiment": "robot", "embodiments": {"robot": stats}})
+    )
     return root
 
 
@@ -65,12 +77,16 @@ def walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0, column=3, hei
     if depth:
         head = text.index("JOINT Head")
         close = text.index("\n", text.index("CHANNELS", head)) + 1
-        chain = "".join(f"JOINT deep{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n" for i in range(depth))
+        chain = "".join(
+            f"JOINT deep{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n" for i in range(depth)
+        )
         chain += "}\n" * depth
         text = text[:close] + chain + text[close:]
         extra = np.zeros((frames, depth))
         head_lines = text.split("\nMOTION\n")[1].splitlines()
-        rows = [" ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra, strict=True)]
+        rows = [
+            " ".join([*r.split(), *map(str, e)]) for r, e in zip(head_lines[2:], extra, strict=True)
+        ]
         text = text.split("\nMOTION\n")[0] + "\nMOTION\n" + "\n".join(head_lines[:2] + rows) + "\n"
     return text
 
@@ -78,9 +94,12 @@ def walk_bvh(frame_time="0.033333", frames=5, value=None, depth=0, column=3, hei
 def write_motion(path: Path, n=60, fps=30.0, **changes) -> None:
     from humdex.robots import twist2 as tw
 
-    arrays = {"fps": np.array(fps), "root_pos": np.tile([0.0, 0.0, 0.78], (n, 1)),
-              "root_rot_xyzw": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-              "dof_pos": np.tile(tw.Q_DEFAULT, (n, 1))}
+    arrays = {
+        "fps": np.array(fps),
+        "root_pos": np.tile([0.0, 0.0, 0.78], (n, 1)),
+        "root_rot_xyzw": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+        "dof_pos": np.tile(tw.Q_DEFAULT, (n, 1)),
+    }
     for key, edit in changes.items():
         arrays[key] = edit(arrays[key].copy()) if callable(edit) else edit
     np.savez(path, **arrays)
@@ -90,11 +109,13 @@ def truncate(path: Path, keep: float = 0.5) -> None:
     data = path.read_bytes()
     path.write_bytes(data[: int(len(data) * keep)])
 
+
 def write(name: str, content: str | bytes):
     def setup(t: Path) -> None:
         path = t / name
         path.parent.mkdir(parents=True, exist_ok=True)
         (path.write_bytes if isinstance(content, bytes) else path.write_text)(content)
+
     return setup
 
 
@@ -103,6 +124,7 @@ def edit_json(name: str, edit):
         data = json.loads((t / name).read_text())
         edit(data)
         (t / name).write_text(json.dumps(data))
+
     return setup
 
 
@@ -145,6 +167,7 @@ def empty_recording(t: Path) -> None:
 
 def act_checkpoint(name: str, state_dim: int, action_dim: int):
     """A real (tiny, untrained) ACT checkpoint folder with other vector sizes than the robot's."""
+
     def setup(t: Path) -> None:
         from humdex.policy.act.checkpoint import save_checkpoint
         from humdex.policy.act.configuration_act import act_config
@@ -154,5 +177,8 @@ def act_checkpoint(name: str, state_dim: int, action_dim: int):
         rng = np.random.default_rng(0)
         cfg = act_config("tiny", use_images=False, state_dim=state_dim, action_dim=action_dim)
         stats = compute_stats(rng.normal(size=(16, state_dim)), rng.normal(size=(16, action_dim)))
-        save_checkpoint(t / name, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot")
+        save_checkpoint(
+            t / name, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot"
+        )
+
     return setup

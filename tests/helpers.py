@@ -15,9 +15,12 @@ from humdex.record.lerobot import DatasetError
 from humdex.retarget.body_config import BodyRetargetConfig, load_body_config
 
 
-def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None = None,
-                           conventions: dict[str, np.ndarray] | None = None,
-                           timestamp: float = 0.0) -> HumanFrame:
+def human_frame_from_robot(
+    qpos: np.ndarray,
+    config: BodyRetargetConfig | None = None,
+    conventions: dict[str, np.ndarray] | None = None,
+    timestamp: float = 0.0,
+) -> HumanFrame:
     """A synthetic "human" from a G1 pose: keypoints at the robot's keypoints, each mapped joint's
     orientation = the robot link's, times an optional per-joint convention rotation (a skeleton's
     own bone axes). Used to check that the IK recovers a known robot pose."""
@@ -51,10 +54,15 @@ def human_frame_from_robot(qpos: np.ndarray, config: BodyRetargetConfig | None =
     return HumanFrame(timestamp, positions, quats, present)
 
 
-def synthetic_episodes(n_episodes: int, length: int, state_dim: int = PolicyState.DIM,
-                       action_dim: int = PolicyAction.DIM,
-                       image_size: tuple[int, int] | None = (32, 32), embodiment: str = "robot",
-                       seed: int = 0) -> list[Episode]:
+def synthetic_episodes(
+    n_episodes: int,
+    length: int,
+    state_dim: int = PolicyState.DIM,
+    action_dim: int = PolicyAction.DIM,
+    image_size: tuple[int, int] | None = (32, 32),
+    embodiment: str = "robot",
+    seed: int = 0,
+) -> list[Episode]:
     """A small learnable task for tests and benchmarks when no recorded dataset is at hand.
 
     Each episode moves a 4-D latent from rest towards a random goal plus a periodic motion; the
@@ -70,9 +78,15 @@ def synthetic_episodes(n_episodes: int, length: int, state_dim: int = PolicyStat
     for e in range(n_episodes):
         goal = rng.uniform(-1, 1, size=2)
         phase = rng.uniform(0, 2 * np.pi)
-        latent = np.stack([goal[0] * (1 - np.exp(-t / 15)), goal[1] * (1 - np.exp(-t / 15)),
-                           0.5 * np.sin(2 * np.pi * t / 40 + phase),
-                           0.5 * np.cos(2 * np.pi * t / 40 + phase)], axis=1)
+        latent = np.stack(
+            [
+                goal[0] * (1 - np.exp(-t / 15)),
+                goal[1] * (1 - np.exp(-t / 15)),
+                0.5 * np.sin(2 * np.pi * t / 40 + phase),
+                0.5 * np.cos(2 * np.pi * t / 40 + phase),
+            ],
+            axis=1,
+        )
         actions = (latent @ mix).astype(np.float32)
         states = np.concatenate([actions[:1], actions[:-1]])[:, :state_dim]
         states = np.pad(states, ((0, 0), (0, max(0, state_dim - states.shape[1]))))
@@ -82,15 +96,27 @@ def synthetic_episodes(n_episodes: int, length: int, state_dim: int = PolicyStat
             frames = np.full((length, h, w, 3), 40, dtype=np.uint8)
             cy = int((goal[1] + 1) / 2 * (h - h // 4))
             cx = int((goal[0] + 1) / 2 * (w - w // 4))
-            frames[:, cy: cy + h // 4, cx: cx + w // 4] = (230, 200, 60)
-        episodes.append(Episode(states=states[:length].astype(np.float32),
-                                actions=actions[1:].astype(np.float32), frames=frames,
-                                embodiment=embodiment, index=e, source="synthetic"))
+            frames[:, cy : cy + h // 4, cx : cx + w // 4] = (230, 200, 60)
+        episodes.append(
+            Episode(
+                states=states[:length].astype(np.float32),
+                actions=actions[1:].astype(np.float32),
+                frames=frames,
+                embodiment=embodiment,
+                index=e,
+                source="synthetic",
+            )
+        )
     return episodes
 
 
-def write_recording(episodes: list[Episode], root: str | Path, fps: int = 30,
-                    task: str = "synthetic task", human: bool = False) -> Path:
+def write_recording(
+    episodes: list[Episode],
+    root: str | Path,
+    fps: int = 30,
+    task: str = "synthetic task",
+    human: bool = False,
+) -> Path:
     """Write Episodes as a recording folder in the project's episode format (the recorder's
     field names), so the real exporter turns them into a LeRobot dataset: the benchmark and the
     tests go through the same path as recorded data. State (71) is laid back into the 34-D
@@ -107,16 +133,24 @@ def write_recording(episodes: list[Episode], root: str | Path, fps: int = 30,
         if dims != (PolicyState.DIM, PolicyAction.DIM) or ep.frames is None:
             raise DatasetError("write_recording needs 71-D states, 75-D actions and frames")
         h, w = ep.frames.shape[1:3]
-        info = {"version": FORMAT_VERSION, "fps": fps, "task": task,
-                "image": {"width": int(w), "height": int(h), "fps": fps},
-                "mode": "human" if human else "robot"}
+        info = {
+            "version": FORMAT_VERSION,
+            "fps": fps,
+            "task": task,
+            "image": {"width": int(w), "height": int(h), "fps": fps},
+            "mode": "human" if human else "robot",
+        }
         writer = EpisodeWriter(root / episode_name(e), info)
         t0 = 1_700_000_000_000 + e * 10_000_000
         for i in range(len(ep)):
             t = t0 + int(i * 1000 / fps)
             s, a = ep.states[i], ep.actions[i]
-            frame = {"t_img": t, "t_record_ms": t, "t_action": t,
-                     "action_body": a[PolicyAction.BODY].tolist()}
+            frame = {
+                "t_img": t,
+                "t_record_ms": t,
+                "t_action": t,
+                "action_body": a[PolicyAction.BODY].tolist(),
+            }
             for side in SIDES:
                 frame[f"action_wuji_qpos_target_{side}"] = a[PolicyAction.HANDS[side]].tolist()
                 frame[f"t_action_wuji_hand_{side}"] = t

@@ -35,7 +35,9 @@ def torchvision_resnet18_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
             state[f"{p}.conv2.weight"] = torch.randn(out_ch, out_ch, 3, 3, generator=g) * 0.05
             bn(f"{p}.bn2", out_ch)
             if block == 0 and stage > 1:
-                state[f"{p}.downsample.0.weight"] = torch.randn(out_ch, cin, 1, 1, generator=g) * 0.05
+                state[f"{p}.downsample.0.weight"] = (
+                    torch.randn(out_ch, cin, 1, 1, generator=g) * 0.05
+                )
                 bn(f"{p}.downsample.1", out_ch)
         in_ch = out_ch
     state["fc.weight"] = torch.randn(1000, 512, generator=g)
@@ -90,7 +92,9 @@ def test_mismatched_files_are_reported_by_key(tmp_path):
         load_torchvision_weights(ResNet18Backbone(), path)
     assert "layer3.1.conv2.weight" in str(err.value) and "layer5.0.conv1.weight" in str(err.value)
     report = load_torchvision_weights(ResNet18Backbone(), path, strict=False)
-    assert report.missing == ["layer3.1.conv2.weight"] and report.unexpected == ["layer5.0.conv1.weight"]
+    assert report.missing == ["layer3.1.conv2.weight"] and report.unexpected == [
+        "layer5.0.conv1.weight"
+    ]
     state = torchvision_resnet18_state_dict()
     state["conv1.weight"] = torch.zeros(64, 1, 7, 7)
     save_file(state, str(tmp_path / "shape.safetensors"))

@@ -45,7 +45,9 @@ def test_reads_the_export_with_frames_at_training_resolution(tmp_path, source):
     cached = load_lerobot_dataset(root, image_size=(24, 32), cache_dir=tmp_path / "cache")
     assert np.array_equal(cached.episodes[1].frames, loaded.episodes[1].frames)
     assert load_lerobot_dataset(root, image_size=None).episodes[0].frames is None
-    with pytest.raises(HumdexError, match="dataset folder not found"):  # not "not a LeRobot dataset"
+    with pytest.raises(
+        HumdexError, match="dataset folder not found"
+    ):  # not "not a LeRobot dataset"
         load_lerobot_dataset(tmp_path / "nothing")
     (tmp_path / "empty").mkdir()
     with pytest.raises(HumdexError, match="not a LeRobot dataset"):
@@ -119,7 +121,10 @@ def test_normalisation_uses_each_samples_embodiment():
 
 
 def test_episode_sizes_must_match_the_recording_format(tmp_path):
-    bad = Episode(states=np.zeros((3, 5), np.float32), actions=np.zeros((3, 75), np.float32),
-                  frames=np.zeros((3, 8, 8, 3), np.uint8))
+    bad = Episode(
+        states=np.zeros((3, 5), np.float32),
+        actions=np.zeros((3, 75), np.float32),
+        frames=np.zeros((3, 8, 8, 3), np.uint8),
+    )
     with pytest.raises(HumdexError, match="71-D"):
         write_recording([bad], tmp_path / "rec")

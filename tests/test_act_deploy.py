@@ -34,12 +34,16 @@ def _checkpoint(tmp_path, embodiment="robot", action_offset=0.0):
     cfg = act_config("tiny", use_images=False)
     rng = np.random.default_rng(0)
     actions = rng.normal(size=(64, 75)) * 0.05 + action_offset
-    actions[:, 6:35] += np.concatenate([[0.0, 0.0, 0.0, 0.3, 0.0, 0.0]] * 2 + [[0, 0, 0]] +
-                                       [[0, 0.3, 0, 1.0, 0, 0, 0]] * 2)
+    actions[:, 6:35] += np.concatenate(
+        [[0.0, 0.0, 0.0, 0.3, 0.0, 0.0]] * 2 + [[0, 0, 0]] + [[0, 0.3, 0, 1.0, 0, 0, 0]] * 2
+    )
     actions[:, 2] += 0.8
     stats = compute_stats(rng.normal(size=(64, 71)) * 0.1, actions)
-    path = save_checkpoint(tmp_path / f"ckpt_{embodiment}", ACTPolicy(cfg, Normalizer({embodiment: stats})),
-                           deploy_embodiment=embodiment)
+    path = save_checkpoint(
+        tmp_path / f"ckpt_{embodiment}",
+        ACTPolicy(cfg, Normalizer({embodiment: stats})),
+        deploy_embodiment=embodiment,
+    )
     return load_checkpoint(path)
 
 
@@ -52,8 +56,9 @@ class FakeRobot:
 
     def _run(self):
         while not self._stop.is_set():
-            self.bus.publish_state(RobotState(time.time(), np.zeros(34),
-                                              {"left": np.zeros(20), "right": np.zeros(20)}))
+            self.bus.publish_state(
+                RobotState(time.time(), np.zeros(34), {"left": np.zeros(20), "right": np.zeros(20)})
+            )
             time.sleep(0.02)
 
     def __enter__(self):
@@ -97,8 +102,14 @@ def test_slow_inference_never_stalls_the_30hz_output(tmp_path):
 
     ckpt.policy.predict_chunk = slow
     bus = InProcessBus()
-    loop = DeployLoop(ckpt, bus, None, DeployConfig(policy="-", seconds=1.5, execution="chunk",
-                                                    replan_every=5, inference="thread"))
+    loop = DeployLoop(
+        ckpt,
+        bus,
+        None,
+        DeployConfig(
+            policy="-", seconds=1.5, execution="chunk", replan_every=5, inference="thread"
+        ),
+    )
     with FakeRobot(bus):
         loop.wait_until_ready()
         report = loop.run()
@@ -133,8 +144,9 @@ def test_the_deadline_only_sends_what_the_previous_tick_prepared(tmp_path, monke
 
     monkeypatch.setattr(DeadlineScheduler, "wait_next", logged_wait_next)
     bus = LoggingBus()
-    loop = DeployLoop(_checkpoint(tmp_path), bus, None,
-                      DeployConfig(policy="-", seconds=0.6, inference="thread"))
+    loop = DeployLoop(
+        _checkpoint(tmp_path), bus, None, DeployConfig(policy="-", seconds=0.6, inference="thread")
+    )
     guard_apply = loop.guard.apply
 
     def logged_apply(*args, **kwargs):
@@ -180,8 +192,9 @@ def test_published_commands_are_clamped_and_finite_on_redis(tmp_path, redis_serv
 
     nan_ckpt = _checkpoint(tmp_path / "nan")
     nan_ckpt.policy.normalizer.action_std.fill_(float("nan"))
-    loop = DeployLoop(nan_ckpt, bus, None, DeployConfig(policy="-", seconds=0.4,
-                                                        inference="thread"))  # edited in memory
+    loop = DeployLoop(
+        nan_ckpt, bus, None, DeployConfig(policy="-", seconds=0.4, inference="thread")
+    )  # edited in memory
     with FakeRobot(RedisBus.from_url(redis_server.url)):
         report = loop.run()
     loop.close()
@@ -196,7 +209,9 @@ def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     cfg = act_config("tiny", image_height=32, image_width=32)
     rng = np.random.default_rng(0)
     stats = compute_stats(rng.normal(size=(32, 71)), rng.normal(size=(32, 75)) * 0.05)
-    ckpt = load_checkpoint(save_checkpoint(tmp_path / "img", ACTPolicy(cfg, Normalizer({"robot": stats}))))
+    ckpt = load_checkpoint(
+        save_checkpoint(tmp_path / "img", ACTPolicy(cfg, Normalizer({"robot": stats})))
+    )
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     publisher, camera = CameraPublisher(endpoint), CameraSubscriber(endpoint)
     streaming = threading.Event()
@@ -214,8 +229,12 @@ def test_camera_frames_reach_the_policy_and_a_frozen_stream_holds(tmp_path):
     feeder.start()
     bus = InProcessBus()
     video = tmp_path / "rollout.mp4"
-    loop = DeployLoop(ckpt, bus, camera, DeployConfig(policy="-", seconds=0.7, camera_timeout_s=0.2,
-                                                      video=str(video)))
+    loop = DeployLoop(
+        ckpt,
+        bus,
+        camera,
+        DeployConfig(policy="-", seconds=0.7, camera_timeout_s=0.2, video=str(video)),
+    )
     filmed = None
     try:
         with FakeRobot(bus):
@@ -246,12 +265,16 @@ def test_human_only_policies_are_refused_unless_asked(tmp_path):
     ckpt = _checkpoint(tmp_path, embodiment="human")
     with pytest.raises(DeployError, match="human"):
         DeployLoop(ckpt, InProcessBus(), None, DeployConfig(policy="-"))
-    DeployLoop(ckpt, InProcessBus(), None,
-               DeployConfig(policy="-", embodiment="human", inference="thread")).close()
+    DeployLoop(
+        ckpt, InProcessBus(), None, DeployConfig(policy="-", embodiment="human", inference="thread")
+    ).close()
     with pytest.raises(DeployError, match="no fresh robot state"):
-        loop = DeployLoop(ckpt, InProcessBus(), None,
-                          DeployConfig(policy="-", embodiment="human", start_timeout_s=0.2,
-                                       inference="thread"))
+        loop = DeployLoop(
+            ckpt,
+            InProcessBus(),
+            None,
+            DeployConfig(policy="-", embodiment="human", start_timeout_s=0.2, inference="thread"),
+        )
         try:
             loop.wait_until_ready()
         finally:
@@ -260,8 +283,11 @@ def test_human_only_policies_are_refused_unless_asked(tmp_path):
 
 def test_short_run_against_the_simulated_robot(tmp_path):
     ckpt_dir = _checkpoint(tmp_path).path
-    report = deploy(DeployConfig(policy=str(ckpt_dir), robot="sim", seconds=1.5,
-                                 sim_mode="kinematic", start_timeout_s=60))
+    report = deploy(
+        DeployConfig(
+            policy=str(ckpt_dir), robot="sim", seconds=1.5, sim_mode="kinematic", start_timeout_s=60
+        )
+    )
     assert report["robot"].startswith("sim") and report["ticks"] == 45
     assert report["published"] >= 40 and report["predictions"] >= 5
     assert report["stale_state_ticks"] < 15  # the robot kept publishing fresh state

@@ -15,7 +15,9 @@ torch.set_num_threads(1)
 def _policy(**overrides):
     cfg = act_config("tiny", image_height=32, image_width=32, **overrides)
     rng = np.random.default_rng(0)
-    stats = compute_stats(rng.normal(size=(50, cfg.state_dim)), rng.normal(size=(50, cfg.action_dim)))
+    stats = compute_stats(
+        rng.normal(size=(50, cfg.state_dim)), rng.normal(size=(50, cfg.action_dim))
+    )
     return ACTPolicy(cfg, Normalizer({"robot": stats}))
 
 
@@ -35,11 +37,21 @@ def _batch(cfg, b=3, pad_from=None):
 
 def test_presets_match_the_issue():
     tiny, small, paper = (act_config(p) for p in ("tiny", "small", "paper"))
-    assert (tiny.d_model, tiny.n_encoder_layers, tiny.n_decoder_layers, tiny.chunk_size) == (64, 1, 1, 10)
+    assert (tiny.d_model, tiny.n_encoder_layers, tiny.n_decoder_layers, tiny.chunk_size) == (
+        64,
+        1,
+        1,
+        10,
+    )
     assert (tiny.image_height, tiny.image_width) == (96, 128)
     assert (small.d_model, small.n_encoder_layers, small.n_decoder_layers) == (256, 2, 2)
     assert (small.image_height, small.image_width, small.chunk_size) == (120, 160, 50)
-    assert (paper.d_model, paper.n_heads, paper.dim_feedforward, paper.n_encoder_layers) == (512, 8, 3200, 4)
+    assert (paper.d_model, paper.n_heads, paper.dim_feedforward, paper.n_encoder_layers) == (
+        512,
+        8,
+        3200,
+        4,
+    )
     assert paper.latent_dim == 32 and paper.kl_weight == 10 and paper.n_decoder_layers == 1
     assert (paper.image_height, paper.image_width) == (480, 640)
     assert act_config("tiny", chunk_size=7).chunk_size == 7

@@ -25,8 +25,16 @@ TINY = {"image_height": 24, "image_width": 24}
 
 
 def _cfg(tmp_path, name, **kw):
-    base = dict(out=str(tmp_path / name), preset="tiny", model=TINY, batch_size=4, lr=1e-3,
-                lr_backbone=1e-4, val_every=10, val_batches=2)
+    base = dict(
+        out=str(tmp_path / name),
+        preset="tiny",
+        model=TINY,
+        batch_size=4,
+        lr=1e-3,
+        lr_backbone=1e-4,
+        val_every=10,
+        val_batches=2,
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -37,8 +45,9 @@ def _metrics(out):
 
 def test_tiny_overfit_run_learns_and_writes_outputs(tmp_path):
     episodes = synthetic_episodes(1, 24, image_size=(24, 24), seed=3)
-    result = train(_cfg(tmp_path, "overfit", steps=40, val_every=40, lr=2e-3),
-                   TrainingData(robot=episodes))
+    result = train(
+        _cfg(tmp_path, "overfit", steps=40, val_every=40, lr=2e-3), TrainingData(robot=episodes)
+    )
     stage = _metrics(result.out)["stages"][0]
     l1 = stage["train_l1"]
     assert len(l1) == 40 and len(stage["train_loss"]) == 40
@@ -50,14 +59,16 @@ def test_tiny_overfit_run_learns_and_writes_outputs(tmp_path):
     state = torch.from_numpy(ep.states[:4])
     image = torch.from_numpy(ep.frames[:4]).permute(0, 3, 1, 2)
     chunk = ckpt.policy.predict_chunk(state, image, torch.zeros(4, dtype=torch.long)).numpy()
-    target = np.stack([ep.actions[t: t + 10] for t in range(4)])
+    target = np.stack([ep.actions[t : t + 10] for t in range(4)])
     assert np.abs(chunk - target).mean() < np.abs(ep.actions.mean(0) - target).mean()
 
 
 def test_validation_runs_through_a_short_stage_and_best_is_the_real_best(tmp_path, capsys):
     episodes = synthetic_episodes(3, 24, image_size=(24, 24), seed=5)
-    result = train(_cfg(tmp_path, "cadence", steps=30, val_every=None, lr=3e-3,
-                        val_fraction=0.34), TrainingData(robot=episodes))
+    result = train(
+        _cfg(tmp_path, "cadence", steps=30, val_every=None, lr=3e-3, val_fraction=0.34),
+        TrainingData(robot=episodes),
+    )
     stage = _metrics(result.out)["stages"][0]
     assert stage["val_every"] == 3  # 10 validations, not one at the last step
     assert [v["step"] for v in stage["val"]] == list(range(3, 31, 3))
@@ -84,8 +95,9 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     stats = json.loads((first.out / "last" / "stats.json").read_text())["embodiments"]["robot"]
     assert np.allclose(ckpt.policy.normalizer.state_mean[0].numpy(), stats["state_mean"])
 
-    resumed = train(_cfg(tmp_path, "run", steps=9, val_every=3, resume=True),
-                    TrainingData(robot=episodes))
+    resumed = train(
+        _cfg(tmp_path, "run", steps=9, val_every=3, resume=True), TrainingData(robot=episodes)
+    )
     after = _metrics(resumed.out)["stages"][0]
     assert len(after["train_loss"]) == 9
     assert after["train_loss"][:6] == before["train_loss"]
@@ -103,8 +115,16 @@ def test_lr_schedule_warms_up_decays_and_drives_the_optimizer(tmp_path):
     assert all(a > b for a, b in itertools.pairwise(cosine[9:]))  # strictly decaying after warm-up
     assert 0 < cosine[-1] < 1e-3  # the last step still moves
     # the run's optimizer follows it (the saved state holds the last step's lr), per group
-    cfg = _cfg(tmp_path, "cos", steps=6, val_every=6, lr=1e-3, lr_backbone=1e-4,
-               lr_schedule="cosine", warmup_steps=2)
+    cfg = _cfg(
+        tmp_path,
+        "cos",
+        steps=6,
+        val_every=6,
+        lr=1e-3,
+        lr_backbone=1e-4,
+        lr_schedule="cosine",
+        warmup_steps=2,
+    )
     result = train(cfg, TrainingData(robot=synthetic_episodes(2, 12, image_size=(24, 24))))
     groups = load_training_state(result.out / "last")["optimizer"]["param_groups"]
     factor = lr_factor(6, 6, "cosine", 2)
@@ -121,8 +141,17 @@ def test_stage_two_starts_from_stage_one_weights_with_robot_stats(tmp_path):
         ep.states = ep.states * 3 + 1
     robot = synthetic_episodes(2, 16, image_size=(24, 24), seed=2)
     # stage 1 trains; stage 2 with lr 0 must keep exactly stage 1's best weights
-    cfg = _cfg(tmp_path, "two", pretrain_steps=4, steps=2, lr=0.0, lr_backbone=0.0,
-               weight_decay=0.0, pretrain_lr=1e-3, pretrain_lr_backbone=1e-4)
+    cfg = _cfg(
+        tmp_path,
+        "two",
+        pretrain_steps=4,
+        steps=2,
+        lr=0.0,
+        lr_backbone=0.0,
+        weight_decay=0.0,
+        pretrain_lr=1e-3,
+        pretrain_lr_backbone=1e-4,
+    )
     with pytest.raises(ConfigError):
         train(_cfg(tmp_path, "bad", steps=2), TrainingData(human=human))
     with pytest.raises(ConfigError, match="pretrain"):
@@ -133,8 +162,10 @@ def test_stage_two_starts_from_stage_one_weights_with_robot_stats(tmp_path):
     assert stage1.keys() == stage2.keys()
     assert all(torch.equal(stage1[k], stage2[k]) for k in stage1)
     torch.manual_seed(cfg.seed)  # what a fresh stage-2 initialisation would have been
-    fresh = ACTPolicy(act_config("tiny", **TINY), Normalizer(
-        {"robot": compute_stats(robot[0].states, robot[0].actions)})).model.state_dict()
+    fresh = ACTPolicy(
+        act_config("tiny", **TINY),
+        Normalizer({"robot": compute_stats(robot[0].states, robot[0].actions)}),
+    ).model.state_dict()
     assert not torch.equal(fresh["action_head.weight"], stage2["action_head.weight"])
     s1, s2 = load_checkpoint(result.out / "stage1" / "best"), load_checkpoint(result.best)
     assert s1.policy.normalizer.embodiments == ["human"]
@@ -165,9 +196,24 @@ def test_mix_keeps_stats_per_embodiment(tmp_path):
 
 
 def test_cli_reports_bad_arguments_in_one_line(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "humdex", "train", "act", "--out", str(tmp_path / "r"),
-                          "--pretrain", str(tmp_path), "--steps", "1"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "train",
+            "act",
+            "--out",
+            str(tmp_path / "r"),
+            "--pretrain",
+            str(tmp_path),
+            "--steps",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
-        "humdex: error: --pretrain needs --dataset (the robot data of stage 2)"]
+        "humdex: error: --pretrain needs --dataset (the robot data of stage 2)"
+    ]

@@ -13,13 +13,26 @@ import pytest
 import humdex
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-PACKAGES = ["humdex", "humdex.assets", "humdex.bus", "humdex.mocap", "humdex.record", "humdex.retarget",
-            "humdex.retarget.hand", "humdex.robots", "humdex.runtime", "humdex.teleop", "humdex.policy.act"]
+PACKAGES = [
+    "humdex",
+    "humdex.assets",
+    "humdex.bus",
+    "humdex.mocap",
+    "humdex.record",
+    "humdex.retarget",
+    "humdex.retarget.hand",
+    "humdex.robots",
+    "humdex.runtime",
+    "humdex.teleop",
+    "humdex.policy.act",
+]
 
 
 def test_import_humdex_loads_no_heavy_dependency():
-    code = ("import sys, humdex, humdex.runtime, humdex.robots, humdex.policy.act; "
-            "print(sorted(m for m in ('numpy', 'mujoco', 'torch', 'av', 'redis') if m in sys.modules))")
+    code = (
+        "import sys, humdex, humdex.runtime, humdex.robots, humdex.policy.act; "
+        "print(sorted(m for m in ('numpy', 'mujoco', 'torch', 'av', 'redis') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 

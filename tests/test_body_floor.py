@@ -42,7 +42,9 @@ def _motion(times: np.ndarray, pose, lift) -> HumanMotion:
     frames = [human_frame_from_robot(_qpos(pose(t)), timestamp=float(t)) for t in times]
     positions = np.stack([f.positions for f in frames])
     positions[..., 2] += np.array([lift(t) for t in times])[:, None]
-    return HumanMotion(times, positions, np.stack([f.quaternions for f in frames]), frames[0].present)
+    return HumanMotion(
+        times, positions, np.stack([f.quaternions for f in frames]), frames[0].present
+    )
 
 
 def _calibrated(enabled: bool = True) -> BodyRetargeter:
@@ -50,7 +52,9 @@ def _calibrated(enabled: bool = True) -> BodyRetargeter:
     rt = BodyRetargeter(load_body_config(floor_tracking={"enabled": enabled}))
     rest = human_frame_from_robot(_qpos(np.zeros(29)))
     stand = human_frame_from_robot(_qpos(Q_STAND))
-    rt.calibrate(rest, floor_z=float(min(stand.position("left_ankle")[2], stand.position("right_ankle")[2])))
+    rt.calibrate(
+        rest, floor_z=float(min(stand.position("left_ankle")[2], stand.position("right_ankle")[2]))
+    )
     return rt
 
 

@@ -15,9 +15,24 @@ from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robo
 #: skeleton conventions: each human joint's bone axes differ from the robot link's by a rotation
 CONVENTIONS = {
     j: Rotation.from_euler("xyz", [0.3 * i, -0.2 * i, 0.5], degrees=False).as_matrix()
-    for i, j in enumerate(["pelvis", "chest", "left_shoulder", "left_elbow", "left_wrist",
-                           "right_shoulder", "right_elbow", "right_wrist", "left_hip", "left_knee",
-                           "left_ankle", "right_hip", "right_knee", "right_ankle"])
+    for i, j in enumerate(
+        [
+            "pelvis",
+            "chest",
+            "left_shoulder",
+            "left_elbow",
+            "left_wrist",
+            "right_shoulder",
+            "right_elbow",
+            "right_wrist",
+            "left_hip",
+            "left_knee",
+            "left_ankle",
+            "right_hip",
+            "right_knee",
+            "right_ankle",
+        ]
+    )
 }
 
 
@@ -40,8 +55,13 @@ def lowest_sole(qpos: np.ndarray, foot: int) -> float:
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
     body = model.body(("left", "right")[foot] + "_ankle_roll_link").id
-    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]
-             and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+    geoms = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == body
+        and model.geom_contype[g]
+        and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+    ]
     return min(data.geom_xpos[g][2] - model.geom_size[g][0] for g in geoms)
 
 
@@ -67,16 +87,23 @@ def test_known_robot_pose_is_recovered(retargeter, seed):
     human = human_frame_from_robot(truth, conventions=CONVENTIONS)
     retargeter.reset()
     out = retargeter.retarget(human)
-    errors = limb_direction_errors(human_keypoints(human.positions[None]), robot_keypoints(out[None]))
+    errors = limb_direction_errors(
+        human_keypoints(human.positions[None]), robot_keypoints(out[None])
+    )
     assert errors.max() < 1.5, errors
-    assert np.allclose(out[3:7], truth[3:7], atol=1e-9) or np.allclose(out[3:7], -truth[3:7], atol=1e-9)
+    assert np.allclose(out[3:7], truth[3:7], atol=1e-9) or np.allclose(
+        out[3:7], -truth[3:7], atol=1e-9
+    )
     # the joints come back; upper-arm twist and forearm roll may trade a little (both turn the hand)
     twist = [17, 19, 24, 26]  # shoulder yaw, wrist roll of each arm
     others = np.setdiff1d(np.arange(29), twist)
     assert np.median(np.abs(out[7:] - q)) < 0.02
     assert np.abs(out[7:] - q)[others].max() < 0.1
     # ground contact: the support foot's lowest sole point is as far off the floor as the human's
-    clearance = np.array([human.position(f"{s}_ankle")[2] for s in ("left", "right")]) - retargeter.calibration.floor_z
+    clearance = (
+        np.array([human.position(f"{s}_ankle")[2] for s in ("left", "right")])
+        - retargeter.calibration.floor_z
+    )
     soles = np.array([lowest_sole(out, 0), lowest_sole(out, 1)])
     foot = int(np.argmin(clearance))
     on_human_height = abs(soles[foot] - clearance[foot]) < 1e-3 and soles.min() >= -1e-3
@@ -89,8 +116,12 @@ def test_deterministic_and_within_limits(retargeter):
     for t in range(30):
         q = Q_STAND + 1.6 * np.sin(np.arange(29) * 0.7 + t * 0.2)  # beyond the robot's limits
         frames.append(human_frame_from_robot(_qpos(q), conventions=CONVENTIONS, timestamp=t / 30))
-    motion = HumanMotion(np.array([f.timestamp for f in frames]), np.stack([f.positions for f in frames]),
-                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    motion = HumanMotion(
+        np.array([f.timestamp for f in frames]),
+        np.stack([f.positions for f in frames]),
+        np.stack([f.quaternions for f in frames]),
+        frames[0].present,
+    )
     a = retargeter.retarget_motion(motion)
     b = retargeter.retarget_motion(motion)
     assert np.array_equal(a, b)
@@ -101,9 +132,13 @@ def test_deterministic_and_within_limits(retargeter):
 def test_velocity_limit_and_nan_frames_hold(retargeter):
     rt = BodyRetargeter(load_body_config(max_joint_velocity=2.0))
     rt.set_calibration(retargeter.calibration)
-    first = rt.retarget(human_frame_from_robot(_qpos(Q_STAND), conventions=CONVENTIONS, timestamp=0.0))
+    first = rt.retarget(
+        human_frame_from_robot(_qpos(Q_STAND), conventions=CONVENTIONS, timestamp=0.0)
+    )
     far = _random_pose(rt, 7)
-    second = rt.retarget(human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.01))
+    second = rt.retarget(
+        human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.01)
+    )
     assert np.abs(second[7:] - first[7:]).max() <= 2.0 * 0.01 + 1e-9
     broken = human_frame_from_robot(_qpos(far), conventions=CONVENTIONS, timestamp=0.02)
     broken.positions[JOINT_INDEX["left_elbow"]] = np.nan
@@ -148,8 +183,10 @@ def test_collision_avoidance_keeps_wrists_off_the_torso(retargeter):
     mujoco.mj_kinematics(model, data)
     wrist = data.xpos[model.body("left_wrist_pitch_link").id]
     base = data.xpos[model.body("torso_link").id]
-    top = 0.5 * (data.xpos[model.body("left_shoulder_pitch_link").id]
-                 + data.xpos[model.body("right_shoulder_pitch_link").id])
+    top = 0.5 * (
+        data.xpos[model.body("left_shoulder_pitch_link").id]
+        + data.xpos[model.body("right_shoulder_pitch_link").id]
+    )
     axis = top - base
     t = np.clip((wrist - base) @ axis / (axis @ axis), 0, 1)
     assert np.linalg.norm(wrist - (base + t * axis)) >= 0.14 - 0.01
@@ -165,8 +202,12 @@ def test_plain_mink_reference_agrees(retargeter):
     for t in range(12):
         q = Q_STAND + 0.3 * np.sin(np.arange(29) * 0.9 + t * 0.1)
         frames.append(human_frame_from_robot(_qpos(q), conventions=CONVENTIONS, timestamp=t / 60))
-    motion = HumanMotion(np.array([f.timestamp for f in frames]), np.stack([f.positions for f in frames]),
-                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    motion = HumanMotion(
+        np.array([f.timestamp for f in frames]),
+        np.stack([f.positions for f in frames]),
+        np.stack([f.quaternions for f in frames]),
+        frames[0].present,
+    )
     fast = retargeter.retarget_motion(motion)
     reference = mink_body_ik(retargeter).retarget_motion(motion)
     human = human_keypoints(motion.positions)
@@ -183,7 +224,9 @@ def test_operator_height_and_partial_config_file(tmp_path, retargeter):
     rt = BodyRetargeter(cfg)
     rest = human_frame_from_robot(_qpos(np.zeros(29)), conventions=CONVENTIONS)
     scale = rt.calibrate(rest).scale
-    assert scale["leg"] == pytest.approx(1.32 / 1.98) and scale["arm"] == pytest.approx(1.1 * 1.32 / 1.98)
+    assert scale["leg"] == pytest.approx(1.32 / 1.98) and scale["arm"] == pytest.approx(
+        1.1 * 1.32 / 1.98
+    )
     bad = tmp_path / "bad.yaml"
     bad.write_text("iterations_per_frame: 0\n")
     from humdex.errors import ConfigError
@@ -197,7 +240,11 @@ def test_point_jacobians_match_mujoco(retargeter):
 
     kin = retargeter.kin
     q = _random_pose(retargeter, 11)
-    kin.forward(np.array([0.1, -0.2, 0.8]), Rotation.from_euler("xyz", [0.1, 0.2, 0.3]).as_quat()[[3, 0, 1, 2]], q)
+    kin.forward(
+        np.array([0.1, -0.2, 0.8]),
+        Rotation.from_euler("xyz", [0.1, 0.2, 0.3]).as_quat()[[3, 0, 1, 2]],
+        q,
+    )
     ours = kin.point_jacobians(kin.points())
     mujoco.mj_comPos(kin.model, kin.data)  # mj_jacBody reads the com-based dofs
     jacp = np.zeros((3, kin.model.nv))

@@ -15,7 +15,12 @@ from humdex.retarget.floor import FloorTracker
 from humdex.retarget.metrics import robot_limb_errors, sole_heights, summarize
 from test_bvh import bvh_text, human_joints
 
-ROLL = {"left_hip_roll": 1, "right_hip_roll": 7, "left_shoulder_roll": 16, "right_shoulder_roll": 23}
+ROLL = {
+    "left_hip_roll": 1,
+    "right_hip_roll": 7,
+    "left_shoulder_roll": 16,
+    "right_shoulder_roll": 23,
+}
 DATA = Path(__file__).parent / "data" / "bvh"
 
 
@@ -55,7 +60,9 @@ def test_relaxed_stance_maps_to_a_relaxed_robot(tmp_path):
     roll = np.degrees(qpos[-1, 7:][list(ROLL.values())])
     assert np.all(np.abs(roll) < 3.0), dict(zip(ROLL, roll.round(2), strict=True))
     # and the pose is the human's: straight arms and legs, feet on the floor
-    assert summarize(robot_limb_errors(human.positions, qpos))["mean_limb_direction_error_deg"] < 2.0
+    assert (
+        summarize(robot_limb_errors(human.positions, qpos))["mean_limb_direction_error_deg"] < 2.0
+    )
     assert np.abs(sole_heights(qpos[-1:])).min() < 2e-3
 
 
@@ -63,19 +70,38 @@ def simple_skeleton() -> list:
     """23 joints as a small demo capture has them: Hips, Spine, Head (no neck, no chest); per arm
     Shoulder, Arm, ForeArm, Hand with a thumb and an end joint; per leg UpLeg, Leg, Foot,
     ToeBase. Y-up, inches, a T-pose at zero rotation."""
-    table = [("Hips", None, (0, 37.4, 0)), ("Spine", "Hips", (0, 8, 0)), ("Head", "Spine", (0, 16, 0))]
+    table = [
+        ("Hips", None, (0, 37.4, 0)),
+        ("Spine", "Hips", (0, 8, 0)),
+        ("Head", "Spine", (0, 16, 0)),
+    ]
     for side, sx in (("Left", 1), ("Right", -1)):
-        table += [(f"{side}Shoulder", "Spine", (sx * 2, 13, 0)), (f"{side}Arm", f"{side}Shoulder", (sx * 5, 0, 0)),
-                  (f"{side}ForeArm", f"{side}Arm", (sx * 11, 0, 0)), (f"{side}Hand", f"{side}ForeArm", (sx * 10, 0, 0)),
-                  (f"{side}HandThumb1", f"{side}Hand", (sx, 0, 1)), (f"{side}HandEnd", f"{side}Hand", (sx * 3, 0, 0))]
+        table += [
+            (f"{side}Shoulder", "Spine", (sx * 2, 13, 0)),
+            (f"{side}Arm", f"{side}Shoulder", (sx * 5, 0, 0)),
+            (f"{side}ForeArm", f"{side}Arm", (sx * 11, 0, 0)),
+            (f"{side}Hand", f"{side}ForeArm", (sx * 10, 0, 0)),
+            (f"{side}HandThumb1", f"{side}Hand", (sx, 0, 1)),
+            (f"{side}HandEnd", f"{side}Hand", (sx * 3, 0, 0)),
+        ]
     for side, sx in (("Left", 1), ("Right", -1)):
-        table += [(f"{side}UpLeg", "Hips", (sx * 3.5, -2, 0)), (f"{side}Leg", f"{side}UpLeg", (0, -16.5, 0)),
-                  (f"{side}Foot", f"{side}Leg", (0, -16.5, 0)), (f"{side}ToeBase", f"{side}Foot", (0, -2.4, 4.7))]
+        table += [
+            (f"{side}UpLeg", "Hips", (sx * 3.5, -2, 0)),
+            (f"{side}Leg", f"{side}UpLeg", (0, -16.5, 0)),
+            (f"{side}Foot", f"{side}Leg", (0, -16.5, 0)),
+            (f"{side}ToeBase", f"{side}Foot", (0, -2.4, 4.7)),
+        ]
     order = [name for name, _, _ in table]
     rot = ("Zrotation", "Xrotation", "Yrotation")
-    return [(name, -1 if parent is None else order.index(parent), np.array(offset, dtype=float),
-             ("Xposition", "Yposition", "Zposition", *rot) if parent is None else rot)
-            for name, parent, offset in table]
+    return [
+        (
+            name,
+            -1 if parent is None else order.index(parent),
+            np.array(offset, dtype=float),
+            ("Xposition", "Yposition", "Zposition", *rot) if parent is None else rot,
+        )
+        for name, parent, offset in table
+    ]
 
 
 def test_three_bone_torso_skeleton_retargets(tmp_path):
@@ -94,8 +120,11 @@ def test_three_bone_torso_skeleton_retargets(tmp_path):
     _set(joints, motion, "LeftLeg", "Xrotation", 30.0 * (1 + np.sin(6 * t)))
     path = tmp_path / "simple.bvh"
     name = {i: n for i, (n, _, _, _) in enumerate(joints)}
-    ends = {i: np.array([0, 6.0, 0]) if n == "Head" else np.array([0, 0, 2.0])
-            for i, n in name.items() if n in ("Head", "LeftHandThumb1", "RightHandThumb1", "LeftToeBase", "RightToeBase")}
+    ends = {
+        i: np.array([0, 6.0, 0]) if n == "Head" else np.array([0, 0, 2.0])
+        for i, n in name.items()
+        if n in ("Head", "LeftHandThumb1", "RightHandThumb1", "LeftToeBase", "RightToeBase")
+    }
     path.write_text(bvh_text(joints, motion, frame_time=1 / 120, end_sites=ends))
     human = load_bvh_motion(path)
     assert human.present[JOINT_INDEX["chest"]]  # the one Spine plays the chest too
@@ -107,7 +136,10 @@ def test_three_bone_torso_skeleton_retargets(tmp_path):
     assert s["mean_limb_direction_error_deg"] < 3.0 and s["p95_limb_direction_error_deg"] < 7.5, s
     # 40 inches of walk forward (the file's +Z is the robot's +X), scaled to the robot's legs
     walked = 40 * 0.0254 * rt.calibration.scale["leg"]
-    assert abs(qpos[-1, 0] - qpos[0, 0] - walked) < 0.02 * walked and abs(qpos[-1, 1] - qpos[0, 1]) < 0.01
+    assert (
+        abs(qpos[-1, 0] - qpos[0, 0] - walked) < 0.02 * walked
+        and abs(qpos[-1, 1] - qpos[0, 1]) < 0.01
+    )
     assert -0.02 <= np.median(sole_heights(qpos).min(axis=1)) <= 0.03  # the lower foot on the floor
 
 
@@ -129,8 +161,14 @@ def test_an_absent_orientation_joint_never_reaches_the_qp_as_nan(tmp_path):
     assert np.isfinite(rt.solve_frame(targets, 0, 0.0)).all()
 
 
-@pytest.mark.parametrize("name,profile", [("rokoko_jesse_dance", "axis"), ("fair1_zombie", "vdmocap"),
-                                          ("cmu_daz_jumping_jacks", "mocapbank")])
+@pytest.mark.parametrize(
+    "name,profile",
+    [
+        ("rokoko_jesse_dance", "axis"),
+        ("fair1_zombie", "vdmocap"),
+        ("cmu_daz_jumping_jacks", "mocapbank"),
+    ],
+)
 def test_public_captures_of_other_exporters(name, profile):
     """Real captures from other exporters (tests/data/README.md): detected, calibrated on their
     own, and retargeted within the project's quality targets; the robot's lower foot is as high

@@ -18,8 +18,10 @@ def _torso_clearance(stage: BodyStage, qpos: np.ndarray) -> float:
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
-    pos = {name: data.xpos[model.body(name).id] for name in
-           (*HANDS, "torso_link", "left_shoulder_pitch_link", "right_shoulder_pitch_link")}
+    pos = {
+        name: data.xpos[model.body(name).id]
+        for name in (*HANDS, "torso_link", "left_shoulder_pitch_link", "right_shoulder_pitch_link")
+    }
     base = pos["torso_link"]
     axis = 0.5 * (pos["left_shoulder_pitch_link"] + pos["right_shoulder_pitch_link"]) - base
     out = np.inf
@@ -47,7 +49,9 @@ def test_live_stage_turns_torso_avoidance_on_unless_told_otherwise(tmp_path):
     assert BodyStage().ik.config.collision.enabled
     assert not BodyStage(torso_avoidance=False).ik.config.collision.enabled
     user = tmp_path / "ik.yaml"
-    user.write_text("segment_weight: 10.0\n")  # a user's file that does not enable it: taken as written
+    user.write_text(
+        "segment_weight: 10.0\n"
+    )  # a user's file that does not enable it: taken as written
     assert not BodyStage(user).ik.config.collision.enabled
     user.write_text("collision: {enabled: true, torso_radius: 0.12, margin: 0.01}\n")
     assert BodyStage(user).ik.config.collision.torso_radius == pytest.approx(0.12)

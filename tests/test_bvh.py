@@ -40,8 +40,14 @@ def bvh_text(joints, motion, frame_time=1 / 30, end_sites=None, newline="\n", in
             emit(c, depth + 1)
         if i in end_sites:
             e = end_sites[i]
-            lines.extend([f"{pad}{indent}End Site", f"{pad}{indent}{{",
-                      f"{pad}{indent * 2}OFFSET {e[0]:.17g} {e[1]:.17g} {e[2]:.17g}", f"{pad}{indent}}}"])
+            lines.extend(
+                [
+                    f"{pad}{indent}End Site",
+                    f"{pad}{indent}{{",
+                    f"{pad}{indent * 2}OFFSET {e[0]:.17g} {e[1]:.17g} {e[2]:.17g}",
+                    f"{pad}{indent}}}",
+                ]
+            )
         lines.append(f"{pad}}}")
 
     for root in [i for i, j in enumerate(joints) if j[1] < 0]:
@@ -51,34 +57,54 @@ def bvh_text(joints, motion, frame_time=1 / 30, end_sites=None, newline="\n", in
     return newline.join(lines) + newline
 
 
-def human_joints(names: dict[str, str] | None = None, drop: tuple[str, ...] = (),
-                 root_channels=("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")):
+def human_joints(
+    names: dict[str, str] | None = None,
+    drop: tuple[str, ...] = (),
+    root_channels=("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"),
+):
     """A Y-up, centimetre, T-pose human with LAFAN1-style names (renamed through `names`),
     listed depth-first as a BVH file holds them; joints in `drop` are left out (with no children)."""
     rot = ("Zrotation", "Xrotation", "Yrotation")
     table = [
-        ("Hips", None, (0, 95, 0)), ("Spine", "Hips", (0, 10, 0)), ("Spine1", "Spine", (0, 12, 0)),
-        ("Spine2", "Spine1", (0, 12, 0)), ("Neck", "Spine2", (0, 15, 0)), ("Head", "Neck", (0, 10, 0)),
+        ("Hips", None, (0, 95, 0)),
+        ("Spine", "Hips", (0, 10, 0)),
+        ("Spine1", "Spine", (0, 12, 0)),
+        ("Spine2", "Spine1", (0, 12, 0)),
+        ("Neck", "Spine2", (0, 15, 0)),
+        ("Head", "Neck", (0, 10, 0)),
     ]
     for side, sx in (("Left", 1), ("Right", -1)):
         table += [
-            (f"{side}Shoulder", "Spine2", (sx * 5, 10, 0)), (f"{side}Arm", f"{side}Shoulder", (sx * 12, 0, 0)),
-            (f"{side}ForeArm", f"{side}Arm", (sx * 28, 0, 0)), (f"{side}Hand", f"{side}ForeArm", (sx * 25, 0, 0)),
+            (f"{side}Shoulder", "Spine2", (sx * 5, 10, 0)),
+            (f"{side}Arm", f"{side}Shoulder", (sx * 12, 0, 0)),
+            (f"{side}ForeArm", f"{side}Arm", (sx * 28, 0, 0)),
+            (f"{side}Hand", f"{side}ForeArm", (sx * 25, 0, 0)),
         ]
     for side, sx in (("Left", 1), ("Right", -1)):
         table += [
-            (f"{side}UpLeg", "Hips", (sx * 9, -5, 0)), (f"{side}Leg", f"{side}UpLeg", (0, -42, 0)),
-            (f"{side}Foot", f"{side}Leg", (0, -42, 0)), (f"{side}Toe", f"{side}Foot", (0, -6, 12)),
+            (f"{side}UpLeg", "Hips", (sx * 9, -5, 0)),
+            (f"{side}Leg", f"{side}UpLeg", (0, -42, 0)),
+            (f"{side}Foot", f"{side}Leg", (0, -42, 0)),
+            (f"{side}Toe", f"{side}Foot", (0, -6, 12)),
         ]
     table = [row for row in table if row[0] not in drop]
     names = names or {}
     order = [n for n, _, _ in table]
     joints = []
     for n, parent, offset in table:
-        joints.append((names.get(n, n), -1 if parent is None else order.index(parent),
-                       np.array(offset, dtype=float), root_channels if parent is None else rot))
-    ends = {order.index("Head"): np.array([0, 15.0, 0]), order.index("LeftHand"): np.array([8.0, 0, 0]),
-            order.index("RightHand"): np.array([-8.0, 0, 0])}
+        joints.append(
+            (
+                names.get(n, n),
+                -1 if parent is None else order.index(parent),
+                np.array(offset, dtype=float),
+                root_channels if parent is None else rot,
+            )
+        )
+    ends = {
+        order.index("Head"): np.array([0, 15.0, 0]),
+        order.index("LeftHand"): np.array([8.0, 0, 0]),
+        order.index("RightHand"): np.array([-8.0, 0, 0]),
+    }
     return joints, ends
 
 
@@ -89,7 +115,9 @@ def random_motion(joints, frames, rng, degrees=60.0, position_scale=10.0):
             if c.endswith("rotation"):
                 cols.append(rng.uniform(-degrees, degrees, frames))
             else:
-                cols.append(offset["XYZ".index(c[0])] + rng.uniform(-position_scale, position_scale, frames))
+                cols.append(
+                    offset["XYZ".index(c[0])] + rng.uniform(-position_scale, position_scale, frames)
+                )
     return np.stack(cols, axis=1)
 
 
@@ -99,7 +127,7 @@ def reference_fk(joints, motion):
     col = 0
     pos, rots = [], []
     for _name, parent, offset, channels in joints:
-        values = motion[:, col:col + len(channels)]
+        values = motion[:, col : col + len(channels)]
         col += len(channels)
         t = np.tile(offset, (T, 1))
         order, angles = "", []
@@ -109,8 +137,11 @@ def reference_fk(joints, motion):
             else:
                 order += c[0]
                 angles.append(values[:, k])
-        local = (Rotation.from_euler(order, np.stack(angles, 1), degrees=True) if order
-                 else Rotation.identity(T))
+        local = (
+            Rotation.from_euler(order, np.stack(angles, 1), degrees=True)
+            if order
+            else Rotation.identity(T)
+        )
         if parent < 0:
             pos.append(t)
             rots.append(local)
@@ -167,7 +198,9 @@ def test_mixed_orders_and_channel_counts_in_one_file(tmp_path):
     for k, (name, parent, offset, _) in enumerate(joints):
         rot = tuple(f"{a}rotation" for a in EULER_ORDERS[k % 6])
         pos = tuple(f"{a}position" for a in rng.permutation(list("XYZ")))
-        channels = {0: pos + rot, 1: rot + pos, 2: rot[:2] + pos[:1] + rot[2:]}[k % 3] if k % 4 else rot
+        channels = (
+            {0: pos + rot, 1: rot + pos, 2: rot[:2] + pos[:1] + rot[2:]}[k % 3] if k % 4 else rot
+        )
         mixed.append((name, parent, offset, channels))
     motion = random_motion(mixed, 5, rng, degrees=120.0)
     bvh = read_bvh(write(tmp_path, bvh_text(mixed, motion, end_sites=ends)))
@@ -181,15 +214,20 @@ def test_mixed_orders_and_channel_counts_in_one_file(tmp_path):
 
 def test_channel_order_is_intrinsic_as_listed(tmp_path):
     # Zrotation 90 then Xrotation 90 (R = Rz Rx): the child offset (0, 0, 1) goes to (1, 0, 0).
-    joints = [("r", -1, np.zeros(3), ("Zrotation", "Xrotation")), ("c", 0, np.array([0, 0, 1.0]), ())]
+    joints = [
+        ("r", -1, np.zeros(3), ("Zrotation", "Xrotation")),
+        ("c", 0, np.array([0, 0, 1.0]), ()),
+    ]
     bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[90.0, 90.0]]))))
     positions, _ = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0, 1], [1.0, 0.0, 0.0], atol=1e-12)
 
 
 def test_position_channels_replace_the_offset(tmp_path):
-    joints = [("r", -1, np.array([5.0, 5.0, 5.0]), ("Xposition", "Zposition")),
-              ("c", 0, np.array([1.0, 1.0, 1.0]), ("Yposition",))]
+    joints = [
+        ("r", -1, np.array([5.0, 5.0, 5.0]), ("Xposition", "Zposition")),
+        ("c", 0, np.array([1.0, 1.0, 1.0]), ("Yposition",)),
+    ]
     bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[0.5, -2.0, 7.0]]))))
     positions, quats = bvh.forward_kinematics(units=1, up="z")
     np.testing.assert_allclose(positions[0], [[0.5, 5.0, -2.0], [1.5, 12.0, -1.0]])
@@ -221,7 +259,9 @@ def test_default_forward_kinematics_is_zup_metres(tmp_path):
     bvh = read_bvh(path)
     positions, quats = bvh.forward_kinematics()
     m = load_bvh_motion(path)
-    np.testing.assert_allclose(positions[:, bvh.index("LeftHand")], m.positions[:, JOINT_INDEX["left_wrist"]])
+    np.testing.assert_allclose(
+        positions[:, bvh.index("LeftHand")], m.positions[:, JOINT_INDEX["left_wrist"]]
+    )
     np.testing.assert_allclose(quats[:, bvh.index("Head")], m.quaternions[:, JOINT_INDEX["head"]])
     # A skeleton no profile knows is taken as Y-up, BVH's custom.
     chain = [("a", -1, np.zeros(3), ("Yrotation",)), ("b", 0, np.array([0, 2.0, 0]), ())]
@@ -237,7 +277,9 @@ def _to_zup(joints, motion, ends):
     """The same skeleton and motion written Z-up: a relabelling of axes (x, y, z) -> (z, x, y)."""
     relabel = {"X": "Y", "Y": "Z", "Z": "X"}
     perm = lambda v: np.array([v[2], v[0], v[1]])  # noqa: E731
-    new_joints = [(n, p, perm(o), tuple(relabel[c[0]] + c[1:] for c in ch)) for n, p, o, ch in joints]
+    new_joints = [
+        (n, p, perm(o), tuple(relabel[c[0]] + c[1:] for c in ch)) for n, p, o, ch in joints
+    ]
     return new_joints, motion, {k: perm(v) for k, v in ends.items()}
 
 
@@ -245,8 +287,11 @@ def _scaled(joints, motion, ends, factor):
     cols = []
     for _, _, _, channels in joints:
         cols += [factor if c.endswith("position") else 1.0 for c in channels]
-    return ([(n, p, o * factor, ch) for n, p, o, ch in joints], motion * np.array(cols),
-            {k: v * factor for k, v in ends.items()})
+    return (
+        [(n, p, o * factor, ch) for n, p, o, ch in joints],
+        motion * np.array(cols),
+        {k: v * factor for k, v in ends.items()},
+    )
 
 
 def test_units_and_up_axis_are_detected(tmp_path):
@@ -271,8 +316,9 @@ def test_units_and_up_axis_are_detected(tmp_path):
     assert head != pelvis and (base.positions[:, head, 2] > base.positions[:, pelvis, 2]).all()
     for key, motion_k in results.items():
         np.testing.assert_allclose(motion_k.positions, base.positions, atol=1e-9, err_msg=key)
-        np.testing.assert_allclose(np.abs(np.sum(motion_k.quaternions * base.quaternions, -1)),
-                                   1.0, atol=1e-9, err_msg=key)
+        np.testing.assert_allclose(
+            np.abs(np.sum(motion_k.quaternions * base.quaternions, -1)), 1.0, atol=1e-9, err_msg=key
+        )
         np.testing.assert_allclose(motion_k.rest.positions, base.rest.positions, atol=1e-9)
     # Forcing the units or the axis overrides detection.
     path = tmp_path / "ycm.bvh"
@@ -318,9 +364,11 @@ def test_crlf_tabs_odd_spacing_and_names(tmp_path):
 
 
 def test_brace_on_the_joint_line_and_no_end_site(tmp_path):
-    text = ("HIERARCHY\nROOT a {\n OFFSET 0 0 0\n CHANNELS 3 Xrotation Yrotation Zrotation\n"
-            " JOINT b {\n  OFFSET 0 1 0\n  CHANNELS 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n"
-            "0 0 90\n")
+    text = (
+        "HIERARCHY\nROOT a {\n OFFSET 0 0 0\n CHANNELS 3 Xrotation Yrotation Zrotation\n"
+        " JOINT b {\n  OFFSET 0 1 0\n  CHANNELS 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n"
+        "0 0 90\n"
+    )
     bvh = read_bvh(write(tmp_path, text))
     assert bvh.names == ["a", "b"] and bvh.channels[1] == () and bvh.end_sites == []
     positions, _ = bvh.forward_kinematics(units=1, up="z")
@@ -328,14 +376,18 @@ def test_brace_on_the_joint_line_and_no_end_site(tmp_path):
 
 
 def test_several_root_hierarchies(tmp_path):
-    joints = [("a", -1, np.array([1.0, 0, 0]), ("Xposition", "Zrotation")),
-              ("a2", 0, np.array([0, 1.0, 0]), ()),
-              ("b", -1, np.array([0, 0, 5.0]), ("Xrotation",)),
-              ("b2", 2, np.array([0, 1.0, 0]), ())]
+    joints = [
+        ("a", -1, np.array([1.0, 0, 0]), ("Xposition", "Zrotation")),
+        ("a2", 0, np.array([0, 1.0, 0]), ()),
+        ("b", -1, np.array([0, 0, 5.0]), ("Xrotation",)),
+        ("b2", 2, np.array([0, 1.0, 0]), ()),
+    ]
     bvh = read_bvh(write(tmp_path, bvh_text(joints, np.array([[2.0, 90.0, 90.0]]))))
     assert list(bvh.parents) == [-1, 0, -1, 2]
     positions, _ = bvh.forward_kinematics(units=1, up="z")
-    np.testing.assert_allclose(positions[0], [[2, 0, 0], [1, 0, 0], [0, 0, 5], [0, 0, 6]], atol=1e-12)
+    np.testing.assert_allclose(
+        positions[0], [[2, 0, 0], [1, 0, 0], [0, 0, 5], [0, 0, 6]], atol=1e-12
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -380,7 +432,11 @@ MALFORMED = [
     (_replace_line(8, "    OFFSET 0 ten 0"), 8, "expected 3 numbers after OFFSET"),
     (_replace_line(8, "    OFFSET 0 1"), 8, "expected 3 numbers after OFFSET, got 2"),
     (_replace_line(9, "    CHANNELS 3 Zrotation Xrotation"), 9, "expected 3 channel names"),
-    (_replace_line(9, "    CHANNELS 3 Zrotation Xrotation Wrotation"), 9, "expected a channel name"),
+    (
+        _replace_line(9, "    CHANNELS 3 Zrotation Xrotation Wrotation"),
+        9,
+        "expected a channel name",
+    ),
     (_replace_line(10, "    Edn Site"), 10, "expected CHANNELS, JOINT, End Site or '}'"),
     (_replace_line(16, "MOTOIN"), 16, "expected 'MOTION'"),
     (_replace_line(17, "Frames: two"), 17, "expected an integer after 'Frames:'"),
@@ -428,8 +484,12 @@ def test_shared_files_match_bvhio(tmp_path, name):
     sub = tmp_path / "sub.bvh"
     lines = src.read_text().splitlines()
     i = next(k for k, line in enumerate(lines) if line.strip().startswith("Frames:"))
-    sub.write_text("\n".join(lines[:i] + [f"Frames: {len(picks)}", lines[i + 1]]
-                             + [lines[i + 2 + p] for p in picks]) + "\n")
+    sub.write_text(
+        "\n".join(
+            lines[:i] + [f"Frames: {len(picks)}", lines[i + 1]] + [lines[i + 2 + p] for p in picks]
+        )
+        + "\n"
+    )
     root = bvhio.readAsHierarchy(str(sub))
     layout = [j for j, _, _ in root.layout()]
     assert [j.Name for j in layout] == full.names

@@ -14,9 +14,22 @@ from humdex.retarget import calibration as cal
 from humdex.retarget.body import Q_STAND, BodyRetargeter
 from humdex.retarget.metrics import human_keypoints, limb_direction_errors, robot_keypoints
 
-JOINTS = ["pelvis", "chest", "left_shoulder", "left_elbow", "left_wrist", "right_shoulder",
-          "right_elbow", "right_wrist", "left_hip", "left_knee", "left_ankle", "right_hip",
-          "right_knee", "right_ankle"]
+JOINTS = [
+    "pelvis",
+    "chest",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+]
 
 
 def _qpos(q, yaw=0.0, z=0.793):
@@ -46,7 +59,9 @@ def test_offsets_undo_any_bone_convention(retargeter):
 
 def test_rotated_rest_pose_gives_the_same_motion(retargeter):
     """The same human facing another way at calibration (and in motion) retargets alike."""
-    conventions = {j: Rotation.random(random_state=10 + i).as_matrix() for i, j in enumerate(JOINTS)}
+    conventions = {
+        j: Rotation.random(random_state=10 + i).as_matrix() for i, j in enumerate(JOINTS)
+    }
     q = Q_STAND.copy()
     q[15:18] = [-0.6, 0.5, 0.2]
     results = []
@@ -55,7 +70,9 @@ def test_rotated_rest_pose_gives_the_same_motion(retargeter):
         retargeter.calibrate(rest, floor_z=float(rest.position("left_ankle")[2]))
         human = human_frame_from_robot(_qpos(q, yaw + 0.3, z=0.76), conventions=conventions)
         out = retargeter.retarget(human)
-        err = limb_direction_errors(human_keypoints(human.positions[None]), robot_keypoints(out[None]))
+        err = limb_direction_errors(
+            human_keypoints(human.positions[None]), robot_keypoints(out[None])
+        )
         assert err.max() < 1.5
         results.append(out[7:])
     assert np.allclose(results[0], results[1], atol=1e-3)

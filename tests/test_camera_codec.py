@@ -12,8 +12,15 @@ def test_round_trip_matches_twist2_layout():
     assert decode_camera_message(msg) == (640, 480, b"\xff\xd8jpeg")
 
 
-@pytest.mark.parametrize("bad", [b"", b"\x00" * 5, struct.pack("iii", 640, 480, 10) + b"abc",
-                                 struct.pack("iii", 0, 480, 3) + b"abc"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        b"",
+        b"\x00" * 5,
+        struct.pack("iii", 640, 480, 10) + b"abc",
+        struct.pack("iii", 0, 480, 3) + b"abc",
+    ],
+)
 def test_malformed_messages_are_parse_errors(bad):
     with pytest.raises(ParseError):
         decode_camera_message(bad)

@@ -41,7 +41,9 @@ def test_user_error_is_one_line_and_exit_2(monkeypatch, capsys):
 
     args = parser.parse_args([])
     args.func = failing
-    monkeypatch.setattr("humdex.cli.build_parser", lambda: type("P", (), {"parse_args": lambda s, a: args})())
+    monkeypatch.setattr(
+        "humdex.cli.build_parser", lambda: type("P", (), {"parse_args": lambda s, a: args})()
+    )
     assert main([]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["humdex: error: file walk.bvh: line 3: expected ROOT"]

@@ -84,7 +84,10 @@ def test_resampling_to_the_policy_rate():
     assert np.allclose(cmd[:, 6:], resample(qpos, t, 50.0)[1][:, 7:])
     yaw = root_euler(qpos[:, 3:7])[:, 2]
     xy, _ = integrate_commands(cmd, times, qpos[0, :2], yaw[0])
-    assert np.abs(xy[-1] - np.array([np.interp(times[-1], t, qpos[:, i]) for i in (0, 1)])).max() < 0.05
+    assert (
+        np.abs(xy[-1] - np.array([np.interp(times[-1], t, qpos[:, i]) for i in (0, 1)])).max()
+        < 0.05
+    )
 
 
 def test_stream_is_exactly_invertible_and_rejects_nan():

@@ -26,8 +26,10 @@ def test_invalid_yaml_is_one_line_with_the_line_number(tmp_path):
     assert "\n" not in message and "bad.yaml:" in message and "not valid YAML" in message
 
 
-@pytest.mark.parametrize("text, fragment", [("rate_hz: fast\n", "rate_hz"), ("rate_hx: 5\n", "rate_hx"),
-                                            ("- 1\n- 2\n", "mapping")])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [("rate_hz: fast\n", "rate_hz"), ("rate_hx: 5\n", "rate_hx"), ("- 1\n- 2\n", "mapping")],
+)
 def test_wrong_keys_and_types_name_the_file_and_key(tmp_path, text, fragment):
     path = tmp_path / "c.yaml"
     path.write_text(text)

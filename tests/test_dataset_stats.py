@@ -21,8 +21,13 @@ AMPLITUDE, OMEGA = 0.5, 2.0  # rad, rad/s
 
 def _recording(root, frames=(90, 60)):
     for e, n in enumerate(frames):
-        info = {"version": FORMAT_VERSION, "fps": 30, "task": "wave", "mode": "robot",
-                "image": {"width": 64, "height": 48, "fps": 30}}
+        info = {
+            "version": FORMAT_VERSION,
+            "fps": 30,
+            "task": "wave",
+            "mode": "robot",
+            "image": {"width": 64, "height": 48, "fps": 30},
+        }
         writer = EpisodeWriter(root / episode_name(e), info)
         for i in range(n):
             frame = robot_frame(i)
@@ -44,7 +49,7 @@ def test_stats_of_a_recording_and_its_export(tmp_path, capsys):
     assert np.isclose(arm["max"], (AMPLITUDE * np.sin(OMEGA * np.arange(90) / 30)).max(), atol=1e-3)
     # the elbow's jerk: A w^3 cos(w t), sampled; the other left-arm targets stand still
     t = np.arange(90) / 30
-    expected = AMPLITUDE * OMEGA ** 3 * np.abs(np.cos(OMEGA * t)).max()
+    expected = AMPLITUDE * OMEGA**3 * np.abs(np.cos(OMEGA * t)).max()
     assert 0.7 * expected < stats["action_jerk"]["left arm"]["p99"] <= 1.05 * expected
     assert stats["action_jerk"]["right arm"]["rms"] == 0.0
 
@@ -59,12 +64,20 @@ def test_stats_of_a_recording_and_its_export(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "2 episodes, 150 frames, 5.0 s" in said and "stale frames 5" in said
     assert json.loads(out.read_text())["per_episode"][1] == {
-        "index": 1, "frames": 60, "seconds": 2.0, "stale_frames": 3, "camera_stall_ticks": 1}
+        "index": 1,
+        "frames": 60,
+        "seconds": 2.0,
+        "stale_frames": 3,
+        "camera_stall_ticks": 1,
+    }
     assert main(["dataset", "stats", str(tmp_path / "nowhere")]) == 2
 
 
 def test_groups_cover_every_dimension_once_and_name_its_joints():
-    for groups, names in ((STATE_GROUPS, list(PolicyState.NAMES)), (ACTION_GROUPS, list(PolicyAction.NAMES))):
+    for groups, names in (
+        (STATE_GROUPS, list(PolicyState.NAMES)),
+        (ACTION_GROUPS, list(PolicyAction.NAMES)),
+    ):
         covered = np.concatenate([np.arange(len(names))[g.span] for g in groups])
         assert sorted(covered.tolist()) == list(range(len(names)))
         for g in groups:

@@ -20,8 +20,13 @@ def assert_loop_accounting(loop: dict, seconds: float) -> None:
 
 def _demo(*extra, timeout=240):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.run([sys.executable, "-m", "humdex", "demo", "--seconds", "5", "--no-fetch",
-                           *extra], capture_output=True, text=True, timeout=timeout, env=env)
+    proc = subprocess.run(
+        [sys.executable, "-m", "humdex", "demo", "--seconds", "5", "--no-fetch", *extra],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1]), proc.stderr
 
@@ -31,7 +36,9 @@ def test_demo_runs_end_to_end(tmp_path):
     summary, err = _demo("--stats", str(stats))
     assert summary["robot_mode"] in ("policy", "kinematic")
     assert summary["robot_mode_reason"] and "mode" in err  # says which mode and why
-    assert summary["hands"].startswith("MLP + pinch closure (") and f"hands: {summary['hands']}" in err
+    assert (
+        summary["hands"].startswith("MLP + pinch closure (") and f"hands: {summary['hands']}" in err
+    )
     assert summary["fell"] is False
     assert summary["robot_steps"] > 100  # the robot ran at its 50 Hz for seconds
     assert summary["joint_tracking_error_rad"]["mean"] < 0.2
@@ -44,8 +51,22 @@ def test_demo_runs_end_to_end(tmp_path):
 
 
 def test_demo_bad_redis_url_is_one_line_error():
-    proc = subprocess.run([sys.executable, "-m", "humdex", "demo", "--seconds", "1", "--no-fetch",
-                           "--redis", "http://nowhere"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "demo",
+            "--seconds",
+            "1",
+            "--no-fetch",
+            "--redis",
+            "http://nowhere",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("humdex: error:")
     assert "Traceback" not in proc.stderr
@@ -84,9 +105,17 @@ def test_teleop_from_slimevr_packets_on_loopback(tmp_path):
     thread = threading.Thread(target=sender, daemon=True)
     thread.start()
     try:
-        summary = run_session(SessionOptions(
-            body=f"vmc://127.0.0.1:{port}", hands="none", robot="sim", robot_mode="kinematic",
-            seconds=4.0, follow=True, calibration=str(calibration)))
+        summary = run_session(
+            SessionOptions(
+                body=f"vmc://127.0.0.1:{port}",
+                hands="none",
+                robot="sim",
+                robot_mode="kinematic",
+                seconds=4.0,
+                follow=True,
+                calibration=str(calibration),
+            )
+        )
     finally:
         stop.set()
         thread.join(2)
@@ -103,8 +132,11 @@ def test_teleop_publishes_the_contract_keys_to_redis(redis_server):
     from humdex.bus.redis_bus import RedisBus
     from humdex.teleop.run import SessionOptions, run_session
 
-    summary = run_session(SessionOptions(body="synthetic", hands="synthetic",
-                                         robot=redis_server.url, seconds=4.0, follow=True))
+    summary = run_session(
+        SessionOptions(
+            body="synthetic", hands="synthetic", robot=redis_server.url, seconds=4.0, follow=True
+        )
+    )
     assert summary["robot"] == "redis" and summary["loop"]["published"] > 100
     sample = RedisBus.from_url(redis_server.url).read_command()
     assert sample.body is not None and sample.body.shape == (35,)
@@ -141,15 +173,21 @@ def test_demo_gives_up_on_an_unresponsive_network_promptly(tmp_path, monkeypatch
     assert downloads == []  # no download started against a host that never answered
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["teleop", "--seconds", "nan"], "argument --seconds: expected a"),  # never ended
-    (["teleop", "--seconds", "-1"], "argument --seconds: expected a"),  # ran zero ticks
-    (["demo", "--fast", "--seconds", "nan"], "argument --seconds: expected a"),
-    (["teleop", "--hands", "synthetic", "--hand-model", "right=nowhere.safetensors"], "file not found"),
-    (["teleop", "--hand-model", "right=nowhere.safetensors"], "no hands are retargeted"),
-    (["demo", "--rate", "nan"], "finite number"),
-    (["teleop", "--height", "0.1"], "operator's height in metres"),  # was silently accepted
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["teleop", "--seconds", "nan"], "argument --seconds: expected a"),  # never ended
+        (["teleop", "--seconds", "-1"], "argument --seconds: expected a"),  # ran zero ticks
+        (["demo", "--fast", "--seconds", "nan"], "argument --seconds: expected a"),
+        (
+            ["teleop", "--hands", "synthetic", "--hand-model", "right=nowhere.safetensors"],
+            "file not found",
+        ),
+        (["teleop", "--hand-model", "right=nowhere.safetensors"], "no hands are retargeted"),
+        (["demo", "--rate", "nan"], "finite number"),
+        (["teleop", "--height", "0.1"], "operator's height in metres"),  # was silently accepted
+    ],
+)
 def test_bad_session_options_fail_before_anything_starts(argv, message, capsys):
     from humdex.cli import main
 
@@ -165,9 +203,22 @@ def test_sigterm_ends_the_demo_with_its_summary(tmp_path):
     import time
 
     stats = tmp_path / "stats.json"
-    proc = subprocess.Popen([sys.executable, "-m", "humdex", "demo", "--no-fetch", "--hand-method",
-                             "none", "--stats", str(stats)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "demo",
+            "--no-fetch",
+            "--hand-method",
+            "none",
+            "--stats",
+            str(stats),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         lines = []

@@ -48,7 +48,9 @@ def robot_frame(i: int, t0: int = 1_700_000_000_000) -> dict:
     for side, sign in (("left", 1.0), ("right", -1.0)):
         frame[f"state_wuji_hand_{side}"] = [sign * (0.001 * i + 0.01 * k) for k in range(20)]
         frame[f"t_state_wuji_hand_{side}"] = t - 4
-        frame[f"action_wuji_qpos_target_{side}"] = [sign * (0.002 * i + 0.01 * k) for k in range(20)]
+        frame[f"action_wuji_qpos_target_{side}"] = [
+            sign * (0.002 * i + 0.01 * k) for k in range(20)
+        ]
         frame[f"t_action_wuji_hand_{side}"] = t - 1
         frame[f"hand_tracking_{side}"] = {"is_active": True, "timestamp": t - 6}
     return frame
@@ -58,9 +60,13 @@ def make_recording(root, episodes=2, frames=10, task="pick the bread", size=(64,
     """Write `episodes` complete episodes with the episode writer; returns their folders."""
     paths = []
     for e in range(episodes):
-        info = {"version": ep.FORMAT_VERSION, "fps": 30, "task": task,
-                "image": {"width": size[0], "height": size[1], "fps": 30},
-                "mode": "human" if human else "robot"}
+        info = {
+            "version": ep.FORMAT_VERSION,
+            "fps": 30,
+            "task": task,
+            "image": {"width": size[0], "height": size[1], "fps": 30},
+            "mode": "human" if human else "robot",
+        }
         writer = EpisodeWriter(root / episode_name(e), info)
         for i in range(frames):
             frame = robot_frame(i + 100 * e)
@@ -79,9 +85,19 @@ def test_written_episode_has_humdex_layout_and_loads(tmp_path):
     doc = json.loads((path / "data.json").read_text())
     assert doc["info"]["fps"] == 30 and doc["info"]["task"] == "pick the bread"
     first = doc["data"][0]
-    for key in ("idx", "rgb", "t_img", "t_record_ms", "state_body", "t_state", "action_body",
-                "t_action", "action_wuji_qpos_target_left", "state_wuji_hand_right",
-                "hand_tracking_left"):
+    for key in (
+        "idx",
+        "rgb",
+        "t_img",
+        "t_record_ms",
+        "state_body",
+        "t_state",
+        "action_body",
+        "t_action",
+        "action_wuji_qpos_target_left",
+        "state_wuji_hand_right",
+        "hand_tracking_left",
+    ):
         assert key in first, key
     assert [f["idx"] for f in doc["data"]] == list(range(5))
     assert (path / "rgb" / "000004.jpg").read_bytes() == jpeg(4)  # stored as given, no re-encode
@@ -108,8 +124,9 @@ def test_legacy_episode_missing_field_is_a_clear_error(tmp_path):
     path = tmp_path / "episode_0007"
     path.mkdir()
     frames = [{"idx": 0, "rgb": "rgb/000000.jpg", "t_img": 1, "action_body": [0.0] * 35}]
-    (path / "data.json").write_text(json.dumps({"info": {"version": "1.0.0"},
-                                                "text": {"goal": "wave"}, "data": frames}))
+    (path / "data.json").write_text(
+        json.dumps({"info": {"version": "1.0.0"}, "text": {"goal": "wave"}, "data": frames})
+    )
     loaded = load_episode(path)
     assert loaded.task == "wave" and loaded.fps == 30.0
     with pytest.raises(EpisodeError, match=r"episode_0007: frame 0 has no field 'state_body'"):
@@ -150,8 +167,9 @@ def test_simulated_enospc_keeps_written_frames(tmp_path, monkeypatch):
 def _mount_tmpfs(path, size="256k") -> bool:
     if os.geteuid() != 0 or shutil.which("mount") is None:
         return False
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                         capture_output=True)
+    res = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
+    )
     return res.returncode == 0
 
 

@@ -26,9 +26,38 @@ _TMP = Path(tempfile.mkdtemp(prefix="humdex-fuzz-"))
 
 _JOINTS, _ENDS = human_joints()
 _GOOD_BVH = bvh_text(_JOINTS, np.zeros((4, sum(len(j[3]) for j in _JOINTS))), end_sites=_ENDS)
-_TOKENS = ["nan", "inf", "-inf", "1e308", "-1e308", "1e-300", "0", "-0", "1e7", "{", "}", "JOINT",
-           "ROOT", "End", "Site", "OFFSET", "CHANNELS", "MOTION", "Frames:", "Frame Time:", "",
-           "Xrotation", "Yposition", "3", "-1", "\x00", "é", "1e", "0x10", "999999999999"]
+_TOKENS = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "1e-300",
+    "0",
+    "-0",
+    "1e7",
+    "{",
+    "}",
+    "JOINT",
+    "ROOT",
+    "End",
+    "Site",
+    "OFFSET",
+    "CHANNELS",
+    "MOTION",
+    "Frames:",
+    "Frame Time:",
+    "",
+    "Xrotation",
+    "Yposition",
+    "3",
+    "-1",
+    "\x00",
+    "é",
+    "1e",
+    "0x10",
+    "999999999999",
+]
 
 
 @st.composite
@@ -72,6 +101,7 @@ def test_bvh_parser_gives_sane_motion_or_one_parse_error(text):
 
 # ---------------------------------------------------------------------------- VMC / OSC
 
+
 def _vmc_source():
     from humdex.mocap.body_model import Skeleton
     from humdex.mocap.synthetic import body_locals
@@ -97,7 +127,7 @@ def datagram(draw) -> bytes:
             data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
         return bytes(data)
     i = draw(st.integers(0, len(data) // 4 - 1)) * 4  # overwrite one aligned float/int
-    data[i:i + 4] = np.float32(draw(st.floats(width=32))).tobytes()[::-1]
+    data[i : i + 4] = np.float32(draw(st.floats(width=32))).tobytes()[::-1]
     return bytes(data)
 
 
@@ -139,11 +169,19 @@ def test_keypoint_arrays_give_tips_or_one_error(fmt, side, data):
 
 
 @FUZZ
-@given(st.one_of(st.binary(max_size=300),
-                 st.builds(lambda b, n: b[:n], st.just(b"\x93NUMPY\x01\x00v\x00{'descr': '<f8', "
-                                                         b"'fortran_order': False, 'shape': (4, 5, 3), }"
-                                                         + b" " * 50 + b"\n" + b"\x00" * 480),
-                           st.integers(0, 600))))
+@given(
+    st.one_of(
+        st.binary(max_size=300),
+        st.builds(
+            lambda b, n: b[:n],
+            st.just(
+                b"\x93NUMPY\x01\x00v\x00{'descr': '<f8', "
+                b"'fortran_order': False, 'shape': (4, 5, 3), }" + b" " * 50 + b"\n" + b"\x00" * 480
+            ),
+            st.integers(0, 600),
+        ),
+    )
+)
 def test_npy_reader_refuses_anything_but_a_whole_numeric_array(raw):
     from humdex.npfiles import read_npy
 
@@ -158,9 +196,12 @@ def test_npy_reader_refuses_anything_but_a_whole_numeric_array(raw):
 
 # ---------------------------------------------------------------------------- Redis values
 
+
 def _in_bounds(values, low, high) -> bool:
-    return all(isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
-               for v, lo, hi in zip(values, low, high, strict=True))
+    return all(
+        isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
+        for v, lo, hi in zip(values, low, high, strict=True)
+    )
 
 
 @st.composite
@@ -173,7 +214,9 @@ def raw_vector(draw, low: np.ndarray, high: np.ndarray) -> tuple[str, bool]:
         return json.dumps(good), True
     if kind == "outside":
         i = draw(st.integers(0, n - 1))
-        good[i] = draw(st.sampled_from([1e20, -1e20, 1e308, float(high[i]) + 1.0, float(low[i]) - 1.0]))
+        good[i] = draw(
+            st.sampled_from([1e20, -1e20, 1e308, float(high[i]) + 1.0, float(low[i]) - 1.0])
+        )
         return json.dumps(good), False
     if kind == "nonfinite":
         good[draw(st.integers(0, n - 1))] = draw(st.sampled_from([math.nan, math.inf, -math.inf]))
@@ -196,7 +239,11 @@ _BODY, _HAND = _limits()
 
 
 @FUZZ
-@given(raw_vector(*_BODY), raw_vector(*_HAND), st.sampled_from(["1700000000000", "x", "1e400", "[]", "nan"]))
+@given(
+    raw_vector(*_BODY),
+    raw_vector(*_HAND),
+    st.sampled_from(["1700000000000", "x", "1e400", "[]", "nan"]),
+)
 def test_redis_command_values_are_applied_only_when_finite_and_in_bounds(body, hand, stamp):
     from humdex.bus import keys
     from humdex.bus.inprocess import InProcessBus

@@ -22,7 +22,9 @@ def rots() -> Rotation:
 
 def test_quat_to_matrix_normalises_and_broadcasts(rots):
     q = _wxyz(rots).reshape(5, 100, 4) * 3.0  # not unit length
-    np.testing.assert_allclose(g.quat_to_matrix(q), rots.as_matrix().reshape(5, 100, 3, 3), atol=1e-12)
+    np.testing.assert_allclose(
+        g.quat_to_matrix(q), rots.as_matrix().reshape(5, 100, 3, 3), atol=1e-12
+    )
     assert g.quat_to_matrix(q[0, 0]).shape == (3, 3)
 
 
@@ -48,16 +50,23 @@ def test_matrix_to_quat_near_half_turns(axis):
 
 def test_quat_mul_and_rotate_compose_like_scipy(rots):
     a, b = rots[:250], rots[250:]
-    np.testing.assert_allclose(g.quat_to_matrix(g.quat_mul(_wxyz(a), _wxyz(b))), (a * b).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(
+        g.quat_to_matrix(g.quat_mul(_wxyz(a), _wxyz(b))), (a * b).as_matrix(), atol=1e-12
+    )
     v = np.random.default_rng(0).normal(size=(250, 3))
     np.testing.assert_allclose(g.quat_rotate(_wxyz(a), v), a.apply(v), atol=1e-12)
-    np.testing.assert_allclose(g.quat_to_matrix(g.quat_conjugate(_wxyz(a))), a.inv().as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(
+        g.quat_to_matrix(g.quat_conjugate(_wxyz(a))), a.inv().as_matrix(), atol=1e-12
+    )
     # one quaternion against many (broadcasting), and the scalar twins on plain floats
-    np.testing.assert_allclose(g.quat_to_matrix(g.quat_mul(_wxyz(a[0]), _wxyz(b))), (a[0] * b).as_matrix(),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        g.quat_to_matrix(g.quat_mul(_wxyz(a[0]), _wxyz(b))), (a[0] * b).as_matrix(), atol=1e-12
+    )
     qa, qb = _wxyz(a[3]).tolist(), _wxyz(b[3]).tolist()
     np.testing.assert_allclose(g.quat_mul_scalar(qa, qb), g.quat_mul(qa, qb), atol=1e-15)
-    np.testing.assert_allclose(g.quat_rotate_scalar(qa, v[3].tolist()), a[3].apply(v[3]), atol=1e-12)
+    np.testing.assert_allclose(
+        g.quat_rotate_scalar(qa, v[3].tolist()), a[3].apply(v[3]), atol=1e-12
+    )
     np.testing.assert_allclose(g.quat_normalize_scalar([2.0 * c for c in qa]), qa, atol=1e-15)
 
 
@@ -68,14 +77,19 @@ def test_axis_angle_and_axis_rotations():
     for axis, name in enumerate("xyz"):
         ref = Rotation.from_euler(name, angles.reshape(-1, 1)).as_matrix().reshape(3, 4, 3, 3)
         np.testing.assert_allclose(g.axis_rotation(axis, angles), ref, atol=1e-12)
-    np.testing.assert_allclose(g.yaw_matrix(angles), Rotation.from_euler("z", angles.reshape(-1, 1)).as_matrix()
-                               .reshape(3, 4, 3, 3), atol=1e-12)
+    np.testing.assert_allclose(
+        g.yaw_matrix(angles),
+        Rotation.from_euler("z", angles.reshape(-1, 1)).as_matrix().reshape(3, 4, 3, 3),
+        atol=1e-12,
+    )
     assert g.yaw_matrix(0.5).shape == (3, 3)
 
 
 def test_rpy_matrix_is_urdf_fixed_axis_xyz():
     rpy = (0.3, -1.1, 2.5)
-    np.testing.assert_allclose(g.rpy_matrix(rpy), Rotation.from_euler("xyz", rpy).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(
+        g.rpy_matrix(rpy), Rotation.from_euler("xyz", rpy).as_matrix(), atol=1e-12
+    )
 
 
 def test_roll_pitch_yaw_is_intrinsic_zyx(rots):
@@ -110,6 +124,8 @@ def test_wrap_angle():
 def test_rotation_error_is_the_rotation_vector_from_current_to_target(rots):
     target, current = rots[:250], rots[250:]
     expected = (target * current.inv()).as_rotvec()
-    np.testing.assert_allclose(g.rotation_error(target.as_matrix(), current.as_matrix()), expected, atol=1e-9)
+    np.testing.assert_allclose(
+        g.rotation_error(target.as_matrix(), current.as_matrix()), expected, atol=1e-9
+    )
     same = g.rotation_error(target.as_matrix(), target.as_matrix())
     np.testing.assert_allclose(same, 0.0, atol=1e-12)

@@ -22,7 +22,9 @@ def test_labels_depend_only_on_their_input(small):
     np.testing.assert_array_equal(again["qpos"], small["qpos"])
     fresh = HandOptimizer("right")
     for i in (50, 3, 79, 20):  # any order, a fresh solver: the same label
-        np.testing.assert_allclose(fresh.solve(small["fingertips"][i].astype(float)), small["qpos"][i], atol=1e-5)
+        np.testing.assert_allclose(
+            fresh.solve(small["fingertips"][i].astype(float)), small["qpos"][i], atol=1e-5
+        )
 
 
 def test_inputs_go_through_the_run_time_wrist_frame(small):
@@ -61,7 +63,10 @@ def test_save_load_round_trip_and_bad_files(small, tmp_path):
 
 def test_cli_writes_a_dataset_and_one_json_line(tmp_path, capsys):
     out = tmp_path / "p.npz"
-    assert main(["hand", "dataset", "--frames", "30", "--side", "left", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(["hand", "dataset", "--frames", "30", "--side", "left", "--out", str(out), "--quiet"])
+        == 0
+    )
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["frames"] == 30 and line["side"] == "left"
     assert ds.load(out)["qpos"].shape == (30, 20)
@@ -71,8 +76,18 @@ def test_cli_writes_a_dataset_and_one_json_line(tmp_path, capsys):
 @pytest.mark.parametrize("option", ["--lr", "--tip-weight", "--pinch-weight", "--val-fraction"])
 def test_train_refuses_nan_options_in_one_line(small, tmp_path, capsys, option):
     path = ds.save(small, tmp_path / "pairs.npz")
-    code = main(["hand", "train", str(path), "--out", str(tmp_path / "m.safetensors"), option, "nan",
-                 "--quiet"])
+    code = main(
+        [
+            "hand",
+            "train",
+            str(path),
+            "--out",
+            str(tmp_path / "m.safetensors"),
+            option,
+            "nan",
+            "--quiet",
+        ]
+    )
     assert code == 2 and "finite number" in capsys.readouterr().err  # NaN slipped past < and >
     assert not (tmp_path / "m.safetensors").exists()
 
@@ -82,10 +97,21 @@ def test_output_in_a_missing_folder_is_refused_before_any_work(small, tmp_path, 
     glove = tmp_path / "glove.npy"
     np.save(glove, np.zeros((2, 5, 3)) + [[0.0, 0.0, 0.1]])
     nowhere = str(tmp_path / "no" / "such" / "out")
-    for argv in (["hand", "dataset", "--frames", "5", "--out", nowhere + ".npz"],
-                 ["hand", "train", str(pairs), "--out", nowhere + ".safetensors"],
-                 ["retarget", "hand", str(glove), "--format", "fingertips5", "--side", "right",
-                  "--out", nowhere + ".npz"]):
+    for argv in (
+        ["hand", "dataset", "--frames", "5", "--out", nowhere + ".npz"],
+        ["hand", "train", str(pairs), "--out", nowhere + ".safetensors"],
+        [
+            "retarget",
+            "hand",
+            str(glove),
+            "--format",
+            "fingertips5",
+            "--side",
+            "right",
+            "--out",
+            nowhere + ".npz",
+        ],
+    ):
         assert main([*argv, "--quiet"]) == 2
         assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "no").exists()

@@ -22,8 +22,17 @@ def tiny_model(tmp_path_factory):
 
     data = ds.build(200, "right", seed=7)
     lower, upper = HandOptimizer("right").joint_limits
-    result = mlp.train(data["fingertips"], data["qpos"], "right", lower, upper, epochs=5, lr=1e-3,
-                       batch_size=64, progress=False)
+    result = mlp.train(
+        data["fingertips"],
+        data["qpos"],
+        "right",
+        lower,
+        upper,
+        epochs=5,
+        lr=1e-3,
+        batch_size=64,
+        progress=False,
+    )
     return mlp.save(result.model, result.config, tmp_path_factory.mktemp("m") / "tiny.safetensors")
 
 
@@ -61,8 +70,16 @@ def test_jerk_of_a_cubic_is_its_third_derivative():
 def test_pinch_stats_count_success_and_distance_error():
     human = np.zeros((3, 5, 3))
     robot = np.zeros((3, 5, 3))
-    human[:, 1:, 0] = [[0.01, 0.05, 0.05, 0.05], [0.02, 0.05, 0.05, 0.05], [0.012, 0.05, 0.05, 0.05]]
-    robot[:, 1:, 0] = [[0.005, 0.05, 0.05, 0.05], [0.02, 0.05, 0.05, 0.05], [0.015, 0.05, 0.05, 0.05]]
+    human[:, 1:, 0] = [
+        [0.01, 0.05, 0.05, 0.05],
+        [0.02, 0.05, 0.05, 0.05],
+        [0.012, 0.05, 0.05, 0.05],
+    ]
+    robot[:, 1:, 0] = [
+        [0.005, 0.05, 0.05, 0.05],
+        [0.02, 0.05, 0.05, 0.05],
+        [0.015, 0.05, 0.05, 0.05],
+    ]
     stats = ev.pinch_stats(human, robot)
     assert stats["pinch_frames"] == 2  # human gaps 1.0 and 1.2 cm
     assert stats["pinch_success_rate"] == 0.5  # robot 0.5 cm yes, 1.5 cm no
@@ -82,7 +99,9 @@ def test_fingerwise_mlp_never_moves_uninvolved_fingers(tiny_model):
 def test_report_folder_has_metrics_table_and_pictures(tiny_model, tmp_path):
     from PIL import Image
 
-    report = ev.evaluate(tiny_model, "right", tmp_path, heldout_frames=60, shared_root=None, progress=False)
+    report = ev.evaluate(
+        tiny_model, "right", tmp_path, heldout_frames=60, shared_root=None, progress=False
+    )
     saved = json.loads((tmp_path / "metrics.json").read_text())
     block = saved["sets"]["heldout_generated"]
     for method in ("opt", "mlp"):
@@ -122,8 +141,18 @@ def test_pinch_step_closes_the_shipped_mlps_pinches():
 def test_eval_with_a_wrong_shared_folder_is_an_error_not_a_silent_skip(tmp_path, capsys):
     from humdex.cli import main
 
-    code = main(["hand", "eval", "--report", str(tmp_path / "r"), "--shared", str(tmp_path),
-                 "--quiet", "--no-render"])
+    code = main(
+        [
+            "hand",
+            "eval",
+            "--report",
+            str(tmp_path / "r"),
+            "--shared",
+            str(tmp_path),
+            "--quiet",
+            "--no-render",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and "mediapipe21_right_dexretargeting.npy not found" in err[-1]
     assert not (tmp_path / "r").exists()  # refused before any work

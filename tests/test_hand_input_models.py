@@ -46,8 +46,13 @@ def test_glove_jitter_grows_along_the_finger_and_spares_the_palm():
 
 def test_glove_bias_is_per_operator_and_constant_in_time():
     model = GloveModel(jitter_m=0.0, drift_m=0.0, bias_m=0.005)
-    per_op = np.stack([model.channel("right", np.random.default_rng(s))(OPEN, 0.0)[list(TIPS)] - OPEN[list(TIPS)]
-                       for s in range(400)])
+    per_op = np.stack(
+        [
+            model.channel("right", np.random.default_rng(s))(OPEN, 0.0)[list(TIPS)]
+            - OPEN[list(TIPS)]
+            for s in range(400)
+        ]
+    )
     assert per_op.std() == pytest.approx(0.005, rel=0.06)
     assert abs(per_op.mean()) < 0.0005
     one = model.channel("right", np.random.default_rng(1))
@@ -129,7 +134,9 @@ def test_vision_defaults_are_the_real_recordings_jitter(shared):
     rec = np.load(shared("data", "hands", "mediapipe21_right_dexretargeting.npy"))
     model = VisionModel()
     assert measure_jitter(rec[:, list(TIPS)]).mean() == pytest.approx(model.jitter_m, rel=0.1)
-    assert measure_jitter(rec[:, [1, 5, 9, 13, 17]]).mean() == pytest.approx(model.palm_jitter_m, rel=0.2)
+    assert measure_jitter(rec[:, [1, 5, 9, 13, 17]]).mean() == pytest.approx(
+        model.palm_jitter_m, rel=0.2
+    )
     glove = GloveModel()
     assert glove.jitter_m < model.jitter_m  # a glove's fused joint angles are much smoother
 

@@ -20,14 +20,32 @@ from humdex.retarget.hand.keypoints import (
 )
 
 # A right hand in its wrist frame (metres), MediaPipe-21 order: slightly flexed, thumb toward +y.
-_HAND = np.array([
-    [0, 0, 0],
-    [0.010, 0.028, 0.022], [0.012, 0.045, 0.045], [0.020, 0.060, 0.068], [0.030, 0.070, 0.088],
-    [0, 0.025, 0.090], [0.015, 0.028, 0.125], [0.035, 0.029, 0.140], [0.055, 0.030, 0.148],
-    [0, 0, 0.092], [0.018, 0.001, 0.130], [0.040, 0.002, 0.147], [0.062, 0.003, 0.153],
-    [0.004, -0.020, 0.086], [0.022, -0.023, 0.118], [0.042, -0.025, 0.132], [0.062, -0.026, 0.138],
-    [0.008, -0.038, 0.074], [0.022, -0.045, 0.098], [0.036, -0.050, 0.110], [0.050, -0.053, 0.117],
-], dtype=float)
+_HAND = np.array(
+    [
+        [0, 0, 0],
+        [0.010, 0.028, 0.022],
+        [0.012, 0.045, 0.045],
+        [0.020, 0.060, 0.068],
+        [0.030, 0.070, 0.088],
+        [0, 0.025, 0.090],
+        [0.015, 0.028, 0.125],
+        [0.035, 0.029, 0.140],
+        [0.055, 0.030, 0.148],
+        [0, 0, 0.092],
+        [0.018, 0.001, 0.130],
+        [0.040, 0.002, 0.147],
+        [0.062, 0.003, 0.153],
+        [0.004, -0.020, 0.086],
+        [0.022, -0.023, 0.118],
+        [0.042, -0.025, 0.132],
+        [0.062, -0.026, 0.138],
+        [0.008, -0.038, 0.074],
+        [0.022, -0.045, 0.098],
+        [0.036, -0.050, 0.110],
+        [0.050, -0.053, 0.117],
+    ],
+    dtype=float,
+)
 _TIPS = _HAND[[4, 8, 12, 16, 20]]
 
 
@@ -50,7 +68,9 @@ def _manus(mp):
 
 def _vdhand(mp):
     """Chains whose finger bases average to the wrist; returns points and the extrapolated tips."""
-    offsets = np.array([[0.0, 0.01, 0.01], [0.0, 0.003, 0.01], [0.0, -0.003, 0.01], [0.0, -0.01, 0.01]])
+    offsets = np.array(
+        [[0.0, 0.01, 0.01], [0.0, 0.003, 0.01], [0.0, -0.003, 0.01], [0.0, -0.01, 0.01]]
+    )
     offsets -= offsets.mean(axis=0)
     chains = [[mp[0] + [0.005, 0.015, 0.01], mp[1], mp[2], mp[3]]]
     for f in range(1, 5):
@@ -127,14 +147,20 @@ def test_sequences_match_single_frames_and_nan_frames_stay_local():
 def test_fingertips5_pass_through_and_hand_keypoints():
     np.testing.assert_array_equal(fingertips_in_wrist(_TIPS, "fingertips5", "left"), _TIPS)
     sample = HandKeypoints(0.0, "right", "openxr26", _openxr(_HAND))
-    np.testing.assert_allclose(fingertips_from_keypoints(sample), _in_wrist(_HAND)[[4, 8, 12, 16, 20]],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        fingertips_from_keypoints(sample), _in_wrist(_HAND)[[4, 8, 12, 16, 20]], atol=1e-12
+    )
 
 
 def test_openxr_message_from_redis():
     points = _openxr(_HAND)
     message = {"is_active": True, "timestamp": 1}
-    message.update({f"LeftHand{n}": [list(p), [1, 0, 0, 0]] for n, p in zip(OPENXR26_JOINTS, points, strict=True)})
+    message.update(
+        {
+            f"LeftHand{n}": [list(p), [1, 0, 0, 0]]
+            for n, p in zip(OPENXR26_JOINTS, points, strict=True)
+        }
+    )
     np.testing.assert_allclose(openxr26_from_message(message, "left"), points)
     assert OPENXR26_JOINTS[1] == "Wrist" and OPENXR26_JOINTS[25] == "LittleTip"
     del message["LeftHandIndexTip"]
@@ -153,13 +179,16 @@ def test_real_recording_in_wrist_frame():
     np.testing.assert_allclose(pinch, raw, atol=1e-12)  # a rigid change of frame
 
 
-@pytest.mark.parametrize("args, message", [
-    ((np.zeros((20, 3)), "mediapipe21", "right"), r"shape \(21, 3\)"),
-    ((np.zeros((2, 21, 2)), "mediapipe21", "right"), "shape"),
-    ((np.zeros((21, 3)), "leapmotion", "right"), "unknown hand keypoint format"),
-    ((np.zeros((21, 3)), "mediapipe21", "both"), "side"),
-    (("not numbers", "fingertips5", "right"), "numbers"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ((np.zeros((20, 3)), "mediapipe21", "right"), r"shape \(21, 3\)"),
+        ((np.zeros((2, 21, 2)), "mediapipe21", "right"), "shape"),
+        ((np.zeros((21, 3)), "leapmotion", "right"), "unknown hand keypoint format"),
+        ((np.zeros((21, 3)), "mediapipe21", "both"), "side"),
+        (("not numbers", "fingertips5", "right"), "numbers"),
+    ],
+)
 def test_bad_input_is_one_clear_error(args, message):
     with pytest.raises(HumdexError, match=message) as info:
         fingertips_in_wrist(*args)

@@ -27,8 +27,18 @@ def _pairs(n, seed=0):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     x, y = _pairs(1500)
-    result = mlp.train(x, y, "right", LOWER, UPPER, epochs=25, lr=3e-3, batch_size=256, patience=100,
-                       progress=False)
+    result = mlp.train(
+        x,
+        y,
+        "right",
+        LOWER,
+        UPPER,
+        epochs=25,
+        lr=3e-3,
+        batch_size=256,
+        patience=100,
+        progress=False,
+    )
     path = mlp.save(result.model, result.config, tmp_path_factory.mktemp("m") / "hand.safetensors")
     return result, path
 
@@ -38,7 +48,16 @@ def test_network_is_the_seeds_fingerwise_architecture():
     model = mlp.torch_model(config)
     assert list(model.keys()) == list(mlp.FINGER_NAMES)
     kinds = [type(m).__name__ for m in model["index"]]
-    assert kinds == ["Linear", "LeakyReLU", "BatchNorm1d", "Linear", "LeakyReLU", "BatchNorm1d", "Linear", "Tanh"]
+    assert kinds == [
+        "Linear",
+        "LeakyReLU",
+        "BatchNorm1d",
+        "Linear",
+        "LeakyReLU",
+        "BatchNorm1d",
+        "Linear",
+        "Tanh",
+    ]
     shapes = [(m.in_features, m.out_features) for m in model["thumb"] if hasattr(m, "in_features")]
     assert shapes == [(3, 128), (128, 128), (128, 4)]
     model.eval()
@@ -53,7 +72,9 @@ def test_training_reduces_the_loss(trained):
     history = result.history
     assert history[-1]["train_mse"] < 0.3 * history[0]["train_mse"]
     assert result.config.training["best_val_loss"] < 0.3 * history[0]["val_mse"]
-    assert result.config.training["best_val_joint_rmse_rad"] ** 2 == pytest.approx(min(h["val_joint_mse"] for h in history))
+    assert result.config.training["best_val_joint_rmse_rad"] ** 2 == pytest.approx(
+        min(h["val_joint_mse"] for h in history)
+    )
 
 
 def test_numpy_inference_equals_torch(trained):
@@ -68,7 +89,9 @@ def test_numpy_inference_equals_torch(trained):
     np.testing.assert_allclose(net.batch(x), expected, atol=1e-5)
     first = net(x[0])
     net(x[1])
-    assert not np.shares_memory(first, net(x[2])), "a result must not be overwritten by the next call"
+    assert not np.shares_memory(first, net(x[2])), (
+        "a result must not be overwritten by the next call"
+    )
 
 
 def test_safetensors_round_trip_keeps_weights_and_config(trained):
@@ -122,8 +145,21 @@ def test_tip_weighted_training_also_learns():
 
     lower, upper = WujiHandKinematics("right").joint_limits
     x, _ = _pairs(600, seed=2)
-    y = lower + (np.tanh(x.reshape(-1, 15)[:, :1] * 10) + 1) / 2 * (upper - lower)  # in the real limits
-    result = mlp.train(x, y.astype(np.float32), "right", lower, upper, epochs=15, lr=3e-3, batch_size=128,
-                       tip_weight=0.5, patience=100, progress=False)
+    y = lower + (np.tanh(x.reshape(-1, 15)[:, :1] * 10) + 1) / 2 * (
+        upper - lower
+    )  # in the real limits
+    result = mlp.train(
+        x,
+        y.astype(np.float32),
+        "right",
+        lower,
+        upper,
+        epochs=15,
+        lr=3e-3,
+        batch_size=128,
+        tip_weight=0.5,
+        patience=100,
+        progress=False,
+    )
     assert result.config.training["tip_weight"] == 0.5
     assert result.history[-1]["train_mse"] < 0.5 * result.history[0]["train_mse"]

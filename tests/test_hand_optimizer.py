@@ -24,7 +24,9 @@ def coupled_poses(side: str, n: int, seed: int) -> np.ndarray:
     kin = WujiHandKinematics(side)
     q = np.random.default_rng(seed).uniform(kin.lower, kin.upper, size=(n, 20))
     for f, ratio in enumerate(RATIOS):
-        q[:, 4 * f + 3] = np.clip(ratio * q[:, 4 * f + 2], kin.lower[4 * f + 3], kin.upper[4 * f + 3])
+        q[:, 4 * f + 3] = np.clip(
+            ratio * q[:, 4 * f + 2], kin.lower[4 * f + 3], kin.upper[4 * f + 3]
+        )
     return q
 
 
@@ -47,7 +49,9 @@ def test_recovers_known_robot_poses_to_a_millimetre(side):
 
 
 def test_numpy_and_mujoco_kinematics_give_the_same_solution():
-    human = HandOptimizer("right").kinematics.fingertips(coupled_poses("right", 1, seed=21)[0]) / 1.1
+    human = (
+        HandOptimizer("right").kinematics.fingertips(coupled_poses("right", 1, seed=21)[0]) / 1.1
+    )
     q_mujoco = HandOptimizer("right").solve(human)
     q_numpy = HandOptimizer("right", HandOptimizerConfig(kinematics="numpy")).solve(human)
     np.testing.assert_allclose(q_mujoco, q_numpy, atol=1e-8)
@@ -82,8 +86,30 @@ def test_unreachable_targets_stay_within_limits_and_finite():
 
 def _pinch_targets(opt: HandOptimizer, human_gap: float) -> np.ndarray:
     """Human fingertips whose thumb-index gap is `human_gap`, from a pose with the two close."""
-    pose = np.array([0.9, 0.5, 0.5, 0.5, 0.9, 0.0, 0.6, 0.42,
-                     0.3, 0.0, 0.3, 0.21, 0.3, 0.0, 0.3, 0.21, 0.3, 0.0, 0.3, 0.21])
+    pose = np.array(
+        [
+            0.9,
+            0.5,
+            0.5,
+            0.5,
+            0.9,
+            0.0,
+            0.6,
+            0.42,
+            0.3,
+            0.0,
+            0.3,
+            0.21,
+            0.3,
+            0.0,
+            0.3,
+            0.21,
+            0.3,
+            0.0,
+            0.3,
+            0.21,
+        ]
+    )
     human = opt.kinematics.fingertips(pose) / opt.scale[:, None]
     mid = (human[0] + human[1]) / 2
     direction = (human[1] - human[0]) / np.linalg.norm(human[1] - human[0])
@@ -115,8 +141,12 @@ def test_smoothness_pulls_towards_previous_only_through_its_weight():
     nudged = base.solve(targets, prev=prev)
     # A small weight: closer to prev (it may pick the other branch of a finger), same fingertips.
     assert np.linalg.norm(nudged - prev) < np.linalg.norm(q - prev)
-    error = np.linalg.norm(base.kinematics.fingertips(nudged) - targets * base.scale[:, None], axis=-1)
-    reference = np.linalg.norm(base.kinematics.fingertips(q) - targets * base.scale[:, None], axis=-1)
+    error = np.linalg.norm(
+        base.kinematics.fingertips(nudged) - targets * base.scale[:, None], axis=-1
+    )
+    reference = np.linalg.norm(
+        base.kinematics.fingertips(q) - targets * base.scale[:, None], axis=-1
+    )
     assert error.max() < reference.max() + 1e-3
     stiff = HandOptimizer("right", exact(smooth_weight=10.0))
     np.testing.assert_allclose(stiff.solve(targets, prev=prev), prev, atol=0.02)
@@ -133,13 +163,16 @@ def test_run_time_call_keeps_history_and_reset_forgets_it():
     np.testing.assert_allclose(opt(b), opt.solve(b))
 
 
-@pytest.mark.parametrize("bad, message", [
-    (np.full((5, 3), np.nan), "NaN"),
-    (np.array([[0, 0, np.inf]] * 5), "NaN or infinite"),
-    (np.zeros((4, 3)), r"shape \(5, 3\)"),
-    (np.zeros(15), "shape"),
-    ("five fingertips", "numbers"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.full((5, 3), np.nan), "NaN"),
+        (np.array([[0, 0, np.inf]] * 5), "NaN or infinite"),
+        (np.zeros((4, 3)), r"shape \(5, 3\)"),
+        (np.zeros(15), "shape"),
+        ("five fingertips", "numbers"),
+    ],
+)
 def test_bad_targets_are_rejected_with_one_line(bad, message):
     opt = HandOptimizer("right")
     for entry in (opt.solve, opt):
@@ -171,13 +204,20 @@ def test_converged_solution_is_a_local_minimum_of_the_documented_cost():
     started at our converged solution cannot lower the cost."""
     from scipy.optimize import least_squares
 
-    opt = HandOptimizer("right", HandOptimizerConfig(max_iterations=60, max_iterations_pinch=60,
-                                                     tolerance=1e-10))
+    opt = HandOptimizer(
+        "right", HandOptimizerConfig(max_iterations=60, max_iterations_pinch=60, tolerance=1e-10)
+    )
     loose = opt.kinematics.fingertips(coupled_poses("right", 1, seed=4)[0]) / opt.scale[:, None]
     pinched = _pinch_targets(opt, 0.008)
     for human in (loose * 1.05, pinched):
         q = opt.solve(human)
         cost = np.sum(opt.residuals(q, human) ** 2)
-        better = least_squares(lambda x, human=human: opt.residuals(x, human), q, bounds=opt.joint_limits,
-                               xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        better = least_squares(
+            lambda x, human=human: opt.residuals(x, human),
+            q,
+            bounds=opt.joint_limits,
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+        )
         assert 2 * better.cost > cost * (1 - 1e-4)

@@ -37,18 +37,24 @@ def robot_gaps(q: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("finger", [1, 2, 3, 4])
-def test_the_mlps_missed_pinches_are_closed_to_the_rule_and_only_the_pair_moves(net, closer, finger):
+def test_the_mlps_missed_pinches_are_closed_to_the_rule_and_only_the_pair_moves(
+    net, closer, finger
+):
     name = ["pinch_index", "pinch_middle", "pinch_ring", "pinch_little"][finger - 1]
     human = fingertips_in_wrist(hh.keypoints(hh.canonical_pose(name)), "mediapipe21", "right")
     q0 = np.clip(net.infer(human), *net.joint_limits)
     q = closer.close(q0, human)
     human_gap = np.linalg.norm(human[finger] - human[0])
     assert human_gap < closer.config.pinch_full  # a full-weight pinch: the rule applies whole
-    want = human_gap ** 2 / closer.config.pinch_start
+    want = human_gap**2 / closer.config.pinch_start
     assert robot_gaps(q)[finger - 1] == pytest.approx(want, abs=1e-3)
     moved = np.abs(q - q0).reshape(5, 4).max(axis=1) > 1e-12
     assert moved[0] and moved[finger]
-    untouched = [f for f in range(1, 5) if f != finger and np.linalg.norm(human[f] - human[0]) > closer.config.pinch_start]
+    untouched = [
+        f
+        for f in range(1, 5)
+        if f != finger and np.linalg.norm(human[f] - human[0]) > closer.config.pinch_start
+    ]
     assert not moved[untouched].any()
     # Each moved finger keeps its coupling (joint4 - ratio * joint3 unchanged).
     ratio = np.asarray(closer.config.coupling_ratio)
@@ -82,7 +88,9 @@ def test_two_pinches_at_once_close_to_the_blend_and_limits_hold(net, closer):
     # smoothstep share s of the ramp from 3 to 1.5 cm), so the middle gap goes to
     # (1 - s) |start gap| + s d. The middle starts ~10 cm off (these gaps are not the pose's),
     # so the closer gets more steps than the default.
-    human = fingertips_in_wrist(hh.keypoints(hh.canonical_pose("pinch_index")), "mediapipe21", "right")
+    human = fingertips_in_wrist(
+        hh.keypoints(hh.canonical_pose("pinch_index")), "mediapipe21", "right"
+    )
     gaps = {1: 0.004, 2: 0.02}
     q0 = np.clip(net.infer(human), lower, upper)
     far = PinchCloser("right", iterations=40)
@@ -90,6 +98,8 @@ def test_two_pinches_at_once_close_to_the_blend_and_limits_hold(net, closer):
     cfg = far.config
     t = (cfg.pinch_start - gaps[2]) / (cfg.pinch_start - cfg.pinch_full)
     share = t * t * (3 - 2 * t)
-    want = [gaps[1] ** 2 / cfg.pinch_start,
-            (1 - share) * robot_gaps(q0)[1] + share * gaps[2] ** 2 / cfg.pinch_start]
+    want = [
+        gaps[1] ** 2 / cfg.pinch_start,
+        (1 - share) * robot_gaps(q0)[1] + share * gaps[2] ** 2 / cfg.pinch_start,
+    ]
     np.testing.assert_allclose(robot_gaps(q)[:2], want, atol=1e-3)

@@ -15,14 +15,24 @@ KEY = "action_wuji_qpos_target_right_unitree_g1_with_hands"
 
 
 def _server(url, clock):
-    return HandServer(RedisBus.from_url(url), LoopbackTestDriver(), "right", rate_hz=100, cutoff_hz=5,
-                      clock_ms=lambda: clock["ms"])
+    return HandServer(
+        RedisBus.from_url(url),
+        LoopbackTestDriver(),
+        "right",
+        rate_hz=100,
+        cutoff_hz=5,
+        clock_ms=lambda: clock["ms"],
+    )
 
 
 def _write(client, target, stamp, mode="follow"):
-    client.mset({KEY: json.dumps(list(map(float, target))),
-                 "t_action_wuji_hand_right_unitree_g1_with_hands": stamp,
-                 "wuji_hand_mode_right_unitree_g1_with_hands": mode})
+    client.mset(
+        {
+            KEY: json.dumps(list(map(float, target))),
+            "t_action_wuji_hand_right_unitree_g1_with_hands": stamp,
+            "wuji_hand_mode_right_unitree_g1_with_hands": mode,
+        }
+    )
 
 
 def test_follow_is_low_pass_filtered_clipped_and_state_written_back(redis_server):
@@ -82,28 +92,62 @@ def test_without_wujihandpy_it_exits_with_one_line(redis_server, capsys):
     pytest.importorskip("redis")
     try:
         import wujihandpy  # noqa: F401
+
         pytest.skip("wujihandpy is installed here")
     except ImportError:
         pass
-    assert main(["hand-server", "--side", "right", "--redis", redis_server.url, "--seconds", "0.1"]) == 2
+    assert (
+        main(["hand-server", "--side", "right", "--redis", redis_server.url, "--seconds", "0.1"])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("humdex: error:") and "wujihandpy" in err[-1]
 
 
 def test_loopback_test_driver_runs_from_the_cli(redis_server, capsys):
-    assert main(["hand-server", "--side", "left", "--redis", redis_server.url, "--driver", "loopback-test",
-                 "--seconds", "0.2"]) == 0
+    assert (
+        main(
+            [
+                "hand-server",
+                "--side",
+                "left",
+                "--redis",
+                redis_server.url,
+                "--driver",
+                "loopback-test",
+                "--seconds",
+                "0.2",
+            ]
+        )
+        == 0
+    )
     client = redis.Redis(port=redis_server.port)
     assert len(json.loads(client.get("state_wuji_hand_left_unitree_g1_with_hands"))) == 20
 
 
-@pytest.mark.parametrize("option, value", [("--rate", "nan"), ("--rate", "-5"), ("--cutoff", "-1"),
-                                           ("--cutoff", "inf")])
-def test_rates_that_would_make_the_filter_unsafe_are_one_line_errors(redis_server, capsys, option, value):
+@pytest.mark.parametrize(
+    "option, value", [("--rate", "nan"), ("--rate", "-5"), ("--cutoff", "-1"), ("--cutoff", "inf")]
+)
+def test_rates_that_would_make_the_filter_unsafe_are_one_line_errors(
+    redis_server, capsys, option, value
+):
     from humdex.cli import main
 
-    code = main(["hand-server", "--side", "right", "--redis", redis_server.url, "--driver", "loopback-test",
-                 "--seconds", "0.2", option, value])
+    code = main(
+        [
+            "hand-server",
+            "--side",
+            "right",
+            "--redis",
+            redis_server.url,
+            "--driver",
+            "loopback-test",
+            "--seconds",
+            "0.2",
+            option,
+            value,
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and option.lstrip("-") in err[0].replace("_hz", "")
 

@@ -12,7 +12,12 @@ from humdex.retarget.hand import human_hand as hh
 def _segment_lengths(kp):
     out = []
     for chain in hh.FINGER_KEYPOINTS:
-        out.append([np.linalg.norm(kp[..., b, :] - kp[..., a, :], axis=-1) for a, b in itertools.pairwise(chain)])
+        out.append(
+            [
+                np.linalg.norm(kp[..., b, :] - kp[..., a, :], axis=-1)
+                for a, b in itertools.pairwise(chain)
+            ]
+        )
     return np.moveaxis(np.array(out), (0, 1), (-2, -1))  # (..., 5, 3)
 
 
@@ -23,7 +28,9 @@ def test_keypoints_keep_bone_lengths_for_any_pose():
     kp = hh.keypoints(angles, shape)
     assert kp.shape == (50, 21, 3)
     assert np.allclose(kp[:, 0], 0.0)
-    np.testing.assert_allclose(_segment_lengths(kp), np.broadcast_to(shape.bone_lengths, (50, 5, 3)), atol=1e-12)
+    np.testing.assert_allclose(
+        _segment_lengths(kp), np.broadcast_to(shape.bone_lengths, (50, 5, 3)), atol=1e-12
+    )
 
 
 def test_hand_size_scales_the_whole_hand():
@@ -47,11 +54,15 @@ def test_random_motion_is_smooth_coupled_and_in_range():
     rng = np.random.default_rng(1)
     motion = hh.random_motion(300, rng)
     assert motion.shape == (300, 5, 4)
-    assert (motion >= hh.JOINT_RANGES[..., 0] - 1e-12).all() and (motion <= hh.JOINT_RANGES[..., 1] + 1e-12).all()
+    assert (motion >= hh.JOINT_RANGES[..., 0] - 1e-12).all() and (
+        motion <= hh.JOINT_RANGES[..., 1] + 1e-12
+    ).all()
     step = np.abs(np.diff(motion, axis=0)).max()
     assert step < 0.35, "a 30 fps random motion must not jump"
     assert np.ptp(motion[:, 1:, 2], axis=0).min() > 0.3, "every finger must actually move"
-    np.testing.assert_allclose(motion[:, 1:, 3], np.clip(2 / 3 * motion[:, 1:, 2], 0, None), atol=1e-9)
+    np.testing.assert_allclose(
+        motion[:, 1:, 3], np.clip(2 / 3 * motion[:, 1:, 2], 0, None), atol=1e-9
+    )
 
 
 @pytest.mark.parametrize("finger", [1, 2, 3, 4])

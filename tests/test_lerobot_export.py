@@ -21,14 +21,21 @@ SIZE = (64, 48)
 
 def expected_state(i):
     f = robot_frame(i)
-    return np.array(f["state_body"][3:5] + f["state_body"][5:34] + f["state_wuji_hand_left"]
-                    + f["state_wuji_hand_right"], dtype=np.float32)
+    return np.array(
+        f["state_body"][3:5]
+        + f["state_body"][5:34]
+        + f["state_wuji_hand_left"]
+        + f["state_wuji_hand_right"],
+        dtype=np.float32,
+    )
 
 
 def expected_action(i):
     f = robot_frame(i)
-    return np.array(f["action_body"] + f["action_wuji_qpos_target_left"]
-                    + f["action_wuji_qpos_target_right"], dtype=np.float32)
+    return np.array(
+        f["action_body"] + f["action_wuji_qpos_target_left"] + f["action_wuji_qpos_target_right"],
+        dtype=np.float32,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +53,9 @@ def test_v3_layout_read_with_pyarrow_and_pyav(exported):
     assert info["codebase_version"] == "v3.0" and info["fps"] == 30
     assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (3, 36, 1)
     assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-    assert info["video_path"] == \
-        "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+    assert (
+        info["video_path"] == "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+    )
     feats = info["features"]
     assert feats["observation.state"]["shape"] == [71]
     assert len(set(feats["observation.state"]["names"])) == 71
@@ -103,8 +111,9 @@ def test_project_reader_reads_the_same_numbers_and_frames(exported):
     assert clip.shape == (5, SIZE[1], SIZE[0], 3) and clip.dtype == np.uint8
     for k, img in enumerate(clip):
         i = 204 + k
-        np.testing.assert_allclose(img.reshape(-1, 3).mean(0)[:2],
-                                   [(i * 37) % 256, (i * 11) % 256], atol=6)
+        np.testing.assert_allclose(
+            img.reshape(-1, 3).mean(0)[:2], [(i * 37) % 256, (i * 11) % 256], atol=6
+        )
     item = ds[13]
     assert item["episode_index"] == 1 and item["frame_index"] == 1
     np.testing.assert_allclose(item["observation.state"], expected_state(101), rtol=1e-6)
@@ -113,10 +122,13 @@ def test_project_reader_reads_the_same_numbers_and_frames(exported):
 
 def test_human_export_shifts_action_into_state(tmp_path):
     make_recording(tmp_path / "rec", episodes=1, frames=6, size=SIZE, human=True)
-    with pytest.raises(DatasetError, match=r"episode_0000: frame 0 has no field 'state_body'.*--human"):
+    with pytest.raises(
+        DatasetError, match=r"episode_0000: frame 0 has no field 'state_body'.*--human"
+    ):
         export_lerobot(tmp_path / "rec", tmp_path / "bad", progress=False, log=lambda m: None)
-    export_lerobot(tmp_path / "rec", tmp_path / "ds", human=True, progress=False,
-                   log=lambda m: None)
+    export_lerobot(
+        tmp_path / "rec", tmp_path / "ds", human=True, progress=False, log=lambda m: None
+    )
     ds = LeRobotDataset(tmp_path / "ds")
     assert ds.embodiment == "human" and len(ds) == 5
     ep = ds.episode(0)
@@ -132,16 +144,40 @@ def test_export_command_skips_interrupted_and_reports_missing_field(tmp_path, ca
     writer = EpisodeWriter(tmp_path / "rec" / episode_name(1), {"fps": 30})
     writer.add_frame(robot_frame(0))
     writer.abandon()
-    assert main(["dataset", "export", str(tmp_path / "rec"), "--to", "lerobot", "--out",
-                 str(tmp_path / "ds"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "dataset",
+                "export",
+                str(tmp_path / "rec"),
+                "--to",
+                "lerobot",
+                "--out",
+                str(tmp_path / "ds"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr()
     assert "skipping episode_0001: interrupted" in out.out and "1 episodes, 4 frames" in out.out
     legacy = tmp_path / "legacy" / "episode_0000"
     legacy.mkdir(parents=True)
     frame = {k: v for k, v in robot_frame(0).items() if k != "state_wuji_hand_left"}
     (legacy / "data.json").write_text(json.dumps({"info": {}, "data": [frame]}))
-    assert main(["dataset", "export", str(tmp_path / "legacy"), "--out",
-                 str(tmp_path / "ds2"), "--no-progress"]) == 2
+    assert (
+        main(
+            [
+                "dataset",
+                "export",
+                str(tmp_path / "legacy"),
+                "--out",
+                str(tmp_path / "ds2"),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "episode_0000" in err and "state_wuji_hand_left" in err and "Traceback" not in err
 
@@ -149,7 +185,9 @@ def test_export_command_skips_interrupted_and_reports_missing_field(tmp_path, ca
 def test_missing_image_fails_before_writing_anything(tmp_path):
     (path,) = make_recording(tmp_path / "rec", episodes=1, frames=4, size=SIZE)
     (path / "rgb" / "000002.jpg").unlink()
-    with pytest.raises(DatasetError, match=r"episode_0000: frame 2: image rgb/000002.jpg is missing"):
+    with pytest.raises(
+        DatasetError, match=r"episode_0000: frame 2: image rgb/000002.jpg is missing"
+    ):
         export_lerobot(tmp_path / "rec", tmp_path / "ds", progress=False, log=lambda m: None)
     assert not (tmp_path / "ds").exists() and not list(tmp_path.glob("*partial*"))
 
@@ -157,7 +195,17 @@ def test_missing_image_fails_before_writing_anything(tmp_path):
 def test_corrupt_image_is_one_error_naming_the_file_and_leaves_no_dataset(tmp_path, capsys):
     (path,) = make_recording(tmp_path / "rec", episodes=1, frames=4, size=SIZE)
     (path / "rgb" / "000003.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
-    code = main(["dataset", "export", str(tmp_path / "rec"), "--to", "lerobot", "--out", str(tmp_path / "ds")])
+    code = main(
+        [
+            "dataset",
+            "export",
+            str(tmp_path / "rec"),
+            "--to",
+            "lerobot",
+            "--out",
+            str(tmp_path / "ds"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0 and "Traceback" not in "\n".join(err)
     assert "rgb/000003.jpg" in err[-1] and "not a valid JPEG" in err[-1]
@@ -175,10 +223,22 @@ def test_reader_pickles_for_dataloader_workers(exported):
 
 # the fields of LeRobot 0.6's DatasetInfo (lerobot/datasets/utils.py); any other key of
 # info.json is dropped with a warning on each LeRobot load and lost when LeRobot rewrites it
-LEROBOT_INFO_FIELDS = {"codebase_version", "fps", "features", "total_episodes", "total_frames",
-                       "total_tasks", "chunks_size", "data_files_size_in_mb",
-                       "video_files_size_in_mb", "data_path", "video_path", "robot_type",
-                       "splits", "tools"}
+LEROBOT_INFO_FIELDS = {
+    "codebase_version",
+    "fps",
+    "features",
+    "total_episodes",
+    "total_frames",
+    "total_tasks",
+    "chunks_size",
+    "data_files_size_in_mb",
+    "video_files_size_in_mb",
+    "data_path",
+    "video_path",
+    "robot_type",
+    "splits",
+    "tools",
+}
 
 
 def test_info_json_has_only_lerobot_fields_and_embodiment_is_per_episode(exported, tmp_path):
@@ -199,8 +259,12 @@ def test_info_json_has_only_lerobot_fields_and_embodiment_is_per_episode(exporte
 def test_export_options_lerobot_would_refuse_are_one_line_errors():
     from humdex.record.lerobot import ExportOptions
 
-    for bad in ({"video_files_size_in_mb": 0}, {"data_files_size_in_mb": -1},
-                {"chunks_size": 0}, {"gop": 2.5}):
+    for bad in (
+        {"video_files_size_in_mb": 0},
+        {"data_files_size_in_mb": -1},
+        {"chunks_size": 0},
+        {"gop": 2.5},
+    ):
         with pytest.raises(DatasetError, match="must be a positive integer"):
             ExportOptions(**bad)
 
@@ -216,8 +280,10 @@ def test_export_never_writes_over_its_input(tmp_path, capsys, where):
     (tmp_path / "notes.txt").write_text("unrelated")
     out = {"same": rec, "parent": tmp_path, "inside": rec / "ds"}[where]
     before = _tree(tmp_path)
-    assert main(["dataset", "export", str(rec), "--out", str(out), "--overwrite",
-                 "--no-progress"]) == 2
+    assert (
+        main(["dataset", "export", str(rec), "--out", str(out), "--overwrite", "--no-progress"])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("humdex: error: --out") and "overlaps" in err[0]
     assert _tree(tmp_path) == before
@@ -229,14 +295,17 @@ def test_overwrite_replaces_only_a_previous_export(tmp_path, capsys):
     other = tmp_path / "mine"
     other.mkdir()
     (other / "thesis.tex").write_text("keep me")
-    assert main(["dataset", "export", str(rec), "--out", str(other), "--overwrite",
-                 "--no-progress"]) == 2
+    assert (
+        main(["dataset", "export", str(rec), "--out", str(other), "--overwrite", "--no-progress"])
+        == 2
+    )
     assert "not a previous humdex export" in capsys.readouterr().err
     assert (other / "thesis.tex").read_text() == "keep me"
     ds = tmp_path / "ds"
     assert main(["dataset", "export", str(rec), "--out", str(ds), "--no-progress"]) == 0
     assert main(["dataset", "export", str(rec), "--out", str(ds), "--no-progress"]) == 2
-    assert main(["dataset", "export", str(rec), "--out", str(ds), "--overwrite",
-                 "--no-progress"]) == 0
+    assert (
+        main(["dataset", "export", str(rec), "--out", str(ds), "--overwrite", "--no-progress"]) == 0
+    )
     assert LeRobotDataset(ds).num_episodes == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "mine", "rec"]

@@ -17,10 +17,18 @@ from humdex.retarget.metrics import (
 def standing_keypoints() -> np.ndarray:
     p = {
         "pelvis": (0, 0, 1.0),
-        "left_shoulder": (0, 0.2, 1.5), "left_elbow": (0, 0.45, 1.5), "left_wrist": (0, 0.7, 1.5),
-        "right_shoulder": (0, -0.2, 1.5), "right_elbow": (0, -0.2, 1.25), "right_wrist": (0.25, -0.2, 1.25),
-        "left_hip": (0, 0.1, 0.95), "left_knee": (0, 0.1, 0.5), "left_ankle": (0, 0.1, 0.08),
-        "right_hip": (0, -0.1, 0.95), "right_knee": (0.1, -0.1, 0.5), "right_ankle": (0, -0.1, 0.08),
+        "left_shoulder": (0, 0.2, 1.5),
+        "left_elbow": (0, 0.45, 1.5),
+        "left_wrist": (0, 0.7, 1.5),
+        "right_shoulder": (0, -0.2, 1.5),
+        "right_elbow": (0, -0.2, 1.25),
+        "right_wrist": (0.25, -0.2, 1.25),
+        "left_hip": (0, 0.1, 0.95),
+        "left_knee": (0, 0.1, 0.5),
+        "left_ankle": (0, 0.1, 0.08),
+        "right_hip": (0, -0.1, 0.95),
+        "right_knee": (0.1, -0.1, 0.5),
+        "right_ankle": (0, -0.1, 0.08),
     }
     out = np.zeros((13, 3))
     for name, xyz in p.items():
@@ -66,4 +74,6 @@ def test_robot_keypoints_follow_the_pose():
     kp = robot_keypoints(qpos)
     assert kp.shape == (2, 13, 3)
     err = limb_direction_errors(kp[:1], kp[1:])[0]
-    assert err[SEGMENT_NAMES.index("left_shin")] > 50 and err[SEGMENT_NAMES.index("right_shin")] < 1e-6
+    assert (
+        err[SEGMENT_NAMES.index("left_shin")] > 50 and err[SEGMENT_NAMES.index("right_shin")] < 1e-6
+    )

@@ -35,13 +35,16 @@ def test_synthetic_program_covers_the_motions():
     # squat lowers the pelvis, feet stay on the floor
     assert tpose.position("pelvis")[2] - op.frame_at(21.0).position("pelvis")[2] > 0.2
     assert abs(op.frame_at(21.0).position("left_ankle")[2] - tpose.position("left_ankle")[2]) < 1e-6
+
     # turning changes the heading, stepping lifts one foot at a time
     def yaw(f):
         return np.arctan2(*(f.position("left_hip") - f.position("right_hip"))[[0, 1]])
 
     assert yaw(op.frame_at(25.0)) < -0.5 and yaw(op.frame_at(27.0)) > 0.5
-    lifts = [op.frame_at(t).position("left_ankle")[2] - op.frame_at(t).position("right_ankle")[2]
-             for t in np.arange(30.0, 33.0, 0.05)]
+    lifts = [
+        op.frame_at(t).position("left_ankle")[2] - op.frame_at(t).position("right_ankle")[2]
+        for t in np.arange(30.0, 33.0, 0.05)
+    ]
     assert max(lifts) > 0.08 and min(lifts) < -0.08
     # deterministic
     assert np.array_equal(op.frame_at(17.3).positions, SyntheticOperator().frame_at(17.3).positions)
@@ -78,6 +81,7 @@ def test_synthetic_source_streams_body_and_hands():
 
 # --- Manus over the ZMQ bridge ------------------------------------------------------------------
 
+
 def _manus_record(serial: str, points: np.ndarray) -> str:
     fields = [serial]
     for p in points:
@@ -100,8 +104,9 @@ def test_manus_pull_socket_receives_both_gloves():
     rng = np.random.default_rng(0)
     left, right = rng.normal(size=(25, 3)) * 0.05, rng.normal(size=(25, 3)) * 0.05
     try:
-        push.send(("\n".join([_manus_record("GLV-L1", left), _manus_record("GLV-R7", right)])
-                   ).encode())
+        push.send(
+            ("\n".join([_manus_record("GLV-L1", left), _manus_record("GLV-R7", right)])).encode()
+        )
         push.send(b"GLV-R7,1,2,3")  # truncated record: counted
         deadline = time.monotonic() + 3
         while (src.health.received < 1 or src.health.malformed < 1) and time.monotonic() < deadline:
@@ -130,6 +135,7 @@ def test_manus_unknown_serials_take_free_sides():
 
 
 # --- OpenXR hand joints in Redis ---------------------------------------------------------------
+
 
 def _openxr_message(side: str, points: np.ndarray, stamp: float, active: bool = True) -> str:
     import json
@@ -178,6 +184,7 @@ def test_openxr_redis_keys_are_read_as_humdex_publishes_them(redis_server):
 
 # --- replay ------------------------------------------------------------------------------------
 
+
 def test_bvh_replay_is_paced_in_real_time():
     from conftest import shared_path
     from humdex.mocap.replay import BvhReplay
@@ -209,8 +216,12 @@ def test_bvh_replay_loops_and_ends():
 
     op = SyntheticOperator()
     frames = [op.frame_at(t) for t in np.arange(0, 0.1, 0.01)]
-    motion = HumanMotion(np.arange(10) * 0.01, np.stack([f.positions for f in frames]),
-                         np.stack([f.quaternions for f in frames]), frames[0].present)
+    motion = HumanMotion(
+        np.arange(10) * 0.01,
+        np.stack([f.positions for f in frames]),
+        np.stack([f.quaternions for f in frames]),
+        frames[0].present,
+    )
     once = BvhReplay(motion=motion, loop=False).start()
     _wait_until(lambda: once.finished)  # a loaded machine may take longer than the clip's 0.1 s
     time.sleep(0.05)
@@ -257,14 +268,16 @@ def test_keypoint_replay_from_npy(tmp_path):
 
 # --- VDMocap / VDHand --------------------------------------------------------------------------
 
+
 def test_vdhand_csv_export(tmp_path):
     from humdex.mocap.vdmocap import load_vdhand_csv
 
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(4, 2, 20, 3))
     header = ["time"] + [f"{s}{i}_{a}" for s in "LR" for i in range(20) for a in "xyz"]
-    rows = [",".join(header)] + [",".join([str(0.01 * t)] + [f"{v:.9f}" for v in pts[t].ravel()])
-                                 for t in range(4)]
+    rows = [",".join(header)] + [
+        ",".join([str(0.01 * t)] + [f"{v:.9f}" for v in pts[t].ravel()]) for t in range(4)
+    ]
     path = tmp_path / "glove.csv"
     path.write_text("\n".join(rows) + "\n")
     times, loaded = load_vdhand_csv(path)
@@ -321,12 +334,19 @@ int VDMocap_Disconnect(void) { return 0; }
     assert np.allclose(right.points.ravel(), 0.001 * (np.arange(60, 120) + k), atol=1e-6)
 
 
-@pytest.mark.parametrize("kind, uri, message", [
-    ("hands", "keypoints:glove.npy?rate=abc", "expected a number of Hz"),  # was a ValueError traceback
-    ("hands", "keypoints:glove.npy?side=middle", "side must be left or right"),  # was ignored
-    ("hands", "keypoints:glove.npy?rat=30", "unknown option rat"),  # a typo was ignored
-    ("body", "bvh:walk.bvh?loop=maybe", "expected 1/0"),  # was read as "no"
-])
+@pytest.mark.parametrize(
+    "kind, uri, message",
+    [
+        (
+            "hands",
+            "keypoints:glove.npy?rate=abc",
+            "expected a number of Hz",
+        ),  # was a ValueError traceback
+        ("hands", "keypoints:glove.npy?side=middle", "side must be left or right"),  # was ignored
+        ("hands", "keypoints:glove.npy?rat=30", "unknown option rat"),  # a typo was ignored
+        ("body", "bvh:walk.bvh?loop=maybe", "expected 1/0"),  # was read as "no"
+    ],
+)
 def test_source_uri_options_are_checked(kind, uri, message):
     from humdex.errors import ConfigError
     from humdex.teleop.sources import open_body_source, open_hand_source

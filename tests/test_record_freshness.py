@@ -114,11 +114,15 @@ def test_no_camera_frame_warns_then_gives_up_keeping_the_episode(tmp_path, redis
         stop.set()
 
     feeder = threading.Thread(target=stream, daemon=True)
-    recorder, said = _make(tmp_path, redis_server.url, camera, camera_warn_s=0.3,
-                           camera_timeout_s=1.0)
+    recorder, said = _make(
+        tmp_path, redis_server.url, camera, camera_warn_s=0.3, camera_timeout_s=1.0
+    )
     feeder.start()
-    with pytest.raises(CameraError, match=r"no frame from the robot head camera "
-                                          r"tcp://127\.0\.0\.1:5555 for 1 s.*--camera"):
+    with pytest.raises(
+        CameraError,
+        match=r"no frame from the robot head camera "
+        r"tcp://127\.0\.0\.1:5555 for 1 s.*--camera",
+    ):
         recorder.run(episodes=1, episode_seconds=30)
     feeder.join(2)
     assert "warning: no frame from the robot head camera" in said.getvalue()
@@ -128,9 +132,15 @@ def test_no_camera_frame_warns_then_gives_up_keeping_the_episode(tmp_path, redis
 
 
 def test_a_camera_that_never_delivers_is_named_not_waited_for(tmp_path, redis_server):
-    recorder, said = _make(tmp_path, redis_server.url, _PushedCamera(), mode="human",
-                           camera="tcp://127.0.0.1:5999", camera_warn_s=0.2,
-                           camera_timeout_s=0.6)
+    recorder, said = _make(
+        tmp_path,
+        redis_server.url,
+        _PushedCamera(),
+        mode="human",
+        camera="tcp://127.0.0.1:5999",
+        camera_warn_s=0.2,
+        camera_timeout_s=0.6,
+    )
     with pytest.raises(CameraError, match=r"operator camera tcp://127\.0\.0\.1:5999"):
         recorder.run(episodes=1, episode_seconds=1)
     assert "warning: no frame from the operator camera" in said.getvalue()
@@ -141,32 +151,79 @@ def test_operator_and_robot_cameras_never_share_a_default(tmp_path, redis_server
     assert robot.camera_source() == "tcp://127.0.0.1:5555"
     assert human.camera_source() == "realsense"
     # human data without --camera asks for the operator's RealSense, never the robot's stream
-    res = subprocess.run([sys.executable, "-m", "humdex", "record", "--human-data", "--keys",
-                          "none", "--redis", redis_server.url, "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--human-data",
+            "--keys",
+            "none",
+            "--redis",
+            redis_server.url,
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 2 and res.stderr.startswith("humdex: error: ")
     assert "RealSense" in res.stderr or "realsense" in res.stderr.lower()
 
 
 def test_without_a_terminal_the_keyboard_mode_says_so(tmp_path, redis_server):
-    res = subprocess.run([sys.executable, "-m", "humdex", "record", "--redis", redis_server.url,
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=60,
-                         stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--redis",
+            redis_server.url,
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 2, res.stderr
     assert res.stderr.startswith("humdex: error: no terminal for the record keys")
     assert "--keys none" in res.stderr and control_key() in res.stderr
 
 
 def test_scripts_start_and_stop_episodes_by_redis_key_and_signal(
-    tmp_path, redis_server, publishers  # noqa: F811 - the fixture imported from test_recorder
+    tmp_path,
+    redis_server,
+    publishers,  # noqa: F811 - the fixture imported from test_recorder
 ):
     out = tmp_path / "rec"
     control = RedisBus.from_url(redis_server.url)
     control.client.rpush(control_key(), "start")  # left from before: not a request
     child = subprocess.Popen(
-        [sys.executable, "-m", "humdex", "record", "--keys", "none", "--redis", redis_server.url,
-         "--camera", publishers.endpoint, "--out", str(out), "--quiet"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--keys",
+            "none",
+            "--redis",
+            redis_server.url,
+            "--camera",
+            publishers.endpoint,
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         _wait(lambda: out.exists() or child.poll() is not None, 30)
         time.sleep(1.0)

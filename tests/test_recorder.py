@@ -50,8 +50,10 @@ class Publishers:
         self.sent: set[bytes] = set()
         self.robot = robot
         self.stop = threading.Event()
-        self.threads = [threading.Thread(target=self._bus, daemon=True),
-                        threading.Thread(target=self._camera, daemon=True)]
+        self.threads = [
+            threading.Thread(target=self._bus, daemon=True),
+            threading.Thread(target=self._camera, daemon=True),
+        ]
         for t in self.threads:
             t.start()
 
@@ -63,8 +65,10 @@ class Publishers:
             self.bus.publish_command(RobotCommand(0.0, body, hands))
             if self.robot:
                 self.bus.publish_state(RobotState(0.0, np.full(34, 0.002 * k), hands))
-            self.bus.set_raw("hand_tracking_left_unitree_g1_with_hands",
-                             json.dumps({"is_active": True, "timestamp": int(time.time() * 1000)}))
+            self.bus.set_raw(
+                "hand_tracking_left_unitree_g1_with_hands",
+                json.dumps({"is_active": True, "timestamp": int(time.time() * 1000)}),
+            )
             k += 1
             time.sleep(0.01)
 
@@ -94,8 +98,9 @@ def publishers(redis_server):
 
 
 def _recorder(tmp_path, redis_url, camera, mode="robot"):
-    config = RecorderConfig(mode=mode, redis=redis_url, out=str(tmp_path / "rec"), task="wave",
-                            input={"kind": "none"})
+    config = RecorderConfig(
+        mode=mode, redis=redis_url, out=str(tmp_path / "rec"), task="wave", input={"kind": "none"}
+    )
     return Recorder(config, RedisBus.from_url(redis_url), camera, status_stream=io.StringIO())
 
 
@@ -109,9 +114,20 @@ def test_robot_mode_30hz_episodes_with_every_stamp(tmp_path, redis_server, publi
     episode = load_episode(summary.saved[1])
     assert len(episode) == 30 and episode.task == "wave"
     first = episode.frames[0]
-    for name in ("t_img", "t_record_ms", "state_body", "t_state", "action_body", "t_action",
-                 "state_wuji_hand_left", "t_state_wuji_hand_right", "action_wuji_qpos_target_right",
-                 "t_action_wuji_hand_left", "hand_tracking_left", "t_hand_tracking_left"):
+    for name in (
+        "t_img",
+        "t_record_ms",
+        "state_body",
+        "t_state",
+        "action_body",
+        "t_action",
+        "state_wuji_hand_left",
+        "t_state_wuji_hand_right",
+        "action_wuji_qpos_target_right",
+        "t_action_wuji_hand_left",
+        "hand_tracking_left",
+        "t_hand_tracking_left",
+    ):
         assert first[name] is not None, name
     assert first["hand_tracking_right"] is None  # never published: recorded as absent
     assert episode.vector("state_body").shape == (30, 34)
@@ -172,15 +188,34 @@ def _wait(predicate, timeout=15.0):
     raise AssertionError("timed out")
 
 
-def test_keys_then_sigkill_leaves_saved_episodes_and_a_repairable_one(tmp_path, redis_server,
-                                                                      publishers):
+def test_keys_then_sigkill_leaves_saved_episodes_and_a_repairable_one(
+    tmp_path, redis_server, publishers
+):
     out = tmp_path / "rec"
     child = subprocess.Popen(
-        [sys.executable, "-m", "humdex", "record", "--robot-data", "--redis", redis_server.url,
-         "--camera", publishers.endpoint, "--out", str(out), "--task", "pick", "--quiet"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--robot-data",
+            "--redis",
+            redis_server.url,
+            "--camera",
+            publishers.endpoint,
+            "--out",
+            str(out),
+            "--task",
+            "pick",
+            "--quiet",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
+
         def press(key: bytes):
             child.stdin.write(key)
             child.stdin.flush()
@@ -214,8 +249,9 @@ def test_keys_then_sigkill_leaves_saved_episodes_and_a_repairable_one(tmp_path, 
     assert len(load_episode(started)) >= 12
 
 
-def test_full_disk_stops_recording_with_clear_message(tmp_path, redis_server, publishers,
-                                                      monkeypatch):
+def test_full_disk_stops_recording_with_clear_message(
+    tmp_path, redis_server, publishers, monkeypatch
+):
     real = ep._os_write
     calls = {"n": 0}
 
@@ -243,10 +279,25 @@ def test_bad_camera_and_unreachable_redis_are_one_line_errors(tmp_path, redis_se
     with pytest.raises(CameraError, match="pyrealsense2"):
         open_camera("realsense")
     for args in (["--camera", "nowhere"], ["--redis", f"redis://127.0.0.1:{free_port()}/0"]):
-        res = subprocess.run([sys.executable, "-m", "humdex", "record", "--redis", redis_server.url,
-                              "--out", str(tmp_path), "--keys", "none", *args],
-                             capture_output=True, text=True,
-                             timeout=60, stdin=subprocess.DEVNULL)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "humdex",
+                "record",
+                "--redis",
+                redis_server.url,
+                "--out",
+                str(tmp_path),
+                "--keys",
+                "none",
+                *args,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            stdin=subprocess.DEVNULL,
+        )
         assert res.returncode == 2, res.stderr
         assert res.stderr.startswith("humdex: error: ") and "Traceback" not in res.stderr
 
@@ -254,9 +305,25 @@ def test_bad_camera_and_unreachable_redis_are_one_line_errors(tmp_path, redis_se
 def test_sigterm_closes_the_running_episode(tmp_path, redis_server, publishers):
     out = tmp_path / "rec"
     child = subprocess.Popen(
-        [sys.executable, "-m", "humdex", "record", "--redis", redis_server.url, "--camera",
-         publishers.endpoint, "--out", str(out), "--episode-seconds", "60", "--quiet"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "record",
+            "--redis",
+            redis_server.url,
+            "--camera",
+            publishers.endpoint,
+            "--out",
+            str(out),
+            "--episode-seconds",
+            "60",
+            "--quiet",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         _wait(lambda: _journal_lines(out / "episode_0000") >= 10, 30)
         child.send_signal(signal.SIGTERM)
@@ -381,8 +448,9 @@ def _record_pushed(tmp_path, redis_server, camera_hz: float, seconds: float):
     feeder = threading.Thread(target=stream, daemon=True)
     feeder.start()
     try:
-        summary = _recorder(tmp_path, redis_server.url, camera).run(episodes=1,
-                                                                     episode_seconds=seconds)
+        summary = _recorder(tmp_path, redis_server.url, camera).run(
+            episodes=1, episode_seconds=seconds
+        )
     finally:
         stop.set()
         feeder.join(2)

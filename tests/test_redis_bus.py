@@ -20,15 +20,29 @@ def _command(seed=0):
 
     rng = np.random.default_rng(seed)
     hands = {side: rng.uniform(*hand_bounds(side)) for side in ("left", "right")}
-    return RobotCommand(0.0, rng.uniform(BODY_LOW, BODY_HIGH), hands=hands,
-                        hand_mode={"left": "follow", "right": "hold"})
+    return RobotCommand(
+        0.0,
+        rng.uniform(BODY_LOW, BODY_HIGH),
+        hands=hands,
+        hand_mode={"left": "follow", "right": "hold"},
+    )
 
 
 def test_url_parsing():
     assert parse_redis_url("redis://:secret@10.0.0.2:6390/3") == {
-        "host": "10.0.0.2", "port": 6390, "db": 3, "password": "secret", "username": None}
+        "host": "10.0.0.2",
+        "port": 6390,
+        "db": 3,
+        "password": "secret",
+        "username": None,
+    }
     assert parse_redis_url("redis://localhost")["port"] == 6379
-    for bad in ("http://localhost:6379", "redis://", "redis://host:notaport/0", "redis://host:6379/x"):
+    for bad in (
+        "http://localhost:6379",
+        "redis://",
+        "redis://host:notaport/0",
+        "redis://host:6379/x",
+    ):
         with pytest.raises(ConfigError):
             parse_redis_url(bad)
 
@@ -82,8 +96,17 @@ def any_bus(request, tmp_path):
     yield RedisBus.from_url(server.url)
 
 
-@pytest.mark.parametrize("bad", ["not json", json.dumps([0.0] * 34), "[" + ",".join(["NaN"] * 35) + "]",
-                                 json.dumps({"a": 1}), json.dumps(["x"] * 35), "[1e999" + ",0" * 34 + "]"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "not json",
+        json.dumps([0.0] * 34),
+        "[" + ",".join(["NaN"] * 35) + "]",
+        json.dumps({"a": 1}),
+        json.dumps(["x"] * 35),
+        "[1e999" + ",0" * 34 + "]",
+    ],
+)
 def test_malformed_body_is_ignored_and_counted(any_bus, bad):
     any_bus.publish_command(_command())
     any_bus.set_raw(keys.action_body(), bad)
@@ -158,7 +181,10 @@ def test_state_publish_and_next_command_read_share_one_round_trip(any_bus):
         any_bus.read_command()
         conn = any_bus._connection
         send = conn.send_packed_command
-        conn.send_packed_command = lambda packed, **kw: (sends.append(len(packed)), send(packed, **kw))[1]
+        conn.send_packed_command = lambda packed, **kw: (
+            sends.append(len(packed)),
+            send(packed, **kw),
+        )[1]
     sample = any_bus.publish_state_read_command(state, stamp_ms=88)
     np.testing.assert_allclose(sample.body, cmd.body)
     assert sample.body_stamp_ms == 77 and sample.hand_mode == {"left": "follow", "right": "hold"}
@@ -177,5 +203,7 @@ def test_pipelined_round_trip_survives_a_redis_restart(redis_server):
     assert bus.connection_errors >= 1
     redis_server.start()
     bus.publish_command(_command(2))
-    np.testing.assert_allclose(bus.publish_state_read_command(state, stamp_ms=5).body, _command(2).body)
+    np.testing.assert_allclose(
+        bus.publish_state_read_command(state, stamp_ms=5).body, _command(2).body
+    )
     assert bus.read_state().timestamp == pytest.approx(0.005)

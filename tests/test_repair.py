@@ -76,7 +76,8 @@ def test_repair_keeps_everything_when_it_cannot_rebuild(tmp_path, capsys, monkey
     captured = capsys.readouterr()
     assert "no journal to rebuild it from; left as is" in captured.out
     assert captured.err.strip().splitlines() == [
-        "humdex: error: cannot repair episode_0001 (see above); nothing was deleted"]
+        "humdex: error: cannot repair episode_0001 (see above); nothing was deleted"
+    ]
     # the journal survives a rebuild that does not validate; the torn data.json is only moved
     assert (cut / ep.JOURNAL_FILE).read_bytes() == before[cut / ep.JOURNAL_FILE]
     assert (cut / "data.json.broken").read_bytes() == b'{"in'

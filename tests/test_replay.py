@@ -37,7 +37,8 @@ def _episode(path, seconds: float = 3.0, target: float = 1.0) -> np.ndarray:
 
 
 def test_an_episode_plays_from_the_measured_pose_ramped_limited_and_e_stopped(
-        tmp_path, redis_server):
+    tmp_path, redis_server
+):
     episode = tmp_path / "episode_0000"
     wanted = _episode(episode, seconds=10.0)  # still playing when the e-stop comes
     measured = IDLE_BODY.copy()
@@ -62,15 +63,35 @@ def test_an_episode_plays_from_the_measured_pose_ramped_limited_and_e_stopped(
     tap.start()
     time.sleep(0.1)
     child = subprocess.Popen(
-        [sys.executable, "-m", "humdex", "replay", str(episode), "--robot", redis_server.url,
-         "--follow", "--seconds", "14", "--config", str(tmp_path / "teleop.yaml"),
-         "--key-device", str(fifo)], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "replay",
+            str(episode),
+            "--robot",
+            redis_server.url,
+            "--follow",
+            "--seconds",
+            "14",
+            "--config",
+            str(tmp_path / "teleop.yaml"),
+            "--key-device",
+            str(fifo),
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     pedal = os.open(fifo, os.O_WRONLY)  # blocks until the replay has opened its key device
     try:
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and child.poll() is None and not any(
-                abs(b[JOINT] - wanted[JOINT]) < 1e-6 for b in list(sent.values())):
+        while (
+            time.monotonic() < deadline
+            and child.poll() is None
+            and not any(abs(b[JOINT] - wanted[JOINT]) < 1e-6 for b in list(sent.values()))
+        ):
             time.sleep(0.02)
         assert child.poll() is None, child.stderr.read()
         time.sleep(0.3)
@@ -120,8 +141,13 @@ def test_replay_takes_retarget_output_and_refuses_what_it_cannot_play(tmp_path, 
             bad.mkdir()
         with pytest.raises(ParseError):
             load_playback(bad)
-    res = subprocess.run([sys.executable, "-m", "humdex", "replay", str(tmp_path / "nothing")],
-                         capture_output=True, text=True, timeout=60, check=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "humdex", "replay", str(tmp_path / "nothing")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert res.returncode == 2 and res.stderr.startswith("humdex: error: nothing to replay")
 
 
@@ -145,7 +171,9 @@ def test_bus_outcome_sees_a_fall_and_the_tracking_error(redis_server):
     summary = outcome.summary()
     assert summary["fell"] is True and summary["robot_states_seen"] == 4
     assert np.isclose(summary["joint_tracking_error_rad"]["mean"], 0.1, atol=1e-6)
-    bus.publish_state(RobotState(time.time() - 5, state, {}), stamp_ms=int(time.time() * 1000) - 5000)
+    bus.publish_state(
+        RobotState(time.time() - 5, state, {}), stamp_ms=int(time.time() * 1000) - 5000
+    )
     outcome.sample()  # a stale state is not the robot now
     assert outcome.summary()["robot_states_seen"] == 4
     bus.close()

@@ -21,8 +21,17 @@ def tiny_model(tmp_path_factory):
 
     data = ds.build(120, "left", seed=11)
     lower, upper = WujiHandKinematics("left").joint_limits
-    result = mlp.train(data["fingertips"], data["qpos"], "left", lower, upper, epochs=3, lr=1e-3,
-                       batch_size=64, progress=False)
+    result = mlp.train(
+        data["fingertips"],
+        data["qpos"],
+        "left",
+        lower,
+        upper,
+        epochs=3,
+        lr=1e-3,
+        batch_size=64,
+        progress=False,
+    )
     return mlp.save(result.model, result.config, tmp_path_factory.mktemp("m") / "left.safetensors")
 
 
@@ -43,12 +52,31 @@ def _last_json(capsys):
 @pytest.mark.parametrize("method", ["opt", "mlp"])
 def test_end_to_end_writes_joints_tips_and_a_json_line(method, tiny_model, tmp_path, capsys):
     out = tmp_path / "hand.npz"
-    args = ["retarget", "hand", str(_glove(tmp_path, nan_at=6)), "--format", "mediapipe21", "--side", "left",
-            "--method", method, "--model", str(tiny_model), "--out", str(out), "--quiet"]
+    args = [
+        "retarget",
+        "hand",
+        str(_glove(tmp_path, nan_at=6)),
+        "--format",
+        "mediapipe21",
+        "--side",
+        "left",
+        "--method",
+        method,
+        "--model",
+        str(tiny_model),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(args) == 0
     line = _last_json(capsys)
-    for key in ("frames", "mean_fingertip_error_mm", "p95_fingertip_error_mm", "latency_us_per_frame",
-                "joint_limit_violations"):
+    for key in (
+        "frames",
+        "mean_fingertip_error_mm",
+        "p95_fingertip_error_mm",
+        "latency_us_per_frame",
+        "joint_limit_violations",
+    ):
         assert key in line
     assert line["frames"] == 15 and line["held_frames"] == 1 and line["joint_limit_violations"] == 0
     with np.load(out) as f:
@@ -68,24 +96,57 @@ def test_fingertips5_input_and_the_optimizer_quality(tmp_path, capsys):
 
     tips = fingertips_in_wrist(np.load(_glove(tmp_path, "right")), "mediapipe21", "right")
     np.save(tmp_path / "tips.npy", tips)
-    assert main(["retarget", "hand", str(tmp_path / "tips.npy"), "--format", "fingertips5", "--side", "right",
-                 "--method", "opt", "--out", str(tmp_path / "o.npz"), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "retarget",
+                "hand",
+                str(tmp_path / "tips.npy"),
+                "--format",
+                "fingertips5",
+                "--side",
+                "right",
+                "--method",
+                "opt",
+                "--out",
+                str(tmp_path / "o.npz"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert _last_json(capsys)["mean_fingertip_error_mm"] < 15.0
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda p: np.save(p, np.zeros((4, 20, 3))), "shape"),
-    (lambda p: np.save(p, np.full((3, 21, 3), np.nan)), "no frame has finite keypoints"),
-    (lambda p: np.savez(p, x=np.zeros(3)), "npz"),
-    (lambda p: p.write_text("not numpy"), "not a readable .npy array"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda p: np.save(p, np.zeros((4, 20, 3))), "shape"),
+        (lambda p: np.save(p, np.full((3, 21, 3), np.nan)), "no frame has finite keypoints"),
+        (lambda p: np.savez(p, x=np.zeros(3)), "npz"),
+        (lambda p: p.write_text("not numpy"), "not a readable .npy array"),
+    ],
+)
 def test_bad_inputs_give_one_error_line(make, message, tmp_path, capsys):
     path = tmp_path / "bad.npy"
     make(path)
     if path.with_suffix(".npy.npz").exists():
         path.with_suffix(".npy.npz").rename(path)
-    code = main(["retarget", "hand", str(path), "--format", "mediapipe21", "--side", "right", "--method", "opt",
-                 "--out", str(tmp_path / "o.npz")])
+    code = main(
+        [
+            "retarget",
+            "hand",
+            str(path),
+            "--format",
+            "mediapipe21",
+            "--side",
+            "right",
+            "--method",
+            "opt",
+            "--out",
+            str(tmp_path / "o.npz"),
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert message in err and "allow_pickle" not in err  # never advise unpickling a file
@@ -93,11 +154,25 @@ def test_bad_inputs_give_one_error_line(make, message, tmp_path, capsys):
 
 def test_unknown_format_and_wrong_model_side_are_one_line_errors(tiny_model, tmp_path):
     glove = _glove(tmp_path, "right")
-    base = [sys.executable, "-m", "humdex", "retarget", "hand", str(glove), "--side", "right", "--out",
-            str(tmp_path / "o.npz")]
-    for extra, message in ((["--format", "leapmotion"], "unknown hand keypoint format"),
-                           (["--format", "mediapipe21", "--method", "mlp", "--model", str(tiny_model)],
-                            "left hand model")):
+    base = [
+        sys.executable,
+        "-m",
+        "humdex",
+        "retarget",
+        "hand",
+        str(glove),
+        "--side",
+        "right",
+        "--out",
+        str(tmp_path / "o.npz"),
+    ]
+    for extra, message in (
+        (["--format", "leapmotion"], "unknown hand keypoint format"),
+        (
+            ["--format", "mediapipe21", "--method", "mlp", "--model", str(tiny_model)],
+            "left hand model",
+        ),
+    ):
         done = subprocess.run(base + extra, capture_output=True, text=True)
         assert done.returncode == 2
         assert len(done.stderr.strip().splitlines()) == 1 and message in done.stderr
@@ -113,8 +188,25 @@ def test_shipped_default_model_is_used_without_model_and_tracks_the_real_hand(tm
     recording = shared_path(*REAL_RECORDING)
     errors, pinch = {}, {}
     for method in ("opt", "mlp", "mlp_pinch"):
-        assert main(["retarget", "hand", str(recording), "--format", "mediapipe21", "--side", "right",
-                     "--method", method, "--out", str(tmp_path / f"{method}.npz"), "--quiet"]) == 0
+        assert (
+            main(
+                [
+                    "retarget",
+                    "hand",
+                    str(recording),
+                    "--format",
+                    "mediapipe21",
+                    "--side",
+                    "right",
+                    "--method",
+                    method,
+                    "--out",
+                    str(tmp_path / f"{method}.npz"),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         line = _last_json(capsys)
         errors[method], pinch[method] = line["mean_fingertip_error_mm"], line["pinch_success_rate"]
     assert errors["mlp"] < errors["opt"] + 3.0 and errors["mlp_pinch"] < errors["opt"] + 3.0, errors

@@ -27,8 +27,15 @@ def _reach_retarget(frame):
 def _loop(source, publish=lambda c: None, **cfg):
     lo, hi = g1_joint_limits()
     config = LoopConfig(auto_follow=True, ramp_s=0.2, **cfg)
-    return TeleopLoop(body_source=source, hand_source=None, body_retarget=_reach_retarget,
-                      hand_retarget={}, publish=publish, joint_limits=(lo, hi), config=config)
+    return TeleopLoop(
+        body_source=source,
+        hand_source=None,
+        body_retarget=_reach_retarget,
+        hand_retarget={},
+        publish=publish,
+        joint_limits=(lo, hi),
+        config=config,
+    )
 
 
 def test_watchdog_thresholds():
@@ -119,9 +126,16 @@ def test_the_guard_says_which_limit_clamped_and_an_idle_hand_is_not_clamped():
     limits = hand_limits()
     assert limits is not None and limits[0][0] > 0  # the Wuji thumb's first joint stops above 0
     guard = CommandGuard(SafetyConfig(), lo, hi, *limits)
-    loop = TeleopLoop(body_source=SyntheticOperator(), hand_source=None,
-                      body_retarget=_reach_retarget, hand_retarget={}, publish=lambda c: None,
-                      joint_limits=(lo, hi), hand_limits=limits, config=LoopConfig())
+    loop = TeleopLoop(
+        body_source=SyntheticOperator(),
+        hand_source=None,
+        body_retarget=_reach_retarget,
+        hand_retarget={},
+        publish=lambda c: None,
+        joint_limits=(lo, hi),
+        hand_limits=limits,
+        config=LoopConfig(),
+    )
     idle = loop.sm.idle
     for _ in range(50):  # a session with no hand source sends the idle hands every tick
         guard.apply(idle, 0.01)
@@ -176,8 +190,9 @@ def test_redis_down_keeps_rate_and_resumes_within_1s(redis_server):
 
     from humdex.bus import keys
 
-    client = redis.Redis.from_url(redis_server.url, socket_timeout=0.05,
-                                  socket_connect_timeout=0.05)
+    client = redis.Redis.from_url(
+        redis_server.url, socket_timeout=0.05, socket_connect_timeout=0.05
+    )
 
     def publish(cmd: RobotCommand):
         pipe = client.pipeline(transaction=False)
@@ -208,7 +223,9 @@ def test_redis_down_keeps_rate_and_resumes_within_1s(redis_server):
         op.stop()
     assert summary["faults"]["bus_down"] >= 1
     assert summary["faults"].get("bus_recovered") == 1
-    assert "back" in events  # publishing resumed; the <= 1 s retry rule is checked on a fake clock above
+    assert (
+        "back" in events
+    )  # publishing resumed; the <= 1 s retry rule is checked on a fake clock above
     assert summary["bus"]["failed_ticks"] > 0  # the loop kept ticking while Redis was down
     assert_loop_accounting(summary, seconds=2.5)
     assert client.get(keys.T_ACTION) is not None

@@ -26,8 +26,14 @@ def test_replay_reports_one_json_line(tmp_path, capsys):
     assert report["mode"] == "policy" and report["fell"] is False
     assert report["mean_joint_error_rad"] < 0.1
     assert report["policy_ms_p50"] > 0 and report["real_time_factor"] > 0
-    assert set(report) >= {"fell", "mean_joint_error_rad", "mean_root_z_error_m", "real_time_factor",
-                           "policy_ms_p50", "policy_ms_p99"}
+    assert set(report) >= {
+        "fell",
+        "mean_joint_error_rad",
+        "mean_root_z_error_m",
+        "real_time_factor",
+        "policy_ms_p50",
+        "policy_ms_p99",
+    }
 
 
 def test_replay_accepts_the_project_s_own_retarget_output(tmp_path, capsys):
@@ -64,8 +70,22 @@ def test_sim_process_speaks_the_contract(redis_server, tmp_path):
     """A real `humdex sim` process (kinematic, paced) against a real redis-server."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "humdex", "sim", "--redis", redis_server.url, "--no-policy", "--seconds", "8"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "sim",
+            "--redis",
+            redis_server.url,
+            "--no-policy",
+            "--seconds",
+            "8",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     client = redis.Redis(port=redis_server.port)
     try:
         cmd = tw.IDLE_COMMAND.copy()
@@ -75,10 +95,17 @@ def test_sim_process_speaks_the_contract(redis_server, tmp_path):
         seen = None
         while time.monotonic() < deadline:
             now = int(time.time() * 1000)
-            client.mset({"action_body_unitree_g1_with_hands": json.dumps(cmd.tolist()), "t_action": now,
-                         "action_wuji_qpos_target_right_unitree_g1_with_hands": json.dumps(hand.tolist()),
-                         "t_action_wuji_hand_right_unitree_g1_with_hands": now,
-                         "wuji_hand_mode_right_unitree_g1_with_hands": "follow"})
+            client.mset(
+                {
+                    "action_body_unitree_g1_with_hands": json.dumps(cmd.tolist()),
+                    "t_action": now,
+                    "action_wuji_qpos_target_right_unitree_g1_with_hands": json.dumps(
+                        hand.tolist()
+                    ),
+                    "t_action_wuji_hand_right_unitree_g1_with_hands": now,
+                    "wuji_hand_mode_right_unitree_g1_with_hands": "follow",
+                }
+            )
             raw = client.get("state_body_unitree_g1_with_hands")
             if raw is not None and abs(json.loads(raw)[5 + 18] - 0.77) < 1e-6:
                 seen = json.loads(raw)

@@ -46,7 +46,9 @@ def test_kinematic_mode_sets_joints_and_root_from_the_command(kinematic):
     assert robot.pelvis_position[2] == pytest.approx(0.7, abs=1e-6)
     assert robot.roll_pitch_yaw[2] == pytest.approx(0.5, abs=1e-6)  # 1 s at 0.5 rad/s
     # root integrated from the local velocity while turning: travelled 0.5 m along an arc
-    assert np.linalg.norm(robot.pelvis_position[:2]) == pytest.approx(0.5 * np.sinc(0.25 / np.pi) * 1.0, abs=0.02)
+    assert np.linalg.norm(robot.pelvis_position[:2]) == pytest.approx(
+        0.5 * np.sinc(0.25 / np.pi) * 1.0, abs=0.02
+    )
     assert robot.mode == "kinematic" and "humdex assets fetch twist2" in robot.describe_mode()
 
 
@@ -65,7 +67,9 @@ def test_hands_follow_within_limits_hold_and_default(kinematic):
     assert np.all(state.hands["left"] <= robot.hand_upper["left"] + 0.02)
     # a full fist: fingers close (some stop on each other, as real ones do), never past the limits
     assert state.hands["left"].mean() > robot.hand_default("left").mean() + 0.5
-    robot.apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": lo}, hand_mode={"right": "hold"}))
+    robot.apply(
+        RobotCommand(0.0, tw.IDLE_COMMAND, hands={"right": lo}, hand_mode={"right": "hold"})
+    )
     for _ in range(10):
         robot.step()
     assert np.abs(robot.state().hands["right"] - mid).max() < 0.05  # held, target ignored
@@ -92,15 +96,21 @@ def test_watchdog_holds_then_blends_to_idle():
     cmd = _command(i2=0.6)
     t0 = 1_000_000
     assert dog.select(None, None, t0) == pytest.approx(tw.IDLE_COMMAND) and dog.status == "idle"
-    assert dog.select(cmd, t0 - 1000, t0) == pytest.approx(tw.IDLE_COMMAND)  # never fresh: stays idle
+    assert dog.select(cmd, t0 - 1000, t0) == pytest.approx(
+        tw.IDLE_COMMAND
+    )  # never fresh: stays idle
     assert dog.select(cmd, t0, t0 + 10) == pytest.approx(cmd) and dog.status == "fresh"
     assert dog.select(cmd, t0, t0 + 500) == pytest.approx(cmd) and dog.status == "hold"
     assert dog.select(None, None, t0 + 900) == pytest.approx(cmd) and dog.status == "hold"
     half = dog.select(cmd, t0, t0 + 1500)
     assert dog.status == "blend" and half[2] == pytest.approx(0.7)
-    assert dog.select(None, None, t0 + 2500) == pytest.approx(tw.IDLE_COMMAND) and dog.status == "idle"
+    assert (
+        dog.select(None, None, t0 + 2500) == pytest.approx(tw.IDLE_COMMAND) and dog.status == "idle"
+    )
     assert dog.select(cmd, t0, t0 + 3000) == pytest.approx(tw.IDLE_COMMAND)
-    assert dog.select(_command(i2=0.65), t0 + 3000, t0 + 3000)[2] == pytest.approx(0.65)  # fresh at once
+    assert dog.select(_command(i2=0.65), t0 + 3000, t0 + 3000)[2] == pytest.approx(
+        0.65
+    )  # fresh at once
 
 
 def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
@@ -126,7 +136,9 @@ def test_loop_over_the_bus_applies_fresh_ignores_malformed_and_stale(kinematic):
     assert loop.watchdog.status == "hold"
 
     clock["ms"] += 3000  # no fresh command for 3 s: back to the idle command
-    bus.publish_command(RobotCommand(0.0, None, hands={"left": np.full(20, 0.5)}), stamp_ms=clock["ms"] - 600)
+    bus.publish_command(
+        RobotCommand(0.0, None, hands={"left": np.full(20, 0.5)}), stamp_ms=clock["ms"] - 600
+    )
     loop.tick()
     assert np.all(robot.hand_targets["left"] != 0.5)  # a 600 ms old hand target is not followed
     assert loop.watchdog.status == "idle"
@@ -165,14 +177,21 @@ def test_fast_run_chains_ticks_with_the_same_result_as_tick_by_tick(kinematic):
         loop = SimLoop(kinematic, bus, clock_ms=lambda: 1_000_000)
         cmd = _command(i2=0.7)
         cmd[6 + 18] = 0.9
-        bus.publish_command(RobotCommand(0.0, cmd, hands={"right": np.full(20, 0.4)}), stamp_ms=1_000_000)
+        bus.publish_command(
+            RobotCommand(0.0, cmd, hands={"right": np.full(20, 0.4)}), stamp_ms=1_000_000
+        )
         bus.round_trips = 0
         if how == "tick":
             for _ in range(5):
                 loop.tick()
         else:
             loop.run(seconds=5 * kinematic.control_dt, fast=True)
-        results[how] = (bus.round_trips, dict(bus._store), kinematic.data.qpos.copy(), loop.stats.ticks)
+        results[how] = (
+            bus.round_trips,
+            dict(bus._store),
+            kinematic.data.qpos.copy(),
+            loop.stats.ticks,
+        )
     assert results["tick"][0] == 10 and results["run"][0] == 6  # 1 read, 4 chained, 1 last publish
     assert results["run"][1] == results["tick"][1]
     np.testing.assert_array_equal(results["run"][2], results["tick"][2])
@@ -216,14 +235,20 @@ def test_model_mounts_hands_as_documented():
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     assert m.opt.timestep == 0.001 and m.nu == 29 + 40
-    assert all(m.actuator_biastype[i] == 0 and m.actuator_gainprm[i, 0] == 1 for i in range(29))  # motors
+    assert all(
+        m.actuator_biastype[i] == 0 and m.actuator_gainprm[i, 0] == 1 for i in range(29)
+    )  # motors
     for side, inward in (("left", -1.0), ("right", 1.0)):
         wrist = m.body(f"{side}_wrist_yaw_link").id
         palm = m.body(f"{side}_hand/{side}_palm_link").id
-        rel = d.xmat[wrist].reshape(3, 3).T @ d.xmat[palm].reshape(3, 3)  # palm axes in the wrist frame
+        rel = d.xmat[wrist].reshape(3, 3).T @ d.xmat[palm].reshape(
+            3, 3
+        )  # palm axes in the wrist frame
         np.testing.assert_allclose(rel[:, 2], [1, 0, 0], atol=1e-9)  # fingers along the forearm
         np.testing.assert_allclose(rel[:, 0], [0, inward, 0], atol=1e-9)  # palm towards the midline
-        hand_mass = sum(m.body_mass[b] for b in range(m.nbody) if m.body(b).name.startswith(f"{side}_hand/"))
+        hand_mass = sum(
+            m.body_mass[b] for b in range(m.nbody) if m.body(b).name.startswith(f"{side}_hand/")
+        )
         assert 0.3 < hand_mass < 1.0
     assert m.camera(HEAD_CAMERA).id >= 0
     lod = m.geom_group == CAMERA_LOD_GROUP
@@ -255,4 +280,6 @@ def test_vertex_clustering_cuts_triangles_and_keeps_the_shape():
 def test_unknown_pd_implementation_is_one_clear_error():
     with pytest.raises(HumdexError, match="native or python"):
         SimRobot(mode="kinematic", hands=False, camera=False, pd="cuda")
-    assert SimRobot(mode="kinematic", hands=False, camera=False).pd == "python"  # motors stay unpowered
+    assert (
+        SimRobot(mode="kinematic", hands=False, camera=False).pd == "python"
+    )  # motors stay unpowered

@@ -35,7 +35,9 @@ HAND_KEY = keys.hand_action("right")
 def _random_value(rng, low: np.ndarray, high: np.ndarray) -> tuple[str, np.ndarray | None]:
     """(text for Redis, the vector when the bus must accept it, else None)."""
     good = rng.uniform(low, high)
-    kind = rng.choice(["good", "good", "huge", "outside", "nan", "inf", "short", "garbage", "nested"])
+    kind = rng.choice(
+        ["good", "good", "huge", "outside", "nan", "inf", "short", "garbage", "nested"]
+    )
     if kind == "good":
         return json.dumps(good.tolist()), good
     values = good.tolist()
@@ -53,7 +55,7 @@ def _random_value(rng, low: np.ndarray, high: np.ndarray) -> tuple[str, np.ndarr
     elif kind == "nested":
         values[i] = [values[i]]
     else:
-        return rng.choice(["", "[", "null", "{\"a\": 1}", "1e20", "\x00\xff"]), None
+        return rng.choice(["", "[", "null", '{"a": 1}', "1e20", "\x00\xff"]), None
     return json.dumps(values), None
 
 
@@ -75,8 +77,14 @@ def test_soak_random_commands_over_redis_are_applied_only_when_good(redis_server
         hand_text, hand = _random_value(rng, hand_low, hand_high)
         clock["ms"] += 20
         now = clock["ms"]
-        client.mset({BODY_KEY: body_text, keys.T_ACTION: now, HAND_KEY: hand_text,
-                     keys.t_hand_action("right"): now})
+        client.mset(
+            {
+                BODY_KEY: body_text,
+                keys.T_ACTION: now,
+                HAND_KEY: hand_text,
+                keys.t_hand_action("right"): now,
+            }
+        )
         loop.tick()
         ticks += 1
         if body is None:
@@ -87,7 +95,9 @@ def test_soak_random_commands_over_redis_are_applied_only_when_good(redis_server
         if hand is None:
             expected_bad[HAND_KEY] += 1
         else:
-            applied_hand = np.clip(hand, kinematic.hand_lower["right"], kinematic.hand_upper["right"])
+            applied_hand = np.clip(
+                hand, kinematic.hand_lower["right"], kinematic.hand_upper["right"]
+            )
         seen_good = seen_good or body is not None
         assert loop.watchdog.status in (("fresh", "hold") if seen_good else ("idle",))
         np.testing.assert_array_equal(kinematic.body_command, applied_body)  # never a bad one
@@ -95,14 +105,29 @@ def test_soak_random_commands_over_redis_are_applied_only_when_good(redis_server
         state = kinematic.state()
         assert np.isfinite(state.body).all() and np.isfinite(state.hands["right"]).all()
     assert ticks > 100
-    assert {k: bus.malformed[k] for k in expected_bad} == expected_bad  # each bad value counted once
+    assert {
+        k: bus.malformed[k] for k in expected_bad
+    } == expected_bad  # each bad value counted once
     assert sum(bus.malformed.values()) == sum(expected_bad.values())
 
 
 def test_sim_process_survives_the_1e20_command_and_counts_it(redis_server):
-    proc = subprocess.Popen([sys.executable, "-m", "humdex", "sim", "--redis", redis_server.url,
-                             "--no-policy", "--seconds", "3"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "humdex",
+            "sim",
+            "--redis",
+            redis_server.url,
+            "--no-policy",
+            "--seconds",
+            "3",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     client = redis.Redis(port=redis_server.port)
     try:
         deadline = time.monotonic() + 60
@@ -144,11 +169,15 @@ def test_direct_apply_refuses_what_the_bus_would(kinematic):
 def test_non_finite_policy_outputs_are_counted_and_never_become_targets():
     from humdex.robots import twist2 as tw
 
-    outputs = iter([np.full(tw.NUM_JOINTS, np.nan), np.full(tw.NUM_JOINTS, 1e30), np.zeros(tw.NUM_JOINTS)])
+    outputs = iter(
+        [np.full(tw.NUM_JOINTS, np.nan), np.full(tw.NUM_JOINTS, 1e30), np.zeros(tw.NUM_JOINTS)]
+    )
     controller = tw.Twist2Controller(policy=lambda obs: next(outputs))
     q, zeros3 = tw.Q_DEFAULT.copy(), np.zeros(3)
-    targets = [controller.act(tw.IDLE_COMMAND, zeros3, zeros3[:2], q, np.zeros(tw.NUM_JOINTS))
-               for _ in range(3)]
+    targets = [
+        controller.act(tw.IDLE_COMMAND, zeros3, zeros3[:2], q, np.zeros(tw.NUM_JOINTS))
+        for _ in range(3)
+    ]
     assert controller.rejected_outputs == 1
     np.testing.assert_array_equal(targets[0], tw.Q_DEFAULT)  # NaN: the default pose instead
     bound = tw.ACTION_CLIP * tw.ACTION_SCALE  # a finite 1e30 is clipped into the action range

@@ -78,8 +78,10 @@ def test_estop_reaches_default_immediately_and_logs():
     sm.update(2.0, _live(0.4))
     sm.set_mode("default", 2.0, "e-stop")
     assert np.allclose(sm.update(2.0).body, sm.default.body)
-    assert [(t.source, t.target) for t in sm.transitions] == [("idle", "follow"),
-                                                             ("follow", "default")]
+    assert [(t.source, t.target) for t in sm.transitions] == [
+        ("idle", "follow"),
+        ("follow", "default"),
+    ]
     assert sm.transitions[-1].time == 2.0 and sm.transitions[-1].reason == "e-stop"
     with pytest.raises(ValueError):
         sm.set_mode("dance", 3.0)

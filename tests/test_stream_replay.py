@@ -64,7 +64,9 @@ def test_replayed_file_arrives_as_the_files_frames(tmp_path, scheme):
     assert stats.frames == len(motion) and stats.lead_in > 0
     assert src.health.malformed == 0, src.health.errors
     # UDP: all of them on an idle loopback; TCP: frames read together are superseded by the newest
-    assert src.health.received >= (0.9 if scheme != "axis" else 0.2) * (stats.frames + stats.lead_in)
+    assert src.health.received >= (0.9 if scheme != "axis" else 0.2) * (
+        stats.frames + stats.lead_in
+    )
     last = src.latest().value
     both = last.present & motion.present
     np.testing.assert_allclose(last.positions[both], motion.positions[-1][both], atol=1e-5)
@@ -114,8 +116,13 @@ def test_a_recorded_cmu_take_replays_through_xsens(shared):
 
 
 def _humdex(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "humdex", *args], capture_output=True, text=True, check=False,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "humdex", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=timeout,
+    )
 
 
 def test_a_namespaced_skeleton_file_serves_axis_streams(shared):
@@ -127,26 +134,41 @@ def test_a_namespaced_skeleton_file_serves_axis_streams(shared):
     motion = load_bvh_motion(path)
     frame = src.latest().value
     both = frame.present & motion.present
-    np.testing.assert_allclose(frame.positions[both], motion.positions[stats.frames - 1][both],
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        frame.positions[both], motion.positions[stats.frames - 1][both], atol=1e-5
+    )
 
 
 def test_replay_cli_sends_and_refuses_bad_arguments(tmp_path):
     path = axis_motion_file(tmp_path, frames=30)
     port = free_port()
-    proc = _humdex("mocap", "replay", str(path), "--as", f"xsens://127.0.0.1:{port}",
-                   "--tpose", "0", "--speed", "4")
+    proc = _humdex(
+        "mocap",
+        "replay",
+        str(path),
+        "--as",
+        f"xsens://127.0.0.1:{port}",
+        "--tpose",
+        "0",
+        "--speed",
+        "4",
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1])["frames"] == 30
     assert f"--body xsens://127.0.0.1:{port}" in proc.stderr
-    for bad in (["--as", "vmc://127.0.0.1:1"], ["--as", "xsens://127.0.0.1:1?character=1"],
-                ["--as", "xsens://127.0.0.1:1", "--speed", "0"],
-                ["--as", "xsens://127.0.0.1:1", "--seconds", "nan"]):
+    for bad in (
+        ["--as", "vmc://127.0.0.1:1"],
+        ["--as", "xsens://127.0.0.1:1?character=1"],
+        ["--as", "xsens://127.0.0.1:1", "--speed", "0"],
+        ["--as", "xsens://127.0.0.1:1", "--seconds", "nan"],
+    ):
         proc = _humdex("mocap", "replay", str(path), *bad)
         assert proc.returncode == 2, (bad, proc.stderr)
         assert proc.stderr.strip().splitlines()[-1].startswith("humdex: error:"), proc.stderr
     proc = _humdex("mocap", "replay", str(tmp_path / "absent.bvh"), "--as", "rokoko://127.0.0.1:1")
-    assert proc.returncode == 2 and "humdex: error:" in proc.stderr and "Traceback" not in proc.stderr
+    assert (
+        proc.returncode == 2 and "humdex: error:" in proc.stderr and "Traceback" not in proc.stderr
+    )
 
 
 @pytest.mark.parametrize("scheme", ["xsens", "rokoko", "axis"])
@@ -207,9 +229,17 @@ def test_teleop_follows_a_replayed_suit_stream(tmp_path, scheme):
         junk.start()
     time.sleep(0.2)
     try:
-        summary = run_session(SessionOptions(
-            body=receiver_uri(uri, path), hands="body", robot="sim", robot_mode="kinematic",
-            seconds=4.0, follow=True, calibration=str(calibration)))
+        summary = run_session(
+            SessionOptions(
+                body=receiver_uri(uri, path),
+                hands="body",
+                robot="sim",
+                robot_mode="kinematic",
+                seconds=4.0,
+                follow=True,
+                calibration=str(calibration),
+            )
+        )
     finally:
         stop.set()
         replayer.stop()

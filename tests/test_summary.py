@@ -10,10 +10,18 @@ import select
 
 from humdex.summary import deploy_lines, emit, session_lines
 
-SESSION = {"robot": "redis", "robot_mode": "external", "hands": "off", "fell": True,
-           "fell_at_s": 3.2, "loop_rate_hz": 100.0, "latency_ms": {"p99": 4.1},
-           "missed_ticks": 0, "faults": {"estop": 1},
-           "loop": {"clamped_ticks": 7, "published": 900, "clamped_by": {"yaw_rate": 7}}}
+SESSION = {
+    "robot": "redis",
+    "robot_mode": "external",
+    "hands": "off",
+    "fell": True,
+    "fell_at_s": 3.2,
+    "loop_rate_hz": 100.0,
+    "latency_ms": {"p99": 4.1},
+    "missed_ticks": 0,
+    "faults": {"estop": 1},
+    "loop": {"clamped_ticks": 7, "published": 900, "clamped_by": {"yaw_rate": 7}},
+}
 
 
 def _read_all(fd: int) -> str:
@@ -40,6 +48,12 @@ def test_a_terminal_gets_lines_a_pipe_gets_the_json():
     assert "robot FELL at 3.2 s" in said and "clamped 7 of 900 commands (yaw_rate 7)" in said
     assert "faults: estop 1" in said and "{" not in said
     assert json.loads(forced) == SESSION
-    report = {"policy": "runs/x/best", "robot": "sim", "execution": "ensemble", "fell": False,
-              "joint_tracking_error_rad": {"mean": 0.05}, "ticks": 90}
+    report = {
+        "policy": "runs/x/best",
+        "robot": "sim",
+        "execution": "ensemble",
+        "fell": False,
+        "joint_tracking_error_rad": {"mean": 0.05},
+        "ticks": 90,
+    }
     assert deploy_lines(report)[1] == "robot stayed up, joint tracking error 0.050 rad mean"

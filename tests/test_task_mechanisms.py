@@ -18,14 +18,19 @@ def _scanner_scene(toy_at=(0.3, 0.0, 0.0), wall: bool = False):
     mech.add_scanner(spec, free=False, pos=[0, 0, 0])
     mech.add_toy(spec)
     if wall:  # something between the nose and the barcode
-        spec.worldbody.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.15, 0, 0],
-                                size=[0.005, 0.1, 0.1])
+        spec.worldbody.add_geom(
+            name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.15, 0, 0], size=[0.005, 0.1, 0.1]
+        )
     model = spec.compile()
     data = mujoco.MjData(model)
     toy = model.body("toy").id
     adr = model.jnt_qposadr[model.body_jntadr[toy]]
-    data.qpos[adr:adr + 3] = np.asarray(toy_at) + (mech.TOY_HALF[0] + 2 * mech.BARCODE_HALF[0], 0, 0)
-    data.qpos[adr + 3:adr + 7] = (1, 0, 0, 0)
+    data.qpos[adr : adr + 3] = np.asarray(toy_at) + (
+        mech.TOY_HALF[0] + 2 * mech.BARCODE_HALF[0],
+        0,
+        0,
+    )
+    data.qpos[adr + 3 : adr + 7] = (1, 0, 0, 0)
     mujoco.mj_forward(model, data)
     return model, data, mech.Scanner.find(model)
 
@@ -106,8 +111,12 @@ def _hang(model, data, x_offset: float, seconds: float = 2.0) -> mech.HangerStat
         mujoco.mj_step(model, data)
     hook = [model.geom(n).id for n in ("hanger_hook_stem", "hanger_hook_top", "hanger_hook_lip")]
     bar, _ = mech.hanger_bar(model, data)
-    return mech.HangerState(contacts_between(data, np.array(hook), np.array([model.geom("rod").id])), 0,
-                            float(np.linalg.norm(data.qvel[hanger.vadr:hanger.vadr + 3])), bool(bar[2] < 1.0))
+    return mech.HangerState(
+        contacts_between(data, np.array(hook), np.array([model.geom("rod").id])),
+        0,
+        float(np.linalg.norm(data.qvel[hanger.vadr : hanger.vadr + 3])),
+        bool(bar[2] < 1.0),
+    )
 
 
 def test_hanger_hangs_on_the_rod_and_falls_when_off_it():
@@ -129,7 +138,9 @@ def test_hanger_on_rod_predicate_on_hand_built_states():
 
 
 def _grid(nx=9, ny=9, spacing=0.04) -> np.ndarray:
-    x, y = np.meshgrid((np.arange(nx) - (nx - 1) / 2) * spacing, (np.arange(ny) - (ny - 1) / 2) * spacing)
+    x, y = np.meshgrid(
+        (np.arange(nx) - (nx - 1) / 2) * spacing, (np.arange(ny) - (ny - 1) / 2) * spacing
+    )
     return np.stack([x.ravel(), y.ravel(), np.zeros(nx * ny)], axis=1)
 
 
@@ -158,8 +169,12 @@ def test_towel_drops_over_a_bar_and_the_predicate_sees_it():
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1])
-    spec.worldbody.add_geom(name="bar", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, -0.16, 0.8, 0, 0.16, 0.8],
-                            size=[0.007, 0, 0])
+    spec.worldbody.add_geom(
+        name="bar",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, -0.16, 0.8, 0, 0.16, 0.8],
+        size=[0.007, 0, 0],
+    )
     mech.add_towel(spec, (0.0, 0.0, 0.85))
     model = spec.compile()
     data = mujoco.MjData(model)

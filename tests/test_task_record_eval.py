@@ -1,7 +1,6 @@
 """Task episodes recorded by the project's recorder on the simulated clock, and `humdex eval`:
 the recorded format and its LeRobot export, and the evaluation path's sanity checks."""
 
-
 import json
 
 import numpy as np
@@ -24,20 +23,25 @@ def short_recording(tmp_path_factory):
     return out, discarded, kept
 
 
-def test_scripted_attempts_are_recorded_kept_or_discarded_and_export_to_lerobot(shared, short_recording,
-                                                                                 tmp_path):
+def test_scripted_attempts_are_recorded_kept_or_discarded_and_export_to_lerobot(
+    shared, short_recording, tmp_path
+):
     shared("assets", "twist2", "twist2_1017_20k.onnx")
     from humdex.record.episode import list_episode_dirs, load_episode
     from humdex.record.lerobot import export_lerobot
 
     out, (results, fig), (kept, kept_fig) = short_recording
-    assert fig["episodes_discarded"] == 1 and fig["episodes_kept"] == 0 and results[0].episode is None
+    assert (
+        fig["episodes_discarded"] == 1 and fig["episodes_kept"] == 0 and results[0].episode is None
+    )
     assert kept_fig["episodes_kept"] == 1 and kept[0].episode == "episode_0000"
     (path,) = list_episode_dirs(out)
     ep = load_episode(path)
     info = ep.info
     assert info["success"] is False and info["task_name"] == "pick_bread"
-    assert info["variant"] == "seen" and info["seed"] == 3 and info["outcome"]["failure"] == "timeout"
+    assert (
+        info["variant"] == "seen" and info["seed"] == 3 and info["outcome"]["failure"] == "timeout"
+    )
     assert info["image"] == {"width": 160, "height": 120, "fps": 30.0}
     # 30 Hz of simulated time over the 3 s attempt (recording starts once the bus has state)
     assert len(ep) == pytest.approx(90, abs=3)
@@ -64,17 +68,41 @@ def small_checkpoint(path, state_dim=71, action_dim=75):
     if action_dim == 75:
         actions += IdlePolicy().action
     stats = compute_stats(rng.normal(size=(64, state_dim)) * 0.1, actions)
-    return save_checkpoint(path, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot")
+    return save_checkpoint(
+        path, ACTPolicy(cfg, Normalizer({"robot": stats})), deploy_embodiment="robot"
+    )
 
 
-def test_eval_idle_scores_zero_and_results_do_not_depend_on_the_worker_count(shared, tmp_path, capsys):
+def test_eval_idle_scores_zero_and_results_do_not_depend_on_the_worker_count(
+    shared, tmp_path, capsys
+):
     shared("assets", "twist2", "twist2_1017_20k.onnx")
     from humdex.cli import main
     from humdex.tasks.evaluate import EvalSettings, evaluate
 
     out = tmp_path / "idle"
-    assert main(["eval", "--policy", "idle", "--task", "pick_bread", "--trials", "2", "--seed", "4",
-                 "--time-limit", "1.5", "--video-trials", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "idle",
+                "--task",
+                "pick_bread",
+                "--trials",
+                "2",
+                "--seed",
+                "4",
+                "--time-limit",
+                "1.5",
+                "--video-trials",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["trials"] == 2 and summary["successes"] == 0 and summary["success_rate"] == 0.0
     assert summary["success_rate_ci95"][0] == 0.0 and 0.5 < summary["success_rate_ci95"][1] < 0.9
@@ -89,7 +117,9 @@ def test_eval_idle_scores_zero_and_results_do_not_depend_on_the_worker_count(sha
         assert (stream.width, stream.height) == (320, 120)  # head camera | third-person camera
         assert sum(1 for _ in video.decode(stream)) == trials[0]["policy_ticks"]
     # a policy that moves the robot: the same trials on one and on two workers end identically
-    settings = EvalSettings("pick_bread", "seen", str(small_checkpoint(tmp_path / "ckpt")), time_limit_s=1.0)
+    settings = EvalSettings(
+        "pick_bread", "seen", str(small_checkpoint(tmp_path / "ckpt")), time_limit_s=1.0
+    )
     one = evaluate(settings, [0, 1], workers=1)[1]  # the second trial reuses the first's scene
     two = evaluate(settings, [0, 1], workers=2)[1]
     assert [t["final_state_sha1"] for t in one] == [t["final_state_sha1"] for t in two]
@@ -116,11 +146,17 @@ def test_eval_replaying_a_recorded_attempt_retraces_it(shared, short_recording):
     policy.predict = logging_predict
     task = get_task("pick_bread")
     task.time_limit_s = 3.0
-    run_trial(TaskScene(task, camera=False), policy, EvalSettings("pick_bread", "seen", "replay"),
-              policy.info["seed"])
+    run_trial(
+        TaskScene(task, camera=False),
+        policy,
+        EvalSettings("pick_bread", "seen", "replay"),
+        policy.info["seed"],
+    )
     recorded = robot_state(load_episode(path))
     index = {round(t, 3): i for i, t in enumerate(policy.times)}
-    errors = np.array([np.abs(s - recorded[index[round(t, 3)]]) for t, s in states if round(t, 3) in index])
+    errors = np.array(
+        [np.abs(s - recorded[index[round(t, 3)]]) for t, s in states if round(t, 3) in index]
+    )
     assert len(errors) > 80  # the eval ticks fall on the recorded frames' simulated times
     lagged = np.abs(recorded[3:] - recorded[:-3])  # the recording against itself 0.1 s later
     assert errors.max() < 0.12 and errors.max() < 0.5 * lagged.max()  # body and hand joints (rad)

@@ -20,7 +20,9 @@ from humdex.tasks.pick_bread import (
 
 
 def _bread(pos, contacts=0, speed=0.0, fell=False):
-    return ItemState(np.asarray(pos, float), speed, 0.025, np.asarray(BASKET_POS, float), contacts, fell)
+    return ItemState(
+        np.asarray(pos, float), speed, 0.025, np.asarray(BASKET_POS, float), contacts, fell
+    )
 
 
 IN_BASKET = (*BASKET_POS, TABLE_Z + 0.03)
@@ -60,7 +62,12 @@ def test_monitor_needs_the_goal_held_and_ends_on_failure_or_timeout():
     assert m.update(miss, 1.5) is None  # interrupted: the hold restarts
     assert m.update(goal, 2.0) is None and m.update(goal, 2.9) is None
     out = m.update(goal, 3.0)
-    assert out.success and out.subgoals["grasped"] and out.subgoals["placed"] and not out.subgoals["lifted"]
+    assert (
+        out.success
+        and out.subgoals["grasped"]
+        and out.subgoals["placed"]
+        and not out.subgoals["lifted"]
+    )
     m = EpisodeMonitor(task)
     assert m.update(Verdict(False, {}, "fell"), 0.5).failure == "fell"
     m = EpisodeMonitor(task)
@@ -86,7 +93,9 @@ def test_seeds_fix_the_scene_and_variants_change_what_they_say(still_scene):
     assert all(p["item"] == "bread" and p["cloth"] == "plain" for p in seen)
     assert all(np.abs(np.subtract(p["item_xy"], SEEN_POS)).max() <= 0.01 for p in seen)
     box = [scene.reset("position", s)["item_xy"] for s in range(20)]
-    assert all(np.all(np.abs(np.subtract(xy, POSITION_BOX_CENTRE)) <= POSITION_BOX_HALF) for xy in box)
+    assert all(
+        np.all(np.abs(np.subtract(xy, POSITION_BOX_CENTRE)) <= POSITION_BOX_HALF) for xy in box
+    )
     assert np.ptp(np.array(box)[:, 0]) > 0.1  # spread over the box, not the seen spot
     unseen = [scene.reset("unseen_position", s)["item_xy"] for s in range(20)]
     assert all(np.linalg.norm(np.subtract(xy, SEEN_POS)) >= SEEN_RADIUS for xy in unseen)
@@ -94,7 +103,9 @@ def test_seeds_fix_the_scene_and_variants_change_what_they_say(still_scene):
     assert items == {"apple", "banana", "leaf"}
     params = scene.reset("object", 0)
     item = scene.model.body(params["item"]).id
-    assert abs(scene.data.xpos[item][0] - params["item_xy"][0]) < 1e-4  # the chosen item is on the table
+    assert (
+        abs(scene.data.xpos[item][0] - params["item_xy"][0]) < 1e-4
+    )  # the chosen item is on the table
     assert scene.data.xpos[scene.model.body("bread").id][0] > 2.0  # the bread is parked away
     table = scene.model.geom("table_top").id
     cloths = set()
@@ -122,9 +133,11 @@ def test_task_list_and_bad_names(capsys):
     out = capsys.readouterr().out
     assert "pick_bread" in out and "unseen_background" in out
     assert main(["task", "list", "--task", "fly"]) == 2
-    assert capsys.readouterr().err.strip() == ("humdex: error: unknown task 'fly'; use one of "
-                                               "pick_bread, place_basket, open_door, scan_pack, hang_towel, "
-                                               "scanner_triggering, hanger_stabilization, doll_grasping")
+    assert capsys.readouterr().err.strip() == (
+        "humdex: error: unknown task 'fly'; use one of "
+        "pick_bread, place_basket, open_door, scan_pack, hang_towel, "
+        "scanner_triggering, hanger_stabilization, doll_grasping"
+    )
 
 
 def test_scripted_episode_runs_the_whole_stack_and_ends_with_an_outcome(shared):
@@ -151,8 +164,26 @@ def test_sim_serves_a_task_scene_with_its_head_camera(redis_server, shared, caps
 
     from humdex.bus.redis_bus import RedisBus
 
-    assert main(["sim", "--task", "pick_bread", "--variant", "background", "--seed", "3", "--redis",
-                 redis_server.url, "--seconds", "1.5", "--camera", "160x120@10"]) == 0
+    assert (
+        main(
+            [
+                "sim",
+                "--task",
+                "pick_bread",
+                "--variant",
+                "background",
+                "--seed",
+                "3",
+                "--redis",
+                redis_server.url,
+                "--seconds",
+                "1.5",
+                "--camera",
+                "160x120@10",
+            ]
+        )
+        == 0
+    )
     # paced to the wall clock (not --fast): the camera renders on the wall clock too, so a loaded
     # machine cannot finish the robot's seconds before the camera's first frame
     captured = capsys.readouterr()
@@ -185,8 +216,15 @@ def test_collect_figures_count_attempts_successes_and_reasons(shared, tmp_path, 
         subgoals = {"grasped": True, "lifted": ok, "placed": ok}
         return EpisodeResult("pick_bread", "seen", 0, Outcome(ok, failure, subgoals, t), {})
 
-    fig = collection_figures([result(True, None, 10.0), result(False, "dropped", 12.0),
-                              result(True, None, 14.0), result(False, "timeout", 24.0)], wall_s=30.0)
+    fig = collection_figures(
+        [
+            result(True, None, 10.0),
+            result(False, "dropped", 12.0),
+            result(True, None, 14.0),
+            result(False, "timeout", 24.0),
+        ],
+        wall_s=30.0,
+    )
     assert fig["attempts"] == 4 and fig["successes"] == 2 and fig["success_rate"] == 0.5
     assert fig["total_time_s"] == 60.0 and fig["time_per_success_s"] == 30.0
     assert fig["failures"] == {"dropped": 1, "timeout": 1}

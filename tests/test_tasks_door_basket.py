@@ -38,9 +38,12 @@ def _drive(task, model, data, seconds, push_n=0.0, handle_nm=0.0):
     for _ in range(int(seconds / model.opt.timestep)):
         data.qfrc_applied[:] = 0.0
         point = data.xpos[door] + data.xmat[door].reshape(3, 3) @ np.array([-0.04, -0.6, 0.95])
-        mujoco.mj_applyFT(model, data, np.array([push_n, 0.0, 0.0]), np.zeros(3), point, door, data.qfrc_applied)
+        mujoco.mj_applyFT(
+            model, data, np.array([push_n, 0.0, 0.0]), np.zeros(3), point, door, data.qfrc_applied
+        )
         data.qfrc_applied[handle_dof] += handle_nm
         mujoco.mj_step(model, data)
+
     def q(name):
         return float(data.qpos[model.joint(name).qposadr[0]])
 
@@ -53,7 +56,9 @@ def test_the_latch_holds_the_door_until_the_handle_is_pressed_and_the_spring_ret
     task.setup(model, data, "seen", np.random.default_rng(0))
     # pushed hard (200 N) with the handle up: the bolt stops it on the strike plate
     door, handle = _drive(task, model, data, 1.0, push_n=200.0)
-    assert 0.0 <= door < CLEAR_RAD and abs(handle) < UNLATCH_RAD / 4  # the push barely moves the bolt
+    assert (
+        0.0 <= door < CLEAR_RAD and abs(handle) < UNLATCH_RAD / 4
+    )  # the push barely moves the bolt
     # the handle pressed only part way (short of the threshold): still latched
     door, handle = _drive(task, model, data, 1.0, push_n=200.0, handle_nm=0.7)
     assert 0.05 < handle < UNLATCH_RAD and door < CLEAR_RAD
@@ -83,7 +88,9 @@ def test_open_door_predicate():
 
 
 def _basket(pos, tilt=0.0, speed=0.0, hands=0, board=4, fell=False, shelf=SHELF_POS):
-    return BasketState(np.asarray(pos, float), tilt, speed, np.asarray(shelf, float), hands, board, fell)
+    return BasketState(
+        np.asarray(pos, float), tilt, speed, np.asarray(shelf, float), hands, board, fell
+    )
 
 
 ON_SHELF = (*SHELF_POS, SHELF_Z + 0.002)
@@ -109,9 +116,14 @@ def test_place_basket_predicate_success_and_each_failure_kind():
     # its centre off the board (hanging over the edge) is not placed
     edge = (SHELF_POS[0] + SHELF_HALF[0] + 0.01, SHELF_POS[1], SHELF_Z + 0.002)
     assert not task.judge(_basket(edge), lifted).subgoals["placed"]
-    assert not task.judge(_basket(ON_SHELF, board=0), lifted).subgoals["placed"]  # hovering, no contact
+    assert not task.judge(_basket(ON_SHELF, board=0), lifted).subgoals[
+        "placed"
+    ]  # hovering, no contact
     held_up = task.judge(_basket((0.3, 0.2, STOOL_Z + 0.2), hands=4, board=0), none)
-    assert held_up.subgoals == {"grasped": True, "lifted": True, "placed": False} and held_up.failure is None
+    assert (
+        held_up.subgoals == {"grasped": True, "lifted": True, "placed": False}
+        and held_up.failure is None
+    )
     assert task.judge(_basket(ON_SHELF, fell=True), lifted).failure == "fell"
 
 
@@ -132,14 +144,18 @@ def test_seeds_fix_the_scene_and_position_variants_move_it(name, key):
     scene.reset("position", 2)
     p2 = scene.model.body_pos[scene.model.body(body).id].copy()
     scene.reset("position", 3)
-    assert not np.allclose(p2, scene.model.body_pos[scene.model.body(body).id])  # fixed bodies move too
+    assert not np.allclose(
+        p2, scene.model.body_pos[scene.model.body(body).id]
+    )  # fixed bodies move too
     mujoco.mj_forward(scene.model, scene.data)
     task_bodies = scene.model.body("stool" if name == "place_basket" else "door_frame").id
     geoms = np.flatnonzero(scene.model.geom_bodyid >= task_bodies)
-    con = scene.data.contact[:scene.data.ncon]
-    assert not any((c.geom1 in geoms and c.geom2 not in geoms) or (c.geom2 in geoms and c.geom1 not in geoms)
-                   for c in con if scene.model.geom(c.geom1).name != "floor"
-                   and scene.model.geom(c.geom2).name != "floor")  # nothing starts inside the robot
+    con = scene.data.contact[: scene.data.ncon]
+    assert not any(
+        (c.geom1 in geoms and c.geom2 not in geoms) or (c.geom2 in geoms and c.geom1 not in geoms)
+        for c in con
+        if scene.model.geom(c.geom1).name != "floor" and scene.model.geom(c.geom2).name != "floor"
+    )  # nothing starts inside the robot
     with pytest.raises(ConfigError, match="no variant"):
         scene.reset("moon", 0)
 

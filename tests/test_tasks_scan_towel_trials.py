@@ -19,13 +19,26 @@ from humdex.tasks.scene import FreeBody
 
 def test_tasks_are_registered():
     names = task_names()
-    for name in ("scan_pack", "hang_towel", "scanner_triggering", "hanger_stabilization", "doll_grasping"):
+    for name in (
+        "scan_pack",
+        "hang_towel",
+        "scanner_triggering",
+        "hanger_stabilization",
+        "doll_grasping",
+    ):
         assert name in names
 
 
 def _sp(**kw) -> ScanPackState:
-    base = {"scanning": False, "scanner_hand_contacts": 3, "toy_hand_contacts": 0, "toy_in_bag": True,
-                "bag_floor_above_table": 0.05, "lowest": TABLE_Z + 0.01, "fell": False}
+    base = {
+        "scanning": False,
+        "scanner_hand_contacts": 3,
+        "toy_hand_contacts": 0,
+        "toy_in_bag": True,
+        "bag_floor_above_table": 0.05,
+        "lowest": TABLE_Z + 0.01,
+        "fell": False,
+    }
     base.update(kw)
     return ScanPackState(**base)
 
@@ -37,21 +50,33 @@ def test_scan_pack_predicate_on_hand_built_states():
     v = task.judge(_sp(scanning=True), {})
     assert v.goal and v.subgoals["scanned"]  # the scan now counts too
     assert not task.judge(_sp(toy_in_bag=False), {"scanned": True}).goal
-    assert not task.judge(_sp(bag_floor_above_table=0.0), {"scanned": True}).goal  # bag on the table
+    assert not task.judge(
+        _sp(bag_floor_above_table=0.0), {"scanned": True}
+    ).goal  # bag on the table
     assert task.judge(_sp(lowest=TABLE_Z - 0.3), {}).failure == "dropped"
     assert task.judge(_sp(fell=True), {}).failure == "fell"
     bag, rot = np.array([0.3, 0.2, TABLE_Z]), np.eye(3)
     assert inside_bag(bag + (0.02, 0.0, 0.04), bag, rot)
     assert not inside_bag(bag + (0.0, 0.0, 2 * BAG_INNER[2] + 0.05), bag, rot)  # above the rim
     assert not inside_bag(bag + (0.0, BAG_INNER[1] + 0.02, 0.04), bag, rot)  # beside it
-    tipped = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)  # bag on its side: its "up" is world -y
+    tipped = np.array(
+        [[1, 0, 0], [0, 0, -1], [0, 1, 0]], float
+    )  # bag on its side: its "up" is world -y
     assert not inside_bag(bag + (0.0, 0.0, 0.04), bag, tipped)
 
 
 def _ht(**kw) -> HangTowelState:
     hanger = HangerState(hook_rod_contacts=2, hand_contacts=0, speed=0.0, bar_below_rod=True)
-    base = {"hanger": hanger, "hanger_hand_contacts": 0, "hanger_on_rod_now": True, "towel_hand_contacts": 0,
-                "towel_over_bar": True, "towel_top": TABLE_Z + 0.2, "hanger_z": TABLE_Z + 0.3, "fell": False}
+    base = {
+        "hanger": hanger,
+        "hanger_hand_contacts": 0,
+        "hanger_on_rod_now": True,
+        "towel_hand_contacts": 0,
+        "towel_over_bar": True,
+        "towel_top": TABLE_Z + 0.2,
+        "hanger_z": TABLE_Z + 0.3,
+        "fell": False,
+    }
     base.update(kw)
     return HangTowelState(**base)
 
@@ -64,7 +89,10 @@ def test_hang_towel_predicate_on_hand_built_states():
     assert not task.judge(_ht(hanger_on_rod_now=False), {}).goal
     assert task.judge(_ht(hanger_z=TABLE_Z - 0.5), {}).failure == "dropped"
     assert task.judge(_ht(towel_top=0.05), {}).failure == "dropped"  # towel on the floor
-    taken = task.judge(_ht(hanger_hand_contacts=3, hanger=HangerState(0, 3, 0.1, True), hanger_on_rod_now=False), {})
+    taken = task.judge(
+        _ht(hanger_hand_contacts=3, hanger=HangerState(0, 3, 0.1, True), hanger_on_rod_now=False),
+        {},
+    )
     assert taken.subgoals["hanger_taken"] and not taken.goal
 
 
@@ -73,8 +101,10 @@ def still_scenes():
     """Scenes for setting states by hand (nothing is stepped, so the kinematic robot will do)."""
     from humdex.tasks.episode import TaskScene
 
-    return {name: TaskScene(get_task(name), camera=False, still=True)
-            for name in ("scan_pack", "hang_towel", "scanner_triggering", "hanger_stabilization")}
+    return {
+        name: TaskScene(get_task(name), camera=False, still=True)
+        for name in ("scan_pack", "hang_towel", "scanner_triggering", "hanger_stabilization")
+    }
 
 
 def test_seeds_fix_the_scene_and_variants_change_what_they_say(still_scenes):
@@ -99,8 +129,14 @@ def test_hanger_starts_on_the_rod_and_towel_folds_over_the_table_edge(still_scen
     scene = still_scenes["hang_towel"]
     scene.reset("seen", 0)
     state = scene.task.observe(scene.model, scene.data, False)
-    gap = mujoco.mj_geomDistance(scene.model, scene.data, scene.model.geom("hanger_hook_top").id,
-                                 scene.model.geom("rod").id, 0.05, None)
+    gap = mujoco.mj_geomDistance(
+        scene.model,
+        scene.data,
+        scene.model.geom("hanger_hook_top").id,
+        scene.model.geom("rod").id,
+        0.05,
+        None,
+    )
     assert 0.0 <= gap < 0.004 and state.hanger.bar_below_rod  # the hook rests (2 mm up) on the rod
     v = towel_vertices(scene.model, scene.data)
     assert (v[:, 0] >= TABLE_NEAR_X).all() and (v[:, 2] < TABLE_Z - 0.02).any()
@@ -147,7 +183,7 @@ def test_hanger_cycles_are_counted_from_its_orientation(still_scenes):
 
     def roll(angle):
         x, y, z, w = Rotation.from_rotvec([angle, 0, 0]).as_quat()
-        data.qpos[hanger.qadr + 3:hanger.qadr + 7] = (w, x, y, z)
+        data.qpos[hanger.qadr + 3 : hanger.qadr + 7] = (w, x, y, z)
         mujoco.mj_forward(model, data)
         return task.observe(model, data, False)
 
@@ -168,7 +204,9 @@ def test_trial_verdicts_drop_and_hold():
     assert not doll.judge(HeldState(4, doll.rest_height, 0, 0.0, False), {}).goal  # not lifted
     v = doll.judge(HeldState(0, doll.rest_height, 0, DROP_GAP_S + 0.1, False), {"held": True})
     assert v.failure == "dropped"
-    assert doll.judge(HeldState(0, doll.rest_height, 0, DROP_GAP_S + 0.1, False), {}).failure is None
+    assert (
+        doll.judge(HeldState(0, doll.rest_height, 0, DROP_GAP_S + 0.1, False), {}).failure is None
+    )
     assert doll.judge(HeldState(3, up, 0, 0.0, True), {}).failure == "fell"
     scanner = get_task("scanner_triggering")
     assert not scanner.judge(HeldState(3, 0.2, 4, 0.0, False), {}).goal
@@ -178,14 +216,36 @@ def test_trial_verdicts_drop_and_hold():
 def test_b2_table_puts_the_papers_row_beside():
     from humdex.tasks.experiment import table
 
-    grid = {"cells": [
-        {"subtask": "hanger_stabilization", "input": "glove", "method": "mlp_pinch", "trials": 2, "successes": 1},
-        {"subtask": "hanger_stabilization", "input": "glove", "method": "mlp", "trials": 2, "successes": 0},
-        {"subtask": "hanger_stabilization", "input": "vision", "method": "optimizer", "trials": 2, "successes": 2},
-    ]}
+    grid = {
+        "cells": [
+            {
+                "subtask": "hanger_stabilization",
+                "input": "glove",
+                "method": "mlp_pinch",
+                "trials": 2,
+                "successes": 1,
+            },
+            {
+                "subtask": "hanger_stabilization",
+                "input": "glove",
+                "method": "mlp",
+                "trials": 2,
+                "successes": 0,
+            },
+            {
+                "subtask": "hanger_stabilization",
+                "input": "vision",
+                "method": "optimizer",
+                "trials": 2,
+                "successes": 2,
+            },
+        ]
+    }
     md = table(grid).splitlines()
-    assert md[0] == ("| sub-task | source | Glove+mlp_pinch | Glove+mlp | Glove+optimizer | Vision+mlp_pinch | "
-                     "Vision+mlp | Vision+optimizer |")
+    assert md[0] == (
+        "| sub-task | source | Glove+mlp_pinch | Glove+mlp | Glove+optimizer | Vision+mlp_pinch | "
+        "Vision+mlp | Vision+optimizer |"
+    )
     sim = next(r for r in md if "simulation" in r)
     paper = next(r for r in md if "paper" in r)
     cells = [c.strip() for c in sim.split("|")[3:-1]]

@@ -83,10 +83,16 @@ def test_only_fresh_frames_are_retargeted_and_latency_measured():
     sent = []
     lo, hi = g1_joint_limits()
     loop = TeleopLoop(
-        body_source=src, hand_source=op.hands, body_retarget=lambda f: calls.append(f) or IDLE_BODY,
-        hand_retarget={"left": lambda k: hand_calls.append(k) or np.zeros(20),
-                       "right": lambda k: np.zeros(20)},
-        publish=sent.append, joint_limits=(lo, hi), config=LoopConfig(auto_follow=True),
+        body_source=src,
+        hand_source=op.hands,
+        body_retarget=lambda f: calls.append(f) or IDLE_BODY,
+        hand_retarget={
+            "left": lambda k: hand_calls.append(k) or np.zeros(20),
+            "right": lambda k: np.zeros(20),
+        },
+        publish=sent.append,
+        joint_limits=(lo, hi),
+        config=LoopConfig(auto_follow=True),
     )
     now = time.monotonic()
     src.push(op.frame_at(5.0), now)
@@ -105,9 +111,15 @@ def test_loop_runs_at_rate_with_synthetic_operator():
     op = SyntheticOperator(rate_hz=100).start()
     sent = []
     lo, hi = g1_joint_limits()
-    loop = TeleopLoop(body_source=op, hand_source=op.hands, body_retarget=lambda f: IDLE_BODY,
-                      hand_retarget={}, publish=sent.append, joint_limits=(lo, hi),
-                      config=LoopConfig(auto_follow=True, rate_hz=100))
+    loop = TeleopLoop(
+        body_source=op,
+        hand_source=op.hands,
+        body_retarget=lambda f: IDLE_BODY,
+        hand_retarget={},
+        publish=sent.append,
+        joint_limits=(lo, hi),
+        config=LoopConfig(auto_follow=True, rate_hz=100),
+    )
     try:
         summary = loop.run(seconds=1.0)
     finally:
@@ -136,9 +148,15 @@ def _run_with_off_grid_source(event_driven: bool, seconds: float = 0.6):
             src.push(frame, time.monotonic())
 
     lo, hi = g1_joint_limits()
-    loop = TeleopLoop(body_source=src, hand_source=None, body_retarget=lambda f: IDLE_BODY,
-                      hand_retarget={}, publish=lambda c: None, joint_limits=(lo, hi),
-                      config=LoopConfig(auto_follow=True, event_driven=event_driven))
+    loop = TeleopLoop(
+        body_source=src,
+        hand_source=None,
+        body_retarget=lambda f: IDLE_BODY,
+        hand_retarget={},
+        publish=lambda c: None,
+        joint_limits=(lo, hi),
+        config=LoopConfig(auto_follow=True, event_driven=event_driven),
+    )
     served = []
     tick = loop.tick
 
@@ -181,6 +199,7 @@ def test_polling_loop_picks_frames_up_at_grid_ticks_only():
 
 # --- keys ----------------------------------------------------------------------------------------
 
+
 def test_evdev_keys_parse_kernel_input_events(tmp_path):
     import os
     import struct
@@ -192,14 +211,19 @@ def test_evdev_keys_parse_kernel_input_events(tmp_path):
     writer_fd = os.open(fifo, os.O_RDWR)  # keep the pipe open on both ends
     keys = EvdevKeys(str(fifo), {"KEY_B": "follow", "KEY_C": "estop", "30": "hold"}).start()
     try:
+
         def ev(t, code, value):
             return struct.pack(EVENT_FORMAT, 1, 0, t, code, value)
 
-        data = (ev(1, KEY_CODES["KEY_B"], 1) + ev(0, 0, 0)  # press + SYN
-                + ev(1, KEY_CODES["KEY_B"], 2)  # auto-repeat: ignored
-                + ev(1, KEY_CODES["KEY_B"], 0)  # release: ignored
-                + ev(1, KEY_CODES["KEY_A"], 1) + ev(1, KEY_CODES["KEY_Q"], 1)  # unbound
-                + ev(1, KEY_CODES["KEY_C"], 1))
+        data = (
+            ev(1, KEY_CODES["KEY_B"], 1)
+            + ev(0, 0, 0)  # press + SYN
+            + ev(1, KEY_CODES["KEY_B"], 2)  # auto-repeat: ignored
+            + ev(1, KEY_CODES["KEY_B"], 0)  # release: ignored
+            + ev(1, KEY_CODES["KEY_A"], 1)
+            + ev(1, KEY_CODES["KEY_Q"], 1)  # unbound
+            + ev(1, KEY_CODES["KEY_C"], 1)
+        )
         os.write(writer_fd, data[:30])  # a record split across reads
         time.sleep(0.05)
         os.write(writer_fd, data[30:])
@@ -233,8 +257,15 @@ def test_terminal_keys_drive_the_loop():
     keys.feed(b"Fx q")
     assert keys.poll() == ["follow", "estop", "quit"]
     lo, hi = g1_joint_limits()
-    loop = TeleopLoop(body_source=None, hand_source=None, body_retarget=None, hand_retarget={},
-                      publish=lambda c: None, joint_limits=(lo, hi), keys=keys)
+    loop = TeleopLoop(
+        body_source=None,
+        hand_source=None,
+        body_retarget=None,
+        hand_retarget={},
+        publish=lambda c: None,
+        joint_limits=(lo, hi),
+        keys=keys,
+    )
     keys.feed(b" ")
     assert loop.tick(1.0).mode == "default"
     keys.feed(b"q")
@@ -324,4 +355,6 @@ def test_recent_samples_keep_the_latest_in_order_in_constant_memory():
     assert "nan" in stats.status_line("idle", 0, True) and stats.summary()["latency_ms"] == {}
     stats.latency_body.append(0.002)
     stats.jitter.append(-0.0001)
-    assert stats.summary()["latency_ms"]["p50"] == 2.0 and stats.summary()["jitter_ms"]["p50"] == 0.1
+    assert (
+        stats.summary()["latency_ms"]["p50"] == 2.0 and stats.summary()["jitter_ms"]["p50"] == 0.1
+    )

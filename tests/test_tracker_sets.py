@@ -27,16 +27,26 @@ def operator():
     times = np.arange(0.0, 60.0, 0.05)
     frames = [body_pose(t, sk) for t in times]
     rest = sk.fk(np.tile([1.0, 0.0, 0.0, 0.0], (19, 1)), frames[0].positions[0])
-    return HumanMotion(times, np.stack([f.positions for f in frames]),
-                       np.stack([f.quaternions for f in frames]), frames[0].present, rest=rest)
+    return HumanMotion(
+        times,
+        np.stack([f.positions for f in frames]),
+        np.stack([f.quaternions for f in frames]),
+        frames[0].present,
+        rest=rest,
+    )
 
 
 @pytest.fixture(scope="module")
 def sparse(operator):
     """The same program at 1 Hz: the IMU-fault statistics need many sessions, not many frames."""
     every = slice(None, None, 20)
-    return HumanMotion(operator.timestamps[every], operator.positions[every],
-                       operator.quaternions[every], operator.present, rest=operator.rest)
+    return HumanMotion(
+        operator.timestamps[every],
+        operator.positions[every],
+        operator.quaternions[every],
+        operator.present,
+        rest=operator.rest,
+    )
 
 
 def _measure(model, motion):
@@ -66,8 +76,11 @@ def test_every_segment_tracked_without_faults_is_the_motion_itself(operator):
     out = TrackerSetModel(tuple(TRACKER_SEGMENT), **CLEAN).apply(operator)
     tracked = [JOINT_INDEX[j] for j in TRACKER_SEGMENT.values()]
     np.testing.assert_allclose(out.positions, operator.positions, atol=1e-9)
-    np.testing.assert_allclose(np.abs(np.sum(out.quaternions[:, tracked] *
-                                             operator.quaternions[:, tracked], -1)), 1, atol=1e-9)
+    np.testing.assert_allclose(
+        np.abs(np.sum(out.quaternions[:, tracked] * operator.quaternions[:, tracked], -1)),
+        1,
+        atol=1e-9,
+    )
 
 
 def test_fewer_trackers_lose_more_of_the_pose(operator):
@@ -81,13 +94,14 @@ def test_fewer_trackers_lose_more_of_the_pose(operator):
 
 def test_white_noise_has_the_configured_spread(operator):
     sigma = 2.0
-    model = TrackerSetModel(tuple(TRACKER_SEGMENT), drift_deg_per_min=0, walk_deg_per_sqrt_s=0,
-                            noise_deg=sigma, seed=3)
+    model = TrackerSetModel(
+        tuple(TRACKER_SEGMENT), drift_deg_per_min=0, walk_deg_per_sqrt_s=0, noise_deg=sigma, seed=3
+    )
     measured, _ = _measure(model, operator)
     true = operator.quaternions[:, JOINT_INDEX["left_elbow"]]
     theta = _angle(measured["left_lower_arm"], true)
     # a rotation vector with N(0, s) components has E[angle^2] = 3 s^2
-    assert np.mean(theta ** 2) == pytest.approx(3 * np.radians(sigma) ** 2, rel=0.12)
+    assert np.mean(theta**2) == pytest.approx(3 * np.radians(sigma) ** 2, rel=0.12)
     # independent between trackers
     other = _angle(measured["right_lower_arm"], operator.quaternions[:, JOINT_INDEX["right_elbow"]])
     assert abs(np.corrcoef(theta, other)[0, 1]) < 0.1
@@ -97,8 +111,13 @@ def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(spar
     operator = sparse
     rates = []
     for seed in range(40):
-        model = TrackerSetModel(tuple(TRACKER_SEGMENT), drift_deg_per_min=3.0,
-                                walk_deg_per_sqrt_s=0.0, noise_deg=0.0, seed=seed)
+        model = TrackerSetModel(
+            tuple(TRACKER_SEGMENT),
+            drift_deg_per_min=3.0,
+            walk_deg_per_sqrt_s=0.0,
+            noise_deg=0.0,
+            seed=seed,
+        )
         measured, drift = _measure(model, operator)
         true = operator.quaternions[:, JOINT_INDEX["chest"]]
         err = quat_mul(measured["chest"], quat_conjugate(true))  # world-frame error: a pure yaw
@@ -110,9 +129,12 @@ def test_heading_drift_rates_and_random_walk_have_the_configured_statistics(spar
     assert np.degrees(np.std(rates)) * 60 == pytest.approx(3.0, rel=0.1)  # deg/min
     walks = []
     for seed in range(200):
-        model = TrackerSetModel(("hip",), drift_deg_per_min=0, walk_deg_per_sqrt_s=0.5,
-                                noise_deg=0, seed=seed)
-        err = quat_mul(_measure(model, operator)[0]["hip"][-1], quat_conjugate(operator.quaternions[-1, 0]))
+        model = TrackerSetModel(
+            ("hip",), drift_deg_per_min=0, walk_deg_per_sqrt_s=0.5, noise_deg=0, seed=seed
+        )
+        err = quat_mul(
+            _measure(model, operator)[0]["hip"][-1], quat_conjugate(operator.quaternions[-1, 0])
+        )
         walks.append(2 * np.arctan2(err[3], err[0]))
     span = operator.timestamps[-1] - operator.timestamps[0]
     assert np.degrees(np.std(walks)) == pytest.approx(0.5 * np.sqrt(span), rel=0.15)
@@ -143,8 +165,9 @@ def test_untracked_segments_follow_slimevrs_rules(operator):
     np.testing.assert_allclose(q[:, JOINT_INDEX["right_ankle"]], measured["right_lower_leg"])
     seven = TrackerSetModel.with_count(7, **CLEAN).apply(operator)
     knee = seven.quaternions[:, JOINT_INDEX["left_knee"]]
-    np.testing.assert_allclose(knee, yaw_only(operator.quaternions[:, JOINT_INDEX["left_hip"]]),
-                               atol=1e-12)  # the shin hangs straight under the thigh's heading
+    np.testing.assert_allclose(
+        knee, yaw_only(operator.quaternions[:, JOINT_INDEX["left_hip"]]), atol=1e-12
+    )  # the shin hangs straight under the thigh's heading
     np.testing.assert_allclose(knee[:, 1:3], 0, atol=1e-12)
     # no hip tracker: the pelvis is between the chest and the thighs, closer than the chest alone
     pelvis_true = operator.quaternions[:, 0]

@@ -30,7 +30,11 @@ def _known_state(seed=0):
 def test_constants_match_design():
     assert tw.OBS_DIM == 1432 and tw.FRAME_DIM == 127 and tw.PROPRIO_DIM == 92
     assert tw.IDLE_COMMAND.shape == (35,) and tw.IDLE_COMMAND[2] == 0.8
-    assert tw.KP[19:22].tolist() == [4.0] * 3 and tw.KP[3] == 150 and tw.KD[12:15].tolist() == [4.0] * 3
+    assert (
+        tw.KP[19:22].tolist() == [4.0] * 3
+        and tw.KP[3] == 150
+        and tw.KD[12:15].tolist() == [4.0] * 3
+    )
     assert tw.Q_INITIAL[16] == 0.2 and tw.Q_DEFAULT[16] == 0.4
 
 
@@ -58,8 +62,10 @@ def test_observation_layout_on_a_known_state():
     ctl.act(command2, ang_vel2, rp2, q2, dq2)
     obs2 = policy.seen[1]
     np.testing.assert_allclose(obs2[98:127], raw)  # the unclipped last action
-    np.testing.assert_allclose(obs2[127 + 9 * 127:127 + 10 * 127], obs[:127])  # newest history slot
-    np.testing.assert_allclose(obs2[127:127 + 9 * 127], 0.0)
+    np.testing.assert_allclose(
+        obs2[127 + 9 * 127 : 127 + 10 * 127], obs[:127]
+    )  # newest history slot
+    np.testing.assert_allclose(obs2[127 : 127 + 9 * 127], 0.0)
 
 
 def test_pd_torque_is_clipped_to_kp():
@@ -69,10 +75,16 @@ def test_pd_torque_is_clipped_to_kp():
 
 def test_quaternion_roll_pitch():
     half = 0.3 / 2
-    np.testing.assert_allclose(tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), np.sin(half), 0, 0])),
-                               [0.3, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), 0, np.sin(half), 0])),
-                               [0, 0.3, 0], atol=1e-12)
+    np.testing.assert_allclose(
+        tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), np.sin(half), 0, 0])),
+        [0.3, 0, 0],
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        tw.quat_to_roll_pitch_yaw(np.array([np.cos(half), 0, np.sin(half), 0])),
+        [0, 0.3, 0],
+        atol=1e-12,
+    )
 
 
 def test_nan_action_becomes_default_pose():
@@ -114,8 +126,12 @@ def _pd_twins_trajectories():
     from humdex.robots.replay import load_reference_motion, motion_commands
     from humdex.robots.sim import SimRobot
 
-    commands, _, _ = motion_commands(load_reference_motion(shared_path("assets", "twist2", "0807_yanjie_walk_001.npz")))
-    robots = {pd: SimRobot(mode="policy", hands=True, camera=False, pd=pd) for pd in ("python", "native")}
+    commands, _, _ = motion_commands(
+        load_reference_motion(shared_path("assets", "twist2", "0807_yanjie_walk_001.npz"))
+    )
+    robots = {
+        pd: SimRobot(mode="policy", hands=True, camera=False, pd=pd) for pd in ("python", "native")
+    }
     body_act = robots["native"]._act_slice
     trajectories = {pd: [] for pd in robots}
     saturated = False
@@ -124,11 +140,19 @@ def _pd_twins_trajectories():
             if k == 50:  # PD targets 2 rad off: |kp·e| far above the torque limits
                 extreme = tw.Q_DEFAULT + np.where(np.arange(tw.NUM_JOINTS) % 2 == 0, 2.0, -2.0)
                 robot.controller.act = lambda *state, targets=extreme: targets
-            robot.apply(RobotCommand(0.0, commands[k], hands={"left": robot.hand_upper["left"] * 0.6}))
+            robot.apply(
+                RobotCommand(0.0, commands[k], hands={"left": robot.hand_upper["left"] * 0.6})
+            )
             robot.step()
             trajectories[pd].append(robot.data.qpos.copy())
-        saturated |= bool(np.any(np.isclose(np.abs(robots["native"].data.actuator_force[body_act]),
-                                            robots["native"].gains[2])))
+        saturated |= bool(
+            np.any(
+                np.isclose(
+                    np.abs(robots["native"].data.actuator_force[body_act]),
+                    robots["native"].gains[2],
+                )
+            )
+        )
     return robots["native"], {pd: np.array(t) for pd, t in trajectories.items()}, saturated
 
 

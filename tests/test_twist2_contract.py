@@ -28,7 +28,9 @@ def assert_twist2_read_set(url: str, robot: str = keys.ROBOT_KEY) -> None:
         if dim is None:
             assert isinstance(value, int) and value > 0, f"{name}: {value!r} is not an int-ms stamp"
         else:
-            assert isinstance(value, list) and len(value) == dim, f"{name}: {raw!r} is not {dim} numbers"
+            assert isinstance(value, list) and len(value) == dim, (
+                f"{name}: {raw!r} is not {dim} numbers"
+            )
             assert all(isinstance(v, float) and math.isfinite(v) for v in value), name
 
 
@@ -43,10 +45,15 @@ def empty_bus(redis_server):
 
 def test_the_read_set_is_twist2s(empty_bus, redis_server):
     assert list(keys.twist2_command_keys()) == [
-        "action_body_unitree_g1_with_hands", "action_hand_left_unitree_g1_with_hands",
-        "action_hand_right_unitree_g1_with_hands", "action_neck_unitree_g1_with_hands"]
+        "action_body_unitree_g1_with_hands",
+        "action_hand_left_unitree_g1_with_hands",
+        "action_hand_right_unitree_g1_with_hands",
+        "action_neck_unitree_g1_with_hands",
+    ]
     neck = np.array([0.2, -0.1])
-    empty_bus.publish_command(RobotCommand(0.0, tw.IDLE_COMMAND, neck=neck, dex3={"right": np.full(7, 0.5)}))
+    empty_bus.publish_command(
+        RobotCommand(0.0, tw.IDLE_COMMAND, neck=neck, dex3={"right": np.full(7, 0.5)})
+    )
     assert_twist2_read_set(redis_server.url)
     client = redis.Redis.from_url(redis_server.url)
     assert json.loads(client.get(keys.action_neck())) == neck.tolist()
@@ -64,9 +71,15 @@ def test_teleop_loop_tick(empty_bus, redis_server):
     from humdex.teleop.session import bus_publisher
 
     op = SyntheticOperator(rate_hz=100)
-    loop = TeleopLoop(body_source=op, hand_source=None, body_retarget=lambda f: IDLE_BODY,
-                      hand_retarget={}, publish=bus_publisher(empty_bus),
-                      joint_limits=g1_joint_limits(), config=LoopConfig())
+    loop = TeleopLoop(
+        body_source=op,
+        hand_source=None,
+        body_retarget=lambda f: IDLE_BODY,
+        hand_retarget={},
+        publish=bus_publisher(empty_bus),
+        joint_limits=g1_joint_limits(),
+        config=LoopConfig(),
+    )
     assert loop.tick().published
     assert_twist2_read_set(redis_server.url)
 
@@ -75,8 +88,12 @@ def test_deploy_tick(tmp_path, empty_bus, redis_server):
     from humdex.policy.act.deploy import DeployConfig, DeployLoop
     from test_act_deploy import FakeRobot, _checkpoint
 
-    loop = DeployLoop(_checkpoint(tmp_path), empty_bus, None, DeployConfig(policy="-", seconds=1.0,
-                                                                    inference="thread"))
+    loop = DeployLoop(
+        _checkpoint(tmp_path),
+        empty_bus,
+        None,
+        DeployConfig(policy="-", seconds=1.0, inference="thread"),
+    )
     with FakeRobot(RedisBus.from_url(redis_server.url)):
         loop.wait_until_ready()
         report = loop.run()
@@ -98,8 +115,9 @@ def test_sim_replay_tick(empty_bus, redis_server):
 def test_real_robot_bridge_apply(empty_bus, redis_server):
     from humdex.robots.real import RealRobot
 
-    RealRobot(empty_bus).apply(RobotCommand(0.0, tw.IDLE_COMMAND, hands={"left": np.zeros(20)},
-                                            neck=np.array([0.1, 0.0])))
+    RealRobot(empty_bus).apply(
+        RobotCommand(0.0, tw.IDLE_COMMAND, hands={"left": np.zeros(20)}, neck=np.array([0.1, 0.0]))
+    )
     assert_twist2_read_set(redis_server.url)
     assert json.loads(redis.Redis.from_url(redis_server.url).get(keys.action_neck())) == [0.1, 0.0]
 

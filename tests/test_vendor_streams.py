@@ -19,25 +19,76 @@ from humdex.mocap.synthetic import body_pose
 
 # --- golden datagrams, from the public layouts -------------------------------------------------
 
-MVN_SEGMENTS = ["Pelvis", "L5", "L3", "T12", "T8", "Neck", "Head", "RightShoulder",
-                "RightUpperArm", "RightForeArm", "RightHand", "LeftShoulder", "LeftUpperArm",
-                "LeftForeArm", "LeftHand", "RightUpperLeg", "RightLowerLeg", "RightFoot",
-                "RightToe", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe"]
+MVN_SEGMENTS = [
+    "Pelvis",
+    "L5",
+    "L3",
+    "T12",
+    "T8",
+    "Neck",
+    "Head",
+    "RightShoulder",
+    "RightUpperArm",
+    "RightForeArm",
+    "RightHand",
+    "LeftShoulder",
+    "LeftUpperArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+    "RightToe",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "LeftToe",
+]
 #: canonical joint whose pose each MVN segment carries in these datagrams (None: a made-up pose)
-MVN_JOINT = {"Pelvis": "pelvis", "L3": "spine", "T8": "chest", "Neck": "neck", "Head": "head",
-             **{f"{S}{seg}": f"{s}_{j}" for s, S in (("left", "Left"), ("right", "Right"))
-                for seg, j in (("UpperArm", "shoulder"), ("ForeArm", "elbow"), ("Hand", "wrist"),
-                               ("UpperLeg", "hip"), ("LowerLeg", "knee"), ("Foot", "ankle"),
-                               ("Toe", "toe"))}}
+MVN_JOINT = {
+    "Pelvis": "pelvis",
+    "L3": "spine",
+    "T8": "chest",
+    "Neck": "neck",
+    "Head": "head",
+    **{
+        f"{S}{seg}": f"{s}_{j}"
+        for s, S in (("left", "Left"), ("right", "Right"))
+        for seg, j in (
+            ("UpperArm", "shoulder"),
+            ("ForeArm", "elbow"),
+            ("Hand", "wrist"),
+            ("UpperLeg", "hip"),
+            ("LowerLeg", "knee"),
+            ("Foot", "ankle"),
+            ("Toe", "toe"),
+        )
+    },
+}
 
 
-def mvn_header(kind: bytes, sample: int, items: int, payload: int, body=23, props=0, fingers=0,
-               datagram=0x80, character=0) -> bytes:
+def mvn_header(
+    kind: bytes,
+    sample: int,
+    items: int,
+    payload: int,
+    body=23,
+    props=0,
+    fingers=0,
+    datagram=0x80,
+    character=0,
+) -> bytes:
     """24 bytes: 'MXTP'+type, int32 sample counter, uint8 datagram counter, uint8 items, int32
     time code, uint8 character, uint8 body segments, props, fingers, 2 reserved, uint16 size."""
-    return (b"MXTP" + kind + struct.pack(">I", sample) + bytes([datagram, items])
-            + struct.pack(">I", 1000 + sample) + bytes([character, body, props, fingers, 0, 0])
-            + struct.pack(">H", payload))
+    return (
+        b"MXTP"
+        + kind
+        + struct.pack(">I", sample)
+        + bytes([datagram, items])
+        + struct.pack(">I", 1000 + sample)
+        + bytes([character, body, props, fingers, 0, 0])
+        + struct.pack(">H", payload)
+    )
 
 
 def mvn_quaternion_datagram(frame, sample=1, fingers=None, nan_at=None) -> bytes:
@@ -52,22 +103,46 @@ def mvn_quaternion_datagram(frame, sample=1, fingers=None, nan_at=None) -> bytes
     n = 23
     if fingers is not None:
         for k, point in enumerate(fingers):
-            records += struct.pack(">i", 24 + k) + struct.pack(">3f", *point) + struct.pack(">4f", 1, 0, 0, 0)
+            records += (
+                struct.pack(">i", 24 + k)
+                + struct.pack(">3f", *point)
+                + struct.pack(">4f", 1, 0, 0, 0)
+            )
         n += len(fingers)
-    return mvn_header(b"02", sample, n, len(records), fingers=0 if fingers is None else 40) + records
+    return (
+        mvn_header(b"02", sample, n, len(records), fingers=0 if fingers is None else 40) + records
+    )
 
 
 def rokoko_datagram(frame, hands=None, actor="Actor", extra=None) -> bytes:
     """JSON v3: scene.actors[].body.JOINT.{position,rotation} in Unity axes (x right, y up, z
     forward; left-handed): ours (a, b, c) -> (-b, c, a), wxyz (w, x, y, z) -> (y, -z, -x, w)."""
-    names = {"pelvis": "hip", "spine": "spine", "chest": "chest", "neck": "neck", "head": "head",
-             **{f"{s}_{j}": f"{s}{seg}" for s in ("left", "right")
-                for j, seg in (("shoulder", "UpperArm"), ("elbow", "LowerArm"), ("wrist", "Hand"),
-                               ("hip", "UpLeg"), ("knee", "Leg"), ("ankle", "Foot"), ("toe", "Toe"))}}
+    names = {
+        "pelvis": "hip",
+        "spine": "spine",
+        "chest": "chest",
+        "neck": "neck",
+        "head": "head",
+        **{
+            f"{s}_{j}": f"{s}{seg}"
+            for s in ("left", "right")
+            for j, seg in (
+                ("shoulder", "UpperArm"),
+                ("elbow", "LowerArm"),
+                ("wrist", "Hand"),
+                ("hip", "UpLeg"),
+                ("knee", "Leg"),
+                ("ankle", "Foot"),
+                ("toe", "Toe"),
+            )
+        },
+    }
 
     def joint(p, q=(1.0, 0.0, 0.0, 0.0)):
-        return {"position": {"x": -p[1], "y": p[2], "z": p[0]},
-                "rotation": {"x": q[2], "y": -q[3], "z": -q[1], "w": q[0]}}
+        return {
+            "position": {"x": -p[1], "y": p[2], "z": p[0]},
+            "rotation": {"x": q[2], "y": -q[3], "z": -q[1], "w": q[0]},
+        }
 
     body = {names[j]: joint(frame.position(j), frame.quaternion(j)) for j in names}
     for side, points in (hands or {}).items():
@@ -75,19 +150,29 @@ def rokoko_datagram(frame, hands=None, actor="Actor", extra=None) -> bytes:
             for k, part in enumerate(("Proximal", "Medial", "Distal", "Tip")):
                 body[f"{side}{finger}{part}"] = joint(points[1 + 4 * f + k])
     body.update(extra or {})
-    doc = {"version": 3, "fps": 60, "scene": {"timestamp": 1.0, "actors": [
-        {"name": actor, "meta": {"hasBody": True}, "body": body}]}}
+    doc = {
+        "version": 3,
+        "fps": 60,
+        "scene": {
+            "timestamp": 1.0,
+            "actors": [{"name": actor, "meta": {"hasBody": True}, "body": body}],
+        },
+    }
     return json.dumps(doc).encode()
 
 
 def axis_binary(values, displacement=False, reference=False, count=None) -> bytes:
     """64-byte little-endian BvhDataHeader, then float32 values."""
     values = np.asarray(values, dtype="<f4")
-    head = (struct.pack("<H", 0xDDFF) + bytes([0, 0, 0, 1])
-            + struct.pack("<HBBI", len(values) if count is None else count, displacement,
-                          reference, 0)
-            + b"Avatar00".ljust(32, b"\0") + struct.pack("<I", 7) + b"\0" * 12
-            + struct.pack("<H", 0xEEFF))
+    head = (
+        struct.pack("<H", 0xDDFF)
+        + bytes([0, 0, 0, 1])
+        + struct.pack("<HBBI", len(values) if count is None else count, displacement, reference, 0)
+        + b"Avatar00".ljust(32, b"\0")
+        + struct.pack("<I", 7)
+        + b"\0" * 12
+        + struct.pack("<H", 0xEEFF)
+    )
     assert len(head) == 64
     return head + values.tobytes()
 
@@ -104,14 +189,27 @@ def _close_to(frame, reference, joints, atol=1e-5):
 
 # --- Xsens MVN ---------------------------------------------------------------------------------
 
+
 def test_mvn_quaternion_datagram_gives_the_canonical_frame(pose):
     from humdex.mocap.xsens import XsensSource
 
     src = XsensSource("127.0.0.1", 0)
     assert src.handle_datagram(mvn_quaternion_datagram(pose))
     frame = src.latest().value
-    _close_to(frame, pose, ["pelvis", "spine", "chest", "head", "left_wrist", "right_elbow",
-                            "left_ankle", "right_toe"])
+    _close_to(
+        frame,
+        pose,
+        [
+            "pelvis",
+            "spine",
+            "chest",
+            "head",
+            "left_wrist",
+            "right_elbow",
+            "left_ankle",
+            "right_toe",
+        ],
+    )
     for j in ("left_shoulder", "right_knee"):  # the same orientation (or its antipode)
         assert abs(np.dot(frame.quaternion(j), pose.quaternion(j))) == pytest.approx(1, abs=1e-6)
     assert src.health.malformed == 0
@@ -127,8 +225,9 @@ def test_mvn_fingers_become_mediapipe_keypoints(pose):
         hand = [(0.0, side_y, 1.0)]
         hand += [(0.01 * (k + 1), side_y, 1.0) for k in range(3)]
         for f in range(4):
-            hand += [(0.0, side_y + 0.01 * f, 1.0)] + [(0.01 * (k + 2), side_y + 0.01 * f, 1.0)
-                                                       for k in range(3)]
+            hand += [(0.0, side_y + 0.01 * f, 1.0)] + [
+                (0.01 * (k + 2), side_y + 0.01 * f, 1.0) for k in range(3)
+            ]
         fingers += hand
     src = XsensSource("127.0.0.1", 0)
     assert src.handle_datagram(mvn_quaternion_datagram(pose, fingers=fingers))
@@ -155,8 +254,18 @@ def test_a_glove_fault_drops_the_hands_and_keeps_the_body(pose):
     hand = np.zeros((21, 3))
     hand[5] = (math.inf, 0.0, 0.0)
     rk = RokokoSource("127.0.0.1", 0)
-    assert rk.handle_datagram(rokoko_datagram(pose, hands={"left": hand}, extra={
-        "leftHand": {"position": {"x": 0, "y": 1, "z": 0}, "rotation": {"x": 0, "y": 0, "z": 0, "w": 1}}}))
+    assert rk.handle_datagram(
+        rokoko_datagram(
+            pose,
+            hands={"left": hand},
+            extra={
+                "leftHand": {
+                    "position": {"x": 0, "y": 1, "z": 0},
+                    "rotation": {"x": 0, "y": 0, "z": 0, "w": 1},
+                }
+            },
+        )
+    )
     assert rk.hands.latest() is None and rk.health.errors == {"hands: non-finite number": 1}
 
 
@@ -166,8 +275,9 @@ def test_mvn_euler_and_position_types_and_split_samples(pose):
     src = XsensSource("127.0.0.1", 0)
     # type 01, Y-up centimetres: position (x, y, z) is ours (z, x, y) / 100; 90 deg about Y-up's
     # y is a yaw
-    records = b"".join(struct.pack(">i6f", i + 1, 10.0, 100.0 + i, 20.0, 0.0, 90.0, 0.0)
-                       for i in range(23))
+    records = b"".join(
+        struct.pack(">i6f", i + 1, 10.0, 100.0 + i, 20.0, 0.0, 90.0, 0.0) for i in range(23)
+    )
     assert src.handle_datagram(mvn_header(b"01", 5, 23, len(records)) + records)
     frame = src.latest().value
     np.testing.assert_allclose(frame.position("pelvis"), (0.2, 0.1, 1.0), atol=1e-6)
@@ -180,7 +290,7 @@ def test_mvn_euler_and_position_types_and_split_samples(pose):
     np.testing.assert_allclose(src.latest().value.quaternion("head"), (1, 0, 0, 0))
     # one sample in two datagrams: index 0 (not last), then index 1 with bit 7 set
     whole = mvn_quaternion_datagram(pose, sample=9)[24:]
-    first, second = whole[:12 * 32], whole[12 * 32:]
+    first, second = whole[: 12 * 32], whole[12 * 32 :]
     seq = src.seq
     assert not src.handle_datagram(mvn_header(b"02", 9, 12, len(first), datagram=0x00) + first)
     assert src.seq == seq
@@ -190,8 +300,9 @@ def test_mvn_euler_and_position_types_and_split_samples(pose):
     assert src.handle_datagram(mvn_header(b"12", 1, 0, 0) + b"name:Operator A\nsuit:S1\n") is False
     assert src.decoder.meta["name"] == "Operator A"
     assert not src.handle_datagram(mvn_header(b"25", 1, 0, 12) + b"00:00:01.000")
-    assert not src.handle_datagram(mvn_quaternion_datagram(pose)[:16] + bytes([3])
-                                   + mvn_quaternion_datagram(pose)[17:])
+    assert not src.handle_datagram(
+        mvn_quaternion_datagram(pose)[:16] + bytes([3]) + mvn_quaternion_datagram(pose)[17:]
+    )
     assert src.health.malformed == 0 and src.decoder.ignored == {"25": 1}
 
 
@@ -210,7 +321,7 @@ def test_mvn_faults_are_counted_by_reason(pose):
         "bad segment id": good[:24] + struct.pack(">i", 99) + good[28:],
     }
     zero_quat = bytearray(good)
-    zero_quat[24 + 16:24 + 32] = struct.pack(">4f", 0, 0, 0, 0)
+    zero_quat[24 + 16 : 24 + 32] = struct.pack(">4f", 0, 0, 0, 0)
     cases["segment rotation is not a unit quaternion"] = bytes(zero_quat)
     for reason, data in cases.items():
         assert not src.handle_datagram(data), reason
@@ -220,17 +331,27 @@ def test_mvn_faults_are_counted_by_reason(pose):
 
 # --- Rokoko ------------------------------------------------------------------------------------
 
+
 def test_rokoko_json_gives_the_frame_and_the_gloves(pose):
     from humdex.mocap.rokoko import RokokoSource
 
-    hand = np.array([(0.3, 0.4, 1.0)] + [(0.3 + 0.01 * k, 0.4 + 0.02 * f, 1.0)
-                                         for f in range(5) for k in range(1, 5)])
+    hand = np.array(
+        [(0.3, 0.4, 1.0)]
+        + [(0.3 + 0.01 * k, 0.4 + 0.02 * f, 1.0) for f in range(5) for k in range(1, 5)]
+    )
     src = RokokoSource("127.0.0.1", 0)
-    extra = {"leftHand": {"position": {"x": -hand[0][1], "y": hand[0][2], "z": hand[0][0]},
-                          "rotation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
+    extra = {
+        "leftHand": {
+            "position": {"x": -hand[0][1], "y": hand[0][2], "z": hand[0][0]},
+            "rotation": {"x": 0, "y": 0, "z": 0, "w": 1},
+        }
+    }
     assert src.handle_datagram(rokoko_datagram(pose, hands={"left": hand}, extra=extra))
-    _close_to(src.latest().value, pose, ["pelvis", "chest", "left_elbow", "right_wrist",
-                                         "left_knee", "right_toe"])
+    _close_to(
+        src.latest().value,
+        pose,
+        ["pelvis", "chest", "left_elbow", "right_wrist", "left_knee", "right_toe"],
+    )
     q = src.latest().value.quaternion("right_shoulder")
     assert abs(np.dot(q, pose.quaternion("right_shoulder"))) == pytest.approx(1, abs=1e-9)
     left = src.hands.latest().value["left"].points
@@ -255,9 +376,14 @@ def test_rokoko_faults_are_counted_by_reason(pose):
     del doc["scene"]["actors"][0]["body"]["leftHand"]
     doc["scene"]["actors"][0]["body"]["hip"]["position"]["x"] = 0.0
     missing = json.dumps(doc).encode()
-    cases = {"not JSON": good[:-7], "wrong type": wrong_type, "non-finite number": nan,
-             "incomplete skeleton": missing, "no scene.actors": b'{"version": 3}',
-             "oversized datagram": b" " * (2 << 20)}
+    cases = {
+        "not JSON": good[:-7],
+        "wrong type": wrong_type,
+        "non-finite number": nan,
+        "incomplete skeleton": missing,
+        "no scene.actors": b'{"version": 3}',
+        "oversized datagram": b" " * (2 << 20),
+    }
     try:
         import lz4.frame  # noqa: F401
     except ImportError:
@@ -269,6 +395,7 @@ def test_rokoko_faults_are_counted_by_reason(pose):
 
 
 # --- Noitom Axis -------------------------------------------------------------------------------
+
 
 def test_axis_binary_and_text_frames_over_the_builtin_skeleton():
     from humdex.mocap.axis import AXIS_NEURON_JOINTS, AxisSource
@@ -298,13 +425,15 @@ def test_axis_binary_and_text_frames_over_the_builtin_skeleton():
     assert tcp.handle_stream_bytes(both[70:]) == 1 and tcp.superseded == 1
     np.testing.assert_allclose(tcp.latest().value.positions, frame.positions, atol=1e-6)
     # "with reference": six more values first, dropped
-    assert udp.handle_datagram(axis_binary(np.concatenate([np.full(6, 5.0), values]), reference=True))
+    assert udp.handle_datagram(
+        axis_binary(np.concatenate([np.full(6, 5.0), values]), reference=True)
+    )
     np.testing.assert_allclose(udp.latest().value.positions, frame.positions, atol=1e-6)
     # with displacement: 6 channels a joint, positions replace the offsets
     disp = np.zeros(6 * n)
     disp[:3] = (0.0, 100.0, 0.0)
     for j, row in enumerate(AXIS_NEURON_JOINTS[1:], start=1):
-        disp[6 * j:6 * j + 3] = row[2]
+        disp[6 * j : 6 * j + 3] = row[2]
     disp[6 * 1 + 0] = -12.0  # a wider right hip than the built-in offset
     assert udp.handle_datagram(axis_binary(disp, displacement=True))
     assert udp.latest().value.position("right_hip")[1] == pytest.approx(-0.12)
@@ -315,17 +444,24 @@ def test_axis_faults_are_counted_by_reason():
 
     udp = AxisSource("127.0.0.1", 0, udp=True)
     good = axis_binary(np.zeros(180))
-    cases = {"truncated header": good[:40], "not an Axis BVH datagram": b"\0" * 64 + good[64:],
-             "truncated payload": good[:-4], "trailing bytes": good + b"\0\0\0\0",
-             "value count does not match the skeleton": axis_binary(np.zeros(100)),
-             "non-finite number": axis_binary(np.r_[np.zeros(179), np.nan]),
-             "oversized datagram": axis_binary(np.zeros(10), count=60000)[:64]}
+    cases = {
+        "truncated header": good[:40],
+        "not an Axis BVH datagram": b"\0" * 64 + good[64:],
+        "truncated payload": good[:-4],
+        "trailing bytes": good + b"\0\0\0\0",
+        "value count does not match the skeleton": axis_binary(np.zeros(100)),
+        "non-finite number": axis_binary(np.r_[np.zeros(179), np.nan]),
+        "oversized datagram": axis_binary(np.zeros(10), count=60000)[:64],
+    }
     for reason, data in cases.items():
         assert not udp.handle_datagram(data), reason
         assert udp.health.errors.get(reason) == 1, (reason, udp.health.errors)
     tcp = AxisSource("127.0.0.1", 1)
-    for frame, reason in ((b"0 Avatar00 1.0 abc ||", "non-numeric value"), (b"0 ||", "truncated frame"),
-                          (b"0 A " + b"1 " * 5000 + b"||", "oversized frame")):
+    for frame, reason in (
+        (b"0 Avatar00 1.0 abc ||", "non-numeric value"),
+        (b"0 ||", "truncated frame"),
+        (b"0 A " + b"1 " * 5000 + b"||", "oversized frame"),
+    ):
         assert tcp.handle_stream_bytes(frame) == 0
         assert tcp.health.errors.get(reason) == 1, (reason, tcp.health.errors)
     assert udp.handle_datagram(good)
@@ -337,7 +473,9 @@ def test_axis_studio_skeleton_by_name():
     from humdex.teleop.sources import open_body_source
 
     src = open_body_source("axis+udp://127.0.0.1:0?skeleton=axis-studio")
-    assert isinstance(src, AxisSource) and src.profile.resolve(src.decoder.names)["chest"] == "Spine2"
+    assert (
+        isinstance(src, AxisSource) and src.profile.resolve(src.decoder.names)["chest"] == "Spine2"
+    )
     values = np.zeros(180)
     values[1] = 100.0
     assert src.handle_datagram(axis_binary(values))
@@ -364,25 +502,33 @@ def test_axis_skeleton_file_replaces_the_builtin(tmp_path):
     assert src.handle_datagram(axis_binary(values))
     builtin = AxisSource("127.0.0.1", 0, udp=True)
     builtin.handle_datagram(axis_binary(values))
-    np.testing.assert_allclose(src.latest().value.positions, builtin.latest().value.positions,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        src.latest().value.positions, builtin.latest().value.positions, atol=1e-9
+    )
     with pytest.raises(Exception, match="not a file"):
         AxisSource("127.0.0.1", 0, udp=True, skeleton=tmp_path / "absent.bvh")
 
 
 # --- fuzz: any bytes, any truncation, any mutation: counted, never raised, stream goes on --------
 
+
 def _sources(pose):
     from humdex.mocap.axis import AxisSource
     from humdex.mocap.rokoko import RokokoSource
     from humdex.mocap.xsens import XsensSource
 
-    return [(XsensSource("127.0.0.1", 0), mvn_quaternion_datagram(pose)),
-            (RokokoSource("127.0.0.1", 0), rokoko_datagram(pose)),
-            (AxisSource("127.0.0.1", 0, udp=True), axis_binary(np.r_[0, 100, 0, np.zeros(177)]))]
+    return [
+        (XsensSource("127.0.0.1", 0), mvn_quaternion_datagram(pose)),
+        (RokokoSource("127.0.0.1", 0), rokoko_datagram(pose)),
+        (AxisSource("127.0.0.1", 0, udp=True), axis_binary(np.r_[0, 100, 0, np.zeros(177)])),
+    ]
 
 
-_FUZZ = {"max_examples": 150, "deadline": None, "suppress_health_check": [HealthCheck.function_scoped_fixture]}
+_FUZZ = {
+    "max_examples": 150,
+    "deadline": None,
+    "suppress_health_check": [HealthCheck.function_scoped_fixture],
+}
 
 
 @settings(**_FUZZ)
@@ -393,10 +539,10 @@ def test_fuzzed_datagrams_are_counted_and_never_stop_the_stream(pose, data):
         if kind == "random":
             bad = data.draw(st.binary(max_size=2048))
         elif kind == "truncated":
-            bad = good[:data.draw(st.integers(0, len(good) - 1))]
+            bad = good[: data.draw(st.integers(0, len(good) - 1))]
         elif kind == "mutated":
             at = data.draw(st.integers(0, len(good) - 1))
-            bad = good[:at] + bytes([data.draw(st.integers(0, 255))]) + good[at + 1:]
+            bad = good[:at] + bytes([data.draw(st.integers(0, 255))]) + good[at + 1 :]
         else:
             bad = good + data.draw(st.binary(min_size=1, max_size=4096))
         before = src.health.received + src.health.malformed + src.health.dropped_nonfinite
@@ -409,9 +555,16 @@ def test_fuzzed_datagrams_are_counted_and_never_stop_the_stream(pose, data):
 
 
 @settings(**_FUZZ)
-@given(value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=5),
-                       st.none(), st.booleans(), st.lists(st.integers(), max_size=3),
-                       st.integers(min_value=-2**70, max_value=2**70)))
+@given(
+    value=st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.text(max_size=5),
+        st.none(),
+        st.booleans(),
+        st.lists(st.integers(), max_size=3),
+        st.integers(min_value=-(2**70), max_value=2**70),
+    )
+)
 def test_rokoko_fuzzed_json_values(pose, value):
     from humdex.mocap.rokoko import RokokoSource
 
@@ -492,8 +645,11 @@ def test_uris_open_the_sources_and_refuse_bad_options():
     u = open_body_source("axis+udp://127.0.0.1")
     assert not u.tcp and u.port == 7002
     assert open_hand_source("body", body=x) is x.hands
-    for uri in ("xsens://127.0.0.1?character=x", "xsens://127.0.0.1?actor=1",
-                "rokoko://127.0.0.1:99999"):
+    for uri in (
+        "xsens://127.0.0.1?character=x",
+        "xsens://127.0.0.1?actor=1",
+        "rokoko://127.0.0.1:99999",
+    ):
         with pytest.raises(ConfigError):
             open_body_source(uri)
     with pytest.raises(ConfigError, match="--hands body"):

@@ -37,11 +37,23 @@ def _screenshot(url: str, path, tmp_path, tries: int = 3) -> np.ndarray:
     image = np.zeros((1, 1, 3), int)
     for _ in range(tries):
         try:
-            subprocess.run([exe, "--headless=new", "--no-sandbox", "--disable-gpu",
-                            "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                            "--window-size=1000,700", "--virtual-time-budget=6000",
-                            f"--screenshot={path}", url], capture_output=True, timeout=90,
-                           env=dict(os.environ, HOME=str(tmp_path)))
+            subprocess.run(
+                [
+                    exe,
+                    "--headless=new",
+                    "--no-sandbox",
+                    "--disable-gpu",
+                    "--use-angle=swiftshader",
+                    "--enable-unsafe-swiftshader",
+                    "--window-size=1000,700",
+                    "--virtual-time-budget=6000",
+                    f"--screenshot={path}",
+                    url,
+                ],
+                capture_output=True,
+                timeout=90,
+                env=dict(os.environ, HOME=str(tmp_path)),
+            )
         except subprocess.TimeoutExpired:  # a stuck software-WebGL page: shoot it again
             continue
         image = np.asarray(Image.open(path).convert("RGB")).astype(int)
@@ -56,11 +68,15 @@ def _loop():
     from humdex.teleop.loop import LoopConfig, TeleopLoop
 
     op = SyntheticOperator()
-    loop = TeleopLoop(body_source=op, hand_source=op.hands, body_retarget=lambda f: IDLE_BODY,
-                      hand_retarget={"left": lambda k: np.zeros(20),
-                                     "right": lambda k: np.zeros(20)},
-                      publish=lambda c: None, joint_limits=g1_joint_limits(),
-                      config=LoopConfig(auto_follow=True))
+    loop = TeleopLoop(
+        body_source=op,
+        hand_source=op.hands,
+        body_retarget=lambda f: IDLE_BODY,
+        hand_retarget={"left": lambda k: np.zeros(20), "right": lambda k: np.zeros(20)},
+        publish=lambda c: None,
+        joint_limits=g1_joint_limits(),
+        config=LoopConfig(auto_follow=True),
+    )
     op._deliver(op.frame_at(9.0), time.monotonic())
     op.hands._deliver(op.hands_at(9.0), time.monotonic())
     return loop
@@ -68,8 +84,9 @@ def _loop():
 
 def test_the_view_serves_on_loopback_and_poses_the_robot_from_real_ticks():
     loop = _loop()
-    view = LiveViewer(port=0, loop=loop, robot_qpos=lambda: STAND, camera=lambda: CAMERA,
-                      hz=0).start()
+    view = LiveViewer(
+        port=0, loop=loop, robot_qpos=lambda: STAND, camera=lambda: CAMERA, hz=0
+    ).start()
     try:
         listening = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
         assert f"127.0.0.1:{view.port}" in listening and f"0.0.0.0:{view.port}" not in listening
@@ -85,13 +102,16 @@ def test_the_view_serves_on_loopback_and_poses_the_robot_from_real_ticks():
         view.stop()
 
 
-@pytest.mark.skipif(os.environ.get("HUMDEX_BROWSER_TESTS") != "1",
-                    reason="software-WebGL screenshots take 30-200 s on a loaded machine: "
-                           "HUMDEX_BROWSER_TESTS=1 runs them")
+@pytest.mark.skipif(
+    os.environ.get("HUMDEX_BROWSER_TESTS") != "1",
+    reason="software-WebGL screenshots take 30-200 s on a loaded machine: "
+    "HUMDEX_BROWSER_TESTS=1 runs them",
+)
 def test_the_robot_and_the_camera_are_drawn(tmp_path):
     loop = _loop()
-    view = LiveViewer(port=0, loop=loop, robot_qpos=lambda: STAND, camera=lambda: CAMERA,
-                      hz=0).start()  # refreshed here: a page that stops changing, to shoot
+    view = LiveViewer(
+        port=0, loop=loop, robot_qpos=lambda: STAND, camera=lambda: CAMERA, hz=0
+    ).start()  # refreshed here: a page that stops changing, to shoot
     try:
         for _ in range(3):
             view.update(loop.tick())

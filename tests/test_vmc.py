@@ -23,6 +23,7 @@ from humdex.mocap.vmc import (
 
 # --- OSC encoding, written out by hand (the OSC 1.0 spec), independent of the parser ---------
 
+
 def _pad(b: bytes) -> bytes:
     b += b"\0"
     return b + b"\0" * (-len(b) % 4)
@@ -52,6 +53,7 @@ def osc_bundle(*messages: bytes) -> bytes:
 
 # --- our frame -> Unity, the inverse of the receiver's conversion ------------------------------
 
+
 def ours_to_unity_vector(v):
     a, b, c = v
     return (-b, c, a)
@@ -64,8 +66,11 @@ def ours_to_unity_quat(q_wxyz):
 
 def slimevr_bundle(local: np.ndarray, pelvis: np.ndarray, t: float) -> bytes:
     """One frame as SlimeVR sends it: T, OK, Root/Pos, then one Bone/Pos per bone (local)."""
-    msgs = [osc_message("/VMC/Ext/T", float(t)), osc_message("/VMC/Ext/OK", 1),
-            osc_message("/VMC/Ext/Root/Pos", "root", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]
+    msgs = [
+        osc_message("/VMC/Ext/T", float(t)),
+        osc_message("/VMC/Ext/OK", 1),
+        osc_message("/VMC/Ext/Root/Pos", "root", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+    ]
     for joint, chain in UNITY_CHAINS.items():
         q = local[JOINT_INDEX[joint]]
         for i, bone in enumerate(chain):
@@ -82,8 +87,9 @@ def test_encoding_matches_python_osc():
     b = OscMessageBuilder("/VMC/Ext/Bone/Pos")
     for a in ("LeftHand", 0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0):
         b.add_arg(a, "s" if isinstance(a, str) else "f")
-    assert b.build().dgram == osc_message("/VMC/Ext/Bone/Pos", "LeftHand", 0.1, 0.2, 0.3, 0.0,
-                                          0.0, 0.0, 1.0)
+    assert b.build().dgram == osc_message(
+        "/VMC/Ext/Bone/Pos", "LeftHand", 0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0
+    )
 
 
 def test_unity_conversion_is_the_change_of_basis():
@@ -107,9 +113,14 @@ def test_parser_reads_a_slimevr_bundle_and_rejects_garbage():
     assert msgs[2][0] == "/VMC/Ext/Root/Pos" and msgs[2][1][0] == "root"
     bones = [a[0] for addr, a in msgs if addr == "/VMC/Ext/Bone/Pos"]
     assert "LeftUpperArm" in bones and "UpperChest" in bones
-    for bad in (b"", b"garbage!", b"#bundle\0" + b"\0" * 4, osc_message("/a", 1.0)[:-2],
-                b"#bundle\0" + struct.pack(">Q", 1) + struct.pack(">i", 400) + b"/abc",
-                _pad(b"/x") + _pad(b",q")):
+    for bad in (
+        b"",
+        b"garbage!",
+        b"#bundle\0" + b"\0" * 4,
+        osc_message("/a", 1.0)[:-2],
+        b"#bundle\0" + struct.pack(">Q", 1) + struct.pack(">i", 400) + b"/abc",
+        _pad(b"/x") + _pad(b",q"),
+    ):
         with pytest.raises(OscError):
             list(iter_messages(bad))
 
@@ -160,10 +171,12 @@ def test_unbundled_messages_and_counted_faults():
     assert np.allclose(src.latest().value.positions, body_pose(5.0, sk).positions, atol=2e-5)
     # a bone with NaN, an incomplete skeleton, junk: counted, never raised
     fresh = VmcSource("127.0.0.1", 0, skeleton=sk)
-    assert not fresh.handle_datagram(osc_bundle(osc_message("/VMC/Ext/Bone/Pos", "Hips", 0.0,
-                                                            1.0, 0.0, 0.0, 0.0, 0.0, 1.0)))
-    assert not fresh.handle_datagram(osc_message("/VMC/Ext/Bone/Pos", "Hips", float("nan"), 1.0,
-                                                 0.0, 0.0, 0.0, 0.0, 1.0))
+    assert not fresh.handle_datagram(
+        osc_bundle(osc_message("/VMC/Ext/Bone/Pos", "Hips", 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    )
+    assert not fresh.handle_datagram(
+        osc_message("/VMC/Ext/Bone/Pos", "Hips", float("nan"), 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    )
     assert not fresh.handle_datagram(b"\x00\x01junk")
     assert fresh.health.malformed == 3 and set(fresh.health.errors) >= {"incomplete skeleton"}
 
@@ -200,14 +213,17 @@ def test_bundle_fast_path_checks_every_bone_and_stop_wakes_the_blocked_receiver(
     local, pelvis = body_locals(9.0, sk)
     good = slimevr_bundle(local, pelvis, 0.0)
     hips = osc_message("/VMC/Ext/Bone/Pos", "Hips", 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-    nan_bone = osc_message("/VMC/Ext/Bone/Pos", "LeftHand", 0.0, float("inf"), 0.0, 0.0, 0.0,
-                           0.0, 1.0)
+    nan_bone = osc_message(
+        "/VMC/Ext/Bone/Pos", "LeftHand", 0.0, float("inf"), 0.0, 0.0, 0.0, 0.0, 1.0
+    )
     long_quat = osc_message("/VMC/Ext/Bone/Pos", "LeftHand", 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 2.0)
     try:
         for bad in (osc_bundle(hips, nan_bone), osc_bundle(hips, long_quat)):
             assert not src.handle_datagram(bad)
-        assert src.health.errors == {"/VMC/Ext/Bone/Pos": 1,
-                                     "/VMC/Ext/Bone/Pos rotation is not a unit quaternion": 1}
+        assert src.health.errors == {
+            "/VMC/Ext/Bone/Pos": 1,
+            "/VMC/Ext/Bone/Pos rotation is not a unit quaternion": 1,
+        }
         assert src.handle_datagram(good) and src.decoder.sender_time == 0.0
         assert np.allclose(src.latest().value.positions, body_pose(9.0, sk).positions, atol=2e-5)
     finally:
@@ -230,13 +246,13 @@ def test_learnt_bundle_layout_reads_the_same_and_falls_back_on_any_difference():
     # the same layout with a NaN in a bone: the layout refuses it, the full parser counts it
     good = slimevr_bundle(*body_locals(9.0, sk), 0.5)
     at = good.index(b"LeftHand\0") + 12  # LeftHand's first float
-    nan = good[:at] + struct.pack(">f", float("nan")) + good[at + 4:]
+    nan = good[:at] + struct.pack(">f", float("nan")) + good[at + 4 :]
     before = dict(src.decoder.bones)
     assert not src.handle_datagram(nan)
     assert src.health.errors == {"/VMC/Ext/Bone/Pos": 1} and src.decoder.layout is None
     assert src.decoder.bones["LeftHand"] == before["LeftHand"]  # the bad pose was not stored
     assert src.handle_datagram(good) and src.decoder.layout is not None  # relearnt
-    long_quat = good[:at + 12] + struct.pack(">f", 2.0) + good[at + 16:]  # LeftHand's qx = 2
+    long_quat = good[: at + 12] + struct.pack(">f", 2.0) + good[at + 16 :]  # LeftHand's qx = 2
     assert not src.handle_datagram(long_quat)
     assert src.health.errors["/VMC/Ext/Bone/Pos rotation is not a unit quaternion"] == 1
     # a different bone name in the same place (same size): not the layout, parsed in full

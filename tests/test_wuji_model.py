@@ -31,13 +31,20 @@ class UrdfChain:
             origin = joint.find("origin")
             axis = joint.find("axis")
             self.joints[joint.find("child").get("link")] = dict(
-                name=joint.get("name"), parent=joint.find("parent").get("link"),
+                name=joint.get("name"),
+                parent=joint.find("parent").get("link"),
                 type=joint.get("type"),
                 xyz=np.array([float(v) for v in origin.get("xyz").split()]),
                 rot=Rotation.from_euler("xyz", [float(v) for v in origin.get("rpy").split()]),
-                axis=None if axis is None else np.array([float(v) for v in axis.get("xyz").split()]),
-                limit=None if joint.find("limit") is None else (
-                    float(joint.find("limit").get("lower")), float(joint.find("limit").get("upper"))),
+                axis=None
+                if axis is None
+                else np.array([float(v) for v in axis.get("xyz").split()]),
+                limit=None
+                if joint.find("limit") is None
+                else (
+                    float(joint.find("limit").get("lower")),
+                    float(joint.find("limit").get("upper")),
+                ),
             )
 
     def link_position(self, link: str, q: dict[str, np.ndarray]) -> np.ndarray:
@@ -61,14 +68,17 @@ class UrdfChain:
 def test_fingertips_match_reference_urdf(side):
     urdf = UrdfChain(shared_path("reference", "wuji_hand", "urdf", f"{side}.urdf"))
     lower, upper = wuji_joint_limits(side)
-    limits = [urdf.joints[f"{side}_finger{i}_link{j}"]["limit"] for i in range(1, 6) for j in range(1, 5)]
+    limits = [
+        urdf.joints[f"{side}_finger{i}_link{j}"]["limit"] for i in range(1, 6) for j in range(1, 5)
+    ]
     np.testing.assert_allclose(np.array(limits), np.stack([lower, upper], 1))
 
     rng = np.random.default_rng(3 if side == "left" else 4)
     q = rng.uniform(lower, upper, size=(1000, 20))
     named = {name: q[:, i] for i, name in enumerate(WUJI_JOINT_NAMES[side])}
-    expected = np.stack([urdf.link_position(f"{side}_finger{i}_tip_link", named)
-                         for i in range(1, 6)], axis=1)  # (1000, 5, 3)
+    expected = np.stack(
+        [urdf.link_position(f"{side}_finger{i}_tip_link", named) for i in range(1, 6)], axis=1
+    )  # (1000, 5, 3)
 
     numpy_tips = WujiHandKinematics(side).fingertips(q)
     assert np.abs(numpy_tips - expected).max() < 1e-4
@@ -107,7 +117,9 @@ def test_jacobian_matches_finite_differences():
 def test_mujoco_kinematics_equals_numpy_kinematics(side):
     numpy_kin, mujoco_kin = WujiHandKinematics(side), MujocoHandKinematics(side)
     q = np.random.default_rng(1).uniform(*numpy_kin.joint_limits, size=(3, 20))
-    for a, b in zip(numpy_kin.fingertips_and_jacobian(q), mujoco_kin.fingertips_and_jacobian(q), strict=True):
+    for a, b in zip(
+        numpy_kin.fingertips_and_jacobian(q), mujoco_kin.fingertips_and_jacobian(q), strict=True
+    ):
         np.testing.assert_allclose(a, b, atol=1e-12)
     np.testing.assert_allclose(mujoco_kin.fingertips(q[0]), numpy_kin.fingertips(q[0]), atol=1e-12)
 

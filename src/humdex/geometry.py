@@ -54,20 +54,30 @@ def _symmetric(entries) -> list[list[tuple[int, int, float]]]:
 
 _W, _X, _Y, _Z = range(4)
 #: R_ij of a unit quaternion as quadratic forms in its components (R_00 = ww + xx - yy - zz).
-_MATRIX_FORMS = _bilinear_forms(_symmetric((
-    ((_W, _W, 1), (_X, _X, 1), (_Y, _Y, -1), (_Z, _Z, -1)), ((_X, _Y, 2), (_W, _Z, -2)),
-    ((_X, _Z, 2), (_W, _Y, 2)), ((_X, _Y, 2), (_W, _Z, 2)),
-    ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, 1), (_Z, _Z, -1)), ((_Y, _Z, 2), (_W, _X, -2)),
-    ((_X, _Z, 2), (_W, _Y, -2)), ((_Y, _Z, 2), (_W, _X, 2)),
-    ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, -1), (_Z, _Z, 1)),
-)))
+_MATRIX_FORMS = _bilinear_forms(
+    _symmetric(
+        (
+            ((_W, _W, 1), (_X, _X, 1), (_Y, _Y, -1), (_Z, _Z, -1)),
+            ((_X, _Y, 2), (_W, _Z, -2)),
+            ((_X, _Z, 2), (_W, _Y, 2)),
+            ((_X, _Y, 2), (_W, _Z, 2)),
+            ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, 1), (_Z, _Z, -1)),
+            ((_Y, _Z, 2), (_W, _X, -2)),
+            ((_X, _Z, 2), (_W, _Y, -2)),
+            ((_Y, _Z, 2), (_W, _X, 2)),
+            ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, -1), (_Z, _Z, 1)),
+        )
+    )
+)
 #: The Hamilton product a * b as bilinear forms in (a, b).
-_PRODUCT_FORMS = _bilinear_forms((
-    ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, -1), (_Z, _Z, -1)),
-    ((_W, _X, 1), (_X, _W, 1), (_Y, _Z, 1), (_Z, _Y, -1)),
-    ((_W, _Y, 1), (_X, _Z, -1), (_Y, _W, 1), (_Z, _X, 1)),
-    ((_W, _Z, 1), (_X, _Y, 1), (_Y, _X, -1), (_Z, _W, 1)),
-))
+_PRODUCT_FORMS = _bilinear_forms(
+    (
+        ((_W, _W, 1), (_X, _X, -1), (_Y, _Y, -1), (_Z, _Z, -1)),
+        ((_W, _X, 1), (_X, _W, 1), (_Y, _Z, 1), (_Z, _Y, -1)),
+        ((_W, _Y, 1), (_X, _Z, -1), (_Y, _W, 1), (_Z, _X, 1)),
+        ((_W, _Z, 1), (_X, _Y, 1), (_Y, _X, -1), (_Z, _W, 1)),
+    )
+)
 
 
 def _quat_candidates() -> np.ndarray:
@@ -75,13 +85,23 @@ def _quat_candidates() -> np.ndarray:
     row b is 4 q_b q (plus the identity). Row b is accurate when q_b is the largest component."""
     k = np.zeros((3, 3, 4, 4))
     tr = [(0, 0, 1), (1, 1, 1), (2, 2, 1)]
-    diag = {0: tr, 1: [(0, 0, 1), (1, 1, -1), (2, 2, -1)], 2: [(0, 0, -1), (1, 1, 1), (2, 2, -1)],
-            3: [(0, 0, -1), (1, 1, -1), (2, 2, 1)]}
+    diag = {
+        0: tr,
+        1: [(0, 0, 1), (1, 1, -1), (2, 2, -1)],
+        2: [(0, 0, -1), (1, 1, 1), (2, 2, -1)],
+        3: [(0, 0, -1), (1, 1, -1), (2, 2, 1)],
+    }
     for b, terms in diag.items():
         for i, j, c in terms:
             k[i, j, b, b] += c
-    off = {(0, 1): [(2, 1, 1), (1, 2, -1)], (0, 2): [(0, 2, 1), (2, 0, -1)], (0, 3): [(1, 0, 1), (0, 1, -1)],
-           (1, 2): [(0, 1, 1), (1, 0, 1)], (1, 3): [(0, 2, 1), (2, 0, 1)], (2, 3): [(1, 2, 1), (2, 1, 1)]}
+    off = {
+        (0, 1): [(2, 1, 1), (1, 2, -1)],
+        (0, 2): [(0, 2, 1), (2, 0, -1)],
+        (0, 3): [(1, 0, 1), (0, 1, -1)],
+        (1, 2): [(0, 1, 1), (1, 0, 1)],
+        (1, 3): [(0, 2, 1), (2, 0, 1)],
+        (2, 3): [(1, 2, 1), (2, 1, 1)],
+    }
     for (a, b), terms in off.items():
         for i, j, c in terms:
             k[i, j, a, b] += c
@@ -151,16 +171,23 @@ def quat_mul_scalar(a, b) -> list[float]:
     """Hamilton product of two 4-sequences of floats (wxyz)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
 
 
 def quat_rotate_scalar(q, v) -> list[float]:
     """Rotate the 3-sequence v by the unit quaternion q (4-sequence, wxyz)."""
     w, x, y, z = q
     tx, ty, tz = 2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0])
-    return [v[0] + w * tx + y * tz - z * ty, v[1] + w * ty + z * tx - x * tz,
-            v[2] + w * tz + x * ty - y * tx]
+    return [
+        v[0] + w * tx + y * tz - z * ty,
+        v[1] + w * ty + z * tx - x * tz,
+        v[2] + w * tz + x * ty - y * tx,
+    ]
 
 
 def quat_normalize_scalar(q) -> list[float]:
@@ -226,18 +253,29 @@ def axis_rotation(axis: int, angles: np.ndarray | float) -> np.ndarray:
 def rpy_matrix(rpy) -> np.ndarray:
     """(3, 3) rotation of URDF roll, pitch, yaw (fixed axes): R = Rz(yaw) Ry(pitch) Rx(roll)."""
     r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     """Rotation vectors (K, 3) of target @ current^T, world frame (angles in [0, pi))."""
     r = np.einsum("kij,klj->kil", target, current)
-    v = 0.5 * np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    v = 0.5 * np.stack(
+        [r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1
+    )
     s = np.linalg.norm(v, axis=1)
     c = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
     angle = np.arctan2(s, c)

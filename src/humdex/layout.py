@@ -64,7 +64,15 @@ class BodyCommand:
     ROLL_PITCH = slice(3, 5)
     YAW_RATE = 5
     JOINTS = slice(6, 35)
-    NAMES = ("vx", "vy", "root_z", "roll", "pitch", "yaw_rate", *(f"{j}_target" for j in G1_JOINT_NAMES))
+    NAMES = (
+        "vx",
+        "vy",
+        "root_z",
+        "roll",
+        "pitch",
+        "yaw_rate",
+        *(f"{j}_target" for j in G1_JOINT_NAMES),
+    )
 
 
 class Qpos:
@@ -84,7 +92,13 @@ class PolicyState:
     ROLL_PITCH = slice(0, 2)
     JOINTS = slice(2, 31)
     HANDS: Mapping[str, slice] = MappingProxyType({"left": slice(31, 51), "right": slice(51, 71)})
-    NAMES = ("roll", "pitch", *G1_JOINT_NAMES, *hand_joint_names("left"), *hand_joint_names("right"))
+    NAMES = (
+        "roll",
+        "pitch",
+        *G1_JOINT_NAMES,
+        *hand_joint_names("left"),
+        *hand_joint_names("right"),
+    )
 
 
 class PolicyAction:
@@ -93,8 +107,11 @@ class PolicyAction:
     DIM = 75
     BODY = slice(0, 35)
     HANDS: Mapping[str, slice] = MappingProxyType({"left": slice(35, 55), "right": slice(55, 75)})
-    NAMES = (*BodyCommand.NAMES, *(f"{n}_target" for n in hand_joint_names("left")),
-             *(f"{n}_target" for n in hand_joint_names("right")))
+    NAMES = (
+        *BodyCommand.NAMES,
+        *(f"{n}_target" for n in hand_joint_names("left")),
+        *(f"{n}_target" for n in hand_joint_names("right")),
+    )
 
 
 def policy_state(body_state: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -115,6 +132,11 @@ def state_from_action(action: np.ndarray) -> np.ndarray:
     if action.shape[-1] != PolicyAction.DIM:
         raise ValueError(f"expected {PolicyAction.DIM}-D actions, got {action.shape[-1]}")
     body = action[..., PolicyAction.BODY]
-    return np.concatenate([body[..., BodyCommand.ROLL_PITCH], body[..., BodyCommand.JOINTS],
-                           action[..., PolicyAction.HANDS["left"].start:PolicyAction.HANDS["right"].stop]],
-                          axis=-1)
+    return np.concatenate(
+        [
+            body[..., BodyCommand.ROLL_PITCH],
+            body[..., BodyCommand.JOINTS],
+            action[..., PolicyAction.HANDS["left"].start : PolicyAction.HANDS["right"].stop],
+        ],
+        axis=-1,
+    )

@@ -23,8 +23,10 @@ def read_npz(path: str | Path, what: str, keys: tuple[str, ...] = ()) -> dict[st
     path = Path(path)
     if not path.is_file():
         raise ParseError(f"{what} not found: {path}")
-    bad = ParseError(f"{path}: not a readable .npz archive ({what}): truncated or not NumPy "
-                     "data; pickled arrays are never loaded")
+    bad = ParseError(
+        f"{path}: not a readable .npz archive ({what}): truncated or not NumPy "
+        "data; pickled arrays are never loaded"
+    )
     try:
         archive = np.load(path, allow_pickle=False)
     except _BAD_FILE:
@@ -50,8 +52,10 @@ def read_npy(path: str | Path, what: str) -> np.ndarray:
     try:
         value = np.load(path, allow_pickle=False)
     except _BAD_FILE:
-        raise ParseError(f"{path}: not a readable .npy array ({what}): truncated or not NumPy "
-                         "data; pickled arrays are never loaded") from None
+        raise ParseError(
+            f"{path}: not a readable .npy array ({what}): truncated or not NumPy "
+            "data; pickled arrays are never loaded"
+        ) from None
     if not isinstance(value, np.ndarray):
         value.close()
         raise ParseError(f"{path}: expected one .npy array ({what}), got an .npz archive")

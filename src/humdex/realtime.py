@@ -45,8 +45,12 @@ def enter_fifo(priority: int | None, who: str = "humdex") -> Previous:
     if old[0] == os.SCHED_FIFO and old[1].sched_priority == priority:
         return None
     if not set_fifo(priority):
-        log.warning("%s: real-time priority %d refused (needs root or CAP_SYS_NICE); running "
-                    "with normal scheduling", who, priority)
+        log.warning(
+            "%s: real-time priority %d refused (needs root or CAP_SYS_NICE); running "
+            "with normal scheduling",
+            who,
+            priority,
+        )
         return None
     return old
 

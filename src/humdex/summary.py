@@ -39,8 +39,10 @@ def session_lines(s: dict) -> list[str]:
     if (fell := _fell(s)) is not None:
         lines.append(fell)
     latency = s.get("latency_ms", {})
-    lines.append(f"loop {s.get('loop_rate_hz')} Hz, latency p99 {latency.get('p99')} ms, "
-                 f"missed ticks {s.get('missed_ticks')}")
+    lines.append(
+        f"loop {s.get('loop_rate_hz')} Hz, latency p99 {latency.get('p99')} ms, "
+        f"missed ticks {s.get('missed_ticks')}"
+    )
     if loop.get("clamped_ticks"):
         by = ", ".join(f"{k} {v}" for k, v in loop.get("clamped_by", {}).items())
         lines.append(f"clamped {loop['clamped_ticks']} of {loop.get('published')} commands ({by})")
@@ -53,20 +55,31 @@ def deploy_lines(r: dict) -> list[str]:
     lines = [f"policy {r.get('policy')} on {r.get('robot')} ({r.get('execution')})"]
     if (fell := _fell(r)) is not None:
         lines.append(fell)
-    lines.append(f"{r.get('ticks')} ticks, {r.get('published')} published, inference p50 "
-                 f"{r.get('inference_ms_p50')} / p99 {r.get('inference_ms_p99')} ms, period "
-                 f"jitter p99 {r.get('period_jitter_ms_p99')} ms")
-    lines.append(f"held {r.get('held_ticks')}, stale state {r.get('stale_state_ticks')}, "
-                 f"clamped {r.get('clamped_ticks')}, missed deadlines {r.get('missed_deadlines')}")
+    lines.append(
+        f"{r.get('ticks')} ticks, {r.get('published')} published, inference p50 "
+        f"{r.get('inference_ms_p50')} / p99 {r.get('inference_ms_p99')} ms, period "
+        f"jitter p99 {r.get('period_jitter_ms_p99')} ms"
+    )
+    lines.append(
+        f"held {r.get('held_ticks')}, stale state {r.get('stale_state_ticks')}, "
+        f"clamped {r.get('clamped_ticks')}, missed deadlines {r.get('missed_deadlines')}"
+    )
     if video := r.get("video"):
-        lines.append(f"rollout video {video['path']}: {video['frames']} frames"
-                     + (f" ({video['error']})" if video.get("error") else ""))
+        lines.append(
+            f"rollout video {video['path']}: {video['frames']} frames"
+            + (f" ({video['error']})" if video.get("error") else "")
+        )
     return lines
 
 
 def sim_lines(s: dict) -> list[str]:
-    lines = [", ".join(f"{k} {v}" for k, v in s.items()
-                       if isinstance(v, (int, float, str)) and not isinstance(v, bool))]
+    lines = [
+        ", ".join(
+            f"{k} {v}"
+            for k, v in s.items()
+            if isinstance(v, (int, float, str)) and not isinstance(v, bool)
+        )
+    ]
     if (fell := _fell(s)) is not None:
         lines.append(fell)
     return lines

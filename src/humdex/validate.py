@@ -85,12 +85,15 @@ def open_fraction(text: str) -> float:
 
 def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], float]:
     """A finite number in [low, high], the unit named in the message (e.g. a height in metres)."""
+
     def parse(text: str) -> float:
         value = _number(text, float)
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(
-                f"expected {low:g} to {high:g}{' ' + unit if unit else ''}, got {text!r}")
+                f"expected {low:g} to {high:g}{' ' + unit if unit else ''}, got {text!r}"
+            )
         return value
+
     return parse
 
 
@@ -100,7 +103,8 @@ def operator_height(text: str) -> float:
     if not 0.5 <= value <= 2.5:
         hint = f" (in metres: {value / 100:g}?)" if 50 <= value <= 250 else ""
         raise argparse.ArgumentTypeError(
-            f"expected the operator's height in metres, 0.5 to 2.5, got {text!r}{hint}")
+            f"expected the operator's height in metres, 0.5 to 2.5, got {text!r}{hint}"
+        )
     return value
 
 
@@ -153,27 +157,32 @@ def refuse_overlap(out: str | Path, inputs: Iterable[str | Path], what: str = "o
             raise HumdexError(f"{what} {out} overlaps the input {item}: choose a folder outside it")
 
 
-def refuse_same_file(out: str | Path | None, inputs: Iterable[str | Path | None],
-                     option: str = "output") -> None:
+def refuse_same_file(
+    out: str | Path | None, inputs: Iterable[str | Path | None], option: str = "output"
+) -> None:
     """An output file that is one of the command's input files would overwrite it: refuse."""
     if out is None:
         return
     target = Path(out).resolve()
     for item in inputs:
         if item is not None and Path(item).resolve() == target:
-            raise HumdexError(f"{option} {out} is also an input of this command; it would be "
-                              "overwritten: choose another file")
+            raise HumdexError(
+                f"{option} {out} is also an input of this command; it would be "
+                "overwritten: choose another file"
+            )
 
 
 def output_file(*suffixes: str) -> Callable[[str], str]:
     """argparse type of an output file (optionally with one of `suffixes`), checked at parse;
     gives back the text unchanged."""
+
     def parse(text: str) -> str:
         try:
             check_writable_file(text, suffixes)
             return text
         except HumdexError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
+
     return parse
 
 
@@ -202,8 +211,9 @@ def check_torch_device(name: str) -> str:
         if count == 0:
             raise HumdexError(f"device {name!r}: no CUDA GPU is available here (use cpu)")
         if device.index is not None and device.index >= count:
-            raise HumdexError(f"device {name!r}: this machine has {count} CUDA GPU(s), "
-                              f"cuda:0 to cuda:{count - 1}")
+            raise HumdexError(
+                f"device {name!r}: this machine has {count} CUDA GPU(s), cuda:0 to cuda:{count - 1}"
+            )
     elif device.type == "mps" and not torch.backends.mps.is_available():
         raise HumdexError(f"device {name!r}: MPS is not available here (use cpu)")
     elif device.type not in ("cpu", "cuda", "mps"):

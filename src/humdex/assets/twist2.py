@@ -18,12 +18,12 @@ from humdex.errors import AssetError
 
 TWIST2_POLICY_FILE = "twist2_1017_20k.onnx"
 TWIST2_COMMIT = "d5c7108e9ef82d1b8770e5b692f27a1294f3aa8a"
-TWIST2_POLICY_URL = (
-    f"https://raw.githubusercontent.com/amazon-far/TWIST2/{TWIST2_COMMIT}/assets/ckpts/{TWIST2_POLICY_FILE}"
-)
+TWIST2_POLICY_URL = f"https://raw.githubusercontent.com/amazon-far/TWIST2/{TWIST2_COMMIT}/assets/ckpts/{TWIST2_POLICY_FILE}"
 TWIST2_POLICY_SHA256 = "2d1fb3a31e4e967f70ecfefc3ad1e7b2ac491677068b89f60b565a94e7735061"
 
-_FETCH_HINT = "run `humdex assets fetch twist2` (or set HUMDEX_ASSET_DIR to a folder holding twist2/)"
+_FETCH_HINT = (
+    "run `humdex assets fetch twist2` (or set HUMDEX_ASSET_DIR to a folder holding twist2/)"
+)
 
 
 def twist2_dir() -> Path:
@@ -88,8 +88,13 @@ def fetch_twist2(url: str = TWIST2_POLICY_URL, force: bool = False, progress: bo
                 total = int(response.headers.get("Content-Length") or 0) or None
                 from tqdm import tqdm
 
-                with tqdm(total=total, unit="B", unit_scale=True, desc=TWIST2_POLICY_FILE,
-                          disable=not progress) as bar:
+                with tqdm(
+                    total=total,
+                    unit="B",
+                    unit_scale=True,
+                    desc=TWIST2_POLICY_FILE,
+                    disable=not progress,
+                ) as bar:
                     for block in iter(lambda: response.read(1 << 16), b""):
                         out.write(block)
                         digest.update(block)

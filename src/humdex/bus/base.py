@@ -70,7 +70,9 @@ class Bus(ABC):
     def _set_many(self, values: dict[str, str]) -> None:
         """Write all values (atomically where the backend can)."""
 
-    def _set_then_get(self, values: dict[str, str], names: Sequence[str]) -> list[str | bytes | None]:
+    def _set_then_get(
+        self, values: dict[str, str], names: Sequence[str]
+    ) -> list[str | bytes | None]:
         """Write `values`, then read `names`, in that order; backends that can send both in one
         round trip override it (Redis pipelines MSET and MGET)."""
         self._set_many(values)
@@ -128,7 +130,11 @@ class Bus(ABC):
             return None
         try:
             value = json.loads(raw)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
                 raise ValueError
             return int(value)
         except (ValueError, TypeError, UnicodeDecodeError):
@@ -161,7 +167,8 @@ class Bus(ABC):
             for side in keys.SIDES:
                 dex3 = command.dex3.get(side)
                 values[keys.dex3_hand_action(side, self.robot)] = _dump_vector(
-                    np.zeros(keys.DEX3_DOF) if dex3 is None else dex3, keys.DEX3_DOF)
+                    np.zeros(keys.DEX3_DOF) if dex3 is None else dex3, keys.DEX3_DOF
+                )
             neck = np.zeros(keys.NECK_DOF) if command.neck is None else command.neck
             values[keys.action_neck(self.robot)] = _dump_vector(neck, keys.NECK_DOF)
             values[keys.T_ACTION] = str(stamp)
@@ -183,21 +190,28 @@ class Bus(ABC):
         then the rest of TWIST2's command keys (Dex3 hands, neck), read only to check them."""
         names = [keys.action_body(self.robot), keys.T_ACTION]
         for side in sides:
-            names += [keys.hand_action(side, self.robot), keys.t_hand_action(side, self.robot),
-                      keys.hand_mode(side, self.robot)]
+            names += [
+                keys.hand_action(side, self.robot),
+                keys.t_hand_action(side, self.robot),
+                keys.hand_mode(side, self.robot),
+            ]
         return names + list(keys.twist2_command_keys(self.robot))[1:]
 
     def _decode_command(self, names: list[str], raw: list, sides: tuple[str, ...]) -> CommandSample:
         sample = CommandSample()
-        body = self._bounded(names[0], self._vector(names[0], raw[0], keys.BODY_ACTION_DIM),
-                             body_command_problem)
+        body = self._bounded(
+            names[0], self._vector(names[0], raw[0], keys.BODY_ACTION_DIM), body_command_problem
+        )
         stamp = self._stamp(names[1], raw[1])
         if body is not None and stamp is not None:
             sample.body, sample.body_stamp_ms = body, stamp
         for i, side in enumerate(sides):
             j = 2 + 3 * i
-            target = self._bounded(names[j], self._vector(names[j], raw[j], keys.HAND_DOF),
-                                   lambda q, side=side: hand_target_problem(side, q))
+            target = self._bounded(
+                names[j],
+                self._vector(names[j], raw[j], keys.HAND_DOF),
+                lambda q, side=side: hand_target_problem(side, q),
+            )
             hand_stamp = self._stamp(names[j + 1], raw[j + 1])
             if target is not None:
                 sample.hands[side] = target
@@ -226,8 +240,9 @@ class Bus(ABC):
         """Write the 34-D body state, hand states and their stamps."""
         self._set_many(self._state_values(state, stamp_ms))
 
-    def publish_state_read_command(self, state: RobotState, stamp_ms: int | None = None,
-                                   sides: Sequence[str] = keys.SIDES) -> CommandSample:
+    def publish_state_read_command(
+        self, state: RobotState, stamp_ms: int | None = None, sides: Sequence[str] = keys.SIDES
+    ) -> CommandSample:
         """`publish_state` then `read_command`, in one round trip where the backend allows: the
         boundary between two back-to-back control ticks (the state of one, the command of the next)."""
         sides = tuple(sides)
@@ -237,7 +252,10 @@ class Bus(ABC):
 
     def _state_values(self, state: RobotState, stamp_ms: int | None) -> dict[str, str]:
         stamp = str(now_ms() if stamp_ms is None else int(stamp_ms))
-        values = {keys.state_body(self.robot): _dump_vector(state.body, keys.BODY_STATE_DIM), keys.T_STATE: stamp}
+        values = {
+            keys.state_body(self.robot): _dump_vector(state.body, keys.BODY_STATE_DIM),
+            keys.T_STATE: stamp,
+        }
         for side, q in state.hands.items():
             values[keys.hand_state(side, self.robot)] = _dump_vector(q, keys.HAND_DOF)
             values[keys.t_hand_state(side, self.robot)] = stamp
@@ -245,12 +263,18 @@ class Bus(ABC):
 
     def publish_hand_state(self, side: str, q: np.ndarray, stamp_ms: int | None = None) -> None:
         stamp = now_ms() if stamp_ms is None else int(stamp_ms)
-        self._set_many({keys.hand_state(side, self.robot): _dump_vector(q, keys.HAND_DOF),
-                        keys.t_hand_state(side, self.robot): str(stamp)})
+        self._set_many(
+            {
+                keys.hand_state(side, self.robot): _dump_vector(q, keys.HAND_DOF),
+                keys.t_hand_state(side, self.robot): str(stamp),
+            }
+        )
 
     def read_state(self, sides: Sequence[str] = keys.SIDES) -> RobotState | None:
         """The robot's last published state (timestamp: epoch seconds of t_state), None if absent."""
-        names = [keys.state_body(self.robot), keys.T_STATE] + [keys.hand_state(s, self.robot) for s in sides]
+        names = [keys.state_body(self.robot), keys.T_STATE] + [
+            keys.hand_state(s, self.robot) for s in sides
+        ]
         raw = self._get_many(names)
         body = self._vector(names[0], raw[0], keys.BODY_STATE_DIM)
         stamp = self._stamp(names[1], raw[1])
@@ -268,6 +292,9 @@ def _dump_vector(values, dim: int) -> str:
     """JSON list of `dim` finite floats; anything else is a programming error, refused loudly."""
     vec = np.asarray(values, dtype=np.float64).reshape(-1)
     if vec.shape != (dim,) or not np.isfinite(vec).all():
-        raise ValueError(f"refusing to publish a vector of shape {vec.shape} with non-finite values"
-                         if vec.shape == (dim,) else f"expected {dim} values, got {vec.shape[0]}")
+        raise ValueError(
+            f"refusing to publish a vector of shape {vec.shape} with non-finite values"
+            if vec.shape == (dim,)
+            else f"expected {dim} values, got {vec.shape[0]}"
+        )
     return json.dumps(vec.tolist())

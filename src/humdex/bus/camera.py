@@ -40,7 +40,9 @@ def encode_jpeg(rgb: np.ndarray, quality: int = 80) -> bytes:
     from PIL import Image
 
     buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(buffer, format="JPEG", quality=quality)
+    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(
+        buffer, format="JPEG", quality=quality
+    )
     return buffer.getvalue()
 
 
@@ -76,8 +78,10 @@ class CameraFrame:
             raise ParseError(f"camera frame {self.seq} has neither pixels nor a JPEG")
         rgb = self.rgb if self.rgb is not None else decode_jpeg(self.jpeg or b"")
         if rgb.shape[:2] != (self.height, self.width):
-            raise ParseError(f"camera header says {self.width}x{self.height}, "
-                             f"image is {rgb.shape[1]}x{rgb.shape[0]}")
+            raise ParseError(
+                f"camera header says {self.width}x{self.height}, "
+                f"image is {rgb.shape[1]}x{rgb.shape[0]}"
+            )
         return rgb
 
 
@@ -89,13 +93,21 @@ class FrameBuffer:
         self._cond = threading.Condition()
         self._seq = 0
 
-    def push(self, width: int, height: int, jpeg: bytes | None = None,
-             rgb: np.ndarray | None = None) -> CameraFrame:
+    def push(
+        self, width: int, height: int, jpeg: bytes | None = None, rgb: np.ndarray | None = None
+    ) -> CameraFrame:
         """Stamp a new frame with its arrival time and sequence number; wake waiting readers."""
         with self._cond:
             self._seq += 1
-            frame = CameraFrame(self._seq, int(time.time() * 1000), width, height, jpeg=jpeg,
-                                rgb=rgb, t_mono=time.monotonic())
+            frame = CameraFrame(
+                self._seq,
+                int(time.time() * 1000),
+                width,
+                height,
+                jpeg=jpeg,
+                rgb=rgb,
+                t_mono=time.monotonic(),
+            )
             self._frames.append(frame)
             self._cond.notify_all()
         return frame
@@ -235,8 +247,9 @@ class CameraSubscriber(BufferedCamera):
     backlog); `conflate=False` returns every frame once, oldest first.
     """
 
-    def __init__(self, endpoint: str = DEFAULT_CAMERA_ENDPOINT, conflate: bool = True,
-                 depth: int = 8):
+    def __init__(
+        self, endpoint: str = DEFAULT_CAMERA_ENDPOINT, conflate: bool = True, depth: int = 8
+    ):
         import zmq
 
         self.endpoint = endpoint
@@ -249,7 +262,9 @@ class CameraSubscriber(BufferedCamera):
             self._socket.connect(endpoint)
         except zmq.ZMQError as exc:
             self._socket.close()
-            raise CameraStreamError(f"cannot connect to the camera stream {endpoint}: {exc}") from exc
+            raise CameraStreamError(
+                f"cannot connect to the camera stream {endpoint}: {exc}"
+            ) from exc
         self.malformed = 0
         self._cursor: int | None = 0
         self._start_receiver("camera-rx", depth)

@@ -36,10 +36,12 @@ def twist2_command_keys(robot: str = ROBOT_KEY) -> dict[str, int]:
     `json.loads` each, so one missing key crashes the server on its first tick; the body drives
     the policy, the Dex3 targets drive Unitree's hands (`--use_hand`), the neck is read but unused.
     `deploy_real/server_data_record.py` (TWIST2's recorder) reads the same four."""
-    return {action_body(robot): BODY_ACTION_DIM,
-            dex3_hand_action("left", robot): DEX3_DOF,
-            dex3_hand_action("right", robot): DEX3_DOF,
-            action_neck(robot): NECK_DOF}
+    return {
+        action_body(robot): BODY_ACTION_DIM,
+        dex3_hand_action("left", robot): DEX3_DOF,
+        dex3_hand_action("right", robot): DEX3_DOF,
+        action_neck(robot): NECK_DOF,
+    }
 
 
 def twist2_read_set(robot: str = ROBOT_KEY) -> dict[str, int | None]:

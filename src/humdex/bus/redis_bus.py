@@ -54,15 +54,28 @@ def parse_redis_url(url: str) -> dict:
         db = int(parsed.path.lstrip("/") or 0)
     except ValueError as exc:
         raise ConfigError(f"Redis URL {url!r}: bad port or db number") from exc
-    return {"host": parsed.hostname, "port": port, "db": db, "password": parsed.password or None,
-            "username": parsed.username or None}
+    return {
+        "host": parsed.hostname,
+        "port": port,
+        "db": db,
+        "password": parsed.password or None,
+        "username": parsed.username or None,
+    }
 
 
 class RedisBus(Bus):
     """The contract over a real Redis server."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 6379, db: int = 0, password: str | None = None,
-                 username: str | None = None, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 6379,
+        db: int = 0,
+        password: str | None = None,
+        username: str | None = None,
+        robot: str = keys.ROBOT_KEY,
+        timeout_s: float = 0.5,
+    ):
         import redis
         from redis.backoff import NoBackoff
         from redis.retry import Retry
@@ -72,16 +85,26 @@ class RedisBus(Bus):
         self.address = f"{host}:{port}/{db}"
         # No internal retries with backoff (redis-py's default sleeps for seconds): a control loop
         # must not stall; a failed call returns at once and the next tick reconnects.
-        self.client = redis.Redis(host=host, port=port, db=db, password=password, username=username,
-                                  socket_timeout=timeout_s, socket_connect_timeout=timeout_s,
-                                  health_check_interval=0, retry=Retry(NoBackoff(), 0))
+        self.client = redis.Redis(
+            host=host,
+            port=port,
+            db=db,
+            password=password,
+            username=username,
+            socket_timeout=timeout_s,
+            socket_connect_timeout=timeout_s,
+            health_check_interval=0,
+            retry=Retry(NoBackoff(), 0),
+        )
         self.connection_errors = 0
         self._connection = None  # held for the bus's life; reconnects by itself after a loss
         self._lock = threading.Lock()  # one request/response at a time on it, whatever the threads
         self._mget_packed: dict[tuple[str, ...], bytes] = {}  # the tick's key lists never change
 
     @classmethod
-    def from_url(cls, url: str = DEFAULT_REDIS_URL, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5) -> RedisBus:
+    def from_url(
+        cls, url: str = DEFAULT_REDIS_URL, robot: str = keys.ROBOT_KEY, timeout_s: float = 0.5
+    ) -> RedisBus:
         return cls(**parse_redis_url(url), robot=robot, timeout_s=timeout_s)
 
     def ping(self, option: str = "--redis") -> None:
@@ -90,7 +113,9 @@ class RedisBus(Bus):
         try:
             self.client.ping()
         except self._redis.exceptions.AuthenticationError as exc:
-            raise BusConnectionError(f"Redis at {self.address} refused the password: {exc}") from exc
+            raise BusConnectionError(
+                f"Redis at {self.address} refused the password: {exc}"
+            ) from exc
         except self._redis.exceptions.RedisError as exc:
             raise BusConnectionError(
                 f"cannot reach Redis at {self.address} ({exc}); start redis-server or pass {option} URL"
@@ -107,8 +132,12 @@ class RedisBus(Bus):
     def _lost(self, exc: Exception) -> None:
         self.connection_errors += 1
         if self.connection_errors == 1 or self.connection_errors % 100 == 0:
-            log.warning("Redis at %s unreachable (%s); retrying on the next call (%d errors)",
-                        self.address, exc, self.connection_errors)
+            log.warning(
+                "Redis at %s unreachable (%s); retrying on the next call (%d errors)",
+                self.address,
+                exc,
+                self.connection_errors,
+            )
         self.client.connection_pool.disconnect()
         if self._connection is not None:
             self._connection.disconnect()  # the next request connects again (AUTH, SELECT included)
@@ -160,8 +189,9 @@ class RedisBus(Bus):
         except self._redis.exceptions.RedisError as exc:
             self._lost(exc)
             return []
-        return [v.decode(errors="replace") if isinstance(v, bytes) else str(v)
-                for v in (reply or [])]
+        return [
+            v.decode(errors="replace") if isinstance(v, bytes) else str(v) for v in (reply or [])
+        ]
 
     def set_raw(self, name: str, value: str) -> None:
         """Write an arbitrary string under `name` (tests inject malformed values with it)."""

@@ -5,13 +5,19 @@ from __future__ import annotations
 import argparse
 
 COMMAND = ("assets", "fetch")
-HELP = "download an asset (twist2: the TWIST2 low-level policy) into the cache and verify its checksum"
+HELP = (
+    "download an asset (twist2: the TWIST2 low-level policy) into the cache and verify its checksum"
+)
 
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=["twist2"], help="asset to fetch")
-    parser.add_argument("--url", help="download from this URL instead (a mirror); the checksum is still enforced")
-    parser.add_argument("--force", action="store_true", help="download again even if a verified copy is cached")
+    parser.add_argument(
+        "--url", help="download from this URL instead (a mirror); the checksum is still enforced"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="download again even if a verified copy is cached"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

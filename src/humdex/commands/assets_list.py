@@ -9,7 +9,9 @@ HELP = "list the robot models and policies humdex uses and whether each is avail
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--no-verify", action="store_true", help="skip checksum verification (faster)")
+    parser.add_argument(
+        "--no-verify", action="store_true", help="skip checksum verification (faster)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -25,7 +27,13 @@ def run(args: argparse.Namespace) -> int:
         rows.append(("g1", "missing", str(exc)))
     from humdex.robots.g1_model import wuji_available
 
-    rows.append(("wuji", "ok" if wuji_available() else "missing", "built from its kinematic table (humdex.assets.wuji)"))
+    rows.append(
+        (
+            "wuji",
+            "ok" if wuji_available() else "missing",
+            "built from its kinematic table (humdex.assets.wuji)",
+        )
+    )
     from humdex.assets.twist2 import twist2_policy_path
 
     try:

@@ -10,8 +10,11 @@ HELP = "episodes, frames, durations, per-group ranges, stale/stall counts and ac
 
 def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="LeRobot dataset folder, or a recording folder")
-    parser.add_argument("--json", metavar="FILE",
-                        help="also write every number as JSON (per episode too); - for stdout")
+    parser.add_argument(
+        "--json",
+        metavar="FILE",
+        help="also write every number as JSON (per episode too); - for stdout",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

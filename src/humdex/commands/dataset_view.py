@@ -12,10 +12,20 @@ def register(parser: argparse.ArgumentParser) -> None:
     from humdex.validate import nonnegative_int, output_file, positive_float, positive_int
 
     parser.add_argument("dataset", help="LeRobot dataset folder, or a recording folder")
-    parser.add_argument("--episode", type=nonnegative_int, default=0, help="episode index (default 0)")
-    parser.add_argument("--out", type=output_file(".png", ".mp4"), help="output .png or .mp4 (default episode_NNNN.png here)")
-    parser.add_argument("--frames", type=positive_int, default=12, help="frames in the contact sheet")
-    parser.add_argument("--max-seconds", type=positive_float, default=20.0, help="length of the video")
+    parser.add_argument(
+        "--episode", type=nonnegative_int, default=0, help="episode index (default 0)"
+    )
+    parser.add_argument(
+        "--out",
+        type=output_file(".png", ".mp4"),
+        help="output .png or .mp4 (default episode_NNNN.png here)",
+    )
+    parser.add_argument(
+        "--frames", type=positive_int, default=12, help="frames in the contact sheet"
+    )
+    parser.add_argument(
+        "--max-seconds", type=positive_float, default=20.0, help="length of the video"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,16 +24,36 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=existing_file, help="BVH file to play")
     parser.add_argument("--as", dest="uri", required=True, metavar="URI", help="stream to send")
     parser.add_argument("--loop", action="store_true", help="start over at the end of the file")
-    parser.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1)")
-    parser.add_argument("--tpose", type=nonnegative_float, default=2.0, metavar="S",
-                        help="seconds of the file's rest pose sent first, for T-pose calibration")
+    parser.add_argument(
+        "--speed", type=positive_float, default=1.0, help="playback speed (default 1)"
+    )
+    parser.add_argument(
+        "--tpose",
+        type=nonnegative_float,
+        default=2.0,
+        metavar="S",
+        help="seconds of the file's rest pose sent first, for T-pose calibration",
+    )
     parser.add_argument("--seconds", type=positive_float, default=None, help="stop after this long")
-    parser.add_argument("--hands", metavar="FILE.npy", type=existing_file, default=None,
-                        help="mediapipe21 keypoints (T, 21, 3) or (T, 2, 21, 3) sent as glove data "
-                             "(xsens, rokoko)")
-    parser.add_argument("--hand-side", choices=("left", "right"), default="right", help="side of a one-hand --hands file")
-    parser.add_argument("--profile", default="auto", metavar="NAME|map.yaml",
-                        help="skeleton profile of FILE for xsens/rokoko (default: detected)")
+    parser.add_argument(
+        "--hands",
+        metavar="FILE.npy",
+        type=existing_file,
+        default=None,
+        help="mediapipe21 keypoints (T, 21, 3) or (T, 2, 21, 3) sent as glove data (xsens, rokoko)",
+    )
+    parser.add_argument(
+        "--hand-side",
+        choices=("left", "right"),
+        default="right",
+        help="side of a one-hand --hands file",
+    )
+    parser.add_argument(
+        "--profile",
+        default="auto",
+        metavar="NAME|map.yaml",
+        help="skeleton profile of FILE for xsens/rokoko (default: detected)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,11 +62,22 @@ def run(args: argparse.Namespace) -> int:
 
     from humdex.mocap.stream_replay import StreamReplayer, receiver_uri
 
-    replayer = StreamReplayer(args.file, args.uri, loop=args.loop, speed=args.speed,
-                              tpose_s=args.tpose, hands=args.hands, hand_side=args.hand_side,
-                              profile=args.profile)
-    print(f"humdex mocap replay: sending {args.file} as {args.uri}; receive with "
-          f"--body {receiver_uri(args.uri, args.file)}", file=sys.stderr, flush=True)
+    replayer = StreamReplayer(
+        args.file,
+        args.uri,
+        loop=args.loop,
+        speed=args.speed,
+        tpose_s=args.tpose,
+        hands=args.hands,
+        hand_side=args.hand_side,
+        profile=args.profile,
+    )
+    print(
+        f"humdex mocap replay: sending {args.file} as {args.uri}; receive with "
+        f"--body {receiver_uri(args.uri, args.file)}",
+        file=sys.stderr,
+        flush=True,
+    )
     try:
         stats = replayer.run(seconds=args.seconds)
     except KeyboardInterrupt:

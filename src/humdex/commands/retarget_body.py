@@ -19,31 +19,71 @@ def register(parser: argparse.ArgumentParser) -> None:
         positive_float,
     )
 
-    parser.add_argument("input", metavar="INPUT.bvh", type=existing_file,
-                        help="motion capture file (BVH)")
-    parser.add_argument("--out", required=True, metavar="OUT.npz", type=output_file(".npz"),
-                        help="output: qpos (T,36), command (T,35), timestamps (T,), joint_names (29)")
-    parser.add_argument("--profile", default="auto", metavar="NAME|FILE|auto",
-                        help="skeleton profile name, a YAML joint-name mapping, or auto (detect)")
-    parser.add_argument("--height", type=operator_height, default=None, metavar="M",
-                        help="operator height in metres (default: scale from the calibration pose)")
-    parser.add_argument("--config", default=None, metavar="FILE",
-                        help="retargeting config (YAML; keys of humdex/retarget/body_default.yaml)")
-    parser.add_argument("--frames", default=None, metavar="A:B",
-                        help="retarget only input frames A..B-1 (Python slice, either side optional)")
-    parser.add_argument("--calibration-frame", default="auto", metavar="auto|rest|N",
-                        help="pose for the rest-pose offsets: the zero pose when it is a standing "
-                        "pose, else the first standing frame (auto); the zero pose (rest); frame N")
-    parser.add_argument("--command-rate", type=bounded_float(1.0, 1000.0, "Hz"), default=None,
-                        metavar="HZ",
-                        help="also store the commands resampled to HZ (50 = the TWIST2 policy rate) "
-                        "as command_resampled / command_timestamps")
-    parser.add_argument("--render", default=None, metavar="OUT.png|OUT.mp4",
-                        type=output_file(".png", ".mp4"),
-                        help="also draw the human beside the robot (PNG: 4 labelled frames; MP4: "
-                        "the whole motion, or --render-seconds of it)")
-    parser.add_argument("--render-seconds", type=positive_float, default=None, metavar="S",
-                        help="with --render OUT.mp4: only the first S seconds")
+    parser.add_argument(
+        "input", metavar="INPUT.bvh", type=existing_file, help="motion capture file (BVH)"
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="OUT.npz",
+        type=output_file(".npz"),
+        help="output: qpos (T,36), command (T,35), timestamps (T,), joint_names (29)",
+    )
+    parser.add_argument(
+        "--profile",
+        default="auto",
+        metavar="NAME|FILE|auto",
+        help="skeleton profile name, a YAML joint-name mapping, or auto (detect)",
+    )
+    parser.add_argument(
+        "--height",
+        type=operator_height,
+        default=None,
+        metavar="M",
+        help="operator height in metres (default: scale from the calibration pose)",
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="retargeting config (YAML; keys of humdex/retarget/body_default.yaml)",
+    )
+    parser.add_argument(
+        "--frames",
+        default=None,
+        metavar="A:B",
+        help="retarget only input frames A..B-1 (Python slice, either side optional)",
+    )
+    parser.add_argument(
+        "--calibration-frame",
+        default="auto",
+        metavar="auto|rest|N",
+        help="pose for the rest-pose offsets: the zero pose when it is a standing "
+        "pose, else the first standing frame (auto); the zero pose (rest); frame N",
+    )
+    parser.add_argument(
+        "--command-rate",
+        type=bounded_float(1.0, 1000.0, "Hz"),
+        default=None,
+        metavar="HZ",
+        help="also store the commands resampled to HZ (50 = the TWIST2 policy rate) "
+        "as command_resampled / command_timestamps",
+    )
+    parser.add_argument(
+        "--render",
+        default=None,
+        metavar="OUT.png|OUT.mp4",
+        type=output_file(".png", ".mp4"),
+        help="also draw the human beside the robot (PNG: 4 labelled frames; MP4: "
+        "the whole motion, or --render-seconds of it)",
+    )
+    parser.add_argument(
+        "--render-seconds",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="with --render OUT.mp4: only the first S seconds",
+    )
 
 
 def _check_output(source, qpos, command) -> None:
@@ -55,13 +95,16 @@ def _check_output(source, qpos, command) -> None:
 
     nan = int((~np.isfinite(qpos)).sum() + (~np.isfinite(command)).sum())
     if nan:
-        raise ParseError(f"{source}: retargeting gave {nan} non-finite values; is the file's "
-                         "Frame Time right?")
+        raise ParseError(
+            f"{source}: retargeting gave {nan} non-finite values; is the file's Frame Time right?"
+        )
     for k, row in enumerate(command):
         problem = body_command_problem(row)
         if problem is not None:
-            raise ParseError(f"{source}: frame {k}: the robot command leaves its bounds ({problem}); "
-                             "expected a human motion in the file's stated units")
+            raise ParseError(
+                f"{source}: frame {k}: the robot command leaves its bounds ({problem}); "
+                "expected a human motion in the file's stated units"
+            )
 
 
 def parse_frames(text: str | None, total: int) -> slice:
@@ -118,7 +161,9 @@ def run(args: argparse.Namespace) -> int:
     if args.render_seconds is not None and not 0 < args.render_seconds < float("inf"):
         raise ConfigError(f"--render-seconds must be a positive number, got {args.render_seconds}")
     if args.render and not Path(args.render).parent.is_dir():
-        raise ConfigError(f"--render {args.render}: folder {Path(args.render).parent} does not exist")
+        raise ConfigError(
+            f"--render {args.render}: folder {Path(args.render).parent} does not exist"
+        )
     if args.command_rate is not None and not 1.0 <= args.command_rate <= 1000.0:
         raise ConfigError(f"--command-rate {args.command_rate}: expected 1..1000 Hz")
     config = load_body_config(args.config, height=args.height)
@@ -137,10 +182,17 @@ def run(args: argparse.Namespace) -> int:
             index = int(args.calibration_frame)
             calib, where = motion.frame(range(len(motion))[index]), f"frame {index}"
         except (ValueError, IndexError):
-            raise ConfigError(f"--calibration-frame {args.calibration_frame!r}: auto, rest or a "
-                              f"frame number below {len(motion)}") from None
-    clip = HumanMotion(motion.timestamps[window], motion.positions[window],
-                       motion.quaternions[window], motion.present, motion.source)
+            raise ConfigError(
+                f"--calibration-frame {args.calibration_frame!r}: auto, rest or a "
+                f"frame number below {len(motion)}"
+            ) from None
+    clip = HumanMotion(
+        motion.timestamps[window],
+        motion.positions[window],
+        motion.quaternions[window],
+        motion.present,
+        motion.source,
+    )
     retargeter.calibrate(calib)
 
     start = time.perf_counter()
@@ -152,11 +204,16 @@ def run(args: argparse.Namespace) -> int:
     _check_output(source, qpos, command)
     errors = robot_limb_errors(clip.positions, qpos, config.keypoints)
     errors = errors[np.isfinite(errors).all(axis=1)]
-    arrays = {"qpos": qpos, "command": command, "timestamps": timestamps,
-              "joint_names": np.array(G1_JOINT_NAMES)}
+    arrays = {
+        "qpos": qpos,
+        "command": command,
+        "timestamps": timestamps,
+        "joint_names": np.array(G1_JOINT_NAMES),
+    }
     if args.command_rate is not None:
         arrays["command_timestamps"], arrays["command_resampled"] = build_commands(
-            qpos, timestamps, resample_hz=args.command_rate)
+            qpos, timestamps, resample_hz=args.command_rate
+        )
     np.savez(out, **arrays)
     summary = {
         "input": str(source),
@@ -176,11 +233,20 @@ def run(args: argparse.Namespace) -> int:
         seconds = args.render_seconds
         span = float(timestamps[-1]) if seconds is None else min(seconds, float(timestamps[-1]))
         if Path(args.render).suffix.lower() == ".mp4":
-            print(f"rendering {span:.1f} s of {float(timestamps[-1]):.1f} s to {args.render}",
-                  file=sys.stderr)
-        render_side_by_side(args.render, qpos, clip.positions, clip.present, timestamps,
-                            scale=retargeter.calibration.scale["leg"], seconds=seconds,
-                            progress=sys.stderr.isatty() or span > 5)
+            print(
+                f"rendering {span:.1f} s of {float(timestamps[-1]):.1f} s to {args.render}",
+                file=sys.stderr,
+            )
+        render_side_by_side(
+            args.render,
+            qpos,
+            clip.positions,
+            clip.present,
+            timestamps,
+            scale=retargeter.calibration.scale["leg"],
+            seconds=seconds,
+            progress=sys.stderr.isatty() or span > 5,
+        )
         summary["render"] = str(args.render)
     print(json.dumps(summary))
     return 0

@@ -25,16 +25,32 @@ def check_out_folder(out: str, option: str = "--out"):
 def register(parser: argparse.ArgumentParser) -> None:
     from humdex.validate import output_file
 
-    parser.add_argument("input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)")
-    parser.add_argument("--format", required=True, metavar="{" + ",".join(FORMATS) + "}",
-                        help="keypoint layout of the input")
-    parser.add_argument("--side", required=True, choices=["left", "right"], help="which hand the keypoints are")
-    parser.add_argument("--method", choices=["opt", "mlp", "mlp_pinch"], default="mlp",
-                        help="opt: optimizer; mlp: learned network; mlp_pinch: network + pinch "
-                        "closure while the human pinches (default mlp)")
+    parser.add_argument(
+        "input", help=".npy of keypoints (T, N, 3) metres (or (N, 3) for one frame)"
+    )
+    parser.add_argument(
+        "--format",
+        required=True,
+        metavar="{" + ",".join(FORMATS) + "}",
+        help="keypoint layout of the input",
+    )
+    parser.add_argument(
+        "--side", required=True, choices=["left", "right"], help="which hand the keypoints are"
+    )
+    parser.add_argument(
+        "--method",
+        choices=["opt", "mlp", "mlp_pinch"],
+        default="mlp",
+        help="opt: optimizer; mlp: learned network; mlp_pinch: network + pinch "
+        "closure while the human pinches (default mlp)",
+    )
     parser.add_argument("--model", help="MLP .safetensors (default: the model shipped for --side)")
-    parser.add_argument("--out", required=True, type=output_file(".npz"),
-                        help="output .npz: qpos, fingertips_target, fingertips_robot")
+    parser.add_argument(
+        "--out",
+        required=True,
+        type=output_file(".npz"),
+        help="output .npz: qpos, fingertips_target, fingertips_robot",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -49,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
     from humdex.retarget.hand.keypoints import check_metres, fingertips_in_wrist
 
     if args.format not in FORMATS:
-        raise ParseError(f"unknown hand keypoint format {args.format!r}; expected one of {', '.join(FORMATS)}")
+        raise ParseError(
+            f"unknown hand keypoint format {args.format!r}; expected one of {', '.join(FORMATS)}"
+        )
     out = Path(args.out)
     path = Path(args.input)
     points = read_npy(path, "hand keypoints")
@@ -65,16 +83,28 @@ def run(args: argparse.Namespace) -> int:
     check_metres(tips[valid], str(path))
     retargeter = make_retargeter(args.method, args.side, args.model)
     result = retarget_sequence(retargeter, tips, progress=not args.quiet)
-    np.savez(out, qpos=result.qpos, fingertips_target=result.fingertips_target,
-             fingertips_robot=result.fingertips_robot, fingertips_human=tips, valid=valid,
-             side=np.array(args.side), method=np.array(args.method))
+    np.savez(
+        out,
+        qpos=result.qpos,
+        fingertips_target=result.fingertips_target,
+        fingertips_robot=result.fingertips_robot,
+        fingertips_human=tips,
+        valid=valid,
+        side=np.array(args.side),
+        method=np.array(args.method),
+    )
     m = metrics(result, tips)
-    summary = {"out": str(out), "method": args.method, "side": args.side, "frames": m["frames"],
-               "held_frames": int((~valid).sum()),
-               "mean_fingertip_error_mm": round(m["mean_fingertip_error_mm"], 3),
-               "p95_fingertip_error_mm": round(m["p95_fingertip_error_mm"], 3),
-               "latency_us_per_frame": round(m["latency_us_per_frame"], 2),
-               "joint_limit_violations": m["joint_limit_violations"],
-               "pinch_success_rate": m["pinch_success_rate"]}
+    summary = {
+        "out": str(out),
+        "method": args.method,
+        "side": args.side,
+        "frames": m["frames"],
+        "held_frames": int((~valid).sum()),
+        "mean_fingertip_error_mm": round(m["mean_fingertip_error_mm"], 3),
+        "p95_fingertip_error_mm": round(m["p95_fingertip_error_mm"], 3),
+        "latency_us_per_frame": round(m["latency_us_per_frame"], 2),
+        "joint_limit_violations": m["joint_limit_violations"],
+        "pinch_success_rate": m["pinch_success_rate"],
+    }
     print(json.dumps(summary))
     return 0

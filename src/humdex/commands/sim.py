@@ -16,33 +16,92 @@ def register(parser: argparse.ArgumentParser) -> None:
     from humdex.validate import existing_file, nonnegative_int, output_file, positive_float
 
     parser.add_argument("--config", help="YAML file of SimConfig settings (flags override it)")
-    parser.add_argument("--redis", help="Redis URL redis://[:password@]host:port/db (default redis://127.0.0.1:6379/0)")
-    parser.add_argument("--camera", help="stream the head camera, WIDTHxHEIGHT@FPS, e.g. 640x480@30")
-    parser.add_argument("--camera-endpoint", help="ZMQ PUB endpoint to bind (default tcp://127.0.0.1:5555)")
-    parser.add_argument("--fast", action="store_true", default=None, help="run as fast as possible, not paced to wall clock")
-    parser.add_argument("--no-policy", dest="policy", action="store_false", default=None,
-                        help="kinematic mode: joints and root set from the command (no TWIST2 policy)")
-    parser.add_argument("--no-hands", dest="hands", action="store_false", default=None, help="the G1 without Wuji hands")
-    parser.add_argument("--seconds", type=positive_float, help="stop after this much robot time (default: run until Ctrl-C)")
-    parser.add_argument("--replay", metavar="MOTION.npz", type=existing_file,
-                        help="stream a TWIST2 reference motion through the bus (in-process unless --redis) and "
-                             "print a JSON score line; runs as fast as possible unless --camera is given")
-    parser.add_argument("--report", metavar="OUT.json", type=output_file(), help="with --replay: also write the JSON report here")
-    parser.add_argument("--export-xml", metavar="FILE", type=output_file(), help="write the robot's MJCF for inspection and exit")
-    parser.add_argument("--task", help="stand the robot in a task's scene (see `humdex task list`); physics mode only")
-    parser.add_argument("--variant", default="seen", help="with --task: the scene variant (default seen)")
-    parser.add_argument("--seed", type=nonnegative_int, default=0, help="with --task: the scene seed (default 0)")
-    parser.add_argument("--json", action="store_true",
-                        help="print the JSON summary even on a terminal (else a short summary)")
+    parser.add_argument(
+        "--redis",
+        help="Redis URL redis://[:password@]host:port/db (default redis://127.0.0.1:6379/0)",
+    )
+    parser.add_argument(
+        "--camera", help="stream the head camera, WIDTHxHEIGHT@FPS, e.g. 640x480@30"
+    )
+    parser.add_argument(
+        "--camera-endpoint", help="ZMQ PUB endpoint to bind (default tcp://127.0.0.1:5555)"
+    )
+    parser.add_argument(
+        "--fast",
+        action="store_true",
+        default=None,
+        help="run as fast as possible, not paced to wall clock",
+    )
+    parser.add_argument(
+        "--no-policy",
+        dest="policy",
+        action="store_false",
+        default=None,
+        help="kinematic mode: joints and root set from the command (no TWIST2 policy)",
+    )
+    parser.add_argument(
+        "--no-hands",
+        dest="hands",
+        action="store_false",
+        default=None,
+        help="the G1 without Wuji hands",
+    )
+    parser.add_argument(
+        "--seconds",
+        type=positive_float,
+        help="stop after this much robot time (default: run until Ctrl-C)",
+    )
+    parser.add_argument(
+        "--replay",
+        metavar="MOTION.npz",
+        type=existing_file,
+        help="stream a TWIST2 reference motion through the bus (in-process unless --redis) and "
+        "print a JSON score line; runs as fast as possible unless --camera is given",
+    )
+    parser.add_argument(
+        "--report",
+        metavar="OUT.json",
+        type=output_file(),
+        help="with --replay: also write the JSON report here",
+    )
+    parser.add_argument(
+        "--export-xml",
+        metavar="FILE",
+        type=output_file(),
+        help="write the robot's MJCF for inspection and exit",
+    )
+    parser.add_argument(
+        "--task",
+        help="stand the robot in a task's scene (see `humdex task list`); physics mode only",
+    )
+    parser.add_argument(
+        "--variant", default="seen", help="with --task: the scene variant (default seen)"
+    )
+    parser.add_argument(
+        "--seed", type=nonnegative_int, default=0, help="with --task: the scene seed (default 0)"
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print the JSON summary even on a terminal (else a short summary)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from humdex.config import load_config
     from humdex.robots.sim_process import SimConfig
 
-    cfg = load_config(SimConfig, args.config, redis=args.redis, camera=args.camera,
-                      camera_endpoint=args.camera_endpoint, fast=args.fast, policy=args.policy,
-                      hands=args.hands, seconds=args.seconds)
+    cfg = load_config(
+        SimConfig,
+        args.config,
+        redis=args.redis,
+        camera=args.camera,
+        camera_endpoint=args.camera_endpoint,
+        fast=args.fast,
+        policy=args.policy,
+        hands=args.hands,
+        seconds=args.seconds,
+    )
     if args.export_xml:
         from humdex.robots.g1_model import export_xml
 
@@ -80,16 +139,21 @@ def _task_scene(args, cfg):
     task.check_variant(args.variant)
     scene = TaskScene(task, mode="auto" if cfg.policy else "kinematic", camera=bool(cfg.camera))
     params = scene.reset(args.variant, args.seed)
-    print(f"humdex sim: task {task.name}, variant {args.variant}, seed {args.seed}: {json.dumps(params)}",
-          file=sys.stderr)
+    print(
+        f"humdex sim: task {task.name}, variant {args.variant}, seed {args.seed}: {json.dumps(params)}",
+        file=sys.stderr,
+    )
     return scene
 
 
 def _robot(cfg, camera: bool, scene=None):
     from humdex.robots.sim import SimRobot
 
-    robot = scene.robot if scene is not None else SimRobot(mode="auto" if cfg.policy else "kinematic",
-                                                            hands=cfg.hands, camera=camera)
+    robot = (
+        scene.robot
+        if scene is not None
+        else SimRobot(mode="auto" if cfg.policy else "kinematic", hands=cfg.hands, camera=camera)
+    )
     print(f"humdex sim: {robot.describe_mode()}", file=sys.stderr)
     return robot
 
@@ -100,9 +164,18 @@ def _camera(cfg, robot, scene=None):
     from humdex.robots.sim_camera import CameraSpec, CameraStream
 
     spec = CameraSpec.parse(cfg.camera)
-    stream = CameraStream(robot.model.nq, robot.has_hands, spec, cfg.camera_endpoint, cfg.jpeg_quality,
-                          scene=scene.camera_scene() if scene is not None else None)
-    print(f"humdex sim: head camera {spec.width}x{spec.height}@{spec.fps:g} on {cfg.camera_endpoint}", file=sys.stderr)
+    stream = CameraStream(
+        robot.model.nq,
+        robot.has_hands,
+        spec,
+        cfg.camera_endpoint,
+        cfg.jpeg_quality,
+        scene=scene.camera_scene() if scene is not None else None,
+    )
+    print(
+        f"humdex sim: head camera {spec.width}x{spec.height}@{spec.fps:g} on {cfg.camera_endpoint}",
+        file=sys.stderr,
+    )
     return stream
 
 
@@ -133,8 +206,10 @@ def _serve(cfg, scene=None, force_json: bool = False) -> int:
     robot = _robot(cfg, camera=bool(cfg.camera), scene=scene)
     camera = _camera(cfg, robot, scene)
     loop = SimLoop(robot, bus, camera)
-    print(f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
-          file=sys.stderr)
+    print(
+        f"humdex sim: serving on {bus.address} ({'fast' if cfg.fast else 'real time'}); Ctrl-C stops",
+        file=sys.stderr,
+    )
     watch = SimFallWatch(robot)  # every tick; --fast keeps its chained ticks and checks the end
     try:
         loop.run(seconds=cfg.seconds, fast=cfg.fast, before_tick=None if cfg.fast else watch)
@@ -166,8 +241,14 @@ def _replay(args, cfg) -> int:
     robot = _robot(cfg, camera=bool(cfg.camera))
     camera = _camera(cfg, robot)
     try:
-        report = replay(robot, bus, args.replay, seconds=cfg.seconds if cfg.seconds else 20.0,
-                        fast=cfg.fast or camera is None, progress=sys.stderr.isatty())
+        report = replay(
+            robot,
+            bus,
+            args.replay,
+            seconds=cfg.seconds if cfg.seconds else 20.0,
+            fast=cfg.fast or camera is None,
+            progress=sys.stderr.isatty(),
+        )
     finally:
         if camera is not None:
             camera.close()

@@ -48,38 +48,89 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.epilog = _EPILOG
     parser.add_argument("--body", default="synthetic", help="body source URI")
     parser.add_argument("--hands", default="none", help="hand source URI")
-    parser.add_argument("--robot", default="sim",
-                        help="sim (simulated G1 here) or redis://HOST:PORT (publish to a robot)")
-    parser.add_argument("--redis", metavar="URL", default=None,
-                        help="run the sim robot over this Redis instead of the in-process bus")
-    parser.add_argument("--config", metavar="YAML", default=None,
-                        help="teleop config: rate_hz, ramp_s, safety..., keys...")
-    parser.add_argument("--calibration", metavar="FILE", default=None,
-                        help="T-pose calibration: reused when FILE exists, else captured and saved")
-    parser.add_argument("--height", type=operator_height, default=None,
-                        help="operator height (m) for VMC bone lengths without a calibration")
+    parser.add_argument(
+        "--robot",
+        default="sim",
+        help="sim (simulated G1 here) or redis://HOST:PORT (publish to a robot)",
+    )
+    parser.add_argument(
+        "--redis",
+        metavar="URL",
+        default=None,
+        help="run the sim robot over this Redis instead of the in-process bus",
+    )
+    parser.add_argument(
+        "--config",
+        metavar="YAML",
+        default=None,
+        help="teleop config: rate_hz, ramp_s, safety..., keys...",
+    )
+    parser.add_argument(
+        "--calibration",
+        metavar="FILE",
+        default=None,
+        help="T-pose calibration: reused when FILE exists, else captured and saved",
+    )
+    parser.add_argument(
+        "--height",
+        type=operator_height,
+        default=None,
+        help="operator height (m) for VMC bone lengths without a calibration",
+    )
     parser.add_argument("--seconds", type=positive_float, default=None, help="stop after this long")
-    parser.add_argument("--follow", action="store_true",
-                        help="follow at once (default when no keyboard is attached)")
-    parser.add_argument("--robot-mode", choices=("auto", "policy", "kinematic"), default="auto",
-                        help="sim robot: TWIST2 policy physics or the kinematic stand-in (auto: "
-                        "policy when the policy is present or can be fetched and verified)")
+    parser.add_argument(
+        "--follow",
+        action="store_true",
+        help="follow at once (default when no keyboard is attached)",
+    )
+    parser.add_argument(
+        "--robot-mode",
+        choices=("auto", "policy", "kinematic"),
+        default="auto",
+        help="sim robot: TWIST2 policy physics or the kinematic stand-in (auto: "
+        "policy when the policy is present or can be fetched and verified)",
+    )
     parser.add_argument("--no-fetch", action="store_true", help="never download the policy")
-    parser.add_argument("--hand-method", choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
-                        default="auto", help="auto: mlp_pinch (the MLP, plus the pinch closure while "
-                        "the operator pinches) when a trained model is there, else the optimizer")
-    parser.add_argument("--hand-model", action="append", default=[], metavar="SIDE=FILE",
-                        help="trained MLP per side, e.g. --hand-model right=right.safetensors")
-    parser.add_argument("--key-device", metavar="PATH", default=None,
-                        help="evdev device for keys/pedals, e.g. /dev/input/by-id/...-event-kbd")
-    parser.add_argument("--realtime-priority", type=int, default=None, metavar="N",
-                        help="run the session under SCHED_FIFO priority N (Linux, root or "
-                        "CAP_SYS_NICE): low jitter on a busy machine")
+    parser.add_argument(
+        "--hand-method",
+        choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
+        default="auto",
+        help="auto: mlp_pinch (the MLP, plus the pinch closure while "
+        "the operator pinches) when a trained model is there, else the optimizer",
+    )
+    parser.add_argument(
+        "--hand-model",
+        action="append",
+        default=[],
+        metavar="SIDE=FILE",
+        help="trained MLP per side, e.g. --hand-model right=right.safetensors",
+    )
+    parser.add_argument(
+        "--key-device",
+        metavar="PATH",
+        default=None,
+        help="evdev device for keys/pedals, e.g. /dev/input/by-id/...-event-kbd",
+    )
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the session under SCHED_FIFO priority N (Linux, root or "
+        "CAP_SYS_NICE): low jitter on a busy machine",
+    )
     parser.add_argument("--viz", action="store_true", help="serve the live 3D view")
-    parser.add_argument("--viz-port", type=port, default=8765, help="port of the live view (default 8765)")
-    parser.add_argument("--stats", metavar="FILE", default=None, type=output_file(), help="write the JSON summary")
-    parser.add_argument("--json", action="store_true",
-                        help="print the JSON summary even on a terminal (else a short summary)")
+    parser.add_argument(
+        "--viz-port", type=port, default=8765, help="port of the live view (default 8765)"
+    )
+    parser.add_argument(
+        "--stats", metavar="FILE", default=None, type=output_file(), help="write the JSON summary"
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print the JSON summary even on a terminal (else a short summary)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,11 +149,24 @@ def run(args: argparse.Namespace) -> int:
         cfg = cfg.model_copy(update={"loop": load_config(LoopConfig, None, **loop_cfg)})
     keys = cfg.keys.model_copy(update={"device": args.key_device}) if args.key_device else cfg.keys
     options = SessionOptions(
-        body=args.body, hands=args.hands, robot=args.robot, redis_url=args.redis,
-        seconds=args.seconds, robot_mode=args.robot_mode, fetch=not args.no_fetch,
-        hand_method=args.hand_method, hand_models=parse_models(args.hand_model),
-        calibration=args.calibration, height_m=args.height, follow=args.follow, loop=cfg.loop,
-        keys=keys, viz=args.viz, viz_port=args.viz_port, stats_path=args.stats, label="teleop",
+        body=args.body,
+        hands=args.hands,
+        robot=args.robot,
+        redis_url=args.redis,
+        seconds=args.seconds,
+        robot_mode=args.robot_mode,
+        fetch=not args.no_fetch,
+        hand_method=args.hand_method,
+        hand_models=parse_models(args.hand_model),
+        calibration=args.calibration,
+        height_m=args.height,
+        follow=args.follow,
+        loop=cfg.loop,
+        keys=keys,
+        viz=args.viz,
+        viz_port=args.viz_port,
+        stats_path=args.stats,
+        label="teleop",
     )
     summary = run_session(options)
     emit(summary, session_lines(summary), args.json)

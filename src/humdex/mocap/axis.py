@@ -58,45 +58,58 @@ _POS = ("Xposition", "Yposition", "Zposition")
 
 def _side_table(s: str, x: float, chest: str) -> list[tuple[str, str, tuple, tuple | None]]:
     """(name, parent, offset cm, end-site offset or None) of one arm; x = +1 left, -1 right."""
-    rows = [(f"{s}Shoulder", chest, (3 * x, 7 if chest == "Spine3" else 13, 0), None),
-            (f"{s}Arm", f"{s}Shoulder", (14 * x, 0, 0), None),
-            (f"{s}ForeArm", f"{s}Arm", (28 * x, 0, 0), None),
-            (f"{s}Hand", f"{s}ForeArm", (25 * x, 0, 0), None),
-            (f"{s}HandThumb1", f"{s}Hand", (2.5 * x, 0, 3), None),
-            (f"{s}HandThumb2", f"{s}HandThumb1", (3 * x, 0, 2), None),
-            (f"{s}HandThumb3", f"{s}HandThumb2", (3 * x, 0, 0), (2.5 * x, 0, 0))]
+    rows = [
+        (f"{s}Shoulder", chest, (3 * x, 7 if chest == "Spine3" else 13, 0), None),
+        (f"{s}Arm", f"{s}Shoulder", (14 * x, 0, 0), None),
+        (f"{s}ForeArm", f"{s}Arm", (28 * x, 0, 0), None),
+        (f"{s}Hand", f"{s}ForeArm", (25 * x, 0, 0), None),
+        (f"{s}HandThumb1", f"{s}Hand", (2.5 * x, 0, 3), None),
+        (f"{s}HandThumb2", f"{s}HandThumb1", (3 * x, 0, 2), None),
+        (f"{s}HandThumb3", f"{s}HandThumb2", (3 * x, 0, 0), (2.5 * x, 0, 0)),
+    ]
     for finger, z in (("Index", 2.0), ("Middle", 0.5), ("Ring", -1.0), ("Pinky", -2.5)):
-        rows += [(f"{s}InHand{finger}", f"{s}Hand", (3 * x, 0, z), None),
-                 (f"{s}Hand{finger}1", f"{s}InHand{finger}", (6 * x, 0, 0), None),
-                 (f"{s}Hand{finger}2", f"{s}Hand{finger}1", (4 * x, 0, 0), None),
-                 (f"{s}Hand{finger}3", f"{s}Hand{finger}2", (2.5 * x, 0, 0), (2 * x, 0, 0))]
+        rows += [
+            (f"{s}InHand{finger}", f"{s}Hand", (3 * x, 0, z), None),
+            (f"{s}Hand{finger}1", f"{s}InHand{finger}", (6 * x, 0, 0), None),
+            (f"{s}Hand{finger}2", f"{s}Hand{finger}1", (4 * x, 0, 0), None),
+            (f"{s}Hand{finger}3", f"{s}Hand{finger}2", (2.5 * x, 0, 0), (2 * x, 0, 0)),
+        ]
     return rows
 
 
 _LEGS = (
     ("Hips", None, (0, 100, 0), None),
-    ("RightUpLeg", "Hips", (-9, 0, 0), None), ("RightLeg", "RightUpLeg", (0, -43, 0), None),
+    ("RightUpLeg", "Hips", (-9, 0, 0), None),
+    ("RightLeg", "RightUpLeg", (0, -43, 0), None),
     ("RightFoot", "RightLeg", (0, -41, 0), (0, -6, 12)),
-    ("LeftUpLeg", "Hips", (9, 0, 0), None), ("LeftLeg", "LeftUpLeg", (0, -43, 0), None),
+    ("LeftUpLeg", "Hips", (9, 0, 0), None),
+    ("LeftLeg", "LeftUpLeg", (0, -43, 0), None),
     ("LeftFoot", "LeftLeg", (0, -41, 0), (0, -6, 12)),
 )
 #: Axis Neuron's BVH skeleton in broadcast order: (name, parent, offset cm, end site)
 AXIS_NEURON_JOINTS: tuple = (
     *_LEGS,
-    ("Spine", "Hips", (0, 10, 0), None), ("Spine1", "Spine", (0, 10, 0), None),
-    ("Spine2", "Spine1", (0, 10, 0), None), ("Spine3", "Spine2", (0, 8, 0), None),
-    ("Neck", "Spine3", (0, 10, 0), None), ("Head", "Neck", (0, 9, 0), (0, 15, 0)),
-    *_side_table("Right", -1.0, "Spine3"), *_side_table("Left", 1.0, "Spine3"),
+    ("Spine", "Hips", (0, 10, 0), None),
+    ("Spine1", "Spine", (0, 10, 0), None),
+    ("Spine2", "Spine1", (0, 10, 0), None),
+    ("Spine3", "Spine2", (0, 8, 0), None),
+    ("Neck", "Spine3", (0, 10, 0), None),
+    ("Head", "Neck", (0, 9, 0), (0, 15, 0)),
+    *_side_table("Right", -1.0, "Spine3"),
+    *_side_table("Left", 1.0, "Spine3"),
 )
 #: Axis Studio's: the same count, but three spine joints and Neck1 (the arms hang from Spine2),
 #: so the two cannot be told apart by their value count
 AXIS_STUDIO_JOINTS: tuple = (
     *_LEGS,
-    ("Spine", "Hips", (0, 8, 0), None), ("Spine1", "Spine", (0, 18, 0), None),
+    ("Spine", "Hips", (0, 8, 0), None),
+    ("Spine1", "Spine", (0, 18, 0), None),
     ("Spine2", "Spine1", (0, 13, 0), None),
-    ("Neck", "Spine2", (0, 19, 0), None), ("Neck1", "Neck", (0, 4, 0), None),
+    ("Neck", "Spine2", (0, 19, 0), None),
+    ("Neck1", "Neck", (0, 4, 0), None),
     ("Head", "Neck1", (0, 4, 0), (0, 15, 0)),
-    *_side_table("Right", -1.0, "Spine2"), *_side_table("Left", 1.0, "Spine2"),
+    *_side_table("Right", -1.0, "Spine2"),
+    *_side_table("Left", 1.0, "Spine2"),
 )
 assert len(AXIS_NEURON_JOINTS) == len(AXIS_STUDIO_JOINTS) == 59
 #: `?skeleton=` names of the built-in skeletons (approximate offsets, cm, Y-up)
@@ -112,8 +125,17 @@ def builtin_skeleton(displacement: bool, name: str = "axis-neuron") -> Bvh:
     channels = [(_POS + _ROT) if (displacement or i == 0) else _ROT for i in range(len(names))]
     starts = np.concatenate([[0], np.cumsum([len(c) for c in channels])[:-1]]).astype(int)
     ends = [(i, np.array(j[3], dtype=float)) for i, j in enumerate(table) if j[3]]
-    return Bvh(name, names, parents, offsets, channels, starts, 1 / 60,
-               np.zeros((0, int(sum(len(c) for c in channels)))), ends)
+    return Bvh(
+        name,
+        names,
+        parents,
+        offsets,
+        channels,
+        starts,
+        1 / 60,
+        np.zeros((0, int(sum(len(c) for c in channels)))),
+        ends,
+    )
 
 
 def bvh_text(bvh: Bvh, frames: np.ndarray | None = None) -> str:
@@ -133,8 +155,14 @@ def bvh_text(bvh: Bvh, frames: np.ndarray | None = None) -> str:
         for c in children.get(i, []):
             joint(c, depth + 1)
         if i in ends:
-            lines.extend([f"{pad}  End Site", f"{pad}  {{",
-                          f"{pad}    OFFSET " + " ".join(f"{v:g}" for v in ends[i]), f"{pad}  }}"])
+            lines.extend(
+                [
+                    f"{pad}  End Site",
+                    f"{pad}  {{",
+                    f"{pad}    OFFSET " + " ".join(f"{v:g}" for v in ends[i]),
+                    f"{pad}  }}",
+                ]
+            )
         lines.append(pad + "}")
 
     for root in children.get(-1, []):
@@ -218,8 +246,9 @@ class AxisDecoder:
         detected = detect_profile(self.names)
         mapping = detected.resolve(self.names)
         # the profile's names as this skeleton spells them (a "prefix:" namespace, other case)
-        self.profile = Profile(detected.name, {c: (n,) for c, n in mapping.items()},
-                               description=detected.description)
+        self.profile = Profile(
+            detected.name, {c: (n,) for c, n in mapping.items()}, description=detected.description
+        )
         if builtin in BUILTIN_SKELETONS:
             self.scale, self.up = 0.01, "y"
         else:
@@ -233,10 +262,12 @@ class AxisDecoder:
         out = {}
         for side, S in (("left", "Left"), ("right", "Right")):
             names = [f"{S}HandThumb1", f"{S}HandThumb2", f"{S}HandThumb3"]
-            names += [f"{S}Hand{f}{k}" for f in ("Index", "Middle", "Ring", "Pinky") for k in (1, 2, 3)]
+            names += [
+                f"{S}Hand{f}{k}" for f in ("Index", "Middle", "Ring", "Pinky") for k in (1, 2, 3)
+            ]
             rows = [index.get(n.lower()) for n in [f"{S}Hand", *names]]
             if all(r is not None for r in rows):
-                out[side] = (rows[0], [rows[1 + 3 * k:4 + 3 * k] for k in range(5)])
+                out[side] = (rows[0], [rows[1 + 3 * k : 4 + 3 * k] for k in range(5)])
         assert len(FINGERS) == 5
         return out
 
@@ -282,7 +313,9 @@ class AxisDecoder:
     def decode_values(self, values: np.ndarray) -> Decoded:
         layout = next((self.layouts[k] for k, n in self.counts.items() if n == len(values)), None)
         if layout is None:
-            ref = next((self.layouts[k] for k, n in self.counts.items() if n + 6 == len(values)), None)
+            ref = next(
+                (self.layouts[k] for k, n in self.counts.items() if n + 6 == len(values)), None
+            )
             if ref is None:
                 raise StreamError("value count does not match the skeleton")
             layout, values = ref, values[6:]  # a "with reference" stream: drop the reference node
@@ -299,17 +332,32 @@ class AxisDecoder:
         if not self._hand_rows:
             return {}
         ends = dict(bvh.end_sites)
-        tips = sorted({chain[-1] for _, chains in self._hand_rows.values() for chain in chains
-                       if chain[-1] in ends})
+        tips = sorted(
+            {
+                chain[-1]
+                for _, chains in self._hand_rows.values()
+                for chain in chains
+                if chain[-1] in ends
+            }
+        )
         # the End Sites, placed as the skeleton's own kinematics place them, in one conversion
         local = np.array([pos[t] + rot[t] @ ends[t] for t in tips]).reshape(-1, 3)
-        world_tips = dict(zip(tips, to_world(local, np.broadcast_to(np.eye(3), (len(tips), 3, 3)),
-                                             self.scale, self.up)[0], strict=True))
+        world_tips = dict(
+            zip(
+                tips,
+                to_world(local, np.broadcast_to(np.eye(3), (len(tips), 3, 3)), self.scale, self.up)[
+                    0
+                ],
+                strict=True,
+            )
+        )
         out = {}
         for side, (wrist, chains) in self._hand_rows.items():
-            pts = [[world_p[r] for r in chain] + ([world_tips[chain[-1]]]
-                                                  if chain[-1] in world_tips else [])
-                   for chain in chains]
+            pts = [
+                [world_p[r] for r in chain]
+                + ([world_tips[chain[-1]]] if chain[-1] in world_tips else [])
+                for chain in chains
+            ]
             out[side] = mediapipe_hand(world_p[wrist], pts)
         return out
 
@@ -320,12 +368,18 @@ class AxisSource(StreamSource):
 
     name = "axis"
 
-    def __init__(self, host: str = "127.0.0.1", port: int | None = None, udp: bool = False,
-                 skeleton: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int | None = None,
+        udp: bool = False,
+        skeleton: str | Path | None = None,
+    ) -> None:
         super().__init__(host, port or (UDP_PORT if udp else TCP_PORT), tcp=not udp)
         if skeleton and str(skeleton) not in BUILTIN_SKELETONS and not Path(skeleton).is_file():
-            raise ParseError(f"Axis skeleton {skeleton}: not a file, nor one of "
-                             f"{', '.join(BUILTIN_SKELETONS)}")
+            raise ParseError(
+                f"Axis skeleton {skeleton}: not a file, nor one of {', '.join(BUILTIN_SKELETONS)}"
+            )
         self.decoder = AxisDecoder(skeleton)
         self.profile = self.decoder.profile
 
@@ -346,8 +400,8 @@ class AxisSource(StreamSource):
             count = struct.unpack_from("<H", buffer, 6)[0]
             size = HEADER.size + 4 * count
             if count > MAX_VALUES:  # garbage: hand the header on to be counted, skip past it
-                frames.append(buffer[:HEADER.size])
-                buffer = buffer[HEADER.size:]
+                frames.append(buffer[: HEADER.size])
+                buffer = buffer[HEADER.size :]
                 continue
             if len(buffer) < size:
                 break
@@ -358,15 +412,35 @@ class AxisSource(StreamSource):
 
 # --- encoding (the replay tool and the tests) ------------------------------------------------
 
+
 def encode_text(values, avatar: int = 0, name: str = "Avatar00") -> bytes:
     return (f"{avatar} {name} " + " ".join(f"{v:.4f}" for v in values) + " ||\n").encode()
 
 
-def encode_binary(values, frame_index: int = 0, displacement: bool = False,
-                  reference: bool = False, avatar: int = 0, name: str = "Avatar00") -> bytes:
+def encode_binary(
+    values,
+    frame_index: int = 0,
+    displacement: bool = False,
+    reference: bool = False,
+    avatar: int = 0,
+    name: str = "Avatar00",
+) -> bytes:
     values = np.asarray(values, dtype="<f4")
-    head = HEADER.pack(TOKEN1, 0, 0, 0, 1, len(values), int(displacement), int(reference),
-                       avatar, name.encode()[:32], frame_index & 0xFFFFFFFF, b"\0" * 12, TOKEN2)
+    head = HEADER.pack(
+        TOKEN1,
+        0,
+        0,
+        0,
+        1,
+        len(values),
+        int(displacement),
+        int(reference),
+        avatar,
+        name.encode()[:32],
+        frame_index & 0xFFFFFFFF,
+        b"\0" * 12,
+        TOKEN2,
+    )
     return head + values.tobytes()
 
 

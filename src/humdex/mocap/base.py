@@ -122,8 +122,9 @@ class MocapSource:
         with self._lock:
             return self._sample
 
-    def _deliver(self, value: Any, receive_time: float | None = None,
-                 validated: bool = False) -> bool:
+    def _deliver(
+        self, value: Any, receive_time: float | None = None, validated: bool = False
+    ) -> bool:
         """Store a new sample unless it holds a non-finite number (then count and drop it);
         `validated`: the source already checked every number (skip the check)."""
         now = time.monotonic() if receive_time is None else receive_time

@@ -113,13 +113,17 @@ class Skeleton:
     def from_height(cls, height_m: float = DEFAULT_HEIGHT_M) -> Skeleton:
         return cls(rest_offsets_from_height(height_m))
 
-    def fk(self, local_quats: np.ndarray, root_position: np.ndarray, timestamp: float = 0.0
-           ) -> HumanFrame:
+    def fk(
+        self, local_quats: np.ndarray, root_position: np.ndarray, timestamp: float = 0.0
+    ) -> HumanFrame:
         """Global HumanFrame from (J, 4) local rotations (each relative to its parent's frame,
         identity = T-pose) and the root (pelvis) world position."""
         # plain floats: per-joint NumPy calls on 4-vectors cost more than the arithmetic
-        lq = local_quats if isinstance(local_quats, list) else np.asarray(
-            local_quats, dtype=float).tolist()
+        lq = (
+            local_quats
+            if isinstance(local_quats, list)
+            else np.asarray(local_quats, dtype=float).tolist()
+        )
         off = self._offsets_list
         quats: list = [None] * len(_ORDER)
         positions: list = [None] * len(_ORDER)
@@ -132,4 +136,6 @@ class Skeleton:
                 r = quat_rotate_scalar(quats[p], off[i])
                 pp = positions[p]
                 positions[i] = [pp[0] + r[0], pp[1] + r[1], pp[2] + r[2]]
-        return HumanFrame(timestamp, np.array(positions), np.array(quats), np.ones(len(_ORDER), dtype=bool))
+        return HumanFrame(
+            timestamp, np.array(positions), np.array(quats), np.ones(len(_ORDER), dtype=bool)
+        )

@@ -111,8 +111,12 @@ class Bvh:
         return out
 
     def forward_kinematics(
-        self, frames: slice | np.ndarray | None = None, *, units: str | float = "auto",
-        up: str = "auto", zero_rotation: bool = False,
+        self,
+        frames: slice | np.ndarray | None = None,
+        *,
+        units: str | float = "auto",
+        up: str = "auto",
+        zero_rotation: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Global joint positions (T, J, 3) and orientations (T, J, 4, wxyz) in humdex's world.
 
@@ -149,8 +153,17 @@ class Bvh:
         return pos, rot
 
     def _subset(self, frames: slice | np.ndarray) -> Bvh:
-        return Bvh(self.path, self.names, self.parents, self.offsets, self.channels,
-                   self.channel_start, self.frame_time, self.motion[frames], self.end_sites)
+        return Bvh(
+            self.path,
+            self.names,
+            self.parents,
+            self.offsets,
+            self.channels,
+            self.channel_start,
+            self.frame_time,
+            self.motion[frames],
+            self.end_sites,
+        )
 
 
 def to_world(positions: np.ndarray, rotations: np.ndarray, scale: float, up: str):
@@ -218,18 +231,29 @@ class _Parser:
         num_frames = self._header_value("Frames:", int)
         frame_time = self._header_value("Frame Time:", float)
         if not MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S:  # NaN fails too
-            raise src.error(src.i, f"expected a Frame Time in seconds from {MIN_FRAME_TIME_S:g} to "
-                                   f"{MAX_FRAME_TIME_S:g} (1/fps), got {frame_time}")
+            raise src.error(
+                src.i,
+                f"expected a Frame Time in seconds from {MIN_FRAME_TIME_S:g} to "
+                f"{MAX_FRAME_TIME_S:g} (1/fps), got {frame_time}",
+            )
         counts = [len(c) for c in self.channels]
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
         motion = self._motion(num_frames, int(sum(counts)))
-        return Bvh(self.path, self.names, np.array(self.parents, dtype=int),
-                   np.array(self.offsets, dtype=float).reshape(-1, 3), self.channels, starts,
-                   frame_time, motion, self.end_sites)
+        return Bvh(
+            self.path,
+            self.names,
+            np.array(self.parents, dtype=int),
+            np.array(self.offsets, dtype=float).reshape(-1, 3),
+            self.channels,
+            starts,
+            frame_time,
+            motion,
+            self.end_sites,
+        )
 
     def _name(self, lineno: int, text: str, keyword: str) -> tuple[str, bool]:
         """The joint name after ROOT/JOINT (may contain spaces or ':'); True if '{' follows on the line."""
-        rest = text[len(keyword):].strip()
+        rest = text[len(keyword) :].strip()
         brace = rest.endswith("{")
         if brace:
             rest = rest[:-1].strip()
@@ -258,8 +282,11 @@ class _Parser:
         if not np.isfinite(values).all():
             raise self.src.error(lineno, "expected finite numbers after OFFSET")
         if np.abs(values).max() > MAX_ABS_VALUE:
-            raise self.src.error(lineno, f"expected OFFSET values within ±{MAX_ABS_VALUE:g} "
-                                         f"(file units), got {np.abs(values).max():g}")
+            raise self.src.error(
+                lineno,
+                f"expected OFFSET values within ±{MAX_ABS_VALUE:g} "
+                f"(file units), got {np.abs(values).max():g}",
+            )
         return values
 
     def _channels(self, lineno: int, tokens: list[str]) -> tuple[str, ...]:
@@ -286,8 +313,11 @@ class _Parser:
     def _joint(self, lineno: int, text: str, parent: int, depth: int = 0) -> None:
         keyword = text.split()[0]
         if depth > MAX_JOINT_DEPTH:
-            raise self.src.error(lineno, f"expected at most {MAX_JOINT_DEPTH} nested JOINT levels "
-                                         "(a human skeleton has a few dozen)")
+            raise self.src.error(
+                lineno,
+                f"expected at most {MAX_JOINT_DEPTH} nested JOINT levels "
+                "(a human skeleton has a few dozen)",
+            )
         name, brace = self._name(lineno, text, keyword)
         self._open(brace, f"{keyword} name")
         index = len(self.names)
@@ -296,7 +326,9 @@ class _Parser:
         self.offsets.append(self._offset(f"joint {name!r}"))
         self.channels.append(())
         while True:
-            lineno, tokens, text = self.src.next(f"CHANNELS, JOINT, End Site or '}}' in joint {name!r}")
+            lineno, tokens, text = self.src.next(
+                f"CHANNELS, JOINT, End Site or '}}' in joint {name!r}"
+            )
             head = tokens[0]
             if head == "CHANNELS":
                 if self.channels[index]:
@@ -310,7 +342,8 @@ class _Parser:
                 return
             else:
                 raise self.src.error(
-                    lineno, f"expected CHANNELS, JOINT, End Site or '}}' in joint {name!r}, got {head!r}"
+                    lineno,
+                    f"expected CHANNELS, JOINT, End Site or '}}' in joint {name!r}, got {head!r}",
                 )
 
     def _end_site(self, lineno: int, tokens: list[str], parent: int) -> None:
@@ -328,25 +361,34 @@ class _Parser:
         lineno, _tokens, text = self.src.next(f"'{label}'")
         if not text.startswith(label):
             raise self.src.error(lineno, f"expected '{label}', got {text[:30]!r}")
-        value = text[len(label):].strip()
+        value = text[len(label) :].strip()
         try:
             return kind(value)
         except ValueError:
             what = "an integer" if kind is int else "a number"
-            raise self.src.error(lineno, f"expected {what} after '{label}', got {value!r}") from None
+            raise self.src.error(
+                lineno, f"expected {what} after '{label}', got {value!r}"
+            ) from None
 
     def _motion(self, num_frames: int, num_channels: int) -> np.ndarray:
         """Frame lines as a (T, C) array; the fast path converts all values in one call."""
         src = self.src
         first = src.i  # index of the first line after 'Frame Time'
-        rows = [(n, line) for n, line in enumerate(src.lines[first:], start=first + 1) if line.strip()]
+        rows = [
+            (n, line) for n, line in enumerate(src.lines[first:], start=first + 1) if line.strip()
+        ]
         if len(rows) < num_frames:
             last = rows[-1][0] if rows else first
-            raise src.error(last, f"truncated MOTION data: expected {num_frames} frames as "
-                                  f"'Frames:' says, got {len(rows)}")
+            raise src.error(
+                last,
+                f"truncated MOTION data: expected {num_frames} frames as "
+                f"'Frames:' says, got {len(rows)}",
+            )
         if len(rows) > num_frames:
-            raise src.error(rows[num_frames][0], f"expected {num_frames} frames as 'Frames:' says, "
-                                                 f"found {len(rows)} frame lines")
+            raise src.error(
+                rows[num_frames][0],
+                f"expected {num_frames} frames as 'Frames:' says, found {len(rows)} frame lines",
+            )
         if num_frames == 0:
             return np.zeros((0, num_channels))
         tokens = [line.split() for _, line in rows]
@@ -354,10 +396,15 @@ class _Parser:
         bad = np.flatnonzero(lengths != num_channels)
         if bad.size:
             n = int(bad[0])
-            raise src.error(rows[n][0], f"expected {num_channels} values on frame {n + 1}, got {lengths[n]}")
+            raise src.error(
+                rows[n][0], f"expected {num_channels} values on frame {n + 1}, got {lengths[n]}"
+            )
         try:
-            motion = np.fromiter(map(float, itertools.chain.from_iterable(tokens)), dtype=float,
-                                 count=num_frames * num_channels)
+            motion = np.fromiter(
+                map(float, itertools.chain.from_iterable(tokens)),
+                dtype=float,
+                count=num_frames * num_channels,
+            )
         except ValueError:
             for (lineno, _), line_tokens in zip(rows, tokens, strict=True):
                 for tok in line_tokens:
@@ -373,8 +420,11 @@ class _Parser:
         huge = np.abs(motion) > MAX_ABS_VALUE
         if huge.any():
             r, c = (int(v[0]) for v in np.nonzero(huge))
-            raise src.error(rows[r][0], f"expected channel values within ±{MAX_ABS_VALUE:g} "
-                                        f"(file units; degrees for rotations), got {motion[r, c]:g}")
+            raise src.error(
+                rows[r][0],
+                f"expected channel values within ±{MAX_ABS_VALUE:g} "
+                f"(file units; degrees for rotations), got {motion[r, c]:g}",
+            )
         return motion
 
 
@@ -459,7 +509,9 @@ def resolve_units(units: str | float, bvh: Bvh) -> float:
     if key in ("in", "inches"):
         key = "inch"
     if key not in UNIT_SCALES:
-        raise ParseError(f"unknown units {units!r}: expected auto, {', '.join(UNIT_SCALES)} or a number")
+        raise ParseError(
+            f"unknown units {units!r}: expected auto, {', '.join(UNIT_SCALES)} or a number"
+        )
     return UNIT_SCALES[key]
 
 
@@ -481,7 +533,9 @@ def resolve_up(up: str, bvh: Bvh, mapping: dict[str, str] | None = None) -> str:
 
 
 def load_bvh_motion(
-    path: str | Path, profile: str | Path | Profile = "auto", units: str | float = "auto",
+    path: str | Path,
+    profile: str | Path | Profile = "auto",
+    units: str | float = "auto",
     up: str = "auto",
 ) -> HumanMotion:
     """A BVH file as a HumanMotion of the canonical joints, Z-up metres, timestamps from Frame Time.
@@ -495,14 +549,18 @@ def load_bvh_motion(
     if isinstance(profile, Profile):
         chosen = resolve_profile(bvh.names, profile)
     else:
-        chosen = resolve_profile(bvh.names, None if str(profile) == "auto" else load_profile(profile))
+        chosen = resolve_profile(
+            bvh.names, None if str(profile) == "auto" else load_profile(profile)
+        )
     mapping = chosen.resolve(bvh.names)
     up_axis = resolve_up(up, bvh, mapping)
     scale = resolve_units(units, bvh)
     rows = np.array([bvh.index(mapping[j]) if j in mapping else -1 for j in CANONICAL_JOINTS])
     present = rows >= 0
     out_pos, out_quat = _canonical_pose(bvh.global_transforms(), rows, scale, up_axis)
-    rest_p, rest_q = _canonical_pose(bvh.global_transforms(zero_rotation=True), rows, scale, up_axis)
+    rest_p, rest_q = _canonical_pose(
+        bvh.global_transforms(zero_rotation=True), rows, scale, up_axis
+    )
     motion = HumanMotion(
         timestamps=np.arange(bvh.num_frames) * bvh.frame_time,
         positions=out_pos,
@@ -514,14 +572,17 @@ def load_bvh_motion(
     return motion
 
 
-def _canonical_pose(transforms: tuple[np.ndarray, np.ndarray], rows: np.ndarray, scale: float,
-                    up: str) -> tuple[np.ndarray, np.ndarray]:
+def _canonical_pose(
+    transforms: tuple[np.ndarray, np.ndarray], rows: np.ndarray, scale: float, up: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Canonical-joint arrays (T, J, 3), (T, J, 4) from file-frame transforms; NaN where absent."""
     pos, rot = transforms
     present = rows >= 0
     out_p = np.full((pos.shape[0], len(rows), 3), np.nan)
     out_q = np.full((pos.shape[0], len(rows), 4), np.nan)
-    out_p[:, present], out_q[:, present] = to_world(pos[:, rows[present]], rot[:, rows[present]], scale, up)
+    out_p[:, present], out_q[:, present] = to_world(
+        pos[:, rows[present]], rot[:, rows[present]], scale, up
+    )
     return out_p, out_q
 
 

@@ -96,7 +96,9 @@ class GloveChannel:
         m = self.model
         if self.t_last is not None and t > self.t_last and m.drift_tau_s > 0:
             a = np.exp(-(t - self.t_last) / m.drift_tau_s)
-            self.drift = a * self.drift + np.sqrt(1 - a * a) * self.rng.normal(0.0, m.drift_m, (5, 3))
+            self.drift = a * self.drift + np.sqrt(1 - a * a) * self.rng.normal(
+                0.0, m.drift_m, (5, 3)
+            )
         self.t_last = t if self.t_last is None else max(t, self.t_last)
         return self.bias + self.drift + self.rng.normal(0.0, m.jitter_m, (5, 3))
 
@@ -108,8 +110,6 @@ class GloveChannel:
         for f, chain in enumerate(CHAINS):
             out[list(chain)] += w[list(chain), None] * err[f]
         return out
-
-
 
 
 def _segment_hits_sphere(a: np.ndarray, b: np.ndarray, c: np.ndarray, r: float) -> bool:
@@ -134,7 +134,9 @@ def occluded_tips(points: np.ndarray, view: HandView, side: str) -> np.ndarray:
         if sa * sb < 0:  # the segment crosses the palm plane: inside the disc?
             x = p + (eye - p) * (sa / (sa - sb))
             out[k] = np.linalg.norm(x - centre) < PALM_RADIUS_M
-        out[k] |= any(_segment_hits_sphere(p, eye, np.asarray(c, float), r) for c, r in view.occluders)
+        out[k] |= any(
+            _segment_hits_sphere(p, eye, np.asarray(c, float), r) for c, r in view.occluders
+        )
     return out
 
 
@@ -169,7 +171,9 @@ class VisionChannel:
     #: counters of what the channel did (frames seen, frozen, lost)
     counts: dict = field(default_factory=lambda: {"frames": 0, "frozen": 0, "lost": 0})
 
-    def __call__(self, points: np.ndarray, t: float, view: HandView | None = None) -> np.ndarray | None:
+    def __call__(
+        self, points: np.ndarray, t: float, view: HandView | None = None
+    ) -> np.ndarray | None:
         m = self.model
         points = np.asarray(points, dtype=float)
         self.counts["frames"] += 1
@@ -180,7 +184,10 @@ class VisionChannel:
         if t < self.loss_until:
             self.counts["lost"] += 1
             return None
-        hidden = view is not None and int(occluded_tips(points, view, self.side).sum()) >= m.occluded_tips_lost
+        hidden = (
+            view is not None
+            and int(occluded_tips(points, view, self.side).sum()) >= m.occluded_tips_lost
+        )
         if hidden:
             if self.occluded_since is None:
                 self.occluded_since = t

@@ -51,8 +51,13 @@ class ManusSource(SocketReceiverSource):
     kind = "hands"
     name = "manus"
 
-    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 serials: Mapping[str, str] | None = None, connect: bool = False) -> None:
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        serials: Mapping[str, str] | None = None,
+        connect: bool = False,
+    ) -> None:
         """`serials` maps glove serial -> "left"/"right"; `connect` connects the PULL socket to a
         bridge that binds, instead of binding it here (the default)."""
         super().__init__()
@@ -73,7 +78,9 @@ class ManusSource(SocketReceiverSource):
             if not free:
                 return None
             side = self.serials[serial] = free[0]
-            log.warning("manus: glove %s taken as the %s hand (set serials to choose)", serial, side)
+            log.warning(
+                "manus: glove %s taken as the %s hand (set serials to choose)", serial, side
+            )
         return side
 
     def handle_message(self, payload: bytes, receive_time: float | None = None) -> bool:

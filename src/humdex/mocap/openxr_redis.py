@@ -46,8 +46,13 @@ class OpenXRRedisSource(MocapSource):
     kind = "hands"
     name = "openxr-redis"
 
-    def __init__(self, url: str = "redis://127.0.0.1:6379/0", robot: str = keys.ROBOT_KEY,
-                 rate_hz: float = 100.0, sides: tuple[str, ...] = ("left", "right")) -> None:
+    def __init__(
+        self,
+        url: str = "redis://127.0.0.1:6379/0",
+        robot: str = keys.ROBOT_KEY,
+        rate_hz: float = 100.0,
+        sides: tuple[str, ...] = ("left", "right"),
+    ) -> None:
         super().__init__()
         from humdex.bus.redis_bus import parse_redis_url
 
@@ -93,9 +98,15 @@ class OpenXRRedisSource(MocapSource):
         import redis
 
         p = self._params
-        self._client = redis.Redis(host=p["host"], port=p["port"], db=p["db"],
-                                   password=p["password"], username=p["username"],
-                                   socket_timeout=0.05, socket_connect_timeout=0.05)
+        self._client = redis.Redis(
+            host=p["host"],
+            port=p["port"],
+            db=p["db"],
+            password=p["password"],
+            username=p["username"],
+            socket_timeout=0.05,
+            socket_connect_timeout=0.05,
+        )
         try:
             self._client.ping()
         except redis.RedisError as exc:

@@ -34,8 +34,9 @@ class _Paced(MocapSource):
         self._thread: PacedThread | None = None
         self._t0 = 0.0
         self._next = 0
-        self._span = float(self.times[-1] + (np.median(np.diff(self.times)) if len(self.times) > 1
-                                              else 0.0))
+        self._span = float(
+            self.times[-1] + (np.median(np.diff(self.times)) if len(self.times) > 1 else 0.0)
+        )
 
     def _item(self, i: int, now: float):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -72,8 +73,13 @@ class BvhReplay(_Paced):
     kind = "body"
     name = "bvh"
 
-    def __init__(self, path: str | Path | None = None, loop: bool = False,
-                 motion: HumanMotion | None = None, profile: str = "auto") -> None:
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        loop: bool = False,
+        motion: HumanMotion | None = None,
+        profile: str = "auto",
+    ) -> None:
         if motion is None:
             from humdex.mocap.bvh import load_bvh_motion
 
@@ -100,9 +106,15 @@ class KeypointReplay(_Paced):
     kind = "hands"
     name = "keypoints"
 
-    def __init__(self, path: str | Path | None = None, rate_hz: float = 30.0,
-                 format: str = "mediapipe21", side: str = "right", loop: bool = True,
-                 points: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        rate_hz: float = 30.0,
+        format: str = "mediapipe21",
+        side: str = "right",
+        loop: bool = True,
+        points: np.ndarray | None = None,
+    ) -> None:
         if format not in HAND_FORMATS:
             raise ParseError(f"unknown hand format {format!r}; one of {', '.join(HAND_FORMATS)}")
         if points is None:
@@ -110,7 +122,9 @@ class KeypointReplay(_Paced):
 
             points = read_npy(path, "hand keypoints")
         if not isinstance(points, np.ndarray) or not np.issubdtype(points.dtype, np.number):
-            raise ParseError(f"hand keypoints must be a numeric (T, N, 3) array, got {type(points).__name__}")
+            raise ParseError(
+                f"hand keypoints must be a numeric (T, N, 3) array, got {type(points).__name__}"
+            )
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ParseError(f"keypoint replay rate must be a positive number of Hz, got {rate_hz}")
         points = np.asarray(points, dtype=float)
@@ -121,13 +135,17 @@ class KeypointReplay(_Paced):
         elif points.ndim == 4 and points.shape[1] == 2:
             self.sides = ("left", "right")
         else:
-            raise ParseError(f"hand keypoints must be (T, N, 3) or (T, 2, N, 3), got {points.shape}")
+            raise ParseError(
+                f"hand keypoints must be (T, N, 3) or (T, 2, N, 3), got {points.shape}"
+            )
         if points.shape[-1] != 3 or len(points) == 0:
             raise ParseError(f"hand keypoints must end in 3 coordinates, got {points.shape}")
         n = FORMAT_SIZES[format]
         if points.shape[-2] != n:  # caught here, once, not as a warning on every tick
-            raise ParseError(f"{format} keypoints have {n} points per hand, the file has "
-                             f"{points.shape[-2]} (shape {shape}); check ?format=")
+            raise ParseError(
+                f"{format} keypoints have {n} points per hand, the file has "
+                f"{points.shape[-2]} (shape {shape}); check ?format="
+            )
         from humdex.retarget.hand.keypoints import check_metres, fingertips_in_wrist
 
         for k, s in enumerate(self.sides):  # millimetres from a glove SDK: refused, not retargeted
@@ -138,5 +156,7 @@ class KeypointReplay(_Paced):
         super().__init__(np.arange(len(points)) / rate_hz, loop)
 
     def _item(self, i: int, now: float) -> dict[str, HandKeypoints]:
-        return {s: HandKeypoints(now, s, self.format, self.points[i, k])
-                for k, s in enumerate(self.sides)}
+        return {
+            s: HandKeypoints(now, s, self.format, self.points[i, k])
+            for k, s in enumerate(self.sides)
+        }

@@ -41,24 +41,57 @@ MAX_JSON_BYTES = 1 << 20
 _SIDES = (("left", "left"), ("right", "right"))
 ROKOKO_PROFILE = Profile(  # v3 names first; the Unity-style leg names some plugins use after
     "rokoko",
-    {"pelvis": ("hip",), "spine": ("spine",), "chest": ("chest",), "neck": ("neck",),
-     "head": ("head",),
-     **{f"{s}_{j}": tuple(f"{s}{seg}" for seg in segs) for s, _ in _SIDES
-        for j, segs in (("shoulder", ("UpperArm",)), ("elbow", ("LowerArm",)), ("wrist", ("Hand",)),
-                        ("hip", ("UpLeg", "UpperLeg")), ("knee", ("Leg", "LowerLeg")),
-                        ("ankle", ("Foot",)), ("toe", ("Toe",)))}},
+    {
+        "pelvis": ("hip",),
+        "spine": ("spine",),
+        "chest": ("chest",),
+        "neck": ("neck",),
+        "head": ("head",),
+        **{
+            f"{s}_{j}": tuple(f"{s}{seg}" for seg in segs)
+            for s, _ in _SIDES
+            for j, segs in (
+                ("shoulder", ("UpperArm",)),
+                ("elbow", ("LowerArm",)),
+                ("wrist", ("Hand",)),
+                ("hip", ("UpLeg", "UpperLeg")),
+                ("knee", ("Leg", "LowerLeg")),
+                ("ankle", ("Foot",)),
+                ("toe", ("Toe",)),
+            )
+        },
+    },
     description="Rokoko Studio live JSON (hip, spine, chest, leftUpperArm, leftUpLeg, leftLeg)",
 )
-_FINGER_NAMES = {"thumb": "Thumb", "index": "Index", "middle": "Middle", "ring": "Ring",
-                 "little": "Little"}
+_FINGER_NAMES = {
+    "thumb": "Thumb",
+    "index": "Index",
+    "middle": "Middle",
+    "ring": "Ring",
+    "little": "Little",
+}
 _PHALANGES = ("Proximal", "Medial", "Distal", "Tip")
 _FROM_CANONICAL = {
-    "hip": ("pelvis", "pelvis", 0.0), "spine": ("spine", "spine", 0.0),
-    "chest": ("chest", "chest", 0.0), "neck": ("neck", "neck", 0.0), "head": ("head", "head", 0.0),
-    **{f"{s}{seg}": (f"{s}_{j}", f"{s}_{j}", 0.0) for s, _ in _SIDES
-       for j, seg in (("shoulder", "UpperArm"), ("elbow", "LowerArm"), ("wrist", "Hand"),
-                      ("hip", "UpLeg"), ("knee", "Leg"), ("ankle", "Foot"), ("toe", "Toe"))},
-    "leftShoulder": ("chest", "left_shoulder", 0.3), "rightShoulder": ("chest", "right_shoulder", 0.3),
+    "hip": ("pelvis", "pelvis", 0.0),
+    "spine": ("spine", "spine", 0.0),
+    "chest": ("chest", "chest", 0.0),
+    "neck": ("neck", "neck", 0.0),
+    "head": ("head", "head", 0.0),
+    **{
+        f"{s}{seg}": (f"{s}_{j}", f"{s}_{j}", 0.0)
+        for s, _ in _SIDES
+        for j, seg in (
+            ("shoulder", "UpperArm"),
+            ("elbow", "LowerArm"),
+            ("wrist", "Hand"),
+            ("hip", "UpLeg"),
+            ("knee", "Leg"),
+            ("ankle", "Foot"),
+            ("toe", "Toe"),
+        )
+    },
+    "leftShoulder": ("chest", "left_shoulder", 0.3),
+    "rightShoulder": ("chest", "right_shoulder", 0.3),
 }
 
 
@@ -125,8 +158,11 @@ class RokokoDecoder:
         if not isinstance(body, dict):
             raise StreamError("actor without body")
         wanted = {n for names in ROKOKO_PROFILE.joints.values() for n in names}
-        segments = {name: tuple(np.asarray(v, float) for v in _joint(body[name]))
-                    for name in wanted if name in body}
+        segments = {
+            name: tuple(np.asarray(v, float) for v in _joint(body[name]))
+            for name in wanted
+            if name in body
+        }
         try:
             return Decoded(segments, self._hands(body))
         except StreamError as exc:  # a glove fault drops the hands, not the body
@@ -140,7 +176,7 @@ class RokokoDecoder:
             if f"{prefix}Hand" not in body or not all(n in body for n in names):
                 continue
             pts = [_joint(body[n])[0] for n in names]
-            chains = [pts[4 * k:4 * k + 4] for k in range(5)]
+            chains = [pts[4 * k : 4 * k + 4] for k in range(5)]
             out[side] = mediapipe_hand(_joint(body[f"{prefix}Hand"])[0], chains)
         return out
 
@@ -151,8 +187,9 @@ class RokokoSource(StreamSource):
     name = "rokoko"
     profile = ROKOKO_PROFILE
 
-    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 actor: str | None = None) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, actor: str | None = None
+    ) -> None:
         super().__init__(host, port)
         self.decoder = RokokoDecoder(actor)
 
@@ -162,22 +199,33 @@ class RokokoSource(StreamSource):
 
 # --- encoding (the replay tool and the tests) ------------------------------------------------
 
+
 def _ours_to_unity(pos, quat) -> dict:
     a, b, c = (float(v) for v in pos)
     w, qx, qy, qz = (float(v) for v in quat)
-    return {"position": {"x": -b, "y": c, "z": a},
-            "rotation": {"x": qy, "y": -qz, "z": -qx, "w": w}}
+    return {
+        "position": {"x": -b, "y": c, "z": a},
+        "rotation": {"x": qy, "y": -qz, "z": -qx, "w": w},
+    }
 
 
-def encode_scene(joints: dict[str, tuple], timestamp: float = 0.0, actor: str = "Actor",
-                 fps: int = 60) -> bytes:
+def encode_scene(
+    joints: dict[str, tuple], timestamp: float = 0.0, actor: str = "Actor", fps: int = 60
+) -> bytes:
     """A JSON v3 datagram of one actor, joints given as name -> (position, wxyz) in humdex's
     frame (converted to Unity's)."""
     body = {name: _ours_to_unity(*pose) for name, pose in joints.items()}
     gloves = any(name.endswith("Tip") for name in joints)
-    doc = {"version": 3, "fps": fps,
-           "scene": {"timestamp": timestamp, "actors": [
-               {"name": actor, "meta": {"hasBody": True, "hasGloves": gloves}, "body": body}]}}
+    doc = {
+        "version": 3,
+        "fps": fps,
+        "scene": {
+            "timestamp": timestamp,
+            "actors": [
+                {"name": actor, "meta": {"hasBody": True, "hasGloves": gloves}, "body": body}
+            ],
+        },
+    }
     return json.dumps(doc, separators=(",", ":")).encode()
 
 
@@ -187,13 +235,16 @@ def finger_joints(hands: dict[str, np.ndarray]) -> dict[str, tuple]:
     for side, points in hands.items():
         for f, finger in enumerate(FINGERS):
             for k, part in enumerate(_PHALANGES):
-                out[f"{side}{_FINGER_NAMES[finger]}{part}"] = (points[1 + 4 * f + k],
-                                                              (1.0, 0.0, 0.0, 0.0))
+                out[f"{side}{_FINGER_NAMES[finger]}{part}"] = (
+                    points[1 + 4 * f + k],
+                    (1.0, 0.0, 0.0, 0.0),
+                )
     return out
 
 
-def encode_frame(frame: HumanFrame, sample: int,
-                 hands: dict[str, np.ndarray] | None = None) -> list[bytes]:
+def encode_frame(
+    frame: HumanFrame, sample: int, hands: dict[str, np.ndarray] | None = None
+) -> list[bytes]:
     """Replay: one canonical frame (and optionally mediapipe21 hands) as a Rokoko datagram."""
     joints = vendor_segments(frame, _FROM_CANONICAL)
     if hands:

@@ -82,9 +82,7 @@ def _sided(template: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
             out[canonical] = candidates
             continue
         for side, word, letter in (("left", "Left", "L"), ("right", "Right", "R")):
-            out[canonical.format(side=side)] = tuple(
-                c.format(S=word, s=letter) for c in candidates
-            )
+            out[canonical.format(side=side)] = tuple(c.format(S=word, s=letter) for c in candidates)
     return out
 
 
@@ -96,20 +94,24 @@ def _ordered(joints: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
 # hip centre; the clavicles hang from Spine1.
 CMU = Profile(
     "cmu",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("LowerBack",),
-        "chest": ("Spine1",),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}ToeBase",),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("LowerBack",),
+                "chest": ("Spine1",),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Arm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpLeg",),
+                "{side}_knee": ("{S}Leg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}ToeBase",),
+            }
+        )
+    ),
     signature=("LHipJoint", "RHipJoint", "LowerBack", "Neck1", "LFingers", "RThumb"),
     description="CMU motion capture database (LowerBack, LeftUpLeg, LeftArm, LeftForeArm, LeftHand)",
 )
@@ -117,20 +119,24 @@ CMU = Profile(
 # LAFAN1 (Ubisoft La Forge): Hips, Spine, Spine1, Spine2, Neck, Head; LeftToe.
 LAFAN1 = Profile(
     "lafan1",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("Spine2", "Spine1", "Spine"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}Toe", "{S}ToeBase"),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("Spine2", "Spine1", "Spine"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Arm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpLeg",),
+                "{side}_knee": ("{S}Leg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}Toe", "{S}ToeBase"),
+            }
+        )
+    ),
     signature=("LeftToe", "RightToe"),
     description="LAFAN1-style (Hips, Spine..Spine2, LeftUpLeg, LeftLeg, LeftFoot, LeftToe, LeftArm)",
 )
@@ -138,20 +144,24 @@ LAFAN1 = Profile(
 # Mixamo: every name carries a namespace ("mixamorig:"); Spine, Spine1, Spine2; HeadTop_End.
 MIXAMO = Profile(
     "mixamo",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("Spine2", "Spine1", "Spine"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}ToeBase", "{S}Toe"),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("Spine2", "Spine1", "Spine"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Arm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpLeg",),
+                "{side}_knee": ("{S}Leg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}ToeBase", "{S}Toe"),
+            }
+        )
+    ),
     signature=("HeadTop_End", "LeftHandIndex1", "RightHandIndex1", "LeftToe_End", "LeftToeBase"),
     description="Mixamo (mixamorig:Hips, mixamorig:LeftArm...; any 'prefix:' namespace)",
 )
@@ -162,20 +172,24 @@ MIXAMO = Profile(
 # LAFAN-like ones (LeftUpLeg, LeftLeg, LeftArm, LeftForeArm, Neck1); both are accepted.
 VDMOCAP = Profile(
     "vdmocap",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("Spine3", "Spine2"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}UpperArm", "{S}Arm"),
-        "{side}_elbow": ("{S}LowerArm", "{S}ForeArm"),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpperLeg", "{S}UpLeg"),
-        "{side}_knee": ("{S}LowerLeg", "{S}Leg"),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}Toe", "{S}ToeBase"),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("Spine3", "Spine2"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}UpperArm", "{S}Arm"),
+                "{side}_elbow": ("{S}LowerArm", "{S}ForeArm"),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpperLeg", "{S}UpLeg"),
+                "{side}_knee": ("{S}LowerLeg", "{S}Leg"),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}Toe", "{S}ToeBase"),
+            }
+        )
+    ),
     signature=("Spine3", "Neck1", "Spine2", "Spine1"),
     description="VDMocap 23-node body (Hips, Spine..Spine3, Neck, Head, LeftShoulder, LeftUpperArm or LeftArm)",
 )
@@ -183,20 +197,24 @@ VDMOCAP = Profile(
 # Bandai-Namco Research Motion dataset: joint_Root (world placement) above Hips; side suffix _L/_R.
 BANDAI = Profile(
     "bandai",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("Chest",),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("UpperArm_{s}",),
-        "{side}_elbow": ("LowerArm_{s}",),
-        "{side}_wrist": ("Hand_{s}",),
-        "{side}_hip": ("UpperLeg_{s}",),
-        "{side}_knee": ("LowerLeg_{s}",),
-        "{side}_ankle": ("Foot_{s}",),
-        "{side}_toe": ("Toes_{s}",),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("Chest",),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("UpperArm_{s}",),
+                "{side}_elbow": ("LowerArm_{s}",),
+                "{side}_wrist": ("Hand_{s}",),
+                "{side}_hip": ("UpperLeg_{s}",),
+                "{side}_knee": ("LowerLeg_{s}",),
+                "{side}_ankle": ("Foot_{s}",),
+                "{side}_toe": ("Toes_{s}",),
+            }
+        )
+    ),
     signature=("joint_Root", "Shoulder_L", "Shoulder_R"),
     description="Bandai-Namco (joint_Root, Hips, Spine, Chest, UpperArm_L, LowerArm_L, Hand_L, UpperLeg_L)",
 )
@@ -206,20 +224,24 @@ BANDAI = Profile(
 # with Chest..Chest4, so `chest` is the highest ChestN present.
 MOCAPBANK = Profile(
     "mocapbank",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Chest",),
-        "chest": ("Chest4", "Chest3", "Chest2", "Chest"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Shoulder",),
-        "{side}_elbow": ("{S}Elbow",),
-        "{side}_wrist": ("{S}Wrist",),
-        "{side}_hip": ("{S}Hip",),
-        "{side}_knee": ("{S}Knee",),
-        "{side}_ankle": ("{S}Ankle",),
-        "{side}_toe": ("{S}Toe", "{S}Toes"),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Chest",),
+                "chest": ("Chest4", "Chest3", "Chest2", "Chest"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Shoulder",),
+                "{side}_elbow": ("{S}Elbow",),
+                "{side}_wrist": ("{S}Wrist",),
+                "{side}_hip": ("{S}Hip",),
+                "{side}_knee": ("{S}Knee",),
+                "{side}_ankle": ("{S}Ankle",),
+                "{side}_toe": ("{S}Toe", "{S}Toes"),
+            }
+        )
+    ),
     signature=("LeftCollar", "RightCollar", "Chest2"),
     description="Biovision/mocapbank/Xsens style (LeftCollar, LeftShoulder = shoulder joint, LeftElbow)",
 )
@@ -227,20 +249,24 @@ MOCAPBANK = Profile(
 # Unity HumanBodyBones, what SlimeVR and other VMC senders use. LeftShoulder is the clavicle.
 UNITY = Profile(
     "unity",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("UpperChest", "Chest"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}UpperArm",),
-        "{side}_elbow": ("{S}LowerArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpperLeg",),
-        "{side}_knee": ("{S}LowerLeg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}Toes",),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("UpperChest", "Chest"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}UpperArm",),
+                "{side}_elbow": ("{S}LowerArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpperLeg",),
+                "{side}_knee": ("{S}LowerLeg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}Toes",),
+            }
+        )
+    ),
     signature=("UpperChest", "Chest", "LeftToes"),
     description="Unity HumanBodyBones, as sent over VMC by SlimeVR (LeftUpperArm, LeftLowerArm, LeftUpperLeg)",
 )
@@ -249,22 +275,32 @@ UNITY = Profile(
 # "LeftInHandIndex"...; Rokoko's BVH export (Mixamo preset) copies the same hand layout.
 AXIS = Profile(
     "axis",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": ("Spine3", "Spine2", "Spine1", "Spine"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}ToeBase", "{S}Toe"),
-    })),
-    signature=("LeftInHandIndex", "RightInHandIndex", "LeftInHandMiddle", "RightInHandMiddle",
-               "LeftInHandRing", "RightInHandRing"),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": ("Spine3", "Spine2", "Spine1", "Spine"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Arm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpLeg",),
+                "{side}_knee": ("{S}Leg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}ToeBase", "{S}Toe"),
+            }
+        )
+    ),
+    signature=(
+        "LeftInHandIndex",
+        "RightInHandIndex",
+        "LeftInHandMiddle",
+        "RightInHandMiddle",
+        "LeftInHandRing",
+        "RightInHandRing",
+    ),
     description="Noitom Axis Neuron / Axis Studio, Rokoko (LeftInHandIndex, Spine..Spine3, LeftArm, LeftUpLeg)",
 )
 
@@ -272,22 +308,35 @@ AXIS = Profile(
 # (LeftArmRoll, LeftUpLegRoll...) between the limb joints. LeftShoulder is the clavicle.
 HUMANIK = Profile(
     "humanik",
-    _ordered(_sided({
-        "pelvis": ("Hips",),
-        "spine": ("Spine",),
-        "chest": (*tuple(f"Spine{i}" for i in range(9, 0, -1)), "Spine"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}Arm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpLeg",),
-        "{side}_knee": ("{S}Leg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}ToeBase",),
-    })),
-    signature=("Reference", "LeftArmRoll", "RightArmRoll", "LeftForeArmRoll", "RightForeArmRoll",
-               "LeftUpLegRoll", "RightUpLegRoll", "LeftLegRoll", "RightLegRoll"),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Hips",),
+                "spine": ("Spine",),
+                "chest": (*tuple(f"Spine{i}" for i in range(9, 0, -1)), "Spine"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}Arm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpLeg",),
+                "{side}_knee": ("{S}Leg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}ToeBase",),
+            }
+        )
+    ),
+    signature=(
+        "Reference",
+        "LeftArmRoll",
+        "RightArmRoll",
+        "LeftForeArmRoll",
+        "RightForeArmRoll",
+        "LeftUpLegRoll",
+        "RightUpLegRoll",
+        "LeftLegRoll",
+        "RightLegRoll",
+    ),
     description="MotionBuilder/Maya HumanIK (Reference, Hips, LeftUpLeg, LeftArm, LeftArmRoll, Spine1..)",
 )
 
@@ -295,27 +344,32 @@ HUMANIK = Profile(
 # clavicle, RightUpperArm the shoulder joint. (Older MVN BVH exports use the Biovision names.)
 XSENS = Profile(
     "xsens",
-    _ordered(_sided({
-        "pelvis": ("Pelvis", "Hips"),
-        "spine": ("L5", "L3"),
-        "chest": ("T8", "T12"),
-        "neck": ("Neck",),
-        "head": ("Head",),
-        "{side}_shoulder": ("{S}UpperArm",),
-        "{side}_elbow": ("{S}ForeArm",),
-        "{side}_wrist": ("{S}Hand",),
-        "{side}_hip": ("{S}UpperLeg",),
-        "{side}_knee": ("{S}LowerLeg",),
-        "{side}_ankle": ("{S}Foot",),
-        "{side}_toe": ("{S}Toe",),
-    })),
+    _ordered(
+        _sided(
+            {
+                "pelvis": ("Pelvis", "Hips"),
+                "spine": ("L5", "L3"),
+                "chest": ("T8", "T12"),
+                "neck": ("Neck",),
+                "head": ("Head",),
+                "{side}_shoulder": ("{S}UpperArm",),
+                "{side}_elbow": ("{S}ForeArm",),
+                "{side}_wrist": ("{S}Hand",),
+                "{side}_hip": ("{S}UpperLeg",),
+                "{side}_knee": ("{S}LowerLeg",),
+                "{side}_ankle": ("{S}Foot",),
+                "{side}_toe": ("{S}Toe",),
+            }
+        )
+    ),
     signature=("L5", "L3", "T12", "T8"),
     description="Xsens MVN (Pelvis, L5, L3, T12, T8, RightUpperArm, RightForeArm, RightUpperLeg)",
 )
 
 #: Built-in profiles by name; on equal scores the earlier one wins.
 PROFILES: dict[str, Profile] = {
-    p.name: p for p in (CMU, LAFAN1, MIXAMO, VDMOCAP, BANDAI, MOCAPBANK, UNITY, AXIS, HUMANIK, XSENS)
+    p.name: p
+    for p in (CMU, LAFAN1, MIXAMO, VDMOCAP, BANDAI, MOCAPBANK, UNITY, AXIS, HUMANIK, XSENS)
 }
 
 

@@ -74,8 +74,9 @@ def _unit(q) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def segments_to_frame(segments: dict[str, tuple[np.ndarray, np.ndarray]], profile: Profile,
-                      timestamp: float) -> HumanFrame:
+def segments_to_frame(
+    segments: dict[str, tuple[np.ndarray, np.ndarray]], profile: Profile, timestamp: float
+) -> HumanFrame:
     """The HumanFrame of decoded global segment poses: each canonical joint takes the pose of
     the first segment its profile names that is present; StreamError('incomplete skeleton')
     when a required joint has none."""
@@ -170,8 +171,10 @@ class StreamSource(SocketReceiverSource):
             try:
                 sock = self._connect()
             except OSError as exc:
-                raise HumdexError(f"cannot connect to the {self.name} server at "
-                                  f"{self.host}:{self.port}: {exc.strerror or exc}") from None
+                raise HumdexError(
+                    f"cannot connect to the {self.name} server at "
+                    f"{self.host}:{self.port}: {exc.strerror or exc}"
+                ) from None
         else:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -179,8 +182,10 @@ class StreamSource(SocketReceiverSource):
                 sock.bind((self.host, self.port))
             except OSError as exc:
                 sock.close()
-                raise HumdexError(f"cannot listen for {self.name} on {self.host}:{self.port}: "
-                                  f"{exc.strerror or exc}") from None
+                raise HumdexError(
+                    f"cannot listen for {self.name} on {self.host}:{self.port}: "
+                    f"{exc.strerror or exc}"
+                ) from None
             sock.settimeout(0.2)
         self._launch(sock, f"{self.name}-receiver")
 
@@ -264,8 +269,9 @@ class StreamSource(SocketReceiverSource):
         super()._stop()
 
 
-def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
-                    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def vendor_segments(
+    frame: HumanFrame, table: dict[str, tuple[str, str, float]]
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """What a vendor stream would carry for a canonical frame (the replay tool's encoders):
     `table` maps each vendor segment to (joint a, joint b, t): the position t of the way from a
     to b, the orientation of a. A joint the frame lacks falls back to its parent's pose."""
@@ -275,7 +281,9 @@ def vendor_segments(frame: HumanFrame, table: dict[str, tuple[str, str, float]]
         i = JOINT_INDEX[joint]
         while not frame.present[i] and (parent := PARENTS[CANONICAL_JOINTS[i]]) is not None:
             i = JOINT_INDEX[parent]
-        return np.asarray(frame.positions[i], dtype=float), np.asarray(frame.quaternions[i], dtype=float)
+        return np.asarray(frame.positions[i], dtype=float), np.asarray(
+            frame.quaternions[i], dtype=float
+        )
 
     out = {}
     for name, (a, b, t) in table.items():

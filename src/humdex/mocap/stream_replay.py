@@ -37,13 +37,21 @@ def _target(uri: str) -> tuple[str, str, int]:
 
     scheme = uri.partition(":")[0]
     if scheme not in SCHEMES or "://" not in uri:
-        raise ConfigError(f"--as {uri!r}: expected one of " + ", ".join(f"{s}://HOST:PORT" for s in SCHEMES))
+        raise ConfigError(
+            f"--as {uri!r}: expected one of " + ", ".join(f"{s}://HOST:PORT" for s in SCHEMES)
+        )
     if "?" in uri:
-        raise ConfigError(f"--as {uri!r}: the replayer takes no ?options (they belong to the receiver)")
+        raise ConfigError(
+            f"--as {uri!r}: the replayer takes no ?options (they belong to the receiver)"
+        )
     from humdex.mocap import axis, rokoko, xsens
 
-    default = {"xsens": xsens.DEFAULT_PORT, "rokoko": rokoko.DEFAULT_PORT,
-               "axis": axis.TCP_PORT, "axis+udp": axis.UDP_PORT}[scheme]
+    default = {
+        "xsens": xsens.DEFAULT_PORT,
+        "rokoko": rokoko.DEFAULT_PORT,
+        "axis": axis.TCP_PORT,
+        "axis+udp": axis.UDP_PORT,
+    }[scheme]
     host, port = _host_port(uri, default)
     return scheme, host, port
 
@@ -58,16 +66,30 @@ class ReplayStats:
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"frames": self.frames, "lead_in": self.lead_in, "datagrams": self.datagrams,
-                "bytes": self.bytes, "receivers": self.receivers, **self.extra}
+        return {
+            "frames": self.frames,
+            "lead_in": self.lead_in,
+            "datagrams": self.datagrams,
+            "bytes": self.bytes,
+            "receivers": self.receivers,
+            **self.extra,
+        }
 
 
 class StreamReplayer:
     """Sends a BVH file to a receiver as one of the vendor streams (see the module docstring)."""
 
-    def __init__(self, path: str | Path, uri: str, loop: bool = False, speed: float = 1.0,
-                 tpose_s: float = 2.0, hands: str | Path | None = None,
-                 hand_side: str = "right", profile: str = "auto") -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        uri: str,
+        loop: bool = False,
+        speed: float = 1.0,
+        tpose_s: float = 2.0,
+        hands: str | Path | None = None,
+        hand_side: str = "right",
+        profile: str = "auto",
+    ) -> None:
         if not (np.isfinite(speed) and speed > 0):
             raise ConfigError(f"--speed must be a positive number, got {speed}")
         if not (np.isfinite(tpose_s) and tpose_s >= 0):
@@ -89,7 +111,9 @@ class StreamReplayer:
             from humdex.mocap.bvh import load_bvh_motion
 
             motion = load_bvh_motion(path, profile=profile)
-            self.frame_time = float(np.median(np.diff(motion.timestamps))) if len(motion) > 1 else 1 / 60
+            self.frame_time = (
+                float(np.median(np.diff(motion.timestamps))) if len(motion) > 1 else 1 / 60
+            )
             self.frames = [motion.frame(i) for i in range(len(motion))]
             self.rest_frame = motion.rest if motion.rest is not None else self.frames[0]
         if self._count() == 0:
@@ -100,8 +124,10 @@ class StreamReplayer:
         """mediapipe21 keypoints to send with the body, wrist-relative: (T, 2, 21, 3) left and
         right, or (T, 21, 3) for `side` (the other hand then mirrors it)."""
         if self.scheme.startswith("axis"):
-            raise ConfigError("--hands is for xsens:// and rokoko:// replays; an Axis stream "
-                              "carries the BVH file's own finger joints")
+            raise ConfigError(
+                "--hands is for xsens:// and rokoko:// replays; an Axis stream "
+                "carries the BVH file's own finger joints"
+            )
         if side not in ("left", "right"):
             raise ConfigError(f"--hand-side must be left or right, got {side!r}")
         from humdex.mocap.replay import KeypointReplay
@@ -117,7 +143,9 @@ class StreamReplayer:
     def _hands_at(self, frame: HumanFrame, k: int) -> dict[str, np.ndarray] | None:
         if self.hands is None:
             return None
-        return {s: frame.position(f"{s}_wrist") + pts[k % len(pts)] for s, pts in self.hands.items()}
+        return {
+            s: frame.position(f"{s}_wrist") + pts[k % len(pts)] for s, pts in self.hands.items()
+        }
 
     @staticmethod
     def _axis_rest(bvh) -> np.ndarray:
@@ -177,8 +205,9 @@ class StreamReplayer:
             server.bind((self.host, self.port))
         except OSError as exc:
             server.close()
-            raise HumdexError(f"cannot serve Axis frames on {self.host}:{self.port}: "
-                              f"{exc.strerror or exc}") from None
+            raise HumdexError(
+                f"cannot serve Axis frames on {self.host}:{self.port}: {exc.strerror or exc}"
+            ) from None
         server.listen(1)
         server.settimeout(0.2)
         self._server = server

@@ -23,9 +23,22 @@ from humdex.mocap.body_model import DEFAULT_HEIGHT_M, Skeleton
 
 #: Pose parameters the program animates (radians unless noted; grasp/pinch/squat/step 0..1).
 PARAMS = (
-    "yaw", "squat", "step", "lean",
-    "l_down", "l_fwd", "l_elbow", "r_down", "r_fwd", "r_elbow",
-    "l_grasp", "r_grasp", "l_pinch", "r_pinch", "l_pinch_mid", "r_pinch_mid",
+    "yaw",
+    "squat",
+    "step",
+    "lean",
+    "l_down",
+    "l_fwd",
+    "l_elbow",
+    "r_down",
+    "r_fwd",
+    "r_elbow",
+    "l_grasp",
+    "r_grasp",
+    "l_pinch",
+    "r_pinch",
+    "l_pinch_mid",
+    "r_pinch_mid",
 )
 
 _TPOSE = dict.fromkeys(PARAMS, 0.0)
@@ -45,15 +58,27 @@ _KEYFRAMES: list[tuple[float, dict[str, float]]] = [
     (12.0, {"r_down": 0.25, "r_fwd": 1.35, "r_elbow": 0.15, "r_pinch_mid": 1.0}),  # right reach
     (13.0, {}),
     (14.5, {"r_down": 1.35, "r_fwd": 0.1, "r_elbow": 0.3, "r_pinch_mid": 0.0}),
-    (16.0, {"l_down": 0.4, "l_fwd": 1.2, "l_elbow": 0.6, "r_down": 0.4, "r_fwd": 1.2,
-            "r_elbow": 0.6, "l_grasp": 0.8, "r_grasp": 0.8}),  # bimanual reach and grasp
+    (
+        16.0,
+        {
+            "l_down": 0.4,
+            "l_fwd": 1.2,
+            "l_elbow": 0.6,
+            "r_down": 0.4,
+            "r_fwd": 1.2,
+            "r_elbow": 0.6,
+            "l_grasp": 0.8,
+            "r_grasp": 0.8,
+        },
+    ),  # bimanual reach and grasp
     (17.0, {}),
     (18.5, dict(_NEUTRAL)),
-    (20.5, {"squat": 1.0, "lean": 0.3, "l_down": 0.9, "r_down": 0.9, "l_fwd": 0.9,
-            "r_fwd": 0.9}),  # squat
+    (
+        20.5,
+        {"squat": 1.0, "lean": 0.3, "l_down": 0.9, "r_down": 0.9, "l_fwd": 0.9, "r_fwd": 0.9},
+    ),  # squat
     (21.5, {}),
-    (23.5, {"squat": 0.0, "lean": 0.0, "l_down": 1.35, "r_down": 1.35, "l_fwd": 0.1,
-            "r_fwd": 0.1}),
+    (23.5, {"squat": 0.0, "lean": 0.0, "l_down": 1.35, "r_down": 1.35, "l_fwd": 0.1, "r_fwd": 0.1}),
     (25.0, {"yaw": 0.6}),  # turn left
     (27.0, {"yaw": -0.6}),  # turn right
     (28.5, {"yaw": 0.0}),
@@ -122,8 +147,9 @@ def _pose(t: float, skeleton: Skeleton) -> tuple[list, list[float], HumanFrame]:
     return pose_from_params(params_at(t), t, skeleton)
 
 
-def pose_from_params(p: dict[str, float], t: float, skeleton: Skeleton
-                     ) -> tuple[list, list[float], HumanFrame]:
+def pose_from_params(
+    p: dict[str, float], t: float, skeleton: Skeleton
+) -> tuple[list, list[float], HumanFrame]:
     """`_pose` for explicit pose parameters (PARAMS; `t` phases the stepping and stamps the
     frame): what scripted operators (humdex.tasks.operator) start their own poses from."""
     local = [list(IDENTITY_QUAT) for _ in CANONICAL_JOINTS]
@@ -151,10 +177,15 @@ def pose_from_params(p: dict[str, float], t: float, skeleton: Skeleton
     frame = skeleton.fk(local, root, t)
     # keep the lowest ankle at its standing height: the operator stays on the floor
     # (the lower ankle keeps its standing place, turned with the heading)
-    side = "left" if frame.positions[j["left_ankle"], 2] <= frame.positions[
-        j["right_ankle"], 2] else "right"
+    side = (
+        "left"
+        if frame.positions[j["left_ankle"], 2] <= frame.positions[j["right_ankle"], 2]
+        else "right"
+    )
     leg = skeleton.offsets[[j[f"{side}_hip"], j[f"{side}_knee"], j[f"{side}_ankle"]]].sum(axis=0)
-    standing = quat_rotate_scalar(local[j["pelvis"]], leg.tolist())  # upright: only the heading turns it
+    standing = quat_rotate_scalar(
+        local[j["pelvis"]], leg.tolist()
+    )  # upright: only the heading turns it
     shift = np.asarray(standing) + root - frame.positions[j[f"{side}_ankle"]]
     frame.positions += shift
     return local, (np.asarray(root) + shift).tolist(), frame
@@ -175,17 +206,23 @@ def body_pose(t: float, skeleton: Skeleton) -> HumanFrame:
 # --- hands (MediaPipe 21, right hand in its wrist frame; left mirrors Y) ----------------------
 
 _MCP = {  # base (x, y) of each long finger, metres
-    "index": (0.095, 0.025), "middle": (0.097, 0.003), "ring": (0.090, -0.017),
+    "index": (0.095, 0.025),
+    "middle": (0.097, 0.003),
+    "ring": (0.090, -0.017),
     "little": (0.080, -0.035),
 }
 _PHALANX = {
-    "index": (0.045, 0.025, 0.020), "middle": (0.050, 0.030, 0.022),
-    "ring": (0.046, 0.028, 0.020), "little": (0.036, 0.020, 0.018),
+    "index": (0.045, 0.025, 0.020),
+    "middle": (0.050, 0.030, 0.022),
+    "ring": (0.046, 0.028, 0.020),
+    "little": (0.036, 0.020, 0.018),
 }
-_THUMB_OPEN = np.array([[0.025, 0.022, -0.010], [0.050, 0.048, -0.015], [0.072, 0.064, -0.020],
-                        [0.092, 0.074, -0.024]])
-_THUMB_CLOSED = np.array([[0.025, 0.022, -0.010], [0.045, 0.035, -0.030], [0.060, 0.020, -0.048],
-                          [0.070, 0.002, -0.055]])
+_THUMB_OPEN = np.array(
+    [[0.025, 0.022, -0.010], [0.050, 0.048, -0.015], [0.072, 0.064, -0.020], [0.092, 0.074, -0.024]]
+)
+_THUMB_CLOSED = np.array(
+    [[0.025, 0.022, -0.010], [0.045, 0.035, -0.030], [0.060, 0.020, -0.048], [0.070, 0.002, -0.055]]
+)
 
 
 def _finger(name: str, flex: tuple[float, float, float]) -> np.ndarray:
@@ -222,14 +259,24 @@ def hand_points(grasp: float, pinch: float, pinch_middle: float, side: str) -> n
         flex = (grasp * 1.2, grasp * 1.5, grasp * 1.0)
         for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
             if name == who:
-                flex = tuple((1 - weight) * f + weight * g for f, g in zip(flex, _PINCH_FLEX, strict=True))
+                flex = tuple(
+                    (1 - weight) * f + weight * g for f, g in zip(flex, _PINCH_FLEX, strict=True)
+                )
         fingers[name] = _finger(name, flex)
     thumb = (1 - grasp) * _THUMB_OPEN + grasp * _THUMB_CLOSED
     for weight, who in ((pinch, "index"), (pinch_middle, "middle")):
         if weight > 0:
             thumb = (1 - weight) * thumb + weight * _thumb_to(fingers[who][-1])
-    points = np.vstack([np.zeros((1, 3)), thumb, fingers["index"], fingers["middle"],
-                        fingers["ring"], fingers["little"]])
+    points = np.vstack(
+        [
+            np.zeros((1, 3)),
+            thumb,
+            fingers["index"],
+            fingers["middle"],
+            fingers["ring"],
+            fingers["little"],
+        ]
+    )
     if side == "left":
         points = points * np.array([1.0, -1.0, 1.0])
     return points
@@ -239,9 +286,12 @@ def hands_pose(t: float) -> dict[str, HandKeypoints]:
     p = params_at(t)
     return {
         side: HandKeypoints(
-            t, side, "mediapipe21",
-            hand_points(p[f"{side[0]}_grasp"], p[f"{side[0]}_pinch"], p[f"{side[0]}_pinch_mid"],
-                        side),
+            t,
+            side,
+            "mediapipe21",
+            hand_points(
+                p[f"{side[0]}_grasp"], p[f"{side[0]}_pinch"], p[f"{side[0]}_pinch_mid"], side
+            ),
         )
         for side in ("left", "right")
     }
@@ -261,8 +311,9 @@ class SyntheticOperator(MocapSource):
     kind = "body"
     name = "synthetic"
 
-    def __init__(self, rate_hz: float = 100.0, height_m: float = DEFAULT_HEIGHT_M,
-                 loop: bool = True) -> None:
+    def __init__(
+        self, rate_hz: float = 100.0, height_m: float = DEFAULT_HEIGHT_M, loop: bool = True
+    ) -> None:
         super().__init__()
         self.skeleton = Skeleton.from_height(height_m)
         self.rate_hz = rate_hz

@@ -52,19 +52,38 @@ from humdex.mocap.body_model import PARENTS
 #: SlimeVR body trackers, and the canonical joint whose segment (the bone starting at that
 #: joint, as in a BVH) each one measures.
 TRACKER_SEGMENT = {
-    "head": "head", "chest": "chest", "waist": "spine", "hip": "pelvis",
-    "left_upper_arm": "left_shoulder", "right_upper_arm": "right_shoulder",
-    "left_lower_arm": "left_elbow", "right_lower_arm": "right_elbow",
-    "left_hand": "left_wrist", "right_hand": "right_wrist",
-    "left_upper_leg": "left_hip", "right_upper_leg": "right_hip",
-    "left_lower_leg": "left_knee", "right_lower_leg": "right_knee",
-    "left_foot": "left_ankle", "right_foot": "right_ankle",
+    "head": "head",
+    "chest": "chest",
+    "waist": "spine",
+    "hip": "pelvis",
+    "left_upper_arm": "left_shoulder",
+    "right_upper_arm": "right_shoulder",
+    "left_lower_arm": "left_elbow",
+    "right_lower_arm": "right_elbow",
+    "left_hand": "left_wrist",
+    "right_hand": "right_wrist",
+    "left_upper_leg": "left_hip",
+    "right_upper_leg": "right_hip",
+    "left_lower_leg": "left_knee",
+    "right_lower_leg": "right_knee",
+    "left_foot": "left_ankle",
+    "right_foot": "right_ankle",
 }
 _ARMS = ("left_upper_arm", "right_upper_arm", "left_lower_arm", "right_lower_arm")
 _THIGHS = ("left_upper_leg", "right_upper_leg")
 TRACKER_SETS: dict[int, tuple[str, ...]] = {
-    14: ("chest", "hip", *_ARMS, "left_hand", "right_hand", *_THIGHS, "left_lower_leg",
-         "right_lower_leg", "left_foot", "right_foot"),
+    14: (
+        "chest",
+        "hip",
+        *_ARMS,
+        "left_hand",
+        "right_hand",
+        *_THIGHS,
+        "left_lower_leg",
+        "right_lower_leg",
+        "left_foot",
+        "right_foot",
+    ),
     10: ("chest", "hip", *_ARMS, *_THIGHS, "left_lower_leg", "right_lower_leg"),
     7: ("chest", *_ARMS, *_THIGHS),
 }
@@ -80,6 +99,7 @@ HIP_LEGS = 0.25
 
 
 # --- quaternion helpers over (T, 4) wxyz arrays --------------------------------------------------
+
 
 def _unit(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -145,16 +165,20 @@ class TrackerSetModel:
     @classmethod
     def with_count(cls, k: int, **kwargs) -> TrackerSetModel:
         if k not in TRACKER_SETS:
-            raise ConfigError(f"no tracker set of {k} nodes; known: "
-                              f"{', '.join(str(n) for n in sorted(TRACKER_SETS))}")
+            raise ConfigError(
+                f"no tracker set of {k} nodes; known: "
+                f"{', '.join(str(n) for n in sorted(TRACKER_SETS))}"
+            )
         return cls(TRACKER_SETS[k], **kwargs)
 
     def __post_init__(self) -> None:
         self.trackers = tuple(self.trackers)
         unknown = set(self.trackers) - set(TRACKER_SEGMENT)
         if unknown:
-            raise ConfigError(f"unknown trackers {', '.join(sorted(unknown))}; known: "
-                              f"{', '.join(TRACKER_SEGMENT)}")
+            raise ConfigError(
+                f"unknown trackers {', '.join(sorted(unknown))}; known: "
+                f"{', '.join(TRACKER_SEGMENT)}"
+            )
         for name in ("drift_deg_per_min", "walk_deg_per_sqrt_s", "noise_deg"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -171,9 +195,14 @@ class TrackerSetModel:
             raise ConfigError("the tracker-set model needs the skeleton's rest pose")
         f = self.online(rest)
         frames = [f(motion.frame(i)) for i in range(len(motion))]
-        return HumanMotion(motion.timestamps.copy(), np.stack([x.positions for x in frames]),
-                           np.stack([x.quaternions for x in frames]), motion.present.copy(),
-                           source=f"{motion.source}+slimevr{len(self.trackers)}", rest=rest)
+        return HumanMotion(
+            motion.timestamps.copy(),
+            np.stack([x.positions for x in frames]),
+            np.stack([x.quaternions for x in frames]),
+            motion.present.copy(),
+            source=f"{motion.source}+slimevr{len(self.trackers)}",
+            rest=rest,
+        )
 
 
 class TrackerSetFilter:
@@ -187,8 +216,13 @@ class TrackerSetFilter:
         self.rest = rest
         self.rng = np.random.default_rng(model.seed)
         #: tracker -> heading drift rate (rad/s), drawn once per session
-        self.drift_rates = dict(zip(ALL_TRACKERS, np.radians(
-            self.rng.normal(0.0, model.drift_deg_per_min, len(ALL_TRACKERS))) / 60.0, strict=True))
+        self.drift_rates = dict(
+            zip(
+                ALL_TRACKERS,
+                np.radians(self.rng.normal(0.0, model.drift_deg_per_min, len(ALL_TRACKERS))) / 60.0,
+                strict=True,
+            )
+        )
         self._walk = np.zeros(len(ALL_TRACKERS))
         self._t0: float | None = None
         self._last_t = 0.0
@@ -234,8 +268,12 @@ class TrackerSetFilter:
             o = quat_rotate_scalar(quat_mul_scalar(quats[p], self._rest_inv[p]), self._bones[j])
             positions[j] = [positions[p][0] + o[0], positions[p][1] + o[1], positions[p][2] + o[2]]
         nan3, nan4 = [np.nan] * 3, [np.nan] * 4
-        return HumanFrame(frame.timestamp, np.array([p or nan3 for p in positions]),
-                          np.array([r or nan4 for r in quats]), present.copy())
+        return HumanFrame(
+            frame.timestamp,
+            np.array([p or nan3 for p in positions]),
+            np.array([r or nan4 for r in quats]),
+            present.copy(),
+        )
 
     def _skeleton(self, rest: HumanFrame) -> None:
         """Per joint: the present ancestor it hangs from, its rest bone vector from there, and
@@ -250,10 +288,10 @@ class TrackerSetFilter:
                 p = -1 if parent is None else JOINT_INDEX[parent]
             self._parent.append(p)
             self._bones.append((rest.positions[j] - rest.positions[p]).tolist() if p >= 0 else None)
-        self._rest_inv = [quat_conjugate(_unit(r)).tolist() if ok else None
-                          for r, ok in zip(rest.quaternions, present, strict=True)]
-
-
+        self._rest_inv = [
+            quat_conjugate(_unit(r)).tolist() if ok else None
+            for r, ok in zip(rest.quaternions, present, strict=True)
+        ]
 
 
 def infer(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -285,8 +323,9 @@ def infer(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         else:
             hip = first("waist", "chest")
         if thighs:  # the extended pelvis model
-            hip = slerp(hip, _extended_pelvis(m["left_upper_leg"], m["right_upper_leg"], hip),
-                        HIP_LEGS)
+            hip = slerp(
+                hip, _extended_pelvis(m["left_upper_leg"], m["right_upper_leg"], hip), HIP_LEGS
+            )
         q["pelvis"] = hip
     q["head"] = m.get("head", q["chest"])
     q["neck"] = q["head"] if "head" in m else q["chest"]

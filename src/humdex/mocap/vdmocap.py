@@ -53,7 +53,7 @@ def load_vdhand_csv(path: str | Path, fps: float | None = None) -> tuple[np.ndar
     if data.shape[1] != len(header):
         raise ParseError(f"{path}: rows do not match the header width")
     times = data[:, 0] if has_time else np.arange(len(data)) / float(fps or 60.0)
-    points = data[:, int(has_time):].reshape(len(data), width // (POINTS * 3), POINTS, 3)
+    points = data[:, int(has_time) :].reshape(len(data), width // (POINTS * 3), POINTS, 3)
     return times, points
 
 
@@ -66,9 +66,11 @@ class VdSdkSource(MocapSource):
     def __init__(self, library: str | Path | None, rate_hz: float = 100.0) -> None:
         super().__init__()
         if not library:
-            raise AssetError("VDMocap needs the vendor SDK library: pass its path "
-                             "(e.g. --hands vdmocap:/path/to/libVDMocapSDK.so); without it use "
-                             "the suit's BVH/CSV exports")
+            raise AssetError(
+                "VDMocap needs the vendor SDK library: pass its path "
+                "(e.g. --hands vdmocap:/path/to/libVDMocapSDK.so); without it use "
+                "the suit's BVH/CSV exports"
+            )
         path = Path(library)
         if not path.is_file():
             raise AssetError(f"VDMocap SDK library not found: {path}")
@@ -96,8 +98,13 @@ class VdSdkSource(MocapSource):
             if self.lib.VDMocap_GetFrame(self._buf) == 0:
                 now = time.monotonic()
                 pts = np.ctypeslib.as_array(self._buf).reshape(2, POINTS, 3)
-                self._deliver({s: HandKeypoints(now, s, "vdhand20", pts[i].astype(float))
-                               for i, s in enumerate(("left", "right"))}, now)
+                self._deliver(
+                    {
+                        s: HandKeypoints(now, s, "vdhand20", pts[i].astype(float))
+                        for i, s in enumerate(("left", "right"))
+                    },
+                    now,
+                )
             self._halt.wait(period)
 
     def _stop(self) -> None:

@@ -69,9 +69,21 @@ UNITY_CHAINS: dict[str, tuple[str, ...]] = {
     "right_toe": ("RightToes",),
 }
 #: Bones a frame needs before it is delivered (the rest default to identity).
-REQUIRED_BONES = ("Hips", "LeftUpperArm", "LeftLowerArm", "LeftHand", "RightUpperArm",
-                  "RightLowerArm", "RightHand", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot",
-                  "RightUpperLeg", "RightLowerLeg", "RightFoot")
+REQUIRED_BONES = (
+    "Hips",
+    "LeftUpperArm",
+    "LeftLowerArm",
+    "LeftHand",
+    "RightUpperArm",
+    "RightLowerArm",
+    "RightHand",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+)
 KNOWN_BONES = frozenset(b for chain in UNITY_CHAINS.values() for b in chain)
 _BONE_BYTES = {b.encode(): b for b in KNOWN_BONES}
 
@@ -82,7 +94,6 @@ _TIME_MESSAGE = b"/VMC/Ext/T\0\0,f\0\0"  # + one float: 20 bytes
 _OK_MESSAGE = b"/VMC/Ext/OK\0,i\0\0"  # + one int: 20 bytes (tracking status, unused)
 _SIZE = struct.Struct(">i")
 _FLOAT = struct.Struct(">f")
-
 
 
 class OscError(ValueError):
@@ -101,6 +112,7 @@ def unity_to_ours_quat(q_xyzw) -> tuple[float, float, float, float]:
 
 
 # --- OSC parsing -------------------------------------------------------------------------------
+
 
 def _read_string(data: bytes, pos: int) -> tuple[str, int]:
     end = data.find(b"\0", pos)
@@ -179,7 +191,7 @@ def iter_messages(data: bytes, depth: int = 0):
             if data.startswith(_BONE_HEAD, pos):
                 yield _parse_bone(data, pos, pos + size)
             else:
-                yield from iter_messages(data[pos:pos + size], depth + 1)
+                yield from iter_messages(data[pos : pos + size], depth + 1)
             pos += size
         return
     if not data or data[:1] != b"/" or len(data) % 4:
@@ -192,6 +204,7 @@ def iter_messages(data: bytes, depth: int = 0):
 
 # --- VMC state -> HumanFrame ---------------------------------------------------------------------
 
+
 def _finite(values) -> bool:
     """All numbers and finite (a NaN or inf anywhere makes the plain sum non-finite, +inf and
     -inf together make NaN; `math.fsum` would raise on those instead; OSC floats are float32, so
@@ -202,8 +215,9 @@ def _finite(values) -> bool:
         return False
 
 
-def _check_pose(address: str, x: float, y: float, z: float, qx: float, qy: float, qz: float,
-                qw: float) -> None:
+def _check_pose(
+    address: str, x: float, y: float, z: float, qx: float, qy: float, qz: float, qw: float
+) -> None:
     """Raise OscError unless the position is finite and the rotation a unit quaternion
     (a NaN or inf anywhere makes the sums non-finite or fails the range test)."""
     n2 = qx * qx + qy * qy + qz * qz + qw * qw
@@ -214,8 +228,10 @@ def _check_pose(address: str, x: float, y: float, z: float, qx: float, qy: float
 
 
 #: FK order (every parent before its children): (joint index, parent index or -1, Unity bones)
-_FK_PLAN = tuple((JOINT_INDEX[j], -1 if (p := PARENTS[j]) is None else JOINT_INDEX[p],
-                  UNITY_CHAINS.get(j, ())) for j in CANONICAL_JOINTS)
+_FK_PLAN = tuple(
+    (JOINT_INDEX[j], -1 if (p := PARENTS[j]) is None else JOINT_INDEX[p], UNITY_CHAINS.get(j, ()))
+    for j in CANONICAL_JOINTS
+)
 assert all(parent < i for i, parent, _ in _FK_PLAN)
 
 
@@ -235,7 +251,7 @@ def _pose_numbers_at(message: bytes) -> int | None:
     if message[:1] != b"/":
         return None
     tags = (message.find(b"\0") + 4) & ~3
-    if message[tags:tags + len(_POSE_TAGS)] != _POSE_TAGS:
+    if message[tags : tags + len(_POSE_TAGS)] != _POSE_TAGS:
         return None
     at = (message.find(b"\0", tags + len(_POSE_TAGS)) + 4) & ~3
     return at if at + 28 == len(message) else None
@@ -252,9 +268,14 @@ class BundleLayout:
     learns the new layout. (A numpy version needed fewer instructions but more CPU time: its
     many small calls run cold in a receiver that wakes 200 times a second.)"""
 
-    def __init__(self, data: bytes, dynamic: list[tuple[int, int]],
-                 poses: list[tuple[int, str | None]], root: int | None,
-                 time_at: int | None) -> None:
+    def __init__(
+        self,
+        data: bytes,
+        dynamic: list[tuple[int, int]],
+        poses: list[tuple[int, str | None]],
+        root: int | None,
+        time_at: int | None,
+    ) -> None:
         pieces, last = [], 0
         for start, end in sorted([(8, 16), *dynamic]):  # the time tag varies too
             pieces += [re.escape(data[last:start]), b".{%d}" % (end - start)]
@@ -262,9 +283,11 @@ class BundleLayout:
         pieces.append(re.escape(data[last:]))
         self.size = len(data)
         self.pattern = re.compile(b"".join(pieces), re.DOTALL)
-        wanted = sorted([(at, 7, "pose", name) for at, name in poses]
-                        + ([(root, 7, "root", None)] if root is not None else [])
-                        + ([(time_at, 1, "time", None)] if time_at is not None else []))
+        wanted = sorted(
+            [(at, 7, "pose", name) for at, name in poses]
+            + ([(root, 7, "root", None)] if root is not None else [])
+            + ([(time_at, 1, "time", None)] if time_at is not None else [])
+        )
         fmt, pos, index = ">", 0, 0
         self.fields: list[tuple[str, str | None, int]] = []  # (kind, bone, index in numbers)
         for at, count, kind, name in wanted:  # in bundle order, as the full parser goes
@@ -306,7 +329,12 @@ class VmcDecoder:
             elif args[0] in KNOWN_BONES:  # other names must not grow the state without bound
                 self.bones[args[0]] = raw
             return True
-        if address == "/VMC/Ext/T" and args and isinstance(args[0], float) and math.isfinite(args[0]):
+        if (
+            address == "/VMC/Ext/T"
+            and args
+            and isinstance(args[0], float)
+            and math.isfinite(args[0])
+        ):
             self.sender_time = args[0]
         return False
 
@@ -331,13 +359,13 @@ class VmcDecoder:
             if kind == "time":
                 self.sender_time = v[i]
                 continue
-            qx, qy, qz, qw = v[i + 3:i + 7]
+            qx, qy, qz, qw = v[i + 3 : i + 7]
             if not 0.25 < qx * qx + qy * qy + qz * qz + qw * qw < 2.25:  # as _check_pose
                 return False
             if kind == "root":
-                self.root = _root_pose(v[i:i + 7])
+                self.root = _root_pose(v[i : i + 7])
             elif name is not None:
-                bones[name] = v[i:i + 7]
+                bones[name] = v[i : i + 7]
         return True
 
     def _parse_bundle(self, data: bytes) -> tuple[bool, bool]:
@@ -372,7 +400,7 @@ class VmcDecoder:
                     raise OscError("truncated argument" if floats + 28 > end else "trailing bytes")
                 raw = _SEVEN_FLOATS.unpack_from(data, floats)
                 _check_pose("/VMC/Ext/Bone/Pos", *raw)
-                name = _BONE_BYTES.get(data[pos + head_len:stop])
+                name = _BONE_BYTES.get(data[pos + head_len : stop])
                 if name is not None:
                     bones[name] = raw
                 changed = True
@@ -447,10 +475,12 @@ class VmcDecoder:
             flat_q += q
             flat_p += p
         n = len(_FK_PLAN)
-        return HumanFrame(timestamp, np.array(flat_p).reshape(n, 3),
-                          np.array(flat_q).reshape(n, 4), np.ones(n, dtype=bool))
-
-
+        return HumanFrame(
+            timestamp,
+            np.array(flat_p).reshape(n, 3),
+            np.array(flat_q).reshape(n, 4),
+            np.ones(n, dtype=bool),
+        )
 
 
 class VmcSource(SocketReceiverSource):
@@ -465,8 +495,9 @@ class VmcSource(SocketReceiverSource):
     kind = "body"
     name = "vmc"
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                 skeleton: Skeleton | None = None) -> None:
+    def __init__(
+        self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, skeleton: Skeleton | None = None
+    ) -> None:
         super().__init__()
         self.host, self.port = host, port
         self.decoder = VmcDecoder(skeleton or Skeleton.from_height())

@@ -44,39 +44,95 @@ DEFAULT_PORT = 9763
 HEADER = struct.Struct(">6sIBBIBBBBHH")
 assert HEADER.size == 24
 
-SEGMENTS = ("Pelvis", "L5", "L3", "T12", "T8", "Neck", "Head",
-            "RightShoulder", "RightUpperArm", "RightForeArm", "RightHand",
-            "LeftShoulder", "LeftUpperArm", "LeftForeArm", "LeftHand",
-            "RightUpperLeg", "RightLowerLeg", "RightFoot", "RightToe",
-            "LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe")
-_FINGER_PARTS = ("Carpus", "FirstMetacarpal", "FirstProximalPhalange", "FirstDistalPhalange",
-                 *(f"{n}{p}" for n in ("Second", "Third", "Fourth", "Fifth")
-                   for p in ("Metacarpal", "ProximalPhalange", "MiddlePhalange", "DistalPhalange")))
+SEGMENTS = (
+    "Pelvis",
+    "L5",
+    "L3",
+    "T12",
+    "T8",
+    "Neck",
+    "Head",
+    "RightShoulder",
+    "RightUpperArm",
+    "RightForeArm",
+    "RightHand",
+    "LeftShoulder",
+    "LeftUpperArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+    "RightToe",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "LeftToe",
+)
+_FINGER_PARTS = (
+    "Carpus",
+    "FirstMetacarpal",
+    "FirstProximalPhalange",
+    "FirstDistalPhalange",
+    *(
+        f"{n}{p}"
+        for n in ("Second", "Third", "Fourth", "Fifth")
+        for p in ("Metacarpal", "ProximalPhalange", "MiddlePhalange", "DistalPhalange")
+    ),
+)
 FINGER_SEGMENTS = tuple(f"{side}{part}" for side in ("Left", "Right") for part in _FINGER_PARTS)
 assert len(FINGER_SEGMENTS) == 40
 
 #: the MVN segments (by their origin, a joint) that carry each canonical joint
 MVN_PROFILE = Profile(
     "xsens-mvn",
-    {"pelvis": ("Pelvis",), "spine": ("L3",), "chest": ("T8",), "neck": ("Neck",),
-     "head": ("Head",),
-     **{f"{s}_{j}": (f"{S}{seg}",) for s, S in (("left", "Left"), ("right", "Right"))
-        for j, seg in (("shoulder", "UpperArm"), ("elbow", "ForeArm"), ("wrist", "Hand"),
-                       ("hip", "UpperLeg"), ("knee", "LowerLeg"), ("ankle", "Foot"),
-                       ("toe", "Toe"))}},
+    {
+        "pelvis": ("Pelvis",),
+        "spine": ("L3",),
+        "chest": ("T8",),
+        "neck": ("Neck",),
+        "head": ("Head",),
+        **{
+            f"{s}_{j}": (f"{S}{seg}",)
+            for s, S in (("left", "Left"), ("right", "Right"))
+            for j, seg in (
+                ("shoulder", "UpperArm"),
+                ("elbow", "ForeArm"),
+                ("wrist", "Hand"),
+                ("hip", "UpperLeg"),
+                ("knee", "LowerLeg"),
+                ("ankle", "Foot"),
+                ("toe", "Toe"),
+            )
+        },
+    },
     description="Xsens MVN network stream, 23 segments (Pelvis, L5, L3, T12, T8, ..., LeftToe)",
 )
 
 #: what the replay tool sends for each MVN segment: (joint a, joint b, fraction from a to b)
 _FROM_CANONICAL = {
-    "Pelvis": ("pelvis", "pelvis", 0.0), "L5": ("pelvis", "spine", 0.5),
-    "L3": ("spine", "spine", 0.0), "T12": ("spine", "chest", 0.5), "T8": ("chest", "chest", 0.0),
-    "Neck": ("neck", "neck", 0.0), "Head": ("head", "head", 0.0),
-    **{f"{S}{seg}": (f"{s}_{j}", f"{s}_{j}", 0.0) for s, S in (("left", "Left"), ("right", "Right"))
-       for j, seg in (("shoulder", "UpperArm"), ("elbow", "ForeArm"), ("wrist", "Hand"),
-                      ("hip", "UpperLeg"), ("knee", "LowerLeg"), ("ankle", "Foot"),
-                      ("toe", "Toe"))},
-    "RightShoulder": ("chest", "right_shoulder", 0.3), "LeftShoulder": ("chest", "left_shoulder", 0.3),
+    "Pelvis": ("pelvis", "pelvis", 0.0),
+    "L5": ("pelvis", "spine", 0.5),
+    "L3": ("spine", "spine", 0.0),
+    "T12": ("spine", "chest", 0.5),
+    "T8": ("chest", "chest", 0.0),
+    "Neck": ("neck", "neck", 0.0),
+    "Head": ("head", "head", 0.0),
+    **{
+        f"{S}{seg}": (f"{s}_{j}", f"{s}_{j}", 0.0)
+        for s, S in (("left", "Left"), ("right", "Right"))
+        for j, seg in (
+            ("shoulder", "UpperArm"),
+            ("elbow", "ForeArm"),
+            ("wrist", "Hand"),
+            ("hip", "UpperLeg"),
+            ("knee", "LowerLeg"),
+            ("ankle", "Foot"),
+            ("toe", "Toe"),
+        )
+    },
+    "RightShoulder": ("chest", "right_shoulder", 0.3),
+    "LeftShoulder": ("chest", "left_shoulder", 0.3),
 }
 
 _ITEM = {"01": struct.Struct(">i6f"), "02": struct.Struct(">i7f"), "03": struct.Struct(">i3f")}
@@ -105,15 +161,26 @@ class MvnDecoder:
         if len(data) < HEADER.size:
             mxtp = data.startswith(b"MXTP") or (data and b"MXTP".startswith(data))
             raise StreamError("truncated header" if mxtp else "not an MXTP datagram")
-        (ident, sample, dgram, items, _time_ms, character, n_body, n_props, n_fingers, _r,
-         payload) = HEADER.unpack_from(data)
+        (
+            ident,
+            sample,
+            dgram,
+            items,
+            _time_ms,
+            character,
+            n_body,
+            n_props,
+            n_fingers,
+            _r,
+            payload,
+        ) = HEADER.unpack_from(data)
         if ident[:4] != b"MXTP" or not ident[4:].isdigit():
             raise StreamError("not an MXTP datagram")
         kind = ident[4:].decode()
         if payload and payload != len(data) - HEADER.size:
             raise StreamError("payload size mismatch")
         if kind == "12":
-            self._read_meta(data[HEADER.size:])
+            self._read_meta(data[HEADER.size :])
             return None
         item = _ITEM.get(kind)
         if item is None:
@@ -123,8 +190,9 @@ class MvnDecoder:
             return None
         body_size = len(data) - HEADER.size
         if body_size != items * item.size:
-            raise StreamError("truncated payload" if body_size < items * item.size
-                              else "trailing bytes")
+            raise StreamError(
+                "truncated payload" if body_size < items * item.size else "trailing bytes"
+            )
         body, fingers = self._items(data, kind, item, items, n_body, n_props, n_fingers)
         last = bool(dgram & 0x80)
         if self._pending is not None and self._pending[0] == sample:
@@ -147,14 +215,15 @@ class MvnDecoder:
         if n_body == 0 and n_props == 0 and n_fingers == 0:  # pre-2019 sender: body only
             n_body = min(items, len(SEGMENTS))
         self._finger_fault = None
-        for k, values in enumerate(item.iter_unpack(data[HEADER.size:])):
+        for k, values in enumerate(item.iter_unpack(data[HEADER.size :])):
             seg_id, numbers = values[0], values[1:]
             if k >= n_body:  # props and fingers: a fault there drops the hands, not the body
                 if k >= n_body + n_props and k - n_body - n_props < len(FINGER_SEGMENTS):
                     point = np.asarray(numbers[:3], float)
                     if np.isfinite(point).all():
                         fingers[FINGER_SEGMENTS[k - n_body - n_props]] = (
-                            _Y_UP @ (0.01 * point) if kind == "01" else point)
+                            _Y_UP @ (0.01 * point) if kind == "01" else point
+                        )
                     else:
                         self._finger_fault = "non-finite number"
                 continue
@@ -185,10 +254,12 @@ class MvnDecoder:
 def _hands(fingers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     out = {}
     for side, word in (("left", "Left"), ("right", "Right")):
-        f = {k[len(word):]: v for k, v in fingers.items() if k.startswith(word)}
+        f = {k[len(word) :]: v for k, v in fingers.items() if k.startswith(word)}
         chains = [[f["FirstMetacarpal"], f["FirstProximalPhalange"], f["FirstDistalPhalange"]]]
-        chains += [[f[f"{n}ProximalPhalange"], f[f"{n}MiddlePhalange"], f[f"{n}DistalPhalange"]]
-                   for n in ("Second", "Third", "Fourth", "Fifth")]
+        chains += [
+            [f[f"{n}ProximalPhalange"], f[f"{n}MiddlePhalange"], f[f"{n}DistalPhalange"]]
+            for n in ("Second", "Third", "Fourth", "Fifth")
+        ]
         out[side] = mediapipe_hand(f["Carpus"], chains)
     return out
 
@@ -200,7 +271,9 @@ class XsensSource(StreamSource):
     name = "xsens"
     profile = MVN_PROFILE
 
-    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, character: int = 0) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, character: int = 0
+    ) -> None:
         super().__init__(host, port)
         self.decoder = MvnDecoder(character)
 
@@ -210,26 +283,67 @@ class XsensSource(StreamSource):
 
 # --- encoding (the replay tool and the tests) ------------------------------------------------
 
-def encode_header(kind: str, sample: int, items: int, payload: int, *, time_ms: int = 0,
-                  character: int = 0, body: int = 0, props: int = 0, fingers: int = 0,
-                  datagram: int = 0x80) -> bytes:
-    return HEADER.pack(b"MXTP" + kind.encode(), sample & 0xFFFFFFFF, datagram, items,
-                       time_ms & 0xFFFFFFFF, character, body, props, fingers, 0, payload)
+
+def encode_header(
+    kind: str,
+    sample: int,
+    items: int,
+    payload: int,
+    *,
+    time_ms: int = 0,
+    character: int = 0,
+    body: int = 0,
+    props: int = 0,
+    fingers: int = 0,
+    datagram: int = 0x80,
+) -> bytes:
+    return HEADER.pack(
+        b"MXTP" + kind.encode(),
+        sample & 0xFFFFFFFF,
+        datagram,
+        items,
+        time_ms & 0xFFFFFFFF,
+        character,
+        body,
+        props,
+        fingers,
+        0,
+        payload,
+    )
 
 
-def encode_quaternion_pose(segments: dict[str, tuple], sample: int, time_ms: int = 0,
-                           character: int = 0, fingers: dict[str, np.ndarray] | None = None) -> bytes:
+def encode_quaternion_pose(
+    segments: dict[str, tuple],
+    sample: int,
+    time_ms: int = 0,
+    character: int = 0,
+    fingers: dict[str, np.ndarray] | None = None,
+) -> bytes:
     """A type-02 datagram of the 23 body segments (name -> (position, wxyz)), optionally followed
     by the 40 finger-tracking segments (name -> position; identity rotations)."""
     item = _ITEM["02"]
-    parts = [item.pack(i + 1, *segments[name][0], *segments[name][1]) for i, name in enumerate(SEGMENTS)]
+    parts = [
+        item.pack(i + 1, *segments[name][0], *segments[name][1]) for i, name in enumerate(SEGMENTS)
+    ]
     if fingers:
-        parts += [item.pack(24 + k, *fingers[name], 1.0, 0.0, 0.0, 0.0)
-                  for k, name in enumerate(FINGER_SEGMENTS)]
+        parts += [
+            item.pack(24 + k, *fingers[name], 1.0, 0.0, 0.0, 0.0)
+            for k, name in enumerate(FINGER_SEGMENTS)
+        ]
     payload = b"".join(parts)
-    return encode_header("02", sample, len(parts), len(payload), time_ms=time_ms,
-                         character=character, body=len(SEGMENTS),
-                         fingers=len(FINGER_SEGMENTS) if fingers else 0) + payload
+    return (
+        encode_header(
+            "02",
+            sample,
+            len(parts),
+            len(payload),
+            time_ms=time_ms,
+            character=character,
+            body=len(SEGMENTS),
+            fingers=len(FINGER_SEGMENTS) if fingers else 0,
+        )
+        + payload
+    )
 
 
 def frame_to_segments(frame: HumanFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -256,13 +370,19 @@ def fingers_from_mediapipe(hands: dict[str, np.ndarray]) -> dict[str, np.ndarray
     return out
 
 
-def encode_frame(frame: HumanFrame, sample: int,
-                 hands: dict[str, np.ndarray] | None = None) -> list[bytes]:
+def encode_frame(
+    frame: HumanFrame, sample: int, hands: dict[str, np.ndarray] | None = None
+) -> list[bytes]:
     """Replay: one canonical frame (and optionally mediapipe21 hands, both sides) as MVN
     datagrams (type 02)."""
-    return [encode_quaternion_pose(frame_to_segments(frame), sample,
-                                   time_ms=int(frame.timestamp * 1000),
-                                   fingers=fingers_from_mediapipe(hands) if hands else None)]
+    return [
+        encode_quaternion_pose(
+            frame_to_segments(frame),
+            sample,
+            time_ms=int(frame.timestamp * 1000),
+            fingers=fingers_from_mediapipe(hands) if hands else None,
+        )
+    ]
 
 
 __all__ = [

@@ -32,12 +32,15 @@ def _now_ms() -> int:
 class RealSenseCamera(BufferedCamera):
     """Colour stream of an Intel RealSense (needs `pyrealsense2` and a connected device)."""
 
-    def __init__(self, width: int = 640, height: int = 480, fps: int = 30, serial: str | None = None):
+    def __init__(
+        self, width: int = 640, height: int = 480, fps: int = 30, serial: str | None = None
+    ):
         try:
             import pyrealsense2 as rs
         except ImportError as exc:
-            raise CameraError("the RealSense camera needs pyrealsense2: pip install pyrealsense2"
-                              ) from exc
+            raise CameraError(
+                "the RealSense camera needs pyrealsense2: pip install pyrealsense2"
+            ) from exc
         self._rs = rs
         config = rs.config()
         if serial:
@@ -111,8 +114,9 @@ class FileCamera(CameraSource):
         due = self._t0 + (seq - 1) / self.fps
         wall_ms = _now_ms() - round((time.monotonic() - due) * 1000)
         if self._jpegs:
-            return CameraFrame(seq, wall_ms, width, height, jpeg=self._jpegs[(seq - 1) % n],
-                               t_mono=due)
+            return CameraFrame(
+                seq, wall_ms, width, height, jpeg=self._jpegs[(seq - 1) % n], t_mono=due
+            )
         return CameraFrame(seq, wall_ms, width, height, rgb=self._rgb[(seq - 1) % n], t_mono=due)
 
     def _latest_seq(self) -> int:

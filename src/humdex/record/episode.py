@@ -234,7 +234,9 @@ def _image_ok(path: Path) -> bool:
         return False
 
 
-def finalize_from_journal(path: Path, repaired: bool = False, extra_info: dict | None = None) -> int:
+def finalize_from_journal(
+    path: Path, repaired: bool = False, extra_info: dict | None = None
+) -> int:
     """Write data.json from the journal (dropping frames whose image is not whole); returns the
     number of frames kept. Raises EpisodeError when the journal holds no usable frame."""
     path = Path(path)
@@ -268,8 +270,9 @@ def validate_episode(path: Path, expect_frames: int | None = None) -> Episode:
     """Load an episode and check it is whole: its frame count, and every image it names."""
     episode = load_episode(path)
     if expect_frames is not None and len(episode) != expect_frames:
-        raise EpisodeError(f"{episode.name}: data.json holds {len(episode)} frames, "
-                           f"expected {expect_frames}")
+        raise EpisodeError(
+            f"{episode.name}: data.json holds {len(episode)} frames, expected {expect_frames}"
+        )
     for i, frame in enumerate(episode.frames):
         if not isinstance(frame, dict):
             raise EpisodeError(f"{episode.name}: frame {i} is not an object")
@@ -305,7 +308,7 @@ def next_episode_index(root: Path) -> int:
         return 0
     numbers = []
     for p in root.iterdir():
-        suffix = p.name[len(EPISODE_PREFIX):]
+        suffix = p.name[len(EPISODE_PREFIX) :]
         if p.name.startswith(EPISODE_PREFIX) and suffix.isdigit():
             numbers.append(int(suffix))
     return max(numbers) + 1 if numbers else 0
@@ -343,8 +346,9 @@ class Episode:
         if fps is None:
             return 30.0
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 1000:
-            raise EpisodeError(f"{self.name}: info.fps must be a number of frames per second, "
-                               f"got {fps!r}")
+            raise EpisodeError(
+                f"{self.name}: info.fps must be a number of frames per second, got {fps!r}"
+            )
         return float(fps)
 
     def vector(self, name: str, dim: int | None = None) -> np.ndarray:
@@ -360,7 +364,9 @@ class Episode:
             try:
                 row = np.asarray(value, dtype=np.float64).reshape(-1)
             except (TypeError, ValueError) as exc:
-                raise EpisodeError(f"{self.name}: frame {i}: field {name!r} is not numeric") from exc
+                raise EpisodeError(
+                    f"{self.name}: frame {i}: field {name!r} is not numeric"
+                ) from exc
             if row.shape[0] != dim:
                 raise EpisodeError(
                     f"{self.name}: frame {i}: field {name!r} has {row.shape[0]} values, expected {dim}"
@@ -374,7 +380,9 @@ class Episode:
             raise EpisodeError(f"{self.name}: frame {i} has no field 'rgb' (image path)")
         path = self.path / rgb
         if not path.resolve().is_relative_to(self.path.resolve()):  # never read outside it
-            raise EpisodeError(f"{self.name}: frame {i}: image path {rgb!r} leaves the episode folder")
+            raise EpisodeError(
+                f"{self.name}: frame {i}: image path {rgb!r} leaves the episode folder"
+            )
         return path
 
     def image_bytes(self, i: int) -> bytes:
@@ -386,7 +394,9 @@ class Episode:
 
     def stamps(self, name: str) -> np.ndarray:
         """A timestamp field as float ms (NaN where absent)."""
-        return np.array([float(f[name]) if f.get(name) is not None else np.nan for f in self.frames])
+        return np.array(
+            [float(f[name]) if f.get(name) is not None else np.nan for f in self.frames]
+        )
 
 
 def load_episode(path: Path) -> Episode:

@@ -28,8 +28,12 @@ OPTIONAL_STAMP = {f"hand_tracking_{s}" for s in keys.SIDES}
 CAMERA = "camera"
 
 
-def value_ages_ms(values: dict, t_record_ms: int, camera_t_mono: float | None = None,
-                  mono_now: float | None = None) -> dict[str, float | None]:
+def value_ages_ms(
+    values: dict,
+    t_record_ms: int,
+    camera_t_mono: float | None = None,
+    mono_now: float | None = None,
+) -> dict[str, float | None]:
     """Age in ms of every present value (None: present without a stamp); `camera` from the
     frame's monotonic arrival when given."""
     ages: dict[str, float | None] = {}
@@ -58,8 +62,7 @@ def describe_stale(ages: dict[str, float | None], names: list[str], max_age_ms: 
     parts = []
     for name in names:
         age = ages[name]
-        parts.append(f"{name} has no stamp" if age is None else
-                     f"{name} is {_seconds(age)} old")
+        parts.append(f"{name} has no stamp" if age is None else f"{name} is {_seconds(age)} old")
     return f"{'; '.join(parts)} (limit {_seconds(max_age_ms)})"
 
 

@@ -31,25 +31,42 @@ def _short(names) -> tuple[str, ...]:
 
 
 def _body_groups(offset: int) -> list[Group]:
-    parts = (("left leg", 0, 6), ("right leg", 6, 12), ("waist", 12, 15), ("left arm", 15, 22),
-             ("right arm", 22, 29))
-    return [Group(label, slice(offset + a, offset + b), _short(G1_JOINT_NAMES[a:b]))
-            for label, a, b in parts]
+    parts = (
+        ("left leg", 0, 6),
+        ("right leg", 6, 12),
+        ("waist", 12, 15),
+        ("left arm", 15, 22),
+        ("right arm", 22, 29),
+    )
+    return [
+        Group(label, slice(offset + a, offset + b), _short(G1_JOINT_NAMES[a:b]))
+        for label, a, b in parts
+    ]
 
 
 _FINGERS = ("fingers 1-5 (thumb..little) x joints 1-4",)
 
 
 def _hands(offset: int) -> list[Group]:
-    return [Group("left hand", slice(offset, offset + 20), _FINGERS),
-            Group("right hand", slice(offset + 20, offset + 40), _FINGERS)]
+    return [
+        Group("left hand", slice(offset, offset + 20), _FINGERS),
+        Group("right hand", slice(offset + 20, offset + 40), _FINGERS),
+    ]
 
 
 STATE_GROUPS: tuple[Group, ...] = (
     Group("base", PolicyState.ROLL_PITCH, ("roll", "pitch")),
-    *_body_groups(PolicyState.JOINTS.start), *_hands(PolicyState.HANDS["left"].start))
+    *_body_groups(PolicyState.JOINTS.start),
+    *_hands(PolicyState.HANDS["left"].start),
+)
 ACTION_GROUPS: tuple[Group, ...] = (
     Group("base velocity", BodyCommand.VELOCITY_XY, ("vx", "vy")),
-    Group("base pose", slice(BodyCommand.ROOT_Z, BodyCommand.ROLL_PITCH.stop), ("root z", "roll", "pitch")),
+    Group(
+        "base pose",
+        slice(BodyCommand.ROOT_Z, BodyCommand.ROLL_PITCH.stop),
+        ("root z", "roll", "pitch"),
+    ),
     Group("yaw rate", slice(BodyCommand.YAW_RATE, BodyCommand.YAW_RATE + 1), ("yaw rate",)),
-    *_body_groups(BodyCommand.JOINTS.start), *_hands(PolicyAction.HANDS["left"].start))
+    *_body_groups(BodyCommand.JOINTS.start),
+    *_hands(PolicyAction.HANDS["left"].start),
+)

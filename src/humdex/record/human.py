@@ -20,6 +20,9 @@ def human_state_action(actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     actions = np.asarray(actions)
     if len(actions) < 2:
         empty = np.zeros(0, dtype=np.int64)
-        return (np.zeros((0, PolicyState.DIM), actions.dtype),
-                np.zeros((0, PolicyAction.DIM), actions.dtype), empty)
+        return (
+            np.zeros((0, PolicyState.DIM), actions.dtype),
+            np.zeros((0, PolicyAction.DIM), actions.dtype),
+            empty,
+        )
     return state_from_action(actions[:-1]), actions[1:], np.arange(1, len(actions))

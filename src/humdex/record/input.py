@@ -48,12 +48,14 @@ class InputError(HumdexError):
 class InputConfig(StrictModel):
     kind: Literal["keyboard", "evdev", "none"] = "keyboard"
     #: terminal characters per action; never an e-stop key of teleop (space, e)
-    keys: dict[str, list[str]] = Field(default_factory=lambda: {
-        a: list(k) for a, k in RECORD_TERMINAL.items()})
+    keys: dict[str, list[str]] = Field(
+        default_factory=lambda: {a: list(k) for a, k in RECORD_TERMINAL.items()}
+    )
     device: str = ""  #: evdev device, e.g. /dev/input/by-id/usb-...-event-kbd
     #: evdev key names per action (a three-pedal unit often sends KEY_A / KEY_B / KEY_C)
-    codes: dict[str, list[str]] = Field(default_factory=lambda: {
-        a: list(k) for a, k in RECORD_EVDEV.items()})
+    codes: dict[str, list[str]] = Field(
+        default_factory=lambda: {a: list(k) for a, k in RECORD_EVDEV.items()}
+    )
 
     def model_post_init(self, context) -> None:
         check_recording_keys(self.keys, self.codes)
@@ -134,7 +136,11 @@ class EvdevInput:
         actions = []
         while select.select([self._dev.fd], [], [], 0)[0]:
             for event in self._dev.read():
-                if event.type == self._ecodes.EV_KEY and event.value == 1 and event.code in self._map:
+                if (
+                    event.type == self._ecodes.EV_KEY
+                    and event.value == 1
+                    and event.code in self._map
+                ):
                     actions.append(self._map[event.code])
         return actions
 

@@ -86,14 +86,20 @@ def _decode_image(path: Path) -> np.ndarray:
 
 def robot_state(episode: Episode) -> np.ndarray:
     """(T, 71) measured state: roll, pitch, joints from state_body; both hands' measured joints."""
-    return policy_state(episode.vector("state_body"), episode.vector("state_wuji_hand_left"),
-                        episode.vector("state_wuji_hand_right"))
+    return policy_state(
+        episode.vector("state_body"),
+        episode.vector("state_wuji_hand_left"),
+        episode.vector("state_wuji_hand_right"),
+    )
 
 
 def robot_action(episode: Episode) -> np.ndarray:
     """(T, 75) command: the 35-D body command, then the left and right hand targets."""
-    return policy_action(episode.vector("action_body"), episode.vector("action_wuji_qpos_target_left"),
-                         episode.vector("action_wuji_qpos_target_right"))
+    return policy_action(
+        episode.vector("action_body"),
+        episode.vector("action_wuji_qpos_target_left"),
+        episode.vector("action_wuji_qpos_target_right"),
+    )
 
 
 @dataclass
@@ -128,10 +134,18 @@ def _episode_arrays(episode: Episode, human: bool) -> _EpisodeArrays:
     images = [episode.image_path(int(i)) for i in kept]
     for i, path in zip(kept, images, strict=True):  # checked before anything is written
         if not path.is_file():
-            raise DatasetError(f"{episode.name}: frame {int(i)}: image "
-                               f"{episode.frames[int(i)]['rgb']} is missing")
-    return _EpisodeArrays(episode.name, episode.task or "", episode.fps,
-                          state.astype(np.float32), action.astype(np.float32), kept, images)
+            raise DatasetError(
+                f"{episode.name}: frame {int(i)}: image {episode.frames[int(i)]['rgb']} is missing"
+            )
+    return _EpisodeArrays(
+        episode.name,
+        episode.task or "",
+        episode.fps,
+        state.astype(np.float32),
+        action.astype(np.float32),
+        kept,
+        images,
+    )
 
 
 # ------------------------------------------------------------------------------------- stats
@@ -142,8 +156,13 @@ def feature_stats(values: np.ndarray) -> dict[str, np.ndarray]:
     x = np.asarray(values, dtype=np.float64)
     if x.ndim == 1:
         x = x[:, None]
-    stats = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0),
-             "count": np.array([len(x)])}
+    stats = {
+        "min": x.min(0),
+        "max": x.max(0),
+        "mean": x.mean(0),
+        "std": x.std(0),
+        "count": np.array([len(x)]),
+    }
     for q, value in zip(QUANTILES, np.quantile(x, QUANTILES, axis=0), strict=True):
         stats[f"q{round(q * 100):02d}"] = value
     return stats
@@ -183,8 +202,17 @@ class _FileCursor:
 class _VideoFile:
     """One mp4 being written: frames appended at pts = frames so far (time base 1/fps)."""
 
-    def __init__(self, path: Path, fps: int, width: int, height: int, codec: str, crf: int,
-                 gop: int, preset: str):
+    def __init__(
+        self,
+        path: Path,
+        fps: int,
+        width: int,
+        height: int,
+        codec: str,
+        crf: int,
+        gop: int,
+        preset: str,
+    ):
         import av
 
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -193,13 +221,23 @@ class _VideoFile:
         self.container = av.open(str(path), "w")
         options = {"g": str(gop), "bf": "0"}
         if codec == "libx264":
-            options.update({"crf": str(crf), "preset": preset, "tune": "fastdecode",
-                            "x264-params": f"keyint={gop}:min-keyint={gop}:scenecut=0"})
+            options.update(
+                {
+                    "crf": str(crf),
+                    "preset": preset,
+                    "tune": "fastdecode",
+                    "x264-params": f"keyint={gop}:min-keyint={gop}:scenecut=0",
+                }
+            )
         try:
-            self.stream = cast("av.VideoStream", self.container.add_stream(codec, rate=fps, options=options))
+            self.stream = cast(
+                "av.VideoStream", self.container.add_stream(codec, rate=fps, options=options)
+            )
         except Exception as exc:  # unknown codec in this PyAV build
             self.container.close()
-            raise DatasetError(f"video codec {codec!r} is not available in PyAV here: {exc}") from exc
+            raise DatasetError(
+                f"video codec {codec!r} is not available in PyAV here: {exc}"
+            ) from exc
         self.stream.width, self.stream.height = width, height
         self.stream.pix_fmt = "yuv420p"
         self.frames = 0
@@ -242,11 +280,20 @@ class ExportOptions:
 
     def __post_init__(self) -> None:
         # LeRobot refuses an info.json whose sizes are not positive; catch it before any work
-        for name in ("crf", "gop", "chunks_size", "data_files_size_in_mb",
-                     "video_files_size_in_mb", "image_stats_every", "decode_threads"):
+        for name in (
+            "crf",
+            "gop",
+            "chunks_size",
+            "data_files_size_in_mb",
+            "video_files_size_in_mb",
+            "image_stats_every",
+            "decode_threads",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise DatasetError(f"export option {name} must be a positive integer, got {value!r}")
+                raise DatasetError(
+                    f"export option {name} must be a positive integer, got {value!r}"
+                )
 
 
 @dataclass
@@ -271,9 +318,15 @@ def _complete_dirs(recording: Path, log: Callable[[str], None]) -> tuple[list[Pa
     return episodes, skipped
 
 
-def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
-                   options: ExportOptions | None = None, progress: bool = True,
-                   log: Callable[[str], None] = print, overwrite: bool = False) -> ExportSummary:
+def export_lerobot(
+    recording: str | Path,
+    out: str | Path,
+    human: bool = False,
+    options: ExportOptions | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    overwrite: bool = False,
+) -> ExportSummary:
     """Export every complete episode of a recording folder as one LeRobot v3 dataset at `out`.
 
     The dataset is built in `OUT.partial` and renamed at the end, so a failed or interrupted
@@ -300,8 +353,9 @@ def export_lerobot(recording: str | Path, out: str | Path, human: bool = False,
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
-        frames = _write_dataset(partial, prepared, fps, width, height, tasks, embodiment, options,
-                                progress)
+        frames = _write_dataset(
+            partial, prepared, fps, width, height, tasks, embodiment, options, progress
+        )
         (partial / EXPORT_MARKER).write_text(json.dumps({"source": str(recording.resolve())}))
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
@@ -322,16 +376,27 @@ def _check_out(recording: Path, out: Path, overwrite: bool) -> None:
     check_writable_dir(out.parent if not out.exists() else out)
     if out.is_dir() and any(out.iterdir()):
         if not overwrite:
-            raise DatasetError(f"{out} exists and is not empty (pass --overwrite to replace a "
-                               "previous export)")
+            raise DatasetError(
+                f"{out} exists and is not empty (pass --overwrite to replace a previous export)"
+            )
         if not (out / EXPORT_MARKER).is_file():
-            raise DatasetError(f"{out} is not a previous humdex export (no {EXPORT_MARKER}): "
-                               "--overwrite replaces only those; choose another --out")
+            raise DatasetError(
+                f"{out} is not a previous humdex export (no {EXPORT_MARKER}): "
+                "--overwrite replaces only those; choose another --out"
+            )
 
 
-def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: int, height: int,
-                   tasks: list[str], embodiment: str, options: ExportOptions,
-                   progress: bool) -> int:
+def _write_dataset(
+    out: Path,
+    prepared: list[_EpisodeArrays],
+    fps: int,
+    width: int,
+    height: int,
+    tasks: list[str],
+    embodiment: str,
+    options: ExportOptions,
+    progress: bool,
+) -> int:
     """Write all files of the dataset into `out`; returns the number of frames."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -339,15 +404,17 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
 
     task_index = {t: i for i, t in enumerate(tasks)}
     out.mkdir(parents=True, exist_ok=True)
-    data_schema = pa.schema([
-        (STATE_KEY, pa.list_(pa.float32(), PolicyState.DIM)),
-        (ACTION_KEY, pa.list_(pa.float32(), PolicyAction.DIM)),
-        ("timestamp", pa.float32()),
-        ("frame_index", pa.int64()),
-        ("episode_index", pa.int64()),
-        ("index", pa.int64()),
-        ("task_index", pa.int64()),
-    ])
+    data_schema = pa.schema(
+        [
+            (STATE_KEY, pa.list_(pa.float32(), PolicyState.DIM)),
+            (ACTION_KEY, pa.list_(pa.float32(), PolicyAction.DIM)),
+            ("timestamp", pa.float32()),
+            ("frame_index", pa.int64()),
+            ("episode_index", pa.int64()),
+            ("index", pa.int64()),
+            ("task_index", pa.int64()),
+        ]
+    )
     data_cursor, video_cursor = _FileCursor(options.chunks_size), _FileCursor(options.chunks_size)
     data_writer = None
     data_path = None
@@ -362,27 +429,39 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
         for ep_index, p in enumerate(prepared):
             n = len(p.frames)
             # data file (one row group per episode)
-            if data_writer is not None and data_path is not None and data_path.stat().st_size / 2**20 > options.data_files_size_in_mb:
+            if (
+                data_writer is not None
+                and data_path is not None
+                and data_path.stat().st_size / 2**20 > options.data_files_size_in_mb
+            ):
                 data_writer.close()
                 data_writer = None
                 data_cursor.advance()
             if data_writer is None:
-                data_path = out / DATA_PATH.format(chunk_index=data_cursor.chunk,
-                                                   file_index=data_cursor.file)
+                data_path = out / DATA_PATH.format(
+                    chunk_index=data_cursor.chunk, file_index=data_cursor.file
+                )
                 data_path.parent.mkdir(parents=True, exist_ok=True)
                 data_writer = pq.ParquetWriter(data_path, data_schema)
             frame_index = np.arange(n, dtype=np.int64)
             timestamps = (frame_index / fps).astype(np.float32)
             t_idx = task_index[p.task]
-            table = pa.table({
-                STATE_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.state.reshape(-1)), PolicyState.DIM),
-                ACTION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(p.action.reshape(-1)), PolicyAction.DIM),
-                "timestamp": pa.array(timestamps),
-                "frame_index": pa.array(frame_index),
-                "episode_index": pa.array(np.full(n, ep_index, dtype=np.int64)),
-                "index": pa.array(np.arange(global_index, global_index + n, dtype=np.int64)),
-                "task_index": pa.array(np.full(n, t_idx, dtype=np.int64)),
-            }, schema=data_schema)
+            table = pa.table(
+                {
+                    STATE_KEY: pa.FixedSizeListArray.from_arrays(
+                        pa.array(p.state.reshape(-1)), PolicyState.DIM
+                    ),
+                    ACTION_KEY: pa.FixedSizeListArray.from_arrays(
+                        pa.array(p.action.reshape(-1)), PolicyAction.DIM
+                    ),
+                    "timestamp": pa.array(timestamps),
+                    "frame_index": pa.array(frame_index),
+                    "episode_index": pa.array(np.full(n, ep_index, dtype=np.int64)),
+                    "index": pa.array(np.arange(global_index, global_index + n, dtype=np.int64)),
+                    "task_index": pa.array(np.full(n, t_idx, dtype=np.int64)),
+                },
+                schema=data_schema,
+            )
             data_writer.write_table(table)
 
             # video file (episodes back to back)
@@ -392,15 +471,28 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
                 video_cursor.advance()
             if video is None:
                 video = _VideoFile(
-                    out / VIDEO_PATH.format(video_key=VIDEO_KEY, chunk_index=video_cursor.chunk,
-                                            file_index=video_cursor.file),
-                    fps, width, height, options.codec, options.crf, options.gop, options.preset)
+                    out
+                    / VIDEO_PATH.format(
+                        video_key=VIDEO_KEY,
+                        chunk_index=video_cursor.chunk,
+                        file_index=video_cursor.file,
+                    ),
+                    fps,
+                    width,
+                    height,
+                    options.codec,
+                    options.crf,
+                    options.gop,
+                    options.preset,
+                )
             from_ts = video.frames / fps
             samples = []
             for k, rgb in enumerate(pool.map(_decode_image, p.images)):
                 if rgb.shape[:2] != (height, width):
-                    raise DatasetError(f"{p.name}: frame {int(p.frames[k])} is "
-                                       f"{rgb.shape[1]}x{rgb.shape[0]}, expected {width}x{height}")
+                    raise DatasetError(
+                        f"{p.name}: frame {int(p.frames[k])} is "
+                        f"{rgb.shape[1]}x{rgb.shape[0]}, expected {width}x{height}"
+                    )
                 video.add(rgb)
                 if k % options.image_stats_every == 0:
                     samples.append(rgb[::8, ::8])
@@ -411,8 +503,10 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
             all_action.append(p.action)
 
             ep_stats = {
-                STATE_KEY: feature_stats(p.state), ACTION_KEY: feature_stats(p.action),
-                VIDEO_KEY: image_stats(sample_array), "timestamp": feature_stats(timestamps),
+                STATE_KEY: feature_stats(p.state),
+                ACTION_KEY: feature_stats(p.action),
+                VIDEO_KEY: image_stats(sample_array),
+                "timestamp": feature_stats(timestamps),
                 "frame_index": feature_stats(frame_index),
                 "episode_index": feature_stats(np.full(n, ep_index)),
                 "index": feature_stats(np.arange(global_index, global_index + n)),
@@ -457,14 +551,16 @@ def _write_dataset(out: Path, prepared: list[_EpisodeArrays], fps: int, width: i
     n_all = len(state_all)
     ep_lengths = [r["length"] for r in rows]
     stats: dict[str, dict[str, np.ndarray]] = {
-        STATE_KEY: feature_stats(state_all), ACTION_KEY: feature_stats(action_all),
+        STATE_KEY: feature_stats(state_all),
+        ACTION_KEY: feature_stats(action_all),
         VIDEO_KEY: image_stats(np.concatenate(all_samples)),
         "timestamp": feature_stats(np.concatenate([np.arange(m) / fps for m in ep_lengths])),
         "frame_index": feature_stats(np.concatenate([np.arange(m) for m in ep_lengths])),
         "episode_index": feature_stats(np.repeat(np.arange(len(rows)), ep_lengths)),
         "index": feature_stats(np.arange(n_all)),
-        "task_index": feature_stats(np.concatenate(
-            [np.full(r["length"], task_index[r["tasks"][0]]) for r in rows])),
+        "task_index": feature_stats(
+            np.concatenate([np.full(r["length"], task_index[r["tasks"][0]]) for r in rows])
+        ),
     }
     (out / STATS_PATH).write_text(json.dumps(_jsonable(stats), indent=4))
     info = {
@@ -490,13 +586,30 @@ def _features(fps: int, width: int, height: int, codec: str) -> dict:
     video_codec = {"libx264": "h264", "libsvtav1": "av1", "libaom-av1": "av1"}.get(codec, codec)
     scalar = {"shape": [1], "names": None}
     return {
-        STATE_KEY: {"dtype": "float32", "shape": [PolicyState.DIM], "names": list(PolicyState.NAMES)},
-        ACTION_KEY: {"dtype": "float32", "shape": [PolicyAction.DIM], "names": list(PolicyAction.NAMES)},
+        STATE_KEY: {
+            "dtype": "float32",
+            "shape": [PolicyState.DIM],
+            "names": list(PolicyState.NAMES),
+        },
+        ACTION_KEY: {
+            "dtype": "float32",
+            "shape": [PolicyAction.DIM],
+            "names": list(PolicyAction.NAMES),
+        },
         VIDEO_KEY: {
-            "dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
-            "info": {"video.height": height, "video.width": width, "video.codec": video_codec,
-                     "video.pix_fmt": "yuv420p", "video.fps": fps, "video.channels": 3,
-                     "has_audio": False, "is_depth_map": False},
+            "dtype": "video",
+            "shape": [height, width, 3],
+            "names": ["height", "width", "channels"],
+            "info": {
+                "video.height": height,
+                "video.width": width,
+                "video.codec": video_codec,
+                "video.pix_fmt": "yuv420p",
+                "video.fps": fps,
+                "video.channels": 3,
+                "has_audio": False,
+                "is_depth_map": False,
+            },
         },
         "timestamp": {"dtype": "float32", **scalar},
         "frame_index": {"dtype": "int64", **scalar},
@@ -513,19 +626,40 @@ def _write_tasks(path: Path, tasks: Sequence[str]) -> None:
 
     pandas_meta = {
         "index_columns": ["task"],
-        "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode",
-                            "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
+        "column_indexes": [
+            {
+                "name": None,
+                "field_name": None,
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": {"encoding": "UTF-8"},
+            }
+        ],
         "columns": [
-            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
-             "numpy_type": "int64", "metadata": None},
-            {"name": "task", "field_name": "task", "pandas_type": "unicode",
-             "numpy_type": "object", "metadata": None},
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": "task",
+                "field_name": "task",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
         ],
         "creator": {"library": "pyarrow", "version": pa.__version__},
         "pandas_version": "2.2.3",
     }
-    table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()),
-                      "task": pa.array(list(tasks), pa.string())})
+    table = pa.table(
+        {
+            "task_index": pa.array(range(len(tasks)), pa.int64()),
+            "task": pa.array(list(tasks), pa.string()),
+        }
+    )
     table = table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
     pq.write_table(table, path)
 
@@ -597,14 +731,19 @@ class LeRobotEpisode:
         stop = self.length if stop is None else min(stop, self.length)
         if not 0 <= start < stop:
             raise DatasetError(f"episode {self.index}: frame range [{start}, {stop}) is empty")
-        reader = self.dataset._video(key, int(self.row[f"videos/{key}/chunk_index"]),
-                                     int(self.row[f"videos/{key}/file_index"]))
+        reader = self.dataset._video(
+            key,
+            int(self.row[f"videos/{key}/chunk_index"]),
+            int(self.row[f"videos/{key}/file_index"]),
+        )
         origin = float(self.row[f"videos/{key}/from_timestamp"])
         fps = self.dataset.fps
         images = reader.decode(origin + start / fps, origin + stop / fps, fps)
         if len(images) != stop - start:
-            raise DatasetError(f"episode {self.index}: decoded {len(images)} frames of "
-                               f"[{start}, {stop}) from {reader.path.name}")
+            raise DatasetError(
+                f"episode {self.index}: decoded {len(images)} frames of "
+                f"[{start}, {stop}) from {reader.path.name}"
+            )
         return np.stack(images)
 
     def frame(self, k: int, key: str = VIDEO_KEY) -> np.ndarray:
@@ -629,12 +768,17 @@ class LeRobotDataset:
             raise DatasetError(f"{self.root}: not a LeRobot dataset (no {INFO_PATH})")
         self.info = json.loads(info_path.read_text())
         if self.info.get("codebase_version") != CODEBASE_VERSION:
-            raise DatasetError(f"{self.root}: codebase_version {self.info.get('codebase_version')}"
-                               f", this reader reads {CODEBASE_VERSION}")
+            raise DatasetError(
+                f"{self.root}: codebase_version {self.info.get('codebase_version')}"
+                f", this reader reads {CODEBASE_VERSION}"
+            )
         self.fps = float(self.info["fps"])
         self.features = self.info["features"]
-        self.stats = json.loads((self.root / STATS_PATH).read_text()) \
-            if (self.root / STATS_PATH).is_file() else {}
+        self.stats = (
+            json.loads((self.root / STATS_PATH).read_text())
+            if (self.root / STATS_PATH).is_file()
+            else {}
+        )
         tasks = pq.read_table(self.root / TASKS_PATH).to_pydict()
         self.tasks = dict(zip(tasks["task_index"], tasks["task"], strict=True))
         ep_files = sorted((self.root / "meta/episodes").glob("*/*.parquet"))
@@ -648,7 +792,8 @@ class LeRobotDataset:
         # robot datasets); exposed in `info` too, where callers of earlier exports look
         declared = {r.get("embodiment") for r in self._episodes} - {None}
         self.embodiment = self.info.get("embodiment") or (
-            "robot" if not declared else declared.pop() if len(declared) == 1 else "mixed")
+            "robot" if not declared else declared.pop() if len(declared) == 1 else "mixed"
+        )
         if self.embodiment != "mixed":
             self.info.setdefault("embodiment", self.embodiment)
         self._starts = np.array([r["dataset_from_index"] for r in self._episodes], dtype=np.int64)
@@ -676,7 +821,9 @@ class LeRobotDataset:
 
     def episode(self, i: int) -> LeRobotEpisode:
         if not 0 <= i < self.num_episodes:
-            raise DatasetError(f"{self.root}: episode {i} out of range (0..{self.num_episodes - 1})")
+            raise DatasetError(
+                f"{self.root}: episode {i} out of range (0..{self.num_episodes - 1})"
+            )
         if i not in self._episode_cache:
             self._episode_cache[i] = LeRobotEpisode(self, self._episodes[i])
         return self._episode_cache[i]
@@ -686,10 +833,16 @@ class LeRobotDataset:
             raise IndexError(index)
         ep = self.episode(int(np.searchsorted(self._starts, index, side="right") - 1))
         k = index - int(ep.row["dataset_from_index"])
-        item: dict = {STATE_KEY: ep.state[k], ACTION_KEY: ep.action[k],
-                      "timestamp": float(ep.timestamp[k]), "frame_index": int(ep.frame_index[k]),
-                      "episode_index": ep.index, "index": index, "task": ep.task,
-                      "task_index": next((i for i, t in self.tasks.items() if t == ep.task), 0)}
+        item: dict = {
+            STATE_KEY: ep.state[k],
+            ACTION_KEY: ep.action[k],
+            "timestamp": float(ep.timestamp[k]),
+            "frame_index": int(ep.frame_index[k]),
+            "episode_index": ep.index,
+            "index": index,
+            "task": ep.task,
+            "task_index": next((i for i, t in self.tasks.items() if t == ep.task), 0),
+        }
         for key in self.video_keys:
             item[key] = ep.frame(k, key)
         return item
@@ -706,8 +859,11 @@ class LeRobotDataset:
             columns = {}
             for name in table.column_names:
                 col = table.column(name).combine_chunks()
-                if name in self.features and len(self.features[name]["shape"]) == 1 \
-                        and self.features[name]["shape"][0] > 1:
+                if (
+                    name in self.features
+                    and len(self.features[name]["shape"]) == 1
+                    and self.features[name]["shape"][0] > 1
+                ):
                     width = self.features[name]["shape"][0]
                     columns[name] = np.asarray(col.flatten()).reshape(-1, width)
                 else:
@@ -719,8 +875,9 @@ class LeRobotDataset:
         key = (video_key, chunk, file)
         reader = self._videos.get(key)
         if reader is None or reader.pid != os.getpid():  # reopen in a forked worker
-            path = self.root / self.info["video_path"].format(video_key=video_key,
-                                                              chunk_index=chunk, file_index=file)
+            path = self.root / self.info["video_path"].format(
+                video_key=video_key, chunk_index=chunk, file_index=file
+            )
             reader = self._videos[key] = _VideoReader(path)
         return reader
 

@@ -58,9 +58,17 @@ class Tick:
 class CameraPacedClock:
     """Yields ticks on a slot grid phase-locked to a camera (see the module docstring)."""
 
-    def __init__(self, camera: CameraSource, fps: float, early: float = 0.5, late: float = 0.75,
-                 gain: float = 0.1, max_slew: float = 0.03, grace: float = 0.25,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        camera: CameraSource,
+        fps: float,
+        early: float = 0.5,
+        late: float = 0.75,
+        gain: float = 0.1,
+        max_slew: float = 0.03,
+        grace: float = 0.25,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         if not fps > 0:
             raise ValueError("fps must be positive")
         self.camera = camera
@@ -112,8 +120,7 @@ class CameraPacedClock:
                 return None
             if frame.t_mono is None:  # a source without arrival stamps: it arrives when seen
                 frame.t_mono = self.clock()
-            too_old = self.slot is not None and \
-                frame.t_mono < self.slot - self.early - self.period
+            too_old = self.slot is not None and frame.t_mono < self.slot - self.early - self.period
             newest = self.camera.latest()
             if not too_old or newest is None or newest.seq <= frame.seq:
                 return frame

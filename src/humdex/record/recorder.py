@@ -126,8 +126,9 @@ def _encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(buf, format="JPEG",
-                                                                     quality=quality)
+    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(
+        buf, format="JPEG", quality=quality
+    )
     return buf.getvalue()
 
 
@@ -164,8 +165,11 @@ class _WriterThread(threading.Thread):
             self.writer = EpisodeWriter(path, info, text, fsync_every=self.config.fsync_every)
         elif op == "frame" and self.writer is not None:
             _, frame, camera = item
-            jpeg = camera.jpeg if camera.jpeg is not None else \
-                _encode_jpeg(camera.rgb, self.config.jpeg_quality)
+            jpeg = (
+                camera.jpeg
+                if camera.jpeg is not None
+                else _encode_jpeg(camera.rgb, self.config.jpeg_quality)
+            )
             self.writer.add_frame(frame, jpeg)
         elif op == "close" and self.writer is not None:
             self.saved.append(self.writer.close(item[1]).parent)
@@ -200,18 +204,23 @@ class EpisodeStats:
         return (s1 - s0) / (t1 - t0) if t1 > t0 else None
 
     def as_info(self) -> dict:
-        return {"recorder": {"dropped_ticks": self.dropped_ticks,
-                             "duplicate_images": self.duplicate_images,
-                             "skipped_images": self.skipped_images,
-                             "camera_stall_ticks": self.camera_stall_ticks,
-                             "stale_frames": self.stale_frames,
-                             "stale_slots": dict(self.stale_slots),
-                             "jitter_p50_ms": self.jitter.quantile(0.5),
-                             "jitter_p99_ms": self.jitter.quantile(0.99),
-                             "jitter_max_ms": round(self.jitter.max, 3),
-                             "jitter_is": "trigger (frame arrival or stall deadline) to sample",
-                             "camera_fps_measured": (None if self.camera_fps() is None
-                                                     else round(self.camera_fps(), 3))}}
+        return {
+            "recorder": {
+                "dropped_ticks": self.dropped_ticks,
+                "duplicate_images": self.duplicate_images,
+                "skipped_images": self.skipped_images,
+                "camera_stall_ticks": self.camera_stall_ticks,
+                "stale_frames": self.stale_frames,
+                "stale_slots": dict(self.stale_slots),
+                "jitter_p50_ms": self.jitter.quantile(0.5),
+                "jitter_p99_ms": self.jitter.quantile(0.99),
+                "jitter_max_ms": round(self.jitter.max, 3),
+                "jitter_is": "trigger (frame arrival or stall deadline) to sample",
+                "camera_fps_measured": (
+                    None if self.camera_fps() is None else round(self.camera_fps(), 3)
+                ),
+            }
+        }
 
 
 @dataclass
@@ -228,8 +237,9 @@ class Recorder:
     `recording` and `status_line()` for display; `run()` blocks until quit (or the limits).
     """
 
-    def __init__(self, config: RecorderConfig, bus, camera: CameraSource, inputs=None,
-                 status_stream=None):
+    def __init__(
+        self, config: RecorderConfig, bus, camera: CameraSource, inputs=None, status_stream=None
+    ):
         self.config = config
         self.out = Path(config.out)
         try:
@@ -287,19 +297,27 @@ class Recorder:
         ages = value_ages_ms(values, now_ms(), frame.t_mono)
         stale = stale_names(ages, self.config.max_age_ms)
         if stale:
-            self._wait("not starting: " + describe_stale(ages, stale, self.config.max_age_ms),
-                       say_once=",".join(stale))
+            self._wait(
+                "not starting: " + describe_stale(ages, stale, self.config.max_age_ms),
+                say_once=",".join(stale),
+            )
             return
         self._pending_start = False
         self._waiting_reason, self._told = "", ""
         index = max(next_episode_index(self.out), self._next_index_floor())
         name = episode_name(index)
-        info = {"version": FORMAT_VERSION, "fps": self.config.fps, "task": self.config.task,
-                "mode": self.config.mode, "robot": self.config.robot,
-                "image": {"width": frame.width, "height": frame.height, "fps": self.config.fps},
-                "camera": {"source": self.camera_spec, "role": CAMERA_ROLES[self.config.mode]},
-                "max_age_ms": self.config.max_age_ms,
-                "date": time.strftime("%Y-%m-%d %H:%M:%S"), "recorder": "humdex"}
+        info = {
+            "version": FORMAT_VERSION,
+            "fps": self.config.fps,
+            "task": self.config.task,
+            "mode": self.config.mode,
+            "robot": self.config.robot,
+            "image": {"width": frame.width, "height": frame.height, "fps": self.config.fps},
+            "camera": {"source": self.camera_spec, "role": CAMERA_ROLES[self.config.mode]},
+            "max_age_ms": self.config.max_age_ms,
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "recorder": "humdex",
+        }
         text = {"goal": self.config.task, "desc": self.config.task, "steps": ""}
         self._put(("open", self.out / name, info, text))
         self.current = EpisodeStats(name)
@@ -324,19 +342,30 @@ class Recorder:
         stats = self.current
         self.current = None
         self._put(("close", {**stats.as_info(), **(extra_info or {})}))
-        self.finished.append({"name": stats.name, "frames": stats.frames, **stats.as_info()["recorder"]})
-        self._cue(f"■ saved {stats.name}: {stats.frames} frames, {stats.frames / self.config.fps:.1f} s")
+        self.finished.append(
+            {"name": stats.name, "frames": stats.frames, **stats.as_info()["recorder"]}
+        )
+        self._cue(
+            f"■ saved {stats.name}: {stats.frames} frames, {stats.frames / self.config.fps:.1f} s"
+        )
         if stats.stale_frames:
             which = ", ".join(f"{k} {v}" for k, v in sorted(stats.stale_slots.items()))
-            self._cue(f"warning: {stats.stale_frames} of {stats.frames} frames of {stats.name} "
-                      f"hold values older than {self.config.max_age_ms:g} ms ({which}); see "
-                      "each frame's `stale`")
+            self._cue(
+                f"warning: {stats.stale_frames} of {stats.frames} frames of {stats.name} "
+                f"hold values older than {self.config.max_age_ms:g} ms ({which}); see "
+                "each frame's `stale`"
+            )
         camera_fps = stats.camera_fps()
-        if camera_fps and stats.frames > self.config.fps and \
-                abs(camera_fps / self.config.fps - 1) > 0.1:
-            self._cue(f"warning: the camera delivered {camera_fps:.1f} frames/s, not "
-                      f"{self.config.fps:g}: {stats.camera_stall_ticks} ticks repeated an image, "
-                      f"{stats.skipped_images} frames were skipped; set --fps to the camera's rate")
+        if (
+            camera_fps
+            and stats.frames > self.config.fps
+            and abs(camera_fps / self.config.fps - 1) > 0.1
+        ):
+            self._cue(
+                f"warning: the camera delivered {camera_fps:.1f} frames/s, not "
+                f"{self.config.fps:g}: {stats.camera_stall_ticks} ticks repeated an image, "
+                f"{stats.skipped_images} frames were skipped; set --fps to the camera's rate"
+            )
 
     def _discard(self) -> None:
         name = self.current.name
@@ -362,8 +391,9 @@ class Recorder:
         elif action == "discard" and self.recording:
             self._discard()
         elif action == "estop_key":
-            self._cue("that key is teleop's e-stop, not a recording key: r starts/stops, "
-                      "d discards")
+            self._cue(
+                "that key is teleop's e-stop, not a recording key: r starts/stops, d discards"
+            )
 
     def _put(self, item: tuple) -> None:
         while True:
@@ -414,11 +444,16 @@ class Recorder:
         if camera.t_mono is not None and not tick.stalled:
             stats.last_image = (camera.seq, camera.t_mono)
             stats.first_image = stats.first_image or stats.last_image
-        frame = {"t_img": camera.t_ms, "t_record_ms": t_record_ms,
-                 "t_img_mono_ms": None if camera.t_mono is None else round(camera.t_mono * 1000, 3),
-                 "t_record_mono_ms": round(mono_ms, 3), "t_slot_mono_ms": round(tick.slot * 1000, 3),
-                 "camera_seq": camera.seq,
-                 "camera_stalled": tick.stalled, **values}
+        frame = {
+            "t_img": camera.t_ms,
+            "t_record_ms": t_record_ms,
+            "t_img_mono_ms": None if camera.t_mono is None else round(camera.t_mono * 1000, 3),
+            "t_record_mono_ms": round(mono_ms, 3),
+            "t_slot_mono_ms": round(tick.slot * 1000, 3),
+            "camera_seq": camera.seq,
+            "camera_stalled": tick.stalled,
+            **values,
+        }
         ages = value_ages_ms(values, t_record_ms, camera.t_mono, mono_ms / 1000)
         frame["stale"] = stale_names(ages, self.config.max_age_ms)
         if frame["stale"]:
@@ -440,13 +475,18 @@ class Recorder:
         silent = now - self._last_new_frame
         where = f"the {CAMERA_ROLES[self.config.mode]} {self.camera_spec}"
         if silent >= self.config.camera_timeout_s:
-            hint = ("is the robot's (or humdex sim's) camera streaming there?"
-                    if self.config.mode == "robot" else "is it connected?")
+            hint = (
+                "is the robot's (or humdex sim's) camera streaming there?"
+                if self.config.mode == "robot"
+                else "is it connected?"
+            )
             raise CameraError(f"no frame from {where} for {silent:.0f} s; {hint} (--camera)")
         if silent >= self.config.camera_warn_s and not self._camera_warned:
             self._camera_warned = True
-            self._cue(f"warning: no frame from {where} for {silent:.0f} s (giving up after "
-                      f"{self.config.camera_timeout_s:g} s)")
+            self._cue(
+                f"warning: no frame from {where} for {silent:.0f} s (giving up after "
+                f"{self.config.camera_timeout_s:g} s)"
+            )
 
     # ---------------------------------------------------------------- script control
     def _take_control(self) -> list[str]:
@@ -462,27 +502,40 @@ class Recorder:
             if action in CONTROL_ACTIONS:
                 self._requests.append(action)
             else:
-                self._cue(f"ignored {action!r} on {self._control_name}: "
-                          f"expected one of {', '.join(CONTROL_ACTIONS)}")
+                self._cue(
+                    f"ignored {action!r} on {self._control_name}: "
+                    f"expected one of {', '.join(CONTROL_ACTIONS)}"
+                )
 
     def status_line(self) -> str:
         saved = len(self.finished)
         if self.recording:
             s = self.current
             secs = time.monotonic() - self._episode_t0
-            return (f"● REC {s.name}  {int(secs // 60):02d}:{secs % 60:04.1f}  frames {s.frames}  "
-                    f"dropped {s.dropped_ticks}  dup {s.duplicate_images}  "
-                    f"camera stalls {s.camera_stall_ticks}  stale {s.stale_frames}  saved {saved}")
+            return (
+                f"● REC {s.name}  {int(secs // 60):02d}:{secs % 60:04.1f}  frames {s.frames}  "
+                f"dropped {s.dropped_ticks}  dup {s.duplicate_images}  "
+                f"camera stalls {s.camera_stall_ticks}  stale {s.stale_frames}  saved {saved}"
+            )
         wait = f"  ({self._waiting_reason})" if self._waiting_reason else ""
         return f"  idle  saved {saved} episodes{wait}  [r] start/stop  [d] discard  [q] quit"
 
-    def run(self, episodes: int | None = None, episode_seconds: float | None = None,
-            duration_s: float | None = None, show_status: bool = True) -> RecorderSummary:
+    def run(
+        self,
+        episodes: int | None = None,
+        episode_seconds: float | None = None,
+        duration_s: float | None = None,
+        show_status: bool = True,
+    ) -> RecorderSummary:
         """Sample until quit; with `episode_seconds`, record back-to-back episodes of that
         length (`episodes` of them) without waiting for input."""
         frames_per_episode = round(episode_seconds * self.config.fps) if episode_seconds else None
-        clock = CameraPacedClock(self.camera, self.config.fps, self.config.slot_early_periods,
-                                 self.config.slot_late_periods)
+        clock = CameraPacedClock(
+            self.camera,
+            self.config.fps,
+            self.config.slot_early_periods,
+            self.config.slot_late_periods,
+        )
         t_end = time.monotonic() + duration_s if duration_s else math.inf
         next_status = 0.0
         if frames_per_episode:
@@ -490,7 +543,11 @@ class Recorder:
         try:
             while not self._quit and time.monotonic() < t_end:
                 self.tick(clock.wait())
-                if frames_per_episode and self.recording and self.current.frames >= frames_per_episode:
+                if (
+                    frames_per_episode
+                    and self.recording
+                    and self.current.frames >= frames_per_episode
+                ):
                     self._stop()
                     if episodes is None or len(self.finished) < episodes:
                         self.request("start")
@@ -498,8 +555,12 @@ class Recorder:
                     break
                 now = time.monotonic()
                 if show_status and now >= next_status:
-                    print("\r" + self.status_line().ljust(100), end="", file=self.status_stream,
-                          flush=True)
+                    print(
+                        "\r" + self.status_line().ljust(100),
+                        end="",
+                        file=self.status_stream,
+                        flush=True,
+                    )
                     next_status = now + self.config.status_interval_s
         finally:
             self.close()

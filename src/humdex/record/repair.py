@@ -54,9 +54,14 @@ def repair_episode(path: Path) -> RepairResult:
             validate_episode(path)
         except EpisodeError as exc:
             if not has_journal:
-                return RepairResult(path.name, before, "broken", 0,
-                                    f"data.json does not load ({exc}) and there is no journal "
-                                    "to rebuild it from; left as is")
+                return RepairResult(
+                    path.name,
+                    before,
+                    "broken",
+                    0,
+                    f"data.json does not load ({exc}) and there is no journal "
+                    "to rebuild it from; left as is",
+                )
             broken = _free_name(path / BROKEN_FILE)
             os.replace(path / DATA_FILE, broken)
             before = "broken"
@@ -75,8 +80,9 @@ def repair_episode(path: Path) -> RepairResult:
         (path / DATA_FILE).unlink(missing_ok=True)
         return _mark(path, before, "journal holds no frame")
     kept = f" (the unreadable data.json is kept as {BROKEN_FILE})" if before == "broken" else ""
-    return RepairResult(path.name, before, "complete", frames,
-                        f"rebuilt from journal, {frames} frames{kept}")
+    return RepairResult(
+        path.name, before, "complete", frames, f"rebuilt from journal, {frames} frames{kept}"
+    )
 
 
 def _free_name(path: Path) -> Path:

@@ -21,23 +21,41 @@ class _Spec:
 
 
 def _specs(mode: str, robot: str) -> list[_Spec]:
-    specs = [_Spec("action_body", keys.action_body(robot), "vector", keys.BODY_ACTION_DIM),
-             _Spec("t_action", keys.T_ACTION, "stamp"),
-             # HumDex's converter reads it from every frame; zeros: the robot has no neck
-             _Spec("action_neck", keys.action_neck(robot), "vector", keys.NECK_DOF,
-                   absent=[0.0] * keys.NECK_DOF)]
+    specs = [
+        _Spec("action_body", keys.action_body(robot), "vector", keys.BODY_ACTION_DIM),
+        _Spec("t_action", keys.T_ACTION, "stamp"),
+        # HumDex's converter reads it from every frame; zeros: the robot has no neck
+        _Spec(
+            "action_neck",
+            keys.action_neck(robot),
+            "vector",
+            keys.NECK_DOF,
+            absent=[0.0] * keys.NECK_DOF,
+        ),
+    ]
     for side in keys.SIDES:
-        specs += [_Spec(f"action_wuji_qpos_target_{side}", keys.hand_action(side, robot), "vector",
-                        keys.HAND_DOF),
-                  _Spec(f"t_action_wuji_hand_{side}", keys.t_hand_action(side, robot), "stamp"),
-                  _Spec(f"hand_tracking_{side}", keys.hand_tracking(side, robot), "json")]
+        specs += [
+            _Spec(
+                f"action_wuji_qpos_target_{side}",
+                keys.hand_action(side, robot),
+                "vector",
+                keys.HAND_DOF,
+            ),
+            _Spec(f"t_action_wuji_hand_{side}", keys.t_hand_action(side, robot), "stamp"),
+            _Spec(f"hand_tracking_{side}", keys.hand_tracking(side, robot), "json"),
+        ]
     if mode == "robot":
-        specs += [_Spec("state_body", keys.state_body(robot), "vector", keys.BODY_STATE_DIM),
-                  _Spec("t_state", keys.T_STATE, "stamp")]
+        specs += [
+            _Spec("state_body", keys.state_body(robot), "vector", keys.BODY_STATE_DIM),
+            _Spec("t_state", keys.T_STATE, "stamp"),
+        ]
         for side in keys.SIDES:
-            specs += [_Spec(f"state_wuji_hand_{side}", keys.hand_state(side, robot), "vector",
-                            keys.HAND_DOF),
-                      _Spec(f"t_state_wuji_hand_{side}", keys.t_hand_state(side, robot), "stamp")]
+            specs += [
+                _Spec(
+                    f"state_wuji_hand_{side}", keys.hand_state(side, robot), "vector", keys.HAND_DOF
+                ),
+                _Spec(f"t_state_wuji_hand_{side}", keys.t_hand_state(side, robot), "stamp"),
+            ]
     return specs
 
 
@@ -76,14 +94,23 @@ class BusSampler:
             self._bad(spec.field)
             return None
         if spec.kind == "stamp":
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
                 self._bad(spec.field)
                 return None
             return int(value)
         if spec.kind == "vector":
-            ok = (isinstance(value, list) and len(value) == spec.dim and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in value))
+            ok = (
+                isinstance(value, list)
+                and len(value) == spec.dim
+                and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in value
+                )
+            )
             if not ok:
                 self._bad(spec.field)
                 return None

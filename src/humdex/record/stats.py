@@ -29,8 +29,11 @@ def _episodes(path: Path):
         from humdex.record.lerobot import LeRobotDataset
 
         ds = LeRobotDataset(path)
-        return "lerobot", ds.fps, [(i, ds.episode(i).state, ds.episode(i).action, None)
-                                   for i in range(ds.num_episodes)]
+        return (
+            "lerobot",
+            ds.fps,
+            [(i, ds.episode(i).state, ds.episode(i).action, None) for i in range(ds.num_episodes)],
+        )
     from humdex.record.episode import EpisodeError, list_episode_dirs, load_episode
     from humdex.record.lerobot import robot_action, robot_state
 
@@ -54,21 +57,29 @@ def _episodes(path: Path):
 
 def _ranges(arrays: list[np.ndarray], groups: tuple[Group, ...]) -> dict:
     data = np.concatenate(arrays)
-    return {g.label: {"min": round(float(data[:, g.span].min()), 4),
-                      "max": round(float(data[:, g.span].max()), 4)} for g in groups}
+    return {
+        g.label: {
+            "min": round(float(data[:, g.span].min()), 4),
+            "max": round(float(data[:, g.span].max()), 4),
+        }
+        for g in groups
+    }
 
 
 def _jerk(actions: list[np.ndarray], fps: float) -> dict:
     out = {}
     for g in ACTION_GROUPS:
         order = 2 if g.label in RATE_GROUPS else 3
-        parts = [np.diff(a[:, g.span], n=order, axis=0) * fps ** order for a in actions
-                 if len(a) > order]
+        parts = [
+            np.diff(a[:, g.span], n=order, axis=0) * fps**order for a in actions if len(a) > order
+        ]
         if not parts:
             continue
         values = np.abs(np.concatenate(parts)).ravel()
-        out[g.label] = {"rms": round(float(np.sqrt(np.mean(values ** 2))), 2),
-                        "p99": round(float(np.percentile(values, 99)), 2)}
+        out[g.label] = {
+            "rms": round(float(np.sqrt(np.mean(values**2))), 2),
+            "p99": round(float(np.percentile(values, 99)), 2),
+        }
     return out
 
 
@@ -93,31 +104,42 @@ def dataset_stats(path: str | Path) -> dict:
 
     states = [s for _, s, _, _ in episodes if s is not None]
     actions = [a for _, _, a, _ in episodes]
-    return {"path": str(path), "format": fmt, "fps": fps, "episodes": len(episodes),
-            "frames": int(sum(len(a) for a in actions)),
-            "seconds": {"total": round(float(seconds.sum()), 3),
-                        "min": round(float(seconds.min()), 3),
-                        "median": round(float(np.median(seconds)), 3),
-                        "max": round(float(seconds.max()), 3)},
-            "stale_frames": total("stale_frames"),
-            "camera_stall_ticks": total("camera_stall_ticks"),
-            "action_ranges": _ranges(actions, ACTION_GROUPS),
-            "state_ranges": _ranges(states, STATE_GROUPS) if states else None,
-            "action_jerk": _jerk(actions, fps),
-            "per_episode": per_episode}
+    return {
+        "path": str(path),
+        "format": fmt,
+        "fps": fps,
+        "episodes": len(episodes),
+        "frames": int(sum(len(a) for a in actions)),
+        "seconds": {
+            "total": round(float(seconds.sum()), 3),
+            "min": round(float(seconds.min()), 3),
+            "median": round(float(np.median(seconds)), 3),
+            "max": round(float(seconds.max()), 3),
+        },
+        "stale_frames": total("stale_frames"),
+        "camera_stall_ticks": total("camera_stall_ticks"),
+        "action_ranges": _ranges(actions, ACTION_GROUPS),
+        "state_ranges": _ranges(states, STATE_GROUPS) if states else None,
+        "action_jerk": _jerk(actions, fps),
+        "per_episode": per_episode,
+    }
 
 
 def describe(stats: dict) -> list[str]:
     """A short human summary of `dataset_stats` (the JSON holds everything)."""
     s = stats["seconds"]
-    lines = [f"{stats['path']} ({stats['format']}, {stats['fps']:g} fps): {stats['episodes']} "
-             f"episodes, {stats['frames']} frames, {s['total']:.1f} s (episodes {s['min']:.1f} "
-             f"to {s['max']:.1f} s, median {s['median']:.1f} s)"]
+    lines = [
+        f"{stats['path']} ({stats['format']}, {stats['fps']:g} fps): {stats['episodes']} "
+        f"episodes, {stats['frames']} frames, {s['total']:.1f} s (episodes {s['min']:.1f} "
+        f"to {s['max']:.1f} s, median {s['median']:.1f} s)"
+    ]
     if stats["stale_frames"] is None:
         lines.append("stale and camera-stall counts: not in this format (see the recording)")
     else:
-        lines.append(f"stale frames {stats['stale_frames']}, camera stall ticks "
-                     f"{stats['camera_stall_ticks']}")
+        lines.append(
+            f"stale frames {stats['stale_frames']}, camera stall ticks "
+            f"{stats['camera_stall_ticks']}"
+        )
     for label, r in stats["action_ranges"].items():
         jerk = stats["action_jerk"].get(label)
         extra = f", jerk rms {jerk['rms']:g} p99 {jerk['p99']:g}" if jerk else ""

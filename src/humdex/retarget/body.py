@@ -55,7 +55,10 @@ from humdex.retarget.metrics import KEYPOINT_INDEX, KEYPOINTS, SEGMENTS, segment
 
 #: TWIST2's q_default (its default_dof_pos): the standing pose the IK starts from and regularises towards.
 Q_STAND = np.array(
-    [-0.2, 0, 0, 0.4, -0.2, 0] * 2 + [0, 0, 0] + [0, 0.4, 0, 1.2, 0, 0, 0] + [0, -0.4, 0, 1.2, 0, 0, 0],
+    [-0.2, 0, 0, 0.4, -0.2, 0] * 2
+    + [0, 0, 0]
+    + [0, 0.4, 0, 1.2, 0, 0, 0]
+    + [0, -0.4, 0, 1.2, 0, 0, 0],
     dtype=float,
 )
 PELVIS_STAND_Z = 0.793
@@ -63,10 +66,14 @@ PELVIS_STAND_Z = 0.793
 #: where an end effector's position target is anchored (a keypoint fixed relative to the pelvis
 #: or the torso), and which limb scale applies to the human vector from the anchor
 _EE_ANCHOR = {
-    "left_wrist": ("left_shoulder", "arm"), "right_wrist": ("right_shoulder", "arm"),
-    "left_elbow": ("left_shoulder", "arm"), "right_elbow": ("right_shoulder", "arm"),
-    "left_ankle": ("left_hip", "leg"), "right_ankle": ("right_hip", "leg"),
-    "left_knee": ("left_hip", "leg"), "right_knee": ("right_hip", "leg"),
+    "left_wrist": ("left_shoulder", "arm"),
+    "right_wrist": ("right_shoulder", "arm"),
+    "left_elbow": ("left_shoulder", "arm"),
+    "right_elbow": ("right_shoulder", "arm"),
+    "left_ankle": ("left_hip", "leg"),
+    "right_ankle": ("right_hip", "leg"),
+    "left_knee": ("left_hip", "leg"),
+    "right_knee": ("right_hip", "leg"),
 }
 
 
@@ -93,11 +100,14 @@ class FrameTargets:
 
 
 #: maps an axis a (row) to the 9 entries of its skew matrix: skew(a).ravel() = a @ _SKEW_BASIS
-_SKEW_BASIS = np.array([
-    [0, 0, 0, 0, 0, -1, 0, 1, 0],
-    [0, 0, 1, 0, 0, 0, -1, 0, 0],
-    [0, -1, 0, 1, 0, 0, 0, 0, 0],
-], dtype=float)
+_SKEW_BASIS = np.array(
+    [
+        [0, 0, 0, 0, 0, -1, 0, 1, 0],
+        [0, 0, 1, 0, 0, 0, -1, 0, 0],
+        [0, -1, 0, 1, 0, 0, 0, 0, 0],
+    ],
+    dtype=float,
+)
 #: flat indices of R[2,1], R[0,2], R[1,0] and R[1,2], R[2,0], R[0,1]: vee(R - R^T) = R[A] - R[B]
 _VEE_A = np.array([7, 2, 3])
 _VEE_B = np.array([5, 6, 1])
@@ -105,9 +115,16 @@ _VEE_B = np.array([5, 6, 1])
 
 def _non_finite(targets: FrameTargets, t: int) -> str:
     """': non-finite <fields>' naming the targets of frame t that hold a NaN/inf, or ''."""
-    bad = [name for name in ("root_quat", "root_pos", "segment_dirs", "ee_vectors", "link_mats", "foot_z")
-           if not np.isfinite(getattr(targets, name)[t]).all()]
-    return f": non-finite {', '.join(bad)} (check the calibration pose and the skeleton's joints)" if bad else ""
+    bad = [
+        name
+        for name in ("root_quat", "root_pos", "segment_dirs", "ee_vectors", "link_mats", "foot_z")
+        if not np.isfinite(getattr(targets, name)[t]).all()
+    ]
+    return (
+        f": non-finite {', '.join(bad)} (check the calibration pose and the skeleton's joints)"
+        if bad
+        else ""
+    )
 
 
 class BodyRetargeter:
@@ -132,8 +149,11 @@ class BodyRetargeter:
         for name in KEYPOINTS:
             if name not in cfg.keypoints:
                 raise RetargetError(f"config keypoints lacks {name!r}")
-        unknown = [j for j in list(cfg.orientation_links.values()) + list(cfg.end_effectors.values())
-                   if j not in JOINT_INDEX]
+        unknown = [
+            j
+            for j in list(cfg.orientation_links.values()) + list(cfg.end_effectors.values())
+            if j not in JOINT_INDEX
+        ]
         if unknown:
             raise RetargetError(f"config names unknown canonical joints: {', '.join(unknown)}")
         self.link_bodies = list(cfg.orientation_links)
@@ -142,7 +162,9 @@ class BodyRetargeter:
         for j in self.ee_joints:
             if j not in _EE_ANCHOR:
                 raise RetargetError(f"end effector {j!r}: only wrists, elbows, ankles, knees")
-        self.ee_anchor = np.array([KEYPOINT_INDEX[_EE_ANCHOR[j][0]] for j in self.ee_joints], dtype=int)
+        self.ee_anchor = np.array(
+            [KEYPOINT_INDEX[_EE_ANCHOR[j][0]] for j in self.ee_joints], dtype=int
+        )
         point_bodies = [cfg.keypoints[k] for k in KEYPOINTS] + self.ee_bodies + ["torso_link"]
         try:
             self.kin = G1Kinematics(self.model, point_bodies, self.link_bodies)
@@ -152,15 +174,17 @@ class BodyRetargeter:
         self._kp = slice(0, n_kp)
         self._torso_point = n_kp + len(self.ee_bodies)
         self._shoulder_points = (KEYPOINT_INDEX["left_shoulder"], KEYPOINT_INDEX["right_shoulder"])
-        self._limb_points = np.array([KEYPOINT_INDEX[k] for k in ("left_elbow", "left_wrist",
-                                                                  "right_elbow", "right_wrist")])
+        self._limb_points = np.array(
+            [KEYPOINT_INDEX[k] for k in ("left_elbow", "left_wrist", "right_elbow", "right_wrist")]
+        )
         self._capsule_points = np.array([self._torso_point, *self._shoulder_points])
         self._seg_c = segment_matrix()
 
         # Limits, built once: mink's limit objects give the bounds; the QP uses them as boxes.
         self.configuration_limit = mink.ConfigurationLimit(self.model)
         self.velocity_limit = mink.VelocityLimit(
-            self.model, {self.model.joint(i).name: cfg.max_joint_velocity for i in self.kin.joint_ids}
+            self.model,
+            {self.model.joint(i).name: cfg.max_joint_velocity for i in self.kin.joint_ids},
         )
         self.lower = np.asarray(self.configuration_limit.lower, dtype=float)[7:].copy()
         self.upper = np.asarray(self.configuration_limit.upper, dtype=float)[7:].copy()
@@ -177,7 +201,10 @@ class BodyRetargeter:
         self._active_frame_ids = self.kin.frame_ids[self._active]
         self._active_mask = self.kin.frame_mask[self._active]
         self._kp_rows = np.array([JOINT_INDEX[k] for k in KEYPOINTS])
-        self._rot_rows = np.array([JOINT_INDEX["pelvis"]] + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.active_links])
+        self._rot_rows = np.array(
+            [JOINT_INDEX["pelvis"]]
+            + [JOINT_INDEX[cfg.orientation_links[b]] for b in self.active_links]
+        )
         self._ee_rows = np.array([JOINT_INDEX[j] for j in self.ee_joints], dtype=int)
         self._ankle_kp = np.array([KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"]])
         self._toe_rows = np.array([JOINT_INDEX["left_toe"], JOINT_INDEX["right_toe"]])
@@ -234,12 +261,21 @@ class BodyRetargeter:
         self._hip_local = pts[[KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]]].copy()
         ankle_body = self.model.body(self.config.keypoints["left_ankle"]).id
         foot = self.model.body("left_ankle_roll_link").id
-        soles = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == foot
-                 and self.model.geom_contype[g] and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+        soles = [
+            g
+            for g in range(self.model.ngeom)
+            if self.model.geom_bodyid[g] == foot
+            and self.model.geom_contype[g]
+            and self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+        ]
         d = kin.data
         mats = kin.frames()
         self._zero_mats = {b: mats[i].copy() for i, b in enumerate(self.link_bodies)}
-        sole_z = min(d.geom_xpos[g][2] - self.model.geom_size[g][0] for g in soles) if soles else d.xpos[foot][2]
+        sole_z = (
+            min(d.geom_xpos[g][2] - self.model.geom_size[g][0] for g in soles)
+            if soles
+            else d.xpos[foot][2]
+        )
         self.ankle_height = float(d.xpos[ankle_body][2] - sole_z)
         try:
             self._sole_ids = sole_geoms(self.model)  # (2, spheres per foot)
@@ -255,15 +291,18 @@ class BodyRetargeter:
         self.floor.reset()
 
     # ----------------------------------------------------------------- calibration
-    def calibrate(self, rest: HumanFrame, floor_z: float | None = None,
-                  floor_toe_z: float | None = None) -> cal.Calibration:
+    def calibrate(
+        self, rest: HumanFrame, floor_z: float | None = None, floor_toe_z: float | None = None
+    ) -> cal.Calibration:
         """Compute the rotation offsets and scales from a calibration pose (see calibration.py).
 
         `floor_z` / `floor_toe_z` are the human ankle / toe heights (world z) with the foot flat
         on the floor; None estimates them from the motion (retarget_motion) or from the first
         streamed frame (the operator standing). Toes count only when the skeleton has them.
         """
-        toes = bool(rest.present[JOINT_INDEX["left_toe"]] and rest.present[JOINT_INDEX["right_toe"]])
+        toes = bool(
+            rest.present[JOINT_INDEX["left_toe"]] and rest.present[JOINT_INDEX["right_toe"]]
+        )
         cal.check_calibration_pose(rest)
         cfg = self.config
         positions = np.asarray(rest.positions, dtype=float)
@@ -279,27 +318,59 @@ class BodyRetargeter:
         self.robot_segment_lengths = self._segment_lengths_at(Q_STAND)
         q = np.zeros(N_JOINTS)
         for _ in range(max(cfg.warm_start_iterations, 60)):
-            q = self._step(root_pos, root_quat, q, dirs, None, None, None, self.lower, self.upper,
-                           posture_target=np.zeros(N_JOINTS), posture_weight=1e-3)
+            q = self._step(
+                root_pos,
+                root_quat,
+                q,
+                dirs,
+                None,
+                None,
+                None,
+                self.lower,
+                self.upper,
+                posture_target=np.zeros(N_JOINTS),
+                posture_weight=1e-3,
+            )
         self.kin.forward(root_pos, root_quat, q)
         mats = self.kin.frames()
-        human_quats = {b: rest.quaternions[JOINT_INDEX[j]] for b, j in cfg.orientation_links.items()
-                       if rest.present[JOINT_INDEX[j]] and np.isfinite(rest.quaternions[JOINT_INDEX[j]]).all()}
+        human_quats = {
+            b: rest.quaternions[JOINT_INDEX[j]]
+            for b, j in cfg.orientation_links.items()
+            if rest.present[JOINT_INDEX[j]] and np.isfinite(rest.quaternions[JOINT_INDEX[j]]).all()
+        }
         robot_mats = {b: mats[i] for i, b in enumerate(self.link_bodies)}
         # feet: a straight rest leg leaves the foot's roll and yaw to the posture term, so take the
         # standing prior instead: at calibration the feet are flat and point along ankle -> toe
         for body in cfg.flat_at_calibration:
             if body in robot_mats:
                 side = "left" if body.startswith("left") else "right"
-                robot_mats[body] = yaw_matrix(np.array(cal.foot_yaw(rest, side, yaw))) @ self._zero_mats[body]
+                robot_mats[body] = (
+                    yaw_matrix(np.array(cal.foot_yaw(rest, side, yaw))) @ self._zero_mats[body]
+                )
         offsets = cal.compute_offsets(human_quats, robot_mats)
         pelvis_offset = quat_to_matrix(rest.quaternions[JOINT_INDEX["pelvis"]]).T @ head
         human_lengths = cal.human_segment_lengths(h_kp)
         self.robot_segment_lengths = self._segment_lengths_at(q)
-        scale = cal.limb_scales(self.robot_segment_lengths, human_lengths, cfg.limb_scale.model_dump(),
-                                cfg.height, cfg.robot_height)
-        self.set_calibration(cal.Calibration(offsets, pelvis_offset, self.robot_segment_lengths.copy(),
-                                             human_lengths, scale, q, floor_z, floor_toe_z, toes))
+        scale = cal.limb_scales(
+            self.robot_segment_lengths,
+            human_lengths,
+            cfg.limb_scale.model_dump(),
+            cfg.height,
+            cfg.robot_height,
+        )
+        self.set_calibration(
+            cal.Calibration(
+                offsets,
+                pelvis_offset,
+                self.robot_segment_lengths.copy(),
+                human_lengths,
+                scale,
+                q,
+                floor_z,
+                floor_toe_z,
+                toes,
+            )
+        )
         return self.calibration
 
     def set_calibration(self, calibration: cal.Calibration) -> None:
@@ -315,8 +386,13 @@ class BodyRetargeter:
         return np.linalg.norm(self._seg_c @ self.kin.points()[self._kp], axis=1)
 
     # ----------------------------------------------------------------- targets
-    def prepare(self, positions: np.ndarray, quaternions: np.ndarray, present: np.ndarray,
-                timestamps: np.ndarray | None = None) -> FrameTargets:
+    def prepare(
+        self,
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        present: np.ndarray,
+        timestamps: np.ndarray | None = None,
+    ) -> FrameTargets:
         """IK targets of T frames at once (vectorised): positions (T, J, 3), quaternions (T, J, 4).
 
         With `timestamps` (T,) the floor follows a drifting capture (humdex.retarget.floor),
@@ -326,15 +402,17 @@ class BodyRetargeter:
         positions = np.asarray(positions, dtype=float)
         quaternions = np.asarray(quaternions, dtype=float)
         valid = np.isfinite(positions[:, present]).all(axis=(1, 2)) & np.isfinite(
-            quaternions[:, present]).all(axis=(1, 2))
+            quaternions[:, present]
+        ).all(axis=(1, 2))
         if valid.all():
             pos, quat = positions, quaternions
         else:  # placeholders keep the arithmetic finite; those frames hold the previous pose
             pos = np.where(valid[:, None, None], positions, 0.0)
             quat = np.where(valid[:, None, None], quaternions, np.array([1.0, 0, 0, 0]))
         if c.floor_z is None or (c.floor_toe_z is None and self._has_toes):
-            c.floor_z, c.floor_toe_z = estimate_floor(pos[valid] if valid.any() else pos, c.floor_z,
-                                                      self._has_toes)
+            c.floor_z, c.floor_toe_z = estimate_floor(
+                pos[valid] if valid.any() else pos, c.floor_z, self._has_toes
+            )
         h_kp = pos[:, self._kp_rows]
         rot = quat[:, self._rot_rows]  # pelvis, then the links (fancy indexing: a copy)
         # a link whose joint the skeleton lacks (a torso with no chest) has a NaN quaternion and
@@ -366,16 +444,28 @@ class BodyRetargeter:
         if timestamps is not None and self.config.floor_tracking.enabled:
             lower = clearance.min(axis=1)
             if len(lower) == 1:  # streaming: one frame, no array round trip
-                offset = self.floor.update(float(timestamps[0]), float(lower[0]) if valid[0] else np.nan)
+                offset = self.floor.update(
+                    float(timestamps[0]), float(lower[0]) if valid[0] else np.nan
+                )
             else:
-                offset = self.floor.track(np.asarray(timestamps, dtype=float), np.where(valid, lower, np.nan))[:, None]
+                offset = self.floor.track(
+                    np.asarray(timestamps, dtype=float), np.where(valid, lower, np.nan)
+                )[:, None]
             clearance = clearance - offset
         return FrameTargets(
-            root_quat=root_quat, root_xy=s_leg * h_kp[:, 0, :2],
-            root_pos=np.concatenate([s_leg * h_kp[:, 0, :2], np.full((len(h_kp), 1), PELVIS_STAND_Z)], axis=1),
-            root_z=self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z), segment_dirs=dirs,
-            ee_vectors=ee, link_mats=link_mats, link_valid=self._link_valid,
-            foot_z=s_leg * clearance, foot_support=np.argmin(clearance, axis=1), valid=valid,
+            root_quat=root_quat,
+            root_xy=s_leg * h_kp[:, 0, :2],
+            root_pos=np.concatenate(
+                [s_leg * h_kp[:, 0, :2], np.full((len(h_kp), 1), PELVIS_STAND_Z)], axis=1
+            ),
+            root_z=self.ankle_height + s_leg * (h_kp[:, 0, 2] - c.floor_z),
+            segment_dirs=dirs,
+            ee_vectors=ee,
+            link_mats=link_mats,
+            link_valid=self._link_valid,
+            foot_z=s_leg * clearance,
+            foot_support=np.argmin(clearance, axis=1),
+            valid=valid,
         )
 
     def _cache_calibration(self) -> None:
@@ -383,8 +473,9 @@ class BodyRetargeter:
         c = self.calibration
         self._link_valid = np.array([b in c.link_offsets for b in self.active_links], dtype=bool)
         self._rot_absent = np.r_[False, ~self._link_valid]
-        self._link_offsets = np.stack([c.link_offsets.get(b, np.eye(3)) for b in self.active_links]
-                                      or [np.eye(3)])[: len(self.active_links)]
+        self._link_offsets = np.stack(
+            [c.link_offsets.get(b, np.eye(3)) for b in self.active_links] or [np.eye(3)]
+        )[: len(self.active_links)]
         self._ee_gain = np.array([c.scale[_EE_ANCHOR[j][1]] for j in self.ee_joints]) * self._w_ee
 
     def _require_calibration(self) -> cal.Calibration:
@@ -393,8 +484,21 @@ class BodyRetargeter:
         return self.calibration
 
     # ----------------------------------------------------------------- the solver
-    def _step(self, root_pos, root_quat, q, dirs, ee_vectors, link_mats, link_valid, qlo, qhi,
-              posture_target=Q_STAND, posture_weight=None, exact_rotation=False):
+    def _step(
+        self,
+        root_pos,
+        root_quat,
+        q,
+        dirs,
+        ee_vectors,
+        link_mats,
+        link_valid,
+        qlo,
+        qhi,
+        posture_target=Q_STAND,
+        posture_weight=None,
+        exact_rotation=False,
+    ):
         """One Gauss-Newton step (one QP) of all tasks; returns the new joint positions.
 
         `ee_vectors` must already carry the end-effector weight (see `prepare`); None leaves the
@@ -409,7 +513,9 @@ class BodyRetargeter:
         # a_j x sum_p M'[j, p, r] (x_p - anchor_j), one batched product over the 29 joints
         skews = (d.xaxis[1:] @ _SKEW_BASIS).reshape(N_JOINTS, 3, 3)
         m_flat, m_sum = self._m_flat[n]
-        folded = (pts.T @ m_flat).reshape(3, N_JOINTS, n).transpose(1, 0, 2) - d.xanchor[1:, :, None] * m_sum
+        folded = (pts.T @ m_flat).reshape(3, N_JOINTS, n).transpose(1, 0, 2) - d.xanchor[
+            1:, :, None
+        ] * m_sum
         jac_lin = (skews @ folded).transpose(2, 1, 0)  # (R, 3, 29)
         vectors = self._m_lin[:n] @ pts
         targets = self._targets[:n]
@@ -419,14 +525,18 @@ class BodyRetargeter:
         # not meet in one point, so its segment lengths vary slightly with the pose)
         targets[: len(SEGMENTS)] = dirs * lengths[:, None]
         if n > len(SEGMENTS):
-            targets[len(SEGMENTS):] = ee_vectors
+            targets[len(SEGMENTS) :] = ee_vectors
         parts_j = [jac_lin.reshape(-1, N_JOINTS)]
         parts_e = [(targets - vectors).ravel()]
         if link_mats is not None and len(self._active):
             if self._link_cache[0] is not link_valid:  # once per clip (the same array every frame)
                 w = self._w_active * link_valid
-                self._link_cache = (link_valid, (w[:, None] * self._active_mask)[:, None, :], w[:, None],
-                                    0.5 * w[:, None])
+                self._link_cache = (
+                    link_valid,
+                    (w[:, None] * self._active_mask)[:, None, :],
+                    w[:, None],
+                    0.5 * w[:, None],
+                )
             _, w_mask, w_col, half_w_col = self._link_cache
             current = d.xmat[self._active_frame_ids].reshape(-1, 3, 3)
             if exact_rotation:
@@ -440,7 +550,11 @@ class BodyRetargeter:
         err = np.concatenate(parts_e)
         wp = self.config.posture_weight if posture_weight is None else posture_weight
         h = jac.T @ jac
-        h += self._regulariser if posture_weight is None else (wp + self.config.damping) * np.eye(N_JOINTS)
+        h += (
+            self._regulariser
+            if posture_weight is None
+            else (wp + self.config.damping) * np.eye(N_JOINTS)
+        )
         f = wp * (q - posture_target) - jac.T @ err
         lo = qlo - q
         hi = qhi - q
@@ -480,7 +594,12 @@ class BodyRetargeter:
         normal = delta / dist[:, None]
         a = (normal[:, None, :] @ (jv[3:] - j_closest))[:, 0, :]
         sense = np.zeros(N_JOINTS + len(a), dtype=np.int32)
-        return a, np.concatenate([hi, np.full(len(a), 1e9)]), np.concatenate([lo, need - dist]), sense
+        return (
+            a,
+            np.concatenate([hi, np.full(len(a), 1e9)]),
+            np.concatenate([lo, need - dist]),
+            sense,
+        )
 
     _no_rows = np.zeros((0, N_JOINTS))
     _no_sense = np.zeros(N_JOINTS, dtype=np.int32)
@@ -506,11 +625,23 @@ class BodyRetargeter:
         q = self.q
         dirs, ee, mats = targets.segment_dirs[t], targets.ee_vectors[t], targets.link_mats[t]
         for _ in range(iters):
-            q = self._step(root_pos, root_quat, q, dirs, ee, mats, targets.link_valid, qlo, qhi,
-                           exact_rotation=first)
+            q = self._step(
+                root_pos,
+                root_quat,
+                q,
+                dirs,
+                ee,
+                mats,
+                targets.link_valid,
+                qlo,
+                qhi,
+                exact_rotation=first,
+            )
         if not np.isfinite(q).all():  # never hand on a NaN: hold the last good pose
             if self._last_qpos is None:
-                raise RetargetError(f"the IK produced a non-finite pose on the first frame{_non_finite(targets, t)}")
+                raise RetargetError(
+                    f"the IK produced a non-finite pose on the first frame{_non_finite(targets, t)}"
+                )
             return self._last_qpos.copy()
         if cfg.ground_contact:
             # the foot nearer the floor in the human is as high as the human's (on the floor when
@@ -534,8 +665,12 @@ class BodyRetargeter:
     # ----------------------------------------------------------------- public API
     def retarget(self, frame: HumanFrame) -> np.ndarray:
         """qpos (36,) for one streamed frame (root xyz, root quat wxyz, 29 joints)."""
-        targets = self.prepare(frame.positions[None], frame.quaternions[None], frame.present,
-                               np.array([frame.timestamp], dtype=float))
+        targets = self.prepare(
+            frame.positions[None],
+            frame.quaternions[None],
+            frame.present,
+            np.array([frame.timestamp], dtype=float),
+        )
         return self.solve_frame(targets, 0, float(frame.timestamp))
 
     def retarget_motion(self, motion: HumanMotion, progress: bool = False) -> np.ndarray:
@@ -545,7 +680,9 @@ class BodyRetargeter:
             self.calibrate(frame)
             self.calibration_source = where
         self.reset()
-        targets = self.prepare(motion.positions, motion.quaternions, motion.present, motion.timestamps)
+        targets = self.prepare(
+            motion.positions, motion.quaternions, motion.present, motion.timestamps
+        )
         out = np.empty((len(motion), 36))
         frames = range(len(motion))
         if progress:
@@ -557,10 +694,12 @@ class BodyRetargeter:
         return out
 
 
-def estimate_floor(positions: np.ndarray, ankle_floor: float | None = None,
-                   toes: bool = False) -> tuple[float, float | None]:
+def estimate_floor(
+    positions: np.ndarray, ankle_floor: float | None = None, toes: bool = False
+) -> tuple[float, float | None]:
     """Human ankle (and toe) heights with a foot on the floor: a low percentile of the lower
     ankle's (toe's) z over the frames. A given `ankle_floor` is kept."""
+
     def low(rows: list[str]) -> float:
         z = positions[:, [JOINT_INDEX[r] for r in rows], 2]
         return float(np.percentile(z.min(axis=1), 2.0))

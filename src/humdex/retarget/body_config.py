@@ -53,7 +53,9 @@ class BodyRetargetConfig(StrictModel):
     #: robot body -> weight of its orientation task (per radian); missing bodies use 1.0
     orientation_weights: dict[str, float] = Field(default_factory=dict)
     #: links assumed flat on the ground and pointing along the toes at calibration (the feet)
-    flat_at_calibration: list[str] = Field(default_factory=lambda: ["left_ankle_roll_link", "right_ankle_roll_link"])
+    flat_at_calibration: list[str] = Field(
+        default_factory=lambda: ["left_ankle_roll_link", "right_ankle_roll_link"]
+    )
     #: canonical keypoint -> robot body whose origin plays that keypoint (metric and segment tasks)
     keypoints: dict[str, str]
     #: weight of the limb-direction tasks (per metre of segment-vector error)

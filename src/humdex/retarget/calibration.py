@@ -49,8 +49,11 @@ def human_segment_lengths(keypoints: np.ndarray) -> np.ndarray:
 
 
 def limb_scales(
-    robot_lengths: np.ndarray, human_lengths: np.ndarray, factors: dict[str, float],
-    height: float | None = None, robot_height: float | None = None,
+    robot_lengths: np.ndarray,
+    human_lengths: np.ndarray,
+    factors: dict[str, float],
+    height: float | None = None,
+    robot_height: float | None = None,
 ) -> dict[str, float]:
     """Human-to-robot scale of arms, legs and torso: segment-length ratios (or robot/operator
     height when the operator's height is given), times the configured per-limb factors."""
@@ -74,7 +77,9 @@ def check_calibration_pose(rest: HumanFrame) -> None:
         raise SkeletonError("calibration pose has non-finite joint positions or rotations")
     lengths = human_segment_lengths(human_keypoints(rest.positions[None]))[0]
     if np.any(lengths < 1e-4):
-        raise SkeletonError("calibration pose has a zero-length limb; pick another calibration frame")
+        raise SkeletonError(
+            "calibration pose has a zero-length limb; pick another calibration frame"
+        )
 
 
 def is_standing_pose(frame: HumanFrame, min_cos: float = 0.7) -> bool:
@@ -89,7 +94,9 @@ def is_standing_pose(frame: HumanFrame, min_cos: float = 0.7) -> bool:
     kp = p[[JOINT_INDEX[k] for k in KEYPOINTS]]
     torso = 0.5 * (kp[1] + kp[4]) - kp[0]
     legs = [kp[9] - kp[7], kp[12] - kp[10]]
-    up = [torso / max(np.linalg.norm(torso), 1e-12)] + [-v / max(np.linalg.norm(v), 1e-12) for v in legs]
+    up = [torso / max(np.linalg.norm(torso), 1e-12)] + [
+        -v / max(np.linalg.norm(v), 1e-12) for v in legs
+    ]
     return bool(all(u[2] >= min_cos for u in up))
 
 
@@ -105,8 +112,10 @@ def choose_calibration_frame(motion) -> tuple[HumanFrame, str]:
         frame = motion.frame(i)
         if is_standing_pose(frame):
             return frame, f"frame {i}"
-    raise SkeletonError("no standing pose to calibrate on (zero pose and every frame fail the "
-                        "torso-up/legs-down check); give a calibration frame explicitly")
+    raise SkeletonError(
+        "no standing pose to calibrate on (zero pose and every frame fail the "
+        "torso-up/legs-down check); give a calibration frame explicitly"
+    )
 
 
 def human_heading(positions: np.ndarray) -> np.ndarray:

@@ -128,8 +128,13 @@ class RootRateFilter:
         return self.rates
 
 
-def build_commands(qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float | None = None,
-                   tau_s: float = RATE_TAU_S, bounded: bool = True):
+def build_commands(
+    qpos: np.ndarray,
+    timestamps: np.ndarray,
+    resample_hz: float | None = None,
+    tau_s: float = RATE_TAU_S,
+    bounded: bool = True,
+):
     """35-D commands of a recorded qpos stream: the live stream's rate filter run over it.
 
     Returns (timestamps, commands (N, 35)); N = T unless `resample_hz` resamples the stream first.
@@ -143,9 +148,16 @@ def build_commands(qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float 
         return timestamps, cmd
     euler = roll_pitch_yaw(qpos[:, 3:7])
     rates = RootRateFilter(tau_s, bounded)
-    cmd[:, [0, 1, 5]] = [rates.update(t, x, y, yaw) for t, x, y, yaw in
-                         zip(timestamps.tolist(), qpos[:, 0].tolist(), qpos[:, 1].tolist(),
-                             euler[:, 2].tolist(), strict=True)]
+    cmd[:, [0, 1, 5]] = [
+        rates.update(t, x, y, yaw)
+        for t, x, y, yaw in zip(
+            timestamps.tolist(),
+            qpos[:, 0].tolist(),
+            qpos[:, 1].tolist(),
+            euler[:, 2].tolist(),
+            strict=True,
+        )
+    ]
     cmd[:, 2] = qpos[:, 2]
     cmd[:, 3] = euler[:, 0]
     cmd[:, 4] = euler[:, 1]
@@ -193,12 +205,14 @@ def command_smoothness(commands: np.ndarray, timestamps: np.ndarray) -> dict:
     out = {}
     for name, col in (("vx", 0), ("vy", 1), ("yaw_rate", 5)):
         rate = commands[:, col]
-        entry = {"p1": round(float(np.percentile(rate, 1)), 3),
-                 "p99": round(float(np.percentile(rate, 99)), 3),
-                 "max_step": round(float(np.abs(np.diff(rate)).max()), 3) if len(rate) > 1 else 0.0}
+        entry = {
+            "p1": round(float(np.percentile(rate, 1)), 3),
+            "p99": round(float(np.percentile(rate, 99)), 3),
+            "max_step": round(float(np.abs(np.diff(rate)).max()), 3) if len(rate) > 1 else 0.0,
+        }
         if len(rate) > 2:
             jerk = np.gradient(np.gradient(rate, t), t)
-            entry["jerk_rms"] = round(float(np.sqrt(np.mean(jerk ** 2))), 2)
+            entry["jerk_rms"] = round(float(np.sqrt(np.mean(jerk**2))), 2)
             entry["jerk_p99"] = round(float(np.percentile(np.abs(jerk), 99)), 2)
         out[name] = entry
     return out
@@ -209,12 +223,16 @@ class CommandBuilder(CommandStream):
     CommandStream, `update(t, qpos)` for the live loop (the same rate filter)."""
 
     def build(self, qpos: np.ndarray, timestamps: np.ndarray, resample_hz: float | None = None):
-        return build_commands(qpos, timestamps, resample_hz, self._rates.tau_s,
-                              self._rates.bounded)
+        return build_commands(qpos, timestamps, resample_hz, self._rates.tau_s, self._rates.bounded)
 
 
-def integrate_commands(commands: np.ndarray, timestamps: np.ndarray, xy0=(0.0, 0.0), yaw0: float = 0.0,
-                       scheme: str = "trapezoid") -> tuple[np.ndarray, np.ndarray]:
+def integrate_commands(
+    commands: np.ndarray,
+    timestamps: np.ndarray,
+    xy0=(0.0, 0.0),
+    yaw0: float = 0.0,
+    scheme: str = "trapezoid",
+) -> tuple[np.ndarray, np.ndarray]:
     """Root path (T, 2) and yaw (T,) obtained by integrating commands: the inverse of building
     them (used to check the builder, and to preview what the policy will be asked to do).
 
@@ -233,7 +251,9 @@ def integrate_commands(commands: np.ndarray, timestamps: np.ndarray, xy0=(0.0, 0
     else:
         yaw[1:] = yaw0 + np.cumsum(commands[1:, 5] * dt)
     c, s = np.cos(yaw), np.sin(yaw)
-    world = np.stack([c * commands[:, 0] - s * commands[:, 1], s * commands[:, 0] + c * commands[:, 1]], axis=1)
+    world = np.stack(
+        [c * commands[:, 0] - s * commands[:, 1], s * commands[:, 0] + c * commands[:, 1]], axis=1
+    )
     if scheme == "trapezoid":
         xy[1:] = np.asarray(xy0) + np.cumsum(0.5 * (world[1:] + world[:-1]) * dt[:, None], axis=0)
     else:

@@ -59,10 +59,16 @@ class FloorTracker:
         if last is None or len(times) < 2:
             return self.offset
         span_ok = timestamp - times[0] >= cfg.still_time - (timestamp - last)
-        if span_ok and max(heights) - min(heights) <= cfg.still_range:  # standing: the floor is here
-            self.offset += (clearance - self.offset) * (1.0 - math.exp(-(timestamp - last) / cfg.time_constant))
+        if (
+            span_ok and max(heights) - min(heights) <= cfg.still_range
+        ):  # standing: the floor is here
+            self.offset += (clearance - self.offset) * (
+                1.0 - math.exp(-(timestamp - last) / cfg.time_constant)
+            )
         return self.offset
 
     def track(self, timestamps: np.ndarray, clearance: np.ndarray) -> np.ndarray:
         """Offsets (T,) after each of T frames, continuing from the current state."""
-        return np.array([self.update(float(t), float(c)) for t, c in zip(timestamps, clearance, strict=True)])
+        return np.array(
+            [self.update(float(t), float(c)) for t, c in zip(timestamps, clearance, strict=True)]
+        )

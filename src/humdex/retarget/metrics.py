@@ -17,10 +17,18 @@ import numpy as np
 #: Keypoints the metric reads, in this order (canonical joint names; see frames.CANONICAL_JOINTS).
 KEYPOINTS: tuple[str, ...] = (
     "pelvis",
-    "left_shoulder", "left_elbow", "left_wrist",
-    "right_shoulder", "right_elbow", "right_wrist",
-    "left_hip", "left_knee", "left_ankle",
-    "right_hip", "right_knee", "right_ankle",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
 )
 KEYPOINT_INDEX = {name: i for i, name in enumerate(KEYPOINTS)}
 
@@ -37,8 +45,15 @@ SEGMENTS: tuple[tuple[str, str], ...] = (
     ("pelvis", "mid_shoulder"),
 )
 SEGMENT_NAMES: tuple[str, ...] = (
-    "left_upper_arm", "left_forearm", "right_upper_arm", "right_forearm",
-    "left_thigh", "left_shin", "right_thigh", "right_shin", "torso",
+    "left_upper_arm",
+    "left_forearm",
+    "right_upper_arm",
+    "right_forearm",
+    "left_thigh",
+    "left_shin",
+    "right_thigh",
+    "right_shin",
+    "torso",
 )
 
 
@@ -60,7 +75,10 @@ def heading_yaw(keypoints: np.ndarray) -> np.ndarray:
 
     keypoints (..., 13, 3) -> (...). Forward is lateral x up.
     """
-    lateral = keypoints[..., KEYPOINT_INDEX["left_hip"], :] - keypoints[..., KEYPOINT_INDEX["right_hip"], :]
+    lateral = (
+        keypoints[..., KEYPOINT_INDEX["left_hip"], :]
+        - keypoints[..., KEYPOINT_INDEX["right_hip"], :]
+    )
     return np.arctan2(-lateral[..., 0], lateral[..., 1])
 
 
@@ -89,7 +107,9 @@ def segments_in_heading_frame(keypoints: np.ndarray, yaw: np.ndarray | None = No
     return local / np.maximum(norm, 1e-12)
 
 
-def limb_direction_errors(human: np.ndarray, robot: np.ndarray, robot_yaw: np.ndarray | None = None) -> np.ndarray:
+def limb_direction_errors(
+    human: np.ndarray, robot: np.ndarray, robot_yaw: np.ndarray | None = None
+) -> np.ndarray:
     """Angle in degrees (T, 9) between human and robot segments, keypoints (T, 13, 3) each;
     `robot_yaw` (T,) is the robot's heading (pelvis_yaw of its qpos), else taken from its hips."""
     h = segments_in_heading_frame(human)
@@ -114,12 +134,14 @@ def human_keypoints(positions: np.ndarray) -> np.ndarray:
     return np.asarray(positions)[..., [JOINT_INDEX[name] for name in KEYPOINTS], :]
 
 
-def robot_limb_errors(human_positions: np.ndarray, qpos: np.ndarray,
-                      keypoint_bodies: dict[str, str] | None = None) -> np.ndarray:
+def robot_limb_errors(
+    human_positions: np.ndarray, qpos: np.ndarray, keypoint_bodies: dict[str, str] | None = None
+) -> np.ndarray:
     """limb_direction_errors (T, 9) of a retargeting: canonical joint positions (T, J, 3) of the
     human against the G1 qpos (T, 36), the robot in its pelvis heading frame."""
-    return limb_direction_errors(human_keypoints(human_positions), robot_keypoints(qpos, keypoint_bodies),
-                                 pelvis_yaw(qpos))
+    return limb_direction_errors(
+        human_keypoints(human_positions), robot_keypoints(qpos, keypoint_bodies), pelvis_yaw(qpos)
+    )
 
 
 def robot_keypoints(qpos: np.ndarray, keypoint_bodies: dict[str, str] | None = None) -> np.ndarray:
@@ -154,8 +176,15 @@ def sole_geoms(model) -> np.ndarray:
     ids = []
     for side in ("left", "right"):
         body = model.body(f"{side}_ankle_roll_link").id
-        ids.append([g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]
-                    and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE])
+        ids.append(
+            [
+                g
+                for g in range(model.ngeom)
+                if model.geom_bodyid[g] == body
+                and model.geom_contype[g]
+                and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+            ]
+        )
     if not ids[0] or len(ids[0]) != len(ids[1]):
         raise ValueError("expected the same contact spheres under both G1 feet")
     return np.array(ids, dtype=int)

@@ -60,8 +60,17 @@ HAND_MOUNT_POS = {"left": (0.0415, 0.003, 0.0), "right": (0.0415, -0.003, 0.0)}
 PHYSICS_DT = 0.001
 #: Visual meshes the head camera cannot see (verified: hiding them changes no pixel of its image);
 #: together a third of the robot's triangles.
-_BEHIND_HEAD_CAMERA = frozenset({"torso_link", "pelvis", "pelvis_contour_link", "head_link", "logo_link",
-                                 "waist_yaw_link", "waist_roll_link"})
+_BEHIND_HEAD_CAMERA = frozenset(
+    {
+        "torso_link",
+        "pelvis",
+        "pelvis_contour_link",
+        "head_link",
+        "logo_link",
+        "waist_yaw_link",
+        "waist_roll_link",
+    }
+)
 #: Prefix of each attached hand's names (per side: the hands' default classes must not collide).
 HAND_PREFIX = {"left": "left_hand/", "right": "right_hand/"}
 #: Geom group that no camera renders (the rubber hands the Wuji hands replace).
@@ -158,24 +167,40 @@ def build_g1_spec(hands: bool = True, camera: bool = True):
     # No multisampling offscreen: on CPU rendering (llvmpipe) 4x MSAA costs 2-3x the frame time.
     spec.visual.quality.offsamples = 0
     checker = spec.add_texture(
-        name="floor_checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.32, 0.36, 0.40], rgb2=[0.22, 0.25, 0.28], width=256, height=256,
+        name="floor_checker",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.32, 0.36, 0.40],
+        rgb2=[0.22, 0.25, 0.28],
+        width=256,
+        height=256,
     )
     spec.add_material(name="floor", textures=["", checker.name], texrepeat=[8, 8], reflectance=0.0)
     spec.worldbody.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="floor", group=0
     )
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=0)
+    spec.worldbody.add_light(
+        name="sun",
+        pos=[0, 0, 4],
+        dir=[0, 0, -1],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        castshadow=0,
+    )
     if hands:
         if not wuji_available():
-            raise AssetError("the Wuji hand model (humdex.assets.wuji) is not available: use hands=False")
+            raise AssetError(
+                "the Wuji hand model (humdex.assets.wuji) is not available: use hands=False"
+            )
         from humdex.assets.wuji import wuji_hand_spec
 
         _mount_hands(spec, {side: wuji_hand_spec(side) for side in ("left", "right")})
     if camera:
         _add_camera_lod(spec)
         spec.body("torso_link").add_camera(
-            name=HEAD_CAMERA, pos=list(HEAD_CAMERA_POS), quat=list(_head_camera_quat()), fovy=HEAD_CAMERA_FOVY
+            name=HEAD_CAMERA,
+            pos=list(HEAD_CAMERA_POS),
+            quat=list(_head_camera_quat()),
+            fovy=HEAD_CAMERA_FOVY,
         )
     return spec
 
@@ -197,13 +222,24 @@ def _add_camera_lod(spec) -> None:
                 verts, faces = lod_mesh(meshdir / mesh.file)
             except (OSError, ValueError):
                 continue  # keep the full mesh for the camera: slower, still correct
-            lod = spec.add_mesh(name=f"{geom.meshname}_lod", uservert=verts.reshape(-1).tolist(),
-                                userface=faces.reshape(-1).tolist())
+            lod = spec.add_mesh(
+                name=f"{geom.meshname}_lod",
+                uservert=verts.reshape(-1).tolist(),
+                userface=faces.reshape(-1).tolist(),
+            )
             lod.scale = mesh.scale
             made[geom.meshname] = lod.name
         twin = geom.parent.add_geom(
-            type=geom.type, meshname=made[geom.meshname], pos=list(geom.pos), quat=list(geom.quat),
-            group=CAMERA_LOD_GROUP, contype=0, conaffinity=0, density=0, material=geom.material, rgba=list(geom.rgba),
+            type=geom.type,
+            meshname=made[geom.meshname],
+            pos=list(geom.pos),
+            quat=list(geom.quat),
+            group=CAMERA_LOD_GROUP,
+            contype=0,
+            conaffinity=0,
+            density=0,
+            material=geom.material,
+            rgba=list(geom.rgba),
         )
         twin.mass = 0.0
 

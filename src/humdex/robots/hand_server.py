@@ -79,10 +79,14 @@ class WujihandpyDriver(HandDriver):
             self.hand = wujihandpy.Hand(serial_number=serial) if serial else wujihandpy.Hand()
             self.hand.write_joint_enabled(True)
         except Exception as exc:  # the SDK raises its own types for a missing/busy device
-            raise HumdexError(f"no Wuji hand found{f' with serial {serial}' if serial else ''}: {exc}") from exc
+            raise HumdexError(
+                f"no Wuji hand found{f' with serial {serial}' if serial else ''}: {exc}"
+            ) from exc
 
     def read_positions(self) -> np.ndarray:
-        return np.asarray(self.hand.read_joint_actual_position(), dtype=np.float64).reshape(HAND_DOF)
+        return np.asarray(self.hand.read_joint_actual_position(), dtype=np.float64).reshape(
+            HAND_DOF
+        )
 
     def write_targets(self, q: np.ndarray) -> None:
         self.hand.write_joint_target_position(np.asarray(q, dtype=np.float64).reshape(5, 4))
@@ -113,8 +117,16 @@ class LoopbackTestDriver(HandDriver):
 class HandServer:
     """One hand, one bus; `tick()` is one control period, `run()` paces ticks on a deadline schedule."""
 
-    def __init__(self, bus: Bus, driver: HandDriver, side: str, rate_hz: float = 100.0, cutoff_hz: float = 5.0,
-                 stale_after_s: float = STALE_AFTER_S, clock_ms: Callable[[], int] = now_ms):
+    def __init__(
+        self,
+        bus: Bus,
+        driver: HandDriver,
+        side: str,
+        rate_hz: float = 100.0,
+        cutoff_hz: float = 5.0,
+        stale_after_s: float = STALE_AFTER_S,
+        clock_ms: Callable[[], int] = now_ms,
+    ):
         from humdex.assets.wuji import wuji_joint_limits
 
         self.bus, self.driver, self.side = bus, driver, side
@@ -124,7 +136,9 @@ class HandServer:
         self.clock_ms = clock_ms
         self.lower, self.upper = wuji_joint_limits(side)
         self.default_pose = np.clip(np.zeros(HAND_DOF), self.lower, self.upper)
-        self.filtered = np.clip(driver.read_positions(), self.lower, self.upper)  # start where the hand is
+        self.filtered = np.clip(
+            driver.read_positions(), self.lower, self.upper
+        )  # start where the hand is
         self.goal = self.filtered.copy()
         self.mode = "follow"
         self.status: Counter[str] = Counter()
@@ -132,19 +146,27 @@ class HandServer:
     def tick(self) -> np.ndarray:
         """Read → choose the goal → filter → clip → send → publish the measured state."""
         sample = self.bus.read_command([self.side])
-        self.mode = sample.hand_mode.get(self.side, "follow")  # no mode key: follow (HumDex's default)
+        self.mode = sample.hand_mode.get(
+            self.side, "follow"
+        )  # no mode key: follow (HumDex's default)
         target = sample.hands.get(self.side)
         stamp = sample.hand_stamp_ms.get(self.side)
         if self.mode == "default":
             self.goal = self.default_pose
             self.status["default"] += 1
-        elif self.mode == "follow" and target is not None and stamp is not None \
-                and (self.clock_ms() - stamp) / 1000.0 <= self.stale_after_s:
+        elif (
+            self.mode == "follow"
+            and target is not None
+            and stamp is not None
+            and (self.clock_ms() - stamp) / 1000.0 <= self.stale_after_s
+        ):
             self.goal = np.clip(target, self.lower, self.upper)
             self.status["follow"] += 1
         else:
             self.status["hold" if self.mode == "hold" else "stale"] += 1
-        self.filtered = np.clip(self.filtered + self.alpha * (self.goal - self.filtered), self.lower, self.upper)
+        self.filtered = np.clip(
+            self.filtered + self.alpha * (self.goal - self.filtered), self.lower, self.upper
+        )
         self.driver.write_targets(self.filtered)
         measured = self.driver.read_positions()
         if np.all(np.isfinite(measured)) and measured.shape == (HAND_DOF,):

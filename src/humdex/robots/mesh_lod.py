@@ -28,12 +28,18 @@ def read_binary_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if len(data) != 84 + 50 * count:
         raise ValueError(f"{path}: not a binary STL (ASCII or truncated)")
     record = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    tris = np.frombuffer(data, dtype=record, count=count, offset=84)["v"].reshape(-1, 3).astype(np.float64)
+    tris = (
+        np.frombuffer(data, dtype=record, count=count, offset=84)["v"]
+        .reshape(-1, 3)
+        .astype(np.float64)
+    )
     verts, inverse = np.unique(tris, axis=0, return_inverse=True)
     return verts, inverse.reshape(-1, 3)
 
 
-def cluster_decimate(verts: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+def cluster_decimate(
+    verts: np.ndarray, faces: np.ndarray, cell: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering: snap vertices to grid cells (cell mean), drop collapsed and repeated faces."""
     keys = np.floor(verts / cell).astype(np.int64)
     _, cluster, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)

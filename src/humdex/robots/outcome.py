@@ -38,9 +38,11 @@ class SimFallWatch:
         return None
 
     def summary(self) -> dict:
-        return {"fell": self.fell_at is not None,
-                "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
-                "fall_rule": f"pelvis below {FALL_HEIGHT_M} m or tilt past {FALL_TILT_RAD} rad"}
+        return {
+            "fell": self.fell_at is not None,
+            "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
+            "fall_rule": f"pelvis below {FALL_HEIGHT_M} m or tilt past {FALL_TILT_RAD} rad",
+        }
 
 
 class BusOutcome:
@@ -92,10 +94,13 @@ class BusOutcome:
     def summary(self) -> dict:
         e = np.asarray(self.errors)
         # no state seen: nobody can say whether it fell (None), not "it stood"
-        return {"fell": (self.fell_at is not None) if self.states else None,
-                "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
-                "fall_rule": f"tilt past {FALL_TILT_RAD} rad (robot state over the bus)",
-                "robot_states_seen": self.states,
-                "joint_tracking_error_rad": {
-                    "mean": round(float(e.mean()), 4) if e.size else None,
-                    "p95": round(float(np.percentile(e, 95)), 4) if e.size else None}}
+        return {
+            "fell": (self.fell_at is not None) if self.states else None,
+            "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
+            "fall_rule": f"tilt past {FALL_TILT_RAD} rad (robot state over the bus)",
+            "robot_states_seen": self.states,
+            "joint_tracking_error_rad": {
+                "mean": round(float(e.mean()), 4) if e.size else None,
+                "p95": round(float(np.percentile(e, 95)), 4) if e.size else None,
+            },
+        }

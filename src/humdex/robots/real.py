@@ -30,7 +30,9 @@ class RobotLinkError(HumdexError):
 class RealRobot(Robot):
     """Commands out and state in over the bus; `step` paces the caller to the control rate."""
 
-    def __init__(self, bus: Bus, control_dt: float = 0.02, state_timeout_s: float = STATE_TIMEOUT_S):
+    def __init__(
+        self, bus: Bus, control_dt: float = 0.02, state_timeout_s: float = STATE_TIMEOUT_S
+    ):
         from humdex.assets.g1 import g1_joint_limits
         from humdex.assets.wuji import wuji_joint_limits
 
@@ -70,10 +72,14 @@ class RealRobot(Robot):
     def state(self) -> RobotState:
         state = self.bus.read_state()
         if state is None:
-            raise RobotLinkError("no robot state on the bus: is TWIST2's low-level server running on the robot?")
+            raise RobotLinkError(
+                "no robot state on the bus: is TWIST2's low-level server running on the robot?"
+            )
         age = time.time() - state.timestamp
         if age > self.state_timeout_s:
-            raise RobotLinkError(f"robot state is {age:.1f} s old: the robot's low-level server stopped publishing")
+            raise RobotLinkError(
+                f"robot state is {age:.1f} s old: the robot's low-level server stopped publishing"
+            )
         return state
 
     def close(self) -> None:

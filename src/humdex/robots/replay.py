@@ -51,8 +51,10 @@ def _from_retarget_output(path: Path, data) -> ReferenceMotion:
     times = np.asarray(data["timestamps"], dtype=np.float64)
     n = len(qpos)
     if qpos.shape != (n, 7 + tw.NUM_JOINTS) or times.shape != (n,) or n < 2:
-        raise ParseError(f"{path}: retarget output with qpos {qpos.shape} and timestamps "
-                         f"{times.shape}; expected (T, 36) and (T,), T >= 2")
+        raise ParseError(
+            f"{path}: retarget output with qpos {qpos.shape} and timestamps "
+            f"{times.shape}; expected (T, 36) and (T,), T >= 2"
+        )
     if not (np.isfinite(qpos).all() and np.isfinite(times).all()):
         raise ParseError(f"{path}: motion contains NaN or inf")
     if not np.all(np.diff(times) > 0):
@@ -72,25 +74,33 @@ def load_reference_motion(path: str | Path) -> ReferenceMotion:
         return _normalised(path, motion, motion.root_quat)
     missing = [k for k in ("fps", "root_pos", "root_rot_xyzw", "dof_pos") if k not in data]
     if missing:
-        raise ParseError(f"{path}: not a TWIST2 motion (no {', '.join(map(repr, missing))}) nor "
-                         "`humdex retarget body` output (qpos, timestamps)")
+        raise ParseError(
+            f"{path}: not a TWIST2 motion (no {', '.join(map(repr, missing))}) nor "
+            "`humdex retarget body` output (qpos, timestamps)"
+        )
     try:
         fps = float(data["fps"])
         root_pos = np.asarray(data["root_pos"], dtype=np.float64)
         quat_xyzw = np.asarray(data["root_rot_xyzw"], dtype=np.float64)
         dof_pos = np.asarray(data["dof_pos"], dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ParseError(f"{path}: not a TWIST2 motion (fps, root_pos, root_rot_xyzw, dof_pos must "
-                         f"be numbers): {exc}") from None
+        raise ParseError(
+            f"{path}: not a TWIST2 motion (fps, root_pos, root_rot_xyzw, dof_pos must "
+            f"be numbers): {exc}"
+        ) from None
     n = len(root_pos)
     if not np.isfinite(fps) or fps <= 0:
         raise ParseError(f"{path}: fps must be a positive number, got {fps}")
-    if (root_pos.shape != (n, 3) or quat_xyzw.shape != (n, 4) or dof_pos.shape != (n, tw.NUM_JOINTS)):
-        raise ParseError(f"{path}: inconsistent shapes root_pos {root_pos.shape}, root_rot_xyzw "
-                         f"{quat_xyzw.shape}, dof_pos {dof_pos.shape}")
+    if root_pos.shape != (n, 3) or quat_xyzw.shape != (n, 4) or dof_pos.shape != (n, tw.NUM_JOINTS):
+        raise ParseError(
+            f"{path}: inconsistent shapes root_pos {root_pos.shape}, root_rot_xyzw "
+            f"{quat_xyzw.shape}, dof_pos {dof_pos.shape}"
+        )
     if n < 2:
         raise ParseError(f"{path}: a motion needs at least 2 frames, this one has {n}")
-    if not (np.isfinite(root_pos).all() and np.isfinite(quat_xyzw).all() and np.isfinite(dof_pos).all()):
+    if not (
+        np.isfinite(root_pos).all() and np.isfinite(quat_xyzw).all() and np.isfinite(dof_pos).all()
+    ):
         raise ParseError(f"{path}: motion contains NaN or inf")
     return _normalised(path, ReferenceMotion(fps, root_pos, quat_xyzw, dof_pos), quat_xyzw)
 
@@ -99,7 +109,9 @@ def _normalised(path: Path, motion: ReferenceMotion, quat_xyzw: np.ndarray) -> R
     """`motion` with its xyzw root quaternions as unit wxyz, w >= 0."""
     norms = np.linalg.norm(quat_xyzw, axis=1, keepdims=True)
     if np.any(norms < 0.5):
-        raise ParseError(f"{path}: root quaternions far from unit length (min |q| {norms.min():.3f})")
+        raise ParseError(
+            f"{path}: root quaternions far from unit length (min |q| {norms.min():.3f})"
+        )
     quat = (quat_xyzw / norms)[:, [3, 0, 1, 2]]
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
     motion.root_quat = quat
@@ -117,12 +129,15 @@ def _check_bounds(path: Path, motion: ReferenceMotion) -> None:
     for k, command in enumerate(commands):
         problem = body_command_problem(command)
         if problem is not None:
-            raise ParseError(f"{path}: at t = {k / tw.POLICY_HZ:.2f} s the command is outside the "
-                             f"robot's bounds: {problem}")
+            raise ParseError(
+                f"{path}: at t = {k / tw.POLICY_HZ:.2f} s the command is outside the "
+                f"robot's bounds: {problem}"
+            )
 
 
-def motion_commands(motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ,
-                    seconds: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def motion_commands(
+    motion: ReferenceMotion, dt: float = 1.0 / tw.POLICY_HZ, seconds: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """35-D commands at the control rate (humdex.retarget.command), plus the reference root z and
     joints for scoring (which are the command's own height and joint entries)."""
     from humdex.retarget.command import build_commands
@@ -153,8 +168,14 @@ class ReplayReport:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
 
 
-def replay(robot, bus, motion_path: str | Path, seconds: float | None = None, fast: bool = True,
-           progress: bool = False) -> ReplayReport:
+def replay(
+    robot,
+    bus,
+    motion_path: str | Path,
+    seconds: float | None = None,
+    fast: bool = True,
+    progress: bool = False,
+) -> ReplayReport:
     """Stream the motion through `bus` into `robot` (via SimLoop) and score the tracking.
 
     Falling: |roll| or |pitch| > 1 rad, or the pelvis below min(0.5, reference z − 0.25). Scoring
@@ -179,7 +200,11 @@ def replay(robot, bus, motion_path: str | Path, seconds: float | None = None, fa
             z = float(robot.pelvis_position[2])
             z_err.append(abs(z - ref_z[k - 1]))
             roll, pitch, _ = robot.roll_pitch_yaw
-            if abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD or z < min(0.5, ref_z[k - 1] - 0.25):
+            if (
+                abs(roll) > FALL_TILT_RAD
+                or abs(pitch) > FALL_TILT_RAD
+                or z < min(0.5, ref_z[k - 1] - 0.25)
+            ):
                 fell_at = k * robot.control_dt
                 return False
         if k >= len(commands):
@@ -187,16 +212,24 @@ def replay(robot, bus, motion_path: str | Path, seconds: float | None = None, fa
         bus.publish_command(RobotCommand(time.time(), commands[k]))
         return None
 
-    stats = loop.run(seconds=(len(commands) + 1) * robot.control_dt, fast=fast, before_tick=before_tick,
-                     progress=progress)
+    stats = loop.run(
+        seconds=(len(commands) + 1) * robot.control_dt,
+        fast=fast,
+        before_tick=before_tick,
+        progress=progress,
+    )
     calls = getattr(robot, "policy_calls", 0) - policy_start  # this replay's, of the kept ones
     policy_ms = np.array(list(getattr(robot, "policy_ms", ()))[-calls:] if calls else [])
     return ReplayReport(
-        motion=Path(motion_path).name, seconds=round(stats.sim_s, 3), fell=fell_at is not None, fell_at_s=fell_at,
+        motion=Path(motion_path).name,
+        seconds=round(stats.sim_s, 3),
+        fell=fell_at is not None,
+        fell_at_s=fell_at,
         mean_joint_error_rad=float(np.mean(joint_err)) if joint_err else float("nan"),
         mean_root_z_error_m=float(np.mean(z_err)) if z_err else float("nan"),
         real_time_factor=stats.sim_s / stats.wall_s if stats.wall_s > 0 else float("nan"),
         policy_ms_p50=float(np.percentile(policy_ms, 50)) if policy_ms.size else None,
         policy_ms_p99=float(np.percentile(policy_ms, 99)) if policy_ms.size else None,
-        mode=robot.mode, hands=robot.has_hands,
+        mode=robot.mode,
+        hands=robot.has_hands,
     )

@@ -52,9 +52,16 @@ class SimRobot(Robot):
 
     control_dt = 1.0 / tw.POLICY_HZ
 
-    def __init__(self, mode: str = "auto", hands: bool | str = "auto", camera: bool = True,
-                 policy_path: str | None = None, wrist_gains: str = "auto", pd: str = "native",
-                 model=None):
+    def __init__(
+        self,
+        mode: str = "auto",
+        hands: bool | str = "auto",
+        camera: bool = True,
+        policy_path: str | None = None,
+        wrist_gains: str = "auto",
+        pd: str = "native",
+        model=None,
+    ):
         import mujoco
 
         from humdex.robots.g1_model import load_g1_sim_model, wuji_available
@@ -66,17 +73,25 @@ class SimRobot(Robot):
         if mode == "auto":
             from humdex.assets.twist2 import twist2_policy_available
 
-            mode = "policy" if (policy_path is not None or twist2_policy_available()) else "kinematic"
+            mode = (
+                "policy" if (policy_path is not None or twist2_policy_available()) else "kinematic"
+            )
         self.mode = mode
-        self.controller = tw.Twist2Controller(tw.Twist2Policy(policy_path)) if mode == "policy" else None
+        self.controller = (
+            tw.Twist2Controller(tw.Twist2Policy(policy_path)) if mode == "policy" else None
+        )
         if hands == "auto":
             hands = wuji_available()
         self.has_hands = bool(hands)
         # With hands mounted the wrists use the real robot's gains (see twist2.pd_gains).
-        self.wrist_gains = ("real" if self.has_hands else "sim") if wrist_gains == "auto" else wrist_gains
+        self.wrist_gains = (
+            ("real" if self.has_hands else "sim") if wrist_gains == "auto" else wrist_gains
+        )
         self.gains = tw.pd_gains(self.wrist_gains)
         # `model`: a compiled scene holding this robot and more (humdex.tasks adds task objects)
-        self.model = model if model is not None else load_g1_sim_model(hands=self.has_hands, camera=camera)
+        self.model = (
+            model if model is not None else load_g1_sim_model(hands=self.has_hands, camera=camera)
+        )
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
         self.substeps = round(self.control_dt / self.model.opt.timestep)
@@ -121,15 +136,22 @@ class SimRobot(Robot):
         n = len(self._qadr)
         self._q_buf, self._dq_buf, self._tau_buf, self._tmp_buf = (np.zeros(n) for _ in range(4))
         self._act_slice = slice(int(self._body_act[0]), int(self._body_act[0]) + n)
-        if not np.array_equal(self._body_act, np.arange(self._act_slice.start, self._act_slice.stop)):
+        if not np.array_equal(
+            self._body_act, np.arange(self._act_slice.start, self._act_slice.stop)
+        ):
             raise AssetError("unexpected G1 actuator order in the sim model")
 
     def _make_body_pd_native(self) -> None:
         """Turn the body's torque motors into TWIST2's PD: force = kp·ctrl − kp·q − kd·q̇, |force| ≤ limit."""
         mj, m = self._mj, self.model
         act = self._act_slice
-        if not (np.all(m.actuator_trntype[act] == mj.mjtTrn.mjTRN_JOINT) and np.all(m.actuator_gear[act, 0] == 1.0)):
-            raise AssetError("the G1 body actuators must drive their joints directly (gear 1) for the native PD")
+        if not (
+            np.all(m.actuator_trntype[act] == mj.mjtTrn.mjTRN_JOINT)
+            and np.all(m.actuator_gear[act, 0] == 1.0)
+        ):
+            raise AssetError(
+                "the G1 body actuators must drive their joints directly (gear 1) for the native PD"
+            )
         kp, kd, limit = self.gains
         m.actuator_gaintype[act] = mj.mjtGain.mjGAIN_FIXED
         m.actuator_gainprm[act] = 0.0
@@ -186,7 +208,9 @@ class SimRobot(Robot):
             elif mode == "follow" and target is not None:
                 target = np.asarray(target, dtype=np.float64)
                 if hand_target_problem(side, target) is None:
-                    self.hand_targets[side] = np.clip(target, self.hand_lower[side], self.hand_upper[side])
+                    self.hand_targets[side] = np.clip(
+                        target, self.hand_lower[side], self.hand_upper[side]
+                    )
                 else:
                     self.rejected[f"hand_{side}"] += 1  # never applied: the hand holds
             # "hold": keep the last target
@@ -285,8 +309,11 @@ class SimRobot(Robot):
     def describe_mode(self) -> str:
         """One line for the user: which mode runs and how to get the other."""
         if self.mode == "policy":
-            return ("sim mode: policy (TWIST2 low-level controller, physics at 1 kHz); "
-                    "use --no-policy for the kinematic stand-in")
-        return ("sim mode: kinematic (joints and root set from the command, nothing can fall); "
-                "run `humdex assets fetch twist2` for the physical TWIST2 policy mode")
-
+            return (
+                "sim mode: policy (TWIST2 low-level controller, physics at 1 kHz); "
+                "use --no-policy for the kinematic stand-in"
+            )
+        return (
+            "sim mode: kinematic (joints and root set from the command, nothing can fall); "
+            "run `humdex assets fetch twist2` for the physical TWIST2 policy mode"
+        )

@@ -74,8 +74,17 @@ class HeadCameraRenderer:
         self.renderer.close()
 
 
-def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, endpoint: str, quality: int,
-                    scene=None):
+def _camera_process(
+    qpos,
+    stats,
+    errors,
+    stop,
+    hands: bool,
+    spec: CameraSpec,
+    endpoint: str,
+    quality: int,
+    scene=None,
+):
     """Child process: render at `spec.fps` on a deadline schedule, publish, count frames.
     `scene`: (MJCF text, {model field: values}) of a larger scene than the bare robot (a task's)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -101,7 +110,9 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
     next_time = time.monotonic()
     parent = os.getppid()
     try:
-        while not stop.is_set() and os.getppid() == parent:  # the robot process died: stop streaming
+        while (
+            not stop.is_set() and os.getppid() == parent
+        ):  # the robot process died: stop streaming
             with qpos.get_lock():
                 q = np.frombuffer(qpos.get_obj(), dtype=np.float64).copy()
             t0 = time.perf_counter()
@@ -109,7 +120,9 @@ def _camera_process(qpos, stats, errors, stop, hands: bool, spec: CameraSpec, en
             t1 = time.perf_counter()
             jpeg = encode_jpeg(rgb, quality)
             t2 = time.perf_counter()
-            with stats.get_lock():  # counted before sending, so a receiver never sees a frame not yet counted
+            with (
+                stats.get_lock()
+            ):  # counted before sending, so a receiver never sees a frame not yet counted
                 stats[0] += 1
                 stats[1] += (t1 - t0) * 1e3
                 stats[2] += (t2 - t1) * 1e3
@@ -129,9 +142,16 @@ class CameraStream:
     """Owns the camera process; `update(qpos)` after each tick, `close()` at the end. `scene`:
     (MJCF text, {model field: values}) when the robot stands in a larger scene (a task's)."""
 
-    def __init__(self, nq: int, hands: bool, spec: CameraSpec = CameraSpec(),
-                 endpoint: str = DEFAULT_CAMERA_ENDPOINT, quality: int = 80, start_timeout_s: float = 60.0,
-                 scene: tuple[str, dict] | None = None):
+    def __init__(
+        self,
+        nq: int,
+        hands: bool,
+        spec: CameraSpec = CameraSpec(),
+        endpoint: str = DEFAULT_CAMERA_ENDPOINT,
+        quality: int = 80,
+        start_timeout_s: float = 60.0,
+        scene: tuple[str, dict] | None = None,
+    ):
         ctx = mp.get_context("spawn")
         self.spec = spec
         self.endpoint = endpoint
@@ -141,8 +161,20 @@ class CameraStream:
         self._stop = ctx.Event()
         self._started = time.monotonic()
         self._process = ctx.Process(
-            target=_camera_process, name="humdex-camera", daemon=True,
-            args=(self._qpos, self._stats, self._errors, self._stop, hands, spec, endpoint, quality, scene),
+            target=_camera_process,
+            name="humdex-camera",
+            daemon=True,
+            args=(
+                self._qpos,
+                self._stats,
+                self._errors,
+                self._stop,
+                hands,
+                spec,
+                endpoint,
+                quality,
+                scene,
+            ),
         )
         self._process.start()
         try:
@@ -164,9 +196,14 @@ class CameraStream:
             frames, render_ms, encode_ms = self._stats[:]
         elapsed = max(time.monotonic() - self._started, 1e-9)
         n = max(frames, 1)
-        return {"camera_frames": int(frames), "camera_hz": frames / elapsed,
-                "camera_render_ms": render_ms / n, "camera_encode_ms": encode_ms / n,
-                "camera_resolution": f"{self.spec.width}x{self.spec.height}", "camera_target_hz": self.spec.fps}
+        return {
+            "camera_frames": int(frames),
+            "camera_hz": frames / elapsed,
+            "camera_render_ms": render_ms / n,
+            "camera_encode_ms": encode_ms / n,
+            "camera_resolution": f"{self.spec.width}x{self.spec.height}",
+            "camera_target_hz": self.spec.fps,
+        }
 
     def close(self) -> None:
         self._stop.set()

@@ -56,8 +56,13 @@ class SimConfig(StrictModel):
 class CommandWatchdog:
     """Chooses the body command to apply from the last fresh one and the age of the newest."""
 
-    def __init__(self, idle: np.ndarray = tw.IDLE_COMMAND, stale_after_s: float = STALE_AFTER_S,
-                 blend_after_s: float = BLEND_AFTER_S, blend_duration_s: float = BLEND_DURATION_S):
+    def __init__(
+        self,
+        idle: np.ndarray = tw.IDLE_COMMAND,
+        stale_after_s: float = STALE_AFTER_S,
+        blend_after_s: float = BLEND_AFTER_S,
+        blend_duration_s: float = BLEND_DURATION_S,
+    ):
         self.idle = np.asarray(idle, dtype=np.float64)
         self.stale_after_s = stale_after_s
         self.blend_after_s = blend_after_s
@@ -72,7 +77,11 @@ class CommandWatchdog:
         A missing or malformed value (body None) is not news: the age is that of the last
         fresh command, so one bad write never snaps the robot to idle.
         """
-        if body is not None and stamp_ms is not None and (now_ms - stamp_ms) / 1000.0 <= self.stale_after_s:
+        if (
+            body is not None
+            and stamp_ms is not None
+            and (now_ms - stamp_ms) / 1000.0 <= self.stale_after_s
+        ):
             self.last_fresh = body
             self.last_fresh_ms = stamp_ms
             self.status = "fresh"
@@ -95,14 +104,20 @@ class LoopStats:
     wall_s: float = 0.0
     sim_s: float = 0.0
     status_ticks: Counter = field(default_factory=Counter)
-    twist2_gap_ticks: Counter = field(default_factory=Counter)  #: ticks each TWIST2 key was unusable
+    twist2_gap_ticks: Counter = field(
+        default_factory=Counter
+    )  #: ticks each TWIST2 key was unusable
 
     def as_dict(self) -> dict:
-        return {"ticks": self.ticks, "overruns": self.overruns, "wall_s": round(self.wall_s, 3),
-                "sim_s": round(self.sim_s, 3),
-                "real_time_factor": round(self.sim_s / self.wall_s, 3) if self.wall_s > 0 else None,
-                "command_status_ticks": dict(self.status_ticks),
-                "twist2_gap_ticks": dict(self.twist2_gap_ticks)}
+        return {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "wall_s": round(self.wall_s, 3),
+            "sim_s": round(self.sim_s, 3),
+            "real_time_factor": round(self.sim_s / self.wall_s, 3) if self.wall_s > 0 else None,
+            "command_status_ticks": dict(self.status_ticks),
+            "twist2_gap_ticks": dict(self.twist2_gap_ticks),
+        }
 
 
 def _stderr_line(text: str) -> None:
@@ -112,8 +127,15 @@ def _stderr_line(text: str) -> None:
 class SimLoop:
     """Bridges a Robot and a Bus (and optionally a camera stream) tick by tick."""
 
-    def __init__(self, robot: Robot, bus: Bus, camera=None, watchdog: CommandWatchdog | None = None,
-                 clock_ms: Callable[[], int] = now_ms, warn: Callable[[str], None] = _stderr_line):
+    def __init__(
+        self,
+        robot: Robot,
+        bus: Bus,
+        camera=None,
+        watchdog: CommandWatchdog | None = None,
+        clock_ms: Callable[[], int] = now_ms,
+        warn: Callable[[str], None] = _stderr_line,
+    ):
         self.robot = robot
         self.bus = bus
         self.camera = camera
@@ -126,7 +148,9 @@ class SimLoop:
     def tick(self) -> None:
         """Read → judge age → apply → step → publish (one control period of robot time)."""
         self._advance(self.bus.read_command())
-        self.bus.publish_state(self.robot.state(), stamp_ms=self.clock_ms())  # stamped when measured
+        self.bus.publish_state(
+            self.robot.state(), stamp_ms=self.clock_ms()
+        )  # stamped when measured
         self._after_publish()
 
     def _tick_chained(self, sample: CommandSample, last: bool) -> CommandSample | None:
@@ -150,10 +174,12 @@ class SimLoop:
             self._warned = True
             name, why = next(iter(sample.twist2_gaps.items()))  # the first one TWIST2 reads
             others = [n for n in sample.twist2_gaps if n != name]
-            self.warn(f"humdex sim: warning: a TWIST2 low-level server would crash on {name} "
-                      f"({why} on the bus){'; also ' + ', '.join(others) if others else ''}: the "
-                      f"publisher must write the full key set each tick (see humdex.bus.keys); "
-                      f"the sim keeps running")
+            self.warn(
+                f"humdex sim: warning: a TWIST2 low-level server would crash on {name} "
+                f"({why} on the bus){'; also ' + ', '.join(others) if others else ''}: the "
+                f"publisher must write the full key set each tick (see humdex.bus.keys); "
+                f"the sim keeps running"
+            )
 
     def _advance(self, sample: CommandSample) -> None:
         self._check_twist2(sample)
@@ -161,8 +187,12 @@ class SimLoop:
         body = self.watchdog.select(sample.body, sample.body_stamp_ms, now)
         self.stats.status_ticks[self.watchdog.status] += 1
         # Hands behave like the real hand server: a target older than 500 ms is not followed (hold).
-        hands = {side: q for side, q in sample.hands.items()
-                 if side in sample.hand_stamp_ms and now - sample.hand_stamp_ms[side] <= HAND_STALE_AFTER_S * 1000}
+        hands = {
+            side: q
+            for side, q in sample.hands.items()
+            if side in sample.hand_stamp_ms
+            and now - sample.hand_stamp_ms[side] <= HAND_STALE_AFTER_S * 1000
+        }
         self.robot.apply(RobotCommand(now / 1000.0, body, hands=hands, hand_mode=sample.hand_mode))
         self.robot.step()
 
@@ -172,8 +202,13 @@ class SimLoop:
         self.stats.ticks += 1
         self.stats.sim_s += self.robot.control_dt
 
-    def run(self, seconds: float | None = None, fast: bool = False,
-            before_tick: Callable[[int], bool | None] | None = None, progress: bool = False) -> LoopStats:
+    def run(
+        self,
+        seconds: float | None = None,
+        fast: bool = False,
+        before_tick: Callable[[int], bool | None] | None = None,
+        progress: bool = False,
+    ) -> LoopStats:
         """Run for `seconds` of robot time (forever when None); `before_tick(k)` returning False stops.
 
         Paced: tick k starts at t0 + k·dt (deadline schedule); a tick that overruns is counted and

@@ -35,7 +35,11 @@ ANKLE_INDICES = (4, 5, 10, 11)
 
 _LEG = [-0.2, 0.0, 0.0, 0.4, -0.2, 0.0]
 Q_DEFAULT = np.array(
-    _LEG + _LEG + [0.0, 0.0, 0.0] + [0.0, 0.4, 0.0, 1.2, 0.0, 0.0, 0.0] + [0.0, -0.4, 0.0, 1.2, 0.0, 0.0, 0.0]
+    _LEG
+    + _LEG
+    + [0.0, 0.0, 0.0]
+    + [0.0, 0.4, 0.0, 1.2, 0.0, 0.0, 0.0]
+    + [0.0, -0.4, 0.0, 1.2, 0.0, 0.0, 0.0]
 )
 #: Initial joint pose: Q_DEFAULT with shoulder roll ±0.2 (TWIST2's sim reset), pelvis at 0.793 m.
 Q_INITIAL = Q_DEFAULT.copy()
@@ -73,18 +77,32 @@ def quat_to_roll_pitch_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def proprio_observation(
-    ang_vel: np.ndarray, roll_pitch: np.ndarray, q: np.ndarray, dq: np.ndarray, last_action: np.ndarray
+    ang_vel: np.ndarray,
+    roll_pitch: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    last_action: np.ndarray,
 ) -> np.ndarray:
     """The 92-D proprio part: ang vel × 0.25, roll, pitch, q − q_default, dq × 0.05 (ankles 0), last action."""
     dq_obs = np.array(dq, dtype=np.float64) * DOF_VEL_SCALE
     dq_obs[list(ANKLE_INDICES)] = 0.0
     return np.concatenate(
-        [np.asarray(ang_vel) * ANG_VEL_SCALE, roll_pitch[:2], np.asarray(q) - Q_DEFAULT, dq_obs, last_action]
+        [
+            np.asarray(ang_vel) * ANG_VEL_SCALE,
+            roll_pitch[:2],
+            np.asarray(q) - Q_DEFAULT,
+            dq_obs,
+            last_action,
+        ]
     )
 
 
-def pd_torque(q_target: np.ndarray, q: np.ndarray, dq: np.ndarray,
-              gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def pd_torque(
+    q_target: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """TWIST2's PD law with its torque limits (|τ| ≤ kp, N·m); `gains` from `pd_gains` (default sim)."""
     kp, kd, limit = gains if gains is not None else (KP, KD, TORQUE_LIMIT)
     tau = kp * (q_target - q) - kd * dq
@@ -105,7 +123,9 @@ class Twist2Policy:
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
         try:
-            self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(
+                str(path), options, providers=["CPUExecutionProvider"]
+            )
         except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
             raise AssetError(f"cannot load the TWIST2 policy {path}: {exc}") from exc
         inputs = self.session.get_inputs()
@@ -116,7 +136,9 @@ class Twist2Policy:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float32).reshape(1, OBS_DIM)
-        return np.asarray(self.session.run(None, {self.input_name: x})[0], dtype=np.float64).reshape(NUM_JOINTS)
+        return np.asarray(
+            self.session.run(None, {self.input_name: x})[0], dtype=np.float64
+        ).reshape(NUM_JOINTS)
 
 
 class Twist2Controller:
@@ -138,22 +160,36 @@ class Twist2Controller:
         self.last_action = np.zeros(NUM_JOINTS)
 
     def observation(
-        self, command: np.ndarray, ang_vel: np.ndarray, roll_pitch: np.ndarray, q: np.ndarray, dq: np.ndarray
+        self,
+        command: np.ndarray,
+        ang_vel: np.ndarray,
+        roll_pitch: np.ndarray,
+        q: np.ndarray,
+        dq: np.ndarray,
     ) -> np.ndarray:
         """The 1432-D observation for this tick; pushes the current frame into the history."""
         command = np.asarray(command, dtype=np.float64)
-        frame = np.concatenate([command, proprio_observation(ang_vel, roll_pitch, q, dq, self.last_action)])
+        frame = np.concatenate(
+            [command, proprio_observation(ang_vel, roll_pitch, q, dq, self.last_action)]
+        )
         obs = np.concatenate([frame, np.concatenate(self.history), command])
         self.history.append(frame)
         return obs
 
     def act(
-        self, command: np.ndarray, ang_vel: np.ndarray, roll_pitch: np.ndarray, q: np.ndarray, dq: np.ndarray
+        self,
+        command: np.ndarray,
+        ang_vel: np.ndarray,
+        roll_pitch: np.ndarray,
+        q: np.ndarray,
+        dq: np.ndarray,
     ) -> np.ndarray:
         """One 50 Hz policy tick: the 29 PD position targets. The unclipped action is remembered."""
         raw = self.policy(self.observation(command, ang_vel, roll_pitch, q, dq))
         if not np.all(np.isfinite(raw)):
             self.rejected_outputs += 1
-            raw = np.zeros(NUM_JOINTS)  # never turn a NaN into a torque: fall back to the default pose
+            raw = np.zeros(
+                NUM_JOINTS
+            )  # never turn a NaN into a torque: fall back to the default pose
         self.last_action = raw
         return Q_DEFAULT + np.clip(raw, -ACTION_CLIP, ACTION_CLIP) * ACTION_SCALE

@@ -22,7 +22,10 @@ MODES = ("idle", "follow", "hold", "default")
 
 #: TWIST2's default joint pose (its `default_dof_pos`), G1 joint order.
 Q_DEFAULT = np.array(
-    [-0.2, 0, 0, 0.4, -0.2, 0] * 2 + [0, 0, 0] + [0, 0.4, 0, 1.2, 0, 0, 0] + [0, -0.4, 0, 1.2, 0, 0, 0],
+    [-0.2, 0, 0, 0.4, -0.2, 0] * 2
+    + [0, 0, 0]
+    + [0, 0.4, 0, 1.2, 0, 0, 0]
+    + [0, -0.4, 0, 1.2, 0, 0, 0],
     dtype=float,
 )
 #: The idle (safe) 35-D body command: zero velocities, root height 0.8, level, q_default.
@@ -51,8 +54,10 @@ class Command:
         return np.concatenate([self.body] + [self.hands[k] for k in sorted(self.hands)])
 
 
-def idle_command(sides: tuple[str, ...] = ("left", "right"),
-                 hand_limits: tuple[np.ndarray, np.ndarray] | None = None) -> Command:
+def idle_command(
+    sides: tuple[str, ...] = ("left", "right"),
+    hand_limits: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Command:
     """The idle command; with `hand_limits`, the open hand moved inside them (the Wuji thumb's
     first joint stops above zero, so an all-zero hand would be clamped on every tick)."""
     hand = OPEN_HAND if hand_limits is None else np.clip(OPEN_HAND, *hand_limits)
@@ -79,8 +84,13 @@ class Transition:
 class StateMachine:
     """Tracks the mode, ramps on transitions and records each transition with its time."""
 
-    def __init__(self, ramp_s: float = 1.0, sides: tuple[str, ...] = ("left", "right"),
-                 default: Command | None = None, idle: Command | None = None) -> None:
+    def __init__(
+        self,
+        ramp_s: float = 1.0,
+        sides: tuple[str, ...] = ("left", "right"),
+        default: Command | None = None,
+        idle: Command | None = None,
+    ) -> None:
         self.ramp_s = ramp_s
         self.idle = idle or idle_command(sides)
         self.default = default or idle_command(sides)
@@ -101,8 +111,9 @@ class StateMachine:
         """The last command produced by `update`."""
         return self._output
 
-    def set_mode(self, mode: str, now: float, reason: str = "", ramp_s: float | None = None
-                 ) -> bool:
+    def set_mode(
+        self, mode: str, now: float, reason: str = "", ramp_s: float | None = None
+    ) -> bool:
         """Switch to `mode` (ramping from the current output); False when already there."""
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")

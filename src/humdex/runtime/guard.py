@@ -61,8 +61,9 @@ class FaultLog:
     counts: dict[str, int] = field(default_factory=dict)
     keep: int = 1000
 
-    def record(self, kind: str, message: str, now: float | None = None,
-               level: int = logging.WARNING) -> None:
+    def record(
+        self, kind: str, message: str, now: float | None = None, level: int = logging.WARNING
+    ) -> None:
         mono = time.monotonic() if now is None else now
         self.counts[kind] = self.counts.get(kind, 0) + 1
         if len(self.events) < self.keep:
@@ -93,8 +94,13 @@ def all_finite(*arrays) -> bool:
 
 
 #: body command index ranges by the limit that bounds them (TWIST2 layout)
-BODY_LIMITS = {"root_velocity": slice(0, 2), "root_height": slice(2, 3), "root_tilt": slice(3, 5),
-               "yaw_rate": slice(5, 6), "joint_range": slice(6, 35)}
+BODY_LIMITS = {
+    "root_velocity": slice(0, 2),
+    "root_height": slice(2, 3),
+    "root_tilt": slice(3, 5),
+    "yaw_rate": slice(5, 6),
+    "joint_range": slice(6, 35),
+}
 
 
 class CommandGuard:
@@ -105,18 +111,46 @@ class CommandGuard:
     hand_rate), so a summary says which limit is doing the work.
     """
 
-    def __init__(self, config: SafetyConfig, joint_lower: np.ndarray, joint_upper: np.ndarray,
-                 hand_lower: np.ndarray | None = None, hand_upper: np.ndarray | None = None
-                 ) -> None:
+    def __init__(
+        self,
+        config: SafetyConfig,
+        joint_lower: np.ndarray,
+        joint_upper: np.ndarray,
+        hand_lower: np.ndarray | None = None,
+        hand_upper: np.ndarray | None = None,
+    ) -> None:
         c = config
-        self.lower = np.concatenate([[-c.root_velocity_max, -c.root_velocity_max,
-                                      c.root_height_range[0], -c.root_tilt_max, -c.root_tilt_max,
-                                      -c.yaw_rate_max], joint_lower])
-        self.upper = np.concatenate([[c.root_velocity_max, c.root_velocity_max,
-                                      c.root_height_range[1], c.root_tilt_max, c.root_tilt_max,
-                                      c.yaw_rate_max], joint_upper])
-        per_joint = (np.full(29, c.body_velocity_limit) if c.body_velocity_limits is None
-                     else np.asarray(c.body_velocity_limits, dtype=float))
+        self.lower = np.concatenate(
+            [
+                [
+                    -c.root_velocity_max,
+                    -c.root_velocity_max,
+                    c.root_height_range[0],
+                    -c.root_tilt_max,
+                    -c.root_tilt_max,
+                    -c.yaw_rate_max,
+                ],
+                joint_lower,
+            ]
+        )
+        self.upper = np.concatenate(
+            [
+                [
+                    c.root_velocity_max,
+                    c.root_velocity_max,
+                    c.root_height_range[1],
+                    c.root_tilt_max,
+                    c.root_tilt_max,
+                    c.yaw_rate_max,
+                ],
+                joint_upper,
+            ]
+        )
+        per_joint = (
+            np.full(29, c.body_velocity_limit)
+            if c.body_velocity_limits is None
+            else np.asarray(c.body_velocity_limits, dtype=float)
+        )
         if per_joint.shape != (29,):
             raise ValueError("body_velocity_limits needs 29 values (G1 joint order)")
         # root entries are commands, not positions: bound only their range, not their rate
@@ -176,8 +210,9 @@ class BusGuard:
     well under a millisecond) and one line is reported per `report_every_s`.
     """
 
-    def __init__(self, publish, faults: FaultLog, retry_s: float = 0.1,
-                 report_every_s: float = 1.0) -> None:
+    def __init__(
+        self, publish, faults: FaultLog, retry_s: float = 0.1, report_every_s: float = 1.0
+    ) -> None:
         self._publish = publish
         self.faults = faults
         self.retry_s = retry_s
@@ -213,16 +248,18 @@ class BusGuard:
         if self.down_since is not None:
             outage = now - self.down_since
             self.outages.append(outage)
-            self.faults.record("bus_recovered", f"publishing again after {outage:.2f} s", now,
-                               logging.INFO)
+            self.faults.record(
+                "bus_recovered", f"publishing again after {outage:.2f} s", now, logging.INFO
+            )
             self.down_since = None
         return True
 
     def _maybe_report(self, now: float) -> None:
         if now >= self._next_report:
             down = now - (self.down_since if self.down_since is not None else now)
-            self.faults.record("bus_down", f"bus unavailable for {down:.2f} s "
-                               f"({self.last_error})", now)
+            self.faults.record(
+                "bus_down", f"bus unavailable for {down:.2f} s ({self.last_error})", now
+            )
             self._next_report = now + self.report_every_s
 
 

@@ -14,9 +14,13 @@ __all__ = ["DeadlineScheduler"]
 class DeadlineScheduler:
     """Waits for deadlines `t0 + k * period` on a monotonic clock."""
 
-    def __init__(self, rate_hz: float, spin_s: float = 0.0007,
-                 clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        rate_hz: float,
+        spin_s: float = 0.0007,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if rate_hz <= 0:
             raise ValueError("rate must be positive")
         self.period = 1.0 / rate_hz

@@ -42,9 +42,10 @@ class RobotTracker:
             "fell": self.fell,
             "fell_at_s": None if self.fell_at is None else round(self.fell_at, 3),
             "robot_steps": self.steps,
-            "joint_tracking_error_rad": {"mean": round(float(j.mean()), 4) if j.size else None,
-                                         "p95": round(float(np.percentile(j, 95)), 4) if j.size
-                                         else None},
+            "joint_tracking_error_rad": {
+                "mean": round(float(j.mean()), 4) if j.size else None,
+                "p95": round(float(np.percentile(j, 95)), 4) if j.size else None,
+            },
             "root_height_error_m": {"mean": round(float(h.mean()), 4) if h.size else None},
         }
 
@@ -66,8 +67,9 @@ class SimRobotRunner:
     def step_once(self) -> None:
         sample = self.bus.read_command(tuple(self.robot.hand_qadr) or ("left", "right"))
         if sample.body is not None:
-            self.robot.apply(RobotCommand(time.time(), sample.body, dict(sample.hands),
-                                          dict(sample.hand_mode)))
+            self.robot.apply(
+                RobotCommand(time.time(), sample.body, dict(sample.hands), dict(sample.hand_mode))
+            )
         with self._lock:
             self.robot.step()
             state = self.robot.state()

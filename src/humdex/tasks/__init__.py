@@ -18,8 +18,10 @@ def _registry() -> dict:
     from humdex.tasks.retarget_trials import TRIALS
     from humdex.tasks.scan_pack import ScanPack
 
-    return {cls.name: cls for cls in (PickBread, PlaceBasketOnShelf, OpenDoor, ScanPack, HangTowel,
-                                      *TRIALS)}
+    return {
+        cls.name: cls
+        for cls in (PickBread, PlaceBasketOnShelf, OpenDoor, ScanPack, HangTowel, *TRIALS)
+    }
 
 
 def get_task(name: str):

@@ -37,8 +37,12 @@ class Outcome:
     time_s: float  #: simulated time at the end
 
     def as_dict(self) -> dict:
-        return {"success": self.success, "failure": self.failure, "subgoals": dict(self.subgoals),
-                "time_s": round(self.time_s, 3)}
+        return {
+            "success": self.success,
+            "failure": self.failure,
+            "subgoals": dict(self.subgoals),
+            "time_s": round(self.time_s, 3),
+        }
 
 
 class Task:
@@ -85,8 +89,10 @@ class Task:
 
     def check_variant(self, variant: str) -> str:
         if variant not in self.variants:
-            raise ConfigError(f"task {self.name} has no variant {variant!r}; use one of "
-                              f"{', '.join(self.variants)}")
+            raise ConfigError(
+                f"task {self.name} has no variant {variant!r}; use one of "
+                f"{', '.join(self.variants)}"
+            )
         return variant
 
 

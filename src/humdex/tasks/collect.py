@@ -31,15 +31,23 @@ def collection_figures(results: list[EpisodeResult], wall_s: float) -> dict:
         "total_time_s": round(total, 2),
         "time_per_success_s": round(total / len(ok), 2) if ok else None,
         "failures": dict(Counter(r.outcome.failure for r in results if not r.outcome.success)),
-        "subgoal_rates": {k: round(subgoals[k] / n, 4) for k in (results[0].outcome.subgoals if n else {})},
+        "subgoal_rates": {
+            k: round(subgoals[k] / n, 4) for k in (results[0].outcome.subgoals if n else {})
+        },
         "wall_s": round(wall_s, 2),
     }
 
 
-def collect(task, variant: str, seeds: Iterable[int], hand_method: str = "auto",
-            on_result: Callable[[EpisodeResult], None] | None = None,
-            record_out: str | Path | None = None, image_size: tuple[int, int] = (160, 120),
-            keep_failures: bool = False) -> tuple[list[EpisodeResult], dict]:
+def collect(
+    task,
+    variant: str,
+    seeds: Iterable[int],
+    hand_method: str = "auto",
+    on_result: Callable[[EpisodeResult], None] | None = None,
+    record_out: str | Path | None = None,
+    image_size: tuple[int, int] = (160, 120),
+    keep_failures: bool = False,
+) -> tuple[list[EpisodeResult], dict]:
     """Run one scripted attempt per seed; returns the results and their collection figures
     (with `record_out`: also the kept and discarded episode counts)."""
     from humdex.bus.inprocess import InProcessBus
@@ -54,11 +62,13 @@ def collect(task, variant: str, seeds: Iterable[int], hand_method: str = "auto",
         bus, recording, on_step = None, None, None
         if record_out is not None:
             bus = InProcessBus()
-            recording = EpisodeRecording(scene, bus, record_out, f"{task.title}: {task.success_text}",
-                                         *image_size)
+            recording = EpisodeRecording(
+                scene, bus, record_out, f"{task.title}: {task.success_text}", *image_size
+            )
             on_step = recording.on_step
-        result = run_scripted_episode(scene, variant, int(seed), hand_method=hand_method,
-                                      on_step=on_step, bus=bus)
+        result = run_scripted_episode(
+            scene, variant, int(seed), hand_method=hand_method, on_step=on_step, bus=bus
+        )
         if recording is not None:
             name = recording.finish(result, keep=result.outcome.success or keep_failures)
             result.episode = name

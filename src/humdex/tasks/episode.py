@@ -22,8 +22,10 @@ from humdex.tasks.operator import GRASP_POINT
 
 _XML_MEMO: dict[tuple[str, bool], str] = {}
 
-KINEMATIC_REFUSAL = ("tasks need the physics (policy) mode: the kinematic robot cannot move objects; "
-                     "run `humdex assets fetch twist2` (or drop --no-policy)")
+KINEMATIC_REFUSAL = (
+    "tasks need the physics (policy) mode: the kinematic robot cannot move objects; "
+    "run `humdex assets fetch twist2` (or drop --no-policy)"
+)
 
 
 def task_model_xml(task: Task, camera: bool = True) -> str:
@@ -50,7 +52,9 @@ class TaskScene:
     """A task's scene and the simulated robot standing in it (physics mode only; `still`: a scene
     for pictures only, where the kinematic robot will do since nothing is stepped)."""
 
-    def __init__(self, task: Task, mode: str = "auto", camera: bool = True, still: bool = False) -> None:
+    def __init__(
+        self, task: Task, mode: str = "auto", camera: bool = True, still: bool = False
+    ) -> None:
         from humdex.assets.twist2 import twist2_policy_available
         from humdex.assets.wuji import WUJI_PALM_BODY
         from humdex.robots.g1_model import HAND_PREFIX
@@ -62,13 +66,21 @@ class TaskScene:
         elif mode == "kinematic" or (mode == "auto" and not twist2_policy_available()):
             raise ConfigError(KINEMATIC_REFUSAL)
         self.task = task
-        self.robot = SimRobot(mode="kinematic" if still else "policy", hands=True, camera=camera,
-                              model=task_model(task, camera))
+        self.robot = SimRobot(
+            mode="kinematic" if still else "policy",
+            hands=True,
+            camera=camera,
+            model=task_model(task, camera),
+        )
         self.model, self.data = self.robot.model, self.robot.data
         self.hand_geoms = hand_geoms(self.model)
         self.all_hand_geoms = np.concatenate(list(self.hand_geoms.values()))
-        self.palm = {s: self.model.body(HAND_PREFIX[s] + WUJI_PALM_BODY[s]).id for s in ("left", "right")}
-        self._shoulder = {s: self.model.body(f"{s}_shoulder_pitch_link").id for s in ("left", "right")}
+        self.palm = {
+            s: self.model.body(HAND_PREFIX[s] + WUJI_PALM_BODY[s]).id for s in ("left", "right")
+        }
+        self._shoulder = {
+            s: self.model.body(f"{s}_shoulder_pitch_link").id for s in ("left", "right")
+        }
         self.params: dict = {}
         self.variant: str | None = None
         self.seed: int | None = None
@@ -87,8 +99,10 @@ class TaskScene:
     def camera_scene(self) -> tuple[str, dict]:
         """What a camera process needs to draw this scene: its MJCF and the run-time edits of
         the current variant (materials, fixed-body placements)."""
-        return task_model_xml(self.task, True), {"geom_matid": self.model.geom_matid.copy(),
-                                                 "body_pos": self.model.body_pos.copy()}
+        return task_model_xml(self.task, True), {
+            "geom_matid": self.model.geom_matid.copy(),
+            "body_pos": self.model.body_pos.copy(),
+        }
 
     def grasp_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
         """The robot hand's grasp point (world) and palm rotation (world) now."""
@@ -115,8 +129,14 @@ class EpisodeResult:
     episode: str | None = None  #: the recorded episode's folder, when it was recorded and kept
 
     def as_dict(self) -> dict:
-        out = {"task": self.task, "variant": self.variant, "seed": self.seed, **self.outcome.as_dict(),
-               "scene": self.params, "faults": self.faults}
+        out = {
+            "task": self.task,
+            "variant": self.variant,
+            "seed": self.seed,
+            **self.outcome.as_dict(),
+            "scene": self.params,
+            "faults": self.faults,
+        }
         return out if self.episode is None else {**out, "episode": self.episode}
 
 
@@ -124,12 +144,22 @@ def _fell(robot) -> bool:
     from humdex.robots.outcome import FALL_HEIGHT_M, FALL_TILT_RAD
 
     rpy = robot.roll_pitch_yaw
-    return float(robot.pelvis_position[2]) < FALL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FALL_TILT_RAD
+    return (
+        float(robot.pelvis_position[2]) < FALL_HEIGHT_M
+        or max(abs(rpy[0]), abs(rpy[1])) > FALL_TILT_RAD
+    )
 
 
-def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method: str = "auto",
-                         on_step: Callable[[TaskScene, float], None] | None = None,
-                         loop_hz: float = 100.0, source_hz: float = 50.0, bus=None) -> EpisodeResult:
+def run_scripted_episode(
+    scene: TaskScene,
+    variant: str,
+    seed: int,
+    hand_method: str = "auto",
+    on_step: Callable[[TaskScene, float], None] | None = None,
+    loop_hz: float = 100.0,
+    source_hz: float = 50.0,
+    bus=None,
+) -> EpisodeResult:
     """One episode of the task's scripted operator through the full teleop stack (see the module
     docstring); `on_step(scene, t)` runs after every robot control step (recording, video);
     `bus`: the in-process bus to use (a recorder samples it), a fresh one by default."""
@@ -149,8 +179,14 @@ def run_scripted_episode(scene: TaskScene, variant: str, seed: int, hand_method:
     body_stage.calibrate(operator.rest_frame())
     hands, _ = build_hand_stages(hand_method)
     body_src, hand_src = ManualSource("body"), ManualSource("hands", "task-hands")
-    loop = build_loop(body_src, hand_src, body_stage, hands, bus,
-                      LoopConfig(rate_hz=loop_hz, auto_follow=True, ramp_s=1.0))
+    loop = build_loop(
+        body_src,
+        hand_src,
+        body_stage,
+        hands,
+        bus,
+        LoopConfig(rate_hz=loop_hz, auto_follow=True, ramp_s=1.0),
+    )
     clock = [0.0]
     loop.clock = lambda: clock[0]
     monitor = EpisodeMonitor(task)

@@ -41,6 +41,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 # ------------------------------------------------------------------------------ policies
 
+
 class IdlePolicy:
     """Outputs the teleop idle command (stand, hands open) forever."""
 
@@ -88,8 +89,10 @@ class ACTPolicy:
         ckpt = load_checkpoint(path, device)
         check_policy_shape(ckpt.policy.config)
         if ckpt.deploy_embodiment != "robot":
-            raise ConfigError(f"this checkpoint has only {ckpt.deploy_embodiment!r} normalisation stats "
-                              "(a human-only stage); evaluate a robot-data checkpoint")
+            raise ConfigError(
+                f"this checkpoint has only {ckpt.deploy_embodiment!r} normalisation stats "
+                "(a human-only stage); evaluate a robot-data checkpoint"
+            )
         self.runner = AsyncPolicy(ckpt.policy, ckpt.policy.normalizer.index("robot"), device)
         self.use_images = ckpt.policy.config.use_images
         self.chunk_size = ckpt.policy.config.chunk_size
@@ -110,12 +113,16 @@ def load_policy(spec: str, device: str = "cpu"):
     if spec == "idle":
         return IdlePolicy()
     if spec.startswith("replay:"):
-        path = Path(spec[len("replay:"):])
+        path = Path(spec[len("replay:") :])
         if not (path / "data.json").is_file():
-            raise ConfigError(f"--policy replay: {path} is not a recorded episode folder (no data.json)")
+            raise ConfigError(
+                f"--policy replay: {path} is not a recorded episode folder (no data.json)"
+            )
         return ReplayPolicy(path)
     if not Path(spec).is_dir():
-        raise ConfigError(f"--policy: {spec} is not a checkpoint folder (nor idle or replay:EPISODE)")
+        raise ConfigError(
+            f"--policy: {spec} is not a checkpoint folder (nor idle or replay:EPISODE)"
+        )
     try:
         return ACTPolicy(spec, device)
     except HumdexError as exc:
@@ -123,6 +130,7 @@ def load_policy(spec: str, device: str = "cpu"):
 
 
 # ------------------------------------------------------------------------------ one trial
+
 
 @dataclass
 class EvalSettings:
@@ -158,7 +166,9 @@ def run_trial(scene, policy, settings: EvalSettings, seed: int, video: bool = Fa
     params = scene.reset(settings.variant, seed)
     bus = InProcessBus()
     runner = SimRobotRunner(scene.robot, bus, realtime=False)
-    combiner = make_combiner(DeployConfig(policy="-", execution=settings.execution), policy.chunk_size)
+    combiner = make_combiner(
+        DeployConfig(policy="-", execution=settings.execution), policy.chunk_size
+    )
     guard = command_guard()
     monitor = EpisodeMonitor(task)
     cams = SceneCameras(scene.model, *settings.image_size) if (video or policy.use_images) else None
@@ -169,8 +179,12 @@ def run_trial(scene, policy, settings: EvalSettings, seed: int, video: bool = Fa
         while outcome is None:
             runner.step_once()
             t = scene.robot.sim_time
-            outcome = monitor.update(task.judge(task.observe(scene.model, scene.data, _fell(scene.robot)),
-                                                monitor.reached), t)
+            outcome = monitor.update(
+                task.judge(
+                    task.observe(scene.model, scene.data, _fell(scene.robot)), monitor.reached
+                ),
+                t,
+            )
             while outcome is None and t + 1e-9 >= tick * period:
                 if outgoing is not None:  # the deadline's work: the command prepared last tick
                     bus.publish_command(RobotCommand(t, outgoing.body, dict(outgoing.hands)))
@@ -196,16 +210,31 @@ def run_trial(scene, policy, settings: EvalSettings, seed: int, video: bool = Fa
     import hashlib
 
     digest = hashlib.sha1(scene.data.qpos.tobytes() + scene.data.qvel.tobytes()).hexdigest()[:16]
-    return {"seed": seed, **outcome.as_dict(), "scene": params, "policy_ticks": tick,
-            "clamped_ticks": clamps, "final_state_sha1": digest, **({"video": writer.path.name} if writer is not None else {})}
+    return {
+        "seed": seed,
+        **outcome.as_dict(),
+        "scene": params,
+        "policy_ticks": tick,
+        "clamped_ticks": clamps,
+        "final_state_sha1": digest,
+        **({"video": writer.path.name} if writer is not None else {}),
+    }
 
 
 def _video(settings: EvalSettings, seed: int, cams):
     from humdex.record.lerobot import _VideoFile
 
     w, h = cams.renderer.width * 2, cams.renderer.height
-    return _VideoFile(Path(settings.video_dir) / f"trial_seed{seed}.mp4", int(RATE_HZ), w, h,
-                      "libx264", 23, 30, "veryfast")
+    return _VideoFile(
+        Path(settings.video_dir) / f"trial_seed{seed}.mp4",
+        int(RATE_HZ),
+        w,
+        h,
+        "libx264",
+        23,
+        30,
+        "veryfast",
+    )
 
 
 # ------------------------------------------------------------------------------ many trials
@@ -223,8 +252,9 @@ def _worker_init(settings: EvalSettings) -> None:
     task = get_task(settings.task)
     if settings.time_limit_s is not None:
         task.time_limit_s = settings.time_limit_s
-    _WORKER.update(settings=settings, scene=TaskScene(task, camera=True),
-                   policy=load_policy(settings.policy))
+    _WORKER.update(
+        settings=settings, scene=TaskScene(task, camera=True), policy=load_policy(settings.policy)
+    )
 
 
 def _worker_trial(job: tuple[int, int, bool]) -> tuple[int, dict]:
@@ -232,8 +262,9 @@ def _worker_trial(job: tuple[int, int, bool]) -> tuple[int, dict]:
     return index, run_trial(_WORKER["scene"], _WORKER["policy"], _WORKER["settings"], seed, video)
 
 
-def evaluate(settings: EvalSettings, seeds: list[int], workers: int = 1, video_trials: int = 0,
-             on_trial=None) -> tuple[dict, list[dict]]:
+def evaluate(
+    settings: EvalSettings, seeds: list[int], workers: int = 1, video_trials: int = 0, on_trial=None
+) -> tuple[dict, list[dict]]:
     """Run the trials (in `workers` processes when > 1): their summary and the trial records
     in seed order; `on_trial(record)` as each one ends (in completion order)."""
     jobs = [(i, s, i < video_trials) for i, s in enumerate(seeds)]
@@ -248,7 +279,9 @@ def evaluate(settings: EvalSettings, seeds: list[int], workers: int = 1, video_t
     else:
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(min(workers, len(jobs)), _worker_init, (settings,)) as pool:
+        with mp.get_context("spawn").Pool(
+            min(workers, len(jobs)), _worker_init, (settings,)
+        ) as pool:
             for index, record in pool.imap_unordered(_worker_trial, jobs):
                 results[index] = record
                 if on_trial is not None:
@@ -267,12 +300,18 @@ def summary(settings: EvalSettings, trials: list[dict]) -> dict:
     for t in trials:
         if not t["success"]:
             failures[t["failure"]] = failures.get(t["failure"], 0) + 1
-    return {"task": settings.task, "variant": settings.variant, "policy": settings.policy,
-            "trials": n, "successes": ok, "success_rate": round(ok / n, 4) if n else None,
-            "success_rate_ci95": [round(lo, 4), round(hi, 4)],
-            "subgoal_rates": {k: round(sum(t["subgoals"][k] for t in trials) / n, 4) for k in names},
-            "failures": failures, "outcomes": [{k: t[k] for k in ("seed", "success", "failure", "time_s")}
-                                                for t in trials]}
+    return {
+        "task": settings.task,
+        "variant": settings.variant,
+        "policy": settings.policy,
+        "trials": n,
+        "successes": ok,
+        "success_rate": round(ok / n, 4) if n else None,
+        "success_rate_ci95": [round(lo, 4), round(hi, 4)],
+        "subgoal_rates": {k: round(sum(t["subgoals"][k] for t in trials) / n, 4) for k in names},
+        "failures": failures,
+        "outcomes": [{k: t[k] for k in ("seed", "success", "failure", "time_s")} for t in trials],
+    }
 
 
 def write_results(out: Path, result: dict, trials: list[dict]) -> None:

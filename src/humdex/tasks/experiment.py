@@ -21,14 +21,24 @@ SUBTASKS = ("scanner_triggering", "hanger_stabilization", "doll_grasping")
 INPUTS = ("glove", "vision")
 METHODS = ("mlp_pinch", "mlp", "optimizer")
 #: The HumDex paper's table B2 (real robot, successes of 30): (input, retargeter) -> per sub-task.
-PAPER_B2 = {("glove", "learned"): (20, 20, 29), ("glove", "optimizer"): (14, 21, 23),
-            ("vision", "learned"): (13, 15, 17), ("vision", "optimizer"): (12, 18, 15)}
+PAPER_B2 = {
+    ("glove", "learned"): (20, 20, 29),
+    ("glove", "optimizer"): (14, 21, 23),
+    ("vision", "learned"): (13, 15, 17),
+    ("vision", "optimizer"): (12, 18, 15),
+}
 PAPER_TRIALS = 30
 _PAPER_METHOD = {"mlp_pinch": "learned", "optimizer": "optimizer"}
 
 
-def run_grid(trials: int, seed: int = 0, subtasks=SUBTASKS, inputs=INPUTS, methods=METHODS,
-             on_result: Callable[[dict], None] | None = None) -> dict:
+def run_grid(
+    trials: int,
+    seed: int = 0,
+    subtasks=SUBTASKS,
+    inputs=INPUTS,
+    methods=METHODS,
+    on_result: Callable[[dict], None] | None = None,
+) -> dict:
     """Run every cell; returns {"cells": [...], "wall_s": ...}."""
     from humdex.mocap.hand_input_models import input_model
     from humdex.tasks import get_task
@@ -49,9 +59,16 @@ def run_grid(trials: int, seed: int = 0, subtasks=SUBTASKS, inputs=INPUTS, metho
                     results.append(r)
                     if on_result is not None:
                         on_result({"subtask": name, "input": kind, "method": method, **r.as_dict()})
-                cells.append({"subtask": name, "input": kind, "method": method, "trials": trials,
-                              "successes": sum(r.outcome.success for r in results),
-                              "failures": [r.outcome.failure for r in results if not r.outcome.success]})
+                cells.append(
+                    {
+                        "subtask": name,
+                        "input": kind,
+                        "method": method,
+                        "trials": trials,
+                        "successes": sum(r.outcome.success for r in results),
+                        "failures": [r.outcome.failure for r in results if not r.outcome.success],
+                    }
+                )
     return {"cells": cells, "wall_s": round(time.perf_counter() - t0, 1)}
 
 
@@ -65,10 +82,16 @@ def table(grid: dict) -> str:
     lines = [head, "|" + "---|" * (len(cols) + 2)]
     for name in (s for s in SUBTASKS if any(k[0] == s for k in cells)):
         n = SUBTASKS.index(name)
-        sim = [f"{cells[(name, i, m)]['successes']} / {cells[(name, i, m)]['trials']}" if (name, i, m) in cells
-               else "" for i, m in cols]
-        paper = [f"{PAPER_B2[(i, _PAPER_METHOD[m])][n]} / {PAPER_TRIALS}" if m in _PAPER_METHOD else "-"
-                 for i, m in cols]
+        sim = [
+            f"{cells[(name, i, m)]['successes']} / {cells[(name, i, m)]['trials']}"
+            if (name, i, m) in cells
+            else ""
+            for i, m in cols
+        ]
+        paper = [
+            f"{PAPER_B2[(i, _PAPER_METHOD[m])][n]} / {PAPER_TRIALS}" if m in _PAPER_METHOD else "-"
+            for i, m in cols
+        ]
         lines.append(f"| {name} | simulation | " + " | ".join(sim) + " |")
         lines.append(f"| {name} | paper (real robot) | " + " | ".join(paper) + " |")
     return "\n".join(lines)

@@ -35,8 +35,16 @@ def finger_points(grasp: float, index: float | None, side: str) -> np.ndarray:
         g = index if (name == "index" and index is not None) else grasp
         fingers[name] = _finger(name, (g * 1.2, g * 1.5, g * 1.0))
     thumb = (1 - grasp) * _THUMB_OPEN + grasp * _THUMB_CLOSED
-    points = np.vstack([np.zeros((1, 3)), thumb, fingers["index"], fingers["middle"], fingers["ring"],
-                        fingers["little"]])
+    points = np.vstack(
+        [
+            np.zeros((1, 3)),
+            thumb,
+            fingers["index"],
+            fingers["middle"],
+            fingers["ring"],
+            fingers["little"],
+        ]
+    )
     return points * np.array([1.0, -1.0, 1.0]) if side == "left" else points
 
 
@@ -48,8 +56,16 @@ class FingerOperator(ScriptedOperator):
     of held objects, read each frame.
     """
 
-    def __init__(self, phases, eyes, rng, index_plan: dict | None = None, hand_input=None,
-                 occluders=None, **kw) -> None:
+    def __init__(
+        self,
+        phases,
+        eyes,
+        rng,
+        index_plan: dict | None = None,
+        hand_input=None,
+        occluders=None,
+        **kw,
+    ) -> None:
         super().__init__(phases, eyes, rng, **kw)
         self.index_plan = index_plan or {}
         self.index: dict[str, float | None] = dict.fromkeys(SIDES, None)
@@ -58,12 +74,16 @@ class FingerOperator(ScriptedOperator):
         self.eyes = eyes
         self.occluders = occluders or (dict)
         input_rng = np.random.default_rng(rng.integers(1 << 62))
-        self.channels = {s: hand_input.channel(s, input_rng) for s in SIDES} if hand_input is not None else None
+        self.channels = (
+            {s: hand_input.channel(s, input_rng) for s in SIDES} if hand_input is not None else None
+        )
 
     def _update_index(self, t: float) -> None:
         if self._phase_index != self._index_phase:
             self._index_phase = self._phase_index
-            self._index_start = {s: (self.index[s] if self.index[s] is not None else self.grasp[s]) for s in SIDES}
+            self._index_start = {
+                s: (self.index[s] if self.index[s] is not None else self.grasp[s]) for s in SIDES
+            }
         if not self._locked or self.done or self._phase_index < 0:
             return
         phase = self.phases[self._phase_index]
@@ -82,8 +102,10 @@ class FingerOperator(ScriptedOperator):
 
     def hands(self, t: float) -> dict[str, HandKeypoints]:
         """The operator's true hand keypoints."""
-        return {s: HandKeypoints(t, s, "mediapipe21", finger_points(self.grasp[s], self.index[s], s))
-                for s in SIDES}
+        return {
+            s: HandKeypoints(t, s, "mediapipe21", finger_points(self.grasp[s], self.index[s], s))
+            for s in SIDES
+        }
 
     def observed_hands(self, t: float) -> dict[str, HandKeypoints]:
         """The keypoints as the input device reports them (a lost hand is left out)."""

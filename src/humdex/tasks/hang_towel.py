@@ -63,7 +63,9 @@ SEEN_JITTER = 0.01
 
 def hanger_rest_pose(rod_xy, rod_z: float) -> np.ndarray:
     """The hanger origin when its hook's top piece rests on the rod."""
-    return np.array([rod_xy[0] - HOOK_REACH / 2, rod_xy[1], rod_z + ROD_RADIUS + 0.004 - HOOK_HEIGHT + 0.002])
+    return np.array(
+        [rod_xy[0] - HOOK_REACH / 2, rod_xy[1], rod_z + ROD_RADIUS + 0.004 - HOOK_HEIGHT + 0.002]
+    )
 
 
 def add_rod_and_hanger(spec) -> None:
@@ -83,7 +85,11 @@ def hanger_grasp_phases(scene) -> tuple[list[Phase], np.ndarray]:
         return lambda op: {"right": HandGoal(np.asarray(pos, float), RIGHT_HANDSHAKE, grasp)}
 
     return [
-        Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.04, grasp_at[1] - 0.08, TABLE_Z + ROD_HEIGHT - 0.05), 0.0)),
+        Phase(
+            "raise_right",
+            2.0,
+            right((TABLE_NEAR_X - 0.04, grasp_at[1] - 0.08, TABLE_Z + ROD_HEIGHT - 0.05), 0.0),
+        ),
         Phase("approach_hanger", 1.8, right(grasp_at + (0.0, -0.07, 0.0), 0.0)),
         Phase("pre_grasp_hanger", 1.2, right(grasp_at, 0.0), tolerance=0.015),
         Phase("grasp_hanger", 1.0, right(grasp_at, 1.0)),
@@ -98,7 +104,9 @@ def flex_contacts(data, flex_id: int, geoms: np.ndarray) -> int:
         return 0
     c = data.contact
     flex, geom = c.flex[:n], c.geom[:n]
-    hit = ((flex[:, 0] == flex_id) & np.isin(geom[:, 1], geoms)) | ((flex[:, 1] == flex_id) & np.isin(geom[:, 0], geoms))
+    hit = ((flex[:, 0] == flex_id) & np.isin(geom[:, 1], geoms)) | (
+        (flex[:, 1] == flex_id) & np.isin(geom[:, 0], geoms)
+    )
     return int(np.count_nonzero(hit))
 
 
@@ -137,10 +145,14 @@ class HangTowel(Task):
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
         import mujoco
 
-        cloth = ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
+        cloth = (
+            ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
+        )
         set_material(model, ["table_top"], f"cloth_{cloth}")
         shift = rng.uniform(-1, 1, 2) * ((0.03, 0.04) if variant == "position" else SEEN_JITTER)
-        FreeBody.find(model, "hanger").set_pose(data, hanger_rest_pose(ROD_XY, TABLE_Z + ROD_HEIGHT))
+        FreeBody.find(model, "hanger").set_pose(
+            data, hanger_rest_pose(ROD_XY, TABLE_Z + ROD_HEIGHT)
+        )
         # the towel: its grid as built, shifted, the near part draped over the table's edge
         self._towel = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, "towel_flex")
         self._place_towel(model, data, shift)
@@ -152,7 +164,7 @@ class HangTowel(Task):
         folded down over it (each vertex body moves on three slide joints from where it was built)."""
         f = self._towel
         a, n = model.flex_vertadr[f], model.flex_vertnum[f]
-        for b in model.flex_vertbodyid[a:a + n]:
+        for b in model.flex_vertbodyid[a : a + n]:
             built = model.body_pos[b]
             x, y, z = built[0] + shift[0], built[1] + shift[1], built[2]
             if x < TABLE_NEAR_X:
@@ -160,28 +172,45 @@ class HangTowel(Task):
                 x = TABLE_NEAR_X + 0.004
             jnt = model.body_jntadr[b]
             q, v = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
-            data.qpos[q:q + 3] = np.array([x, y, z]) - built
-            data.qvel[v:v + 3] = 0.0
+            data.qpos[q : q + 3] = np.array([x, y, z]) - built
+            data.qvel[v : v + 3] = 0.0
 
     def _find(self, model):
         from humdex.tasks.scene import hand_geoms
 
         if self._handles is None or self._handles[0] is not model:
             hook = np.array([model.geom(f"hanger_hook_{p}").id for p in ("stem", "top", "lip")])
-            self._handles = (model, FreeBody.find(model, "hanger"), hook, np.array([model.geom("rod").id]),
-                             np.concatenate(list(hand_geoms(model).values())))
+            self._handles = (
+                model,
+                FreeBody.find(model, "hanger"),
+                hook,
+                np.array([model.geom("rod").id]),
+                np.concatenate(list(hand_geoms(model).values())),
+            )
         return self._handles[1:]
 
     def observe(self, model, data, fell: bool) -> HangTowelState:
         hanger, hook, rod, hands = self._find(model)
         bar, axis = hanger_bar(model, data)
         hand_contacts = contacts_between(data, hands, hanger.geoms)
-        speed = float(np.linalg.norm(data.qvel[hanger.vadr:hanger.vadr + 3]))
-        hs = HangerState(contacts_between(data, hook, rod), hand_contacts, speed, bool(bar[2] < TABLE_Z + ROD_HEIGHT))
+        speed = float(np.linalg.norm(data.qvel[hanger.vadr : hanger.vadr + 3]))
+        hs = HangerState(
+            contacts_between(data, hook, rod),
+            hand_contacts,
+            speed,
+            bool(bar[2] < TABLE_Z + ROD_HEIGHT),
+        )
         verts = towel_vertices(model, data)
-        return HangTowelState(hs, hand_contacts, hanger_on_rod(hs), flex_contacts(data, self._towel, hands),
-                              towel_on_bar(verts, bar, axis, HANGER_HALF_WIDTH), float(verts[:, 2].max()),
-                              float(hanger.position(data)[2]), fell)
+        return HangTowelState(
+            hs,
+            hand_contacts,
+            hanger_on_rod(hs),
+            flex_contacts(data, self._towel, hands),
+            towel_on_bar(verts, bar, axis, HANGER_HALF_WIDTH),
+            float(verts[:, 2].max()),
+            float(hanger.position(data)[2]),
+            fell,
+        )
 
     def judge(self, s: HangTowelState, reached: dict[str, bool]) -> Verdict:
         taken = s.hanger_hand_contacts >= 2 and s.hanger.hook_rod_contacts == 0
@@ -192,8 +221,16 @@ class HangTowel(Task):
             failure = "fell"
         elif s.hanger_z < TABLE_Z - 0.05 or s.towel_top < TABLE_Z - 0.15:
             failure = "dropped"
-        return Verdict(goal, {"hanger_taken": taken, "towel_grasped": s.towel_hand_contacts >= 2,
-                              "towel_on_bar": s.towel_over_bar, "hanger_returned": returned}, failure)
+        return Verdict(
+            goal,
+            {
+                "hanger_taken": taken,
+                "towel_grasped": s.towel_hand_contacts >= 2,
+                "towel_on_bar": s.towel_over_bar,
+                "hanger_returned": returned,
+            },
+            failure,
+        )
 
     # ---- operator ------------------------------------------------------------------------
     def phases(self, scene) -> list[Phase]:
@@ -205,7 +242,9 @@ class HangTowel(Task):
         verts = towel_vertices(model, data)
         edge = verts[np.argmin(verts[:, 2])]  # the lowest point of the hanging edge
         pinch_at = np.array([edge[0] - 0.005, edge[1], edge[2] + 0.03])
-        bar_at = hold + (hanger_bar(model, data)[0] - grasp_at)  # the bar while the hand holds the hanger there
+        bar_at = hold + (
+            hanger_bar(model, data)[0] - grasp_at
+        )  # the bar while the hand holds the hanger there
 
         def right(pos, grasp):
             return lambda op: {"right": HandGoal(np.asarray(pos, float), R, grasp)}
@@ -221,10 +260,24 @@ class HangTowel(Task):
             Phase("approach_towel", 1.6, left(pinch_at + (-0.05, 0.04, 0.0), 0.0)),
             Phase("pre_grasp_towel", 1.2, left(pinch_at, 0.0), tolerance=0.02),
             Phase("grasp_towel", 1.0, left(pinch_at, 1.0)),
-            Phase("lift_towel", 1.8, left(np.array([pinch_at[0], pinch_at[1], bar_at[2] + 0.22]), 1.0)),
-            Phase("over_bar", 2.0, left(np.array([bar_at[0] + 0.04, bar_at[1] + 0.03, bar_at[2] + 0.12]), 1.0)),
-            Phase("down_far_side", 1.6, left(np.array([bar_at[0] + 0.09, bar_at[1] + 0.03, bar_at[2] - 0.06]), 1.0)),
-            Phase("release_towel", 0.8, left(np.array([bar_at[0] + 0.09, bar_at[1] + 0.03, bar_at[2] - 0.06]), 0.0)),
+            Phase(
+                "lift_towel", 1.8, left(np.array([pinch_at[0], pinch_at[1], bar_at[2] + 0.22]), 1.0)
+            ),
+            Phase(
+                "over_bar",
+                2.0,
+                left(np.array([bar_at[0] + 0.04, bar_at[1] + 0.03, bar_at[2] + 0.12]), 1.0),
+            ),
+            Phase(
+                "down_far_side",
+                1.6,
+                left(np.array([bar_at[0] + 0.09, bar_at[1] + 0.03, bar_at[2] - 0.06]), 1.0),
+            ),
+            Phase(
+                "release_towel",
+                0.8,
+                left(np.array([bar_at[0] + 0.09, bar_at[1] + 0.03, bar_at[2] - 0.06]), 0.0),
+            ),
             Phase("left_away", 1.5, left((TABLE_NEAR_X - 0.06, 0.2, TABLE_Z + 0.05), 0.0)),
             Phase("over_rod", 2.0, right(back_on + (0.0, 0.0, 0.05), 1.0), tolerance=0.015),
             Phase("onto_rod", 1.2, right(back_on, 1.0)),

@@ -31,7 +31,11 @@ GRIP_HALF_LENGTH = 0.045
 HEAD_HALF_Z = 0.026
 NOSE_X = 0.066  #: the nose (ray origin) in the scanner frame
 #: the grip's centre (scanner frame): hanging from the back of the head, leaning back
-GRIP_CENTRE = (-0.015 - GRIP_HALF_LENGTH * np.sin(GRIP_TILT), 0.0, -HEAD_HALF_Z - GRIP_HALF_LENGTH * np.cos(GRIP_TILT))
+GRIP_CENTRE = (
+    -0.015 - GRIP_HALF_LENGTH * np.sin(GRIP_TILT),
+    0.0,
+    -HEAD_HALF_Z - GRIP_HALF_LENGTH * np.cos(GRIP_TILT),
+)
 #: height of the scanner's origin over a surface its grip stands on
 SCANNER_REST_Z = -GRIP_CENTRE[2] + GRIP_HALF_LENGTH * np.cos(GRIP_TILT) + GRIP_RADIUS
 TRIGGER_RANGE = 0.45  #: rad
@@ -71,27 +75,68 @@ def add_scanner(spec, name: str = "scanner", free: bool = True, pos=None):
     )
 
     box, capsule = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CAPSULE
-    contact = {"condim": OBJECT_CONDIM, "friction": list(OBJECT_FRICTION), "solref": list(OBJECT_SOLREF),
-                   "solimp": list(OBJECT_SOLIMP)}
+    contact = {
+        "condim": OBJECT_CONDIM,
+        "friction": list(OBJECT_FRICTION),
+        "solref": list(OBJECT_SOLREF),
+        "solimp": list(OBJECT_SOLIMP),
+    }
     body = spec.worldbody.add_body(name=name, pos=list(PARK_POSITION if pos is None else pos))
     if free:
         body.add_freejoint(name=f"{name}_free")
     dark = [0.15, 0.15, 0.17, 1]
-    body.add_geom(name=f"{name}_head", type=box, size=[0.05, 0.024, HEAD_HALF_Z], pos=[0.015, 0, 0], rgba=dark,
-                  mass=SCANNER_MASS * 0.5, **contact)
-    body.add_geom(name=f"{name}_grip", type=capsule, size=[GRIP_RADIUS, GRIP_HALF_LENGTH, 0], pos=list(GRIP_CENTRE),
-                  quat=[np.cos(-GRIP_TILT / 2), 0, np.sin(-GRIP_TILT / 2), 0], rgba=[0.95, 0.75, 0.1, 1],
-                  mass=SCANNER_MASS * 0.45, **contact)
-    body.add_geom(name=f"{name}_light", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.008, 0, 0],
-                  pos=[NOSE_X - 0.001, 0, 0.012], rgba=[0.3, 0.05, 0.05, 1], contype=0, conaffinity=0, mass=0.001)
+    body.add_geom(
+        name=f"{name}_head",
+        type=box,
+        size=[0.05, 0.024, HEAD_HALF_Z],
+        pos=[0.015, 0, 0],
+        rgba=dark,
+        mass=SCANNER_MASS * 0.5,
+        **contact,
+    )
+    body.add_geom(
+        name=f"{name}_grip",
+        type=capsule,
+        size=[GRIP_RADIUS, GRIP_HALF_LENGTH, 0],
+        pos=list(GRIP_CENTRE),
+        quat=[np.cos(-GRIP_TILT / 2), 0, np.sin(-GRIP_TILT / 2), 0],
+        rgba=[0.95, 0.75, 0.1, 1],
+        mass=SCANNER_MASS * 0.45,
+        **contact,
+    )
+    body.add_geom(
+        name=f"{name}_light",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.008, 0, 0],
+        pos=[NOSE_X - 0.001, 0, 0.012],
+        rgba=[0.3, 0.05, 0.05, 1],
+        contype=0,
+        conaffinity=0,
+        mass=0.001,
+    )
     body.add_site(name=f"{name}_nose", pos=[NOSE_X, 0, 0], size=[0.004, 0, 0])
     trigger = body.add_body(name=f"{name}_trigger", pos=[0.008, 0, -HEAD_HALF_Z - 0.006])
-    trigger.add_joint(name=f"{name}_trigger_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                      range=[0.0, TRIGGER_RANGE], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                      stiffness=TRIGGER_STIFFNESS, springref=0.0, damping=TRIGGER_DAMPING, armature=1e-5,
-                      solref_limit=[0.004, 1.0])
-    trigger.add_geom(name=f"{name}_trigger_geom", type=capsule, size=[0.006, 0.016, 0],
-                     pos=[0.004, 0, -0.018], rgba=[0.8, 0.1, 0.1, 1], mass=0.005, **contact)
+    trigger.add_joint(
+        name=f"{name}_trigger_hinge",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=[0, 1, 0],
+        range=[0.0, TRIGGER_RANGE],
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        stiffness=TRIGGER_STIFFNESS,
+        springref=0.0,
+        damping=TRIGGER_DAMPING,
+        armature=1e-5,
+        solref_limit=[0.004, 1.0],
+    )
+    trigger.add_geom(
+        name=f"{name}_trigger_geom",
+        type=capsule,
+        size=[0.006, 0.016, 0],
+        pos=[0.004, 0, -0.018],
+        rgba=[0.8, 0.1, 0.1, 1],
+        mass=0.005,
+        **contact,
+    )
     # the trigger sits in its housing: it never collides with its own scanner (a scanner fixed to
     # the world would escape the parent-child filter)
     spec.add_exclude(bodyname1=name, bodyname2=f"{name}_trigger")
@@ -113,8 +158,13 @@ class Scanner:
         body = model.body(name).id
         trig = model.body(f"{name}_trigger").id
         geoms = np.flatnonzero(np.isin(model.geom_bodyid, [body, trig]))
-        return cls(body, int(model.jnt_qposadr[model.joint(f"{name}_trigger_hinge").id]),
-                   model.site(f"{name}_nose").id, model.geom(f"{name}_light").id, geoms)
+        return cls(
+            body,
+            int(model.jnt_qposadr[model.joint(f"{name}_trigger_hinge").id]),
+            model.site(f"{name}_nose").id,
+            model.geom(f"{name}_light").id,
+            geoms,
+        )
 
     def trigger(self, data) -> float:
         return float(data.qpos[self.trigger_qadr])
@@ -146,16 +196,39 @@ def add_toy(spec, name: str = "toy"):
 
     from humdex.tasks.scene import add_free_object
 
-    tex = spec.add_texture(name=f"{name}_barcode_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                           builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.02, 0.02, 0.02],
-                           rgb2=[0.97, 0.97, 0.97], width=64, height=2)
+    tex = spec.add_texture(
+        name=f"{name}_barcode_tex",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.02, 0.02, 0.02],
+        rgb2=[0.97, 0.97, 0.97],
+        width=64,
+        height=2,
+    )
     spec.add_material(name=f"{name}_barcode_mat", textures=["", tex.name], texrepeat=[6, 1])
-    body = add_free_object(spec, name, [
-        {"type": "box", "size": list(TOY_HALF), "rgba": [0.2, 0.6, 0.9, 1], "name": f"{name}_box"},
-    ], TOY_MASS)
-    body.add_geom(name=f"{name}_barcode", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(BARCODE_HALF),
-                  pos=[-TOY_HALF[0] - BARCODE_HALF[0], 0, 0], material=f"{name}_barcode_mat",
-                  contype=0, conaffinity=0, mass=0.0001)
+    body = add_free_object(
+        spec,
+        name,
+        [
+            {
+                "type": "box",
+                "size": list(TOY_HALF),
+                "rgba": [0.2, 0.6, 0.9, 1],
+                "name": f"{name}_box",
+            },
+        ],
+        TOY_MASS,
+    )
+    body.add_geom(
+        name=f"{name}_barcode",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(BARCODE_HALF),
+        pos=[-TOY_HALF[0] - BARCODE_HALF[0], 0, 0],
+        material=f"{name}_barcode_mat",
+        contype=0,
+        conaffinity=0,
+        mass=0.0001,
+    )
     return body
 
 
@@ -163,8 +236,14 @@ def add_toy(spec, name: str = "toy"):
 def _capsule(body, name: str, a, b, radius: float, rgba, **kw):
     import mujoco
 
-    return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*a, *b], size=[radius, 0, 0],
-                         rgba=list(rgba), **kw)
+    return body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[*a, *b],
+        size=[radius, 0, 0],
+        rgba=list(rgba),
+        **kw,
+    )
 
 
 def add_hanger(spec, name: str = "hanger"):
@@ -177,8 +256,13 @@ def add_hanger(spec, name: str = "hanger"):
         PARK_POSITION,
     )
 
-    kw = {"condim": OBJECT_CONDIM, "friction": list(OBJECT_FRICTION), "solref": list(OBJECT_SOLREF),
-              "solimp": list(OBJECT_SOLIMP), "mass": 0.02}
+    kw = {
+        "condim": OBJECT_CONDIM,
+        "friction": list(OBJECT_FRICTION),
+        "solref": list(OBJECT_SOLREF),
+        "solimp": list(OBJECT_SOLIMP),
+        "mass": 0.02,
+    }
     body = spec.worldbody.add_body(name=name, pos=list(PARK_POSITION))
     body.add_freejoint(name=f"{name}_free")
     metal, wood = (0.7, 0.7, 0.75, 1), (0.6, 0.42, 0.25, 1)
@@ -200,13 +284,24 @@ def add_rod(parent, name: str, centre, half_length: float, post_to: float) -> No
     from humdex.tasks.scene import OBJECT_FRICTION
 
     cx, cy, cz = centre
-    _capsule(parent, name, (cx, cy - half_length, cz), (cx, cy + half_length, cz), ROD_RADIUS,
-             (0.5, 0.5, 0.55, 1), friction=list(OBJECT_FRICTION))
+    _capsule(
+        parent,
+        name,
+        (cx, cy - half_length, cz),
+        (cx, cy + half_length, cz),
+        ROD_RADIUS,
+        (0.5, 0.5, 0.55, 1),
+        friction=list(OBJECT_FRICTION),
+    )
     for i, sy in enumerate((-1, 1)):
         h = (cz - post_to) / 2
-        parent.add_geom(name=f"{name}_post{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                        pos=[cx, cy + sy * half_length, post_to + h], size=[0.012, 0.012, h],
-                        rgba=[0.4, 0.4, 0.45, 1])
+        parent.add_geom(
+            name=f"{name}_post{i}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[cx, cy + sy * half_length, post_to + h],
+            size=[0.012, 0.012, h],
+            rgba=[0.4, 0.4, 0.45, 1],
+        )
 
 
 @dataclass
@@ -220,7 +315,12 @@ class HangerState:
 
 
 def hanger_on_rod(s: HangerState, rest_speed: float = 0.05) -> bool:
-    return s.hook_rod_contacts > 0 and s.hand_contacts == 0 and s.speed < rest_speed and s.bar_below_rod
+    return (
+        s.hook_rod_contacts > 0
+        and s.hand_contacts == 0
+        and s.speed < rest_speed
+        and s.bar_below_rod
+    )
 
 
 def hanger_bar(model, data, name: str = "hanger") -> tuple[np.ndarray, np.ndarray]:
@@ -234,12 +334,14 @@ def hanger_bar(model, data, name: str = "hanger") -> tuple[np.ndarray, np.ndarra
 def towel_xml() -> str:
     """The towel's flexcomp, named `flex` (see TOWEL_YOUNG)."""
     nx, ny = TOWEL_COUNT
-    return (f'<mujoco><worldbody><flexcomp name="flex" type="grid" count="{nx} {ny} 1" '
-            f'spacing="{TOWEL_SPACING} {TOWEL_SPACING} {TOWEL_SPACING}" radius="0.005" dim="2" '
-            f'mass="{TOWEL_MASS}" rgba="0.9 0.35 0.35 1"><edge damping="0.002"/>'
-            f'<elasticity young="{TOWEL_YOUNG}" poisson="0.2" thickness="0.002" damping="0.001" elastic2d="stretch"/>'
-            f'<contact condim="3" solref="0.01 1" selfcollide="none" friction="1.0 0.005 0.0001"/>'
-            f'</flexcomp></worldbody></mujoco>')
+    return (
+        f'<mujoco><worldbody><flexcomp name="flex" type="grid" count="{nx} {ny} 1" '
+        f'spacing="{TOWEL_SPACING} {TOWEL_SPACING} {TOWEL_SPACING}" radius="0.005" dim="2" '
+        f'mass="{TOWEL_MASS}" rgba="0.9 0.35 0.35 1"><edge damping="0.002"/>'
+        f'<elasticity young="{TOWEL_YOUNG}" poisson="0.2" thickness="0.002" damping="0.001" elastic2d="stretch"/>'
+        f'<contact condim="3" solref="0.01 1" selfcollide="none" friction="1.0 0.005 0.0001"/>'
+        f"</flexcomp></worldbody></mujoco>"
+    )
 
 
 def add_towel(spec, pos, name: str = "towel") -> None:
@@ -256,11 +358,17 @@ def towel_vertices(model, data, name: str = "towel") -> np.ndarray:
 
     f = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, f"{name}_flex")
     a, n = model.flex_vertadr[f], model.flex_vertnum[f]
-    return data.flexvert_xpos[a:a + n].copy()
+    return data.flexvert_xpos[a : a + n].copy()
 
 
-def towel_on_bar(vertices: np.ndarray, bar_centre, bar_axis, bar_half_length: float,
-                 drop_m: float = 0.04, min_side: int = 4) -> bool:
+def towel_on_bar(
+    vertices: np.ndarray,
+    bar_centre,
+    bar_axis,
+    bar_half_length: float,
+    drop_m: float = 0.04,
+    min_side: int = 4,
+) -> bool:
     """Does the cloth drape over the bar: vertices rest on top of the bar within its length, and at
     least `min_side` vertices hang `drop_m` below it on each side?"""
     v = np.asarray(vertices, dtype=float) - np.asarray(bar_centre, dtype=float)
@@ -272,5 +380,8 @@ def towel_on_bar(vertices: np.ndarray, bar_centre, bar_axis, bar_half_length: fl
     u, w, h = v @ axis, v @ side, v @ up
     on_top = (np.abs(u) < bar_half_length) & (np.abs(w) < 0.03) & (h > -0.01) & (h < 0.04)
     below = (np.abs(u) < bar_half_length + 0.05) & (np.abs(w) < 0.25) & (h < -drop_m)
-    return bool(on_top.any() and np.count_nonzero(below & (w > 0)) >= min_side
-                and np.count_nonzero(below & (w < 0)) >= min_side)
+    return bool(
+        on_top.any()
+        and np.count_nonzero(below & (w > 0)) >= min_side
+        and np.count_nonzero(below & (w < 0)) >= min_side
+    )

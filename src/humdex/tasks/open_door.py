@@ -42,7 +42,10 @@ HINGE_FRICTION = 0.3  #: N m, dry friction of the hinge
 OPEN_LIMIT = 1.75  #: rad, the door's stop
 HANDLE_Z = 0.95  #: lever axis height
 HANDLE_HUB_Y = 0.07  #: lever axis from the latch edge, toward the hinge
-LEVER = (0.075, 0.12)  #: lever stand-off from the panel (room for curled fingers) and length (metres)
+LEVER = (
+    0.075,
+    0.12,
+)  #: lever stand-off from the panel (room for curled fingers) and length (metres)
 GRIP_ALONG = 0.08  #: where a hand grips the lever, from its axis
 HANDLE_RANGE = 0.8  #: rad, the lever's travel
 HANDLE_STIFFNESS = 0.8  #: N m / rad, the return spring
@@ -101,10 +104,18 @@ class SteppingOperator(ScriptedOperator):
     low-level policy tracks a stepping gait, not feet sliding over the floor."""
 
     def _base_pose(self, t: float):
-        walking = (not self.done and self._phase_index >= 0
-                   and np.any(self.phases[self._phase_index].walk or (0.0, 0.0)))
-        p = dict(_TPOSE, squat=self.torso["squat"], yaw=self.torso["yaw"], lean=self.torso["lean"],
-                 step=1.0 if walking else 0.0)
+        walking = (
+            not self.done
+            and self._phase_index >= 0
+            and np.any(self.phases[self._phase_index].walk or (0.0, 0.0))
+        )
+        p = dict(
+            _TPOSE,
+            squat=self.torso["squat"],
+            yaw=self.torso["yaw"],
+            lean=self.torso["lean"],
+            step=1.0 if walking else 0.0,
+        )
         local, pelvis, frame = pose_from_params(p, t, self.skeleton)
         root = np.asarray(pelvis, dtype=float)
         root[:2] += self.pelvis_xy
@@ -118,7 +129,7 @@ class OpenDoor(Task):
     variants: ClassVar[dict[str, str]] = {
         "seen": "the door at a fixed spot in front of the robot (1 cm jitter)",
         "position": f"the door shifted up to {POSITION_HALF[0] * 100:g} cm in depth and "
-                    f"{POSITION_HALF[1] * 100:g} cm sideways",
+        f"{POSITION_HALF[1] * 100:g} cm sideways",
         "unseen_position": "positions in that range at least 3 cm from the seen spot",
     }
     subgoal_names = ("grasped", "unlatched", "opened")
@@ -146,47 +157,127 @@ class OpenDoor(Task):
         frame = spec.worldbody.add_body(name="door_frame", pos=[DOOR_X + 2 * t, HINGE_Y, 0.0])
         y_latch = -w
         jamb_h = hh + 0.01
-        add_static_box(frame, "door_jamb_latch", (-t, y_latch - 0.02 - JAMB_W / 2, jamb_h),
-                       (t, JAMB_W / 2, jamb_h), rgba=frame_rgba)
-        add_static_box(frame, "door_jamb_hinge", (-t, 0.005 + JAMB_W / 2, jamb_h), (t, JAMB_W / 2, jamb_h),
-                       rgba=frame_rgba)
-        add_static_box(frame, "door_header", (-t, -hw, 2 * jamb_h + 0.04), (t, hw + 0.02 + JAMB_W, 0.04),
-                       rgba=frame_rgba)
-        strike = add_static_box(frame, "door_strike", (0.01, y_latch - STRIKE_GAP - 0.025, HANDLE_Z),
-                                (0.01, 0.025, 0.04), rgba=(0.7, 0.7, 0.72, 1))
+        add_static_box(
+            frame,
+            "door_jamb_latch",
+            (-t, y_latch - 0.02 - JAMB_W / 2, jamb_h),
+            (t, JAMB_W / 2, jamb_h),
+            rgba=frame_rgba,
+        )
+        add_static_box(
+            frame,
+            "door_jamb_hinge",
+            (-t, 0.005 + JAMB_W / 2, jamb_h),
+            (t, JAMB_W / 2, jamb_h),
+            rgba=frame_rgba,
+        )
+        add_static_box(
+            frame,
+            "door_header",
+            (-t, -hw, 2 * jamb_h + 0.04),
+            (t, hw + 0.02 + JAMB_W, 0.04),
+            rgba=frame_rgba,
+        )
+        strike = add_static_box(
+            frame,
+            "door_strike",
+            (0.01, y_latch - STRIKE_GAP - 0.025, HANDLE_Z),
+            (0.01, 0.025, 0.04),
+            rgba=(0.7, 0.7, 0.72, 1),
+        )
         strike.solref = list(LATCH_SOLREF)
         for side, y in (("l", 0.005 + JAMB_W + 0.30), ("r", y_latch - 0.02 - JAMB_W - 0.30)):
-            add_static_box(frame, f"door_wall_{side}", (-t, y, 1.1), (t, 0.30, 1.1), rgba=(0.9, 0.88, 0.8, 1))
+            add_static_box(
+                frame, f"door_wall_{side}", (-t, y, 1.1), (t, 0.30, 1.1), rgba=(0.9, 0.88, 0.8, 1)
+            )
         # the panel on its hinge (the body's origin on the hinge line, the panel toward -x, -y)
         door = spec.worldbody.add_body(name="door", pos=[DOOR_X + 2 * t, HINGE_Y, 0.0])
-        door.add_joint(name="door_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                       range=[0.0, OPEN_LIMIT], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                       damping=HINGE_DAMPING, frictionloss=HINGE_FRICTION, armature=0.01)
-        door.add_geom(name="door_panel", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[-t, -hw, 0.01 + hh],
-                      size=[t, hw, hh], rgba=list(wood), mass=DOOR_MASS)
+        door.add_joint(
+            name="door_hinge",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 0, 1],
+            range=[0.0, OPEN_LIMIT],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=HINGE_DAMPING,
+            frictionloss=HINGE_FRICTION,
+            armature=0.01,
+        )
+        door.add_geom(
+            name="door_panel",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[-t, -hw, 0.01 + hh],
+            size=[t, hw, hh],
+            rgba=list(wood),
+            mass=DOOR_MASS,
+        )
         # the lever handle: axis across the panel (-x: a positive turn presses the lever down)
         handle = door.add_body(name="door_handle", pos=[-2 * t, y_latch + HANDLE_HUB_Y, HANDLE_Z])
-        handle.add_joint(name="door_handle_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[-1, 0, 0],
-                         range=[0.0, HANDLE_RANGE], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                         stiffness=HANDLE_STIFFNESS, springref=-HANDLE_PRELOAD, damping=0.05, armature=0.002)
+        handle.add_joint(
+            name="door_handle_hinge",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[-1, 0, 0],
+            range=[0.0, HANDLE_RANGE],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            stiffness=HANDLE_STIFFNESS,
+            springref=-HANDLE_PRELOAD,
+            damping=0.05,
+            armature=0.002,
+        )
         metal = [0.75, 0.75, 0.78, 1]
-        handle.add_geom(name="door_handle_rose", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[-0.005, 0, 0],
-                        size=[0.025, 0.005, 0], quat=[0.7071, 0, 0.7071, 0], rgba=metal, mass=0.05)
-        handle.add_geom(name="door_handle_neck", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                        fromto=[-0.01, 0, 0, -LEVER[0], 0, 0], size=[0.01, 0, 0], rgba=metal, mass=0.05)
-        handle.add_geom(name="door_handle_lever", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                        fromto=[-LEVER[0], 0, 0, -LEVER[0], LEVER[1], 0], size=[0.011, 0, 0], rgba=metal,
-                        mass=0.15, friction=[1.0, 0.01, 0.002])
+        handle.add_geom(
+            name="door_handle_rose",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            pos=[-0.005, 0, 0],
+            size=[0.025, 0.005, 0],
+            quat=[0.7071, 0, 0.7071, 0],
+            rgba=metal,
+            mass=0.05,
+        )
+        handle.add_geom(
+            name="door_handle_neck",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[-0.01, 0, 0, -LEVER[0], 0, 0],
+            size=[0.01, 0, 0],
+            rgba=metal,
+            mass=0.05,
+        )
+        handle.add_geom(
+            name="door_handle_lever",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[-LEVER[0], 0, 0, -LEVER[0], LEVER[1], 0],
+            size=[0.011, 0, 0],
+            rgba=metal,
+            mass=0.15,
+            friction=[1.0, 0.01, 0.002],
+        )
         # the bolt in the latch edge, coupled to the handle
         bolt = door.add_body(name="door_bolt", pos=[-t, y_latch, HANDLE_Z])
-        bolt.add_joint(name="door_bolt_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0],
-                       range=[0.0, BOLT_PER_RAD * HANDLE_RANGE], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                       armature=0.01, damping=1.0)
-        bolt.add_geom(name="door_bolt", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0.02 - BOLT_THROW, 0],
-                      size=[0.008, 0.02, 0.01], rgba=metal, mass=0.05, solref=list(LATCH_SOLREF))
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name="door_latch_link", name1="door_bolt_slide",
-                          name2="door_handle_hinge", data=[0.0, BOLT_PER_RAD, 0, 0, 0] + [0.0] * 7,
-                          solref=[0.005, 1.0])
+        bolt.add_joint(
+            name="door_bolt_slide",
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[0, 1, 0],
+            range=[0.0, BOLT_PER_RAD * HANDLE_RANGE],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=0.01,
+            damping=1.0,
+        )
+        bolt.add_geom(
+            name="door_bolt",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[0, 0.02 - BOLT_THROW, 0],
+            size=[0.008, 0.02, 0.01],
+            rgba=metal,
+            mass=0.05,
+            solref=list(LATCH_SOLREF),
+        )
+        spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_JOINT,
+            name="door_latch_link",
+            name1="door_bolt_slide",
+            name2="door_handle_hinge",
+            data=[0.0, BOLT_PER_RAD, 0, 0, 0] + [0.0] * 7,
+            solref=[0.005, 1.0],
+        )
 
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
         if variant == "position":
@@ -215,10 +306,13 @@ class OpenDoor(Task):
             handle = np.flatnonzero(model.geom_bodyid == model.body("door_handle").id)
             self._geoms = (model, np.concatenate(list(hand_geoms(model).values())), handle)
         _, hands, handle = self._geoms
+
         def q(name):
             return float(data.qpos[model.joint(name).qposadr[0]])
 
-        return DoorState(q("door_hinge"), q("door_handle_hinge"), contacts_between(data, hands, handle), fell)
+        return DoorState(
+            q("door_hinge"), q("door_handle_hinge"), contacts_between(data, hands, handle), fell
+        )
 
     def judge(self, s: DoorState, reached: dict[str, bool]) -> Verdict:
         opened = s.door_angle > OPEN_RAD
@@ -247,8 +341,15 @@ class OpenDoor(Task):
 
         def at(offset, grasp, follow=True):
             def goals(op):
-                base = (grip_point(model, data) if follow else start) + door_yaw() @ np.array([BEHIND_M, 0, 0])
-                return {"right": HandGoal(base + door_yaw() @ np.asarray(offset), door_yaw() @ palm_down, grasp)}
+                base = (grip_point(model, data) if follow else start) + door_yaw() @ np.array(
+                    [BEHIND_M, 0, 0]
+                )
+                return {
+                    "right": HandGoal(
+                        base + door_yaw() @ np.asarray(offset), door_yaw() @ palm_down, grasp
+                    )
+                }
+
             return goals
 
         drop = GRIP_ALONG * np.sin(PRESS_RAD)

@@ -108,8 +108,14 @@ class ScriptedOperator:
     rotation now (world), `eyes.shoulder(side)` the robot's shoulder position (world).
     """
 
-    def __init__(self, phases: list[Phase], eyes, rng: np.random.Generator, height_m: float = 1.75,
-                 settle_s: float = 2.0) -> None:
+    def __init__(
+        self,
+        phases: list[Phase],
+        eyes,
+        rng: np.random.Generator,
+        height_m: float = 1.75,
+        settle_s: float = 2.0,
+    ) -> None:
         self.skeleton = Skeleton.from_height(height_m)
         self.robot_pose = eyes.grasp_pose
         self.robot_shoulder = eyes.shoulder
@@ -117,8 +123,10 @@ class ScriptedOperator:
         self._home: np.ndarray | None = None  #: where the robot stood at lock-on (x, y)
         self.rng = rng
         jitter = rng.uniform(0.85, 1.15, size=len(phases))
-        self.phases = [Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait, p.redo)
-                       for p, j in zip(phases, jitter, strict=True)]
+        self.phases = [
+            Phase(p.name, p.duration * j, p.goals, p.torso, p.walk, p.tolerance, p.max_wait, p.redo)
+            for p, j in zip(phases, jitter, strict=True)
+        ]
         self.retries = 0
         self.settle_s = settle_s
         off = self.skeleton.offsets
@@ -170,8 +178,14 @@ class ScriptedOperator:
         sign = 1.0 if side == "left" else -1.0
         return shoulder + np.array([0.02, 0.06 * sign, -0.50])
 
-    def _arm(self, side: str, shoulder: np.ndarray, parent: np.ndarray, wrist: np.ndarray,
-             wrist_rot: np.ndarray | None) -> tuple[list, list, list]:
+    def _arm(
+        self,
+        side: str,
+        shoulder: np.ndarray,
+        parent: np.ndarray,
+        wrist: np.ndarray,
+        wrist_rot: np.ndarray | None,
+    ) -> tuple[list, list, list]:
         """Local (shoulder, elbow, wrist) rotations reaching `wrist`: the elbow down and out, or,
         given the hand's orientation, swivelled so the forearm points where the hand does."""
         l1, l2 = self._upper[side], self._fore[side]
@@ -195,7 +209,11 @@ class ScriptedOperator:
         g_sh = _rot_between(parent @ self._rest_dir[side], (elbow - shoulder) / l1) @ parent
         g_el = _rot_between(g_sh @ self._fore_dir[side], (hand - elbow) / l2) @ g_sh
         g_wr = g_el if wrist_rot is None else wrist_rot
-        return (matrix_to_quat(parent.T @ g_sh).tolist(), matrix_to_quat(g_sh.T @ g_el).tolist(), matrix_to_quat(g_el.T @ g_wr).tolist())
+        return (
+            matrix_to_quat(parent.T @ g_sh).tolist(),
+            matrix_to_quat(g_sh.T @ g_el).tolist(),
+            matrix_to_quat(g_el.T @ g_wr).tolist(),
+        )
 
     def frame(self, t: float) -> HumanFrame:
         local, root, frame = self._base_pose(t)
@@ -203,13 +221,25 @@ class ScriptedOperator:
         for side in SIDES:
             chest = quat_to_matrix(frame.quaternions[j["chest"]])
             shoulder = frame.positions[j[f"{side}_shoulder"]] + np.r_[self.pelvis_xy, 0.0]
-            ls, le, lw = self._arm(side, shoulder, chest, self.wrist[side] + self._tremor(side, t),
-                                   self.wrist_rot[side])
-            local[j[f"{side}_shoulder"]], local[j[f"{side}_elbow"]], local[j[f"{side}_wrist"]] = ls, le, lw
+            ls, le, lw = self._arm(
+                side,
+                shoulder,
+                chest,
+                self.wrist[side] + self._tremor(side, t),
+                self.wrist_rot[side],
+            )
+            local[j[f"{side}_shoulder"]], local[j[f"{side}_elbow"]], local[j[f"{side}_wrist"]] = (
+                ls,
+                le,
+                lw,
+            )
         return self.skeleton.fk(local, root, t)
 
     def hands(self, t: float) -> dict[str, HandKeypoints]:
-        return {s: HandKeypoints(t, s, "mediapipe21", hand_points(self.grasp[s], 0.0, 0.0, s)) for s in SIDES}
+        return {
+            s: HandKeypoints(t, s, "mediapipe21", hand_points(self.grasp[s], 0.0, 0.0, s))
+            for s in SIDES
+        }
 
     def _tremor(self, side: str, t: float) -> np.ndarray:
         k = SIDES.index(side)
@@ -231,10 +261,14 @@ class ScriptedOperator:
                 shoulder = frame.position(f"{s}_shoulder") + np.r_[self.pelvis_xy, 0.0]
                 human_rot = self._forearm_rot(s, shoulder, frame)
             self._rot_offset[s] = human_rot.T @ rot  # robot palm = human wrist @ offset
-            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(s, self._wrist_point(s, pos, rot))
+            self._pos_offset[s] = self.wrist[s] - self._human_from_robot(
+                s, self._wrist_point(s, pos, rot)
+            )
             self.goal[s] = HandGoal(pos.copy(), rot.copy(), 0.0)
             self.wrist_rot[s] = human_rot
-        self.neutral_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), 0.0) for s, g in self.goal.items()}
+        self.neutral_goal = {
+            s: HandGoal(g.pos.copy(), g.rot.copy(), 0.0) for s, g in self.goal.items()
+        }
         self._home = self.robot_pelvis()[:2].copy()
         self._locked = True
 
@@ -266,7 +300,10 @@ class ScriptedOperator:
         if phase.tolerance is None or elapsed >= phase.duration + phase.max_wait:
             return True
         sides = phase.goals(self) if phase.goals else {}
-        return all(np.linalg.norm(self.robot_pose(s)[0] - g.pos) <= phase.tolerance for s, g in sides.items())
+        return all(
+            np.linalg.norm(self.robot_pose(s)[0] - g.pos) <= phase.tolerance
+            for s, g in sides.items()
+        )
 
     def _advance_phase(self, t: float) -> None:
         while not self.done and self._phase_over(t):
@@ -277,7 +314,9 @@ class ScriptedOperator:
                 self.retries += 1
                 self._phase_index = [p.name for p in self.phases].index(redo[1]) - 1
             self._phase_index += 1
-            self.start_goal = {s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()}
+            self.start_goal = {
+                s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()
+            }
             self._start_torso = dict(self.torso)
             self.phase_name = "done" if self.done else self.phases[self._phase_index].name
 
@@ -302,14 +341,18 @@ class ScriptedOperator:
                 for side, target in targets.items():
                     start = self.start_goal[side]
                     rel = Rotation.from_matrix(target.rot @ start.rot.T).as_rotvec()
-                    self.goal[side] = HandGoal(start.pos + s * (target.pos - start.pos),
-                                               Rotation.from_rotvec(s * rel).as_matrix() @ start.rot,
-                                               start.grasp + s * (target.grasp - start.grasp))
+                    self.goal[side] = HandGoal(
+                        start.pos + s * (target.pos - start.pos),
+                        Rotation.from_rotvec(s * rel).as_matrix() @ start.rot,
+                        start.grasp + s * (target.grasp - start.grasp),
+                    )
             self._steer(t, dt)
         return self.frame(t), self.hands(t)
 
     def _lagged_goal(self, t: float) -> dict[str, HandGoal]:
-        self._history.append((t, {s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()}))
+        self._history.append(
+            (t, {s: HandGoal(g.pos.copy(), g.rot.copy(), g.grasp) for s, g in self.goal.items()})
+        )
         while len(self._history) > 1 and self._history[1][0] <= t - LAG_S:
             self._history.pop(0)
         return self._history[0][1]
@@ -336,16 +379,25 @@ class ScriptedOperator:
             goal = self.goal[s]
             pos, rot = self.robot_pose(s)
             want = self._wrist_point(s, lagged[s].pos, lagged[s].rot)
-            corr = self._pos_corr[s] + POSITION_GAIN * dt * (want - self._wrist_point(s, pos, rot)) / ARM_SCALE
+            corr = (
+                self._pos_corr[s]
+                + POSITION_GAIN * dt * (want - self._wrist_point(s, pos, rot)) / ARM_SCALE
+            )
             n = np.linalg.norm(corr)
             self._pos_corr[s] = corr if n <= MAX_CORRECTION_M else corr * (MAX_CORRECTION_M / n)
             err = Rotation.from_matrix(lagged[s].rot @ rot.T).as_rotvec()
-            vec = Rotation.from_rotvec(ROTATION_GAIN * dt * err) * Rotation.from_matrix(self._rot_corr[s])
+            vec = Rotation.from_rotvec(ROTATION_GAIN * dt * err) * Rotation.from_matrix(
+                self._rot_corr[s]
+            )
             rv = vec.as_rotvec()
             n = np.linalg.norm(rv)
-            self._rot_corr[s] = Rotation.from_rotvec(rv if n <= MAX_CORRECTION_RAD else rv * (
-                MAX_CORRECTION_RAD / n)).as_matrix()
-            self.wrist[s] = (self._human_from_robot(s, self._wrist_point(s, goal.pos, goal.rot))
-                             + self._pos_offset[s] + self._pos_corr[s])
+            self._rot_corr[s] = Rotation.from_rotvec(
+                rv if n <= MAX_CORRECTION_RAD else rv * (MAX_CORRECTION_RAD / n)
+            ).as_matrix()
+            self.wrist[s] = (
+                self._human_from_robot(s, self._wrist_point(s, goal.pos, goal.rot))
+                + self._pos_offset[s]
+                + self._pos_corr[s]
+            )
             self.wrist_rot[s] = self._rot_corr[s] @ goal.rot @ self._rot_offset[s].T
             self.grasp[s] = float(np.clip(goal.grasp, 0.0, 1.0))

@@ -59,20 +59,50 @@ LIFT_M = 0.03
 ACROSS_YAW = 0.45  #: rad: the right hand turns in this much over the basket
 REST_SPEED = 0.05  #: m/s: an item slower than this rests
 CARRY_ROLL = 0.35  #: rad: the right palm turns up by this much while carrying
-PALM_PRESS_M = 0.012  #: how far past the item's centre the grasp point goes (the palm presses on it)
+PALM_PRESS_M = (
+    0.012  #: how far past the item's centre the grasp point goes (the palm presses on it)
+)
 
 
 def _item_geoms() -> dict[str, tuple[list[dict], float, float]]:
     """Item name -> (geoms, mass kg, resting centre height above the table)."""
     return {
         # a roll with a flat bottom: a low box core under a domed (ellipsoid) crust
-        "bread": ([{"type": "box", "size": [0.04, 0.026, 0.012], "pos": [0, 0, -0.013],
-                    "rgba": [0.70, 0.45, 0.20, 1]},
-                   {"type": "ellipsoid", "size": [0.045, 0.03, 0.025], "rgba": [0.78, 0.52, 0.25, 1]}], 0.05, 0.025),
-        "apple": ([{"type": "sphere", "size": [0.035, 0, 0], "rgba": [0.8, 0.1, 0.1, 1]}], 0.08, 0.035),
-        "banana": ([{"type": "capsule", "size": [0.018, 0.05, 0], "quat": [0.7071, 0, 0.7071, 0],
-                     "rgba": [0.95, 0.85, 0.2, 1]}], 0.07, 0.018),
-        "leaf": ([{"type": "box", "size": [0.05, 0.035, 0.008], "rgba": [0.3, 0.65, 0.25, 1]}], 0.02, 0.008),
+        "bread": (
+            [
+                {
+                    "type": "box",
+                    "size": [0.04, 0.026, 0.012],
+                    "pos": [0, 0, -0.013],
+                    "rgba": [0.70, 0.45, 0.20, 1],
+                },
+                {"type": "ellipsoid", "size": [0.045, 0.03, 0.025], "rgba": [0.78, 0.52, 0.25, 1]},
+            ],
+            0.05,
+            0.025,
+        ),
+        "apple": (
+            [{"type": "sphere", "size": [0.035, 0, 0], "rgba": [0.8, 0.1, 0.1, 1]}],
+            0.08,
+            0.035,
+        ),
+        "banana": (
+            [
+                {
+                    "type": "capsule",
+                    "size": [0.018, 0.05, 0],
+                    "quat": [0.7071, 0, 0.7071, 0],
+                    "rgba": [0.95, 0.85, 0.2, 1],
+                }
+            ],
+            0.07,
+            0.018,
+        ),
+        "leaf": (
+            [{"type": "box", "size": [0.05, 0.035, 0.008], "rgba": [0.3, 0.65, 0.25, 1]}],
+            0.02,
+            0.008,
+        ),
     }
 
 
@@ -122,9 +152,13 @@ class PickBread(Task):
         add_static_box(table, "table_top", (0, 0, 0), TABLE_HALF, material="cloth_plain")
         leg_h = (TABLE_Z - 2 * TABLE_HALF[2]) / 2
         for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            add_static_box(table, f"table_leg{i}", (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03),
-                                                    -TABLE_HALF[2] - leg_h), (0.02, 0.02, leg_h),
-                           rgba=(0.45, 0.35, 0.25, 1))
+            add_static_box(
+                table,
+                f"table_leg{i}",
+                (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03), -TABLE_HALF[2] - leg_h),
+                (0.02, 0.02, leg_h),
+                rgba=(0.45, 0.35, 0.25, 1),
+            )
         basket = spec.worldbody.add_body(name="basket", pos=[*BASKET_POS, TABLE_Z])
         hx, hy, hz = BASKET_OUTER
         w = BASKET_WALL
@@ -136,10 +170,15 @@ class PickBread(Task):
         add_static_box(basket, "basket_wall_ny", (0, -hy + w / 2, hz), (hx, w / 2, hz), rgba=rgba)
         for name, (geoms, mass, _) in _item_geoms().items():
             add_free_object(spec, name, geoms, mass)
-        for name, geom in zip(DISTRACTORS, (
+        for name, geom in zip(
+            DISTRACTORS,
+            (
                 {"type": "cylinder", "size": [0.035, 0.05, 0], "rgba": [0.9, 0.9, 0.95, 1]},
                 {"type": "box", "size": [0.03, 0.03, 0.03], "rgba": [0.2, 0.3, 0.7, 1]},
-                {"type": "sphere", "size": [0.03, 0, 0], "rgba": [0.9, 0.5, 0.1, 1]}), strict=True):
+                {"type": "sphere", "size": [0.03, 0, 0], "rgba": [0.9, 0.5, 0.1, 1]},
+            ),
+            strict=True,
+        ):
             add_free_object(spec, name, [geom], 0.1)
 
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
@@ -168,10 +207,17 @@ class PickBread(Task):
         FreeBody.find(model, item).set_pose(data, (*xy, TABLE_Z + rest[item][2] + 0.001), yaw)
         if cloth != "plain":
             for name, spot in zip(DISTRACTORS, DISTRACTOR_SPOTS, strict=True):
-                FreeBody.find(model, name).set_pose(data, (*spot, TABLE_Z + 0.051), float(rng.uniform(0, 3)))
+                FreeBody.find(model, name).set_pose(
+                    data, (*spot, TABLE_Z + 0.051), float(rng.uniform(0, 3))
+                )
         self._item = item
-        return {"item": item, "cloth": cloth, "item_xy": [round(float(v), 4) for v in xy],
-                "item_yaw": round(yaw, 4), "basket_xy": [round(float(v), 4) for v in basket_xy]}
+        return {
+            "item": item,
+            "cloth": cloth,
+            "item_xy": [round(float(v), 4) for v in xy],
+            "item_yaw": round(yaw, 4),
+            "basket_xy": [round(float(v), 4) for v in basket_xy],
+        }
 
     # ---- predicate -----------------------------------------------------------------------
     def observe(self, model, data, fell: bool) -> ItemState:
@@ -180,10 +226,15 @@ class PickBread(Task):
         body = FreeBody.find(model, self._item)
         if not hasattr(self, "_hands") or self._hands[0] is not model:
             self._hands = (model, np.concatenate(list(hand_geoms(model).values())))
-        speed = float(np.linalg.norm(data.qvel[body.vadr:body.vadr + 3]))
-        return ItemState(body.position(data), speed, _item_geoms()[self._item][2],
-                         model.body_pos[model.body("basket").id, :2].copy(),
-                         contacts_between(data, self._hands[1], body.geoms), fell)
+        speed = float(np.linalg.norm(data.qvel[body.vadr : body.vadr + 3]))
+        return ItemState(
+            body.position(data),
+            speed,
+            _item_geoms()[self._item][2],
+            model.body_pos[model.body("basket").id, :2].copy(),
+            contacts_between(data, self._hands[1], body.geoms),
+            fell,
+        )
 
     def judge(self, s: ItemState, reached: dict[str, bool]) -> Verdict:
         inside = inside_basket(s.item_pos, s.basket_pos)
@@ -195,8 +246,13 @@ class PickBread(Task):
             failure = "fell"
         elif s.item_pos[2] < TABLE_Z - 0.05:
             failure = "dropped"  # off the table
-        elif (reached.get("lifted") and not inside and s.hand_contacts == 0 and s.item_speed < REST_SPEED
-              and s.item_pos[2] < TABLE_Z + s.rest_height + 0.01):
+        elif (
+            reached.get("lifted")
+            and not inside
+            and s.hand_contacts == 0
+            and s.item_speed < REST_SPEED
+            and s.item_pos[2] < TABLE_Z + s.rest_height + 0.01
+        ):
             failure = "dropped"  # lifted, then came to rest on the table outside the basket
         return Verdict(goal, {"grasped": held, "lifted": lifted, "placed": inside}, failure)
 
@@ -206,18 +262,24 @@ class PickBread(Task):
         rest_h = _item_geoms()[self._item][2]
         # right palm in the mounted handshake posture: fingers +x, palm normal +y, thumb up
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
         def basket():
             return np.r_[scene.model.body_pos[scene.model.body("basket").id, :2], TABLE_Z]
 
         start_item = item.position(scene.data)
 
         def raised(op):  # lift the hand above the table before reaching over it
-            return {"right": HandGoal(np.array([TABLE_NEAR_X - 0.08, start_item[1] - 0.08, TABLE_Z + 0.10]), rot, 0.0)}
+            return {
+                "right": HandGoal(
+                    np.array([TABLE_NEAR_X - 0.08, start_item[1] - 0.08, TABLE_Z + 0.10]), rot, 0.0
+                )
+            }
 
         def at(offset, grasp, follow=False):
             def goals(op):
                 base = item.position(scene.data) if follow else start_item
                 return {"right": HandGoal(base + np.asarray(offset), rot, grasp)}
+
             return goals
 
         # reaching across the body a person turns the hand in (fingers forward-left)
@@ -233,16 +295,23 @@ class PickBread(Task):
         def over_basket(dz, grasp, hand=rot_across):
             def goals(op):
                 return {"right": HandGoal(basket() + np.array([0.0, 0.0, dz]), hand, grasp)}
+
             return goals
 
         def hold(grasp):  # stay where the phase began, closing or opening the hand
             def goals(op):
                 return {"right": HandGoal(op.start_goal["right"].pos, rot, grasp)}
+
             return goals
 
         def carry(dz, grasp, hand=rot):
             def goals(op):
-                return {"right": HandGoal(op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), hand, grasp)}
+                return {
+                    "right": HandGoal(
+                        op.start_goal["right"].pos * (1, 1, 0) + (0, 0, dz), hand, grasp
+                    )
+                }
+
             return goals
 
         # the fingers under the item clear the rim; no higher, or the human wrist rises past the
@@ -273,8 +342,15 @@ class PickBread(Task):
             Phase("release", 0.8, over_basket(rest_h + 0.04, 0.0)),
             Phase("retreat", 1.0, over_basket(carry_h + 0.04, 0.0)),
             Phase("withdraw", 1.2, raised),
-            Phase("return", 1.4, lambda op: {"right": HandGoal(op.neutral_goal["right"].pos, op.neutral_goal[
-                "right"].rot, 0.0)}),
+            Phase(
+                "return",
+                1.4,
+                lambda op: {
+                    "right": HandGoal(
+                        op.neutral_goal["right"].pos, op.neutral_goal["right"].rot, 0.0
+                    )
+                },
+            ),
             Phase("wait", 4.0),
             # a missed grasp comes here: open, back off to the item's side, and grasp again
             Phase("open", 0.6, hold(0.0)),

@@ -73,28 +73,65 @@ def _basket_geoms() -> list[dict]:
     hx, hy, hz = BASKET_OUTER
     w = BASKET_WALL
     wicker = [0.70, 0.55, 0.30, 1]
-    geoms = [{"type": "box", "size": [hx, hy, w / 2], "pos": [0, 0, w / 2], "rgba": wicker, "name": "basket_bottom"}]
-    for name, pos, size in (("px", (hx - w / 2, 0, hz), (w / 2, hy, hz)), ("nx", (-hx + w / 2, 0, hz), (w / 2, hy, hz)),
-                            ("py", (0, hy - w / 2, hz), (hx, w / 2, hz)), ("ny", (0, -hy + w / 2, hz), (hx, w / 2, hz))):
-        geoms.append({"type": "box", "size": list(size), "pos": list(pos), "rgba": wicker, "name": f"basket_wall_{name}"})
+    geoms = [
+        {
+            "type": "box",
+            "size": [hx, hy, w / 2],
+            "pos": [0, 0, w / 2],
+            "rgba": wicker,
+            "name": "basket_bottom",
+        }
+    ]
+    for name, pos, size in (
+        ("px", (hx - w / 2, 0, hz), (w / 2, hy, hz)),
+        ("nx", (-hx + w / 2, 0, hz), (w / 2, hy, hz)),
+        ("py", (0, hy - w / 2, hz), (hx, w / 2, hz)),
+        ("ny", (0, -hy + w / 2, hz), (hx, w / 2, hz)),
+    ):
+        geoms.append(
+            {
+                "type": "box",
+                "size": list(size),
+                "pos": list(pos),
+                "rgba": wicker,
+                "name": f"basket_wall_{name}",
+            }
+        )
     post_h = (BASKET_HANDLE_Z - 2 * hz) / 2
     for name, y in (("l", hy - w / 2), ("r", -hy + w / 2)):
-        geoms.append({"type": "capsule", "size": [0.006, post_h, 0], "pos": [0, y, 2 * hz + post_h],
-                      "rgba": [0.45, 0.32, 0.18, 1], "name": f"basket_post_{name}"})
-    geoms.append({"type": "capsule", "size": [0.009, hy - w / 2, 0], "pos": [0, 0, BASKET_HANDLE_Z],
-                  "quat": [0.7071, 0.7071, 0, 0], "rgba": [0.45, 0.32, 0.18, 1], "name": "basket_handle"})
+        geoms.append(
+            {
+                "type": "capsule",
+                "size": [0.006, post_h, 0],
+                "pos": [0, y, 2 * hz + post_h],
+                "rgba": [0.45, 0.32, 0.18, 1],
+                "name": f"basket_post_{name}",
+            }
+        )
+    geoms.append(
+        {
+            "type": "capsule",
+            "size": [0.009, hy - w / 2, 0],
+            "pos": [0, 0, BASKET_HANDLE_Z],
+            "quat": [0.7071, 0.7071, 0, 0],
+            "rgba": [0.45, 0.32, 0.18, 1],
+            "name": "basket_handle",
+        }
+    )
     return geoms
 
 
 class PlaceBasketOnShelf(Task):
     name = "place_basket"
     title = "PlaceBasketOnShelf"
-    success_text = ("the basket rests on the shelf's top board, tilted less than 15 degrees, touching no hand, "
-                    "for 1 s")
+    success_text = (
+        "the basket rests on the shelf's top board, tilted less than 15 degrees, touching no hand, "
+        "for 1 s"
+    )
     variants: ClassVar[dict[str, str]] = {
         "seen": "the basket at a fixed spot on the stool (1 cm jitter), the shelf at its spot",
         "position": f"the basket anywhere in a {2 * POSITION_HALF[0] * 100:g} x {2 * POSITION_HALF[1] * 100:g} cm "
-                    f"box on the stool, the shelf shifted up to {SHELF_SHIFT * 100:g} cm",
+        f"box on the stool, the shelf shifted up to {SHELF_SHIFT * 100:g} cm",
         "unseen_position": "basket positions in that box at least 3 cm from the seen spot",
     }
     subgoal_names = ("grasped", "lifted", "placed")
@@ -104,20 +141,29 @@ class PlaceBasketOnShelf(Task):
     def build(self, spec) -> None:
         grey = (0.55, 0.55, 0.58, 1)
         stool = spec.worldbody.add_body(name="stool", pos=[*STOOL_POS, STOOL_Z - 0.015])
-        add_static_box(stool, "stool_top", (0, 0, 0), (*STOOL_HALF, 0.015), rgba=(0.35, 0.35, 0.40, 1))
+        add_static_box(
+            stool, "stool_top", (0, 0, 0), (*STOOL_HALF, 0.015), rgba=(0.35, 0.35, 0.40, 1)
+        )
         self._legs(stool, "stool", STOOL_HALF, STOOL_Z - 0.03, grey)
         shelf = spec.worldbody.add_body(name="shelf", pos=[*SHELF_POS, SHELF_Z - 0.015])
         oak = (0.80, 0.66, 0.45, 1)
         add_static_box(shelf, "shelf_board", (0, 0, 0), (*SHELF_HALF, 0.015), rgba=oak)
-        add_static_box(shelf, "shelf_lower_board", (0, 0, -SHELF_Z / 2), (*SHELF_HALF, 0.015), rgba=oak)
+        add_static_box(
+            shelf, "shelf_lower_board", (0, 0, -SHELF_Z / 2), (*SHELF_HALF, 0.015), rgba=oak
+        )
         self._legs(shelf, "shelf", SHELF_HALF, SHELF_Z - 0.03, grey)
         add_free_object(spec, "basket", _basket_geoms(), BASKET_MASS)
 
     @staticmethod
     def _legs(body, name: str, half, height: float, rgba) -> None:
         for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            add_static_box(body, f"{name}_leg{i}", (sx * (half[0] - 0.02), sy * (half[1] - 0.02), -0.015 - height / 2),
-                           (0.015, 0.015, height / 2), rgba=rgba)
+            add_static_box(
+                body,
+                f"{name}_leg{i}",
+                (sx * (half[0] - 0.02), sy * (half[1] - 0.02), -0.015 - height / 2),
+                (0.015, 0.015, height / 2),
+                rgba=rgba,
+            )
 
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
         shelf_xy = np.array(SHELF_POS, float)
@@ -134,8 +180,11 @@ class PlaceBasketOnShelf(Task):
         yaw = float(rng.uniform(-0.05, 0.05))
         model.body_pos[model.body("shelf").id, :2] = shelf_xy
         FreeBody.find(model, "basket").set_pose(data, (*xy, STOOL_Z + 0.001), yaw)
-        return {"basket_xy": [round(float(v), 4) for v in xy], "basket_yaw": round(yaw, 4),
-                "shelf_xy": [round(float(v), 4) for v in shelf_xy]}
+        return {
+            "basket_xy": [round(float(v), 4) for v in xy],
+            "basket_yaw": round(yaw, 4),
+            "shelf_xy": [round(float(v), 4) for v in shelf_xy],
+        }
 
     # ---- predicate -----------------------------------------------------------------------
     def observe(self, model, data, fell: bool) -> BasketState:
@@ -143,14 +192,22 @@ class PlaceBasketOnShelf(Task):
 
         body = FreeBody.find(model, "basket")
         if getattr(self, "_geoms", (None,))[0] is not model:
-            self._geoms = (model, np.concatenate(list(hand_geoms(model).values())),
-                           np.array([model.geom("shelf_board").id]))
+            self._geoms = (
+                model,
+                np.concatenate(list(hand_geoms(model).values())),
+                np.array([model.geom("shelf_board").id]),
+            )
         _, hands, board = self._geoms
         up = body.rotation(data)[:, 2]
-        return BasketState(body.position(data), float(np.arccos(np.clip(up[2], -1.0, 1.0))),
-                           float(np.linalg.norm(data.qvel[body.vadr:body.vadr + 3])),
-                           model.body_pos[model.body("shelf").id, :2].copy(),
-                           contacts_between(data, hands, body.geoms), contacts_between(data, board, body.geoms), fell)
+        return BasketState(
+            body.position(data),
+            float(np.arccos(np.clip(up[2], -1.0, 1.0))),
+            float(np.linalg.norm(data.qvel[body.vadr : body.vadr + 3])),
+            model.body_pos[model.body("shelf").id, :2].copy(),
+            contacts_between(data, hands, body.geoms),
+            contacts_between(data, board, body.geoms),
+            fell,
+        )
 
     def judge(self, s: BasketState, reached: dict[str, bool]) -> Verdict:
         placed = on_board(s)
@@ -164,12 +221,18 @@ class PlaceBasketOnShelf(Task):
             failure = "dropped"  # on (or falling to) the floor
         elif reached.get("lifted") and resting and not goal:
             failure = "dropped"  # let go of after a lift: off the board, or tilted on its edge
-        subgoals = {"grasped": held, "lifted": held and s.pos[2] > STOOL_Z + LIFT_M, "placed": placed}
+        subgoals = {
+            "grasped": held,
+            "lifted": held and s.pos[2] > STOOL_Z + LIFT_M,
+            "placed": placed,
+        }
         return Verdict(goal, subgoals, failure)
 
     # ---- operator ------------------------------------------------------------------------
     def phases(self, scene) -> list:
         from humdex.errors import ConfigError
 
-        raise ConfigError(f"task {self.name} has no scripted operator yet (its scene, variants and "
-                          "success predicate are in place)")
+        raise ConfigError(
+            f"task {self.name} has no scripted operator yet (its scene, variants and "
+            "success predicate are in place)"
+        )

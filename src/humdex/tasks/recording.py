@@ -35,8 +35,14 @@ class SimHeadCamera:
         self.seq += 1
         # t_mono is when the frame arrived on this machine's monotonic clock, as for a live
         # camera: the recorder ages it against that clock (the stamp carries the simulated time)
-        self.frame = CameraFrame(self.seq, round(t * 1000), self.width, self.height,
-                                 rgb=self.cams.head_image(data).copy(), t_mono=time.monotonic())
+        self.frame = CameraFrame(
+            self.seq,
+            round(t * 1000),
+            self.width,
+            self.height,
+            rgb=self.cams.head_image(data).copy(),
+            t_mono=time.monotonic(),
+        )
         return self.frame
 
     def latest(self) -> CameraFrame | None:
@@ -50,13 +56,25 @@ class EpisodeRecording:
     """One task episode recorded into `out` (see the module docstring); use `on_step` as the
     episode's step hook and `finish(result)` once it ended."""
 
-    def __init__(self, scene, bus, out, task_text: str, width: int = 160, height: int = 120,
-                 fps: float = 30.0) -> None:
+    def __init__(
+        self,
+        scene,
+        bus,
+        out,
+        task_text: str,
+        width: int = 160,
+        height: int = 120,
+        fps: float = 30.0,
+    ) -> None:
         from humdex.record.recorder import Recorder, RecorderConfig
 
         self.camera = SimHeadCamera(scene.model, width, height)
-        self.recorder = Recorder(RecorderConfig(fps=fps, out=str(out), task=task_text), bus,
-                                 self.camera, status_stream=io.StringIO())
+        self.recorder = Recorder(
+            RecorderConfig(fps=fps, out=str(out), task=task_text),
+            bus,
+            self.camera,
+            status_stream=io.StringIO(),
+        )
         self.period = 1.0 / fps
         self.next_slot = 0.0
         self.recorder.request("start")
@@ -66,16 +84,25 @@ class EpisodeRecording:
         if t + 1e-9 < self.next_slot:
             return
         frame = self.camera.capture(scene.data, t)
-        self.recorder.tick(Tick(self.next_slot, t, max(0.0, t - self.next_slot), frame, stalled=False))
-        self.next_slot += self.period * max(1, int(np.floor((t - self.next_slot) / self.period)) + 1)
+        self.recorder.tick(
+            Tick(self.next_slot, t, max(0.0, t - self.next_slot), frame, stalled=False)
+        )
+        self.next_slot += self.period * max(
+            1, int(np.floor((t - self.next_slot) / self.period)) + 1
+        )
 
     def finish(self, result, keep: bool) -> str | None:
         """Keep (with the outcome, task, variant, seed and scene in its info) or discard the
         episode; returns the kept episode's folder name."""
         name = self.recorder.current.name if self.recorder.recording else None
-        info = {"task_name": result.task, "variant": result.variant, "seed": result.seed,
-                "success": result.outcome.success, "outcome": result.outcome.as_dict(),
-                "scene": result.params}
+        info = {
+            "task_name": result.task,
+            "variant": result.variant,
+            "seed": result.seed,
+            "success": result.outcome.success,
+            "outcome": result.outcome.as_dict(),
+            "scene": result.params,
+        }
         self.recorder.end_episode(keep, info)
         self.recorder.close()
         self.camera.close()

@@ -39,7 +39,9 @@ class SceneCameras:
 
     def side_by_side(self, data) -> np.ndarray:
         """(H, 2W, 3) uint8: head camera left, third-person camera right."""
-        return np.concatenate([self.head_image(data), self._render(data, self.cameras[1], self.third)], axis=1)
+        return np.concatenate(
+            [self.head_image(data), self._render(data, self.cameras[1], self.third)], axis=1
+        )
 
     def close(self) -> None:
         self.renderer.close()

@@ -88,8 +88,14 @@ class _Trial(Task):
     def operator(self, scene, rng):
         from humdex.tasks.finger_operator import FingerOperator
 
-        return FingerOperator(self.phases(scene), scene, rng, index_plan=getattr(self, "index_plan", None),
-                              hand_input=self.hand_input, occluders=lambda: self._occluders(scene))
+        return FingerOperator(
+            self.phases(scene),
+            scene,
+            rng,
+            index_plan=getattr(self, "index_plan", None),
+            hand_input=self.hand_input,
+            occluders=lambda: self._occluders(scene),
+        )
 
     def _occluders(self, scene) -> dict:
         body = FreeBody.find(scene.model, self.object_name)
@@ -107,8 +113,12 @@ class _Trial(Task):
             geoms = FreeBody.find(model, self.object_name).geoms
             if self.object_name == "scanner":
                 geoms = Scanner.find(model).geoms
-            self._handles = (model, FreeBody.find(model, self.object_name), geoms,
-                             np.concatenate(list(hand_geoms(model).values())))
+            self._handles = (
+                model,
+                FreeBody.find(model, self.object_name),
+                geoms,
+                np.concatenate(list(hand_geoms(model).values())),
+            )
         _, body, geoms, hands = self._handles
         contacts = contacts_between(data, hands, geoms)
         if contacts:
@@ -116,7 +126,9 @@ class _Trial(Task):
         elif self._since_touch is None:
             self._since_touch = float(data.time)
         released = 0.0 if self._since_touch is None else float(data.time) - self._since_touch
-        return HeldState(contacts, float(body.position(data)[2] - TABLE_Z), self._count, released, fell)
+        return HeldState(
+            contacts, float(body.position(data)[2] - TABLE_Z), self._count, released, fell
+        )
 
     def _verdict(self, s: HeldState, reached: dict[str, bool], goal: bool, extra: dict) -> Verdict:
         held = s.hand_contacts >= 2 and s.height > self.rest_height + self.held_above_m
@@ -125,22 +137,28 @@ class _Trial(Task):
             failure = "fell"
         elif s.height < -0.05 or (reached.get("held") and s.released_s > DROP_GAP_S):
             failure = "dropped"
-        return Verdict(goal and not failure, {"grasped": s.hand_contacts >= 2, "held": held, **extra}, failure)
+        return Verdict(
+            goal and not failure, {"grasped": s.hand_contacts >= 2, "held": held, **extra}, failure
+        )
 
 
 class ScannerTriggering(_Trial):
     name = "scanner_triggering"
     title = "Scanner Triggering (hand-retargeting trial)"
-    success_text = (f"{ACTUATIONS} trigger actuations registered (each past the threshold for "
-                    f"{REGISTER_HOLD_S:g} s), the scanner never dropped")
+    success_text = (
+        f"{ACTUATIONS} trigger actuations registered (each past the threshold for "
+        f"{REGISTER_HOLD_S:g} s), the scanner never dropped"
+    )
     subgoal_names = ("grasped", "held", *(f"pull{k + 1}" for k in range(ACTUATIONS)))
     time_limit_s = 50.0
     object_name = "scanner"
     occluder_radius = 0.05
     rest_height = SCANNER_REST_Z
-    index_plan: ClassVar[dict[str, dict[str, float]]] = {"grasp_scanner": {"right": 0.35},
-                  **{f"pull{k + 1}": {"right": 1.0} for k in range(ACTUATIONS)},
-                  **{f"release{k + 1}": {"right": 0.35} for k in range(ACTUATIONS)}}
+    index_plan: ClassVar[dict[str, dict[str, float]]] = {
+        "grasp_scanner": {"right": 0.35},
+        **{f"pull{k + 1}": {"right": 1.0} for k in range(ACTUATIONS)},
+        **{f"release{k + 1}": {"right": 0.35} for k in range(ACTUATIONS)},
+    }
 
     def build(self, spec) -> None:
         add_cloths(spec)
@@ -177,13 +195,18 @@ class ScannerTriggering(_Trial):
 
     def phases(self, scene) -> list[Phase]:
         grasp, lifted = scanner_grasp_phases(scene)
+
         def hold(op):
             return {"right": HandGoal(lifted, RIGHT_HANDSHAKE, 1.0)}
 
         pulls = []
         for k in range(ACTUATIONS):
-            pulls += [Phase(f"pull{k + 1}", 0.5, hold), Phase(f"hold{k + 1}", PULL_HOLD_S, hold),
-                      Phase(f"release{k + 1}", 0.5, hold), Phase(f"rest{k + 1}", 1.0, hold)]
+            pulls += [
+                Phase(f"pull{k + 1}", 0.5, hold),
+                Phase(f"hold{k + 1}", PULL_HOLD_S, hold),
+                Phase(f"release{k + 1}", 0.5, hold),
+                Phase(f"rest{k + 1}", 1.0, hold),
+            ]
         return [*grasp, Phase("settle_grip", 1.0, hold), *pulls]
 
 
@@ -214,7 +237,9 @@ class HangerStabilization(_Trial):
 
     def observe(self, model, data, fell: bool) -> HeldState:
         s = self._held_state(model, data, fell)
-        roll = Rotation.from_matrix(FreeBody.find(model, "hanger").rotation(data)).as_euler("xyz")[0]
+        roll = Rotation.from_matrix(FreeBody.find(model, "hanger").rotation(data)).as_euler("xyz")[
+            0
+        ]
         if roll > ROLL_COUNT and self._sign <= 0:
             self._sign, self._went_up = 1, True
         elif roll < -ROLL_COUNT and self._sign >= 0:
@@ -238,10 +263,17 @@ class HangerStabilization(_Trial):
 
         cycles = []
         for k in range(CYCLES):
-            cycles += [Phase(f"roll_out{k + 1}", 1.0, roll(ROLL_AMPLITUDE)),
-                       Phase(f"roll_back{k + 1}", 1.0, roll(-ROLL_AMPLITUDE))]
-        return [*take, Phase("hold_hanger", 1.5, roll(0.0)), *cycles, Phase("level", 1.0, roll(0.0)),
-                Phase("wait", 2.0, roll(0.0))]
+            cycles += [
+                Phase(f"roll_out{k + 1}", 1.0, roll(ROLL_AMPLITUDE)),
+                Phase(f"roll_back{k + 1}", 1.0, roll(-ROLL_AMPLITUDE)),
+            ]
+        return [
+            *take,
+            Phase("hold_hanger", 1.5, roll(0.0)),
+            *cycles,
+            Phase("level", 1.0, roll(0.0)),
+            Phase("wait", 2.0, roll(0.0)),
+        ]
 
 
 class DollGrasping(_Trial):
@@ -259,14 +291,27 @@ class DollGrasping(_Trial):
     def build(self, spec) -> None:
         add_cloths(spec)
         add_table(spec)
-        doll = add_free_object(spec, "doll", [
-            {"type": "ellipsoid", "size": list(DOLL_BODY), "rgba": [0.85, 0.6, 0.75, 1]},
-            {"type": "sphere", "size": [DOLL_HEAD, 0, 0], "pos": [0, 0, DOLL_BODY[2] + DOLL_HEAD * 0.8],
-             "rgba": [0.9, 0.7, 0.8, 1]},
-            # the seat it sits on (a flat bottom, so it stands on the table)
-            {"type": "cylinder", "size": [0.045, 0.012, 0], "pos": [0, 0, -DOLL_BODY[2] + 0.005],
-             "rgba": [0.85, 0.6, 0.75, 1]},
-        ], DOLL_MASS)
+        doll = add_free_object(
+            spec,
+            "doll",
+            [
+                {"type": "ellipsoid", "size": list(DOLL_BODY), "rgba": [0.85, 0.6, 0.75, 1]},
+                {
+                    "type": "sphere",
+                    "size": [DOLL_HEAD, 0, 0],
+                    "pos": [0, 0, DOLL_BODY[2] + DOLL_HEAD * 0.8],
+                    "rgba": [0.9, 0.7, 0.8, 1],
+                },
+                # the seat it sits on (a flat bottom, so it stands on the table)
+                {
+                    "type": "cylinder",
+                    "size": [0.045, 0.012, 0],
+                    "pos": [0, 0, -DOLL_BODY[2] + 0.005],
+                    "rgba": [0.85, 0.6, 0.75, 1],
+                },
+            ],
+            DOLL_MASS,
+        )
         for geom in doll.geoms:  # plush: a softer, deeper contact than the other objects'
             geom.solref = [0.02, 1.0]
             geom.solimp = [0.8, 0.95, 0.01, 0.5, 2.0]
@@ -293,7 +338,11 @@ class DollGrasping(_Trial):
             return lambda op: {"right": HandGoal(np.asarray(pos, float), R, grasp)}
 
         return [
-            Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grasp_at[1] - 0.12, TABLE_Z + 0.12), 0.0)),
+            Phase(
+                "raise_right",
+                2.0,
+                right((TABLE_NEAR_X - 0.06, grasp_at[1] - 0.12, TABLE_Z + 0.12), 0.0),
+            ),
             Phase("approach_doll", 1.8, right(grasp_at + (0.0, -0.10, 0.0), 0.0)),
             Phase("pre_grasp_doll", 1.2, right(grasp_at + (0.0, -0.01, 0.0), 0.0), tolerance=0.015),
             Phase("grasp_doll", 1.2, right(grasp_at + (0.0, -0.01, 0.0), 1.0)),

@@ -75,8 +75,13 @@ def add_table(spec, material: str = "cloth_plain") -> None:
     add_static_box(table, "table_top", (0, 0, 0), TABLE_HALF, material=material)
     leg_h = (TABLE_Z - 2 * TABLE_HALF[2]) / 2
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-        add_static_box(table, f"table_leg{i}", (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03),
-                                                -TABLE_HALF[2] - leg_h), (0.02, 0.02, leg_h), rgba=(0.45, 0.35, 0.25, 1))
+        add_static_box(
+            table,
+            f"table_leg{i}",
+            (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03), -TABLE_HALF[2] - leg_h),
+            (0.02, 0.02, leg_h),
+            rgba=(0.45, 0.35, 0.25, 1),
+        )
 
 
 def add_cloths(spec) -> None:
@@ -91,8 +96,13 @@ def add_scanner_in_cradle(spec) -> None:
     """The scanner standing in its cradle (a post under the nose) on the table."""
     cradle = spec.worldbody.add_body(name="scanner_cradle", pos=[*SCANNER_XY, TABLE_Z])
     top = SCANNER_REST_Z - HEAD_HALF_Z  # under the head's floor, below the nose
-    add_static_box(cradle, "scanner_pedestal", (NOSE_X - 0.009, 0.0, top / 2), (0.008, 0.035, top / 2),
-                   rgba=(0.35, 0.35, 0.4, 1))
+    add_static_box(
+        cradle,
+        "scanner_pedestal",
+        (NOSE_X - 0.009, 0.0, top / 2),
+        (0.008, 0.035, top / 2),
+        rgba=(0.35, 0.35, 0.4, 1),
+    )
     add_scanner(spec)
 
 
@@ -113,7 +123,9 @@ def scanner_grasp_phases(scene, lift_m: float = 0.06) -> tuple[list[Phase], np.n
 
     lifted = grip + (0.0, 0.0, lift_m)
     return [
-        Phase("raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grip[1] - 0.08, TABLE_Z + 0.12), 0.0)),
+        Phase(
+            "raise_right", 2.0, right((TABLE_NEAR_X - 0.06, grip[1] - 0.08, TABLE_Z + 0.12), 0.0)
+        ),
         Phase("approach_scanner", 1.8, right(grip + (0.0, -0.07, 0.0), 0.0)),
         Phase("pre_grasp_scanner", 1.2, right(grip, 0.0), tolerance=0.015),
         Phase("grasp_scanner", 1.0, right(grip, 1.0)),
@@ -125,18 +137,51 @@ def _bag_geoms() -> list[dict]:
     hx, hy, hz = BAG_INNER
     w = BAG_WALL
     paper = [0.85, 0.75, 0.55, 1]
-    geoms = [{"type": "box", "size": [hx + w, hy + w, w / 2], "pos": [0, 0, w / 2], "rgba": paper, "name": "bag_floor"}]
-    for name, pos, size in (("px", (hx + w / 2, 0, hz + w), (w / 2, hy + w, hz)),
-                            ("nx", (-hx - w / 2, 0, hz + w), (w / 2, hy + w, hz)),
-                            ("py", (0, hy + w / 2, hz + w), (hx, w / 2, hz)),
-                            ("ny", (0, -hy - w / 2, hz + w), (hx, w / 2, hz))):
-        geoms.append({"type": "box", "size": list(size), "pos": list(pos), "rgba": paper, "name": f"bag_wall_{name}"})
+    geoms = [
+        {
+            "type": "box",
+            "size": [hx + w, hy + w, w / 2],
+            "pos": [0, 0, w / 2],
+            "rgba": paper,
+            "name": "bag_floor",
+        }
+    ]
+    for name, pos, size in (
+        ("px", (hx + w / 2, 0, hz + w), (w / 2, hy + w, hz)),
+        ("nx", (-hx - w / 2, 0, hz + w), (w / 2, hy + w, hz)),
+        ("py", (0, hy + w / 2, hz + w), (hx, w / 2, hz)),
+        ("ny", (0, -hy - w / 2, hz + w), (hx, w / 2, hz)),
+    ):
+        geoms.append(
+            {
+                "type": "box",
+                "size": list(size),
+                "pos": list(pos),
+                "rgba": paper,
+                "name": f"bag_wall_{name}",
+            }
+        )
     post_h = (HANDLE_Z - 2 * hz) / 2
     for sy in (-1, 1):
-        geoms.append({"type": "capsule", "size": [0.004, post_h, 0], "pos": [0, sy * (hy + w / 2), 2 * hz + w + post_h],
-                      "rgba": [0.3, 0.2, 0.1, 1], "name": f"bag_post_{'l' if sy > 0 else 'r'}"})
-    geoms.append({"type": "capsule", "size": [0.008, hy + w, 0], "pos": [0, 0, HANDLE_Z + w],
-                  "quat": [0.7071068, 0.7071068, 0, 0], "rgba": [0.3, 0.2, 0.1, 1], "name": "bag_handle"})
+        geoms.append(
+            {
+                "type": "capsule",
+                "size": [0.004, post_h, 0],
+                "pos": [0, sy * (hy + w / 2), 2 * hz + w + post_h],
+                "rgba": [0.3, 0.2, 0.1, 1],
+                "name": f"bag_post_{'l' if sy > 0 else 'r'}",
+            }
+        )
+    geoms.append(
+        {
+            "type": "capsule",
+            "size": [0.008, hy + w, 0],
+            "pos": [0, 0, HANDLE_Z + w],
+            "quat": [0.7071068, 0.7071068, 0, 0],
+            "rgba": [0.3, 0.2, 0.1, 1],
+            "name": "bag_handle",
+        }
+    )
     return geoms
 
 
@@ -156,14 +201,20 @@ class ScanPackState:
 def inside_bag(toy_pos: np.ndarray, bag_pos: np.ndarray, bag_rot: np.ndarray) -> bool:
     """Is the toy's centre inside the bag's inner volume (below its rim)?"""
     p = bag_rot.T @ (np.asarray(toy_pos) - bag_pos)
-    return bool(abs(p[0]) < BAG_INNER[0] and abs(p[1]) < BAG_INNER[1] and BAG_WALL < p[2] < 2 * BAG_INNER[2] + BAG_WALL)
+    return bool(
+        abs(p[0]) < BAG_INNER[0]
+        and abs(p[1]) < BAG_INNER[1]
+        and BAG_WALL < p[2] < 2 * BAG_INNER[2] + BAG_WALL
+    )
 
 
 class ScanPack(Task):
     name = "scan_pack"
     title = "Scan&Pack"
-    success_text = ("a scan event happened, the toy is inside the bag and the bag is off the table "
-                    "(held for 1 s)")
+    success_text = (
+        "a scan event happened, the toy is inside the bag and the bag is off the table "
+        "(held for 1 s)"
+    )
     variants: ClassVar[dict[str, str]] = {
         "seen": "the fixed layout (1 cm jitter), plain table",
         "position": "the toy anywhere in an 8 x 10 cm box around its spot",
@@ -182,27 +233,42 @@ class ScanPack(Task):
     def setup(self, model, data, variant: str, rng: np.random.Generator) -> dict:
         from humdex.tasks.scene import set_material
 
-        cloth = ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
+        cloth = (
+            ("pink", "blue", "green")[int(rng.integers(3))] if variant == "background" else "plain"
+        )
         set_material(model, ["table_top"], f"cloth_{cloth}")
+
         def jitter():
             return rng.uniform(-1, 1, 2) * SEEN_JITTER
 
-        toy_xy = np.array(TOY_XY) + (rng.uniform(-1, 1, 2) * POSITION_HALF if variant == "position" else jitter())
+        toy_xy = np.array(TOY_XY) + (
+            rng.uniform(-1, 1, 2) * POSITION_HALF if variant == "position" else jitter()
+        )
         scanner_xy = np.array(SCANNER_XY) + jitter()
         bag_xy = np.array(BAG_XY) + jitter()
         place_scanner(model, data, scanner_xy)
         FreeBody.find(model, "toy").set_pose(data, (*toy_xy, TABLE_Z + TOY_HALF[2] + 0.001))
         FreeBody.find(model, "bag").set_pose(data, (*bag_xy, TABLE_Z + 0.001))
         self._handles = None
-        return {"cloth": cloth, "toy_xy": [round(float(v), 4) for v in toy_xy],
-                "scanner_xy": [round(float(v), 4) for v in scanner_xy], "bag_xy": [round(float(v), 4) for v in bag_xy]}
+        return {
+            "cloth": cloth,
+            "toy_xy": [round(float(v), 4) for v in toy_xy],
+            "scanner_xy": [round(float(v), 4) for v in scanner_xy],
+            "bag_xy": [round(float(v), 4) for v in bag_xy],
+        }
 
     def _find(self, model):
         from humdex.tasks.scene import hand_geoms
 
         if self._handles is None or self._handles[0] is not model:
-            self._handles = (model, Scanner.find(model), FreeBody.find(model, "toy"), FreeBody.find(model, "bag"),
-                             np.concatenate(list(hand_geoms(model).values())), [model.geom("toy_barcode").id])
+            self._handles = (
+                model,
+                Scanner.find(model),
+                FreeBody.find(model, "toy"),
+                FreeBody.find(model, "bag"),
+                np.concatenate(list(hand_geoms(model).values())),
+                [model.geom("toy_barcode").id],
+            )
         return self._handles[1:]
 
     def observe(self, model, data, fell: bool) -> ScanPackState:
@@ -212,18 +278,31 @@ class ScanPack(Task):
         scanner.update_light(model, scanning)
         bag_pos = bag.position(data)
         return ScanPackState(
-            scanning, contacts_between(data, hands, scanner.geoms), contacts_between(data, hands, toy.geoms),
-            inside_bag(toy.position(data), bag_pos, bag.rotation(data)), float(bag_pos[2] - TABLE_Z),
-            float(min(data.xpos[scanner.body][2], toy.position(data)[2], bag_pos[2])), fell)
+            scanning,
+            contacts_between(data, hands, scanner.geoms),
+            contacts_between(data, hands, toy.geoms),
+            inside_bag(toy.position(data), bag_pos, bag.rotation(data)),
+            float(bag_pos[2] - TABLE_Z),
+            float(min(data.xpos[scanner.body][2], toy.position(data)[2], bag_pos[2])),
+            fell,
+        )
 
     def judge(self, s: ScanPackState, reached: dict[str, bool]) -> Verdict:
         scanned = reached.get("scanned", False) or s.scanning
         lifted = s.bag_floor_above_table > BAG_LIFT_M
         goal = scanned and s.toy_in_bag and lifted
         failure = "fell" if s.fell else ("dropped" if s.lowest < TABLE_Z - 0.05 else None)
-        return Verdict(goal, {"scanner_grasped": s.scanner_hand_contacts >= 2, "scanned": s.scanning,
-                              "toy_grasped": s.toy_hand_contacts >= 2, "packed": s.toy_in_bag,
-                              "bag_lifted": lifted and s.toy_in_bag}, failure)
+        return Verdict(
+            goal,
+            {
+                "scanner_grasped": s.scanner_hand_contacts >= 2,
+                "scanned": s.scanning,
+                "toy_grasped": s.toy_hand_contacts >= 2,
+                "packed": s.toy_in_bag,
+                "bag_lifted": lifted and s.toy_in_bag,
+            },
+            failure,
+        )
 
     # ---- operator ------------------------------------------------------------------------
     def operator(self, scene, rng):
@@ -233,7 +312,10 @@ class ScanPack(Task):
 
     #: the trigger finger: resting on the trigger while grasping, pulled to scan, then let go
     index_plan: ClassVar[dict[str, dict[str, float]]] = {
-        "grasp_scanner": {"right": 0.35}, "pull": {"right": 1.0}, "let_go": {"right": 0.35}}
+        "grasp_scanner": {"right": 0.35},
+        "pull": {"right": 1.0},
+        "let_go": {"right": 0.35},
+    }
 
     def phases(self, scene) -> list[Phase]:
         model, data = scene.model, scene.data
@@ -266,7 +348,11 @@ class ScanPack(Task):
             Phase("hold_pull", 0.6, right(scan_grip, 1.0)),
             Phase("let_go", 0.6, right(scan_grip, 1.0)),
             Phase("scanner_aside", 1.5, right(scan_grip + (-0.03, -0.10, 0.03), 1.0)),
-            Phase("raise_left", 2.0, left((TABLE_NEAR_X - 0.06, toy_start[1] + 0.10, TABLE_Z + 0.12), 0.0)),
+            Phase(
+                "raise_left",
+                2.0,
+                left((TABLE_NEAR_X - 0.06, toy_start[1] + 0.10, TABLE_Z + 0.12), 0.0),
+            ),
             Phase("approach_toy", 1.8, left(toy_start + (0.0, 0.08, 0.02), 0.0)),
             Phase("pre_grasp_toy", 1.2, left(toy_start + (0.0, 0.005, 0.0), 0.0), tolerance=0.02),
             Phase("grasp_toy", 1.0, left(toy_start + (0.0, 0.005, 0.0), 1.0)),
@@ -276,7 +362,9 @@ class ScanPack(Task):
             Phase("release_toy", 0.8, left(bag_drop - (0, 0, 0.05), 0.0)),
             Phase("up_from_bag", 1.0, left(bag_drop + (0, 0, 0.04), 0.0)),
             Phase("over_handle", 1.8, left(handle + above, 0.0, LEFT_PALM_DOWN)),
-            Phase("to_handle", 1.2, left(handle + (0, 0, 0.01), 0.0, LEFT_PALM_DOWN), tolerance=0.02),
+            Phase(
+                "to_handle", 1.2, left(handle + (0, 0, 0.01), 0.0, LEFT_PALM_DOWN), tolerance=0.02
+            ),
             Phase("grasp_handle", 1.0, left(handle + (0, 0, 0.01), 1.0, LEFT_PALM_DOWN)),
             Phase("lift_bag", 1.5, left(handle + (0, 0, 0.10), 1.0, LEFT_PALM_DOWN)),
             Phase("hold_bag", 4.0, left(handle + (0, 0, 0.10), 1.0, LEFT_PALM_DOWN)),

@@ -46,8 +46,12 @@ def task_spec(camera: bool = True):
     for geom in spec.geoms:
         if geom.name and "finger" in geom.name and geom.name.endswith("_collision"):
             geom.condim = 4
-    spec.worldbody.add_camera(name=THIRD_PERSON_CAMERA, pos=[1.55, -1.05, 1.45],
-                              xyaxes=[0.56, 0.83, 0.0, -0.36, 0.24, 0.9], fovy=50.0)
+    spec.worldbody.add_camera(
+        name=THIRD_PERSON_CAMERA,
+        pos=[1.55, -1.05, 1.45],
+        xyaxes=[0.56, 0.83, 0.0, -0.36, 0.24, 0.9],
+        fovy=50.0,
+    )
     return spec
 
 
@@ -57,13 +61,22 @@ def add_material(spec, name: str, rgb, texture: str | None = None, rgb2=None, re
 
     textures = [""] * 2
     if texture is not None:
-        builtin = {"checker": mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                   "gradient": mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                   "flat": mujoco.mjtBuiltin.mjBUILTIN_FLAT}[texture]
-        tex = spec.add_texture(name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=builtin,
-                               rgb1=list(rgb), rgb2=list(rgb2 if rgb2 is not None else rgb),
-                               width=128, height=128, mark=mujoco.mjtMark.mjMARK_EDGE if texture == "checker"
-                               else mujoco.mjtMark.mjMARK_NONE, markrgb=[1, 1, 1])
+        builtin = {
+            "checker": mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+            "gradient": mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+            "flat": mujoco.mjtBuiltin.mjBUILTIN_FLAT,
+        }[texture]
+        tex = spec.add_texture(
+            name=f"{name}_tex",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            builtin=builtin,
+            rgb1=list(rgb),
+            rgb2=list(rgb2 if rgb2 is not None else rgb),
+            width=128,
+            height=128,
+            mark=mujoco.mjtMark.mjMARK_EDGE if texture == "checker" else mujoco.mjtMark.mjMARK_NONE,
+            markrgb=[1, 1, 1],
+        )
         textures[1] = tex.name
         spec.add_material(name=name, textures=textures, texrepeat=list(repeat), reflectance=0.0)
     else:
@@ -76,8 +89,15 @@ def add_static_box(parent, name: str, pos, half_size, material: str | None = Non
     import mujoco
 
     kwargs = {"material": material} if material else {"rgba": list(rgba or (0.6, 0.6, 0.6, 1))}
-    return parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(pos), size=list(half_size),
-                           group=0, friction=list(OBJECT_FRICTION), **kwargs)
+    return parent.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=list(pos),
+        size=list(half_size),
+        group=0,
+        friction=list(OBJECT_FRICTION),
+        **kwargs,
+    )
 
 
 def add_free_object(spec, name: str, geoms: list[dict], mass: float):
@@ -91,9 +111,17 @@ def add_free_object(spec, name: str, geoms: list[dict], mass: float):
     for i, (g, vol) in enumerate(zip(geoms, volumes, strict=True)):
         g = dict(g)
         gtype = getattr(mujoco.mjtGeom, f"mjGEOM_{g.pop('type').upper()}")
-        body.add_geom(name=g.pop("name", f"{name}_geom{i}"), type=gtype, group=0, condim=OBJECT_CONDIM,
-                      solref=list(OBJECT_SOLREF), solimp=list(OBJECT_SOLIMP),
-                      friction=list(OBJECT_FRICTION), mass=mass * vol / sum(volumes), **g)
+        body.add_geom(
+            name=g.pop("name", f"{name}_geom{i}"),
+            type=gtype,
+            group=0,
+            condim=OBJECT_CONDIM,
+            solref=list(OBJECT_SOLREF),
+            solimp=list(OBJECT_SOLIMP),
+            friction=list(OBJECT_FRICTION),
+            mass=mass * vol / sum(volumes),
+            **g,
+        )
     return body
 
 
@@ -130,9 +158,9 @@ class FreeBody:
         return cls(name, body, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]), geoms)
 
     def set_pose(self, data, pos, yaw: float = 0.0) -> None:
-        data.qpos[self.qadr:self.qadr + 3] = pos
-        data.qpos[self.qadr + 3:self.qadr + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-        data.qvel[self.vadr:self.vadr + 6] = 0.0
+        data.qpos[self.qadr : self.qadr + 3] = pos
+        data.qpos[self.qadr + 3 : self.qadr + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        data.qvel[self.vadr : self.vadr + 6] = 0.0
 
     def park(self, data, slot: int = 0) -> None:
         self.set_pose(data, np.asarray(PARK_POSITION) + (0.0, -0.5 * slot, 0.0))

@@ -40,8 +40,11 @@ class TPoseCalibration:
         p = rest.positions
         feet = min(p[JOINT_INDEX["left_ankle"], 2], p[JOINT_INDEX["right_ankle"], 2])
         # head joint to ankle is about 86 % of standing height (average proportions)
-        height = float((p[JOINT_INDEX["head"], 2] - feet) / 0.86) if rest.present[
-            JOINT_INDEX["head"]] else float((p[JOINT_INDEX["pelvis"], 2] - feet) / 0.51)
+        height = (
+            float((p[JOINT_INDEX["head"], 2] - feet) / 0.86)
+            if rest.present[JOINT_INDEX["head"]]
+            else float((p[JOINT_INDEX["pelvis"], 2] - feet) / 0.51)
+        )
         offsets = rest_offsets_from_positions(np.where(rest.present[:, None], p, 0.0))
         lengths = {k: v for k, v in bone_lengths(offsets).items() if rest.present[JOINT_INDEX[k]]}
         return cls(rest, height, lengths)
@@ -60,9 +63,12 @@ class TPoseCalibration:
             "height_m": self.height_m,
             "bone_lengths": self.bone_lengths,
             "joints": {
-                name: {"position": self.rest.positions[i].tolist(),
-                       "quaternion": self.rest.quaternions[i].tolist()}
-                for i, name in enumerate(CANONICAL_JOINTS) if self.rest.present[i]
+                name: {
+                    "position": self.rest.positions[i].tolist(),
+                    "quaternion": self.rest.quaternions[i].tolist(),
+                }
+                for i, name in enumerate(CANONICAL_JOINTS)
+                if self.rest.present[i]
             },
         }
         path.write_text(json.dumps(data, indent=1))
@@ -103,7 +109,8 @@ def check_tpose(frame: HumanFrame, tolerance_m: float = 0.15) -> None:
         if abs(wrist[2] - shoulder[2]) > tolerance_m or reach < 0.3:
             raise CalibrationError(
                 f"not a T-pose: the {side} wrist is {wrist[2] - shoulder[2]:+.2f} m from shoulder "
-                "height; stand with both arms straight out to the sides")
+                "height; stand with both arms straight out to the sides"
+            )
 
 
 def average_frames(frames: list[HumanFrame]) -> HumanFrame:
@@ -114,8 +121,9 @@ def average_frames(frames: list[HumanFrame]) -> HumanFrame:
     return HumanFrame(mid.timestamp, pos, mid.quaternions.copy(), mid.present.copy())
 
 
-def capture_tpose(source: MocapSource, seconds: float = 1.0, timeout_s: float = 10.0,
-                  poll_s: float = 0.005) -> TPoseCalibration:
+def capture_tpose(
+    source: MocapSource, seconds: float = 1.0, timeout_s: float = 10.0, poll_s: float = 0.005
+) -> TPoseCalibration:
     """Collect `seconds` of fresh frames in a T-pose from a running source and calibrate.
 
     Frames that are not a T-pose restart the window, so the operator can get into pose; after

@@ -31,24 +31,46 @@ EV_KEY = 1
 
 #: Linux input-event-codes.h names of the keys a pedal or keyboard commonly sends.
 KEY_CODES: dict[str, int] = {
-    "KEY_ESC": 1, **{f"KEY_{d}": 2 + i for i, d in enumerate("1234567890")},
+    "KEY_ESC": 1,
+    **{f"KEY_{d}": 2 + i for i, d in enumerate("1234567890")},
     **{f"KEY_{c}": 16 + i for i, c in enumerate("QWERTYUIOP")},
     **{f"KEY_{c}": 30 + i for i, c in enumerate("ASDFGHJKL")},
     **{f"KEY_{c}": 44 + i for i, c in enumerate("ZXCVBNM")},
-    "KEY_ENTER": 28, "KEY_LEFTCTRL": 29, "KEY_LEFTSHIFT": 42, "KEY_SPACE": 57,
-    **{f"KEY_F{n}": 58 + n for n in range(1, 11)}, "KEY_F11": 87, "KEY_F12": 88,
+    "KEY_ENTER": 28,
+    "KEY_LEFTCTRL": 29,
+    "KEY_LEFTSHIFT": 42,
+    "KEY_SPACE": 57,
+    **{f"KEY_F{n}": 58 + n for n in range(1, 11)},
+    "KEY_F11": 87,
+    "KEY_F12": 88,
     **{f"KEY_F{n}": 183 + n - 13 for n in range(13, 25)},
-    "KEY_UP": 103, "KEY_LEFT": 105, "KEY_RIGHT": 106, "KEY_DOWN": 108,
+    "KEY_UP": 103,
+    "KEY_LEFT": 105,
+    "KEY_RIGHT": 106,
+    "KEY_DOWN": 108,
 }
 
 
 #: every command's terminal keys: teleop's actions and the recorder's ("record" / "discard")
-SCHEME: dict[str, str] = {"f": "follow", "h": "hold", "i": "idle", " ": "estop", "e": "estop",
-                          "r": "record", "d": "discard", "q": "quit"}
+SCHEME: dict[str, str] = {
+    "f": "follow",
+    "h": "hold",
+    "i": "idle",
+    " ": "estop",
+    "e": "estop",
+    "r": "record",
+    "d": "discard",
+    "q": "quit",
+}
 TELEOP_TERMINAL = {k: v for k, v in SCHEME.items() if v in ACTIONS}
 RECORD_TERMINAL = {"toggle": ["r"], "discard": ["d"], "quit": ["q"]}
-TELEOP_EVDEV = {"KEY_F": "follow", "KEY_H": "hold", "KEY_I": "idle", "KEY_SPACE": "estop",
-                "KEY_ESC": "estop"}
+TELEOP_EVDEV = {
+    "KEY_F": "follow",
+    "KEY_H": "hold",
+    "KEY_I": "idle",
+    "KEY_SPACE": "estop",
+    "KEY_ESC": "estop",
+}
 RECORD_EVDEV = {"toggle": ["KEY_B"], "discard": ["KEY_A"], "quit": ["KEY_C"]}
 ESTOP_TERMINAL = frozenset(k for k, v in SCHEME.items() if v == "estop")
 ESTOP_EVDEV = frozenset(k for k, v in TELEOP_EVDEV.items() if v == "estop")
@@ -58,19 +80,29 @@ RECORDING_ACTIONS = ("toggle", "start", "stop", "discard")
 def check_recording_keys(terminal: dict[str, list[str]], evdev: dict[str, list[str]]) -> None:
     """Refuse recording bindings that use an e-stop key of the scheme."""
     for chars, estop, what in ((terminal, ESTOP_TERMINAL, "key"), (evdev, ESTOP_EVDEV, "code")):
-        clash = sorted({k for action, ks in chars.items() if action in RECORDING_ACTIONS
-                        for k in ks if k in estop or (what == "key" and k.lower() in estop)})
+        clash = sorted(
+            {
+                k
+                for action, ks in chars.items()
+                if action in RECORDING_ACTIONS
+                for k in ks
+                if k in estop or (what == "key" and k.lower() in estop)
+            }
+        )
         if clash:
-            raise ConfigError(f"recording {what}s {clash} are teleop e-stop keys; bind recording "
-                              "to other keys (default r starts/stops, d discards)")
+            raise ConfigError(
+                f"recording {what}s {clash} are teleop e-stop keys; bind recording "
+                "to other keys (default r starts/stops, d discards)"
+            )
 
 
 def check_estop_keys(terminal: dict[str, str], evdev: dict[str, str]) -> None:
     """Refuse e-stop bindings on the scheme's recording keys."""
     record = {k for a, ks in RECORD_TERMINAL.items() if a != "quit" for k in ks}
     record_codes = {k for a, ks in RECORD_EVDEV.items() if a != "quit" for k in ks}
-    clash = sorted(k for k, v in terminal.items() if v == "estop" and k.lower() in record) + \
-        sorted(str(k) for k, v in evdev.items() if v == "estop" and k in record_codes)
+    clash = sorted(k for k, v in terminal.items() if v == "estop" and k.lower() in record) + sorted(
+        str(k) for k, v in evdev.items() if v == "estop" and k in record_codes
+    )
     if clash:
         raise ConfigError(f"e-stop keys {clash} are recording keys; keep e-stop on space / e")
 
@@ -128,8 +160,9 @@ class _Reader:
             handle(data)
 
     def _spawn(self, fd: int, handle, name: str) -> None:
-        self._thread = threading.Thread(target=self._loop, args=(fd, handle), name=name,
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._loop, args=(fd, handle), name=name, daemon=True
+        )
         self._thread.start()
 
     def stop(self) -> None:
@@ -150,8 +183,10 @@ class EvdevKeys(_Reader):
         try:
             self.fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
         except OSError as exc:
-            raise HumdexError(f"cannot open key device {path}: {exc.strerror} (check the path "
-                              "and that you may read it, e.g. the 'input' group)") from exc
+            raise HumdexError(
+                f"cannot open key device {path}: {exc.strerror} (check the path "
+                "and that you may read it, e.g. the 'input' group)"
+            ) from exc
 
     def feed(self, data: bytes) -> None:
         data = self._pending + data

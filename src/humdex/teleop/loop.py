@@ -88,8 +88,14 @@ class PhaseLock:
     loop's deadlines toward `lead` after each arrival, only when the source's period matches
     the loop's within `tolerance` (otherwise the phase would wander and nothing is gained)."""
 
-    def __init__(self, period: float, lead: float, gain: float = 0.05, max_slew: float = 1e-4,
-                 tolerance: float = 0.02) -> None:
+    def __init__(
+        self,
+        period: float,
+        lead: float,
+        gain: float = 0.05,
+        max_slew: float = 1e-4,
+        tolerance: float = 0.02,
+    ) -> None:
         self.period, self.lead, self.gain = period, lead, gain
         self.max_slew, self.tolerance = max_slew, tolerance
         self._last: tuple[float, int] | None = None
@@ -145,13 +151,21 @@ class TeleopLoop:
     each publish (live view, status).
     """
 
-    def __init__(self, *, body_source: MocapSource | None, hand_source: MocapSource | None,
-                 body_retarget: BodyRetarget | None, hand_retarget: dict[str, HandRetarget],
-                 publish: Callable[[RobotCommand], None], joint_limits: tuple[np.ndarray, np.ndarray],
-                 hand_limits: tuple[np.ndarray, np.ndarray] | None = None,
-                 config: LoopConfig | None = None, keys=None,
-                 on_tick: Callable[[TickResult], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        *,
+        body_source: MocapSource | None,
+        hand_source: MocapSource | None,
+        body_retarget: BodyRetarget | None,
+        hand_retarget: dict[str, HandRetarget],
+        publish: Callable[[RobotCommand], None],
+        joint_limits: tuple[np.ndarray, np.ndarray],
+        hand_limits: tuple[np.ndarray, np.ndarray] | None = None,
+        config: LoopConfig | None = None,
+        keys=None,
+        on_tick: Callable[[TickResult], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.config = config or LoopConfig()
         c = self.config
         self.body_source = body_source
@@ -164,8 +178,9 @@ class TeleopLoop:
         self.clock = clock
         self.faults = FaultLog()
         idle = idle_command(("left", "right"), hand_limits)
-        self.sm = StateMachine(ramp_s=c.ramp_s, sides=("left", "right"), default=idle.copy(),
-                               idle=idle)
+        self.sm = StateMachine(
+            ramp_s=c.ramp_s, sides=("left", "right"), default=idle.copy(), idle=idle
+        )
         self.watchdog = FreshnessWatchdog(c.safety.hold_after_s, c.safety.idle_after_s)
         hl, hu = hand_limits if hand_limits is not None else (None, None)
         self.guard = CommandGuard(c.safety, joint_limits[0], joint_limits[1], hl, hu)
@@ -234,8 +249,9 @@ class TeleopLoop:
             self.faults.record("retarget_error", str(exc), now)
             return None
         if body.shape != (35,) or not all_finite(body):
-            self.faults.record("nonfinite_frame", "body retarget gave a non-finite command; "
-                               "frame dropped", now)
+            self.faults.record(
+                "nonfinite_frame", "body retarget gave a non-finite command; frame dropped", now
+            )
             return None
         self._last_frame = frame
         self._last_body_ok = sample.receive_time
@@ -259,8 +275,9 @@ class TeleopLoop:
                 self.faults.record("hand_retarget_error", f"{side}: {exc}", now)
                 continue
             if q.shape != (20,) or not all_finite(q):
-                self.faults.record("nonfinite_frame", f"{side} hand gave a non-finite command; "
-                                   "dropped", now)
+                self.faults.record(
+                    "nonfinite_frame", f"{side} hand gave a non-finite command; dropped", now
+                )
                 continue
             self._last_hands[side] = keypoints
             if self._live is None:
@@ -271,8 +288,10 @@ class TeleopLoop:
 
     def has_fresh(self) -> bool:
         """A body or hand sample has arrived that no tick has retargeted yet."""
-        return bool((self.body_source and self.body_source.seq != self._body_seq)
-                    or (self.hand_source and self.hand_source.seq != self._hand_seq))
+        return bool(
+            (self.body_source and self.body_source.seq != self._body_seq)
+            or (self.hand_source and self.hand_source.seq != self._hand_seq)
+        )
 
     def tick(self, now: float | None = None, jitter: float | None = 0.0) -> TickResult:
         """One pass: keys, fresh samples retargeted, mode, safety, publish. `jitter` is how
@@ -291,8 +310,9 @@ class TeleopLoop:
         t2 = self.clock()
         mode, reason = self._effective_mode(now)
         if mode != self.sm.mode:
-            self.faults.record("transition", f"{self.sm.mode} -> {mode} ({reason})", now,
-                               logging.INFO)
+            self.faults.record(
+                "transition", f"{self.sm.mode} -> {mode} ({reason})", now, logging.INFO
+            )
             self.sm.set_mode(mode, now, reason)
         wanted = self.sm.update(now, self._live if mode == "follow" else None)
         safe = self.guard.apply(wanted, dt, bypass_rate=(mode == "default"))
@@ -300,7 +320,9 @@ class TeleopLoop:
             self.faults.record("nonfinite_command", "non-finite command not sent", now)
             safe = self.guard.last or self.sm.idle
         command = RobotCommand(
-            time.time(), safe.body, dict(safe.hands),
+            time.time(),
+            safe.body,
+            dict(safe.hands),
             {s: HAND_MODE[mode] for s in safe.hands},
         )
         published = self.bus.publish(command, now)
@@ -315,13 +337,25 @@ class TeleopLoop:
                 st.latency_hands.append(t3 - hands_received)
         st.fresh_body += body_received is not None
         st.fresh_hands += bool(fresh_hands)
-        st.record_tick(jitter, {"read": t0 - t_read, "body": t1 - t0, "hands": t2 - t1,
-                                "publish": t3 - t2}, mode)
+        st.record_tick(
+            jitter,
+            {"read": t0 - t_read, "body": t1 - t0, "hands": t2 - t1, "publish": t3 - t2},
+            mode,
+        )
         if self.phase is not None and body_received is not None and self.scheduler.t0 is not None:
-            self.scheduler.slew(self.phase.observe(body_received, self._body_seq,
-                                                   self.scheduler.t0))
-        result = TickResult(now, mode, safe, published, body_received is not None, fresh_hands,
-                            self._last_frame, dict(self._last_hands))
+            self.scheduler.slew(
+                self.phase.observe(body_received, self._body_seq, self.scheduler.t0)
+            )
+        result = TickResult(
+            now,
+            mode,
+            safe,
+            published,
+            body_received is not None,
+            fresh_hands,
+            self._last_frame,
+            dict(self._last_hands),
+        )
         if self.on_tick is not None:
             self.on_tick(result)
         return result
@@ -396,16 +430,24 @@ class TeleopLoop:
         out["faults"] = dict(self.faults.counts)
         out["events"] = [f.as_dict() for f in self.faults.events[:200]]
         out["transitions"] = [
-            {"time": round(t.time - self.stats.started, 3), "from": t.source, "to": t.target,
-             "reason": t.reason} for t in self.sm.transitions
+            {
+                "time": round(t.time - self.stats.started, 3),
+                "from": t.source,
+                "to": t.target,
+                "reason": t.reason,
+            }
+            for t in self.sm.transitions
         ]
-        out["bus"] = {"failed_ticks": self.bus.failed_ticks,
-                      "outages_s": [round(o, 3) for o in self.bus.outages]}
+        out["bus"] = {
+            "failed_ticks": self.bus.failed_ticks,
+            "outages_s": [round(o, 3) for o in self.bus.outages],
+        }
         out["clamped_ticks"] = self.guard.clamped_ticks
         out["clamped_by"] = dict(sorted(self.guard.clamped_by.items()))
         out["phase_locked"] = bool(self.phase and self.phase.locked)
-        out["realtime_priority"] = self.config.realtime_priority if getattr(
-            self, "realtime", False) else None
+        out["realtime_priority"] = (
+            self.config.realtime_priority if getattr(self, "realtime", False) else None
+        )
         sources = {}
         for src in (self.body_source, self.hand_source):
             if src is not None:

@@ -39,8 +39,10 @@ def load_playback(path: str | Path) -> Playback:
         return _from_episode(path)
     if path.suffix == ".npz" and path.is_file():
         return _from_motion(path)
-    raise ParseError(f"nothing to replay at {path}: give a recorded episode folder or a motion "
-                     ".npz (`humdex retarget body` output or a TWIST2 motion)")
+    raise ParseError(
+        f"nothing to replay at {path}: give a recorded episode folder or a motion "
+        ".npz (`humdex retarget body` output or a TWIST2 motion)"
+    )
 
 
 def _from_episode(path: Path) -> Playback:
@@ -65,8 +67,10 @@ def _from_episode(path: Path) -> Playback:
             if q.shape == (len(frames), keys.HAND_DOF) and np.isfinite(q).all():
                 hands[side] = q
     stale = sum(1 for f in frames if "action_body" in (f.get("stale") or ()))
-    what = (f"episode {episode.name}: {len(frames)} actions, {times[-1] - times[0]:.1f} s, "
-            f"hands {', '.join(hands) or 'none'}")
+    what = (
+        f"episode {episode.name}: {len(frames)} actions, {times[-1] - times[0]:.1f} s, "
+        f"hands {', '.join(hands) or 'none'}"
+    )
     return Playback(times - times[0], body, hands, what, stale)
 
 
@@ -77,8 +81,12 @@ def _from_motion(path: Path) -> Playback:
     motion = load_reference_motion(path)
     qpos = np.concatenate([motion.root_pos, motion.root_quat, motion.dof_pos], axis=1)
     times, body = build_commands(qpos, motion.times())
-    return Playback(times - times[0], body, {},
-                    f"motion {path.name}: {len(body)} commands, {times[-1] - times[0]:.1f} s")
+    return Playback(
+        times - times[0],
+        body,
+        {},
+        f"motion {path.name}: {len(body)} commands, {times[-1] - times[0]:.1f} s",
+    )
 
 
 class CommandReplay(_Paced):

@@ -34,8 +34,9 @@ class BodyStage:
     `torso_avoidance=None` means: on with the default config, as written with `config_path`.
     """
 
-    def __init__(self, config_path: str | Path | None = None,
-                 torso_avoidance: bool | None = None) -> None:
+    def __init__(
+        self, config_path: str | Path | None = None, torso_avoidance: bool | None = None
+    ) -> None:
         from humdex.retarget.body import BodyRetargeter
         from humdex.retarget.body_config import load_body_config
         from humdex.retarget.command import CommandStream
@@ -43,8 +44,11 @@ class BodyStage:
         config = load_body_config(config_path) if config_path else load_body_config()
         if torso_avoidance is None:
             torso_avoidance = True if not config_path else config.collision.enabled
-        config = config.model_copy(update={
-            "collision": config.collision.model_copy(update={"enabled": bool(torso_avoidance)})})
+        config = config.model_copy(
+            update={
+                "collision": config.collision.model_copy(update={"enabled": bool(torso_avoidance)})
+            }
+        )
         self.ik = BodyRetargeter(config)
         self.commands = CommandStream()
         self.last_qpos: np.ndarray | None = None
@@ -88,8 +92,9 @@ def _shipped_model(side: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None = None
-                      ) -> tuple[dict[str, HandStage], str]:
+def build_hand_stages(
+    method: str = "auto", models: dict[str, str | Path] | None = None
+) -> tuple[dict[str, HandStage], str]:
     """Hand stages per side and a one-line description of what runs (and why).
 
     "mlp": the finger-wise MLP from `models` (per side) or the model shipped with the package;
@@ -114,17 +119,23 @@ def build_hand_stages(method: str = "auto", models: dict[str, str | Path] | None
             for side, path in models.items():
                 net = MLPRetargeter.from_file(path)
                 if net.side != side:
-                    raise AssetError(f"{path} is a {net.side} hand model, given for the {side} hand")
+                    raise AssetError(
+                        f"{path} is a {net.side} hand model, given for the {side} hand"
+                    )
                 stages[side] = HandStage(side, PinchRefinedMLP(net) if pinch else net)
             kind = "MLP + pinch closure" if pinch else "MLP"
             return stages, f"hands: {kind} ({', '.join(sorted(stages))})"
         if method in ("mlp", "mlp_pinch"):
-            raise AssetError("no trained hand MLP: pass --hand-model SIDE=FILE (train one with "
-                             "`humdex hand train`) or use --hand-method optimizer")
+            raise AssetError(
+                "no trained hand MLP: pass --hand-model SIDE=FILE (train one with "
+                "`humdex hand train`) or use --hand-method optimizer"
+            )
     if method in ("optimizer", "auto"):
         from humdex.retarget.hand.optimizer import HandOptimizer
 
         stages = {side: HandStage(side, HandOptimizer(side)) for side in ("left", "right")}
         why = " (no trained MLP found)" if method == "auto" else ""
         return stages, f"hands: optimizer (left, right){why}"
-    raise HumdexError(f"unknown hand method {method!r}: use auto, mlp, mlp_pinch, optimizer or none")
+    raise HumdexError(
+        f"unknown hand method {method!r}: use auto, mlp, mlp_pinch, optimizer or none"
+    )

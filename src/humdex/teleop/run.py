@@ -74,8 +74,10 @@ def _calibrate(o: SessionOptions, source, body_stage, say):
         return None
     else:
         timeout = calibration_timeout(o.seconds)
-        say(f"calibrating: stand in a T-pose (arms straight out to the sides); waiting up to "
-            f"{timeout:g} s")
+        say(
+            f"calibrating: stand in a T-pose (arms straight out to the sides); waiting up to "
+            f"{timeout:g} s"
+        )
         cal = capture_tpose(source, seconds=CALIBRATION_WINDOW_S, timeout_s=timeout)
         say(f"calibrated: operator height {cal.height_m:.2f} m")
         if o.calibration:
@@ -122,13 +124,16 @@ def check_options(o: SessionOptions) -> None:
     if o.seconds is not None and not (math.isfinite(o.seconds) and o.seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, got {o.seconds}")
     if o.hand_models and (o.hands in (None, "none") or o.hand_method == "none"):
-        raise ConfigError("--hand-model given but no hands are retargeted (--hands none or "
-                          "--hand-method none)")
+        raise ConfigError(
+            "--hand-model given but no hands are retargeted (--hands none or --hand-method none)"
+        )
     for side, path in o.hand_models.items():
         if not Path(path).is_file():
             raise ConfigError(f"--hand-model {side}={path}: file not found")
     if o.height_m is not None and not (math.isfinite(o.height_m) and 0.5 < o.height_m < 2.6):
-        raise ConfigError(f"--height is the operator's height in metres (0.5 to 2.6), got {o.height_m}")
+        raise ConfigError(
+            f"--height is the operator's height in metres (0.5 to 2.6), got {o.height_m}"
+        )
     if not 0 <= o.viz_port <= 65535:
         raise ConfigError(f"--viz-port must be 0..65535, got {o.viz_port}")
 
@@ -144,8 +149,12 @@ def _open_view(o: SessionOptions, loop, runner, say):
         from humdex.viz.live import LiveView as View
 
         say("viser is not installed (pip install viser): the plain stick-figure view")
-    return View(port=o.viz_port, loop=loop, robot_qpos=runner.snapshot if runner else None,
-                robot_model=runner.robot.model if runner else None).start()
+    return View(
+        port=o.viz_port,
+        loop=loop,
+        robot_qpos=runner.snapshot if runner else None,
+        robot_model=runner.robot.model if runner else None,
+    ).start()
 
 
 START_STATE_MAX_AGE_S = 0.5  #: a robot state older than this is not where the robot is
@@ -228,8 +237,11 @@ def run_session(o: SessionOptions) -> dict:
         body_source = open_body_source(o.body, skeleton=skeleton, synthetic=synthetic)
         hand_source = open_hand_source(o.hands, synthetic=synthetic, body=body_source)
         body_stage = BodyStage()
-        hands, hands_desc = build_hand_stages(o.hand_method, o.hand_models) if hand_source else \
-            ({}, "hands: off (no hand source)")
+        hands, hands_desc = (
+            build_hand_stages(o.hand_method, o.hand_models)
+            if hand_source
+            else ({}, "hands: off (no hand source)")
+        )
     say(hands_desc)
     summary["hands"] = hands_desc.removeprefix("hands: ")  # the value, not the log line
     keys = open_keys(o.keys)
@@ -262,8 +274,11 @@ def run_session(o: SessionOptions) -> dict:
             say(f"live view: {view.url}")
         loop.on_tick = chain(StatusPrinter(loop), view.update if view else None)
         keys.start()
-        say("following" if config.auto_follow else "press f to follow, h hold, i idle, "
-            "space e-stop, q quit")
+        say(
+            "following"
+            if config.auto_follow
+            else "press f to follow, h hold, i idle, space e-stop, q quit"
+        )
         try:
             loop.run(seconds=o.seconds)
         except KeyboardInterrupt as stop:
@@ -288,10 +303,15 @@ def run_session(o: SessionOptions) -> dict:
         summary.update(outcome.summary())
         outcome.bus.close()
     ls = loop.summary()
-    summary.update(loop_rate_hz=ls["rate_hz"], latency_ms=ls["latency_ms"],
-                   jitter_ms=ls["jitter_ms"], missed_ticks=ls["missed_ticks"],
-                   faults={k: v for k, v in ls["faults"].items() if k != "transition"},
-                   transitions=ls["transitions"], loop=ls)
+    summary.update(
+        loop_rate_hz=ls["rate_hz"],
+        latency_ms=ls["latency_ms"],
+        jitter_ms=ls["jitter_ms"],
+        missed_ticks=ls["missed_ticks"],
+        faults={k: v for k, v in ls["faults"].items() if k != "transition"},
+        transitions=ls["transitions"],
+        loop=ls,
+    )
     if o.stats_path:
         write_json(o.stats_path, summary)
     return summary

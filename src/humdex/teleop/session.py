@@ -54,7 +54,9 @@ def _check_reachable(url: str, timeout_s: float = REACH_TIMEOUT_S) -> None:
     thread.start()
     thread.join(timeout_s)
     if not outcome:
-        raise AssetError(f"cannot download the TWIST2 policy: {host} did not answer within {timeout_s:g} s")
+        raise AssetError(
+            f"cannot download the TWIST2 policy: {host} did not answer within {timeout_s:g} s"
+        )
     if outcome[0] is not None:
         raise AssetError(f"cannot download the TWIST2 policy: cannot reach {host}: {outcome[0]}")
 
@@ -111,7 +113,9 @@ def bus_publisher(bus):
 class StatusPrinter:
     """Prints the loop's one-line status to a terminal once per `every_s`."""
 
-    def __init__(self, loop: TeleopLoop, every_s: float = 1.0, stream: TextIO | None = None) -> None:
+    def __init__(
+        self, loop: TeleopLoop, every_s: float = 1.0, stream: TextIO | None = None
+    ) -> None:
         self.loop = loop
         self.every_s = every_s
         self.stream = sys.stderr if stream is None else stream  # the stderr of now, not of import
@@ -122,8 +126,11 @@ class StatusPrinter:
         if not self.enabled or result.time < self._next:
             return
         self._next = result.time + self.every_s
-        line = self.loop.stats.status_line(result.mode, sum(
-            v for k, v in self.loop.faults.counts.items() if k != "transition"), self.loop.bus.up)
+        line = self.loop.stats.status_line(
+            result.mode,
+            sum(v for k, v in self.loop.faults.counts.items() if k != "transition"),
+            self.loop.bus.up,
+        )
         self.stream.write("\r" + line)
         self.stream.flush()
 
@@ -139,15 +146,31 @@ def chain(*callbacks):
     return call
 
 
-def build_loop(body_source: MocapSource | None, hand_source: MocapSource | None, body_stage,
-               hand_stages: dict, bus, config: LoopConfig, keys=None, on_tick=None) -> TeleopLoop:
+def build_loop(
+    body_source: MocapSource | None,
+    hand_source: MocapSource | None,
+    body_stage,
+    hand_stages: dict,
+    bus,
+    config: LoopConfig,
+    keys=None,
+    on_tick=None,
+) -> TeleopLoop:
     from humdex.assets import g1_joint_limits
     from humdex.runtime.guard import hand_limits
 
-    return TeleopLoop(body_source=body_source, hand_source=hand_source, body_retarget=body_stage,
-                      hand_retarget=hand_stages, publish=bus_publisher(bus),
-                      joint_limits=g1_joint_limits(), hand_limits=hand_limits(), config=config,
-                      keys=keys, on_tick=on_tick)
+    return TeleopLoop(
+        body_source=body_source,
+        hand_source=hand_source,
+        body_retarget=body_stage,
+        hand_retarget=hand_stages,
+        publish=bus_publisher(bus),
+        joint_limits=g1_joint_limits(),
+        hand_limits=hand_limits(),
+        config=config,
+        keys=keys,
+        on_tick=on_tick,
+    )
 
 
 class ManualSource(MocapSource):
@@ -163,9 +186,17 @@ class ManualSource(MocapSource):
         return self._deliver(value, receive_time)
 
 
-def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "auto",
-             hand_method: str = "auto", rate_hz: float = 100.0, source_hz: float = 100.0,
-             progress: bool = False) -> dict:
+def run_fast(
+    frame_at,
+    hands_at,
+    duration_s: float,
+    rest,
+    robot_mode: str = "auto",
+    hand_method: str = "auto",
+    rate_hz: float = 100.0,
+    source_hz: float = 100.0,
+    progress: bool = False,
+) -> dict:
     """The full loop against the physics robot in simulated time, as fast as the CPU allows.
 
     `frame_at(t)` / `hands_at(t)` give the operator at time t (None: no frame); the source ticks
@@ -184,8 +215,14 @@ def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "aut
     body_stage.calibrate(rest)
     hands, hands_desc = build_hand_stages(hand_method) if hands_at else ({}, "hands: off")
     body_src, hand_src = ManualSource("body"), ManualSource("hands", "manual-hands")
-    loop = build_loop(body_src, hand_src, body_stage, hands, bus,
-                      LoopConfig(rate_hz=rate_hz, auto_follow=True, ramp_s=1.0))
+    loop = build_loop(
+        body_src,
+        hand_src,
+        body_stage,
+        hands,
+        bus,
+        LoopConfig(rate_hz=rate_hz, auto_follow=True, ramp_s=1.0),
+    )
     loop.clock = lambda: t  # the simulated clock below
     dt = 1.0 / rate_hz
     steps_per_robot = max(round(robot.control_dt / dt), 1)
@@ -212,8 +249,12 @@ def run_fast(frame_at, hands_at, duration_s: float, rest, robot_mode: str = "aut
         loop.tick(t)
         if k % steps_per_robot == steps_per_robot - 1:
             runner.step_once()
-    out = {"robot_mode": mode, "robot_mode_reason": why, "hands": hands_desc,
-           "sim_seconds": round(duration_s, 3)}
+    out = {
+        "robot_mode": mode,
+        "robot_mode_reason": why,
+        "hands": hands_desc,
+        "sim_seconds": round(duration_s, 3),
+    }
     out.update(runner.tracker.summary())
     out["faults"] = {k: v for k, v in loop.faults.counts.items() if k != "transition"}
     return out

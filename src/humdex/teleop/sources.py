@@ -18,10 +18,25 @@ from urllib.parse import parse_qs, urlparse
 from humdex.errors import ConfigError
 from humdex.mocap.base import MocapSource
 
-BODY_SCHEMES = ("synthetic", "vmc://HOST:PORT", "bvh:FILE", "xsens://HOST:PORT", "axis://HOST:PORT",
-                "axis+udp://HOST:PORT", "rokoko://HOST:PORT")
-HAND_SCHEMES = ("synthetic", "body", "manus://HOST:PORT", "openxr+redis://HOST:PORT", "keypoints:FILE",
-                "vdhand-csv:FILE", "vdmocap:SDK_LIBRARY", "none")
+BODY_SCHEMES = (
+    "synthetic",
+    "vmc://HOST:PORT",
+    "bvh:FILE",
+    "xsens://HOST:PORT",
+    "axis://HOST:PORT",
+    "axis+udp://HOST:PORT",
+    "rokoko://HOST:PORT",
+)
+HAND_SCHEMES = (
+    "synthetic",
+    "body",
+    "manus://HOST:PORT",
+    "openxr+redis://HOST:PORT",
+    "keypoints:FILE",
+    "vdhand-csv:FILE",
+    "vdmocap:SDK_LIBRARY",
+    "none",
+)
 
 
 def _split(uri: str) -> tuple[str, str, dict[str, str]]:
@@ -42,10 +57,16 @@ def _host_port(uri: str, default_port: int) -> tuple[str, int]:
 
 
 #: the `?name=value` options each scheme understands; any other name is a typo, refused
-SCHEME_OPTIONS = {"bvh": {"loop", "profile"}, "manus": {"left", "right", "connect"},
-                  "keypoints": {"rate", "side", "format", "loop"}, "vdhand-csv": {"side", "loop"},
-                  "xsens": {"character"}, "axis": {"skeleton"}, "axis+udp": {"skeleton"},
-                  "rokoko": {"actor"}}
+SCHEME_OPTIONS = {
+    "bvh": {"loop", "profile"},
+    "manus": {"left", "right", "connect"},
+    "keypoints": {"rate", "side", "format", "loop"},
+    "vdhand-csv": {"side", "loop"},
+    "xsens": {"character"},
+    "axis": {"skeleton"},
+    "axis+udp": {"skeleton"},
+    "rokoko": {"actor"},
+}
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
 
@@ -53,7 +74,9 @@ def _check_options(uri: str, scheme: str, options: dict[str, str]) -> dict[str, 
     unknown = set(options) - SCHEME_OPTIONS.get(scheme, set())
     if unknown:
         allowed = ", ".join(sorted(SCHEME_OPTIONS.get(scheme, ()))) or "none"
-        raise ConfigError(f"{uri!r}: unknown option {', '.join(sorted(unknown))} (allowed: {allowed})")
+        raise ConfigError(
+            f"{uri!r}: unknown option {', '.join(sorted(unknown))} (allowed: {allowed})"
+        )
     if options.get("side", "right") not in ("left", "right"):
         raise ConfigError(f"{uri!r}: side must be left or right, got {options['side']!r}")
     return options
@@ -62,7 +85,9 @@ def _check_options(uri: str, scheme: str, options: dict[str, str]) -> dict[str, 
 def _flag(options: dict[str, str], name: str, default: bool = False) -> bool:
     value = options.get(name, "1" if default else "0").lower()
     if value not in _TRUE + _FALSE:
-        raise ConfigError(f"option {name}={options[name]!r}: expected 1/0, true/false, yes/no or on/off")
+        raise ConfigError(
+            f"option {name}={options[name]!r}: expected 1/0, true/false, yes/no or on/off"
+        )
     return value in _TRUE
 
 
@@ -135,8 +160,10 @@ def open_hand_source(uri: str | None, synthetic=None, body=None) -> MocapSource 
         return synthetic.hands
     if scheme == "body":
         if body is None or not hasattr(body, "hands"):
-            raise ConfigError("--hands body takes the fingers of a vendor-stream body source "
-                              "(xsens://, axis://, axis+udp://, rokoko://); this --body has none")
+            raise ConfigError(
+                "--hands body takes the fingers of a vendor-stream body source "
+                "(xsens://, axis://, axis+udp://, rokoko://); this --body has none"
+            )
         return body.hands
     if scheme == "manus":
         from humdex.mocap.manus import DEFAULT_PORT, ManusSource
@@ -151,9 +178,13 @@ def open_hand_source(uri: str | None, synthetic=None, body=None) -> MocapSource 
     if scheme == "keypoints":
         from humdex.mocap.replay import KeypointReplay
 
-        return KeypointReplay(path, rate_hz=_rate(options, 30.0),
-                              format=options.get("format", "mediapipe21"),
-                              side=options.get("side", "right"), loop=_flag(options, "loop", True))
+        return KeypointReplay(
+            path,
+            rate_hz=_rate(options, 30.0),
+            format=options.get("format", "mediapipe21"),
+            side=options.get("side", "right"),
+            loop=_flag(options, "loop", True),
+        )
     if scheme == "vdhand-csv":
         import numpy as np
 
@@ -163,8 +194,13 @@ def open_hand_source(uri: str | None, synthetic=None, body=None) -> MocapSource 
         times, points = load_vdhand_csv(path)
         rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 60.0
         pts = points if points.shape[1] == 2 else points[:, 0]
-        return KeypointReplay(points=pts, rate_hz=rate, format="vdhand20",
-                              side=options.get("side", "right"), loop=_flag(options, "loop", True))
+        return KeypointReplay(
+            points=pts,
+            rate_hz=rate,
+            format="vdhand20",
+            side=options.get("side", "right"),
+            loop=_flag(options, "loop", True),
+        )
     if scheme == "vdmocap":
         from humdex.mocap.vdmocap import VdSdkSource
 

@@ -131,10 +131,12 @@ class LoopStats:
         lat = self.latency_body.latest(int(self.rate_hz))
         jit = self.jitter.latest(int(self.rate_hz))
         rate = self.ticks / max(self.elapsed(), 1e-9)
-        return (f"mode {mode:7s} | {rate:6.1f} Hz | latency p50 "
-                f"{(np.median(lat) * 1e3 if lat.size else float('nan')):5.2f} ms | jitter max "
-                f"{(jit.max() * 1e3 if jit.size else float('nan')):5.2f} ms | missed {self.missed_ticks}"
-                f" | faults {faults} | bus {'up' if bus_up else 'DOWN'}")
+        return (
+            f"mode {mode:7s} | {rate:6.1f} Hz | latency p50 "
+            f"{(np.median(lat) * 1e3 if lat.size else float('nan')):5.2f} ms | jitter max "
+            f"{(jit.max() * 1e3 if jit.size else float('nan')):5.2f} ms | missed {self.missed_ticks}"
+            f" | faults {faults} | bus {'up' if bus_up else 'DOWN'}"
+        )
 
     def summary(self) -> dict:
         elapsed = self.elapsed()
@@ -145,8 +147,10 @@ class LoopStats:
             "target_rate_hz": self.rate_hz,
             "missed_ticks": self.missed_ticks,
             # when (s after the start), how many deadlines, how late (ms): the first 100
-            "missed_tick_events": [[round(t - self.started, 3), n, round(late * 1e3, 1)]
-                                   for t, n, late in islice(self.missed_events, 100)],
+            "missed_tick_events": [
+                [round(t - self.started, 3), n, round(late * 1e3, 1)]
+                for t, n, late in islice(self.missed_events, 100)
+            ],
             "event_ticks": self.event_ticks,
             "fresh_body_frames": self.fresh_body,
             "fresh_hand_frames": self.fresh_hands,

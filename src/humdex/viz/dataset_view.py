@@ -16,11 +16,26 @@ from humdex.errors import HumdexError
 from humdex.record.groups import ACTION_GROUPS, STATE_GROUPS
 
 #: one colour per group of dimensions (`record.groups`: legends name the joints)
-COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:blue", "tab:cyan", "tab:olive",
-           "tab:green", "tab:orange", "tab:pink", "tab:gray")
+COLOURS = (
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:blue",
+    "tab:cyan",
+    "tab:olive",
+    "tab:green",
+    "tab:orange",
+    "tab:pink",
+    "tab:gray",
+)
 #: the same group (left arm, ...) has the same colour in the state and the action panel
-COLOUR_OF = dict(zip(dict.fromkeys(g.label for g in (*ACTION_GROUPS, *STATE_GROUPS)),
-                     (*COLOURS, "black"), strict=True))
+COLOUR_OF = dict(
+    zip(
+        dict.fromkeys(g.label for g in (*ACTION_GROUPS, *STATE_GROUPS)),
+        (*COLOURS, "black"),
+        strict=True,
+    )
+)
 
 
 class ViewError(HumdexError):
@@ -62,8 +77,13 @@ def load_view(path: str | Path, episode: int) -> EpisodeView:
             clip = ep.frames(lo, hi)  # one decode of the span, then pick
             return clip[np.asarray(indices) - lo]
 
-        return EpisodeView(f"{path.name} episode {episode} ({ep.embodiment}): {ep.task}", ds.fps,
-                           ep.state, ep.action, frames)
+        return EpisodeView(
+            f"{path.name} episode {episode} ({ep.embodiment}): {ep.task}",
+            ds.fps,
+            ep.state,
+            ep.action,
+            frames,
+        )
     from humdex.record.episode import EpisodeError, episode_name, load_episode
     from humdex.record.lerobot import robot_action, robot_state
 
@@ -85,12 +105,14 @@ def load_view(path: str | Path, episode: int) -> EpisodeView:
     return EpisodeView(f"{folder.name}: {raw.task}", raw.fps, state, robot_action(raw), frames)
 
 
-def _plot_curves(ax, t: np.ndarray, values: np.ndarray, groups, title: str,
-                 joint_names: bool = True) -> None:
+def _plot_curves(
+    ax, t: np.ndarray, values: np.ndarray, groups, title: str, joint_names: bool = True
+) -> None:
     """One colour per group; the legend names each group's joints (or only the group)."""
     for group in groups:
-        lines = ax.plot(t, values[:, group.span], color=COLOUR_OF[group.label], linewidth=0.6,
-                        alpha=0.8)
+        lines = ax.plot(
+            t, values[:, group.span], color=COLOUR_OF[group.label], linewidth=0.6, alpha=0.8
+        )
         lines[0].set_label(group.legend() if joint_names else group.label)
     ax.set_title(title, fontsize=9)
     ax.set_xlim(t[0], t[-1] if len(t) > 1 else t[0] + 1)
@@ -112,8 +134,9 @@ def _curve_figure(view: EpisodeView, width_in: float, height_in: float):
     panels = [(view.action, ACTION_GROUPS, "action (75)")]
     if view.state is not None:
         panels.insert(0, (view.state, STATE_GROUPS, "observation.state (71)"))
-    fig, axes = plt.subplots(len(panels), 1, figsize=(width_in, height_in), dpi=100,
-                             sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(width_in, height_in), dpi=100, sharex=True, squeeze=False
+    )
     for ax, (values, groups, title) in zip(axes[:, 0], panels, strict=True):
         _plot_curves(ax, t, values, groups, title, joint_names=False)
     axes[-1, 0].set_xlabel("time (s)", fontsize=8)
@@ -137,8 +160,9 @@ def render_png(view: EpisodeView, out: Path, n_frames: int = 12, columns: int = 
     if view.state is not None:
         panels.insert(0, (view.state, STATE_GROUPS, "observation.state (71)"))
     fig = plt.figure(figsize=(columns * 2.2 + 4.5, rows * 1.8 + 2.6 * len(panels)))
-    grid = fig.add_gridspec(rows + len(panels), columns,
-                            height_ratios=[1.8] * rows + [2.6] * len(panels))
+    grid = fig.add_gridspec(
+        rows + len(panels), columns, height_ratios=[1.8] * rows + [2.6] * len(panels)
+    )
     for k, (i, img) in enumerate(zip(indices, images, strict=True)):
         ax = fig.add_subplot(grid[k // columns, k % columns])
         ax.imshow(img)
@@ -154,7 +178,9 @@ def render_png(view: EpisodeView, out: Path, n_frames: int = 12, columns: int = 
     return out
 
 
-def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height: int = 360) -> Path:
+def render_video(
+    view: EpisodeView, out: Path, max_seconds: float = 20.0, height: int = 360
+) -> Path:
     """MP4 of the episode's first `max_seconds`: camera left, curves right with a time cursor."""
     import av
     import matplotlib.pyplot as plt
@@ -180,8 +206,9 @@ def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height
     from PIL import Image
 
     with av.open(str(out), "w") as container:
-        stream = container.add_stream("libx264", rate=round(view.fps),
-                                      options={"crf": "23", "preset": "veryfast"})
+        stream = container.add_stream(
+            "libx264", rate=round(view.fps), options={"crf": "23", "preset": "veryfast"}
+        )
         stream.width, stream.height, stream.pix_fmt = img_w + plot_w, height, "yuv420p"
         for start in range(0, n, 30):
             chunk = view.frames(list(range(start, min(n, start + 30))))
@@ -193,7 +220,7 @@ def render_video(view: EpisodeView, out: Path, max_seconds: float = 20.0, height
                 for x0, scale, top, bottom in x_of_t:
                     x = round(x0 + scale * i / view.fps)
                     if 0 <= x < plot_w:
-                        canvas[max(top, 0):min(bottom, height), img_w + x] = (0, 0, 0)
+                        canvas[max(top, 0) : min(bottom, height), img_w + x] = (0, 0, 0)
                 frame = av.VideoFrame.from_ndarray(canvas, format="rgb24")
                 for packet in stream.encode(frame):
                     container.mux(packet)

@@ -12,8 +12,11 @@ from pathlib import Path
 import numpy as np
 
 FINGER_COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:blue", "tab:purple")
-METHOD_STYLES = {"opt": ("-", "opt (optimizer)"), "mlp": ("--", "mlp (learned)"),
-                 "mlp_pinch": (":", "mlp_pinch (learned + pinch closure)")}
+METHOD_STYLES = {
+    "opt": ("-", "opt (optimizer)"),
+    "mlp": ("--", "mlp (learned)"),
+    "mlp_pinch": (":", "mlp_pinch (learned + pinch closure)"),
+}
 
 
 def _pyplot():
@@ -51,13 +54,25 @@ def draw_robot(ax, points: np.ndarray, style: str = "-", label: str | None = Non
     """Robot finger chains (5, 5, 3): joint origins then tip, from the palm origin."""
     for f in range(5):
         pts = np.vstack([np.zeros(3), points[f]])
-        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], style, color=FINGER_COLOURS[f], lw=1.8,
-                label=label if f == 0 else None)
+        ax.plot(
+            pts[:, 0],
+            pts[:, 1],
+            pts[:, 2],
+            style,
+            color=FINGER_COLOURS[f],
+            lw=1.8,
+            label=label if f == 0 else None,
+        )
         ax.scatter(*points[f, 4], color=FINGER_COLOURS[f], s=8)
 
 
-def render_pose(path: str | Path, title: str, human_keypoints: np.ndarray,
-                robot: dict[str, np.ndarray], targets: np.ndarray | None = None) -> Path:
+def render_pose(
+    path: str | Path,
+    title: str,
+    human_keypoints: np.ndarray,
+    robot: dict[str, np.ndarray],
+    targets: np.ndarray | None = None,
+) -> Path:
     """One PNG: the human keypoints (left) and the robot hand of each method (right)."""
     plt = _pyplot()
     fig = plt.figure(figsize=(7.0, 3.6), dpi=100)
@@ -70,8 +85,15 @@ def render_pose(path: str | Path, title: str, human_keypoints: np.ndarray,
         style, label = METHOD_STYLES.get(method, ("-", method))
         draw_robot(ax, points, style, label)
     if targets is not None:
-        ax.scatter(targets[:, 0], targets[:, 1], targets[:, 2], marker="x", color="black", s=18,
-                   label="scaled human tips")
+        ax.scatter(
+            targets[:, 0],
+            targets[:, 1],
+            targets[:, 2],
+            marker="x",
+            color="black",
+            s=18,
+            label="scaled human tips",
+        )
     ax.legend(fontsize=6, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -96,11 +118,20 @@ def render_canonical(rows: list[dict], side: str, out_dir: str | Path) -> list[P
         kp = hh.keypoints(hh.canonical_pose(pose, shape), shape, side)
         mine = [r for r in rows if r["pose"] == pose]
         robot = {r["method"]: robot_points(np.asarray(r["qpos"])) for r in mine}
-        verdict = "; ".join(f"{r['method']}: {'reached' if r['reached'] else 'MISSED'}"
-                            f"{', coupling' if r['uninvolved_moved'] else ''}" for r in mine)
-        paths.append(render_pose(Path(out_dir) / f"canonical_{pose}.png", f"{pose}  ({verdict})",
-                                 keypoints_in_wrist(kp, "mediapipe21", side), robot,
-                                 fingertips_in_wrist(kp, "mediapipe21", side) * scale[:, None]))
+        verdict = "; ".join(
+            f"{r['method']}: {'reached' if r['reached'] else 'MISSED'}"
+            f"{', coupling' if r['uninvolved_moved'] else ''}"
+            for r in mine
+        )
+        paths.append(
+            render_pose(
+                Path(out_dir) / f"canonical_{pose}.png",
+                f"{pose}  ({verdict})",
+                keypoints_in_wrist(kp, "mediapipe21", side),
+                robot,
+                fingertips_in_wrist(kp, "mediapipe21", side) * scale[:, None],
+            )
+        )
     return paths
 
 
@@ -115,8 +146,14 @@ def render_trajectories(qpos: dict[str, np.ndarray], path: str | Path, fps: floa
         t = np.arange(len(q)) / fps
         for f, ax in enumerate(axes):
             for j in range(4):
-                ax.plot(t, q[:, 4 * f + j], style, lw=0.9, color=f"C{j}",
-                        label=f"{label} j{j + 1}" if f == 0 else None)
+                ax.plot(
+                    t,
+                    q[:, 4 * f + j],
+                    style,
+                    lw=0.9,
+                    color=f"C{j}",
+                    label=f"{label} j{j + 1}" if f == 0 else None,
+                )
     for f, ax in enumerate(axes):
         ax.set_ylabel(f"{FINGERS[f]} (rad)", fontsize=8)
     axes[0].legend(fontsize=6, ncol=4)

@@ -29,9 +29,31 @@ from humdex.mocap.body_model import PARENTS
 _WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
 _BONES = [(JOINT_INDEX[p], JOINT_INDEX[c]) for c, p in PARENTS.items() if p]
 _HAND_BONES = {
-    "mediapipe21": [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9),
-                    (9, 10), (10, 11), (11, 12), (0, 13), (13, 14), (14, 15), (15, 16), (0, 17),
-                    (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17)],
+    "mediapipe21": [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 4),
+        (0, 5),
+        (5, 6),
+        (6, 7),
+        (7, 8),
+        (0, 9),
+        (9, 10),
+        (10, 11),
+        (11, 12),
+        (0, 13),
+        (13, 14),
+        (14, 15),
+        (15, 16),
+        (0, 17),
+        (17, 18),
+        (18, 19),
+        (19, 20),
+        (5, 9),
+        (9, 13),
+        (13, 17),
+    ],
 }
 
 
@@ -82,8 +104,15 @@ class LiveView:
     shows the retargeted pose the loop is sending (`loop.body_retarget.last_qpos`).
     """
 
-    def __init__(self, port: int = 8765, host: str = "127.0.0.1", loop=None, robot_qpos=None,
-                 robot_model=None, push_hz: float = 20.0) -> None:
+    def __init__(
+        self,
+        port: int = 8765,
+        host: str = "127.0.0.1",
+        loop=None,
+        robot_qpos=None,
+        robot_model=None,
+        push_hz: float = 20.0,
+    ) -> None:
         self.host, self.port = host, port
         self.loop = loop
         self.robot_qpos = robot_qpos
@@ -124,8 +153,15 @@ class LiveView:
 
     def snapshot(self) -> dict:
         r = self._last
-        out: dict = {"mode": r.mode if r else "waiting", "status": "", "operator": None,
-                     "bones": _BONES, "robot": None, "robot_segments": [], "hands": {}}
+        out: dict = {
+            "mode": r.mode if r else "waiting",
+            "status": "",
+            "operator": None,
+            "bones": _BONES,
+            "robot": None,
+            "robot_segments": [],
+            "hands": {},
+        }
         if self.loop is not None:
             faults = sum(v for k, v in self.loop.faults.counts.items() if k != "transition")
             out["status"] = self.loop.stats.status_line(out["mode"], faults, self.loop.bus.up)
@@ -141,8 +177,10 @@ class LiveView:
         if r is not None:
             for side, kp in r.hands.items():
                 pts = np.asarray(kp.points, dtype=float)
-                out["hands"][side] = {"points": _round(pts - pts[0]),
-                                      "bones": _HAND_BONES.get(kp.format, [])}
+                out["hands"][side] = {
+                    "points": _round(pts - pts[0]),
+                    "bones": _HAND_BONES.get(kp.format, []),
+                }
         return out
 
     # --- serving --------------------------------------------------------------------------
@@ -189,8 +227,10 @@ class LiveView:
         try:
             self._server = ThreadingHTTPServer((self.host, self.port), Handler)
         except OSError as exc:
-            raise ConfigError(f"cannot serve the live view on {self.host}:{self.port}: "
-                              f"{exc.strerror or exc}; pick another --viz-port") from None
+            raise ConfigError(
+                f"cannot serve the live view on {self.host}:{self.port}: "
+                f"{exc.strerror or exc}; pick another --viz-port"
+            ) from None
         self._server.daemon_threads = True
         self.port = self._server.server_address[1]
         self._halt.clear()

@@ -16,12 +16,25 @@ from humdex.frames import JOINT_INDEX
 
 #: bones of the human skeleton drawn as capsules (canonical joint pairs; absent joints skipped)
 BONES: tuple[tuple[str, str], ...] = (
-    ("pelvis", "spine"), ("spine", "chest"), ("chest", "neck"), ("neck", "head"),
+    ("pelvis", "spine"),
+    ("spine", "chest"),
+    ("chest", "neck"),
+    ("neck", "head"),
     ("pelvis", "chest"),
-    ("chest", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist"),
-    ("chest", "right_shoulder"), ("right_shoulder", "right_elbow"), ("right_elbow", "right_wrist"),
-    ("pelvis", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_ankle"), ("left_ankle", "left_toe"),
-    ("pelvis", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_ankle"), ("right_ankle", "right_toe"),
+    ("chest", "left_shoulder"),
+    ("left_shoulder", "left_elbow"),
+    ("left_elbow", "left_wrist"),
+    ("chest", "right_shoulder"),
+    ("right_shoulder", "right_elbow"),
+    ("right_elbow", "right_wrist"),
+    ("pelvis", "left_hip"),
+    ("left_hip", "left_knee"),
+    ("left_knee", "left_ankle"),
+    ("left_ankle", "left_toe"),
+    ("pelvis", "right_hip"),
+    ("right_hip", "right_knee"),
+    ("right_knee", "right_ankle"),
+    ("right_ankle", "right_toe"),
 )
 HUMAN_RGBA = np.array([0.95, 0.45, 0.15, 1.0], dtype=np.float32)
 FLOOR_RGBA = np.array([0.82, 0.84, 0.86, 1.0], dtype=np.float32)
@@ -33,7 +46,9 @@ class RenderError(HumdexError):
 
 def pick_frames(n_frames: int, count: int) -> np.ndarray:
     """`count` frame indices spread evenly over the motion."""
-    return np.unique(np.linspace(0, max(n_frames - 1, 0), max(1, min(count, n_frames))).round().astype(int))
+    return np.unique(
+        np.linspace(0, max(n_frames - 1, 0), max(1, min(count, n_frames))).round().astype(int)
+    )
 
 
 class SideBySideRenderer:
@@ -54,8 +69,10 @@ class SideBySideRenderer:
         try:
             self.renderer = mujoco.Renderer(self.model, height=height, width=width)
         except Exception as exc:  # no GL backend: one clear line instead of a GL traceback
-            raise RenderError(f"offscreen rendering unavailable ({exc}); install libosmesa6 or "
-                              "libegl-mesa0 and set MUJOCO_GL=osmesa or egl") from exc
+            raise RenderError(
+                f"offscreen rendering unavailable ({exc}); install libosmesa6 or "
+                "libegl-mesa0 and set MUJOCO_GL=osmesa or egl"
+            ) from exc
         self.option = mujoco.MjvOption()
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -65,8 +82,9 @@ class SideBySideRenderer:
         self.camera.elevation = -12.0
         self.offset = offset
 
-    def render(self, qpos: np.ndarray, human_positions: np.ndarray, present: np.ndarray,
-               scale: float = 1.0) -> np.ndarray:
+    def render(
+        self, qpos: np.ndarray, human_positions: np.ndarray, present: np.ndarray, scale: float = 1.0
+    ) -> np.ndarray:
         """RGB image (H, W, 3) uint8. `human_positions` (J, 3) canonical joints in the world."""
         mj = self._mj
         self.data.qpos[:] = qpos
@@ -80,14 +98,23 @@ class SideBySideRenderer:
         scene = self.renderer.scene
         pelvis = human_positions[JOINT_INDEX["pelvis"]]
         shift = root + self.offset * side - scale * pelvis
-        pts = {name: scale * human_positions[JOINT_INDEX[name]] + shift
-               for name in JOINT_INDEX if present[JOINT_INDEX[name]]
-               and np.isfinite(human_positions[JOINT_INDEX[name]]).all()}
+        pts = {
+            name: scale * human_positions[JOINT_INDEX[name]] + shift
+            for name in JOINT_INDEX
+            if present[JOINT_INDEX[name]] and np.isfinite(human_positions[JOINT_INDEX[name]]).all()
+        }
         self._add_floor(scene, root)
         for a, b in BONES:
             if a in pts and b in pts and scene.ngeom < scene.maxgeom:
                 g = scene.geoms[scene.ngeom]
-                mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), HUMAN_RGBA)
+                mj.mjv_initGeom(
+                    g,
+                    mj.mjtGeom.mjGEOM_CAPSULE,
+                    np.zeros(3),
+                    np.zeros(3),
+                    np.eye(3).ravel(),
+                    HUMAN_RGBA,
+                )
                 mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, 0.025, pts[a], pts[b])
                 scene.ngeom += 1
         return self.renderer.render().copy()
@@ -97,8 +124,14 @@ class SideBySideRenderer:
         if scene.ngeom >= scene.maxgeom:
             return
         g = scene.geoms[scene.ngeom]
-        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_PLANE, np.array([3.0, 3.0, 0.05]),
-                        np.array([root[0], root[1], 0.0]), np.eye(3).ravel(), FLOOR_RGBA)
+        mj.mjv_initGeom(
+            g,
+            mj.mjtGeom.mjGEOM_PLANE,
+            np.array([3.0, 3.0, 0.05]),
+            np.array([root[0], root[1], 0.0]),
+            np.eye(3).ravel(),
+            FLOOR_RGBA,
+        )
         scene.ngeom += 1
 
     def close(self) -> None:
@@ -117,10 +150,18 @@ def label_panel(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(panel)
 
 
-def render_side_by_side(path: str | Path, qpos: np.ndarray, human_positions: np.ndarray,
-                        present: np.ndarray, timestamps: np.ndarray, scale: float = 1.0,
-                        frames: int = 4, fps: float = 30.0, seconds: float | None = None,
-                        progress: bool = False) -> Path:
+def render_side_by_side(
+    path: str | Path,
+    qpos: np.ndarray,
+    human_positions: np.ndarray,
+    present: np.ndarray,
+    timestamps: np.ndarray,
+    scale: float = 1.0,
+    frames: int = 4,
+    fps: float = 30.0,
+    seconds: float | None = None,
+    progress: bool = False,
+) -> Path:
     """Write a PNG (a row of `frames` panels, each labelled with its frame and time) or an MP4
     (the whole motion at `fps`, or its first `seconds`), with a progress bar when asked.
 
@@ -136,20 +177,44 @@ def render_side_by_side(path: str | Path, qpos: np.ndarray, human_positions: np.
             from PIL import Image
 
             idx = pick_frames(len(qpos), frames)
-            panels = [label_panel(renderer.render(qpos[i], human_positions[i], present, scale),
-                                  f"frame {i}  {timestamps[i] - timestamps[0]:.2f} s")
-                      for i in idx]
+            panels = [
+                label_panel(
+                    renderer.render(qpos[i], human_positions[i], present, scale),
+                    f"frame {i}  {timestamps[i] - timestamps[0]:.2f} s",
+                )
+                for i in idx
+            ]
             Image.fromarray(np.concatenate(panels, axis=1)).save(path)
         else:
-            _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps,
-                       seconds, progress)
+            _write_mp4(
+                path,
+                renderer,
+                qpos,
+                human_positions,
+                present,
+                timestamps,
+                scale,
+                fps,
+                seconds,
+                progress,
+            )
     finally:
         renderer.close()
     return path
 
 
-def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale, fps,
-               seconds: float | None = None, progress: bool = False) -> None:
+def _write_mp4(
+    path,
+    renderer,
+    qpos,
+    human_positions,
+    present,
+    timestamps,
+    scale,
+    fps,
+    seconds: float | None = None,
+    progress: bool = False,
+) -> None:
     import av
     from tqdm import tqdm
 
@@ -164,7 +229,9 @@ def _write_mp4(path, renderer, qpos, human_positions, present, timestamps, scale
         stream.pix_fmt = "yuv420p"
         bar = tqdm(total=len(idx), desc="render", unit="frame", disable=not progress)
         for n, i in enumerate(idx):
-            image = first if n == 0 else renderer.render(qpos[i], human_positions[i], present, scale)
+            image = (
+                first if n == 0 else renderer.render(qpos[i], human_positions[i], present, scale)
+            )
             bar.update(1)
             for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
                 container.mux(packet)

@@ -22,8 +22,7 @@ OPERATOR_OFFSET = np.array([0.0, 1.0, 0.0])  #: the operator stands 1 m to the r
 _BONES = [(JOINT_INDEX[p], JOINT_INDEX[c]) for c, p in PARENTS.items() if p]
 TIMELINE_S = 10.0
 #: (label, index in the 35-D body command) drawn as timelines
-TIMELINES = (("yaw rate", 5), ("left elbow", 6 + 18), ("right elbow", 6 + 25),
-             ("left knee", 6 + 3))
+TIMELINES = (("yaw rate", 5), ("left elbow", 6 + 18), ("right elbow", 6 + 25), ("left knee", 6 + 3))
 
 
 class RobotMeshes:
@@ -46,11 +45,14 @@ class RobotMeshes:
             v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
             f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
             rgba = model.geom_rgba[g]
-            scene.add_mesh_simple(f"{prefix}/body{body}/geom{g}",
-                                  np.asarray(model.mesh_vert[v0:v0 + nv], dtype=np.float32),
-                                  np.asarray(model.mesh_face[f0:f0 + nf], dtype=np.uint32),
-                                  color=tuple(int(c * 255) for c in rgba[:3]),
-                                  position=tuple(model.geom_pos[g]), wxyz=tuple(model.geom_quat[g]))
+            scene.add_mesh_simple(
+                f"{prefix}/body{body}/geom{g}",
+                np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=np.float32),
+                np.asarray(model.mesh_face[f0 : f0 + nf], dtype=np.uint32),
+                color=tuple(int(c * 255) for c in rgba[:3]),
+                position=tuple(model.geom_pos[g]),
+                wxyz=tuple(model.geom_quat[g]),
+            )
 
     def pose(self, qpos: np.ndarray) -> None:
         self.data.qpos[: len(qpos)] = qpos
@@ -65,8 +67,16 @@ class LiveViewer:
     qpos (else the pose the loop sends), `camera()` the head camera's RGB (or None). `hz` 0:
     no viewer thread, the caller calls `refresh()`."""
 
-    def __init__(self, port: int = 8765, host: str = "127.0.0.1", loop=None, robot_qpos=None,
-                 robot_model=None, camera=None, hz: float = 15.0) -> None:
+    def __init__(
+        self,
+        port: int = 8765,
+        host: str = "127.0.0.1",
+        loop=None,
+        robot_qpos=None,
+        robot_model=None,
+        camera=None,
+        hz: float = 15.0,
+    ) -> None:
         self.host, self.port = host, port
         self.loop = loop
         self.robot_qpos = robot_qpos
@@ -90,8 +100,9 @@ class LiveViewer:
         try:
             import viser
         except ImportError as exc:
-            raise ConfigError("the 3D view needs viser: pip install viser "
-                              "(or the project's viz extra)") from exc
+            raise ConfigError(
+                "the 3D view needs viser: pip install viser (or the project's viz extra)"
+            ) from exc
         import socket
 
         with socket.socket() as probe:  # a port in use is one clear line, not a traceback
@@ -99,8 +110,10 @@ class LiveViewer:
                 probe.bind((self.host, self.port))
                 self.port = probe.getsockname()[1]
             except OSError as exc:
-                raise ConfigError(f"cannot serve the view on {self.host}:{self.port} "
-                                  f"({exc.strerror}); pass another --viz-port") from exc
+                raise ConfigError(
+                    f"cannot serve the view on {self.host}:{self.port} "
+                    f"({exc.strerror}); pass another --viz-port"
+                ) from exc
         self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
         scene, gui = self.server.scene, self.server.gui
         scene.add_grid("/floor", width=6.0, height=6.0, position=(0.0, 0.5, 0.0))
@@ -114,8 +127,18 @@ class LiveViewer:
         zeros = np.zeros(2)
         self.plot = gui.add_uplot(
             data=(zeros, *tuple(zeros for _ in TIMELINES)),
-            series=({"label": "t (s)"}, *tuple({"label": label, "stroke": colour, "width": 2} for (label, _), colour in zip(TIMELINES, ("red", "blue", "green", "orange"), strict=True))),
-            title="command", aspect=1.6)
+            series=(
+                {"label": "t (s)"},
+                *tuple(
+                    {"label": label, "stroke": colour, "width": 2}
+                    for (label, _), colour in zip(
+                        TIMELINES, ("red", "blue", "green", "orange"), strict=True
+                    )
+                ),
+            ),
+            title="command",
+            aspect=1.6,
+        )
         if self.hz > 0:
             self._thread = threading.Thread(target=self._run, name="viewer", daemon=True)
             self._thread.start()
@@ -147,13 +170,21 @@ class LiveViewer:
             keep = [(a, b) for a, b in _BONES if r.operator.present[a] and r.operator.present[b]]
             centre = pos[JOINT_INDEX["pelvis"]] * [1, 1, 0]
             points = np.array([[pos[a], pos[b]] for a, b in keep]) - centre + OPERATOR_OFFSET
-            scene.add_line_segments("/operator/skeleton", points.astype(np.float32),
-                                    colors=(40, 200, 120), thickness=0.03)
+            scene.add_line_segments(
+                "/operator/skeleton",
+                points.astype(np.float32),
+                colors=(40, 200, 120),
+                thickness=0.03,
+            )
             for side, kp in r.hands.items():
                 wrist = pos[JOINT_INDEX[f"{side}_wrist"]] - centre + OPERATOR_OFFSET
                 pts = np.asarray(kp.points, dtype=float)
-                scene.add_point_cloud(f"/operator/{side}_hand", (pts - pts[0] + wrist)
-                                      .astype(np.float32), colors=(230, 120, 30), point_size=0.015)
+                scene.add_point_cloud(
+                    f"/operator/{side}_hand",
+                    (pts - pts[0] + wrist).astype(np.float32),
+                    colors=(230, 120, 30),
+                    point_size=0.015,
+                )
         if self.camera is not None and (rgb := self.camera()) is not None:
             self.image.image = np.asarray(rgb, dtype=np.uint8)
         if r is not None:

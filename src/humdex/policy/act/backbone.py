@@ -48,17 +48,20 @@ class BasicBlock(nn.Module):
 
     def __init__(self, in_ch: int, out_ch: int, stride: int = 1, dilation: int = 1):
         super().__init__()
-        self.conv1 = nn.Conv2d(in_ch, out_ch, 3, stride, padding=dilation, dilation=dilation,
-                               bias=False)
+        self.conv1 = nn.Conv2d(
+            in_ch, out_ch, 3, stride, padding=dilation, dilation=dilation, bias=False
+        )
         self.bn1 = FrozenBatchNorm2d(out_ch)
         self.relu = nn.ReLU(inplace=True)
-        self.conv2 = nn.Conv2d(out_ch, out_ch, 3, 1, padding=dilation, dilation=dilation,
-                               bias=False)
+        self.conv2 = nn.Conv2d(
+            out_ch, out_ch, 3, 1, padding=dilation, dilation=dilation, bias=False
+        )
         self.bn2 = FrozenBatchNorm2d(out_ch)
         self.downsample: nn.Module | None = None
         if stride != 1 or in_ch != out_ch:
-            self.downsample = nn.Sequential(nn.Conv2d(in_ch, out_ch, 1, stride, bias=False),
-                                            FrozenBatchNorm2d(out_ch))
+            self.downsample = nn.Sequential(
+                nn.Conv2d(in_ch, out_ch, 1, stride, bias=False), FrozenBatchNorm2d(out_ch)
+            )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         identity = x if self.downsample is None else self.downsample(x)
@@ -87,8 +90,9 @@ class ResNet18Backbone(nn.Module):
 
     @staticmethod
     def _stage(in_ch: int, out_ch: int, stride: int, dilation: int = 1) -> nn.Sequential:
-        return nn.Sequential(BasicBlock(in_ch, out_ch, stride, dilation),
-                             BasicBlock(out_ch, out_ch, 1, dilation))
+        return nn.Sequential(
+            BasicBlock(in_ch, out_ch, stride, dilation), BasicBlock(out_ch, out_ch, 1, dilation)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
@@ -138,8 +142,9 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     return state
 
 
-def load_torchvision_weights(backbone: ResNet18Backbone, path: str | Path,
-                             strict: bool = True) -> WeightLoadReport:
+def load_torchvision_weights(
+    backbone: ResNet18Backbone, path: str | Path, strict: bool = True
+) -> WeightLoadReport:
     """Load torchvision `resnet18` weights into `backbone`, reporting missing/unexpected keys.
 
     With `strict`, any missing or unexpected key (beyond the classifier head) or a shape mismatch
@@ -147,7 +152,9 @@ def load_torchvision_weights(backbone: ResNet18Backbone, path: str | Path,
     """
     state = read_state_dict(path)
     prefixes = ("module.", "backbone.", "model.")
-    state = {next((k[len(p):] for p in prefixes if k.startswith(p)), k): v for k, v in state.items()}
+    state = {
+        next((k[len(p) :] for p in prefixes if k.startswith(p)), k): v for k, v in state.items()
+    }
     own = backbone.state_dict()
     report = WeightLoadReport(path=str(path), loaded=0)
     usable: dict[str, torch.Tensor] = {}
@@ -157,8 +164,10 @@ def load_torchvision_weights(backbone: ResNet18Backbone, path: str | Path,
         elif key not in own:
             report.unexpected.append(key)
         elif tuple(own[key].shape) != tuple(value.shape):
-            raise AssetError(f"{path}: {key} has shape {tuple(value.shape)}, the backbone "
-                             f"expects {tuple(own[key].shape)} (is this a resnet18?)")
+            raise AssetError(
+                f"{path}: {key} has shape {tuple(value.shape)}, the backbone "
+                f"expects {tuple(own[key].shape)} (is this a resnet18?)"
+            )
         else:
             usable[key] = value
     report.missing = sorted(set(own) - set(usable))

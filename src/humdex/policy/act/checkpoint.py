@@ -49,8 +49,13 @@ def _unwrap(policy: torch.nn.Module) -> ACTPolicy:
     return policy.module if hasattr(policy, "module") else policy  # DistributedDataParallel
 
 
-def save_checkpoint(path: str | Path, policy: torch.nn.Module, meta: dict | None = None,
-                    deploy_embodiment: str = "robot", training_state: dict | None = None) -> Path:
+def save_checkpoint(
+    path: str | Path,
+    policy: torch.nn.Module,
+    meta: dict | None = None,
+    deploy_embodiment: str = "robot",
+    training_state: dict | None = None,
+) -> Path:
     """Write the folder atomically (a temporary sibling renamed into place): a crash mid-save
     never leaves a half-written `best` that a later resume or deployment would trip over."""
     policy = _unwrap(policy)
@@ -60,11 +65,18 @@ def save_checkpoint(path: str | Path, policy: torch.nn.Module, meta: dict | None
     tmp.mkdir(parents=True)
     weights = {k: v.detach().cpu().contiguous() for k, v in policy.model.state_dict().items()}
     save_file(weights, str(tmp / WEIGHTS))
-    (tmp / CONFIG).write_text(json.dumps({"act": policy.config.model_dump(mode="json"),
-                                          "meta": meta or {}}, indent=2))
-    (tmp / STATS).write_text(json.dumps({"deploy_embodiment": deploy_embodiment,
-                                         "embodiments": stats_to_json(policy.normalizer.stats)},
-                                        indent=2))
+    (tmp / CONFIG).write_text(
+        json.dumps({"act": policy.config.model_dump(mode="json"), "meta": meta or {}}, indent=2)
+    )
+    (tmp / STATS).write_text(
+        json.dumps(
+            {
+                "deploy_embodiment": deploy_embodiment,
+                "embodiments": stats_to_json(policy.normalizer.stats),
+            },
+            indent=2,
+        )
+    )
     if training_state is not None:
         torch.save(training_state, tmp / TRAINING_STATE)
     old = path.with_name(path.name + ".old")
@@ -76,7 +88,9 @@ def save_checkpoint(path: str | Path, policy: torch.nn.Module, meta: dict | None
     return path
 
 
-def read_checkpoint_files(path: str | Path) -> tuple[ACTConfig, dict, dict[str, EmbodimentStats], str]:
+def read_checkpoint_files(
+    path: str | Path,
+) -> tuple[ACTConfig, dict, dict[str, EmbodimentStats], str]:
     """(config, meta, stats, deploy_embodiment) of a checkpoint folder, with clear errors."""
     path = Path(path)
     for name in (WEIGHTS, CONFIG, STATS):
@@ -98,16 +112,21 @@ def load_weights_into(policy: torch.nn.Module, path: str | Path) -> None:
     try:
         weights = load_file(str(Path(path) / WEIGHTS))
     except Exception as exc:  # noqa: BLE001 - safetensors' own error type on a garbage or truncated file
-        raise AssetError(f"{Path(path) / WEIGHTS}: not a readable safetensors file "
-                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise AssetError(
+            f"{Path(path) / WEIGHTS}: not a readable safetensors file "
+            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     try:
         missing, unexpected = policy.model.load_state_dict(weights, strict=False)
     except RuntimeError as exc:  # a tensor of the wrong shape
-        raise AssetError(f"{path}: weights do not fit this ACT config "
-                         f"({str(exc).splitlines()[-1].strip()})") from None
+        raise AssetError(
+            f"{path}: weights do not fit this ACT config ({str(exc).splitlines()[-1].strip()})"
+        ) from None
     if missing or unexpected:
-        raise AssetError(f"{path}: weights do not fit this ACT config (missing {list(missing)[:3]},"
-                         f" unexpected {list(unexpected)[:3]})")
+        raise AssetError(
+            f"{path}: weights do not fit this ACT config (missing {list(missing)[:3]},"
+            f" unexpected {list(unexpected)[:3]})"
+        )
 
 
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
@@ -116,7 +135,9 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Che
     policy = ACTPolicy(config, Normalizer(stats))
     load_weights_into(policy, path)
     policy.to(device).eval()
-    return Checkpoint(policy=policy, meta=meta, deploy_embodiment=deploy_embodiment, path=Path(path))
+    return Checkpoint(
+        policy=policy, meta=meta, deploy_embodiment=deploy_embodiment, path=Path(path)
+    )
 
 
 def load_training_state(path: str | Path) -> dict | None:

@@ -52,9 +52,20 @@ class ACTConfig(StrictModel):
     def _check(self) -> ACTConfig:
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
-        for name in ("state_dim", "action_dim", "chunk_size", "image_height", "image_width",
-                     "d_model", "n_heads", "dim_feedforward", "n_encoder_layers",
-                     "n_decoder_layers", "latent_dim", "n_vae_encoder_layers"):
+        for name in (
+            "state_dim",
+            "action_dim",
+            "chunk_size",
+            "image_height",
+            "image_width",
+            "d_model",
+            "n_heads",
+            "dim_feedforward",
+            "n_encoder_layers",
+            "n_decoder_layers",
+            "latent_dim",
+            "n_vae_encoder_layers",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
         return self
@@ -62,15 +73,39 @@ class ACTConfig(StrictModel):
 
 #: Presets: tiny for tests, small for a CPU, paper as the HumDex paper's method.
 PRESETS: dict[str, dict] = {
-    "tiny": dict(d_model=64, n_heads=4, dim_feedforward=256, n_encoder_layers=1,
-                 n_decoder_layers=1, n_vae_encoder_layers=1, image_height=96, image_width=128,
-                 chunk_size=10),
-    "small": dict(d_model=256, n_heads=8, dim_feedforward=1024, n_encoder_layers=2,
-                  n_decoder_layers=2, n_vae_encoder_layers=2, image_height=120, image_width=160,
-                  chunk_size=50),
-    "paper": dict(d_model=512, n_heads=8, dim_feedforward=3200, n_encoder_layers=4,
-                  n_decoder_layers=1, n_vae_encoder_layers=4, image_height=480, image_width=640,
-                  chunk_size=200),
+    "tiny": dict(
+        d_model=64,
+        n_heads=4,
+        dim_feedforward=256,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        image_height=96,
+        image_width=128,
+        chunk_size=10,
+    ),
+    "small": dict(
+        d_model=256,
+        n_heads=8,
+        dim_feedforward=1024,
+        n_encoder_layers=2,
+        n_decoder_layers=2,
+        n_vae_encoder_layers=2,
+        image_height=120,
+        image_width=160,
+        chunk_size=50,
+    ),
+    "paper": dict(
+        d_model=512,
+        n_heads=8,
+        dim_feedforward=3200,
+        n_encoder_layers=4,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=4,
+        image_height=480,
+        image_width=640,
+        chunk_size=200,
+    ),
 }
 
 

@@ -59,14 +59,20 @@ def _resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     if frames.shape[1:3] == tuple(size):
         return frames
     x = torch.from_numpy(frames).permute(0, 3, 1, 2).float()
-    x = torch.nn.functional.interpolate(x, size=size, mode="bilinear", antialias=True,
-                                        align_corners=False)
+    x = torch.nn.functional.interpolate(
+        x, size=size, mode="bilinear", antialias=True, align_corners=False
+    )
     return x.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).numpy()
 
 
-def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = (96, 128),
-                         embodiment: str | None = None, camera_key: str = DEFAULT_CAMERA_KEY,
-                         cache_dir: str | Path | None = None, block: int = 256) -> LoadedDataset:
+def load_lerobot_dataset(
+    root: str | Path,
+    image_size: tuple[int, int] | None = (96, 128),
+    embodiment: str | None = None,
+    camera_key: str = DEFAULT_CAMERA_KEY,
+    cache_dir: str | Path | None = None,
+    block: int = 256,
+) -> LoadedDataset:
     """Read a LeRobot v3.0 dataset (the project's export) into Episodes, through the project's
     reader (`humdex.record.lerobot.LeRobotDataset`).
 
@@ -82,8 +88,10 @@ def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = 
         if key not in features:
             raise DatasetError(f"{root}: feature {key!r} missing from meta/info.json")
     if image_size is not None and camera_key not in dataset.video_keys:
-        raise DatasetError(f"{root}: camera {camera_key!r} not in the dataset "
-                           f"(videos: {', '.join(dataset.video_keys) or 'none'})")
+        raise DatasetError(
+            f"{root}: camera {camera_key!r} not in the dataset "
+            f"(videos: {', '.join(dataset.video_keys) or 'none'})"
+        )
     emb = embodiment or dataset_embodiment(root)
     store: np.ndarray | None = None
     if image_size is not None:
@@ -91,27 +99,41 @@ def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = 
         if cache_dir is not None:
             Path(cache_dir).mkdir(parents=True, exist_ok=True)
             name = f"{Path(root).name}_{camera_key}_{image_size[0]}x{image_size[1]}.npy"
-            store = np.lib.format.open_memmap(Path(cache_dir) / name, mode="w+", dtype=np.uint8,
-                                              shape=shape)
+            store = np.lib.format.open_memmap(
+                Path(cache_dir) / name, mode="w+", dtype=np.uint8, shape=shape
+            )
         else:
             store = np.empty(shape, dtype=np.uint8)
     episodes, offset = [], 0
-    bar = tqdm(total=dataset.num_frames if store is not None else 0, unit="frame",
-               desc=f"decode {Path(root).name}", leave=False, disable=store is None)
+    bar = tqdm(
+        total=dataset.num_frames if store is not None else 0,
+        unit="frame",
+        desc=f"decode {Path(root).name}",
+        leave=False,
+        disable=store is None,
+    )
     try:
         for i in range(dataset.num_episodes):
             ep = dataset.episode(i)
             frames = None
             if store is not None and image_size is not None:
-                frames = store[offset: offset + len(ep)]
+                frames = store[offset : offset + len(ep)]
                 for start in range(0, len(ep), block):
                     stop = min(start + block, len(ep))
-                    frames[start:stop] = _resize_frames(ep.frames(start, stop, camera_key), image_size)
+                    frames[start:stop] = _resize_frames(
+                        ep.frames(start, stop, camera_key), image_size
+                    )
                     bar.update(stop - start)
-            episodes.append(Episode(states=np.asarray(ep.state, dtype=np.float32),
-                                    actions=np.asarray(ep.action, dtype=np.float32), frames=frames,
-                                    embodiment=embodiment or ep.embodiment or emb, index=ep.index,
-                                    source=str(root)))
+            episodes.append(
+                Episode(
+                    states=np.asarray(ep.state, dtype=np.float32),
+                    actions=np.asarray(ep.action, dtype=np.float32),
+                    frames=frames,
+                    embodiment=embodiment or ep.embodiment or emb,
+                    index=ep.index,
+                    source=str(root),
+                )
+            )
             offset += len(ep)
     finally:
         bar.close()
@@ -119,8 +141,9 @@ def load_lerobot_dataset(root: str | Path, image_size: tuple[int, int] | None = 
     return LoadedDataset(episodes=episodes, embodiment=emb, fps=dataset.fps, path=str(root))
 
 
-def split_by_episode(episodes: list[Episode], val_fraction: float = 0.1,
-                     seed: int = 0) -> tuple[list[Episode], list[Episode]]:
+def split_by_episode(
+    episodes: list[Episode], val_fraction: float = 0.1, seed: int = 0
+) -> tuple[list[Episode], list[Episode]]:
     """Train/validation split by whole episodes (frames of one episode never straddle it), done
     per embodiment so a Mix run validates on both. At least one episode per embodiment is held
     out when it has two or more and `val_fraction` > 0.
@@ -149,9 +172,16 @@ class ChunkDataset(Dataset):
     and a policy may learn to copy it; both are off by default.
     """
 
-    def __init__(self, episodes: list[Episode], chunk_size: int, embodiments: list[str],
-                 use_images: bool = True, state_noise_std: float = 0.0, state_dropout: float = 0.0,
-                 stats: dict[str, EmbodimentStats] | None = None):
+    def __init__(
+        self,
+        episodes: list[Episode],
+        chunk_size: int,
+        embodiments: list[str],
+        use_images: bool = True,
+        state_noise_std: float = 0.0,
+        state_dropout: float = 0.0,
+        stats: dict[str, EmbodimentStats] | None = None,
+    ):
         if not episodes:
             raise DatasetError("no episodes in this split")
         self.episodes = episodes
@@ -164,7 +194,8 @@ class ChunkDataset(Dataset):
         self.state_dropout = state_dropout
         self.stats = stats or {}
         if (state_noise_std > 0 or state_dropout > 0) and not all(
-                ep.embodiment in self.stats for ep in episodes):
+            ep.embodiment in self.stats for ep in episodes
+        ):
             raise DatasetError("state noise/dropout needs the stats of every embodiment")
         if use_images and any(ep.frames is None for ep in episodes):
             raise DatasetError("images requested but an episode has no frames")
@@ -182,9 +213,9 @@ class ChunkDataset(Dataset):
         end = min(t + self.chunk_size, len(ep))
         chunk = np.empty((self.chunk_size, ep.actions.shape[1]), dtype=np.float32)
         chunk[: end - t] = ep.actions[t:end]
-        chunk[end - t:] = ep.actions[-1]
+        chunk[end - t :] = ep.actions[-1]
         is_pad = np.zeros(self.chunk_size, dtype=bool)
-        is_pad[end - t:] = True
+        is_pad[end - t :] = True
         state = ep.states[t].copy()
         if self.state_noise_std > 0 or self.state_dropout > 0:
             state = self._perturb(state, ep.embodiment)

@@ -56,29 +56,31 @@ class DeployConfig(StrictModel):
     """Settings of `humdex deploy`."""
 
     policy: str
-    robot: str = "sim"                     # "sim" or a Redis URL (redis://[:password@]host:port/db)
+    robot: str = "sim"  # "sim" or a Redis URL (redis://[:password@]host:port/db)
     robot_key: str = keys.ROBOT_KEY
     seconds: float = Field(60.0, gt=0, allow_inf_nan=False)
     rate_hz: float = Field(30.0, gt=0, le=1000, allow_inf_nan=False)
     execution: Literal["ensemble", "chunk"] = "ensemble"
     ensemble_k: float = Field(0.01, ge=0, allow_inf_nan=False)  # ACT's ensembling weight exp(-k i)
-    replan_every: int | None = Field(None, ge=1)  # chunk mode: ticks per re-plan (default: chunk size)
-    camera: str = DEFAULT_CAMERA           # ZMQ JPEG stream (TWIST2 format)
-    embodiment: str | None = None          # stats to use; default: the checkpoint's deploy choice
+    replan_every: int | None = Field(
+        None, ge=1
+    )  # chunk mode: ticks per re-plan (default: chunk size)
+    camera: str = DEFAULT_CAMERA  # ZMQ JPEG stream (TWIST2 format)
+    embodiment: str | None = None  # stats to use; default: the checkpoint's deploy choice
     device: str = "cpu"
-    threads: int = Field(1, ge=1)          # torch threads for inference (leave cores to the loop)
+    threads: int = Field(1, ge=1)  # torch threads for inference (leave cores to the loop)
     #: where inference runs: a child process (no GIL shared with the 30 Hz loop) or a thread
     inference: Literal["process", "thread"] = "process"
     #: OS niceness added to the inference thread: on a shared CPU the 30 Hz loop must win the
     #: core when its deadline comes; a forward pass can wait.
     background_nice: int = 10
     state_timeout_s: float = 0.2
-    camera_timeout_s: float = 0.5          # an older camera frame also holds (frozen stream)
+    camera_timeout_s: float = 0.5  # an older camera frame also holds (frozen stream)
     start_timeout_s: float = 20.0
-    input: Literal["none", "keyboard"] = "none"   # "none": run at once
+    input: Literal["none", "keyboard"] = "none"  # "none": run at once
     sim_mode: Literal["auto", "policy", "kinematic"] = "auto"
-    sim_camera: str = "160x120@30"         # head camera of --robot sim when the policy uses images
-    video: str | None = None               # rollout video: the head camera frames, to this .mp4
+    sim_camera: str = "160x120@30"  # head camera of --robot sim when the policy uses images
+    video: str | None = None  # rollout video: the head camera frames, to this .mp4
     #: niceness of the --robot sim child (and its camera renderer): a real robot computes on its
     #: own machine; sharing this CPU, the simulator can yield to the 30 Hz loop
     sim_nice: int = 0
@@ -91,6 +93,7 @@ class DeployConfig(StrictModel):
 
 
 # --------------------------------------------------------------------------- chunk combination
+
 
 class TemporalEnsembler:
     """ACT's temporal ensembling: the action for tick t averages every chunk that covers t,
@@ -137,17 +140,18 @@ class ChunkPlayer:
 
 # --------------------------------------------------------------------------- inference thread
 
+
 @dataclass
 class Observation:
     tick: int
-    state: np.ndarray                      # (state_dim,) float32
-    jpeg: bytes | None = None              # decoded and resized in the inference thread
+    state: np.ndarray  # (state_dim,) float32
+    jpeg: bytes | None = None  # decoded and resized in the inference thread
 
 
 @dataclass
 class Prediction:
     tick: int
-    chunk: np.ndarray                      # (chunk, action_dim)
+    chunk: np.ndarray  # (chunk, action_dim)
     latency_ms: float
 
 
@@ -155,8 +159,9 @@ class AsyncPolicy:
     """Runs the policy in its own thread on the newest observation (a one-slot mailbox: an
     observation that waited while a forward pass ran is replaced, never queued)."""
 
-    def __init__(self, policy, embodiment_index: int, device: str = "cpu", threads: int = 1,
-                 nice: int = 0):
+    def __init__(
+        self, policy, embodiment_index: int, device: str = "cpu", threads: int = 1, nice: int = 0
+    ):
         import torch
 
         self.nice = nice
@@ -194,9 +199,18 @@ class AsyncPolicy:
         rgb = decode_jpeg(jpeg)
         x = self.torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None].to(self.device)
         if tuple(x.shape[-2:]) != (cfg.image_height, cfg.image_width):
-            x = self.torch.nn.functional.interpolate(
-                x.float(), size=(cfg.image_height, cfg.image_width), mode="bilinear",
-                antialias=True, align_corners=False).round().clamp(0, 255).to(self.torch.uint8)
+            x = (
+                self.torch.nn.functional.interpolate(
+                    x.float(),
+                    size=(cfg.image_height, cfg.image_width),
+                    mode="bilinear",
+                    antialias=True,
+                    align_corners=False,
+                )
+                .round()
+                .clamp(0, 255)
+                .to(self.torch.uint8)
+            )
         return x
 
     def predict(self, obs: Observation) -> np.ndarray:
@@ -238,8 +252,9 @@ class AsyncPolicy:
         self._thread.join(5)
 
 
-def _inference_process(conn, policy_dir: str, embodiment: str, device: str, threads: int,
-                       nice: int) -> None:
+def _inference_process(
+    conn, policy_dir: str, embodiment: str, device: str, threads: int, nice: int
+) -> None:
     """Child side of ProcessPolicy: load the checkpoint, answer observations until told to stop."""
     try:
         if nice > 0:
@@ -272,14 +287,25 @@ class ProcessPolicy:
     """The policy in a child process, with AsyncPolicy's interface: the 30 Hz loop shares no GIL
     with a forward pass, and at most one observation is in flight (submitted only when idle)."""
 
-    def __init__(self, policy_dir: str, embodiment: str, device: str = "cpu", threads: int = 1,
-                 nice: int = 0, start_timeout_s: float = 60.0):
+    def __init__(
+        self,
+        policy_dir: str,
+        embodiment: str,
+        device: str = "cpu",
+        threads: int = 1,
+        nice: int = 0,
+        start_timeout_s: float = 60.0,
+    ):
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_inference_process, name="act-inference", daemon=True,
-                                 args=(child, str(policy_dir), embodiment, device, threads, nice))
+        self._proc = ctx.Process(
+            target=_inference_process,
+            name="act-inference",
+            daemon=True,
+            args=(child, str(policy_dir), embodiment, device, threads, nice),
+        )
         self._proc.start()
         child.close()
         self.error: str | None = None
@@ -326,6 +352,7 @@ class ProcessPolicy:
 
 # --------------------------------------------------------------------------- the loop
 
+
 def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
     """The policy's 71-D state from a RobotState (None when a hand state is missing)."""
     parts = [np.asarray(state.body)[BodyState.POLICY]]
@@ -339,8 +366,10 @@ def state_vector(state, sides=keys.SIDES) -> np.ndarray | None:
 def check_policy_shape(act_config) -> None:
     """The robot's policy vectors are 71-D states and 75-D actions; anything else is refused."""
     if (act_config.state_dim, act_config.action_dim) != (PolicyState.DIM, PolicyAction.DIM):
-        raise DeployError(f"this policy maps {act_config.state_dim}-D states to "
-                          f"{act_config.action_dim}-D actions; the robot needs 71 -> 75")
+        raise DeployError(
+            f"this policy maps {act_config.state_dim}-D states to "
+            f"{act_config.action_dim}-D actions; the robot needs 71 -> 75"
+        )
 
 
 def command_guard():
@@ -365,8 +394,10 @@ def safe_command(guard, action: np.ndarray, dt: float):
     """A 75-D action as a Command through `guard` (None: not finite, keep the last)."""
     from humdex.runtime.command import Command
 
-    cmd = Command(action[PolicyAction.BODY].copy(),
-                  {s: action[sl].copy() for s, sl in PolicyAction.HANDS.items()})
+    cmd = Command(
+        action[PolicyAction.BODY].copy(),
+        {s: action[sl].copy() for s, sl in PolicyAction.HANDS.items()},
+    )
     return guard.apply(cmd, dt)
 
 
@@ -382,8 +413,8 @@ class DeployStats:
     predictions: int = 0
     missed_deadlines: int = 0
     latencies_ms: list[float] = field(default_factory=list)
-    publish_times: list[float] = field(default_factory=list)   # bus write acknowledged
-    send_times: list[float] = field(default_factory=list)      # bus write issued
+    publish_times: list[float] = field(default_factory=list)  # bus write acknowledged
+    send_times: list[float] = field(default_factory=list)  # bus write issued
     start_jitter_ms: list[float] = field(default_factory=list)
 
     def report(self, rate_hz: float, guard=None) -> dict:
@@ -398,15 +429,21 @@ class DeployStats:
         send_dev = deviation(self.send_times)[1]
 
         return {
-            "ticks": self.ticks, "published": self.published, "predictions": self.predictions,
-            "inference_ms_p50": pct(self.latencies_ms, 50), "inference_ms_p99": pct(self.latencies_ms, 99),
+            "ticks": self.ticks,
+            "published": self.published,
+            "predictions": self.predictions,
+            "inference_ms_p50": pct(self.latencies_ms, 50),
+            "inference_ms_p99": pct(self.latencies_ms, 99),
             "period_ms_p50": pct(period, 50),
-            "period_jitter_ms_p50": pct(dev, 50), "period_jitter_ms_p99": pct(dev, 99),
+            "period_jitter_ms_p50": pct(dev, 50),
+            "period_jitter_ms_p99": pct(dev, 99),
             "send_period_jitter_ms_p99": pct(send_dev, 99),
             "start_jitter_ms_p99": pct(self.start_jitter_ms, 99),
-            "missed_deadlines": self.missed_deadlines, "held_ticks": self.held_ticks,
+            "missed_deadlines": self.missed_deadlines,
+            "held_ticks": self.held_ticks,
             "stale_state_ticks": self.stale_state_ticks,
-            "stale_camera_ticks": self.stale_camera_ticks, "waiting_ticks": self.waiting_ticks,
+            "stale_camera_ticks": self.stale_camera_ticks,
+            "waiting_ticks": self.waiting_ticks,
             "rejected_nonfinite": self.rejected_nonfinite,
             "clamped_ticks": guard.clamped_ticks if guard is not None else 0,
         }
@@ -427,16 +464,24 @@ class DeployLoop:
             raise DeployError("this policy needs the camera stream (--camera)")
         emb = config.embodiment or checkpoint.deploy_embodiment
         if emb != "robot" and config.embodiment is None:
-            raise DeployError(f"this checkpoint has only {emb!r} normalisation stats (a human-"
-                              "only stage); pass --embodiment to deploy it anyway")
+            raise DeployError(
+                f"this checkpoint has only {emb!r} normalisation stats (a human-"
+                "only stage); pass --embodiment to deploy it anyway"
+            )
         self.embodiment = emb
         policy.normalizer.index(emb)  # a clear error now if the stats are missing
         if config.inference == "process" and checkpoint.path is not None:
-            self.inference = ProcessPolicy(checkpoint.path, emb, config.device, config.threads,
-                                           config.background_nice)
+            self.inference = ProcessPolicy(
+                checkpoint.path, emb, config.device, config.threads, config.background_nice
+            )
         else:
-            self.inference = AsyncPolicy(policy, policy.normalizer.index(emb), config.device,
-                                         config.threads, config.background_nice)
+            self.inference = AsyncPolicy(
+                policy,
+                policy.normalizer.index(emb),
+                config.device,
+                config.threads,
+                config.background_nice,
+            )
         self.guard = command_guard()
         self.combiner = make_combiner(config, self.act.chunk_size)
         self.stats = DeployStats()
@@ -524,8 +569,10 @@ class DeployLoop:
                 return
             time.sleep(0.02)
         what = "robot state" if not self.act.use_images else "robot state and camera frames"
-        raise DeployError(f"no fresh {what} within {self.cfg.start_timeout_s:.0f} s "
-                          f"(is the robot running on {self.cfg.robot}?)")
+        raise DeployError(
+            f"no fresh {what} within {self.cfg.start_timeout_s:.0f} s "
+            f"(is the robot running on {self.cfg.robot}?)"
+        )
 
     def run(self, seconds: float | None = None, stop: threading.Event | None = None) -> dict:
         from humdex.runtime.scheduling import DeadlineScheduler
@@ -593,28 +640,50 @@ class DeployLoop:
 
 # --------------------------------------------------------------------------- the simulated robot
 
+
 class SimRobotProcess:
     """`--robot sim`: a private redis-server on a free loopback port and `humdex sim` as a child
     process on it, so the deployment talks to the simulated robot over exactly the bus a real
     robot uses, and the physics never competes with the 30 Hz loop for this process's GIL."""
 
-    def __init__(self, mode: str = "auto", camera_spec: str | None = None,
-                 camera_endpoint: str = "tcp://127.0.0.1:5555", nice: int = 0,
-                 realtime_priority: int = 0):
+    def __init__(
+        self,
+        mode: str = "auto",
+        camera_spec: str | None = None,
+        camera_endpoint: str = "tcp://127.0.0.1:5555",
+        nice: int = 0,
+        realtime_priority: int = 0,
+    ):
         import shutil
         import subprocess
         import tempfile
 
         exe = shutil.which("redis-server")
         if exe is None:
-            raise DeployError("--robot sim needs redis-server on PATH (e.g. apt install "
-                              "redis-server), or run `humdex sim` yourself and pass --robot redis://...")
+            raise DeployError(
+                "--robot sim needs redis-server on PATH (e.g. apt install "
+                "redis-server), or run `humdex sim` yourself and pass --robot redis://..."
+            )
         port = _free_port()
         self.url = f"redis://127.0.0.1:{port}/0"
         self._dir = tempfile.TemporaryDirectory(prefix="humdex-deploy-")
         self.redis = subprocess.Popen(
-            [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
-             "--dir", self._dir.name], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [
+                exe,
+                "--port",
+                str(port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--dir",
+                self._dir.name,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         # the bus server is on the output path: every command is one round trip to it
         self.redis_realtime = set_fifo(realtime_priority - 1, self.redis.pid)
         cmd = [sys.executable, "-m", "humdex", "sim", "--redis", self.url]
@@ -623,8 +692,12 @@ class SimRobotProcess:
         if mode == "kinematic":
             cmd.append("--no-policy")
         self._log = open(f"{self._dir.name}/sim.log", "w+b")  # noqa: SIM115 - the child's log, closed in close()
-        self.sim = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                    preexec_fn=(lambda: os.nice(nice)) if nice > 0 else None)
+        self.sim = subprocess.Popen(
+            cmd,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=(lambda: os.nice(nice)) if nice > 0 else None,
+        )
 
     def connect(self, robot_key: str, timeout_s: float = 10.0):
         """A RedisBus on the private server, once it answers."""
@@ -643,7 +716,9 @@ class SimRobotProcess:
 
     def check(self) -> None:
         if self.sim.poll() is not None:
-            raise DeployError(f"the simulated robot exited ({self.sim.returncode}): {self.log_tail()}")
+            raise DeployError(
+                f"the simulated robot exited ({self.sim.returncode}): {self.log_tail()}"
+            )
 
     def log_tail(self) -> str:
         self._log.flush()
@@ -652,8 +727,9 @@ class SimRobotProcess:
         return lines[-1] if lines else "no output"
 
     def describe(self) -> str:
-        return ("sim (humdex sim child process on a private redis-server"
-                + (", the server under SCHED_FIFO)" if self.redis_realtime else ")"))
+        return "sim (humdex sim child process on a private redis-server" + (
+            ", the server under SCHED_FIFO)" if self.redis_realtime else ")"
+        )
 
     def close(self) -> None:
         for proc in (self.sim, self.redis):
@@ -688,8 +764,13 @@ def deploy(config: DeployConfig) -> dict:
         if config.camera == DEFAULT_CAMERA:  # a private stream: never collide with a real one
             config = config.model_copy(update={"camera": f"tcp://127.0.0.1:{_free_port()}"})
         filmed = uses_images or config.video is not None
-        sim = SimRobotProcess(config.sim_mode, config.sim_camera if filmed else None,
-                              config.camera, config.sim_nice, config.realtime_priority)
+        sim = SimRobotProcess(
+            config.sim_mode,
+            config.sim_camera if filmed else None,
+            config.camera,
+            config.sim_nice,
+            config.realtime_priority,
+        )
         bus = sim.connect(config.robot_key)
     elif config.robot.startswith(("redis://", "rediss://")):
         from humdex.bus.redis_bus import RedisBus
@@ -703,8 +784,11 @@ def deploy(config: DeployConfig) -> dict:
     from humdex.robots.outcome import BusOutcome
 
     # fell / tracking from the robot's own reports, on a second connection in its own thread
-    outcome = BusOutcome(sim.connect(config.robot_key) if sim is not None else
-                         type(bus).from_url(config.robot, robot=config.robot_key))
+    outcome = BusOutcome(
+        sim.connect(config.robot_key)
+        if sim is not None
+        else type(bus).from_url(config.robot, robot=config.robot_key)
+    )
     loop = video = None
     try:
         loop = DeployLoop(checkpoint, bus, camera, config, user_input)
@@ -731,7 +815,12 @@ def deploy(config: DeployConfig) -> dict:
     report.update(outcome.summary())
     if video is not None:
         report["video"] = video
-    report.update({"robot": sim.describe() if sim is not None else config.robot,
-                   "execution": config.execution, "embodiment": loop.embodiment,
-                   "policy": config.policy})
+    report.update(
+        {
+            "robot": sim.describe() if sim is not None else config.robot,
+            "execution": config.execution,
+            "embodiment": loop.embodiment,
+            "policy": config.policy,
+        }
+    )
     return report

@@ -71,19 +71,25 @@ class EncoderLayer(nn.Module):
 
     def __init__(self, cfg: ACTConfig):
         super().__init__()
-        self.attn = nn.MultiheadAttention(cfg.d_model, cfg.n_heads, dropout=cfg.dropout,
-                                          batch_first=True)
+        self.attn = nn.MultiheadAttention(
+            cfg.d_model, cfg.n_heads, dropout=cfg.dropout, batch_first=True
+        )
         self.ff = _FeedForward(cfg)
         self.norm1, self.norm2 = nn.LayerNorm(cfg.d_model), nn.LayerNorm(cfg.d_model)
         self.drop1, self.drop2 = nn.Dropout(cfg.dropout), nn.Dropout(cfg.dropout)
         self.pre_norm = cfg.pre_norm
 
-    def forward(self, x: torch.Tensor, pos: torch.Tensor | None = None,
-                key_padding_mask: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        x: torch.Tensor,
+        pos: torch.Tensor | None = None,
+        key_padding_mask: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         h = self.norm1(x) if self.pre_norm else x
         qk = h if pos is None else h + pos
-        x = x + self.drop1(self.attn(qk, qk, h, key_padding_mask=key_padding_mask,
-                                     need_weights=False)[0])
+        x = x + self.drop1(
+            self.attn(qk, qk, h, key_padding_mask=key_padding_mask, need_weights=False)[0]
+        )
         if not self.pre_norm:
             x = self.norm1(x)
         h = self.norm2(x) if self.pre_norm else x
@@ -108,10 +114,12 @@ class DecoderLayer(nn.Module):
 
     def __init__(self, cfg: ACTConfig):
         super().__init__()
-        self.self_attn = nn.MultiheadAttention(cfg.d_model, cfg.n_heads, dropout=cfg.dropout,
-                                               batch_first=True)
-        self.cross_attn = nn.MultiheadAttention(cfg.d_model, cfg.n_heads, dropout=cfg.dropout,
-                                                batch_first=True)
+        self.self_attn = nn.MultiheadAttention(
+            cfg.d_model, cfg.n_heads, dropout=cfg.dropout, batch_first=True
+        )
+        self.cross_attn = nn.MultiheadAttention(
+            cfg.d_model, cfg.n_heads, dropout=cfg.dropout, batch_first=True
+        )
         self.ff = _FeedForward(cfg)
         self.norms = nn.ModuleList(nn.LayerNorm(cfg.d_model) for _ in range(3))
         self.drops = nn.ModuleList(nn.Dropout(cfg.dropout) for _ in range(3))
@@ -128,8 +136,9 @@ class DecoderLayer(nn.Module):
             return self.self_attn(q, q, h, need_weights=False)[0]
 
         def cross_attention(h):
-            return self.cross_attn(h + query_pos, memory + memory_pos, memory,
-                                   need_weights=False)[0]
+            return self.cross_attn(h + query_pos, memory + memory_pos, memory, need_weights=False)[
+                0
+            ]
 
         x = self._block(0, x, self_attention)
         x = self._block(1, x, cross_attention)
@@ -163,8 +172,9 @@ class ACTModel(nn.Module):
             self.vae_state_proj = nn.Linear(cfg.state_dim, d)
             self.vae_action_proj = nn.Linear(cfg.action_dim, d)
             self.vae_latent_proj = nn.Linear(d, 2 * cfg.latent_dim)
-            self.register_buffer("vae_pos", sinusoidal_table(cfg.chunk_size + 2, d)[None],
-                                 persistent=False)
+            self.register_buffer(
+                "vae_pos", sinusoidal_table(cfg.chunk_size + 2, d)[None], persistent=False
+            )
         if cfg.use_images:
             self.backbone = ResNet18Backbone(cfg.replace_final_stride_with_dilation)
             self.image_proj = nn.Conv2d(RESNET18_CHANNELS, d, kernel_size=1)
@@ -183,21 +193,33 @@ class ACTModel(nn.Module):
                 if p.dim() > 1:
                     nn.init.xavier_uniform_(p)
 
-    def encode_latent(self, state: torch.Tensor, action: torch.Tensor,
-                      action_is_pad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode_latent(
+        self, state: torch.Tensor, action: torch.Tensor, action_is_pad: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(mu, log_sigma_x2) of q(z | state, chunk); padded actions are masked out of attention."""
         b = state.shape[0]
-        tokens = torch.cat([self.vae_cls.weight.expand(b, 1, -1),
-                            self.vae_state_proj(state)[:, None],
-                            self.vae_action_proj(action)], dim=1)
-        mask = torch.cat([torch.zeros(b, 2, dtype=torch.bool, device=state.device),
-                          action_is_pad], dim=1)
+        tokens = torch.cat(
+            [
+                self.vae_cls.weight.expand(b, 1, -1),
+                self.vae_state_proj(state)[:, None],
+                self.vae_action_proj(action),
+            ],
+            dim=1,
+        )
+        mask = torch.cat(
+            [torch.zeros(b, 2, dtype=torch.bool, device=state.device), action_is_pad], dim=1
+        )
         out = self.vae_encoder(tokens, self.vae_pos[:, : tokens.shape[1]], mask)
         latent = self.vae_latent_proj(out[:, 0])
-        return latent[:, : self.config.latent_dim], latent[:, self.config.latent_dim:]
+        return latent[:, : self.config.latent_dim], latent[:, self.config.latent_dim :]
 
-    def forward(self, state: torch.Tensor, image: torch.Tensor | None = None,
-                action: torch.Tensor | None = None, action_is_pad: torch.Tensor | None = None):
+    def forward(
+        self,
+        state: torch.Tensor,
+        image: torch.Tensor | None = None,
+        action: torch.Tensor | None = None,
+        action_is_pad: torch.Tensor | None = None,
+    ):
         """Chunk (B, chunk, action_dim) and (mu, log_sigma_x2), the latter None without a CVAE
         pass (inference, or no action given)."""
         cfg = self.config
@@ -239,10 +261,12 @@ class ACTPolicy(nn.Module):
         self.config = cfg
         self.model = ACTModel(cfg)
         self.normalizer = normalizer
-        self.register_buffer("image_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1),
-                             persistent=False)
-        self.register_buffer("image_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1),
-                             persistent=False)
+        self.register_buffer(
+            "image_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
+        )
+        self.register_buffer(
+            "image_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False
+        )
 
     def preprocess_image(self, image: torch.Tensor) -> torch.Tensor:
         """uint8 (B, 3, H, W) -> float, resized to the configured size, ImageNet-normalised."""
@@ -278,14 +302,17 @@ class ACTPolicy(nn.Module):
     def inference_l1(self, batch: dict) -> torch.Tensor:
         """Masked L1 (normalised units) of the z = 0 prediction: the error deployment will see."""
         emb = batch["embodiment"]
-        pred, _ = self.model(self.normalizer.normalize_state(batch["state"], emb), self._image(batch))
+        pred, _ = self.model(
+            self.normalizer.normalize_state(batch["state"], emb), self._image(batch)
+        )
         target = self.normalizer.normalize_action(batch["action"], emb)
         valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
         return ((pred - target).abs() * valid).sum() / (valid.sum() * pred.shape[-1]).clamp(min=1)
 
     @torch.no_grad()
-    def predict_chunk(self, state: torch.Tensor, image: torch.Tensor | None,
-                      embodiment: torch.Tensor) -> torch.Tensor:
+    def predict_chunk(
+        self, state: torch.Tensor, image: torch.Tensor | None, embodiment: torch.Tensor
+    ) -> torch.Tensor:
         """Un-normalised action chunk (B, chunk, A) with z = 0."""
         norm_state = self.normalizer.normalize_state(state, embodiment)
         img = None

@@ -42,8 +42,9 @@ class EmbodimentStats:
                 raise HumdexError(f"normalisation stats: {name} must be positive")
 
 
-def compute_stats(states: np.ndarray, actions: np.ndarray, std_floor: float = DEFAULT_STD_FLOOR,
-                  source: str = "") -> EmbodimentStats:
+def compute_stats(
+    states: np.ndarray, actions: np.ndarray, std_floor: float = DEFAULT_STD_FLOOR, source: str = ""
+) -> EmbodimentStats:
     """Stats over all frames given (N, state_dim) and (N, action_dim); std floored."""
     states = np.asarray(states, dtype=np.float64)
     actions = np.asarray(actions, dtype=np.float64)
@@ -92,8 +93,10 @@ class Normalizer(nn.Module):
     def index(self, embodiment: str) -> int:
         """Row of `embodiment`; a clear error if the policy has no stats for it."""
         if embodiment not in self.embodiments:
-            raise HumdexError(f"this policy has no normalisation stats for embodiment "
-                              f"{embodiment!r} (it has: {', '.join(self.embodiments)})")
+            raise HumdexError(
+                f"this policy has no normalisation stats for embodiment "
+                f"{embodiment!r} (it has: {', '.join(self.embodiments)})"
+            )
         return self.embodiments.index(embodiment)
 
     def normalize_state(self, state: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:

@@ -71,5 +71,9 @@ class RolloutVideo:
         """Finish the file; what was written."""
         self._queue.put(None)
         self._thread.join()
-        return {"path": str(self.path), "frames": self.frames, "dropped": self.dropped,
-                "error": self.error}
+        return {
+            "path": str(self.path),
+            "frames": self.frames,
+            "dropped": self.dropped,
+            "error": self.error,
+        }

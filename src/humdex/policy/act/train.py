@@ -58,9 +58,9 @@ _NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 class TrainConfig(StrictModel):
     """Everything `humdex train act` can set (YAML via --config, or flags)."""
 
-    dataset: str | None = None            # robot data (single stage, or stage 2)
-    pretrain: str | None = None           # human data for stage 1
-    mix: list[str] | None = None          # Mix baseline: train on all at once
+    dataset: str | None = None  # robot data (single stage, or stage 2)
+    pretrain: str | None = None  # human data for stage 1
+    mix: list[str] | None = None  # Mix baseline: train on all at once
     out: str = "runs/act"
     preset: Literal["tiny", "small", "paper"] = "paper"
     model: dict = Field(default_factory=dict)  # any ACTConfig field, over the preset
@@ -78,24 +78,26 @@ class TrainConfig(StrictModel):
     #: with an L1 loss the gradient's size does not shrink near the optimum, so at a constant lr
     #: Adam keeps jumping around it and the training L1 stalls; the decay lets it settle.
     lr_schedule: Literal["constant", "cosine"] = "constant"
-    warmup_steps: NonNegativeInt = 0      # linear warm-up from 0 (both schedules)
+    warmup_steps: NonNegativeInt = 0  # linear warm-up from 0 (both schedules)
     grad_clip: _Positive = 10.0
-    amp: bool = True                      # mixed precision, on GPU only
+    amp: bool = True  # mixed precision, on GPU only
     seed: int = 0
     val_fraction: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.1
     #: steps between validations (and `last` checkpoints); None: `auto_val_every`, at least
     #: VALIDATIONS_PER_STAGE per stage, so `best` is a real choice even in a short run
     val_every: PositiveInt | None = None
-    val_batches: PositiveInt = 20         # cap on validation batches
+    val_batches: PositiveInt = 20  # cap on validation batches
     num_workers: NonNegativeInt = 0
     device: str = "auto"
     std_floor: _Positive = DEFAULT_STD_FLOOR
-    state_noise_std: _NonNegative = 0.0   # human stage only: copycat countermeasures, off as in the HumDex paper
+    state_noise_std: _NonNegative = (
+        0.0  # human stage only: copycat countermeasures, off as in the HumDex paper
+    )
     state_dropout: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
-    backbone_weights: str | None = None   # torchvision-format ImageNet resnet18 file
-    frame_cache: bool = False             # decode video into a memory-mapped file under OUT/cache
+    backbone_weights: str | None = None  # torchvision-format ImageNet resnet18 file
+    frame_cache: bool = False  # decode video into a memory-mapped file under OUT/cache
     resume: bool = False
-    init_from: str | None = None          # start from a checkpoint's weights (any single stage)
+    init_from: str | None = None  # start from a checkpoint's weights (any single stage)
 
 
 VALIDATIONS_PER_STAGE = 10
@@ -107,9 +109,11 @@ def auto_val_every(total_steps: int) -> int:
     return max(1, min(MAX_VAL_EVERY, total_steps // VALIDATIONS_PER_STAGE))
 
 
-RANDOM_BACKBONE = ("backbone: random weights (no pretrained weights are downloaded); pass "
-                   "--backbone-weights FILE, torchvision's resnet18 ImageNet state dict "
-                   "(.safetensors or .pth), to start from ImageNet features")
+RANDOM_BACKBONE = (
+    "backbone: random weights (no pretrained weights are downloaded); pass "
+    "--backbone-weights FILE, torchvision's resnet18 ImageNet state dict "
+    "(.safetensors or .pth), to start from ImageNet features"
+)
 
 
 @dataclass
@@ -123,7 +127,7 @@ class Stage:
     epochs: float | None
     init_from: Path | None = None
     human_noise: bool = False
-    lr: float | None = None               # overrides of the run's learning rates
+    lr: float | None = None  # overrides of the run's learning rates
     lr_backbone: float | None = None
 
 
@@ -135,6 +139,7 @@ class TrainResult:
 
 
 # --------------------------------------------------------------------------- distributed helpers
+
 
 @dataclass
 class Runtime:
@@ -185,11 +190,15 @@ def _barrier(rt: Runtime) -> None:
 
 # --------------------------------------------------------------------------- data
 
-def _load(path: str, role_default: str, cfg: ACTConfig, out: Path, frame_cache: bool) -> list[Episode]:
+
+def _load(
+    path: str, role_default: str, cfg: ACTConfig, out: Path, frame_cache: bool
+) -> list[Episode]:
     size = (cfg.image_height, cfg.image_width) if cfg.use_images else None
     emb = dataset_embodiment(path, role_default)
-    return load_lerobot_dataset(path, size, embodiment=emb,
-                                cache_dir=out / "cache" if frame_cache else None).episodes
+    return load_lerobot_dataset(
+        path, size, embodiment=emb, cache_dir=out / "cache" if frame_cache else None
+    ).episodes
 
 
 def _stats_per_embodiment(episodes: list[Episode], floor: float) -> dict[str, EmbodimentStats]:
@@ -197,9 +206,12 @@ def _stats_per_embodiment(episodes: list[Episode], floor: float) -> dict[str, Em
     for emb in sorted({ep.embodiment for ep in episodes}, key=lambda e: (e != "human", e)):
         own = [ep for ep in episodes if ep.embodiment == emb]
         sources = sorted({ep.source or "in-memory" for ep in own})
-        stats[emb] = compute_stats(np.concatenate([ep.states for ep in own]),
-                                   np.concatenate([ep.actions for ep in own]), floor,
-                                   source=", ".join(sources))
+        stats[emb] = compute_stats(
+            np.concatenate([ep.states for ep in own]),
+            np.concatenate([ep.actions for ep in own]),
+            floor,
+            source=", ".join(sources),
+        )
     return stats
 
 
@@ -209,7 +221,8 @@ def _check_dims(episodes: list[Episode], cfg: ACTConfig) -> None:
             raise DatasetError(
                 f"{ep.source or 'episode'} {ep.index}: state/action sizes "
                 f"{ep.states.shape[1]}/{ep.actions.shape[1]} differ from the policy's "
-                f"{cfg.state_dim}/{cfg.action_dim}")
+                f"{cfg.state_dim}/{cfg.action_dim}"
+            )
 
 
 def _loader(dataset: ChunkDataset, cfg: TrainConfig, rt: Runtime, seed: int, shuffle: bool):
@@ -220,9 +233,17 @@ def _loader(dataset: ChunkDataset, cfg: TrainConfig, rt: Runtime, seed: int, shu
         sampler = RandomSampler(dataset, generator=g)
     else:
         sampler = None
-    return DataLoader(dataset, batch_size=cfg.batch_size, sampler=sampler, shuffle=False,
-                      num_workers=cfg.num_workers, drop_last=False, generator=g,
-                      pin_memory=rt.device.type == "cuda", persistent_workers=cfg.num_workers > 0)
+    return DataLoader(
+        dataset,
+        batch_size=cfg.batch_size,
+        sampler=sampler,
+        shuffle=False,
+        num_workers=cfg.num_workers,
+        drop_last=False,
+        generator=g,
+        pin_memory=rt.device.type == "cuda",
+        persistent_workers=cfg.num_workers > 0,
+    )
 
 
 def _batches(loader: DataLoader):
@@ -240,6 +261,7 @@ def _to(batch: dict, device: torch.device) -> dict:
 
 
 # --------------------------------------------------------------------------- one stage
+
 
 def _optimizer(policy: ACTPolicy, cfg: TrainConfig, stage: Stage) -> torch.optim.Optimizer:
     """AdamW with the backbone in its own group (ACT: 1e-5 against 2e-5 for the rest)."""
@@ -302,8 +324,9 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
-              meta: dict, metrics: dict) -> dict:
+def run_stage(
+    stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime, meta: dict, metrics: dict
+) -> dict:
     """Train one stage; returns its metrics entry. Writes best/ and last/ under stage.out."""
     from tqdm import tqdm
 
@@ -313,9 +336,15 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
     stats = _stats_per_embodiment(train_eps, cfg.std_floor)
     embodiments = list(stats)
     noise = stage.human_noise and (cfg.state_noise_std > 0 or cfg.state_dropout > 0)
-    train_ds = ChunkDataset(train_eps, act.chunk_size, embodiments, act.use_images,
-                            cfg.state_noise_std if noise else 0.0,
-                            cfg.state_dropout if noise else 0.0, stats)
+    train_ds = ChunkDataset(
+        train_eps,
+        act.chunk_size,
+        embodiments,
+        act.use_images,
+        cfg.state_noise_std if noise else 0.0,
+        cfg.state_dropout if noise else 0.0,
+        stats,
+    )
     val_ds = ChunkDataset(val_eps, act.chunk_size, embodiments, act.use_images) if val_eps else None
 
     policy = ACTPolicy(act, Normalizer(stats))
@@ -339,12 +368,20 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
     base_lrs = [g["lr"] for g in optimizer.param_groups]  # before a resume overwrites them
     total_steps = _stage_steps(stage, len(train_ds), cfg, rt)
     val_every = cfg.val_every or auto_val_every(total_steps)
-    entry = {"name": stage.name, "steps": total_steps, "val_every": val_every,
-             "train_loss": [], "train_l1": [],
-             "val": [], "best_val": None, "best_step": None, "init_from": init_note,
-             "stats": {e: {"source": s.source, "frames": s.frames} for e, s in stats.items()},
-             "train_episodes": [ep.index for ep in train_eps],
-             "val_episodes": [ep.index for ep in val_eps]}
+    entry = {
+        "name": stage.name,
+        "steps": total_steps,
+        "val_every": val_every,
+        "train_loss": [],
+        "train_l1": [],
+        "val": [],
+        "best_val": None,
+        "best_step": None,
+        "init_from": init_note,
+        "stats": {e: {"source": s.source, "frames": s.frames} for e, s in stats.items()},
+        "train_episodes": [ep.index for ep in train_eps],
+        "val_episodes": [ep.index for ep in val_eps],
+    }
     start = 0
     state = load_training_state(stage.out / "last") if cfg.resume else None
     if state is not None and state.get("stage") == stage.name:
@@ -355,12 +392,15 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         entry = json.loads(bytes(state["metrics"].tolist()).decode())
         entry["steps"] = total_steps
         if rt.main:
-            print(f"{stage.name}: resuming at step {start}/{total_steps}"
-                  + (" (already finished)" if start >= total_steps else ""))
+            print(
+                f"{stage.name}: resuming at step {start}/{total_steps}"
+                + (" (already finished)" if start >= total_steps else "")
+            )
     model: torch.nn.Module = policy
     if rt.world > 1:
         model = torch.nn.parallel.DistributedDataParallel(
-            policy, device_ids=[rt.device.index] if rt.device.type == "cuda" else None)
+            policy, device_ids=[rt.device.index] if rt.device.type == "cuda" else None
+        )
     use_amp = cfg.amp and rt.device.type == "cuda"
     amp_dtype = torch.bfloat16 if use_amp and torch.cuda.is_bf16_supported() else torch.float16
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp and amp_dtype == torch.float16)
@@ -371,16 +411,26 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         training_state = None
         if kind == "last":
             blob = torch.tensor(list(json.dumps(entry).encode()), dtype=torch.uint8)
-            training_state = {"stage": stage.name, "step": step, "optimizer": optimizer.state_dict(),
-                              "rng": torch.get_rng_state(), "metrics": blob}
-        save_checkpoint(stage.out / kind, policy, dict(stage_meta, step=step), deploy_emb,
-                        training_state)
+            training_state = {
+                "stage": stage.name,
+                "step": step,
+                "optimizer": optimizer.state_dict(),
+                "rng": torch.get_rng_state(),
+                "metrics": blob,
+            }
+        save_checkpoint(
+            stage.out / kind, policy, dict(stage_meta, step=step), deploy_emb, training_state
+        )
 
     def validate(step: int) -> None:
         if val_ds is None:
             return
-        result = evaluate(policy, _loader(val_ds, cfg, Runtime(rt.device), cfg.seed, False),
-                          rt.device, cfg.val_batches)
+        result = evaluate(
+            policy,
+            _loader(val_ds, cfg, Runtime(rt.device), cfg.seed, False),
+            rt.device,
+            cfg.val_batches,
+        )
         entry["val"].append(dict(step=step, **result))
         if entry["best_val"] is None or result["l1_inference"] < entry["best_val"]:
             entry["best_val"], entry["best_step"] = result["l1_inference"], step
@@ -404,8 +454,10 @@ def run_stage(stage: Stage, act: ACTConfig, cfg: TrainConfig, rt: Runtime,
         scaler.update()
         loss_value = _mean_across_ranks(float(loss.detach()), rt)
         if not math.isfinite(loss_value):
-            raise ConfigError(f"{stage.name}: training loss became {loss_value} at step {step} "
-                              "(lower --lr, or check the data)")
+            raise ConfigError(
+                f"{stage.name}: training loss became {loss_value} at step {step} "
+                "(lower --lr, or check the data)"
+            )
         entry["train_loss"].append(loss_value)
         entry["train_l1"].append(_mean_across_ranks(float(parts["l1"].detach()), rt))
         bar.update(1)
@@ -450,11 +502,21 @@ def plot_loss_curves(metrics: dict, path: Path) -> None:
         ax.plot(steps, s["train_loss"], alpha=0.3, label="train loss")
         ax.plot(steps, s["train_l1"], alpha=0.6, label="train L1")
         if s["val"]:
-            ax.plot([v["step"] for v in s["val"]], [v["l1_inference"] for v in s["val"]], "o-",
-                    label="val L1 (z=0)")
+            ax.plot(
+                [v["step"] for v in s["val"]],
+                [v["l1_inference"] for v in s["val"]],
+                "o-",
+                label="val L1 (z=0)",
+            )
         if s.get("best_val") is not None:
-            ax.plot([s["best_step"]], [s["best_val"]], "*", markersize=14, color="black",
-                    label=f"best/ (step {s['best_step']})")
+            ax.plot(
+                [s["best_step"]],
+                [s["best_val"]],
+                "*",
+                markersize=14,
+                color="black",
+                label=f"best/ (step {s['best_step']})",
+            )
         ax.set_yscale("log")
         ax.set_xlabel("step")
         ax.set_title(s["name"])
@@ -465,6 +527,7 @@ def plot_loss_curves(metrics: dict, path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- the whole run
+
 
 @dataclass
 class TrainingData:
@@ -482,21 +545,30 @@ def _act_config(cfg: TrainConfig, episodes: list[Episode]) -> ACTConfig:
     return act_config(cfg.preset, **fields)
 
 
-def plan_stages(cfg: TrainConfig, data: TrainingData | None, out: Path) -> tuple[list[Stage], ACTConfig]:
+def plan_stages(
+    cfg: TrainConfig, data: TrainingData | None, out: Path
+) -> tuple[list[Stage], ACTConfig]:
     """Which stages to run, on which episodes (loading datasets from disk when not given)."""
-    given = [bool(cfg.dataset or (data and data.robot)), bool(cfg.pretrain or (data and data.human)),
-             bool(cfg.mix or (data and data.mix))]
+    given = [
+        bool(cfg.dataset or (data and data.robot)),
+        bool(cfg.pretrain or (data and data.human)),
+        bool(cfg.mix or (data and data.mix)),
+    ]
     if given[2] and (given[0] or given[1]):
-        raise ConfigError("--mix trains on all datasets at once: do not combine it with "
-                          "--dataset or --pretrain")
+        raise ConfigError(
+            "--mix trains on all datasets at once: do not combine it with --dataset or --pretrain"
+        )
     if not any(given):
-        raise ConfigError("nothing to train on: give --dataset, --pretrain with --dataset, or --mix")
+        raise ConfigError(
+            "nothing to train on: give --dataset, --pretrain with --dataset, or --mix"
+        )
     if given[1] and not given[0]:
         raise ConfigError("--pretrain needs --dataset (the robot data of stage 2)")
     if cfg.init_from and given[1]:
         raise ConfigError("--init-from and --pretrain both set initial weights: choose one")
-    probe = act_config(cfg.preset, **{k: v for k, v in cfg.model.items()
-                                      if k not in ("state_dim", "action_dim")})
+    probe = act_config(
+        cfg.preset, **{k: v for k, v in cfg.model.items() if k not in ("state_dim", "action_dim")}
+    )
 
     def load(path, role):
         return _load(path, role, probe, out, cfg.frame_cache)
@@ -507,8 +579,11 @@ def plan_stages(cfg: TrainConfig, data: TrainingData | None, out: Path) -> tuple
         else:
             if len(cfg.mix) < 2:
                 raise ConfigError("--mix needs two or more datasets (human and robot)")
-            episodes = [ep for path in cfg.mix
-                        for ep in load(path, "human" if "human" in Path(path).name else "robot")]
+            episodes = [
+                ep
+                for path in cfg.mix
+                for ep in load(path, "human" if "human" in Path(path).name else "robot")
+            ]
         act = _act_config(cfg, episodes)
         return [Stage("mix", episodes, out, cfg.steps, cfg.epochs)], act
     robot = data.robot if data and data.robot else load(cfg.dataset, "robot")
@@ -519,10 +594,19 @@ def plan_stages(cfg: TrainConfig, data: TrainingData | None, out: Path) -> tuple
     human = data.human if data and data.human else load(cfg.pretrain, "human")
     if not (cfg.pretrain_steps or cfg.pretrain_epochs):
         raise ConfigError("two-stage training needs --pretrain-epochs or --pretrain-steps")
-    stage1 = Stage("stage1_human", human, out / "stage1", cfg.pretrain_steps, cfg.pretrain_epochs,
-                   human_noise=True, lr=cfg.pretrain_lr, lr_backbone=cfg.pretrain_lr_backbone)
-    stage2 = Stage("stage2_robot", robot, out, cfg.steps, cfg.epochs,
-                   init_from=out / "stage1" / "best")
+    stage1 = Stage(
+        "stage1_human",
+        human,
+        out / "stage1",
+        cfg.pretrain_steps,
+        cfg.pretrain_epochs,
+        human_noise=True,
+        lr=cfg.pretrain_lr,
+        lr_backbone=cfg.pretrain_lr_backbone,
+    )
+    stage2 = Stage(
+        "stage2_robot", robot, out, cfg.steps, cfg.epochs, init_from=out / "stage1" / "best"
+    )
     return [stage1, stage2], act
 
 
@@ -533,8 +617,11 @@ def train(cfg: TrainConfig, data: TrainingData | None = None) -> TrainResult:
     out = check_writable_dir(cfg.out)
     rt = _runtime(cfg.device)
     stages, act = plan_stages(cfg, data, out)
-    metrics: dict = {"config": cfg.model_dump(mode="json"), "act": act.model_dump(mode="json"),
-                     "stages": []}
+    metrics: dict = {
+        "config": cfg.model_dump(mode="json"),
+        "act": act.model_dump(mode="json"),
+        "stages": [],
+    }
     if cfg.resume and (out / "metrics.json").is_file():
         metrics["stages"] = json.loads((out / "metrics.json").read_text()).get("stages", [])
     meta = {"preset": cfg.preset, "seed": cfg.seed, "world_size": rt.world}

@@ -18,10 +18,14 @@ def check_fingertips(fingertips, batch: bool = False) -> np.ndarray:
     try:
         arr = np.asarray(fingertips, dtype=float)
     except (TypeError, ValueError):
-        raise HandRetargetError(f"fingertips must be numbers, got {type(fingertips).__name__}") from None
+        raise HandRetargetError(
+            f"fingertips must be numbers, got {type(fingertips).__name__}"
+        ) from None
     want = "(T, 5, 3)" if batch else "(5, 3)"
     if arr.shape[-2:] != (5, 3) or arr.ndim != (3 if batch else 2):
-        raise HandRetargetError(f"fingertips must have shape {want} (thumb first, metres), got {arr.shape}")
+        raise HandRetargetError(
+            f"fingertips must have shape {want} (thumb first, metres), got {arr.shape}"
+        )
     if not np.isfinite(arr).all():
         raise HandRetargetError("fingertips contain NaN or infinite values")
     return arr

@@ -51,8 +51,13 @@ def _random_rigid(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.5, 0.5, 3)
 
 
-def generate_human(frames: int, side: str, rng: np.random.Generator, progress: bool = False,
-                   mix: dict[str, float] | None = None) -> HumanData:
+def generate_human(
+    frames: int,
+    side: str,
+    rng: np.random.Generator,
+    progress: bool = False,
+    mix: dict[str, float] | None = None,
+) -> HumanData:
     """`frames` human hand frames mixing the kinds of `mix` (default MIX, see module docstring)."""
     from tqdm import tqdm
 
@@ -92,8 +97,13 @@ def generate_human(frames: int, side: str, rng: np.random.Generator, progress: b
         start = hh.random_poses(1, rng)[0]
         target = hh.canonical_pose(contact_names[int(rng.integers(len(contact_names)))], shape, rng)
         move, hold = int(rng.integers(8, 20)), int(rng.integers(5, 20))
-        seq = np.concatenate([hh.transition(start, target, move), np.repeat(target[None], hold, 0),
-                              hh.transition(target, start, move)])[: left["contact"]]
+        seq = np.concatenate(
+            [
+                hh.transition(start, target, move),
+                np.repeat(target[None], hold, 0),
+                hh.transition(target, start, move),
+            ]
+        )[: left["contact"]]
         add(seq, shape, "contact")
         left["contact"] -= len(seq)
     bar.close()
@@ -108,8 +118,13 @@ def generate_human(frames: int, side: str, rng: np.random.Generator, progress: b
         bones.append(np.broadcast_to(shape.bone_lengths, (len(angles), 5, 3)))
         sequence.append(np.full(len(angles), i))
         kind.append(np.full(len(angles), k))
-    return HumanData(np.concatenate(keypoints), np.concatenate(scale), np.concatenate(bones),
-                     np.concatenate(sequence), np.concatenate(kind))
+    return HumanData(
+        np.concatenate(keypoints),
+        np.concatenate(scale),
+        np.concatenate(bones),
+        np.concatenate(sequence),
+        np.concatenate(kind),
+    )
 
 
 def label(fingertips: np.ndarray, side: str, progress: bool = False) -> tuple[np.ndarray, float]:
@@ -126,7 +141,9 @@ def label(fingertips: np.ndarray, side: str, progress: bool = False) -> tuple[np
     optimizer = HandOptimizer(side)
     out = np.empty((len(fingertips), 20))
     times = np.empty(len(fingertips))
-    for i in tqdm(range(len(fingertips)), desc="label (optimizer)", unit="frame", disable=not progress):
+    for i in tqdm(
+        range(len(fingertips)), desc="label (optimizer)", unit="frame", disable=not progress
+    ):
         t0 = time.perf_counter()
         out[i] = solve_fresh(optimizer, fingertips[i])
         times[i] = time.perf_counter() - t0
@@ -138,18 +155,27 @@ def solve_fresh(optimizer, targets: np.ndarray) -> np.ndarray:
     return np.asarray(optimizer.solve(targets, init=None), dtype=float)
 
 
-def build(frames: int, side: str = "right", seed: int = 0, progress: bool = False) -> dict[str, np.ndarray]:
+def build(
+    frames: int, side: str = "right", seed: int = 0, progress: bool = False
+) -> dict[str, np.ndarray]:
     """The whole paired dataset as arrays (what `humdex hand dataset` saves)."""
     rng = np.random.default_rng(seed)
     human = generate_human(frames, side, rng, progress)
     tips = fingertips_in_wrist(human.keypoints, "mediapipe21", side)
     qpos, seconds = label(tips, side, progress)
     return {
-        "fingertips": tips.astype(np.float32), "qpos": qpos.astype(np.float32),
-        "keypoints": human.keypoints.astype(np.float32), "hand_scale": human.hand_scale,
-        "bone_lengths": human.bone_lengths, "sequence": human.sequence, "kind": human.kind,
-        "kind_names": np.array(KINDS), "side": np.array(side), "seed": np.array(seed),
-        "fps": np.array(FPS), "label_seconds_per_frame": np.array(seconds),
+        "fingertips": tips.astype(np.float32),
+        "qpos": qpos.astype(np.float32),
+        "keypoints": human.keypoints.astype(np.float32),
+        "hand_scale": human.hand_scale,
+        "bone_lengths": human.bone_lengths,
+        "sequence": human.sequence,
+        "kind": human.kind,
+        "kind_names": np.array(KINDS),
+        "side": np.array(side),
+        "seed": np.array(seed),
+        "fps": np.array(FPS),
+        "label_seconds_per_frame": np.array(seconds),
     }
 
 
@@ -168,8 +194,12 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     data = read_npz(path, "a hand dataset")
     for key in ("fingertips", "qpos", "side"):
         if key not in data:
-            raise ParseError(f"{path}: not a hand dataset (no {key!r}; make one with `humdex hand dataset`)")
+            raise ParseError(
+                f"{path}: not a hand dataset (no {key!r}; make one with `humdex hand dataset`)"
+            )
     tips, qpos = data["fingertips"], data["qpos"]
     if tips.ndim != 3 or tips.shape[1:] != (5, 3) or qpos.shape != (len(tips), 20):
-        raise ParseError(f"{path}: expected fingertips (N, 5, 3) and qpos (N, 20), got {tips.shape}, {qpos.shape}")
+        raise ParseError(
+            f"{path}: expected fingertips (N, 5, 3) and qpos (N, 20), got {tips.shape}, {qpos.shape}"
+        )
     return data

@@ -53,14 +53,17 @@ def make_retargeter(method: str, side: str, model: str | Path | None = None) -> 
 
         return HandOptimizer(side)
     if method not in METHODS:
-        raise HumdexError(f"unknown hand retargeting method {method!r}; expected one of {', '.join(METHODS)}")
+        raise HumdexError(
+            f"unknown hand retargeting method {method!r}; expected one of {', '.join(METHODS)}"
+        )
     from humdex.retarget.hand.mlp import MLPRetargeter, PinchRefinedMLP
 
     path = Path(model) if model is not None else default_model_path(side)
     if model is None and not path.is_file():
         raise HumdexError(
             f"no default {side} hand model shipped; train one: `humdex hand dataset --side {side} "
-            f"--out pairs.npz && humdex hand train pairs.npz --out {path.name}` and pass --model")
+            f"--out pairs.npz && humdex hand train pairs.npz --out {path.name}` and pass --model"
+        )
     net = MLPRetargeter.from_file(path)
     if net.side != side:
         raise HumdexError(f"{path} is a {net.side} hand model, but --side is {side}")
@@ -84,8 +87,12 @@ def _neutral(retargeter: HandRetargeter) -> np.ndarray:
     return np.clip(np.zeros(20), lower, upper)
 
 
-def retarget_sequence(retargeter: HandRetargeter, fingertips: np.ndarray,
-                      sequence: np.ndarray | None = None, progress: bool = False) -> SequenceResult:
+def retarget_sequence(
+    retargeter: HandRetargeter,
+    fingertips: np.ndarray,
+    sequence: np.ndarray | None = None,
+    progress: bool = False,
+) -> SequenceResult:
     """Run `retargeter` over fingertips (T, 5, 3) frame by frame as at run time (see module doc).
 
     `sequence` (T,) ids: the retargeter is reset where a new sequence starts.
@@ -105,8 +112,12 @@ def retarget_sequence(retargeter: HandRetargeter, fingertips: np.ndarray,
     last = _neutral(retargeter)
     violations = 0
     retargeter.reset()
-    for t in tqdm(range(len(tips)), desc=f"retarget ({type(retargeter).__name__})", unit="frame",
-                  disable=not progress):
+    for t in tqdm(
+        range(len(tips)),
+        desc=f"retarget ({type(retargeter).__name__})",
+        unit="frame",
+        disable=not progress,
+    ):
         if sequence is not None and t > 0 and sequence[t] != sequence[t - 1]:
             retargeter.reset()
             last = _neutral(retargeter)
@@ -114,7 +125,9 @@ def retarget_sequence(retargeter: HandRetargeter, fingertips: np.ndarray,
             start = time.perf_counter()
             raw = retargeter.retarget(tips[t])
             latency[t] = (time.perf_counter() - start) * 1e6
-            violations += int(((raw < lower - LIMIT_TOLERANCE) | (raw > upper + LIMIT_TOLERANCE)).sum())
+            violations += int(
+                ((raw < lower - LIMIT_TOLERANCE) | (raw > upper + LIMIT_TOLERANCE)).sum()
+            )
             if np.isfinite(raw).all():
                 last = np.clip(raw, lower, upper)
         qpos[t] = last
@@ -139,9 +152,12 @@ def pinch_stats(human: np.ndarray, robot: np.ndarray) -> dict[str, float | int |
     near = ok & (human_gap < PINCH_CONSIDERED)
     return {
         "pinch_frames": int(pinched.sum()),
-        "pinch_success_rate": float((robot_gap[pinched] < PINCH_ROBOT).mean()) if pinched.any() else None,
+        "pinch_success_rate": float((robot_gap[pinched] < PINCH_ROBOT).mean())
+        if pinched.any()
+        else None,
         "pinch_distance_error_mm": float(np.abs(robot_gap[near] - human_gap[near]).mean() * 1000)
-        if near.any() else None,
+        if near.any()
+        else None,
     }
 
 
@@ -151,12 +167,14 @@ def jerk(qpos: np.ndarray, sequence: np.ndarray | None, fps: float) -> np.ndarra
         return np.zeros(0)
     d3 = np.diff(qpos, n=3, axis=0) * fps**3
     if sequence is not None:
-        same = (sequence[3:] == sequence[:-3])
+        same = sequence[3:] == sequence[:-3]
         d3 = d3[same]
     return np.abs(d3).ravel()
 
 
-def metrics(result: SequenceResult, human_tips: np.ndarray, sequence=None, fps: float = 30.0) -> dict:
+def metrics(
+    result: SequenceResult, human_tips: np.ndarray, sequence=None, fps: float = 30.0
+) -> dict:
     """The metric block of one method on one input set."""
     err = fingertip_errors_mm(result)
     j = jerk(result.qpos, sequence, fps)
@@ -177,6 +195,7 @@ def metrics(result: SequenceResult, human_tips: np.ndarray, sequence=None, fps: 
 
 # --- canonical poses ---------------------------------------------------------------------------
 
+
 def canonical_study(retargeters: dict[str, HandRetargeter], side: str, shape=None) -> list[dict]:
     """For each canonical pose and method: do the intended fingers reach their target, do the
     uninvolved ones move (vs the same method's output for the open hand)?"""
@@ -187,7 +206,10 @@ def canonical_study(retargeters: dict[str, HandRetargeter], side: str, shape=Non
     shape = shape or hh.HandShape()
     points_of = RobotHandPoints(side)
     scale = finger_scales(side)
-    poses = {p.name: hh.keypoints(hh.canonical_pose(p.name, shape), shape, side) for p in hh.CANONICAL_POSES}
+    poses = {
+        p.name: hh.keypoints(hh.canonical_pose(p.name, shape), shape, side)
+        for p in hh.CANONICAL_POSES
+    }
     rows = []
     outputs: dict[str, dict[str, np.ndarray]] = {m: {} for m in retargeters}
     for method, rt in retargeters.items():
@@ -205,7 +227,9 @@ def canonical_study(retargeters: dict[str, HandRetargeter], side: str, shape=Non
                 finger, point = spec.contact
                 robot_gap = float(np.linalg.norm(tips[0] - links[finger, point + 1]))
                 human_kp = keypoints_in_wrist(poses[spec.name], "mediapipe21", side)
-                human_gap = float(np.linalg.norm(human_kp[4] - human_kp[hh.FINGER_KEYPOINTS[finger][point]]))
+                human_gap = float(
+                    np.linalg.norm(human_kp[4] - human_kp[hh.FINGER_KEYPOINTS[finger][point]])
+                )
                 reached = robot_gap < CONTACT_REACHED[point]
                 detail = f"gap {robot_gap * 1000:.1f} mm (human {human_gap * 1000:.1f})"
             else:
@@ -215,15 +239,19 @@ def canonical_study(retargeters: dict[str, HandRetargeter], side: str, shape=Non
                 detail = f"max tip error {err[moved].max() * 1000:.1f} mm"
             delta = np.abs(q.reshape(5, 4) - outputs[method]["open"].reshape(5, 4)).max(axis=1)
             worst = float(delta[uninvolved].max()) if uninvolved else 0.0
-            rows.append({
-                "pose": spec.name, "method": method,
-                "intended": [hh.FINGERS[f] for f in (spec.moved or range(5))],
-                "reached": bool(reached), "detail": detail,
-                "uninvolved": [hh.FINGERS[f] for f in uninvolved],
-                "uninvolved_max_joint_change_rad": round(worst, 4),
-                "uninvolved_moved": bool(worst > UNINVOLVED_MOVED),
-                "qpos": q.round(5).tolist(),
-            })
+            rows.append(
+                {
+                    "pose": spec.name,
+                    "method": method,
+                    "intended": [hh.FINGERS[f] for f in (spec.moved or range(5))],
+                    "reached": bool(reached),
+                    "detail": detail,
+                    "uninvolved": [hh.FINGERS[f] for f in uninvolved],
+                    "uninvolved_max_joint_change_rad": round(worst, 4),
+                    "uninvolved_moved": bool(worst > UNINVOLVED_MOVED),
+                    "qpos": q.round(5).tolist(),
+                }
+            )
     return rows
 
 
@@ -244,8 +272,12 @@ class RobotHandPoints:
         self.data = mujoco.MjData(self.model)
         joints = [f"{side}_finger{f}_joint{j}" for f in range(1, 6) for j in range(1, 5)]
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in joints])
-        self._bodies = np.array([[self.model.body(f"{side}_finger{f}_link{k}").id for k in range(1, 5)]
-                                 for f in range(1, 6)])
+        self._bodies = np.array(
+            [
+                [self.model.body(f"{side}_finger{f}_link{k}").id for k in range(1, 5)]
+                for f in range(1, 6)
+            ]
+        )
         self._sites = np.array([self.model.site(f"{side}_finger{f}_tip").id for f in range(1, 6)])
         self._palm = self.model.body(f"{side}_palm_link").id
 
@@ -254,22 +286,29 @@ class RobotHandPoints:
         self._mj.mj_kinematics(self.model, self.data)
         origin = self.data.xpos[self._palm]
         rot = self.data.xmat[self._palm].reshape(3, 3)
-        points = np.concatenate([self.data.xpos[self._bodies], self.data.site_xpos[self._sites][:, None]], axis=1)
+        points = np.concatenate(
+            [self.data.xpos[self._bodies], self.data.site_xpos[self._sites][:, None]], axis=1
+        )
         return (points - origin) @ rot
 
 
 def table_markdown(rows: list[dict]) -> str:
-    lines = ["| pose | method | intended fingers | reached | detail | uninvolved fingers | "
-             "max change (rad) | unwanted coupling |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| pose | method | intended fingers | reached | detail | uninvolved fingers | "
+        "max change (rad) | unwanted coupling |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         lines.append(
             f"| {r['pose']} | {r['method']} | {', '.join(r['intended'])} | {'yes' if r['reached'] else 'no'} "
             f"| {r['detail']} | {', '.join(r['uninvolved']) or '-'} | {r['uninvolved_max_joint_change_rad']:.3f} "
-            f"| {'yes' if r['uninvolved_moved'] else 'no'} |")
+            f"| {'yes' if r['uninvolved_moved'] else 'no'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 # --- the report --------------------------------------------------------------------------------
+
 
 def heldout_sequences(frames: int, side: str, seed: int):
     """Generated continuous sequences (random motion and contacts) never seen in training."""
@@ -296,9 +335,16 @@ def real_recording(side: str, shared_root: Path | None) -> np.ndarray | None:
     return fingertips_in_wrist(points, "mediapipe21", side)
 
 
-def evaluate(model: str | Path | None, side: str, out_dir: str | Path, heldout_frames: int = 2000,
-             seed: int = 1000, shared_root: Path | None = None, render: bool = True,
-             progress: bool = True) -> dict:
+def evaluate(
+    model: str | Path | None,
+    side: str,
+    out_dir: str | Path,
+    heldout_frames: int = 2000,
+    seed: int = 1000,
+    shared_root: Path | None = None,
+    render: bool = True,
+    progress: bool = True,
+) -> dict:
     """Write metrics.json, table.md and PNGs to `out_dir`; return the metrics."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -308,11 +354,18 @@ def evaluate(model: str | Path | None, side: str, out_dir: str | Path, heldout_f
     if real is not None:
         sets["real_recording"] = (real, None)
     sets["heldout_generated"] = heldout_sequences(heldout_frames, side, seed)
-    report: dict = {"side": side, "model": str(model) if model else str(default_model_path(side)),
-                    "sets": {}, "definitions": {
-                        "pinch_human_m": PINCH_HUMAN, "pinch_robot_m": PINCH_ROBOT,
-                        "pinch_considered_m": PINCH_CONSIDERED, "fps": 30.0,
-                        "optimizer_mode": "run time (smoothness to the previous frame)"}}
+    report: dict = {
+        "side": side,
+        "model": str(model) if model else str(default_model_path(side)),
+        "sets": {},
+        "definitions": {
+            "pinch_human_m": PINCH_HUMAN,
+            "pinch_robot_m": PINCH_ROBOT,
+            "pinch_considered_m": PINCH_CONSIDERED,
+            "fps": 30.0,
+            "optimizer_mode": "run time (smoothness to the previous frame)",
+        },
+    }
     results: dict[str, dict[str, SequenceResult]] = {}
     for name, (tips, seq) in sets.items():
         report["sets"][name] = {}
@@ -334,16 +387,28 @@ def evaluate(model: str | Path | None, side: str, out_dir: str | Path, heldout_f
 
         render_canonical(rows, side, out)
         first = next(iter(results))
-        render_trajectories({m: r.qpos for m, r in results[first].items()}, out / f"joints_{first}.png")
+        render_trajectories(
+            {m: r.qpos for m, r in results[first].items()}, out / f"joints_{first}.png"
+        )
     return report
 
 
 def _markdown(report: dict, rows: list[dict]) -> str:
     parts = [f"# Hand retargeting: learned (mlp) vs optimizer (opt), {report['side']} hand\n"]
-    keys = ["mean_fingertip_error_mm", "p95_fingertip_error_mm", "pinch_success_rate", "pinch_frames",
-            "pinch_distance_error_mm", "joint_limit_violations", "mean_jerk", "latency_us_per_frame"]
+    keys = [
+        "mean_fingertip_error_mm",
+        "p95_fingertip_error_mm",
+        "pinch_success_rate",
+        "pinch_frames",
+        "pinch_distance_error_mm",
+        "joint_limit_violations",
+        "mean_jerk",
+        "latency_us_per_frame",
+    ]
     for name, block in report["sets"].items():
-        parts.append(f"\n## {name}\n\n| metric | " + " | ".join(block) + " |\n|---|" + "---|" * len(block))
+        parts.append(
+            f"\n## {name}\n\n| metric | " + " | ".join(block) + " |\n|---|" + "---|" * len(block)
+        )
         for k in keys:
             cells = []
             for m in block:

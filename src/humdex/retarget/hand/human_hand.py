@@ -27,7 +27,11 @@ FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 
 #: Keypoint indices (MediaPipe-21 order) of each finger's four points, base to tip.
 FINGER_KEYPOINTS: tuple[tuple[int, int, int, int], ...] = (
-    (1, 2, 3, 4), (5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20),
+    (1, 2, 3, 4),
+    (5, 6, 7, 8),
+    (9, 10, 11, 12),
+    (13, 14, 15, 16),
+    (17, 18, 19, 20),
 )
 FINGERTIP_KEYPOINTS: tuple[int, ...] = (4, 8, 12, 16, 20)
 
@@ -49,12 +53,22 @@ SAMPLE_RANGES[0, 0, 1], SAMPLE_RANGES[0, 2, 1] = 0.6, 0.6
 
 # Reference right hand (scale 1: wrist to middle MCP 9.5 cm, middle finger 9.6 cm), metres.
 _BASES = np.array(  # CMC of the thumb, MCP of the other fingers
-    [[0.010, 0.028, 0.028], [0.000, 0.024, 0.094], [0.000, 0.000, 0.095],
-     [0.007, -0.020, 0.089], [0.014, -0.037, 0.079]]
+    [
+        [0.010, 0.028, 0.028],
+        [0.000, 0.024, 0.094],
+        [0.000, 0.000, 0.095],
+        [0.007, -0.020, 0.089],
+        [0.014, -0.037, 0.079],
+    ]
 )
 _BONES = np.array(  # thumb: metacarpal, proximal, distal; fingers: proximal, middle, distal
-    [[0.042, 0.032, 0.028], [0.040, 0.024, 0.022], [0.044, 0.028, 0.024],
-     [0.041, 0.027, 0.023], [0.033, 0.020, 0.021]]
+    [
+        [0.042, 0.032, 0.028],
+        [0.040, 0.024, 0.022],
+        [0.044, 0.028, 0.024],
+        [0.041, 0.027, 0.023],
+        [0.033, 0.020, 0.021],
+    ]
 )
 _FAN = np.array([0.0, 0.10, 0.0, -0.10, -0.22])  # rest spread of the fingers toward +y (rad)
 # Twist of each finger's flexion plane about its own axis: curled fingers converge toward the
@@ -72,8 +86,13 @@ def _thumb_base() -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-_FINGER_BASES = np.stack([_thumb_base()] + [axis_rotation(0, -f) @ axis_rotation(2, g)
-                                            for f, g in zip(_FAN[1:], _CONVERGE[1:], strict=True)])
+_FINGER_BASES = np.stack(
+    [_thumb_base()]
+    + [
+        axis_rotation(0, -f) @ axis_rotation(2, g)
+        for f, g in zip(_FAN[1:], _CONVERGE[1:], strict=True)
+    ]
+)
 
 
 @dataclass
@@ -99,7 +118,9 @@ class HandShape:
         return cls(scale, rng.uniform(1 - jitter, 1 + jitter, size=(5, 3)))
 
 
-def keypoints(angles: np.ndarray, shape: HandShape | None = None, side: str = "right") -> np.ndarray:
+def keypoints(
+    angles: np.ndarray, shape: HandShape | None = None, side: str = "right"
+) -> np.ndarray:
     """MediaPipe-21 keypoints (..., 21, 3) in the wrist frame for joint angles (..., 5, 4)."""
     angles = np.asarray(angles, dtype=float)
     if angles.shape[-2:] != (5, 4):
@@ -130,7 +151,9 @@ def clip_to_ranges(angles: np.ndarray) -> np.ndarray:
     return np.clip(angles, JOINT_RANGES[..., 0], JOINT_RANGES[..., 1])
 
 
-def couple(angles: np.ndarray, rng: np.random.Generator | None = None, spread: float = 0.08) -> np.ndarray:
+def couple(
+    angles: np.ndarray, rng: np.random.Generator | None = None, spread: float = 0.08
+) -> np.ndarray:
     """Impose the human DIP ~ 2/3 PIP coupling on fingers 2-5 (with a little natural scatter)."""
     out = np.array(angles, dtype=float, copy=True)
     noise = 0.0 if rng is None else rng.normal(0.0, spread, size=out[..., 1:, 3].shape)
@@ -140,14 +163,19 @@ def couple(angles: np.ndarray, rng: np.random.Generator | None = None, spread: f
 
 # --- random motion ---------------------------------------------------------------------------
 
+
 def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:
     """n independent poses (n, 5, 4): uniform over SAMPLE_RANGES, with coupling."""
     lo, hi = SAMPLE_RANGES[..., 0], SAMPLE_RANGES[..., 1]
     return couple(rng.uniform(lo, hi, size=(n, 5, 4)), rng)
 
 
-def random_motion(frames: int, rng: np.random.Generator, fps: float = 30.0,
-                  key_seconds: tuple[float, float] = (0.3, 1.2)) -> np.ndarray:
+def random_motion(
+    frames: int,
+    rng: np.random.Generator,
+    fps: float = 30.0,
+    key_seconds: tuple[float, float] = (0.3, 1.2),
+) -> np.ndarray:
     """A smooth random finger motion (frames, 5, 4): keyframes at random times, joined smoothly.
 
     Part of each keyframe is a whole-hand closure (a grasp synergy) so that fingers tend to move
@@ -214,8 +242,9 @@ CANONICAL_NAMES: tuple[str, ...] = tuple(p.name for p in CANONICAL_POSES)
 CONTACT_GAP = 0.006
 
 
-def canonical_pose(name: str, shape: HandShape | None = None,
-                   rng: np.random.Generator | None = None) -> np.ndarray:
+def canonical_pose(
+    name: str, shape: HandShape | None = None, rng: np.random.Generator | None = None
+) -> np.ndarray:
     """Joint angles (5, 4) of the canonical pose `name` for this hand shape.
 
     Contacts are solved on this hand (least squares over the thumb and the touched finger), so a
@@ -249,8 +278,14 @@ def canonical_pose(name: str, shape: HandShape | None = None,
     return q
 
 
-def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, flex: float = 1.0,
-                   gap: float = CONTACT_GAP, spread: float | None = 0.0) -> np.ndarray:
+def _solve_contact(
+    q: np.ndarray,
+    contact: tuple[int, int],
+    shape: HandShape,
+    flex: float = 1.0,
+    gap: float = CONTACT_GAP,
+    spread: float | None = 0.0,
+) -> np.ndarray:
     """Move the thumb (and the touched finger's flexion) until the thumb tip is `gap` from the target.
 
     `flex` scales the touched finger's preset flexion (where along its range the contact happens);
@@ -260,7 +295,9 @@ def _solve_contact(q: np.ndarray, contact: tuple[int, int], shape: HandShape, fl
 
     finger, keypoint = contact
     target_index = FINGER_KEYPOINTS[finger][keypoint]
-    preset = np.array([0.75, 0.0, 0.55, 0.37]) if keypoint == 3 else np.array([0.95, 0.0, 0.95, 0.63])
+    preset = (
+        np.array([0.75, 0.0, 0.55, 0.37]) if keypoint == 3 else np.array([0.95, 0.0, 0.95, 0.63])
+    )
     preset = clip_to_ranges(np.tile(preset * flex, (5, 1)))[finger]
     preset[1] = q[finger, 1] if spread is None else spread
     q = q.copy()
@@ -305,7 +342,9 @@ def _thumb_grid(n: int = 2048) -> np.ndarray:
 _THUMB_GRID = _thumb_grid()
 
 
-def canonical_keypoints(shape: HandShape | None = None, side: str = "right") -> dict[str, np.ndarray]:
+def canonical_keypoints(
+    shape: HandShape | None = None, side: str = "right"
+) -> dict[str, np.ndarray]:
     """Keypoints (21, 3) of every canonical pose for one hand shape, by name."""
     return {name: keypoints(canonical_pose(name, shape), shape, side) for name in CANONICAL_NAMES}
 

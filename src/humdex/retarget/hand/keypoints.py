@@ -52,7 +52,11 @@ SIDES = ("left", "right")
 
 #: Number of points per frame of each format.
 FORMAT_SIZES: dict[str, int] = {
-    "mediapipe21": 21, "openxr26": 26, "manus25": 25, "vdhand20": 20, "fingertips5": 5,
+    "mediapipe21": 21,
+    "openxr26": 26,
+    "manus25": 25,
+    "vdhand20": 20,
+    "fingertips5": 5,
 }
 assert set(FORMAT_SIZES) == set(HAND_FORMATS)
 
@@ -73,9 +77,17 @@ PALM_INDICES: dict[str, tuple[int, int, int, int]] = {
 _FINGERS = ("Thumb", "Index", "Middle", "Ring", "Little")
 #: OpenXR joint names without the "<Side>Hand" prefix, in XR_EXT_hand_tracking order.
 OPENXR26_JOINTS: tuple[str, ...] = (
-    "Palm", "Wrist", "ThumbMetacarpal", "ThumbProximal", "ThumbDistal", "ThumbTip",
-    *(f"{f}{part}" for f in _FINGERS[1:]
-      for part in ("Metacarpal", "Proximal", "Intermediate", "Distal", "Tip")),
+    "Palm",
+    "Wrist",
+    "ThumbMetacarpal",
+    "ThumbProximal",
+    "ThumbDistal",
+    "ThumbTip",
+    *(
+        f"{f}{part}"
+        for f in _FINGERS[1:]
+        for part in ("Metacarpal", "Proximal", "Intermediate", "Distal", "Tip")
+    ),
 )
 #: Fraction of the last VDHand segment added beyond its last joint to reach the fingertip
 #: (distal phalanx about 0.8 of the middle one; for the thumb, of the proximal one).
@@ -93,11 +105,15 @@ def _check_side(side: str) -> str:
 
 def _as_points(points, format: str) -> np.ndarray:
     if format not in FORMAT_SIZES:
-        raise ParseError(f"unknown hand keypoint format {format!r}; expected one of {', '.join(HAND_FORMATS)}")
+        raise ParseError(
+            f"unknown hand keypoint format {format!r}; expected one of {', '.join(HAND_FORMATS)}"
+        )
     try:
         arr = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
-        raise ParseError(f"{format} keypoints must be numbers, got {type(points).__name__}") from None
+        raise ParseError(
+            f"{format} keypoints must be numbers, got {type(points).__name__}"
+        ) from None
     n = FORMAT_SIZES[format]
     if arr.ndim not in (2, 3) or arr.shape[-2:] != (n, 3):
         raise ParseError(f"{format} keypoints need shape ({n}, 3) or (T, {n}, 3), got {arr.shape}")
@@ -119,7 +135,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., _ROLL1] * b[..., _ROLL2] - a[..., _ROLL2] * b[..., _ROLL1]
 
 
-def wrist_frame(wrist, index_mcp, middle_mcp, little_mcp, side: str) -> tuple[np.ndarray, np.ndarray]:
+def wrist_frame(
+    wrist, index_mcp, middle_mcp, little_mcp, side: str
+) -> tuple[np.ndarray, np.ndarray]:
     """The wrist frame from four palm points (each (..., 3)): origin (..., 3), rotation (..., 3, 3).
 
     The rotation's columns are the frame's x, y, z axes in source coordinates, so a point p in
@@ -148,7 +166,12 @@ def palm_points(points, format: str) -> tuple[np.ndarray, np.ndarray, np.ndarray
         raise ParseError("fingertips5 carries no palm points: it is already in the wrist frame")
     if format == "vdhand20":
         chains = arr.reshape((*arr.shape[:-2], 5, 4, 3))
-        return chains[..., 1:, 0, :].mean(axis=-2), chains[..., 1, 1, :], chains[..., 2, 1, :], chains[..., 4, 1, :]
+        return (
+            chains[..., 1:, 0, :].mean(axis=-2),
+            chains[..., 1, 1, :],
+            chains[..., 2, 1, :],
+            chains[..., 4, 1, :],
+        )
     w, i, m, little = PALM_INDICES[format]
     return arr[..., w, :], arr[..., i, :], arr[..., m, :], arr[..., little, :]
 
@@ -191,11 +214,18 @@ def check_metres(tips_in_wrist: np.ndarray, where: str) -> None:
     low, high = HUMAN_TIP_REACH_M
     if low <= median <= high:
         return
-    guess = next((f"; it looks like {unit}: divide by {factor}" for unit, factor in
-                  (("millimetres", 1000), ("centimetres", 100))
-                  if low <= median / factor <= high), "")
-    raise ParseError(f"{where}: fingertips lie {median:.4g} from the wrist (median); expected "
-                     f"keypoints in metres, {low:g} to {high:g} for a human hand{guess}")
+    guess = next(
+        (
+            f"; it looks like {unit}: divide by {factor}"
+            for unit, factor in (("millimetres", 1000), ("centimetres", 100))
+            if low <= median / factor <= high
+        ),
+        "",
+    )
+    raise ParseError(
+        f"{where}: fingertips lie {median:.4g} from the wrist (median); expected "
+        f"keypoints in metres, {low:g} to {high:g} for a human hand{guess}"
+    )
 
 
 def keypoints_in_wrist(points, format: str, side: str) -> np.ndarray:
@@ -220,12 +250,16 @@ def openxr26_from_message(message: Mapping, side: str) -> np.ndarray:
     """
     prefix = f"{_check_side(side).capitalize()}Hand"
     if not isinstance(message, Mapping):
-        raise ParseError(f"hand tracking message must be a JSON object, got {type(message).__name__}")
+        raise ParseError(
+            f"hand tracking message must be a JSON object, got {type(message).__name__}"
+        )
     out = np.empty((26, 3))
     for i, joint in enumerate(OPENXR26_JOINTS):
         value = message.get(prefix + joint)
         try:
             out[i] = np.asarray(value[0], dtype=float)
         except (TypeError, ValueError, IndexError):
-            raise ParseError(f"hand tracking message: {prefix + joint} missing or not [[x, y, z], quat]") from None
+            raise ParseError(
+                f"hand tracking message: {prefix + joint} missing or not [[x, y, z], quat]"
+            ) from None
     return out

@@ -39,8 +39,9 @@ class WujiHandKinematics:
         self._sign = sign[..., None]  # (4, 5, 1)
         self._base = np.array([f[0].xyz for f in table])  # (5, 3) joint1 in the palm
         # Offset of the next joint origin (k < 3) or of the tip (k = 3) in link k: (4, 5, 3, 1).
-        self._offsets = np.array([[f[k + 1].xyz if k < 3 else f[4].xyz for f in table]
-                                  for k in range(4)])[..., None]
+        self._offsets = np.array(
+            [[f[k + 1].xyz if k < 3 else f[4].xyz for f in table] for k in range(4)]
+        )[..., None]
         self._layouts: dict[int, tuple] = {}  # 5 arrays, then two axis orders
         self.lower, self.upper = wuji_joint_limits(side)
 
@@ -54,8 +55,10 @@ class WujiHandKinematics:
         orders that move the joint index to the front and back (np.moveaxis is slow)."""
         if batch_dims not in self._layouts:
             pad = (1,) * batch_dims
-            arrays = tuple(a.reshape(a.shape[:1] + pad + a.shape[1:])
-                           for a in (self._fixed, self._fixed_k, self._fixed_k2, self._offsets, self._sign))
+            arrays = tuple(
+                a.reshape(a.shape[:1] + pad + a.shape[1:])
+                for a in (self._fixed, self._fixed_k, self._fixed_k2, self._offsets, self._sign)
+            )
             to_front = (batch_dims + 1, *range(batch_dims + 1))  # (*b, 5, 4) -> (4, *b, 5)
             to_back = (*range(1, batch_dims + 3), 0)  # (4, *b, 5, 3) -> (*b, 5, 3, 4)
             self._layouts[batch_dims] = (*arrays, to_front, to_back)
@@ -82,7 +85,9 @@ class WujiHandKinematics:
         q = np.asarray(q, dtype=float)
         if q.ndim > 1 and q.size > 20 * _CHUNK:  # keep the temporaries in cache
             flat = q.reshape(-1, q.shape[-1])
-            out = np.concatenate([self.fingertips(flat[i:i + _CHUNK]) for i in range(0, len(flat), _CHUNK)])
+            out = np.concatenate(
+                [self.fingertips(flat[i : i + _CHUNK]) for i in range(0, len(flat), _CHUNK)]
+            )
             return out.reshape((*q.shape[:-1], 5, 3))
         return self._base + self._chain(q)[1].sum(axis=0)
 
@@ -168,7 +173,9 @@ class MujocoHandKinematics:
             for f, site in enumerate(self._sites):
                 mj.mj_jacSite(self.model, data, full[c, f], None, site)
             tip[c] = data.site_xpos[self._sites]
-        jac = full.reshape(len(flat), 5, 3, 5, 4)[:, self._fingers, :, self._fingers, :]  # (5, K, 3, 4)
+        jac = full.reshape(len(flat), 5, 3, 5, 4)[
+            :, self._fingers, :, self._fingers, :
+        ]  # (5, K, 3, 4)
         jac = np.swapaxes(jac, 0, 1)
         if q.ndim == 1:
             return tip[0], jac[0]

@@ -65,15 +65,21 @@ class MLPConfig:
 
 # --- torch model and training ----------------------------------------------------------------
 
+
 def torch_model(config: MLPConfig):
     """The torch network: a ModuleDict of five finger networks (imports torch)."""
     import torch.nn as nn
 
     def finger():
         return nn.Sequential(
-            nn.Linear(3, config.hidden), nn.LeakyReLU(config.negative_slope), nn.BatchNorm1d(config.hidden),
-            nn.Linear(config.hidden, config.hidden), nn.LeakyReLU(config.negative_slope),
-            nn.BatchNorm1d(config.hidden), nn.Linear(config.hidden, 4), nn.Tanh(),
+            nn.Linear(3, config.hidden),
+            nn.LeakyReLU(config.negative_slope),
+            nn.BatchNorm1d(config.hidden),
+            nn.Linear(config.hidden, config.hidden),
+            nn.LeakyReLU(config.negative_slope),
+            nn.BatchNorm1d(config.hidden),
+            nn.Linear(config.hidden, 4),
+            nn.Tanh(),
         )
 
     return nn.ModuleDict({name: finger() for name in FINGER_NAMES})
@@ -106,9 +112,15 @@ class TorchFingertips:
         from humdex.geometry import rpy_matrix
 
         table = WUJI_TABLE[side]
-        self.fixed = torch.tensor(np.array([[rpy_matrix(j.rpy) for j in f[:4]] for f in table]), dtype=torch.float32)
-        self.offset = torch.tensor(np.array([[j.xyz for j in f[:4]] for f in table]), dtype=torch.float32)
-        self.sign = torch.tensor(np.array([[j.axis_sign for j in f[:4]] for f in table]), dtype=torch.float32)
+        self.fixed = torch.tensor(
+            np.array([[rpy_matrix(j.rpy) for j in f[:4]] for f in table]), dtype=torch.float32
+        )
+        self.offset = torch.tensor(
+            np.array([[j.xyz for j in f[:4]] for f in table]), dtype=torch.float32
+        )
+        self.sign = torch.tensor(
+            np.array([[j.axis_sign for j in f[:4]] for f in table]), dtype=torch.float32
+        )
         self.tip = torch.tensor(np.array([f[4].xyz for f in table]), dtype=torch.float32)
 
     def __call__(self, q):
@@ -122,7 +134,9 @@ class TorchFingertips:
             pos = pos + (rot @ self.offset[:, k, :, None])[..., 0]
             c, s = torch.cos(angles[..., k]), torch.sin(angles[..., k])
             zero, one = torch.zeros_like(c), torch.ones_like(c)
-            turn = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).reshape(-1, 5, 3, 3)
+            turn = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).reshape(
+                -1, 5, 3, 3
+            )
             rot = rot @ self.fixed[:, k] @ turn
         return pos + (rot @ self.tip[:, :, None])[..., 0]
 
@@ -168,7 +182,11 @@ def train(
 
     fingertips = np.asarray(fingertips, dtype=np.float32)
     qpos = np.asarray(qpos, dtype=np.float32)
-    if fingertips.ndim != 3 or fingertips.shape[1:] != (5, 3) or qpos.shape != (len(fingertips), 20):
+    if (
+        fingertips.ndim != 3
+        or fingertips.shape[1:] != (5, 3)
+        or qpos.shape != (len(fingertips), 20)
+    ):
         raise HumdexError(
             f"training pairs must be fingertips (N, 5, 3) and qpos (N, 20); "
             f"got {fingertips.shape} and {qpos.shape}"
@@ -193,9 +211,17 @@ def train(
         joint_upper=[float(v) for v in joint_upper],
         input_mean=mean.tolist(),
         input_std=std.tolist(),
-        training={"epochs_max": epochs, "lr": lr, "batch_size": batch_size, "pairs": len(fingertips),
-                  "val_fraction": val_fraction, "patience": patience, "seed": seed,
-                  "pinch_weight": pinch_weight, "tip_weight": tip_weight},
+        training={
+            "epochs_max": epochs,
+            "lr": lr,
+            "batch_size": batch_size,
+            "pairs": len(fingertips),
+            "val_fraction": val_fraction,
+            "patience": patience,
+            "seed": seed,
+            "pinch_weight": pinch_weight,
+            "tip_weight": tip_weight,
+        },
     )
     model = torch_model(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, betas=(0.9, 0.999))
@@ -209,7 +235,9 @@ def train(
         if tips_of is not None:
             tp, tt = tips_of(pred) * 100.0, tips_of(target) * 100.0  # cm
             gaps = (tp[:, 1:] - tp[:, :1]) - (tt[:, 1:] - tt[:, :1])
-            per_frame = per_frame + tip_weight * (((tp - tt) ** 2).mean(dim=(1, 2)) + (gaps**2).mean(dim=(1, 2)))
+            per_frame = per_frame + tip_weight * (
+                ((tp - tt) ** 2).mean(dim=(1, 2)) + (gaps**2).mean(dim=(1, 2))
+            )
         return (per_frame * weight).mean()
 
     history: list[dict[str, float]] = []
@@ -237,8 +265,14 @@ def train(
                 val_joint = float(((pred - y_val) ** 2).mean())
             else:
                 val, val_joint = total, float("nan")
-        history.append({"epoch": epoch, "train_mse": total / len(x_train), "val_mse": val,
-                        "val_joint_mse": val_joint})
+        history.append(
+            {
+                "epoch": epoch,
+                "train_mse": total / len(x_train),
+                "val_mse": val,
+                "val_joint_mse": val_joint,
+            }
+        )
         bar.set_postfix(train=f"{total / len(x_train):.2e}", val=f"{val:.2e}")
         if val < best[0]:
             best = (val, {k: v.clone() for k, v in model.state_dict().items()}, epoch)
@@ -248,9 +282,15 @@ def train(
     model.load_state_dict(best[1])
     model.eval()
     seconds = time.perf_counter() - start
-    config.training.update({"epochs_run": len(history), "best_epoch": best[2], "best_val_loss": best[0],
-                            "best_val_joint_rmse_rad": history[best[2]]["val_joint_mse"] ** 0.5,
-                            "seconds": seconds})
+    config.training.update(
+        {
+            "epochs_run": len(history),
+            "best_epoch": best[2],
+            "best_val_loss": best[0],
+            "best_val_joint_rmse_rad": history[best[2]]["val_joint_mse"] ** 0.5,
+            "seconds": seconds,
+        }
+    )
     return TrainResult(model, config, history, seconds)
 
 
@@ -279,6 +319,7 @@ def load_torch(path: str | Path):
 
 # --- NumPy run time ---------------------------------------------------------------------------
 
+
 def load_tensors(path: str | Path) -> tuple[dict[str, np.ndarray], MLPConfig]:
     """The raw tensors and the config of a saved model, without torch."""
     from safetensors import SafetensorError, safe_open
@@ -297,13 +338,19 @@ def load_tensors(path: str | Path) -> tuple[dict[str, np.ndarray], MLPConfig]:
     return tensors, MLPConfig.from_json(meta["config"])
 
 
-def _fold(tensors: dict[str, np.ndarray], name: str, config: MLPConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+def _fold(
+    tensors: dict[str, np.ndarray], name: str, config: MLPConfig
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """One finger's three affine layers (W, b) in float64 with standardisation and BN folded in.
 
     BN follows the LeakyReLU, so each BN is an affine map on the next layer's input:
     W (a h + c) + b = (W a) h + (W c + b).
     """
-    t = {k[len(name) + 1 :]: v.astype(np.float64) for k, v in tensors.items() if k.startswith(name + ".")}
+    t = {
+        k[len(name) + 1 :]: v.astype(np.float64)
+        for k, v in tensors.items()
+        if k.startswith(name + ".")
+    }
     f = FINGER_NAMES.index(name)
     mean, std = np.asarray(config.input_mean[f]), np.asarray(config.input_std[f])
     w1 = t["0.weight"] / std
@@ -318,8 +365,14 @@ def _fold(tensors: dict[str, np.ndarray], name: str, config: MLPConfig) -> list[
 
 
 # Module-level names for the per-frame calls: each `np.` attribute lookup costs ~40 ns, 4% here.
-_dot, _matmul, _multiply, _maximum, _minimum, _tanh = (np.dot, np.matmul, np.multiply, np.maximum,
-                                                      np.minimum, np.tanh)
+_dot, _matmul, _multiply, _maximum, _minimum, _tanh = (
+    np.dot,
+    np.matmul,
+    np.multiply,
+    np.maximum,
+    np.minimum,
+    np.tanh,
+)
 
 
 def _aligned(values: np.ndarray, dtype, alignment: int = 64) -> np.ndarray:
@@ -378,9 +431,13 @@ class MLPRetargeter(HandRetargeter):
         # Preallocated, contiguous buffers and views made once: inside the call, allocating,
         # slicing or writing through strides would cost as much as the arithmetic.
         self._x = _aligned(np.ones(16), dtype)  # [fingertips, 1]
-        self._x_tips = self._x[:15].reshape(5, 3)  # a view: assigning (5, 3) into it is the cheapest copy
+        self._x_tips = self._x[:15].reshape(
+            5, 3
+        )  # a view: assigning (5, 3) into it is the cheapest copy
         self._a1, self._s1, self._h1 = (_aligned(np.zeros((5, 1, u)), dtype) for _ in range(3))
-        self._a1_flat, self._s1_flat, self._h1_flat = (b.reshape(-1) for b in (self._a1, self._s1, self._h1))
+        self._a1_flat, self._s1_flat, self._h1_flat = (
+            b.reshape(-1) for b in (self._a1, self._s1, self._h1)
+        )
         self._a2, self._s2 = (_aligned(np.zeros((5, 1, h)), dtype) for _ in range(2))
         self._h2_flat = _aligned(np.ones(5 * h + 1), dtype)  # [hidden, 1]
         self._h2 = self._h2_flat[: 5 * h].reshape(5, 1, h)
@@ -399,7 +456,9 @@ class MLPRetargeter(HandRetargeter):
         """Checked joint targets (20,) for fingertips (5, 3): finite, within the joint limits."""
         tips = np.asarray(fingertips, dtype=float)
         if tips.shape != (5, 3):
-            raise HandRetargetError(f"fingertips must have shape (5, 3) (thumb first, metres), got {tips.shape}")
+            raise HandRetargetError(
+                f"fingertips must have shape (5, 3) (thumb first, metres), got {tips.shape}"
+            )
         q = self.infer(tips)
         if not math.isfinite(self._x.sum()):  # NaN/inf in, or tanh would hide an infinity
             raise HandRetargetError("fingertips contain NaN or infinite values")

@@ -56,37 +56,67 @@ class HandOptimizerConfig(StrictModel):
     """Weights and options of the optimization retargeter (YAML-loadable with `load_config`)."""
 
     finger_scale: list[float] | None = Field(
-        None, min_length=5, max_length=5,
-        description="human->robot scale per finger; None: robot reach / human_reach")
+        None,
+        min_length=5,
+        max_length=5,
+        description="human->robot scale per finger; None: robot reach / human_reach",
+    )
     human_reach: list[float] = Field(list(REFERENCE_HUMAN_REACH), min_length=5, max_length=5)
     position_weight: float = Field(1.0, gt=0)
-    pinch_start: float = Field(0.03, gt=0, description="human thumb-finger gap where pinch begins (m)")
-    pinch_full: float = Field(0.015, gt=0, description="gap below which the pinch has full weight (m)")
+    pinch_start: float = Field(
+        0.03, gt=0, description="human thumb-finger gap where pinch begins (m)"
+    )
+    pinch_full: float = Field(
+        0.015, gt=0, description="gap below which the pinch has full weight (m)"
+    )
     pinch_weight: float = Field(5.0, ge=0)
     coupling_ratio: list[float] = Field([1.0, 0.7, 0.7, 0.7, 0.7], min_length=5, max_length=5)
-    coupling_weight: list[float] = Field([0.01] * 5, min_length=5, max_length=5,
-                                         description="metres of tip error per radian, per finger")
-    smooth_weight: float = Field(0.002, ge=0, description="metres of tip error per radian of change")
+    coupling_weight: list[float] = Field(
+        [0.01] * 5,
+        min_length=5,
+        max_length=5,
+        description="metres of tip error per radian, per finger",
+    )
+    smooth_weight: float = Field(
+        0.002, ge=0, description="metres of tip error per radian of change"
+    )
     max_iterations: int = Field(3, ge=1)
     max_iterations_pinch: int = Field(6, ge=1, description="when a pinch term is active")
     tolerance: float = Field(2e-4, gt=0, description="stop when no joint moves more (rad)")
-    damping: float = Field(1e-7, ge=0, description="smallest Levenberg-Marquardt damping (m^2/rad^2)")
+    damping: float = Field(
+        1e-7, ge=0, description="smallest Levenberg-Marquardt damping (m^2/rad^2)"
+    )
     damping_start: float = Field(1e-4, ge=0, description="first Levenberg-Marquardt damping")
     max_step: float = Field(0.5, gt=0, description="largest joint change per iteration (rad)")
     kinematics: Literal["mujoco", "numpy"] = Field(
-        "mujoco", description="fingertips + Jacobians per iteration: MuJoCo on the built model "
-        "(faster for one configuration) or the NumPy kinematics (identical numbers)")
+        "mujoco",
+        description="fingertips + Jacobians per iteration: MuJoCo on the built model "
+        "(faster for one configuration) or the NumPy kinematics (identical numbers)",
+    )
     init_mode: Literal["lookup", "fixed"] = Field(
-        "lookup", description="lookup: start each finger from the nearest entry of a fixed table "
-        "of coupled poses (a function of the target alone); fixed: always the same guess")
+        "lookup",
+        description="lookup: start each finger from the nearest entry of a fixed table "
+        "of coupled poses (a function of the target alone); fixed: always the same guess",
+    )
     init_fraction: list[float] = Field(
-        [0.3, 0.3, 0.3, 0.3], min_length=4, max_length=4,
-        description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4")
-    contact_distance: float = Field(0.01, gt=0, description="table pose pairs closer than this seed pinches (m)")
+        [0.3, 0.3, 0.3, 0.3],
+        min_length=4,
+        max_length=4,
+        description="fixed initial guess: lower + fraction * (upper - lower) for joint1..4",
+    )
+    contact_distance: float = Field(
+        0.01, gt=0, description="table pose pairs closer than this seed pinches (m)"
+    )
     contact_samples: int = Field(512, ge=16, description="thumb poses sampled for the pinch seeds")
-    branch_separation: float = Field(0.6, gt=0, description="rad (joint-space distance): how far the second start differs")
-    lookup_grid: list[int] = Field([16, 7, 16], min_length=3, max_length=3,
-                                   description="lookup table samples of joint1, joint2, joint3")
+    branch_separation: float = Field(
+        0.6, gt=0, description="rad (joint-space distance): how far the second start differs"
+    )
+    lookup_grid: list[int] = Field(
+        [16, 7, 16],
+        min_length=3,
+        max_length=3,
+        description="lookup table samples of joint1, joint2, joint3",
+    )
 
 
 def robot_finger_reach(side: str) -> np.ndarray:
@@ -104,16 +134,18 @@ def finger_scales(side: str, human_reach: Sequence[float] = REFERENCE_HUMAN_REAC
     return robot_finger_reach(side) / human
 
 
-def pinch_rule(human: np.ndarray, config: HandOptimizerConfig
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def pinch_rule(
+    human: np.ndarray, config: HandOptimizerConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The pinch rule for human fingertips (5, 3), per thumb-finger pair (4,): the share in
     [0, 1] (smoothstep from `pinch_start` down to `pinch_full`), the robot distance it asks for
     (d^2 / pinch_start: a 1.5 cm human pinch asks for 0.75 cm), the human thumb->finger vectors
     (4, 3) and their lengths. The optimizer's pinch terms and the MLP's pinch closure share it."""
     gap = human[1:] - human[0]
     dist = np.sqrt((gap * gap).sum(axis=1))
-    t = np.minimum(np.maximum((config.pinch_start - dist) / (config.pinch_start - config.pinch_full),
-                              0.0), 1.0)
+    t = np.minimum(
+        np.maximum((config.pinch_start - dist) / (config.pinch_start - config.pinch_full), 0.0), 1.0
+    )
     return t * t * (3.0 - 2.0 * t), dist * dist / config.pinch_start, gap, dist
 
 
@@ -125,13 +157,18 @@ class HandOptimizer(HandRetargeter):
         if config.pinch_full >= config.pinch_start:
             raise HandRetargetError("pinch_full must be smaller than pinch_start")
         self._batch_kinematics = WujiHandKinematics(side)  # tables: many poses at once
-        self.kinematics = (MujocoHandKinematics(side) if config.kinematics == "mujoco"
-                           else self._batch_kinematics)
+        self.kinematics = (
+            MujocoHandKinematics(side) if config.kinematics == "mujoco" else self._batch_kinematics
+        )
         self.side = self.kinematics.side
         self.joint_limits = self.kinematics.joint_limits
         self.lower, self.upper = self.joint_limits
-        self.scale = np.asarray(config.finger_scale if config.finger_scale is not None
-                                else finger_scales(side, config.human_reach), dtype=float)
+        self.scale = np.asarray(
+            config.finger_scale
+            if config.finger_scale is not None
+            else finger_scales(side, config.human_reach),
+            dtype=float,
+        )
         span = self.upper - self.lower
         self.initial_guess = self.lower + np.tile(config.init_fraction, 5) * span
         # Linear priors: rows of A q (coupling), and identity rows for the smoothness term.
@@ -153,17 +190,29 @@ class HandOptimizer(HandRetargeter):
         self._eye3 = np.eye(3)
         self._fingers = np.arange(5)
         self._prev: np.ndarray | None = None
-        key = (self.side, tuple(config.lookup_grid), tuple(config.coupling_ratio),
-               tuple(config.init_fraction), config.contact_samples, config.contact_distance)
+        key = (
+            self.side,
+            tuple(config.lookup_grid),
+            tuple(config.coupling_ratio),
+            tuple(config.init_fraction),
+            config.contact_samples,
+            config.contact_distance,
+        )
         if key not in _TABLES:  # the tables depend on the hand and these options only
             self._table_q, self._table_tips = self._lookup_table()  # (5, M, 4), (5, M, 3)
-            self._table_q_sq = (self._table_q ** 2).sum(axis=2)
-            self._table_tips_sq = (self._table_tips ** 2).sum(axis=2)
+            self._table_q_sq = (self._table_q**2).sum(axis=2)
+            self._table_tips_sq = (self._table_tips**2).sum(axis=2)
             self._contacts = self._contact_table()
-            _TABLES[key] = (self._table_q, self._table_tips, self._table_q_sq, self._table_tips_sq,
-                            self._contacts)
-        (self._table_q, self._table_tips, self._table_q_sq, self._table_tips_sq,
-         self._contacts) = _TABLES[key]
+            _TABLES[key] = (
+                self._table_q,
+                self._table_tips,
+                self._table_q_sq,
+                self._table_tips_sq,
+                self._contacts,
+            )
+        (self._table_q, self._table_tips, self._table_q_sq, self._table_tips_sq, self._contacts) = (
+            _TABLES[key]
+        )
 
     @staticmethod
     def _diagonal_blocks(hess: np.ndarray) -> np.ndarray:
@@ -176,14 +225,20 @@ class HandOptimizer(HandRetargeter):
         grid of joint1..3, joint4 from the coupling prior. Fixed: a start depends on the target only."""
         n1, n2, n3 = self.config.lookup_grid
         lo, hi = self.lower.reshape(5, 4), self.upper.reshape(5, 4)
-        u = np.stack(np.meshgrid(np.linspace(0, 1, n1), np.linspace(0, 1, n2), np.linspace(0, 1, n3),
-                                 indexing="ij"), axis=-1).reshape(-1, 3)  # (M, 3) in [0, 1]
+        u = np.stack(
+            np.meshgrid(
+                np.linspace(0, 1, n1), np.linspace(0, 1, n2), np.linspace(0, 1, n3), indexing="ij"
+            ),
+            axis=-1,
+        ).reshape(-1, 3)  # (M, 3) in [0, 1]
         q = np.empty((len(u), 5, 4))
         q[..., :3] = lo[:, :3] + u[:, None, :] * (hi[:, :3] - lo[:, :3])
         ratio = np.asarray(self.config.coupling_ratio)
         q[..., 3] = np.clip(ratio * q[..., 2], lo[:, 3], hi[:, 3])
         tips = self._batch_kinematics.fingertips(q.reshape(-1, 20))
-        return np.ascontiguousarray(np.swapaxes(q, 0, 1)), np.ascontiguousarray(np.swapaxes(tips, 0, 1))
+        return np.ascontiguousarray(np.swapaxes(q, 0, 1)), np.ascontiguousarray(
+            np.swapaxes(tips, 0, 1)
+        )
 
     def _contact_table(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Per finger 1..4: thumb poses (P, 4), finger table indices (P,) and their fingertips
@@ -198,12 +253,18 @@ class HandOptimizer(HandRetargeter):
         table = []
         for f in range(1, 5):
             tips = self._table_tips[f]
-            gap2 = (thumb * thumb).sum(1)[:, None] + self._table_tips_sq[f][None, :] - 2.0 * thumb @ tips.T
-            ti, fi = np.nonzero(gap2 < self.config.contact_distance ** 2)
+            gap2 = (
+                (thumb * thumb).sum(1)[:, None]
+                + self._table_tips_sq[f][None, :]
+                - 2.0 * thumb @ tips.T
+            )
+            ti, fi = np.nonzero(gap2 < self.config.contact_distance**2)
             table.append((thumb_q[ti], fi, np.stack([thumb[ti], tips[fi]], axis=1)))
         return table
 
-    def _initial_guesses(self, goal: np.ndarray, pinch_share: np.ndarray | None = None) -> np.ndarray:
+    def _initial_guesses(
+        self, goal: np.ndarray, pinch_share: np.ndarray | None = None
+    ) -> np.ndarray:
         """Starting points (K, 20): the nearest table pose per finger, and the nearest pose of a
         different branch (a finger reaches most points two ways, e.g. MCP flexed with the PIP
         straight or bent; near a joint limit only one of them gets there). In a strong pinch the
@@ -214,9 +275,12 @@ class HandOptimizer(HandRetargeter):
         dist = self._table_tips_sq - 2.0 * (self._table_tips @ goal[:, :, None])[..., 0]
         first = dist.argmin(axis=1)
         q_first = self._table_q[self._fingers, first]  # (5, 4)
-        apart = (self._table_q_sq - 2.0 * (self._table_q @ q_first[:, :, None])[..., 0]
-                 + (q_first * q_first).sum(axis=1)[:, None])
-        second = np.where(apart > self.config.branch_separation ** 2, dist, np.inf).argmin(axis=1)
+        apart = (
+            self._table_q_sq
+            - 2.0 * (self._table_q @ q_first[:, :, None])[..., 0]
+            + (q_first * q_first).sum(axis=1)[:, None]
+        )
+        second = np.where(apart > self.config.branch_separation**2, dist, np.inf).argmin(axis=1)
         q_second = self._table_q[self._fingers, second]
         if pinch_share is not None and pinch_share.max() >= 0.5:
             f = int(pinch_share.argmax())
@@ -259,8 +323,9 @@ class HandOptimizer(HandRetargeter):
         direction = np.where(norm > 1e-6, gap / np.maximum(norm, 1e-12), pinch_dir)
         return (gap - direction * pinch_dist[:, None]) * pinch_w[:, None]
 
-    def _costs(self, q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev,
-               pinch_res=None) -> tuple[np.ndarray, np.ndarray]:
+    def _costs(
+        self, q, tip, goal, pinch_w, pinch_dist, pinch_dir, prev, pinch_res=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Cost per candidate and finger (K, 5), and the pinch cost per candidate (K,), of joints
         q (K, 20) whose fingertips are `tip` (K, 5, 3)."""
         err = tip - goal
@@ -269,7 +334,11 @@ class HandOptimizer(HandRetargeter):
             cost = cost + self._smooth2 * ((q - prev) ** 2).reshape(-1, 5, 4).sum(axis=-1)
         if not pinch_w.any():
             return cost, np.zeros(len(q))
-        pinch = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir) if pinch_res is None else pinch_res
+        pinch = (
+            self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
+            if pinch_res is None
+            else pinch_res
+        )
         return cost, (pinch * pinch).sum(axis=(1, 2))
 
     def solve(self, targets, prev=None, init=None) -> np.ndarray:
@@ -285,12 +354,16 @@ class HandOptimizer(HandRetargeter):
         if prev is not None:
             prev = np.asarray(prev, dtype=float)
             if prev.shape != (20,) or not np.isfinite(prev).all():
-                raise HandRetargetError(f"prev must be 20 finite joint values, got shape {prev.shape}")
+                raise HandRetargetError(
+                    f"prev must be 20 finite joint values, got shape {prev.shape}"
+                )
             hess_lin, blocks, rhs_lin = self._hess_smooth, self._blocks_smooth, self._smooth2 * prev
         if init is None:
             if pinching:
-                q = self._initial_guesses(self._pinch_goal(goal, pinch_w, pinch_dist, pinch_dir),
-                                          self._pinch_share(pinch_w))
+                q = self._initial_guesses(
+                    self._pinch_goal(goal, pinch_w, pinch_dist, pinch_dir),
+                    self._pinch_share(pinch_w),
+                )
             else:
                 q = self._initial_guesses(goal)
         else:
@@ -321,8 +394,9 @@ class HandOptimizer(HandRetargeter):
             tip, jac = self.kinematics.fingertips_and_jacobian(q20)
             if pinching:  # (K,): the pinch couples the fingers
                 pinch_res = self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir)
-                finger_cost, pinch_cost = self._costs(q20, tip, goal, pinch_w, pinch_dist, pinch_dir,
-                                                      prev, pinch_res)
+                finger_cost, pinch_cost = self._costs(
+                    q20, tip, goal, pinch_w, pinch_dist, pinch_dir, prev, pinch_res
+                )
                 cost = finger_cost.sum(axis=1) + pinch_cost
             else:  # (K, 5): each finger on its own
                 err = tip - goal
@@ -348,7 +422,9 @@ class HandOptimizer(HandRetargeter):
             if converged or iteration == iterations:
                 break
             if pinching:
-                hess, grad = self._dense_system(q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_res)
+                hess, grad = self._dense_system(
+                    q, tip, jac, goal, hess_lin, pinch_w, pinch_dist, pinch_res
+                )
             else:
                 jt = np.swapaxes(jac, -1, -2)
                 hess = jt @ jac + blocks
@@ -409,9 +485,11 @@ class HandOptimizer(HandRetargeter):
         q = np.asarray(q, dtype=float).reshape(1, 20)
         pinch_w, pinch_dist, pinch_dir = self._pinch(human)
         tip = self.kinematics.fingertips(q)
-        parts = [(tip - human * self.scale[:, None]).ravel(),
-                 self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).ravel(),
-                 (q @ self._coupling.T).ravel()]
+        parts = [
+            (tip - human * self.scale[:, None]).ravel(),
+            self._pinch_residual(tip, pinch_w, pinch_dist, pinch_dir).ravel(),
+            (q @ self._coupling.T).ravel(),
+        ]
         if prev is not None:
             parts.append(np.sqrt(self._smooth2) * (q.ravel() - np.asarray(prev, dtype=float)))
         return np.concatenate(parts)

@@ -30,8 +30,15 @@ class PinchCloser:
     entering the pinch zone (s = 0) is left where it is and the step blends in smoothly.
     """
 
-    def __init__(self, side: str, config: HandOptimizerConfig | None = None, iterations: int = 3,
-                 tolerance: float = 2e-4, damping: float = 1e-6, max_step: float = 0.3):
+    def __init__(
+        self,
+        side: str,
+        config: HandOptimizerConfig | None = None,
+        iterations: int = 3,
+        tolerance: float = 2e-4,
+        damping: float = 1e-6,
+        max_step: float = 0.3,
+    ):
         if iterations < 1:
             raise ValueError(f"iterations must be at least 1, got {iterations}")
         self.config = config = config or HandOptimizerConfig()
@@ -40,14 +47,14 @@ class PinchCloser:
         self.kinematics = MujocoHandKinematics(side)
         self.side = self.kinematics.side
         self.lower, self.upper = self.kinematics.joint_limits
-        self.iterations, self.tolerance2, self.max_step = iterations, tolerance ** 2, max_step
+        self.iterations, self.tolerance2, self.max_step = iterations, tolerance**2, max_step
         # Coupled joint basis per finger: [j1, j2, j3] -> [j1, j2, j3, ratio * j3].
         basis = np.zeros((5, 4, 3))
         basis[:, 0, 0] = basis[:, 1, 1] = basis[:, 2, 2] = 1.0
         basis[:, 3, 2] = config.coupling_ratio
         self._basis = basis
         self._damping = damping * np.eye(15)  # m^2 per rad^2: keeps a step at a singular pose short
-        self._pinch_start2 = config.pinch_start ** 2
+        self._pinch_start2 = config.pinch_start**2
 
     def pinching(self, fingertips: np.ndarray) -> bool:
         """Whether any human thumb-finger gap is inside the pinch zone (under `pinch_start`)."""
