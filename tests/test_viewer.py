@@ -85,9 +85,6 @@ def test_the_view_serves_on_loopback_and_poses_the_robot_from_real_ticks():
         view.stop()
 
 
-@pytest.mark.skipif(os.environ.get("HUMDEX_BROWSER_TESTS") != "1",
-                    reason="software-WebGL screenshots take 30-200 s on a loaded machine: "
-                           "HUMDEX_BROWSER_TESTS=1 runs them")
 def test_the_robot_and_the_camera_are_drawn(tmp_path):
     loop = _loop()
     view = LiveViewer(port=0, loop=loop, robot_qpos=lambda: STAND, camera=lambda: CAMERA,
