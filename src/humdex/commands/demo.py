@@ -36,20 +36,7 @@ def register(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="never download the TWIST2 policy (auto then means kinematic)",
     )
-    parser.add_argument(
-        "--hand-method",
-        choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
-        default="auto",
-        help="auto: mlp_pinch (the MLP, plus the pinch closure while "
-        "the operator pinches) when a trained model is there, else the optimizer",
-    )
-    parser.add_argument(
-        "--hand-model",
-        action="append",
-        default=[],
-        metavar="SIDE=FILE",
-        help="trained MLP per side, e.g. --hand-model right=right.safetensors",
-    )
+    add_hand_arguments(parser)
     parser.add_argument(
         "--rate",
         type=bounded_float(1.0, 1000.0, "Hz"),
@@ -77,6 +64,24 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--json",
         action="store_true",
         help="print the JSON summary even on a terminal (else a short summary)",
+    )
+
+
+def add_hand_arguments(parser: argparse.ArgumentParser) -> None:
+    """--hand-method and --hand-model, as demo and teleop take them (read with `parse_models`)."""
+    parser.add_argument(
+        "--hand-method",
+        choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
+        default="auto",
+        help="auto: mlp_pinch (the MLP, plus the pinch closure while "
+        "the operator pinches) when a trained model is there, else the optimizer",
+    )
+    parser.add_argument(
+        "--hand-model",
+        action="append",
+        default=[],
+        metavar="SIDE=FILE",
+        help="trained MLP per side, e.g. --hand-model right=right.safetensors",
     )
 
 

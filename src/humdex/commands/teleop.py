@@ -42,6 +42,7 @@ _CONFIG_MODEL = None
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from humdex.commands.demo import add_hand_arguments
     from humdex.validate import operator_height, output_file, port, positive_float
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -91,20 +92,7 @@ def register(parser: argparse.ArgumentParser) -> None:
         "policy when the policy is present or can be fetched and verified)",
     )
     parser.add_argument("--no-fetch", action="store_true", help="never download the policy")
-    parser.add_argument(
-        "--hand-method",
-        choices=("auto", "mlp", "mlp_pinch", "optimizer", "none"),
-        default="auto",
-        help="auto: mlp_pinch (the MLP, plus the pinch closure while "
-        "the operator pinches) when a trained model is there, else the optimizer",
-    )
-    parser.add_argument(
-        "--hand-model",
-        action="append",
-        default=[],
-        metavar="SIDE=FILE",
-        help="trained MLP per side, e.g. --hand-model right=right.safetensors",
-    )
+    add_hand_arguments(parser)
     parser.add_argument(
         "--key-device",
         metavar="PATH",

@@ -14,22 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from humdex.frames import REQUIRED_JOINTS
+
 #: Keypoints the metric reads, in this order (canonical joint names; see frames.CANONICAL_JOINTS).
-KEYPOINTS: tuple[str, ...] = (
-    "pelvis",
-    "left_shoulder",
-    "left_elbow",
-    "left_wrist",
-    "right_shoulder",
-    "right_elbow",
-    "right_wrist",
-    "left_hip",
-    "left_knee",
-    "left_ankle",
-    "right_hip",
-    "right_knee",
-    "right_ankle",
-)
+KEYPOINTS: tuple[str, ...] = REQUIRED_JOINTS
 KEYPOINT_INDEX = {name: i for i, name in enumerate(KEYPOINTS)}
 
 #: The 9 segments (from, to); "mid_shoulder" is the midpoint of the two shoulders.
